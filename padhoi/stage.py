@@ -28,10 +28,13 @@ class StageContext:
     out_dir: Path  # empty folder; everything written here becomes the artifact
     upstream_keys: dict[str, str] = field(default_factory=dict)  # upstream stage name -> artifact key
     shared: dict[str, BaseModel] = field(default_factory=dict)  # declared shared sections, e.g. "body", "sim"
+    part_figures: list[dict[str, Any]] = field(default_factory=list)  # partitioned stages: what each part returned
     progress: Callable[[float, str], None] = _no_progress
 
 
 StageFn = Callable[[StageContext], dict[str, Any]]
+PartCountFn = Callable[[StageContext], int]
+PartFn = Callable[[StageContext, int], dict[str, Any]]
 
 
 @dataclass(frozen=True)
@@ -40,9 +43,11 @@ class StageSpec:
 
     ``code_modules`` are dotted module or package names whose source files form the stage's code
     version (a package covers every ``.py`` below it), so editing a helper invalidates the cache.
-    ``shared_sections`` names root-config sections other than its own that the stage reads (e.g. the
-``body`` model choice or the ``sim`` physics settings); they are part of the key and arrive in
-``StageContext.shared``. ``run`` returns JSON-serialisable figures (counts, quality) that go into the manifest.
+    A stage may be *partitioned* (see ``num_parts``/``run_part``) so the flow can fan it out.
+    ``shared_sections`` names root-config sections other than its own that the stage reads (e.g.
+    the ``body`` model choice or the ``sim`` physics settings); they are part of the key and arrive
+    in ``StageContext.shared``. ``run`` returns JSON-serialisable figures (counts, quality) that go
+    into the manifest.
     """
 
     name: str
@@ -53,3 +58,9 @@ class StageSpec:
     run: StageFn
     description: str = ""
     shared_sections: tuple[str, ...] = ()  # other root-config sections this stage reads (hashed into its key)
+    # Partitioned stages (fan-out): ``num_parts(ctx)`` independent parts, each written by exactly one
+    # ``run_part(ctx, i)`` call into its own files under ``ctx.out_dir`` (one writer per shard); the
+    # flow runs parts on its task runner (processes, Dask, Ray), then ``run(ctx)`` finalises with
+    # ``ctx.part_figures`` filled in part order.
+    num_parts: PartCountFn | None = None
+    run_part: PartFn | None = None

@@ -1,0 +1,117 @@
+"""The padhoi Prefect flows: the whole DAG, or a named sub-graph, with per-stage caching.
+
+Each stage becomes a task (``flows.tasks.stage_task``) cached on its artifact key; partitioned
+stages (``StageSpec.num_parts``) fan their parts out over the configured task runner, one writer
+per part, then finalise and publish. The run ends with a Prefect table artifact of the stages.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import time
+from typing import Any
+
+from prefect import flow, get_run_logger
+from prefect.artifacts import create_markdown_artifact, create_table_artifact
+
+from flows.runners import make_task_runner
+from flows.tasks import configure_task_storage, stage_finalize_task, stage_part_task, stage_task
+from padhoi.pipeline import PadhoiConfig, Pipeline, load_config, stage_order
+from storage import ArtifactRef
+
+# Named flows -> target stages (None = everything registered).
+FLOW_TARGETS: dict[str, tuple[str, ...] | None] = {
+    "full": None,
+    "objects": ("objects",),
+    "dataset": ("shards",),
+    "diffusion": ("diffusion",),
+    "evaluate": ("evaluate",),
+}
+
+
+def _status(state_name: str, created: str, started_utc: _dt.datetime) -> str:
+    if state_name == "Cached":
+        return "cached"
+    made = _dt.datetime.fromisoformat(created)
+    return "computed" if made >= started_utc else "reused"
+
+
+def _figure_summary(figures: dict[str, Any], limit: int = 4) -> str:
+    items = [(k, v) for k, v in figures.items() if isinstance(v, (int, float, str, bool))][:limit]
+    return ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in items)
+
+
+def execute(config: PadhoiConfig, targets: list[str] | None) -> list[dict[str, Any]]:
+    """Body of every padhoi flow (must run inside a Prefect flow)."""
+    logger = get_run_logger()
+    pipe = Pipeline(config)
+    cfg_json = config.model_dump(mode="json")
+    opts = configure_task_storage(config.store.state_dir)
+    stage = stage_task.with_options(**opts)
+    started_utc = _dt.datetime.now(_dt.timezone.utc)
+    refs: dict[str, ArtifactRef] = {}
+    states: dict[str, str] = {}
+    rows: list[dict[str, Any]] = []
+    for name in stage_order(pipe.stages, targets):
+        spec = pipe.stages[name]
+        ups = {u: refs[u] for u in spec.upstream}
+        t0, wall0 = time.perf_counter(), time.time()
+        if spec.num_parts is not None and spec.run_part is not None:
+            plan = pipe.plan(name, ups)
+            if pipe.is_cached(plan):
+                ref, state_name = pipe.store.ref(name, plan.key), "Reused"
+            else:
+                staging = pipe.store.staging_dir()
+                n = spec.num_parts(pipe.context(plan, staging))
+                logger.info("stage %s: fanning out %d parts", name, n)
+                part_futs = [stage_part_task.submit(name, cfg_json, ups, str(staging), i) for i in range(n)]
+                figs = [f.result() for f in part_futs]
+                ref = stage_finalize_task(name, cfg_json, ups, str(staging), figs, wall0)
+                state_name = "Completed"
+        else:
+            future = stage.submit(name, cfg_json, ups)
+            ref = future.result()
+            state_name = future.state.name
+        refs[name] = ref
+        man = pipe.store.manifest(name, ref.key)
+        status = _status(state_name, man.created, started_utc)
+        states[name] = status
+        rows.append({
+            "stage": name, "key": ref.key[:12], "status": status,
+            "duration_s": round(time.perf_counter() - t0, 2) if status != "computed" else man.duration_s,
+            "figures": _figure_summary(man.figures),
+        })
+        logger.info("stage %-12s %-8s %s %s", name, status, ref.key[:12], rows[-1]["figures"])
+    pipe.store.record_run(f"{config.profile}-{started_utc.strftime('%Y%m%dT%H%M%S%f')}", refs,
+                          {"profile": config.profile, "statuses": states})
+    try:
+        create_table_artifact(table=rows, key="padhoi-stages", description=f"padhoi stages ({config.profile})")
+        md = "\n".join(f"- **{r['stage']}** `{r['key']}` {r['status']} ({r['duration_s']} s) {r['figures']}" for r in rows)
+        create_markdown_artifact(markdown=f"# padhoi run ({config.profile})\n\n{md}\n", key="padhoi-run-summary")
+    except Exception as exc:  # artifacts are a UI nicety; the run itself succeeded
+        logger.warning("could not create Prefect artifacts: %s", exc)
+    return rows
+
+
+@flow(name="padhoi", log_prints=True)
+def padhoi_flow(flow_name: str = "full", profile: str = "smoke", overrides: list[str] | None = None) -> list[dict[str, Any]]:
+    """Run a named padhoi flow (``full``, ``objects``, ``dataset``, …) on a profile."""
+    if flow_name not in FLOW_TARGETS:
+        raise ValueError(f"unknown flow {flow_name!r}; known: {sorted(FLOW_TARGETS)}")
+    config = load_config(profile, overrides or [])
+    targets = FLOW_TARGETS[flow_name]
+    return execute(config, list(targets) if targets else None)
+
+
+@flow(name="padhoi-dataset-regeneration", log_prints=True)
+def dataset_regeneration_flow(profile: str = "default", overrides: list[str] | None = None) -> list[dict[str, Any]]:
+    """Scheduled regeneration of the hybrid dataset (objects → … → shards)."""
+    config = load_config(profile, overrides or [])
+    return execute(config, list(FLOW_TARGETS["dataset"] or ()))
+
+
+def run_flow(flow_name: str, profile: str, overrides: list[str]) -> list[dict[str, Any]]:
+    """Validate the config (before any work), then run the flow on the task runner it names."""
+    config = load_config(profile, overrides)
+    runner = make_task_runner(config.runner)
+    return padhoi_flow.with_options(task_runner=runner)(flow_name=flow_name, profile=profile, overrides=overrides)

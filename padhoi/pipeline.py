@@ -1,0 +1,299 @@
+"""Stage registry, root config, profiles, and the stage runner (no Prefect here).
+
+The runner resolves a stage's artifact key from its config sections, its upstream keys and its
+code version; reuses a verified artifact with that key or computes it into a staging folder and
+publishes it atomically. The Prefect flows in ``flows/`` call exactly these functions, so the
+CLI, the Prefect UI and the tests share one notion of "cached".
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import time
+import tomllib
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from functools import cache
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, Field, ValidationError
+
+from padhoi.configuration_base import StrictConfig
+from padhoi.configuration_pipeline import RunnerConfig, ScheduleConfig, StoreConfig
+from padhoi.stage import StageContext, StageSpec
+from storage import ArtifactRef, ArtifactStore, artifact_key, code_version
+
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
+
+# Stage modules in pipeline order; each exports StageSpec objects named *_STAGE.
+STAGE_MODULES: tuple[str, ...] = ()
+
+
+# --------------------------------------------------------------------------- root config
+def _section(cls: type[BaseModel]) -> Any:
+    return Field(default_factory=cls)
+
+
+class PadhoiConfig(StrictConfig):
+    """The resolved configuration of a whole run: one section per component."""
+
+    profile: str = Field("default", description="Profile name this config was resolved from.")
+    store: StoreConfig = _section(StoreConfig)
+    runner: RunnerConfig = _section(RunnerConfig)
+    schedule: ScheduleConfig = _section(ScheduleConfig)
+
+
+class ConfigError(ValueError):
+    """A profile or override that does not validate; the message names each field and the fix."""
+
+
+def _parse_value(text: str) -> Any:
+    """Parse an override value: TOML/JSON literal if it is one, else the bare string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        try:
+            return json.loads(text)
+        except json.JSONDecodeError:
+            return text
+
+
+def _set_dotted(data: dict[str, Any], dotted: str, value: Any) -> None:
+    parts = dotted.split(".")
+    node = data
+    for p in parts[:-1]:
+        node = node.setdefault(p, {})
+        if not isinstance(node, dict):
+            raise ConfigError(f"--set {dotted}: {p!r} is not a section")
+    node[parts[-1]] = value
+
+
+def _merge(base: dict[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, Mapping) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def profile_path(profile: str) -> Path:
+    """Resolve a profile name (``smoke``) or a path to a TOML file."""
+    p = Path(profile)
+    if p.suffix == ".toml" and p.exists():
+        return p
+    cand = CONFIG_DIR / f"{profile}.toml"
+    if not cand.exists():
+        names = sorted(x.stem for x in CONFIG_DIR.glob("*.toml"))
+        raise ConfigError(f"unknown profile {profile!r}: use one of {names} or a path to a .toml file")
+    return cand
+
+
+def load_raw_profile(profile: str) -> dict[str, Any]:
+    path = profile_path(profile)
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from exc
+    parent = data.pop("extends", None)
+    if parent:
+        data = _merge(load_raw_profile(parent), data)
+    data.setdefault("profile", path.stem)
+    return data
+
+
+def format_validation_error(exc: ValidationError, source: str) -> str:
+    lines = [f"invalid configuration ({source}):"]
+    for err in exc.errors():
+        loc = ".".join(str(p) for p in err["loc"])
+        if err["type"] == "extra_forbidden":
+            lines.append(f"  - {loc}: unknown key; remove it or fix its spelling (see the config class docs)")
+        else:
+            lines.append(f"  - {loc}: {err['msg']} (got {err.get('input')!r})")
+    return "\n".join(lines)
+
+
+def load_config(
+    profile: str = "smoke",
+    overrides: Iterable[str] = (),
+    config_cls: type[PadhoiConfig] = PadhoiConfig,
+) -> PadhoiConfig:
+    """Profile TOML (+ ``extends``) + ``key.sub=value`` overrides -> validated config."""
+    data = load_raw_profile(profile)
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"--set {item!r}: expected key.path=value")
+        k, v = item.split("=", 1)
+        _set_dotted(data, k.strip(), _parse_value(v.strip()))
+    try:
+        return config_cls.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(format_validation_error(exc, f"profile {profile!r}")) from None
+
+
+# --------------------------------------------------------------------------- registry
+_REGISTERED: dict[str, StageSpec] = {}
+
+
+@cache
+def _builtin_stages() -> dict[str, StageSpec]:
+    out: dict[str, StageSpec] = {}
+    for mod_name in STAGE_MODULES:
+        mod = importlib.import_module(mod_name)
+        for attr in sorted(dir(mod)):
+            obj = getattr(mod, attr)
+            if attr.endswith("_STAGE") and isinstance(obj, StageSpec):
+                out[obj.name] = obj
+    return out
+
+
+def register_stage(spec: StageSpec) -> None:
+    """Add (or replace) a stage in this process's registry, e.g. a user's own stage plugin.
+
+    Its ``config_section`` must name a section of the root config.
+    """
+    _REGISTERED[spec.name] = spec
+
+
+def default_stages() -> dict[str, StageSpec]:
+    """All stages by name: the built-in ones (pipeline order) plus any registered."""
+    return {**_builtin_stages(), **_REGISTERED}
+
+
+def stage_order(stages: Mapping[str, StageSpec], targets: Iterable[str] | None = None) -> list[str]:
+    """Topological order of the targets and everything upstream of them."""
+    targets = list(targets) if targets else list(stages)
+    order: list[str] = []
+    visiting: set[str] = set()
+
+    def visit(name: str) -> None:
+        if name in order:
+            return
+        if name not in stages:
+            raise KeyError(f"unknown stage {name!r}; known: {sorted(stages)}")
+        if name in visiting:
+            raise ValueError(f"stage cycle through {name!r}")
+        visiting.add(name)
+        for up in stages[name].upstream:
+            visit(up)
+        visiting.discard(name)
+        order.append(name)
+
+    for t in targets:
+        visit(t)
+    return order
+
+
+# --------------------------------------------------------------------------- runner
+@dataclass
+class StageRun:
+    """Outcome of one stage: its artifact and whether it was computed now or reused."""
+
+    ref: ArtifactRef
+    status: Literal["computed", "reused", "cached"]
+    duration_s: float
+    figures: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class StagePlan:
+    """Everything needed to run one stage, resolved from config and upstream refs."""
+
+    spec: StageSpec
+    key: str
+    config_json: dict[str, Any]
+    code_ver: str
+    upstream: dict[str, ArtifactRef]
+
+
+class Pipeline:
+    """Binds a config, a store and a stage registry."""
+
+    def __init__(self, config: PadhoiConfig, store: ArtifactStore | None = None,
+                 stages: Mapping[str, StageSpec] | None = None) -> None:
+        self.config = config
+        self.store = store or ArtifactStore(config.store.root)
+        self.stages = dict(stages) if stages is not None else default_stages()
+
+    def section(self, name: str) -> BaseModel:
+        try:
+            return getattr(self.config, name)
+        except AttributeError:
+            raise ConfigError(f"config has no section {name!r} (needed by a stage)") from None
+
+    def plan(self, name: str, upstream: Mapping[str, ArtifactRef]) -> StagePlan:
+        spec = self.stages[name]
+        missing = [u for u in spec.upstream if u not in upstream]
+        if missing:
+            raise ValueError(f"stage {name!r} needs upstream artifacts {missing}")
+        cfg_json = {
+            "section": self.section(spec.config_section).model_dump(mode="json"),
+            "shared": {s: self.section(s).model_dump(mode="json") for s in spec.shared_sections},
+        }
+        cv = code_version(spec.code_modules)
+        ups = {u: upstream[u] for u in spec.upstream}
+        key = artifact_key(name, spec.schema_version, cfg_json, {u: r.key for u, r in ups.items()}, cv)
+        return StagePlan(spec, key, cfg_json, cv, ups)
+
+    def is_cached(self, plan: StagePlan) -> bool:
+        return self.store.is_valid(plan.spec.name, plan.key, deep=self.config.store.verify_deep)
+
+    def context(self, plan: StagePlan, out_dir: Path,
+                progress: Callable[[float, str], None] | None = None) -> StageContext:
+        spec = plan.spec
+        ctx = StageContext(
+            config=self.section(spec.config_section),
+            inputs={u: self.store.open_local(r, verify=False) for u, r in plan.upstream.items()},
+            out_dir=Path(out_dir),
+            upstream_keys={u: r.key for u, r in plan.upstream.items()},
+            shared={s: self.section(s) for s in spec.shared_sections},
+        )
+        if progress is not None:
+            ctx.progress = progress
+        return ctx
+
+    def publish(self, plan: StagePlan, staging: Path, figures: dict[str, Any], duration: float) -> ArtifactRef:
+        return self.store.publish(
+            staging, stage=plan.spec.name, key=plan.key, schema_version=plan.spec.schema_version,
+            config=plan.config_json, upstream={u: r.key for u, r in plan.upstream.items()},
+            code_version=plan.code_ver, figures=figures, duration_s=duration,
+        )
+
+    def run_stage(self, name: str, upstream: Mapping[str, ArtifactRef], force: bool = False,
+                  progress: Callable[[float, str], None] | None = None,
+                  part_map: Callable[[Callable[[int], dict[str, Any]], int], list[dict[str, Any]]] | None = None,
+                  ) -> StageRun:
+        """Reuse the stage's verified artifact or compute and publish it.
+
+        ``part_map(fn, n)`` runs a partitioned stage's parts (default: sequentially here); the
+        flows pass one that fans them out over the Prefect task runner.
+        """
+        plan = self.plan(name, upstream)
+        if not force and self.is_cached(plan):
+            man = self.store.manifest(name, plan.key)
+            return StageRun(self.store.ref(name, plan.key), "reused", 0.0, man.figures)
+        t0 = time.perf_counter()
+        staging = self.store.staging_dir()
+        try:
+            ctx = self.context(plan, staging, progress)
+            spec = plan.spec
+            if spec.num_parts is not None and spec.run_part is not None:
+                n = spec.num_parts(ctx)
+                runner = part_map or (lambda fn, k: [fn(i) for i in range(k)])
+                ctx.part_figures = list(runner(lambda i: spec.run_part(ctx, i), n))
+            figures = spec.run(ctx) or {}
+            duration = time.perf_counter() - t0
+            ref = self.publish(plan, staging, figures, duration)
+        except BaseException:
+            self.store.discard(staging)
+            raise
+        return StageRun(ref, "computed", duration, figures)
+
+    def run(self, targets: Iterable[str] | None = None, force: Iterable[str] = ()) -> dict[str, StageRun]:
+        """Run targets and their upstream sequentially in this process (no Prefect)."""
+        force = set(force)
+        results: dict[str, StageRun] = {}
+        for name in stage_order(self.stages, targets):
+            ups = {u: results[u].ref for u in self.stages[name].upstream}
+            results[name] = self.run_stage(name, ups, force=name in force)
+        return results

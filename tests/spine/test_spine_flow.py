@@ -1,0 +1,52 @@
+"""Through a real Prefect run: all-cached rerun, exact invalidation, corruption recompute, fan-out."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from flows.pipeline import execute, padhoi_flow
+from padhoi.pipeline import load_config
+from prefect import flow
+
+
+@flow
+def _toy_flow(profile: str, targets: list[str]):
+    return execute(load_config(profile), targets)
+
+
+def _statuses(rows):
+    return {r["stage"]: r["status"] for r in rows}
+
+
+def test_prefect_cache_hits_and_invalidation(prefect_harness, toy_stages, toy_profile):
+    calls = toy_stages["calls"]
+    prof = toy_profile()
+    first = _toy_flow(prof, ["b", "p"])
+    assert set(_statuses(first).values()) == {"computed"}
+    second = _toy_flow(prof, ["b", "p"])
+    st = _statuses(second)
+    assert st["a"] == "cached" and st["b"] == "cached" and st["c"] == "cached"  # Prefect cache = artifact key
+    assert st["p"] == "reused"  # partitioned stage: store check in the flow
+    assert calls == {"a": 1, "b": 1, "c": 1, "parts": 3}
+    # change only `a`'s section: a and b recompute, c and p stay cached
+    prof2 = toy_profile(cron="5 3 * * 0")
+    st3 = _statuses(_toy_flow(prof2, ["b", "p"]))
+    assert st3 == {"a": "computed", "b": "computed", "c": "cached", "p": "reused"}
+    # corrupt b's artifact: Prefect's cache must not hide it
+    cfg = load_config(prof2)
+    from padhoi.pipeline import Pipeline
+
+    pipe = Pipeline(cfg)
+    b_key = [m for m in pipe.store.list("b")][0].key
+    path = Path(pipe.store.artifact_path("b", b_key)) / "b.txt"
+    path.write_text(path.read_text()[::-1] + "!")
+    st4 = _statuses(_toy_flow(prof2, ["b"]))
+    assert st4 == {"a": "cached", "b": "computed"}
+    assert pipe.store.verify("b", b_key) == []
+
+
+def test_named_flow_rejects_unknown(prefect_harness):
+    import pytest
+
+    with pytest.raises(ValueError, match="unknown flow"):
+        padhoi_flow(flow_name="nope", profile="smoke")
