@@ -30,8 +30,14 @@ console = Console()
 ConfigOpt = Annotated[str, typer.Option("--config", "-c", help="Profile name (smoke|default|paper) or a .toml path.")]
 SetOpt = Annotated[Optional[list[str]], typer.Option("--set", "-s", help="Override, e.g. objects.seed=3 (repeatable).")]
 
-# Domain sub-commands: (module, typer attribute, mount name). Mounted only when the module exists.
-SUBCOMMANDS: tuple[tuple[str, str], ...] = ()
+# Domain sub-commands: (module with a typer `app`, mount name; "+" merges its commands into the top level).
+SUBCOMMANDS: tuple[tuple[str, str], ...] = (
+    ("padhoi.objects.cli", "objects"),
+    ("padhoi.viz.cli", "viz"),
+    ("padhoi.dataset.cli", "dataset"),
+    ("padhoi.retarget.cli", "eval"),
+    ("padhoi.diffusion.cli", "+"),
+)
 
 
 def _fail(msg: str, code: int = 2) -> None:

@@ -20,15 +20,36 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, Field, ValidationError
 
+from padhoi.body.configuration_body import BodyConfig
 from padhoi.configuration_base import StrictConfig
 from padhoi.configuration_pipeline import RunnerConfig, ScheduleConfig, StoreConfig
+from padhoi.dataset.configuration_dataset import ShardsConfig
+from padhoi.diffusion.configuration_diffusion import DiffusionConfig, EvaluateConfig
+from padhoi.motion.configuration_motion import MotionsConfig
+from padhoi.objects.configuration_objects import ObjectsConfig
+from padhoi.retarget.configuration_retarget import (
+    BodyShapeConfig,
+    RefineConfig,
+    RetargetApplyConfig,
+    RetargeterTrainConfig,
+    RetargetEvalConfig,
+)
+from padhoi.rl.configuration_rl import ExpertsConfig, RolloutsConfig
+from padhoi.sim.configuration_sim import SimConfig
 from padhoi.stage import StageContext, StageSpec
 from storage import ArtifactRef, ArtifactStore, artifact_key, code_version
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 
 # Stage modules in pipeline order; each exports StageSpec objects named *_STAGE.
-STAGE_MODULES: tuple[str, ...] = ()
+STAGE_MODULES: tuple[str, ...] = (
+    "padhoi.objects.stage",
+    "padhoi.motion.stage",
+    "padhoi.retarget.stage",
+    "padhoi.rl.stage",
+    "padhoi.dataset.stage",
+    "padhoi.diffusion.stage",
+)
 
 
 # --------------------------------------------------------------------------- root config
@@ -43,6 +64,22 @@ class PadhoiConfig(StrictConfig):
     store: StoreConfig = _section(StoreConfig)
     runner: RunnerConfig = _section(RunnerConfig)
     schedule: ScheduleConfig = _section(ScheduleConfig)
+    # shared sections (read by several stages)
+    body: BodyConfig = _section(BodyConfig)
+    sim: SimConfig = _section(SimConfig)
+    # stage sections, in pipeline order
+    objects: ObjectsConfig = _section(ObjectsConfig)
+    motions: MotionsConfig = _section(MotionsConfig)
+    body_shape: BodyShapeConfig = _section(BodyShapeConfig)
+    retargeter: RetargeterTrainConfig = _section(RetargeterTrainConfig)
+    experts: ExpertsConfig = _section(ExpertsConfig)
+    rollouts: RolloutsConfig = _section(RolloutsConfig)
+    retarget: RetargetApplyConfig = _section(RetargetApplyConfig)
+    refine: RefineConfig = _section(RefineConfig)
+    retarget_eval: RetargetEvalConfig = _section(RetargetEvalConfig)
+    shards: ShardsConfig = _section(ShardsConfig)
+    diffusion: DiffusionConfig = _section(DiffusionConfig)
+    evaluate: EvaluateConfig = _section(EvaluateConfig)
 
 
 class ConfigError(ValueError):

@@ -271,7 +271,9 @@ class EpisodeStoreWriter:
             if block.shape != tuple(want):
                 raise ValueError(f"write_shard({index}): array {name!r} block has shape {block.shape}; expected {want}")
             block = np.ascontiguousarray(block, dtype=spec["dtype"])
-            self._group[f"data/{name}"][start:stop] = block
+            # all-fill-value chunks must still be written: every shard file exists and is checksummed
+            with zarr.config.set({"array.write_empty_chunks": True}):
+                self._group[f"data/{name}"][start:stop] = block
             sums[name] = _sha256(block)
         receipt = ShardReceipt(index=index, n_frames=stop - start, sha256=sums)
         fs, root = _fs(self.staging_url, self._storage_options)
@@ -393,11 +395,12 @@ class EpisodeStoreReader:
     """Read-only view of a committed episode store.
 
     ``schema`` / ``schema_version``: when given, a store written with another schema raises
-    ``SchemaMismatchError``. ``cache_blocks``: how many decoded shard blocks ``read_frames`` keeps.
+    ``SchemaMismatchError``. ``cache_bytes``: memory budget of the decoded shard blocks
+    ``read_frames`` keeps (LRU; at least one block is always kept).
     """
 
     def __init__(self, url: str | os.PathLike, *, schema: str | None = None, schema_version: int | None = None,
-                 storage_options: dict | None = None, cache_blocks: int = 16):
+                 storage_options: dict | None = None, cache_bytes: int = 512 * 2**20):
         self.url = str(url)
         self._storage_options = storage_options
         fs, root = _fs(self.url, storage_options)
@@ -424,7 +427,8 @@ class EpisodeStoreReader:
         self.episode_starts = np.concatenate([[0], self.episode_ends[:-1]]).astype(np.int64) \
             if len(self.episode_ends) else np.zeros(0, np.int64)
         self._cache: OrderedDict[tuple[str, int], np.ndarray] = OrderedDict()
-        self._cache_blocks = int(cache_blocks)
+        self._cache_bytes = int(cache_bytes)
+        self._cached = 0
 
     # ---- shape of the store
     @property
@@ -505,8 +509,9 @@ class EpisodeStoreReader:
                 self._cache.move_to_end(key)
             else:
                 self._cache[key] = self.read_shard(name, k)
-                while len(self._cache) > self._cache_blocks:
-                    self._cache.popitem(last=False)
+                self._cached += self._cache[key].nbytes
+                while self._cached > self._cache_bytes and len(self._cache) > 1:
+                    self._cached -= self._cache.popitem(last=False)[1].nbytes
             base = k * self.shard_frames
             blk = self._cache[key]
             out.append(blk[max(start - base, 0): min(stop - base, len(blk))])

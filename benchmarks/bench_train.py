@@ -1,0 +1,114 @@
+"""η_train: end-to-end PPO+AMP training samples/s × substeps vs raw ``mj_step``/s of the same scenes, one run.
+
+    python benchmarks/bench_train.py [--samples 8192] [--rounds 3] [--task carry] [--device cpu]
+
+Raw ceiling: the same N compiled carry scenes stepped with ``mj_step`` only (no Python obs/reward,
+no policy), on the same physics thread pool as the env. Training: ``ExpertTrainer.train`` (SB3 PPO +
+AMP callback: rollout, relabel, D updates, PPO epochs) on a fresh checkpoint folder. Rounds are
+interleaved (raw, then each config) and medians reported. The AMP reference set is synthetic here
+(its content does not change the cost).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import mujoco
+import numpy as np
+import torch
+
+from padhoi.rl.configuration_rl import TaskTrainConfig
+from padhoi.rl.train import ExpertTrainer, Reference
+from padhoi.sim.configuration_sim import SimConfig
+from padhoi.sim.vec_env import make_vec_env
+
+CONFIGS: dict[str, dict] = {
+    "amp_1024x512_b512": dict(policy_hidden=(1024, 512), value_hidden=(1024, 512), disc_hidden=(1024, 512),
+                              n_envs=32, n_steps=32, batch_size=512, n_epochs=4),
+    "mid_256x128_b512": dict(policy_hidden=(256, 128), value_hidden=(256, 128), disc_hidden=(256, 128),
+                             n_envs=32, n_steps=32, batch_size=512, n_epochs=4),
+    "mid_256x128_b2048_e2": dict(policy_hidden=(256, 128), value_hidden=(256, 128), disc_hidden=(256, 128),
+                                 n_envs=64, n_steps=32, batch_size=2048, n_epochs=2),
+    "small_128x64_b2048_e2": dict(policy_hidden=(128, 64), value_hidden=(128, 64), disc_hidden=(128, 64),
+                                  n_envs=64, n_steps=32, batch_size=2048, n_epochs=2),
+}
+
+
+def raw_steps_per_s(task: str, n_envs: int, control_steps: int, sim: SimConfig) -> float:
+    """mj_step/s of the env's own compiled scenes on the env's thread pool."""
+    venv = make_vec_env(task, n_envs, sim=sim, seed=0)
+    venv.reset()
+    core = venv.sim
+    sub = sim.substeps
+    chunks = core._chunks
+    zero = core.spec.default_pose
+
+    def run(idx: np.ndarray) -> None:
+        for i in idx:
+            sc = core.scenes[i]
+            sc.data.ctrl[:] = zero
+            for _ in range(sub * control_steps):
+                mujoco.mj_step(sc.model, sc.data)
+
+    pool = ThreadPoolExecutor(len(chunks)) if len(chunks) > 1 else None
+    t = time.perf_counter()
+    if pool is None:
+        run(np.arange(n_envs))
+    else:
+        list(pool.map(run, chunks))
+        pool.shutdown()
+    dt = time.perf_counter() - t
+    venv.close()
+    return n_envs * sub * control_steps / dt
+
+
+def train_samples_per_s(task: str, overrides: dict, samples: int, device: str) -> float:
+    cfg = TaskTrainConfig(**overrides, eval_every_samples=10**12, checkpoint_every_samples=10**12)
+    ref = Reference(np.random.default_rng(0).standard_normal((4096, 184)).astype(np.float32), None, "synthetic")
+    with tempfile.TemporaryDirectory() as d:
+        tr = ExpertTrainer(task, cfg, d, device=device, reference=ref)
+        rollout = cfg.n_envs * cfg.n_steps
+        tr.train(rollout)  # warm-up rollout (allocations, first torch calls)
+        n0, t = tr.samples, time.perf_counter()
+        tr.model.learn(total_timesteps=max(samples, rollout), callback=tr.amp_callback, reset_num_timesteps=False)
+        dt = time.perf_counter() - t
+        n = tr.samples - n0
+        tr.close()
+    return n / dt
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--samples", type=int, default=8192)
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--task", default="carry")
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--configs", default=",".join(CONFIGS))
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    sim = SimConfig()
+    names = args.configs.split(",")
+    raw: list[float] = []
+    res: dict[str, list[float]] = {n: [] for n in names}
+    for r in range(args.rounds):
+        raw.append(raw_steps_per_s(args.task, 32, 64, sim))
+        for n in names:
+            res[n].append(train_samples_per_s(args.task, CONFIGS[n], args.samples, args.device))
+        print(f"round {r + 1}/{args.rounds}: raw {raw[-1]:.0f} mj_step/s; " +
+              ", ".join(f"{n} {res[n][-1]:.0f} samples/s" for n in names), flush=True)
+    raw_med = statistics.median(raw)
+    print(f"\ntask={args.task} device={args.device} substeps={sim.substeps} torch_threads=1 "
+          f"physics_threads={sim.num_threads or 'all'}; raw mj_step/s (median) = {raw_med:.0f} "
+          f"(= {raw_med / sim.substeps:.0f} control steps/s)")
+    print(f"{'config':28s} {'samples/s':>10s} {'eta_train':>9s}")
+    for n in names:
+        s = statistics.median(res[n])
+        print(f"{n:28s} {s:10.0f} {s * sim.substeps / raw_med:9.3f}")
+
+
+if __name__ == "__main__":
+    main()

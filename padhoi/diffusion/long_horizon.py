@@ -1,0 +1,186 @@
+"""Long-horizon generation: overlapping windows, each sampled in its own canonical frame, with the
+previous window's overlap frames injected as hard constraints, stitched in the world frame.
+
+Plan (world frame, Z-up, metres, 30 fps): a start state (object pose + human pose at frame 0), object
+xy waypoints at given frames (densified to a piecewise-linear path), the final object xyz, and text
+segments spread evenly over the frames. Window ``k`` covers frames ``[k·(W−o), k·(W−o)+W)``; its
+conditions are the CHOIS mask (window frame 0 full state — for ``k > 0`` the ``o`` overlap frames —,
+object xy of the densified path at window frames 29/59/89 and at its last frame, object xyz at the
+sequence's last frame) plus the user's waypoints at their exact frames.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from padhoi.body.constants import SMPL_PARENTS
+from padhoi.dataset.features import (
+    FEATURE_DIM,
+    JOINTS,
+    OBJ_XY,
+    OBJ_XYZ,
+    WAYPOINT_FRAMES,
+    canonical_transform,
+    decanonicalize,
+    features_to_sequence,
+    project_to_rotation,
+    to_canonical,
+)
+from padhoi.diffusion.sampling import HOISampler
+from padhoi.geometry.rotations import matrix_to_quat
+
+
+@dataclass
+class LongHorizonPlan:
+    """What to generate (all world frame)."""
+
+    frames: int  # total frames N
+    start_frame: np.ndarray  # (D,) world features of frame 0 (object state + human pose; contacts ignored)
+    waypoint_frames: np.ndarray  # (K,) frame indices of object xy waypoints (increasing, first may be 0)
+    waypoint_xy: np.ndarray  # (K, 2) metres
+    final_object_xyz: np.ndarray  # (3,) metres, object position at frame N-1
+    texts: list[str]  # one prompt per segment; segments split the frames evenly
+    bps: np.ndarray  # (N_bps, 3) object BPS deltas [m]
+
+    def validate(self, window: int) -> None:
+        if self.frames < 2:
+            raise ValueError(f"plan.frames must be >= 2; got {self.frames}")
+        if self.start_frame.ndim != 1 or self.start_frame.shape[0] < FEATURE_DIM:
+            raise ValueError(f"plan.start_frame must be (216,) or (220,) features; got {self.start_frame.shape}")
+        wf = np.asarray(self.waypoint_frames)
+        if wf.ndim != 1 or np.any(np.diff(wf) <= 0) or (wf.size and (wf[0] < 0 or wf[-1] >= self.frames)):
+            raise ValueError(f"plan.waypoint_frames must be increasing frame indices in [0, {self.frames - 1}]; got {wf}")
+        if np.asarray(self.waypoint_xy).shape != (wf.size, 2):
+            raise ValueError(f"plan.waypoint_xy must be ({wf.size}, 2); got {np.asarray(self.waypoint_xy).shape}")
+        if not self.texts:
+            raise ValueError("plan.texts needs at least one prompt")
+
+    def object_xy_path(self) -> np.ndarray:
+        """Dense ``(N, 2)`` object xy path: piecewise linear through start, waypoints and the final xyz."""
+        frames = [0, *[int(f) for f in self.waypoint_frames if 0 < f < self.frames - 1], self.frames - 1]
+        pts = [self.start_frame[OBJ_XY], *[xy for f, xy in zip(self.waypoint_frames, self.waypoint_xy)
+                                           if 0 < f < self.frames - 1], self.final_object_xyz[:2]]
+        pts = np.asarray(pts, np.float64)
+        t = np.arange(self.frames)
+        return np.stack([np.interp(t, frames, pts[:, 0]), np.interp(t, frames, pts[:, 1])], -1)
+
+    def text_at(self, frame: int) -> str:
+        seg = min(int(frame * len(self.texts) / self.frames), len(self.texts) - 1)
+        return self.texts[seg]
+
+
+def window_starts(frames: int, window: int, overlap: int) -> list[int]:
+    """Start frames of the windows covering ``frames`` with ``overlap`` shared frames."""
+    if not 0 < overlap < window:
+        raise ValueError(f"overlap must be in [1, window-1={window - 1}]; got {overlap}")
+    stride = window - overlap
+    starts = [0]
+    while starts[-1] + window < frames:
+        starts.append(starts[-1] + stride)
+    return starts
+
+
+@dataclass
+class LongHorizonResult:
+    features: np.ndarray  # (N, D) world features
+    starts: list[int]
+    overlap: int
+    texts: list[str]  # prompt used per window
+    boundary_jump: float = 0.0  # max joint displacement [m] between consecutive frames at window seams
+    within_max: float = 0.0  # max joint displacement [m] between consecutive frames elsewhere
+    per_frame_jump: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+def joint_jumps(features: np.ndarray) -> np.ndarray:
+    """Per transition ``(N−1,)``: max over the 24 joints of ‖J_{t+1} − J_t‖ [m]."""
+    j = features[:, JOINTS].reshape(len(features), -1, 3)
+    return np.linalg.norm(j[1:] - j[:-1], axis=-1).max(-1)
+
+
+def generate_long_horizon(sampler: HOISampler, text_embed, plan: LongHorizonPlan, overlap: int = 10,
+                          method: str = "ddim", steps: int = 50, eta: float = 0.0, seed: int = 0,
+                          progress: bool = False) -> LongHorizonResult:
+    """Generate ``plan.frames`` frames window by window (see module docstring).
+
+    ``text_embed(list[str]) -> (B, text_dim)`` (e.g. ``CachedTextEncoder.encode``).
+    """
+    w = sampler.cfg.window
+    d = sampler.cfg.feature_dim
+    plan.validate(w)
+    n = plan.frames
+    path = plan.object_xy_path()
+    starts = window_starts(n, w, overlap)
+    out = np.zeros((n, d), np.float32)
+    start = np.zeros(d, np.float32)
+    start[:FEATURE_DIM] = plan.start_frame[:FEATURE_DIM]
+    used_texts = []
+    for k, s in enumerate(starts):
+        length = min(w, n - s)
+        known = np.zeros((w, d), np.float32)
+        mask = np.zeros((w, d), bool)
+        given = overlap if k > 0 else 1
+        known[:given] = out[s: s + given] if k > 0 else start[None]
+        mask[:given, :FEATURE_DIM] = True
+        for f in WAYPOINT_FRAMES:
+            if given <= f < length - 1:
+                known[f, OBJ_XY] = path[s + f]
+                mask[f, OBJ_XY] = True
+        for f, xy in zip(plan.waypoint_frames, plan.waypoint_xy):  # user waypoints are hard constraints too
+            if given <= f - s < length:
+                known[f - s, OBJ_XY] = xy
+                mask[f - s, OBJ_XY] = True
+        last = length - 1
+        if s + last == n - 1:
+            known[last, OBJ_XYZ] = plan.final_object_xyz
+            mask[last, OBJ_XYZ] = True
+        else:
+            known[last, OBJ_XY] = path[s + last]
+            mask[last, OBJ_XY] = True
+        canon = canonical_transform(known[:1].astype(np.float64)).astype(np.float32)
+        known_c = to_canonical(known, canon)
+        text = plan.text_at(s + length // 2)
+        used_texts.append(text)
+        sample = sampler.sample(known_c[None], mask[None], plan.bps[None], text_embed([text]), np.array([length]),
+                                method=method, steps=steps, eta=eta, seed=seed + k, progress=progress)[0]
+        world = decanonicalize(sample, canon).astype(np.float32)
+        if k > 0:  # the injected overlap frames are the previous window's frames: keep them bit-exact
+            world[:overlap] = out[s: s + overlap]
+        out[s: s + length] = world[:length]
+    jumps = joint_jumps(out)
+    seam = np.zeros(len(jumps), bool)
+    for s in starts[1:]:
+        seam[s + overlap - 1] = True  # last injected frame -> first freely generated frame
+    return LongHorizonResult(out, starts, overlap, used_texts,
+                             boundary_jump=float(jumps[seam].max()) if seam.any() else 0.0,
+                             within_max=float(jumps[~seam].max()) if (~seam).any() else 0.0,
+                             per_frame_jump=jumps)
+
+
+def features_to_smpl_params(features: np.ndarray, fps: float = 30.0) -> dict[str, np.ndarray]:
+    """World features ``(N, D)`` → SMPL-22 parameters and object poses.
+
+    Returns ``root_trans (N, 3)`` (the pelvis joint position, metres — an SMPL body model's root
+    translation differs from it by the model's rest pelvis offset), ``root_rot (N, 4)`` wxyz,
+    ``local_rot (N, 21, 4)`` wxyz (joint j relative to its parent: ``R_parent(j)ᵀ R_j``), ``joints
+    (N, 24, 3)``, ``global_rot (N, 22, 3, 3)``, ``obj_trans (N, 3)``, ``obj_rot (N, 4)`` wxyz (projected on
+    SO(3)), ``contacts (N, 4)`` when modelled, and ``fps``.
+    """
+    seq = features_to_sequence(np.asarray(features, np.float64))
+    glob = seq["rot_mats"]  # (N, 22, 3, 3)
+    parents = np.asarray(SMPL_PARENTS[1:22])
+    local = np.einsum("njki,njkl->njil", glob[:, parents], glob[:, 1:22])
+    out = {
+        "root_trans": seq["joints"][:, 0].astype(np.float32),
+        "root_rot": matrix_to_quat(glob[:, 0]).astype(np.float32),
+        "local_rot": matrix_to_quat(local).astype(np.float32),
+        "joints": seq["joints"].astype(np.float32),
+        "global_rot": glob.astype(np.float32),
+        "obj_trans": seq["obj_trans"].astype(np.float32),
+        "obj_rot": matrix_to_quat(project_to_rotation(seq["obj_rot"])).astype(np.float32),
+        "fps": np.array(fps, np.float32),
+    }
+    if seq["contacts"] is not None:
+        out["contacts"] = seq["contacts"].astype(np.float32)
+    return out

@@ -1,0 +1,115 @@
+"""Feature normaliser and the conditioned sampler (model + schedule + normaliser).
+
+Raw features are the 216(+4)-d canonical-frame windows of ``padhoi.dataset.features``; the model
+works on ``(x − mean) / std``. Known entries (``mask``) are given in raw units and come back
+bit-exact in the returned raw sample.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from padhoi.diffusion.configuration_diffusion import DenoiserConfig, ScheduleConfig
+from padhoi.diffusion.modeling_diffusion import HOIDenoiser
+from padhoi.diffusion.schedule import CosineSchedule, ddim_sample, ddpm_sample
+
+STD_FLOOR = 1e-3  # features with less spread than this (units of the feature) are not scaled up
+
+
+class Normalizer:
+    """Per-channel mean/std ``(D,)`` over valid frames of the training windows."""
+
+    def __init__(self, mean: np.ndarray, std: np.ndarray) -> None:
+        self.mean = np.asarray(mean, np.float32)
+        self.std = np.maximum(np.asarray(std, np.float32), STD_FLOOR)
+        if self.mean.shape != self.std.shape or self.mean.ndim != 1:
+            raise ValueError(f"Normalizer mean/std must both be (D,); got {self.mean.shape} / {self.std.shape}")
+
+    @classmethod
+    def fit(cls, windows: list[np.ndarray]) -> "Normalizer":
+        """Fit on a list of ``(T_i, D)`` arrays of valid frames."""
+        if not windows:
+            raise ValueError("Normalizer.fit needs at least one window of frames")
+        frames = np.concatenate([np.asarray(w, np.float64) for w in windows], 0)
+        return cls(frames.mean(0), frames.std(0))
+
+    def normalize(self, x):
+        mean, std = self._like(x)
+        return (x - mean) / std
+
+    def denormalize(self, x):
+        mean, std = self._like(x)
+        return x * std + mean
+
+    def _like(self, x):
+        if isinstance(x, torch.Tensor):
+            return (torch.as_tensor(self.mean, device=x.device, dtype=x.dtype),
+                    torch.as_tensor(self.std, device=x.device, dtype=x.dtype))
+        return self.mean, self.std
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        return {"mean": self.mean, "std": self.std}
+
+    def save(self, path: str | Path) -> None:
+        np.savez(path, **self.state_dict())
+
+    @classmethod
+    def load(cls, path: str | Path) -> "Normalizer":
+        with np.load(path) as d:
+            return cls(d["mean"], d["std"])
+
+
+class HOISampler:
+    """Conditioned generation of canonical-frame windows with a trained denoiser."""
+
+    def __init__(self, model: HOIDenoiser, normalizer: Normalizer, schedule_cfg: ScheduleConfig,
+                 device: str | torch.device = "cpu") -> None:
+        self.model = model.eval().to(device)
+        self.normalizer = normalizer
+        self.schedule = CosineSchedule(schedule_cfg)
+        self.device = torch.device(device)
+        self.dtype = next(model.parameters()).dtype
+
+    @property
+    def cfg(self) -> DenoiserConfig:
+        return self.model.cfg
+
+    @torch.no_grad()
+    def sample(self, known: np.ndarray, mask: np.ndarray, bps: np.ndarray, text: np.ndarray,
+               lengths: np.ndarray | None = None, method: str = "ddim", steps: int = 50, eta: float = 0.0,
+               seed: int = 0, progress: bool = False) -> np.ndarray:
+        """Generate raw windows ``(B, W, D)``.
+
+        ``known`` ``(B, W, D)`` raw canonical features (only entries under ``mask`` are read);
+        ``mask`` ``(B, W, D)`` bool; ``bps`` ``(B, N, 3)`` [m]; ``text`` ``(B, text_dim)``; ``lengths`` ``(B,)``
+        valid frames (default W). Known entries are returned exactly.
+        """
+        known = np.asarray(known, np.float32)
+        mask = np.asarray(mask, bool)
+        b, w, d = known.shape
+        if mask.shape != known.shape:
+            raise ValueError(f"mask must match known {known.shape}; got {mask.shape}")
+        if d != self.cfg.feature_dim:
+            raise ValueError(f"features are {d}-d but the model expects {self.cfg.feature_dim} (model.use_contacts)")
+        dev, dt = self.device, self.dtype
+        known_n = torch.as_tensor(np.where(mask, self.normalizer.normalize(known), 0.0), device=dev, dtype=dt)
+        mask_t = torch.as_tensor(mask, device=dev)
+        bps_t = torch.as_tensor(np.asarray(bps, np.float32), device=dev, dtype=dt)
+        text_t = torch.as_tensor(np.asarray(text, np.float32), device=dev, dtype=dt)
+        len_t = None if lengths is None else torch.as_tensor(np.asarray(lengths), device=dev, dtype=torch.long)
+
+        def x0_model(x_t: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+            return self.model(x_t, t, known_n, mask_t, bps_t, text_t, len_t)
+
+        gen = torch.Generator(device="cpu").manual_seed(int(seed))
+        if method == "ddpm":
+            out = ddpm_sample(x0_model, self.schedule, (b, w, d), known_n, mask_t, gen, dev, progress)
+        elif method == "ddim":
+            out = ddim_sample(x0_model, self.schedule, (b, w, d), steps, eta, known_n, mask_t, gen, dev, progress)
+        else:
+            raise ValueError(f"sampling method must be 'ddpm' or 'ddim'; got {method!r}")
+        raw = self.normalizer.denormalize(out.float().cpu().numpy())
+        return np.where(mask, known, raw).astype(np.float32)

@@ -1,0 +1,138 @@
+"""Stages ``diffusion`` (train on the shards artifact) and ``evaluate`` (CHOIS table on held-out windows).
+
+``diffusion`` artifact: ``model.pt`` (EMA weights), ``config.json`` (DiffusionConfig), ``normalizer.npz``,
+``losses.json`` + ``loss_curve.png``, ``text_cache.npz`` (per-prompt embeddings), ``start_template.npz``.
+``evaluate`` artifact: ``results.json`` ({"seen": {...}, "unseen": {...}}), ``results.md`` (paper layout),
+``per_window.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from padhoi.diffusion.configuration_diffusion import DiffusionConfig, EvaluateConfig
+from padhoi.stage import StageContext, StageSpec
+
+
+def cache_root() -> Path:
+    """``$PADHOI_CACHE_DIR`` or ``~/.cache/padhoi`` (text embeddings, resumable checkpoints)."""
+    root = os.environ.get("PADHOI_CACHE_DIR")
+    return Path(root).expanduser() if root else Path.home() / ".cache" / "padhoi"
+
+
+def run_diffusion(ctx: StageContext) -> dict[str, Any]:
+    from padhoi.dataset.loader import HOIWindowDataset
+    from padhoi.diffusion.train import checkpoint_tag, train_diffusion
+    from padhoi.text import CachedTextEncoder
+
+    cfg: DiffusionConfig = ctx.config  # type: ignore[assignment]
+    data = HOIWindowDataset(ctx.inputs["shards"], cfg.train_split, window=cfg.model.window,
+                            with_contacts=cfg.model.use_contacts, normalize=False)
+    if len(data) == 0:
+        raise ValueError(f"diffusion: the shards artifact has no windows in split {cfg.train_split!r}; "
+                         "check shards.split or diffusion.train_split")
+    data.key = ctx.upstream_keys.get("shards", "")
+    text = CachedTextEncoder(cfg.text, cache_root() / "text" / f"{cfg.text.kind}.npz")
+    ckpt = Path(cfg.train.checkpoint_dir) if cfg.train.checkpoint_dir else (
+        cache_root() / "diffusion_checkpoints" / checkpoint_tag(cfg, data.key))
+    result = train_diffusion(cfg, data, ctx.out_dir, text, checkpoint_dir=ckpt, progress=ctx.progress)
+    text.save()  # warm the shared cache too
+    return {"train_windows": len(data), "steps": result.steps, "resumed_from": result.resumed_from,
+            "final_loss": result.final_loss, "steps_per_second": result.steps_per_second,
+            "parameters": result.parameters, "precision": result.precision, "device": result.device,
+            "prompts_cached": len(text.cache)}
+
+
+def object_sdf_from_artifact(objects_dir: Path):
+    """``(object_id, points) -> φ`` from ``padhoi.objects.load_library``, else from catalog box primitives."""
+    try:
+        from padhoi.objects import load_library  # type: ignore[attr-defined]
+
+        lib = load_library(objects_dir)
+        return lambda oid, pts: np.asarray(lib[oid].sdf(pts), np.float64)
+    except (ImportError, ValueError, FileNotFoundError):  # no objects library (yet): catalog box primitives
+        from padhoi.objects.sdf import BoxUnionSDF
+
+        catalog = json.loads((objects_dir / "catalog.json").read_text())
+        entries = catalog["objects"] if isinstance(catalog, dict) else catalog
+        sdfs = {}
+        for e in entries:
+            prims = [p for p in e.get("primitives", []) if p.get("type") == "box"]
+            if prims:
+                sdfs[str(e["object_id"])] = BoxUnionSDF.from_quats(
+                    np.array([p["center"] for p in prims]), np.array([p["half_extents"] for p in prims]),
+                    np.array([p["quat"] for p in prims]))
+
+        def sdf(oid: str, pts: np.ndarray) -> np.ndarray:
+            if oid not in sdfs:
+                raise KeyError(f"object {oid!r} has no box primitives in {objects_dir}/catalog.json")
+            return np.asarray(sdfs[oid](pts), np.float64)
+
+        return sdf
+
+
+def _hand_vertex_fn(body_cfg):
+    import torch
+
+    from padhoi.body.kinematic import load_body_model
+    from padhoi.geometry.rotations import quat_to_matrix
+
+    body = load_body_model(body_cfg)
+    ids = torch.cat([body.vertex_ids("left_hand"), body.vertex_ids("right_hand")])
+
+    def fn(params: dict[str, np.ndarray]) -> np.ndarray:
+        with torch.no_grad():
+            verts = body.skin(torch.as_tensor(params["root_trans"]), quat_to_matrix(torch.as_tensor(params["root_rot"])),
+                              quat_to_matrix(torch.as_tensor(params["local_rot"])))
+        return verts[:, ids].double().numpy()
+
+    return fn
+
+
+def run_evaluate(ctx: StageContext) -> dict[str, Any]:
+    from padhoi.dataset.loader import HOIWindowDataset
+    from padhoi.diffusion.evaluation import aggregate, evaluate_dataset, results_markdown
+    from padhoi.diffusion.train import load_trained
+
+    cfg: EvaluateConfig = ctx.config  # type: ignore[assignment]
+    trained = load_trained(ctx.inputs["diffusion"], cfg.device)
+    sdf = object_sdf_from_artifact(Path(ctx.inputs["objects"]))
+    verts_fn = _hand_vertex_fn(ctx.shared["body"]) if cfg.hand_vertices and "body" in ctx.shared else None
+    mcfg = trained.config.model
+    results, per_window = {}, {}
+    for group, split in (("seen", cfg.seen_split), ("unseen", cfg.unseen_split)):
+        data = HOIWindowDataset(ctx.inputs["shards"], split, window=mcfg.window, stride=mcfg.window,
+                                with_contacts=mcfg.use_contacts, normalize=False)
+        scores = evaluate_dataset(trained, data, sdf, cfg.method, cfg.ddim_steps, cfg.seed, cfg.batch_size,
+                                  cfg.max_windows, verts_fn, cfg.contact_threshold, cfg.zero_division)
+        results[group] = aggregate(scores)
+        results[group]["split"] = split  # type: ignore[assignment]
+        per_window[group] = [{"object_id": s.object_id, **s.values, **s.contact.as_dict()} for s in scores]  # type: ignore[attr-defined]
+    results["_setup"] = {"method": cfg.method, "ddim_steps": cfg.ddim_steps, "seed": cfg.seed,  # type: ignore[assignment]
+                         "p_hand_on": "hand vertices" if verts_fn else "hand joints"}
+    (ctx.out_dir / "results.json").write_text(json.dumps(results, indent=2, default=float))
+    (ctx.out_dir / "results.md").write_text(results_markdown({k: v for k, v in results.items() if not k.startswith("_")}))
+    (ctx.out_dir / "per_window.json").write_text(json.dumps(per_window, default=float))
+    figures = {f"{g}_{k}": v for g in ("seen", "unseen") for k, v in results[g].items()
+               if k in ("windows", "C_F1", "MPJPE", "P_hand", "T_xy")}
+    return figures
+
+
+DIFFUSION_STAGE = StageSpec(
+    name="diffusion", schema_version=1, config_section="diffusion", upstream=("shards",),
+    code_modules=("padhoi.diffusion", "padhoi.text", "padhoi.dataset.features", "padhoi.dataset.loader"),
+    run=run_diffusion,
+    description="CHOIS-style text+BPS+waypoint conditioned HOI diffusion (EMA weights, normaliser, loss curve).",
+)
+
+EVALUATE_STAGE = StageSpec(
+    name="evaluate", schema_version=1, config_section="evaluate", upstream=("diffusion", "shards", "objects"),
+    code_modules=("padhoi.diffusion", "padhoi.metrics", "padhoi.dataset.loader", "padhoi.dataset.features"),
+    run=run_evaluate, shared_sections=("body",),
+    description="CHOIS metric table (seen / unseen held-out windows, one fixed-seed sample per window).",
+)

@@ -1,0 +1,43 @@
+"""CLI of the retargeting component (mounted by the lead as ``padhoi eval retarget``).
+
+``python -m typer padhoi.retarget.cli run retarget --motions DIR --retargeter DIR --body-shape DIR --objects DIR --out DIR``
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+app = typer.Typer(help="Coarse-to-fine retargeting tools.", no_args_is_help=True)
+
+
+@app.command("retarget")
+def retarget_quality(
+    motions: Path = typer.Option(..., help="motions artifact folder (MotionRecords, smpl22)"),
+    retargeter: Path = typer.Option(..., help="retargeter artifact folder (model.pt, holdout.json)"),
+    body_shape: Path = typer.Option(..., help="body_shape artifact folder (betas.npy)"),
+    objects: Path = typer.Option(..., help="objects artifact folder (catalog.json)"),
+    out: Path = typer.Option(Path("retarget_eval"), help="output folder for retarget_quality.md/.json"),
+    body_backend: str = typer.Option("anny", help="body backend: anny or smplx"),
+    smplx_model_path: str | None = typer.Option(None, help="official model folder when --body-backend smplx"),
+    refine_iters: int | None = typer.Option(None, help="override phase-2 refinement iterations (phase 1 = half)"),
+    max_episodes: int = typer.Option(8, help="held-out episodes evaluated"),
+) -> None:
+    """Write the Mapping+IK / Coarse / Coarse+Refine quality table (Markdown + JSON) into ``--out``."""
+    from padhoi.body.configuration_body import BodyConfig
+    from padhoi.retarget.configuration_retarget import RefineConfig, RetargetEvalConfig
+    from padhoi.retarget.stage import run_retarget_eval
+    from padhoi.stage import StageContext
+
+    refine = RefineConfig() if refine_iters is None else RefineConfig(iters_contact=refine_iters, iters_no_contact=refine_iters // 2)
+    body = BodyConfig(backend=body_backend, smplx_model_path=smplx_model_path)
+    out.mkdir(parents=True, exist_ok=True)
+    ctx = StageContext(
+        config=RetargetEvalConfig(max_episodes=max_episodes), out_dir=out,
+        inputs={"motions": motions, "retargeter": retargeter, "body_shape": body_shape, "objects": objects},
+        shared={"body": body, "refine": refine},
+    )
+    figures = run_retarget_eval(ctx)
+    typer.echo((out / "retarget_quality.md").read_text())
+    typer.echo(f"{len(figures)} figures written to {out}")

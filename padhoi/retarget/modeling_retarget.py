@@ -1,0 +1,322 @@
+"""Coarse retargeter (AvatarPoser-style, DESIGN.md §7): 15-body humanoid features → SMPL-22 rotations.
+
+Input: windows ``(B, W=40, 270)`` of humanoid features (normalised with the training mean/std).
+``Linear 270→256`` (+ learned positional embedding, see ``CoarseModelConfig.positional_encoding``)
+→ 3-layer ``TransformerEncoder`` (8 heads) → the last ``K=3`` tokens go through two heads:
+``256→256→6`` root orientation (6D, in the root's heading frame: the features are yaw-invariant,
+so the yaw comes from the simulator pelvis at inference) and ``256→256→126`` 21 local joint rotations (6D).
+
+Loss (all L1, on the last K frames of each window): ``L = 0.02 L_root + L_pose + L_jpos + 0.5 L_vel``
+with ``L_root`` on root 6D, ``L_pose`` on 21-joint 6D, ``L_jpos`` on the 24 FK joint positions
+(pelvis at the origin, fitted β, metres) and ``L_vel`` on FK joint displacements between
+consecutive supervised frames (m/frame). Adam 1e-4, batch 256, lr ×0.5 at the milestones.
+Inference: one window per frame (the frame is the window's last, the episode start is padded by
+repeating frame 0), batched; the last token's output is the frame's pose.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from padhoi.geometry.rotations import matrix_to_rot6d, rot6d_to_matrix
+from padhoi.retarget.body_utils import BodyModelLike, pelvis_rest_offset
+from padhoi.retarget.configuration_retarget import CoarseModelConfig, RetargeterTrainConfig
+
+NUM_LOCAL = 21
+
+
+class CoarseRetargeter(nn.Module):
+    """Window ``(B, W, 270)`` → root 6D ``(B, K, 6)`` and local 6D ``(B, K, 21, 6)`` for the last K frames."""
+
+    def __init__(self, config: CoarseModelConfig) -> None:
+        super().__init__()
+        self.config = config
+        d = config.embed_dim
+        self.register_buffer("feat_mean", torch.zeros(config.input_dim))
+        self.register_buffer("feat_std", torch.ones(config.input_dim))
+        self.embed = nn.Linear(config.input_dim, d)
+        self.pos_embed = nn.Parameter(torch.zeros(1, config.window, d)) if config.positional_encoding else None
+        layer = nn.TransformerEncoderLayer(
+            d, config.num_heads, dim_feedforward=config.ff_dim, dropout=config.dropout, batch_first=True
+        )
+        self.encoder = nn.TransformerEncoder(layer, config.num_layers, enable_nested_tensor=False)
+        self.root_head = nn.Sequential(nn.Linear(d, d), nn.ReLU(), nn.Linear(d, 6))
+        self.pose_head = nn.Sequential(nn.Linear(d, d), nn.ReLU(), nn.Linear(d, NUM_LOCAL * 6))
+
+    def set_normalisation(self, mean: torch.Tensor, std: torch.Tensor) -> None:
+        """Store the training-feature mean/std ``(270,)`` (std floored at 1e-3)."""
+        self.feat_mean.copy_(mean)
+        self.feat_std.copy_(std.clamp_min(1e-3))
+
+    def forward(self, window: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        if window.ndim != 3 or window.shape[1:] != (self.config.window, self.config.input_dim):
+            raise ValueError(
+                f"CoarseRetargeter input must be (B, {self.config.window}, {self.config.input_dim}); got {tuple(window.shape)}"
+            )
+        x = self.embed((window - self.feat_mean) / self.feat_std)
+        if self.pos_embed is not None:
+            x = x + self.pos_embed
+        h = self.encoder(x)[:, -self.config.supervised_frames :]
+        root6d = self.root_head(h)
+        pose6d = self.pose_head(h).reshape(*h.shape[:2], NUM_LOCAL, 6)
+        return root6d, pose6d
+
+
+# --------------------------------------------------------------------------- loss
+def retarget_loss(
+    root6d: torch.Tensor,
+    pose6d: torch.Tensor,
+    target_root: torch.Tensor,
+    target_local: torch.Tensor,
+    body: BodyModelLike,
+    betas: torch.Tensor,
+    config: RetargeterTrainConfig,
+    target_joints: torch.Tensor | None = None,
+) -> dict[str, torch.Tensor]:
+    """Weighted L1 loss of DESIGN.md §7.
+
+    ``root6d (B,K,6)``, ``pose6d (B,K,21,6)`` predictions; ``target_root (B,K,3,3)`` world root
+    rotations, ``target_local (B,K,21,3,3)``; FK with ``betas (num_betas,)``, pelvis at the origin.
+    Returns ``{"loss", "root", "pose", "jpos", "vel"}`` (scalars).
+    """
+    b, k = root6d.shape[:2]
+    l_root = (root6d - matrix_to_rot6d(target_root)).abs().mean()
+    l_pose = (pose6d - matrix_to_rot6d(target_local)).abs().mean()
+    offset = pelvis_rest_offset(body, betas)
+    zero = (-offset).expand(b * k, 3)
+    pred_j = body.forward(zero, rot6d_to_matrix(root6d).reshape(b * k, 3, 3), rot6d_to_matrix(pose6d).reshape(b * k, NUM_LOCAL, 3, 3), betas).joints
+    pred_j = pred_j.reshape(b, k, -1, 3)
+    if target_joints is None:
+        with torch.no_grad():
+            target_joints = body.forward(zero, target_root.reshape(b * k, 3, 3), target_local.reshape(b * k, NUM_LOCAL, 3, 3), betas).joints
+        target_joints = target_joints.reshape(b, k, -1, 3)
+    l_jpos = (pred_j - target_joints).abs().mean()
+    if k > 1:
+        l_vel = ((pred_j[:, 1:] - pred_j[:, :-1]) - (target_joints[:, 1:] - target_joints[:, :-1])).abs().mean()
+    else:
+        l_vel = pred_j.new_zeros(())
+    loss = config.w_root * l_root + config.w_pose * l_pose + config.w_jpos * l_jpos + config.w_vel * l_vel
+    return {"loss": loss, "root": l_root, "pose": l_pose, "jpos": l_jpos, "vel": l_vel}
+
+
+# --------------------------------------------------------------------------- windows
+@dataclass
+class PairedClips:
+    """Paired training data: per clip ``features (T,270)``, ``root_rot (T,3,3)`` (heading frame), ``local_rot (T,21,3,3)``."""
+
+    names: list[str]
+    features: list[np.ndarray]
+    root_rot: list[np.ndarray]
+    local_rot: list[np.ndarray]
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    @property
+    def frames(self) -> int:
+        return int(sum(f.shape[0] for f in self.features))
+
+
+class WindowSampler:
+    """Random batches of windows from left-padded, concatenated clips (numpy gather, no per-window loop)."""
+
+    def __init__(self, clips: PairedClips, window: int, supervised: int, seed: int = 0) -> None:
+        if len(clips) == 0:
+            raise ValueError("WindowSampler needs at least one paired clip; the motions artifact had no usable smpl22 record")
+        feats, roots, locs, ends = [], [], [], []
+        offset = 0
+        for f, r, l in zip(clips.features, clips.root_rot, clips.local_rot):
+            pad = window - 1
+            feats.append(np.concatenate([np.repeat(f[:1], pad, 0), f], 0))
+            roots.append(np.concatenate([np.repeat(r[:1], pad, 0), r], 0))
+            locs.append(np.concatenate([np.repeat(l[:1], pad, 0), l], 0))
+            t = f.shape[0]
+            # window end e (exclusive) covers clip frames; last supervised frames must be real frames
+            first_end = offset + pad + supervised
+            ends.append(np.arange(first_end, offset + pad + t + 1))
+            offset += pad + t
+        self.features = torch.from_numpy(np.concatenate(feats).astype(np.float32))
+        self.root = torch.from_numpy(np.concatenate(roots).astype(np.float32))
+        self.local = torch.from_numpy(np.concatenate(locs).astype(np.float32))
+        self.ends = np.concatenate(ends)
+        self.window, self.supervised = window, supervised
+        self.rng = np.random.default_rng(seed)
+
+    def sample(self, batch: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(B,W,270)`` windows, ``(B,K,3,3)`` root and ``(B,K,21,3,3)`` local targets of the last K frames."""
+        e = torch.from_numpy(self.rng.choice(self.ends, size=batch))
+        idx = e[:, None] - self.window + torch.arange(self.window)[None]
+        tgt = idx[:, -self.supervised :]
+        return self.features[idx], self.root[tgt], self.local[tgt]
+
+
+def sliding_windows(features: torch.Tensor, window: int) -> torch.Tensor:
+    """``(T, D)`` → ``(T, W, D)``: window t ends at frame t; the start is padded with frame 0."""
+    pad = features[:1].expand(window - 1, -1)
+    padded = torch.cat([pad, features], 0)
+    return padded.unfold(0, window, 1).permute(0, 2, 1)
+
+
+@torch.no_grad()
+def predict_rotations(model: CoarseRetargeter, features: np.ndarray | torch.Tensor, batch_size: int = 1024) -> tuple[torch.Tensor, torch.Tensor]:
+    """Whole-episode inference: ``features (T,270)`` → heading-frame root ``(T,3,3)`` and local ``(T,21,3,3)``."""
+    model.eval()
+    f = torch.as_tensor(np.asarray(features), dtype=torch.float32)
+    wins = sliding_windows(f, model.config.window)
+    roots, locs = [], []
+    for s in range(0, wins.shape[0], batch_size):
+        r6, p6 = model(wins[s : s + batch_size].contiguous())
+        roots.append(r6[:, -1])
+        locs.append(p6[:, -1])
+    return rot6d_to_matrix(torch.cat(roots)), rot6d_to_matrix(torch.cat(locs))
+
+
+# --------------------------------------------------------------------------- training
+def _resume_hash(config: RetargeterTrainConfig, extra: dict[str, Any]) -> str:
+    d = config.model_dump(mode="json")
+    for k in ("steps", "checkpoint_every", "log_every", "checkpoint_dir", "num_threads"):
+        d.pop(k, None)
+    return hashlib.sha256(json.dumps({"config": d, **extra}, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def default_checkpoint_root() -> Path:
+    """``$PADHOI_CACHE_DIR/retargeter`` or ``~/.cache/padhoi/retargeter``: survives failed/aborted stage runs."""
+    root = os.environ.get("PADHOI_CACHE_DIR")
+    return (Path(root).expanduser() if root else Path.home() / ".cache" / "padhoi") / "retargeter"
+
+
+def _atomic_save(obj: Any, path: Path) -> None:
+    tmp = path.with_suffix(".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+@dataclass
+class TrainResult:
+    model: CoarseRetargeter
+    loss_curve: list[dict[str, float]]
+    steps_done: int
+    resumed_from: int
+    seconds: float
+
+
+def train_retargeter(
+    clips: PairedClips,
+    body: BodyModelLike,
+    betas: np.ndarray,
+    config: RetargeterTrainConfig,
+    checkpoint_dir: str | Path,
+    resume_extra: dict[str, Any] | None = None,
+    progress=None,
+) -> TrainResult:
+    """Train (or resume) the coarse retargeter on paired clips; checkpoints in ``checkpoint_dir``.
+
+    A checkpoint is reused when its resume hash (config without step counts + ``resume_extra``,
+    e.g. upstream artifact keys) matches, so a second run — also with more ``steps`` — continues.
+    """
+    torch.manual_seed(config.seed)
+    ckdir = Path(checkpoint_dir)
+    ckdir.mkdir(parents=True, exist_ok=True)
+    resume_key = _resume_hash(config, resume_extra or {})
+    ck_path = ckdir / f"checkpoint_{resume_key}.pt"
+    b = torch.as_tensor(betas, dtype=torch.float32)
+    model = CoarseRetargeter(config.model)
+    feats = np.concatenate(clips.features)
+    model.set_normalisation(torch.from_numpy(feats.mean(0)).float(), torch.from_numpy(feats.std(0)).float())
+    opt = torch.optim.Adam(model.parameters(), lr=config.lr)
+    sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=list(config.lr_milestones), gamma=config.lr_gamma)
+    sampler = WindowSampler(clips, config.model.window, config.model.supervised_frames, config.seed)
+    step, curve = 0, []
+    if ck_path.exists():
+        state = torch.load(ck_path, weights_only=False)
+        model.load_state_dict(state["model"])
+        opt.load_state_dict(state["optimizer"])
+        sched.load_state_dict(state["scheduler"])
+        step, curve = int(state["step"]), list(state["loss_curve"])
+        sampler.rng = np.random.default_rng(state["sampler_seed"])
+        torch.set_rng_state(state["torch_rng"])
+    resumed_from = step
+    t0 = time.perf_counter()
+    model.train()
+    acc: dict[str, float] = {}
+    n_acc = 0
+
+    def save() -> None:
+        _atomic_save(
+            {
+                "model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
+                "step": step, "loss_curve": curve, "sampler_seed": int(sampler.rng.integers(2**63)),
+                "torch_rng": torch.get_rng_state(), "resume_key": resume_key,
+            },
+            ck_path,
+        )
+
+    while step < config.steps:
+        x, tr, tl = sampler.sample(config.batch_size)
+        r6, p6 = model(x)
+        losses = retarget_loss(r6, p6, tr, tl, body, b, config)
+        opt.zero_grad(set_to_none=True)
+        losses["loss"].backward()
+        opt.step()
+        sched.step()
+        step += 1
+        for k, v in losses.items():
+            acc[k] = acc.get(k, 0.0) + float(v.detach())
+        n_acc += 1
+        if step % config.log_every == 0 or step == config.steps:
+            curve.append({"step": step, "lr": opt.param_groups[0]["lr"], **{k: v / n_acc for k, v in acc.items()}})
+            acc, n_acc = {}, 0
+            if progress is not None:
+                progress(step / config.steps, f"retargeter step {step} loss {curve[-1]['loss']:.4f}")
+        if step % config.checkpoint_every == 0 or step == config.steps:
+            save()
+    model.eval()
+    return TrainResult(model, curve, step, resumed_from, time.perf_counter() - t0)
+
+
+def save_model(model: CoarseRetargeter, path: str | Path, betas: np.ndarray, pelvis_offset: np.ndarray) -> None:
+    """Write the inference bundle (weights, model config, fitted β, pelvis offset) to ``path`` (``model.pt``)."""
+    torch.save(
+        {
+            "state_dict": model.state_dict(),
+            "model_config": model.config.model_dump(mode="json"),
+            "betas": np.asarray(betas, np.float32),
+            "pelvis_offset": np.asarray(pelvis_offset, np.float32),
+        },
+        path,
+    )
+
+
+def load_model(path: str | Path) -> tuple[CoarseRetargeter, np.ndarray, np.ndarray]:
+    """Read ``model.pt`` → ``(model (eval mode), betas, pelvis_offset)``."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / "model.pt"
+    if not p.exists():
+        raise FileNotFoundError(f"{p} missing: expected a retargeter artifact (model.pt); run the retargeter stage")
+    state = torch.load(p, weights_only=False)
+    model = CoarseRetargeter(CoarseModelConfig(**state["model_config"]))
+    model.load_state_dict(state["state_dict"])
+    model.eval()
+    return model, state["betas"], state["pelvis_offset"]
+
+
+def lr_at(step: int, config: RetargeterTrainConfig) -> float:
+    """The step-decay learning rate at ``step`` (for documentation/tests)."""
+    return config.lr * config.lr_gamma ** sum(step >= m for m in config.lr_milestones)
+
+
+__all__ = [
+    "CoarseRetargeter", "PairedClips", "TrainResult", "WindowSampler", "default_checkpoint_root", "load_model",
+    "lr_at", "predict_rotations", "retarget_loss", "save_model", "sliding_windows", "train_retargeter",
+]

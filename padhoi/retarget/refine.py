@@ -1,0 +1,340 @@
+"""Contact-aware refinement (DESIGN.md §7): arm offsets that put the hands on the object without penetration.
+
+The object pose is frozen. The unknowns are axis-angle offsets Δθ ``(T, 8, 3)`` on the L/R collar,
+shoulder, elbow and wrist (SMPL joints 13, 14, 16, 17, 18, 19, 20, 21), applied on the right:
+``R_j ← R_j · exp(Δθ_j)``. Shape, root, spine, legs and hands stay fixed. All frames are optimised
+at once (vectorised); φ is the object SDF (φ > 0 outside) evaluated in the object frame with
+``p_obj = Rᵀ (p − t)``.
+
+Masks (per frame t, hand h ∈ [left, right]), from the simulator contacts ``c (T, 2)``:
+* ``d0[t,h]`` = min over the hand's vertices of φ at the *initial* pose.
+* ``dilated`` = c dilated by 4 frames each side (binary dilation in time).
+* ``valid`` = d0 ≥ −0.15 m (deeper frames are skipped by every per-hand term: the initial pose is
+  too wrong there for local arm offsets, and the SDF of a deep point says little).
+* ``contact`` = dilated ∧ valid ∧ d0 ≤ τ_close (0.12 m): frames where the simulator says the hand
+  touches and the retargeted hand is close enough to be put on the surface by the arm alone.
+* ``strict`` = contact ∧ d0 ≤ τ_strict (0.02 m): already touching (reported, and the target band
+  of E_close).
+
+Terms (each a mean over its active (t, h) entries, 0 when none is active):
+* ``E_surf``  = Σ_v w_v φ_v² / Σ_v w_v over palm vertices, w_v = exp(−|φ_v|/0.01) (weights
+  detached): snaps the palm vertices that are already near the surface onto it. [contact]
+* ``E_close`` = relu(min_v φ_v − τ_strict)² over hand vertices: pulls a hand that is within
+  τ_close but not within τ_strict until its nearest vertex is within τ_strict. [contact]
+* ``E_slip``  = ‖p_{t+1} − p_t‖² of the hand joint (22/23) in the object frame, for pairs with
+  contact at t and t+1: no sliding over the surface during a grasp.
+* ``E_palm``  = 1 − ⟨n_palm, −∇φ̂⟩: n_palm = palm-vertex centroid minus hand-vertex centroid with
+  its component along the wrist→hand axis removed, normalised; ∇φ̂ = normalised SDF gradient (central
+  differences, 1 mm, detached) at the palm centroid: the palm faces the surface. [contact]
+* ``E_plane`` = variance over palm vertices of φ: the palm lies flat on the surface. [contact]
+* ``E_orient``= ‖R^obj_{t+1} − R^obj_t‖_F² of the wrist's global rotation in the object frame
+  (Rᵀ_obj R_wrist), for contact pairs: the grasp orientation is rigid while holding.
+* ``E_cont``  = 3 E_surf + 1 E_close + 1 E_slip + 0.5 E_palm + 1 E_plane + 0.5 E_orient.
+* ``E_hand``  = mean over hand vertices of min(relu(−φ), 0.10)² [valid]: penetration, depth clamped.
+* ``E_body``  = mean of relu(−φ)² over the 2,000 non-hand vertices per frame nearest to the object
+  at the initial pose (only arm vertices move, the rest is constant).
+* ``E_clear`` = mean relu(0.02 − φ)² at points p = e + s (w − e), s = 0, 1/4, 2/4, 3/4 on the
+  elbow→wrist segment: the forearm keeps clear of the object.
+* ``E_pen``   = 8 E_hand + 3 E_body + 1 E_clear.
+* ``E_sm``    = mean_t Σ_j ‖Δθ_{t+1} − 2Δθ_t + Δθ_{t−1}‖² (weight 3); ``E_reg`` = mean_t Σ_j ‖Δθ_t‖²
+  (weight 0.1).
+Phase 1 (200 iterations): E_pen + 3 E_sm + 0.1 E_reg. Phase 2 (400): + E_cont. Adam, lr 5e-3.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from padhoi.body.constants import ARM_JOINTS_LEFT, ARM_JOINTS_RIGHT, L_HAND, L_WRIST, R_HAND, R_WRIST
+from padhoi.geometry.rotations import axis_angle_to_matrix
+from padhoi.retarget.body_utils import BodyModelLike, forward_at_pelvis, hand_vertex_ids, pelvis_rest_offset
+from padhoi.retarget.configuration_retarget import RefineConfig
+
+TorchSDF = Callable[[torch.Tensor], torch.Tensor]
+REFINED_JOINTS: tuple[int, ...] = tuple(sorted(ARM_JOINTS_LEFT + ARM_JOINTS_RIGHT))  # 13,14,16,17,18,19,20,21
+L_ELBOW, R_ELBOW = 18, 19
+
+
+# --------------------------------------------------------------------------- SDF in world
+def sdf_world(sdf: TorchSDF, points: torch.Tensor, obj_trans: torch.Tensor, obj_rot: torch.Tensor) -> torch.Tensor:
+    """φ ``(T, N)`` of world points ``(T, N, 3)`` for the object posed ``obj_trans (T,3)``, ``obj_rot (T,3,3)``."""
+    local = torch.einsum("tni,tij->tnj", points - obj_trans[:, None], obj_rot)  # Rᵀ (p − t)
+    return sdf(local)
+
+
+def sdf_gradient_world(sdf: TorchSDF, points: torch.Tensor, obj_trans: torch.Tensor, obj_rot: torch.Tensor, eps: float = 1e-3) -> torch.Tensor:
+    """Normalised ∇φ ``(T, N, 3)`` in world (central differences of step ``eps`` m, no autograd)."""
+    with torch.no_grad():
+        local = torch.einsum("tni,tij->tnj", points - obj_trans[:, None], obj_rot)
+        e = torch.eye(3, dtype=points.dtype) * eps
+        g = torch.stack([(sdf(local + e[i]) - sdf(local - e[i])) / (2 * eps) for i in range(3)], -1)
+        g = torch.einsum("tij,tnj->tni", obj_rot, g)
+        return g / g.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+
+
+# --------------------------------------------------------------------------- masks
+def dilate_mask(mask: np.ndarray | torch.Tensor, frames: int) -> torch.Tensor:
+    """Binary dilation in time of ``(T, ...)`` bool by ``frames`` each side."""
+    m = torch.as_tensor(np.asarray(mask), dtype=torch.bool)
+    if frames <= 0:
+        return m.clone()
+    out = m.clone()
+    for s in range(1, frames + 1):
+        out[s:] |= m[:-s]
+        out[:-s] |= m[s:]
+    return out
+
+
+def contact_masks(initial_hand_sdf: torch.Tensor, sim_contacts: np.ndarray | torch.Tensor, config: RefineConfig) -> dict[str, torch.Tensor]:
+    """Masks ``(T, 2)`` bool ``{"dilated", "valid", "contact", "strict"}`` (definitions in the module docstring)."""
+    d0 = torch.as_tensor(initial_hand_sdf)
+    c = torch.as_tensor(np.asarray(sim_contacts), dtype=torch.bool)
+    if c.shape != d0.shape or c.ndim != 2 or c.shape[1] != 2:
+        raise ValueError(f"sim contacts must be (T, 2) [left, right] like the hand SDF {tuple(d0.shape)}; got {tuple(c.shape)}")
+    dilated = dilate_mask(c, config.dilate_frames)
+    valid = d0 >= config.skip_below
+    contact = dilated & valid & (d0 <= config.close_tau)
+    strict = contact & (d0 <= config.strict_tau)
+    return {"dilated": dilated, "valid": valid, "contact": contact, "strict": strict}
+
+
+def _masked_mean(values: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    m = mask.to(values.dtype)
+    n = m.sum()
+    return (values * m).sum() / n if n > 0 else values.sum() * 0.0
+
+
+# --------------------------------------------------------------------------- energy terms
+def e_surf(phi_palm: torch.Tensor, mask: torch.Tensor, weight_scale: float) -> torch.Tensor:
+    """``phi_palm (T,2,P)`` → weighted mean of φ² with w = exp(−|φ|/scale) (detached), over ``mask (T,2)``."""
+    w = torch.exp(-phi_palm.detach().abs() / weight_scale)
+    per = (w * phi_palm**2).sum(-1) / w.sum(-1).clamp_min(1e-12)
+    return _masked_mean(per, mask)
+
+
+def e_close(phi_hand: torch.Tensor, mask: torch.Tensor, strict_tau: float) -> torch.Tensor:
+    """relu(min_v φ − τ_strict)² over ``mask``; ``phi_hand (T,2,V)``."""
+    return _masked_mean(torch.relu(phi_hand.min(-1).values - strict_tau) ** 2, mask)
+
+
+def _pair_mask(mask: torch.Tensor) -> torch.Tensor:
+    return mask[1:] & mask[:-1]
+
+
+def e_slip(hand_in_object: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """‖p_{t+1} − p_t‖² of hand points ``(T,2,3)`` in the object frame over consecutive contact frames."""
+    step = ((hand_in_object[1:] - hand_in_object[:-1]) ** 2).sum(-1)
+    return _masked_mean(step, _pair_mask(mask))
+
+
+def palm_directions(palm_vertices: torch.Tensor, hand_vertices: torch.Tensor, wrist: torch.Tensor, hand_joint: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Palm normal ``(T,2,3)`` (unit) and palm centroid ``(T,2,3)`` from vertices ``(T,2,P|V,3)`` and joints ``(T,2,3)``."""
+    palm_c = palm_vertices.mean(-2)
+    v = palm_c - hand_vertices.mean(-2)
+    axis = hand_joint - wrist
+    axis = axis / axis.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+    v = v - (v * axis).sum(-1, keepdim=True) * axis
+    return v / v.norm(dim=-1, keepdim=True).clamp_min(1e-9), palm_c
+
+
+def e_palm(palm_normal: torch.Tensor, sdf_grad: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """1 − ⟨n_palm, −∇φ̂⟩ over ``mask``; both ``(T,2,3)`` unit vectors (world)."""
+    return _masked_mean(1.0 + (palm_normal * sdf_grad).sum(-1), mask)
+
+
+def e_plane(phi_palm: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Variance over palm vertices of φ ``(T,2,P)``, over ``mask``."""
+    return _masked_mean(phi_palm.var(-1, unbiased=False), mask)
+
+
+def e_orient(wrist_rot_in_object: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """‖R_{t+1} − R_t‖_F² of wrist rotations ``(T,2,3,3)`` in the object frame over contact pairs."""
+    d = ((wrist_rot_in_object[1:] - wrist_rot_in_object[:-1]) ** 2).sum((-1, -2))
+    return _masked_mean(d, _pair_mask(mask))
+
+
+def e_hand_pen(phi_hand: torch.Tensor, valid: torch.Tensor, clamp: float) -> torch.Tensor:
+    """Mean over hand vertices ``(T,2,V)`` of min(relu(−φ), clamp)², over ``valid (T,2)``."""
+    return _masked_mean((torch.relu(-phi_hand).clamp(max=clamp) ** 2).mean(-1), valid)
+
+
+def e_body_pen(phi_body: torch.Tensor) -> torch.Tensor:
+    """Mean of relu(−φ)² over body vertices ``(T,N)``."""
+    return (torch.relu(-phi_body) ** 2).mean()
+
+
+def e_clearance(phi_segment: torch.Tensor, clearance: float) -> torch.Tensor:
+    """Mean relu(clearance − φ)² at elbow→wrist segment points ``(T,2,S)``."""
+    return (torch.relu(clearance - phi_segment) ** 2).mean()
+
+
+def e_smooth(delta: torch.Tensor) -> torch.Tensor:
+    """mean_t Σ ‖Δ_{t+1} − 2Δ_t + Δ_{t−1}‖² of offsets ``(T, J, 3)`` (0 for T < 3)."""
+    if delta.shape[0] < 3:
+        return delta.sum() * 0.0
+    return ((delta[2:] - 2 * delta[1:-1] + delta[:-2]) ** 2).sum((-1, -2)).mean()
+
+
+def e_reg(delta: torch.Tensor) -> torch.Tensor:
+    """mean_t Σ ‖Δ_t‖² of offsets ``(T, J, 3)``."""
+    return (delta**2).sum((-1, -2)).mean()
+
+
+# --------------------------------------------------------------------------- optimisation
+@dataclass
+class RefineResult:
+    """Refined local rotations ``(T,21,3,3)``, joints ``(T,24,3)``, offsets ``(T,8,3)`` and figures."""
+
+    local_rot: torch.Tensor
+    joints: torch.Tensor
+    delta: torch.Tensor
+    masks: dict[str, torch.Tensor]
+    figures: dict[str, float] = field(default_factory=dict)
+    energy_curve: list[dict[str, float]] = field(default_factory=list)
+
+
+class _Evaluator:
+    """Computes every term for a given Δθ (shared by the optimisation loop and the figures)."""
+
+    def __init__(self, body, pelvis, root_rot, local_rot, betas, obj_trans, obj_rot, sdf, config):
+        self.body, self.pelvis, self.root_rot, self.local0, self.betas = body, pelvis, root_rot, local_rot, betas
+        self.obj_trans, self.obj_rot, self.sdf, self.cfg = obj_trans, obj_rot, sdf, config
+        self.offset = pelvis_rest_offset(body, betas)
+        ids = hand_vertex_ids(body)
+        self.ids = ids
+        self.joint_idx = torch.tensor([j - 1 for j in REFINED_JOINTS])
+        self.body_ids: torch.Tensor | None = None
+        s = torch.arange(config.clearance_samples, dtype=pelvis.dtype) / config.clearance_samples
+        self.seg_s = s
+
+    def _hands(self, verts: torch.Tensor, side: str) -> tuple[torch.Tensor, torch.Tensor]:
+        return verts[:, self.ids[f"{side}_hand"]], verts[:, self.ids[f"{side}_palm"]]
+
+    def pose(self, delta: torch.Tensor) -> torch.Tensor:
+        local = self.local0.clone()
+        local[:, self.joint_idx] = self.local0[:, self.joint_idx] @ axis_angle_to_matrix(delta)
+        return local
+
+    def phi(self, pts: torch.Tensor) -> torch.Tensor:
+        t = pts.shape[0]
+        flat = pts.reshape(t, -1, 3)
+        return sdf_world(self.sdf, flat, self.obj_trans, self.obj_rot).reshape(pts.shape[:-1])
+
+    def __call__(self, delta: torch.Tensor, masks: dict[str, torch.Tensor] | None, contact_terms: bool) -> dict[str, torch.Tensor]:
+        local = self.pose(delta)
+        joints, grot, verts = forward_at_pelvis(self.body, self.pelvis, self.root_rot, local, self.betas, self.offset, vertices=True)
+        lh, lp = self._hands(verts, "left")
+        rh, rp = self._hands(verts, "right")
+        # hands may have different vertex counts: φ per side, then pad-free stacking via min/mean per side
+        phi_lh, phi_rh = self.phi(lh), self.phi(rh)
+        phi_lp, phi_rp = self.phi(lp), self.phi(rp)
+        out: dict[str, torch.Tensor] = {"joints": joints, "local": local}
+        hand_min = torch.stack([phi_lh.min(-1).values, phi_rh.min(-1).values], -1)
+        out["hand_min_sdf"] = hand_min
+        out["pen_depth_mean"] = torch.cat([torch.relu(-phi_lh), torch.relu(-phi_rh)], -1).mean()
+        if masks is None:
+            return out
+        cfg = self.cfg
+        valid, contact = masks["valid"], masks["contact"]
+        e_h = 0.5 * (e_hand_pen(phi_lh[:, None], valid[:, :1], cfg.hand_pen_clamp) + e_hand_pen(phi_rh[:, None], valid[:, 1:], cfg.hand_pen_clamp))
+        if self.body_ids is None:
+            with torch.no_grad():
+                hand_set = torch.cat([self.ids["left_hand"], self.ids["right_hand"]])
+                keep = torch.ones(verts.shape[1], dtype=torch.bool)
+                keep[hand_set] = False
+                cand = torch.nonzero(keep).squeeze(1)
+                phi_all = self.phi(verts[:, cand])
+                k = min(cfg.body_vertices, cand.numel())
+                self.body_ids = cand[phi_all.topk(k, dim=1, largest=False).indices]  # (T, k)
+        body_pts = torch.gather(verts, 1, self.body_ids[..., None].expand(-1, -1, 3))
+        e_b = e_body_pen(self.phi(body_pts))
+        elbows, wrists = joints[:, [L_ELBOW, R_ELBOW]], joints[:, [L_WRIST, R_WRIST]]
+        seg = elbows[:, :, None] + self.seg_s[None, None, :, None] * (wrists - elbows)[:, :, None]
+        e_c = e_clearance(self.phi(seg), cfg.clearance)
+        out.update(hand=e_h, body=e_b, clear=e_c, smooth=e_smooth(delta), reg=e_reg(delta))
+        total = cfg.w_hand_pen * e_h + cfg.w_body_pen * e_b + cfg.w_clearance * e_c + cfg.w_smooth * out["smooth"] + cfg.w_reg * out["reg"]
+        if contact_terms:
+            cl, cr = contact[:, :1], contact[:, 1:]
+            surf = 0.5 * (e_surf(phi_lp[:, None], cl, cfg.weight_scale) + e_surf(phi_rp[:, None], cr, cfg.weight_scale))
+            close = 0.5 * (e_close(phi_lh[:, None], cl, cfg.strict_tau) + e_close(phi_rh[:, None], cr, cfg.strict_tau))
+            plane = 0.5 * (e_plane(phi_lp[:, None], cl) + e_plane(phi_rp[:, None], cr))
+            hands = joints[:, [L_HAND, R_HAND]]
+            hands_obj = torch.einsum("tni,tij->tnj", hands - self.obj_trans[:, None], self.obj_rot)
+            slip = e_slip(hands_obj, contact)
+            n_l, c_l = palm_directions(lp[:, None], lh[:, None], wrists[:, :1], hands[:, :1])
+            n_r, c_r = palm_directions(rp[:, None], rh[:, None], wrists[:, 1:], hands[:, 1:])
+            normals, centres = torch.cat([n_l, n_r], 1), torch.cat([c_l, c_r], 1)
+            grad = sdf_gradient_world(self.sdf, centres.detach(), self.obj_trans, self.obj_rot)
+            palm = e_palm(normals, grad, contact)
+            wrist_obj = self.obj_rot[:, None].transpose(-1, -2) @ grot[:, [L_WRIST, R_WRIST]]
+            orient = e_orient(wrist_obj, contact)
+            e_cont = cfg.w_surf * surf + cfg.w_close * close + cfg.w_slip * slip + cfg.w_palm * palm + cfg.w_plane * plane + cfg.w_orient * orient
+            out.update(surf=surf, close=close, slip=slip, palm=palm, plane=plane, orient=orient, cont=e_cont)
+            total = total + e_cont
+        out["total"] = total
+        return out
+
+
+def refine_motion(
+    body: BodyModelLike,
+    pelvis: torch.Tensor,
+    root_rot: torch.Tensor,
+    local_rot: torch.Tensor,
+    betas: torch.Tensor,
+    obj_trans: torch.Tensor,
+    obj_rot: torch.Tensor,
+    sdf: TorchSDF,
+    sim_contacts: np.ndarray | torch.Tensor,
+    config: RefineConfig,
+    progress=None,
+) -> RefineResult:
+    """Refine arm rotations of one episode.
+
+    ``pelvis (T,3)`` world pelvis joint, ``root_rot (T,3,3)``, ``local_rot (T,21,3,3)``, ``betas``;
+    object ``obj_trans (T,3)``, ``obj_rot (T,3,3)`` and its object-frame torch SDF; ``sim_contacts
+    (T,2)`` bool [left, right]. Returns :class:`RefineResult` with before/after figures.
+    """
+    t0 = time.perf_counter()
+    f = torch.float32
+    pelvis, root_rot, local_rot = pelvis.to(f), root_rot.to(f), local_rot.to(f)
+    obj_trans, obj_rot, betas = obj_trans.to(f), obj_rot.to(f), betas.to(f)
+    ev = _Evaluator(body, pelvis, root_rot, local_rot, betas, obj_trans, obj_rot, sdf, config)
+    delta = torch.zeros(pelvis.shape[0], len(REFINED_JOINTS), 3, dtype=f, requires_grad=True)
+    with torch.no_grad():
+        init = ev(delta, None, False)
+    masks = contact_masks(init["hand_min_sdf"], sim_contacts, config)
+    opt = torch.optim.Adam([delta], lr=config.lr)
+    n_total = config.iters_no_contact + config.iters_contact
+    curve: list[dict[str, float]] = []
+    for it in range(n_total):
+        contact_terms = it >= config.iters_no_contact
+        terms = ev(delta, masks, contact_terms)
+        opt.zero_grad(set_to_none=True)
+        terms["total"].backward()
+        opt.step()
+        if it % 25 == 0 or it == n_total - 1:
+            curve.append({"iter": it, **{k: float(v.detach()) for k, v in terms.items() if v.ndim == 0}})
+            if progress is not None:
+                progress((it + 1) / max(n_total, 1), f"refine iter {it} E={float(terms['total']):.4g}")
+    with torch.no_grad():
+        final = ev(delta, masks, True)
+        before = ev(torch.zeros_like(delta), masks, True)
+    figures = {
+        "frames": int(pelvis.shape[0]),
+        "contact_frames": int(masks["contact"].any(-1).sum()),
+        "skipped_hand_frames": int((~masks["valid"]).sum()),
+        "strict_frames_before": int(masks["strict"].any(-1).sum()),
+        "strict_frames_after": int(((final["hand_min_sdf"] <= config.strict_tau) & masks["contact"]).any(-1).sum()),
+        "hand_pen_depth_mean_m_before": float(init["pen_depth_mean"]),
+        "hand_pen_depth_mean_m_after": float(final["pen_depth_mean"]),
+        "energy_before": float(before["total"]),
+        "energy_after": float(final["total"]),
+        "delta_max_rad": float(delta.detach().norm(dim=-1).max()) if delta.numel() else 0.0,
+        "seconds": time.perf_counter() - t0,
+    }
+    return RefineResult(final["local"].detach(), final["joints"].detach(), delta.detach(), masks, figures, curve)

@@ -1,0 +1,1 @@
+"""Visual checks: the project's one video writer and matplotlib skeleton renderings."""

@@ -1,0 +1,49 @@
+"""The one video writer of the project: MP4 via the ffmpeg bundled in imageio-ffmpeg, or GIF."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+
+def write_video(frames, path: str | os.PathLike, fps: float = 30.0) -> Path:
+    """Write ``frames`` (list of / array ``(N, H, W, 3)`` uint8) to ``path``; ``.mp4`` (H.264, yuv420p,
+    sizes padded to even) or ``.gif`` by suffix. Written to a temporary file beside ``path`` and renamed."""
+    p = Path(path)
+    arr = np.asarray(frames) if not isinstance(frames, np.ndarray) else frames
+    if arr.ndim != 4 or arr.shape[-1] != 3 or arr.shape[0] == 0:
+        raise ValueError(f"write_video: frames must be (N>0, H, W, 3) uint8, got {arr.shape}")
+    if arr.dtype != np.uint8:
+        raise ValueError(f"write_video: frames dtype must be uint8, got {arr.dtype} (scale to 0..255 and cast)")
+    if fps <= 0:
+        raise ValueError(f"write_video: fps must be > 0, got {fps}")
+    suffix = p.suffix.lower()
+    if suffix not in (".mp4", ".gif"):
+        raise ValueError(f"write_video: {p} must end in .mp4 or .gif")
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp_", suffix=suffix, dir=p.parent)
+    os.close(fd)
+    try:
+        import imageio.v2 as imageio
+
+        if suffix == ".mp4":
+            h, w = arr.shape[1:3]
+            arr = np.pad(arr, ((0, 0), (0, h % 2), (0, w % 2), (0, 0)), mode="edge")
+            with imageio.get_writer(tmp, format="FFMPEG", mode="I", fps=fps, codec="libx264",
+                                    pixelformat="yuv420p", macro_block_size=1) as wr:
+                for f in arr:
+                    wr.append_data(f)
+        else:
+            imageio.mimsave(tmp, list(arr), format="GIF", duration=1.0 / fps, loop=0)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, p)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return p
+
+
+__all__ = ["write_video"]
