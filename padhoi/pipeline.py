@@ -38,6 +38,7 @@ from padhoi.rl.configuration_rl import ExpertsConfig, RolloutsConfig
 from padhoi.sim.configuration_sim import SimConfig
 from padhoi.stage import StageContext, StageSpec
 from storage import ArtifactRef, ArtifactStore, artifact_key, code_version
+from storage.hashing import file_fingerprint
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 
@@ -263,10 +264,13 @@ class Pipeline:
         missing = [u for u in spec.upstream if u not in upstream]
         if missing:
             raise ValueError(f"stage {name!r} needs upstream artifacts {missing}")
+        section = self.section(spec.config_section)
         cfg_json = {
-            "section": self.section(spec.config_section).model_dump(mode="json"),
+            "section": section.model_dump(mode="json"),
             "shared": {s: self.section(s).model_dump(mode="json") for s in spec.shared_sections},
         }
+        if spec.external_inputs is not None:
+            cfg_json["external"] = {str(p): file_fingerprint(p) for p in sorted(spec.external_inputs(section))}
         cv = code_version(spec.code_modules)
         ups = {u: upstream[u] for u in spec.upstream}
         key = artifact_key(name, spec.schema_version, cfg_json, {u: r.key for u, r in ups.items()}, cv)

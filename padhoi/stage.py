@@ -35,6 +35,7 @@ class StageContext:
 StageFn = Callable[[StageContext], dict[str, Any]]
 PartCountFn = Callable[[StageContext], int]
 PartFn = Callable[[StageContext, int], dict[str, Any]]
+ExternalInputsFn = Callable[[BaseModel], list[Path]]
 
 
 @dataclass(frozen=True)
@@ -64,3 +65,6 @@ class StageSpec:
     # ``ctx.part_figures`` filled in part order.
     num_parts: PartCountFn | None = None
     run_part: PartFn | None = None
+    # Files the stage reads from outside the store (user meshes, mocap files, installed package data):
+    # their content fingerprints join the key, so replacing a file recomputes the stage.
+    external_inputs: ExternalInputsFn | None = None

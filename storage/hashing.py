@@ -51,6 +51,19 @@ def sha256_file(path: str | Path, fs: Any = None) -> str:
     return h.hexdigest()
 
 
+LARGE_FILE_BYTES = 64 << 20
+
+
+def file_fingerprint(path: str | Path) -> str:
+    """Content fingerprint of an input file: sha256 below 64 MiB, else size + mtime (hashing GBs
+    of mocap on every run would cost more than the stage)."""
+    p = Path(path)
+    st = p.stat()
+    if st.st_size <= LARGE_FILE_BYTES:
+        return "sha256:" + sha256_file(p)
+    return f"stat:{st.st_size}:{st.st_mtime_ns}"
+
+
 def _module_files(name: str) -> list[Path]:
     spec = importlib.util.find_spec(name)
     if spec is None or spec.origin is None and not spec.submodule_search_locations:

@@ -395,6 +395,13 @@ def _clip_files(src: MotionSourceConfig) -> dict[str, Path]:
     raise MotionRecordError(f"no clip files for kind {src.kind!r}")
 
 
+def source_files(src: MotionSourceConfig) -> list[Path]:
+    """Every file a source reads (for the artifact key's input fingerprints)."""
+    if src.kind == "omomo":
+        return [Path(src.path)] if src.path else []  # type: ignore[arg-type]
+    return [f for f in _clip_files(src).values() if f.exists()]
+
+
 def list_clips(src: MotionSourceConfig) -> list[str]:
     """Clip names the source offers (before clips/glob selection)."""
     if src.kind == "omomo":

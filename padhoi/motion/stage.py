@@ -10,10 +10,11 @@ Artifact layout::
 from __future__ import annotations
 
 import json
+from pathlib import Path
 from typing import Any
 
 from padhoi.motion.configuration_motion import MotionsConfig
-from padhoi.motion.loaders import load_source
+from padhoi.motion.loaders import load_source, source_files
 from padhoi.motion.record import MotionRecord, write_records
 from padhoi.stage import StageContext, StageSpec
 
@@ -79,6 +80,11 @@ def run_motions(ctx: StageContext) -> dict[str, Any]:
     }
 
 
+def motion_input_files(cfg: MotionsConfig) -> list[Path]:
+    """Source files of every configured motion source (their contents join the artifact key)."""
+    return [f for src in cfg.sources for f in source_files(src)]
+
+
 MOTIONS_STAGE = StageSpec(
     name="motions",
     schema_version=1,
@@ -88,6 +94,7 @@ MOTIONS_STAGE = StageSpec(
     run=run_motions,
     description="Motion sources (DeepMimic, OMOMO, AMASS, demo clips) -> 30 fps Z-up MotionRecords + index",
     shared_sections=("body",),
+    external_inputs=motion_input_files,  # type: ignore[arg-type]
 )
 
 __all__ = ["MOTIONS_STAGE", "resolve_motions", "run_motions"]

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import time
+from pathlib import Path
 from collections import Counter
 from typing import Any
 
 import numpy as np
 
 from padhoi.objects.configuration_objects import ObjectsConfig
-from padhoi.objects.library import build_library, write_library
+from padhoi.objects.library import build_library, omomo_largebox_path, write_library
 from padhoi.stage import StageContext, StageSpec
 
 
@@ -38,6 +39,14 @@ def run_objects_stage(ctx: StageContext) -> dict[str, Any]:
     }
 
 
+def object_input_files(config: ObjectsConfig) -> list[Path]:
+    """Real mesh files the library imports (their contents join the artifact key)."""
+    files = [Path(m.path) for m in config.real_meshes]
+    if config.include_omomo_largebox:
+        files.append(omomo_largebox_path())
+    return files
+
+
 OBJECTS_STAGE = StageSpec(
     name="objects",
     schema_version=1,
@@ -46,4 +55,5 @@ OBJECTS_STAGE = StageSpec(
     code_modules=("padhoi.objects",),
     run=run_objects_stage,
     description="procedural boxes/tables/chairs/platforms + real meshes: meshes, box primitives, SDF, BPS",
+    external_inputs=object_input_files,  # type: ignore[arg-type]
 )

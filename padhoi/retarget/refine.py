@@ -50,13 +50,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from padhoi.body.constants import ARM_JOINTS_LEFT, ARM_JOINTS_RIGHT, L_HAND, L_WRIST, R_HAND, R_WRIST
-from padhoi.geometry.rotations import axis_angle_to_matrix
-from padhoi.retarget.body_utils import BodyModelLike, forward_at_pelvis, hand_vertex_ids, pelvis_rest_offset
+from padhoi.body.constants import L_HAND, L_WRIST, R_HAND, R_WRIST
+from padhoi.retarget.arm_pose import REFINED_JOINTS, ArmPoser
+from padhoi.retarget.body_utils import BodyModelLike, hand_vertex_ids
 from padhoi.retarget.configuration_retarget import RefineConfig
 
 TorchSDF = Callable[[torch.Tensor], torch.Tensor]
-REFINED_JOINTS: tuple[int, ...] = tuple(sorted(ARM_JOINTS_LEFT + ARM_JOINTS_RIGHT))  # 13,14,16,17,18,19,20,21
 L_ELBOW, R_ELBOW = 18, 19
 
 
@@ -199,60 +198,94 @@ class RefineResult:
 
 
 class _Evaluator:
-    """Computes every term for a given Δθ (shared by the optimisation loop and the figures)."""
+    """Computes every term for a given Δθ (shared by the optimisation loop and the figures).
+
+    Speed: the arms are re-posed by :class:`ArmPoser` (only the two 4-joint chains, both sides at
+    once) and only the vertices the terms read are skinned — the hand vertices (palms are a subset)
+    and, for ``E_body``, the per-frame nearest body vertices chosen at the initial pose. Of those,
+    vertices that no refined joint drives (torso, head, legs) are constant, so their part of
+    ``E_body`` is computed once; the term's value is unchanged (same vertices, same mean).
+    """
 
     def __init__(self, body, pelvis, root_rot, local_rot, betas, obj_trans, obj_rot, sdf, config):
         self.body, self.pelvis, self.root_rot, self.local0, self.betas = body, pelvis, root_rot, local_rot, betas
         self.obj_trans, self.obj_rot, self.sdf, self.cfg = obj_trans, obj_rot, sdf, config
-        self.offset = pelvis_rest_offset(body, betas)
+        self.poser = ArmPoser(body, pelvis, root_rot, local_rot, betas)
         ids = hand_vertex_ids(body)
         self.ids = ids
-        self.joint_idx = torch.tensor([j - 1 for j in REFINED_JOINTS])
-        self.body_ids: torch.Tensor | None = None
+        hands = torch.cat([ids["left_hand"], ids["right_hand"]])
+        self.hand_subset = self.poser.subset(hands)
+        n_l = ids["left_hand"].numel()
+        # positions of each set inside the skinned hand subset
+        where = {int(v): i for i, v in enumerate(hands.tolist()[:n_l])}
+        where_r = {int(v): n_l + i for i, v in enumerate(hands.tolist()[n_l:])}
+        self.cols = {
+            "left_hand": torch.arange(n_l), "right_hand": torch.arange(n_l, hands.numel()),
+            "left_palm": torch.tensor([where[int(v)] for v in ids["left_palm"]], dtype=torch.long),
+            "right_palm": torch.tensor([where_r[int(v)] for v in ids["right_palm"]], dtype=torch.long),
+        }
+        self._body_ready = False
         s = torch.arange(config.clearance_samples, dtype=pelvis.dtype) / config.clearance_samples
         self.seg_s = s
 
-    def _hands(self, verts: torch.Tensor, side: str) -> tuple[torch.Tensor, torch.Tensor]:
-        return verts[:, self.ids[f"{side}_hand"]], verts[:, self.ids[f"{side}_palm"]]
-
-    def pose(self, delta: torch.Tensor) -> torch.Tensor:
-        local = self.local0.clone()
-        local[:, self.joint_idx] = self.local0[:, self.joint_idx] @ axis_angle_to_matrix(delta)
-        return local
+    def _prepare_body_term(self) -> None:
+        """Pick, per frame, the ``body_vertices`` non-hand vertices nearest the object at the initial pose;
+        split them into constant ones (summed once) and arm-driven ones (skinned every iteration)."""
+        cfg, T = self.cfg, self.pelvis.shape[0]
+        with torch.no_grad():
+            verts = self.body.skin(self.poser.root_trans, self.root_rot, self.local0, self.betas)  # (T,V,3), once
+            keep = torch.ones(verts.shape[1], dtype=torch.bool)
+            keep[torch.cat([self.ids["left_hand"], self.ids["right_hand"]])] = False
+            cand = torch.nonzero(keep).squeeze(1)
+            phi_all = self.phi(verts[:, cand])
+            k = min(cfg.body_vertices, cand.numel())
+            near = phi_all.topk(k, dim=1, largest=False)
+            body_ids = cand[near.indices]  # (T, k)
+            if self.poser.has_correctives:
+                moving = torch.ones_like(body_ids, dtype=torch.bool)
+            else:
+                moving = self.poser.weights[:, self.poser.arm_cols].sum(-1)[body_ids] > 0
+            self.body_count = T * k
+            self.body_static = (torch.relu(-near.values[~moving]) ** 2).sum()
+            n_mov = moving.sum(1)
+            width = max(int(n_mov.max()), 1)
+            order = torch.argsort((~moving).to(torch.int8), dim=1, stable=True)[:, :width]  # moving entries first
+            self.body_mask = torch.arange(width)[None] < n_mov[:, None]  # (T, width)
+            self.body_subset = self.poser.subset(torch.gather(body_ids, 1, order))
+        self._body_ready = True
 
     def phi(self, pts: torch.Tensor) -> torch.Tensor:
         t = pts.shape[0]
         flat = pts.reshape(t, -1, 3)
         return sdf_world(self.sdf, flat, self.obj_trans, self.obj_rot).reshape(pts.shape[:-1])
 
+    def pose(self, delta: torch.Tensor) -> torch.Tensor:
+        return self.poser.pose(delta).local
+
     def __call__(self, delta: torch.Tensor, masks: dict[str, torch.Tensor] | None, contact_terms: bool) -> dict[str, torch.Tensor]:
-        local = self.pose(delta)
-        joints, grot, verts = forward_at_pelvis(self.body, self.pelvis, self.root_rot, local, self.betas, self.offset, vertices=True)
-        lh, lp = self._hands(verts, "left")
-        rh, rp = self._hands(verts, "right")
-        # hands may have different vertex counts: φ per side, then pad-free stacking via min/mean per side
-        phi_lh, phi_rh = self.phi(lh), self.phi(rh)
-        phi_lp, phi_rp = self.phi(lp), self.phi(rp)
-        out: dict[str, torch.Tensor] = {"joints": joints, "local": local}
+        pose = self.poser.pose(delta)
+        joints, grot = pose.joints, pose.global_rot
+        hand_verts = self.poser.skin(pose, self.hand_subset)  # (T, V_l + V_r, 3)
+        phi_hands = self.phi(hand_verts)
+        c = self.cols
+        lh, rh = hand_verts[:, c["left_hand"]], hand_verts[:, c["right_hand"]]
+        lp, rp = hand_verts[:, c["left_palm"]], hand_verts[:, c["right_palm"]]
+        phi_lh, phi_rh = phi_hands[:, c["left_hand"]], phi_hands[:, c["right_hand"]]
+        phi_lp, phi_rp = phi_hands[:, c["left_palm"]], phi_hands[:, c["right_palm"]]
+        out: dict[str, torch.Tensor] = {"joints": joints, "local": pose.local}
         hand_min = torch.stack([phi_lh.min(-1).values, phi_rh.min(-1).values], -1)
         out["hand_min_sdf"] = hand_min
-        out["pen_depth_mean"] = torch.cat([torch.relu(-phi_lh), torch.relu(-phi_rh)], -1).mean()
+        out["pen_depth_mean"] = torch.relu(-phi_hands).mean()
         if masks is None:
             return out
         cfg = self.cfg
         valid, contact = masks["valid"], masks["contact"]
         e_h = 0.5 * (e_hand_pen(phi_lh[:, None], valid[:, :1], cfg.hand_pen_clamp) + e_hand_pen(phi_rh[:, None], valid[:, 1:], cfg.hand_pen_clamp))
-        if self.body_ids is None:
-            with torch.no_grad():
-                hand_set = torch.cat([self.ids["left_hand"], self.ids["right_hand"]])
-                keep = torch.ones(verts.shape[1], dtype=torch.bool)
-                keep[hand_set] = False
-                cand = torch.nonzero(keep).squeeze(1)
-                phi_all = self.phi(verts[:, cand])
-                k = min(cfg.body_vertices, cand.numel())
-                self.body_ids = cand[phi_all.topk(k, dim=1, largest=False).indices]  # (T, k)
-        body_pts = torch.gather(verts, 1, self.body_ids[..., None].expand(-1, -1, 3))
-        e_b = e_body_pen(self.phi(body_pts))
+        if not self._body_ready:
+            self._prepare_body_term()
+        phi_body = self.phi(self.poser.skin(pose, self.body_subset))
+        moving_sum = ((torch.relu(-phi_body) ** 2) * self.body_mask).sum()
+        e_b = (moving_sum + self.body_static) / self.body_count  # = e_body_pen over the (T, k) chosen vertices
         elbows, wrists = joints[:, [L_ELBOW, R_ELBOW]], joints[:, [L_WRIST, R_WRIST]]
         seg = elbows[:, :, None] + self.seg_s[None, None, :, None] * (wrists - elbows)[:, :, None]
         e_c = e_clearance(self.phi(seg), cfg.clearance)

@@ -118,7 +118,7 @@ def test_substitute_mix_in_build(tmp_path, records, objects_dir) -> None:
 
 def test_stage_with_zero_sim_episodes(tmp_path, library_dir, monkeypatch) -> None:
     """Real objects library (SDF → penetration), real MotionRecords, an empty refine artifact."""
-    from conftest import make_record
+    from dataset_fixtures import make_record
     from padhoi.motion.record import MotionRecord, write_records
 
     rng = np.random.default_rng(7)

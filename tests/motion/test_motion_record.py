@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import make_record
+from motion_fixtures import make_record
 
 from padhoi.geometry import rotations as rot
 from padhoi.motion.record import MotionRecord, MotionRecordError, read_records, write_records

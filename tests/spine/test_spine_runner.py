@@ -51,3 +51,17 @@ def test_deleted_artifact_recomputes(toy_stages, toy_profile):
     res = Pipeline(cfg).run(["a"])
     shutil.rmtree(Path(Pipeline(cfg).store.artifact_path("a", res["a"].ref.key)))
     assert Pipeline(cfg).run(["a"])["a"].status == "computed"
+
+
+def test_external_input_file_changes_key(toy_stages, toy_profile, tmp_path, monkeypatch):
+    """A stage's external input files (user meshes, mocap) are fingerprinted into its key."""
+    data = tmp_path / "mesh.obj"
+    data.write_text("v 0 0 0\n")
+    spec = toy_stages["stages"]["a"]
+    monkeypatch.setitem(toy_stages["stages"], "a", type(spec)(**{**spec.__dict__, "external_inputs": lambda cfg: [data]}))
+    cfg = load_config(toy_profile())
+    key1 = Pipeline(cfg).run(["a"])["a"].ref.key
+    assert Pipeline(cfg).run(["a"])["a"].status == "reused"
+    data.write_text("v 1 0 0\n")
+    res = Pipeline(cfg).run(["a"])["a"]
+    assert res.status == "computed" and res.ref.key != key1
