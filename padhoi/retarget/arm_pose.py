@@ -60,7 +60,7 @@ class VertexSubset:
             t0 = poser.joints0[:, :NUM_SMPL_BODY_JOINTS] - (poser.grot0 @ poser.rest[:NUM_SMPL_BODY_JOINTS, :, None])[..., 0]
             m0 = torch.cat([poser.grot0.flatten(-2), t0], -1)  # (T,22,12)
             mv = torch.einsum("tkj,tjc->tkc" if self.per_frame else "kj,tjc->tkc", w_static, m0)
-            self.static = (mv[..., :9].unflatten(-1, (3, 3)) @ self.rest.expand(mv.shape[0], -1, -1)[..., None])[..., 0] + mv[..., 9:]
+            self.static = _apply_blended(mv, self.rest)
 
 
 class ArmPoser:
@@ -131,8 +131,7 @@ class ArmPoser:
                 corr = corr[:, subset.ids]
             rest = subset.rest + corr
             return _lbs(rest, subset.weights, pose.joints[:, :NUM_SMPL_BODY_JOINTS], pose.global_rot, self.rest[:NUM_SMPL_BODY_JOINTS], eq)
-        moving = _lbs(subset.rest.expand(pose.joints.shape[0], *subset.rest.shape[-2:]), subset.weights, pose.arm_trans,
-                      pose.arm_rot, self.rest[self.refined], eq)
+        moving = _lbs(subset.rest, subset.weights, pose.arm_trans, pose.arm_rot, self.rest[self.refined], eq)
         return subset.static + moving
 
 
@@ -140,8 +139,15 @@ def _lbs(rest: torch.Tensor, weights: torch.Tensor, joints: torch.Tensor, grot: 
     """LBS over a joint subset: ``rest (T|·,S,3)``, ``weights (T|·,S,J)``, posed ``joints (T,J,3)``, ``grot (T,J,3,3)``."""
     trans = joints - (grot @ rest_joints[:, :, None])[..., 0]
     m = torch.cat([grot.flatten(-2), trans], -1)  # (T,J,12)
-    mv = torch.einsum(eq, weights, m)
-    return (mv[..., :9].unflatten(-1, (3, 3)) @ rest[..., None])[..., 0] + mv[..., 9:]
+    mv = torch.einsum(eq, weights, m)  # (T,S,12): blended [rotation rows | translation]
+    return _apply_blended(mv, rest)
+
+
+def _apply_blended(mv: torch.Tensor, rest: torch.Tensor) -> torch.Tensor:
+    """``mv (T,S,12)`` blended transforms applied to ``rest (T|·,S,3)``; elementwise (a bmm of
+    millions of 3×3 @ 3×1 products is several times slower on CPU)."""
+    x, y, z = rest[..., 0:1], rest[..., 1:2], rest[..., 2:3]
+    return mv[..., 0:9:3] * x + mv[..., 1:9:3] * y + mv[..., 2:9:3] * z + mv[..., 9:]
 
 
 __all__ = ["ArmPoser", "ArmPose", "VertexSubset", "REFINED_JOINTS", "ARM_CHAINS"]

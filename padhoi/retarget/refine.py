@@ -213,17 +213,19 @@ class _Evaluator:
         self.poser = ArmPoser(body, pelvis, root_rot, local_rot, betas)
         ids = hand_vertex_ids(body)
         self.ids = ids
-        hands = torch.cat([ids["left_hand"], ids["right_hand"]])
-        self.hand_subset = self.poser.subset(hands)
-        n_l = ids["left_hand"].numel()
-        # positions of each set inside the skinned hand subset
-        where = {int(v): i for i, v in enumerate(hands.tolist()[:n_l])}
-        where_r = {int(v): n_l + i for i, v in enumerate(hands.tolist()[n_l:])}
-        self.cols = {
-            "left_hand": torch.arange(n_l), "right_hand": torch.arange(n_l, hands.numel()),
-            "left_palm": torch.tensor([where[int(v)] for v in ids["left_palm"]], dtype=torch.long),
-            "right_palm": torch.tensor([where_r[int(v)] for v in ids["right_palm"]], dtype=torch.long),
-        }
+        # skinned hand subset ordered [left palm, rest of left hand, right palm, rest of right hand], so every
+        # set is a slice (slicing is free in backward; fancy indexing scatters into a full-size zero tensor)
+        order, self.slices, start = [], {}, 0
+        for side in ("left", "right"):
+            hand, palm = ids[f"{side}_hand"], ids[f"{side}_palm"]
+            if not bool(torch.isin(palm, hand).all()):
+                raise ValueError(f"body vertex set {side}_palm is not inside {side}_hand; the body layer's vertex sets are inconsistent")
+            rest = hand[~torch.isin(hand, palm)]
+            order += [palm, rest]
+            self.slices[f"{side}_palm"] = slice(start, start + palm.numel())
+            self.slices[f"{side}_hand"] = slice(start, start + hand.numel())
+            start += hand.numel()
+        self.hand_subset = self.poser.subset(torch.cat(order))
         self._body_ready = False
         s = torch.arange(config.clearance_samples, dtype=pelvis.dtype) / config.clearance_samples
         self.seg_s = s
@@ -267,7 +269,7 @@ class _Evaluator:
         joints, grot = pose.joints, pose.global_rot
         hand_verts = self.poser.skin(pose, self.hand_subset)  # (T, V_l + V_r, 3)
         phi_hands = self.phi(hand_verts)
-        c = self.cols
+        c = self.slices
         lh, rh = hand_verts[:, c["left_hand"]], hand_verts[:, c["right_hand"]]
         lp, rp = hand_verts[:, c["left_palm"]], hand_verts[:, c["right_palm"]]
         phi_lh, phi_rh = phi_hands[:, c["left_hand"]], phi_hands[:, c["right_hand"]]

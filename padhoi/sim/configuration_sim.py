@@ -1,0 +1,129 @@
+"""Configs of the physics world: the shared ``sim`` section and per-task scene/episode settings."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from padhoi.configuration_base import StrictConfig
+
+JOINT_GROUPS: tuple[str, ...] = ("abdomen", "neck", "shoulder", "elbow", "hip", "knee", "ankle")
+
+
+class JointGains(StrictConfig):
+    """Per joint-group PD stiffness (N·m/rad), damping (N·m·s/rad) and torque limit (N·m)."""
+
+    abdomen: tuple[float, float, float] = Field((600.0, 60.0, 250.0), description="kp N·m/rad, kd N·m·s/rad, max torque N·m")
+    neck: tuple[float, float, float] = Field((200.0, 20.0, 60.0), description="kp, kd, max torque")
+    shoulder: tuple[float, float, float] = Field((400.0, 40.0, 150.0), description="kp, kd, max torque")
+    elbow: tuple[float, float, float] = Field((300.0, 30.0, 120.0), description="kp, kd, max torque")
+    hip: tuple[float, float, float] = Field((600.0, 60.0, 300.0), description="kp, kd, max torque")
+    knee: tuple[float, float, float] = Field((600.0, 60.0, 300.0), description="kp, kd, max torque")
+    ankle: tuple[float, float, float] = Field(
+        (1000.0, 100.0, 300.0), description="kp, kd, max torque; kp must exceed m·g·h ≈ 500 N·m/rad to stand unassisted"
+    )
+
+    @model_validator(mode="after")
+    def _positive(self) -> JointGains:
+        for name in JOINT_GROUPS:
+            kp, kd, tmax = getattr(self, name)
+            if kp <= 0 or kd < 0 or tmax <= 0:
+                raise ValueError(f"sim.gains.{name} = {(kp, kd, tmax)}: need kp > 0, kd >= 0, max torque > 0")
+        return self
+
+
+class SimConfig(StrictConfig):
+    """Shared ``sim`` section: physics of the 15-body PD humanoid (read by experts and rollouts)."""
+
+    physics_dt: float = Field(1.0 / 120.0, gt=0, le=0.02, description="physics timestep, seconds (paper: 1/120)")
+    control_hz: float = Field(30.0, gt=0, description="policy / PD-target rate, Hz (paper: 30)")
+    integrator: Literal["implicitfast", "implicit", "euler", "rk4"] = Field(
+        "implicitfast", description="MuJoCo integrator; implicitfast integrates PD damping implicitly (stable, fast)"
+    )
+    knee_dof: Literal[1, 3] = Field(3, description="knee DoF: 3 (32 actions, paper) or 1 (28 actions)")
+    gains: JointGains = Field(default_factory=JointGains, description="PD gains per joint group")
+    armature: float = Field(0.02, ge=0, description="joint armature, kg·m² (stabilises light distal links)")
+    action_scale: float = Field(
+        1.0, gt=0, description="PD-target offset per unit action, as a fraction of the joint's half range (rad)"
+    )
+    hand_shape: Literal["box", "sphere"] = Field("box", description="hand geom: palm box (stable grasps) or sphere")
+    hand_friction: float = Field(1.5, gt=0, description="sliding friction coefficient of the hand geoms")
+    foot_friction: float = Field(1.0, gt=0, description="sliding friction coefficient of the feet")
+    floor_friction: float = Field(1.0, gt=0, description="sliding friction coefficient of the floor")
+    self_collision: bool = Field(True, description="collide non-adjacent humanoid bodies with each other")
+    solver_iterations: int = Field(20, ge=1, le=200, description="Newton solver iterations per physics step")
+    num_threads: int = Field(0, ge=0, description="physics threads for the batched env; 0 = all CPU cores")
+    physics_backend: Literal["threads", "serial"] = Field(
+        "threads", description="how the VecEnv steps N scenes: a thread pool over mj_step (GIL released) or serial"
+    )
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control step (integer by validation)."""
+        return int(round(1.0 / (self.physics_dt * self.control_hz)))
+
+    @property
+    def control_dt(self) -> float:
+        return self.substeps * self.physics_dt
+
+    @model_validator(mode="after")
+    def _integer_substeps(self) -> SimConfig:
+        ratio = 1.0 / (self.physics_dt * self.control_hz)
+        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+            raise ValueError(
+                f"sim.control_hz={self.control_hz} must divide the physics rate 1/physics_dt={1 / self.physics_dt:g} Hz "
+                "into a whole number of substeps (e.g. 30 Hz with 1/120 s)"
+            )
+        return self
+
+
+class TaskConfig(StrictConfig):
+    """Scene randomisation and episode rules of one task (defaults: the paper, DESIGN.md §7).
+
+    Use :func:`default_task_config` for each task's paper values.
+    """
+
+    task: Literal["carry", "sit", "climb"] = Field(description="task name")
+    episode_frames: int = Field(300, ge=2, description="episode length in control frames (30 Hz): carry 300, sit/climb 200")
+    start_distance: tuple[float, float] = Field(
+        (3.0, 4.0), description="humanoid start distance from the object centre, metres [min, max] (carry: 3–4 m)"
+    )
+    goal_distance: tuple[float, float] = Field(
+        (1.5, 3.0), description="carry: goal distance from the box's start, metres [min, max] (1.5–3 m)"
+    )
+    mass_scale: tuple[float, float] = Field((0.7, 1.3), description="object mass multiplier range [min, max] (×catalog mass)")
+    friction_range: tuple[float, float] = Field((0.6, 1.2), description="object sliding friction range [min, max]")
+    face_object_prob: float = Field(
+        0.0, ge=0, le=1, description="probability that the humanoid starts facing the object (else uniform heading)"
+    )
+    terminate_on_success: bool = Field(False, description="end the episode early on success (RL); data keeps fixed lengths")
+    fall_grace_frames: int = Field(5, ge=0, description="frames after reset during which floor contacts do not count as a fall")
+    fall_height: float = Field(0.35, ge=0, description="fall when the head is below this height, metres")
+    power_coef: float = Field(0.0005, ge=0, description="reward penalty per watt of actuator power Σ|τ·q̇| (TokenHSI)")
+    rsi_prob: float = Field(0.0, ge=0, le=1, description="probability of reference-state initialisation at reset")
+
+    @model_validator(mode="after")
+    def _ranges(self) -> TaskConfig:
+        for name in ("start_distance", "goal_distance", "mass_scale", "friction_range"):
+            lo, hi = getattr(self, name)
+            if not 0 <= lo <= hi:
+                raise ValueError(f"{self.task}.{name}={(lo, hi)} must satisfy 0 <= min <= max")
+        if self.mass_scale[0] <= 0 or self.friction_range[0] <= 0:
+            raise ValueError(f"{self.task}.mass_scale and friction_range must be > 0")
+        return self
+
+
+def default_task_config(task: str, **overrides) -> TaskConfig:
+    """Paper defaults for ``task`` (carry: 300 frames, box 3–4 m away; sit/climb: 200 frames, 1–3 m)."""
+    base = {
+        "carry": {"episode_frames": 300, "start_distance": (3.0, 4.0)},
+        "sit": {"episode_frames": 200, "start_distance": (1.0, 3.0)},
+        "climb": {"episode_frames": 200, "start_distance": (1.0, 3.0)},
+    }
+    if task not in base:
+        raise ValueError(f"task must be one of {sorted(base)}, got {task!r}")
+    return TaskConfig(task=task, **{**base[task], **overrides})
+
+
+__all__ = ["SimConfig", "JointGains", "TaskConfig", "default_task_config", "JOINT_GROUPS"]

@@ -1,0 +1,393 @@
+"""MuJoCo scenes: the humanoid plus one object (free for carry, static for sit/climb).
+
+World layout per episode: the object starts at the world xy origin (random yaw), the humanoid at
+a sampled distance/heading around it, the carry goal at a sampled distance around the box's
+start. Everything the policy sees is in the humanoid's heading frame, so this loses nothing.
+
+One compiled :class:`Scene` (own ``MjModel`` copy + ``MjData``) per env and object: per-episode
+mass/friction randomisation writes into that env's private model fields.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from padhoi.body.constants import HUMANOID_BODY_NAMES, HUMANOID_STANDING_PELVIS_HEIGHT
+from padhoi.geometry.rotations import heading_angle, quat_mul, quat_rotate, quat_to_matrix, yaw_quat
+from padhoi.sim.configuration_sim import SimConfig, TaskConfig
+from padhoi.sim.humanoid import (
+    HumanoidSpec, floor_xml, humanoid_actuator_xml, humanoid_body_xml, humanoid_spec, mjcf_header,
+)
+
+NUM_BODIES = len(HUMANOID_BODY_NAMES)
+LEFT_HAND_GEOM, RIGHT_HAND_GEOM = "left_hand", "right_hand"
+FOOT_GEOMS = ("left_foot", "right_foot")
+SEAT_PELVIS_CLEARANCE = 0.08  # metres: pelvis origin above the seat surface when sitting
+
+# geom classes for contact classification
+GC_BODY, GC_LHAND, GC_RHAND, GC_FOOT, GC_OBJECT, GC_FLOOR = 0, 1, 2, 3, 4, 5
+
+
+def _get(obj: Any, name: str, default: Any = None) -> Any:
+    if isinstance(obj, dict):
+        return obj.get(name, default)
+    return getattr(obj, name, default)
+
+
+@dataclass
+class SceneObject:
+    """An object as the simulator needs it (object frame: origin = AABB centre, Z-up, metres).
+
+    ``primitives``: list of ``{"type": "box", "center": (3,), "half_extents": (3,), "quat": (4,) wxyz}``.
+    """
+
+    object_id: str
+    family: str
+    primitives: list[dict[str, Any]]
+    extents: np.ndarray
+    mass_kg: float = 3.0
+    friction: float = 0.8
+
+    def __post_init__(self) -> None:
+        self.extents = np.asarray(self.extents, float).reshape(3)
+        if not self.primitives:
+            raise ValueError(f"object {self.object_id!r} has no primitives; the simulator needs oriented boxes")
+        for i, p in enumerate(self.primitives):
+            if p.get("type", "box") != "box":
+                raise ValueError(f"object {self.object_id!r} primitive {i}: only type 'box' is supported, got {p.get('type')!r}")
+        if self.mass_kg <= 0:
+            raise ValueError(f"object {self.object_id!r}: mass_kg must be > 0, got {self.mass_kg}")
+
+    @classmethod
+    def from_asset(cls, asset: Any) -> SceneObject:
+        """From a ``padhoi.objects`` ``ObjectAsset`` (or a catalog.json entry dict)."""
+        prims = []
+        for p in _get(asset, "primitives"):
+            prims.append({
+                "type": _get(p, "type", "box"),
+                "center": np.asarray(_get(p, "center"), float).tolist(),
+                "half_extents": np.asarray(_get(p, "half_extents"), float).tolist(),
+                "quat": np.asarray(_get(p, "quat", [1.0, 0.0, 0.0, 0.0]), float).tolist(),
+            })
+        return cls(
+            object_id=str(_get(asset, "object_id", _get(asset, "id", "object"))),
+            family=str(_get(asset, "family", "box")),
+            primitives=prims,
+            extents=np.asarray(_get(asset, "extents"), float),
+            mass_kg=float(_get(asset, "mass_kg", 3.0) or 3.0),
+            friction=float(_get(asset, "friction", 0.8) or 0.8),
+        )
+
+    def primitive_aabbs(self) -> np.ndarray:
+        """(P, 2, 3) [min, max] of each primitive's corners in the object frame."""
+        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
+        out = []
+        for p in self.primitives:
+            corners = signs * np.asarray(p["half_extents"], float)
+            world = quat_rotate(np.broadcast_to(np.asarray(p["quat"], float), (8, 4)), corners) + np.asarray(p["center"])
+            out.append([world.min(0), world.max(0)])
+        return np.asarray(out)
+
+    def corners(self) -> np.ndarray:
+        """(8, 3) corners of the object-frame bounding box (``±extents/2``)."""
+        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
+        return signs * self.extents / 2
+
+    def top_height(self) -> float:
+        """Height of the highest surface above the object's bottom, metres (climb target)."""
+        return float(self.extents[2])
+
+    def seat_point(self) -> np.ndarray:
+        """(3,) object-frame point of the seat surface: top centre of the widest horizontal primitive."""
+        boxes = self.primitive_aabbs()
+        area = (boxes[:, 1, 0] - boxes[:, 0, 0]) * (boxes[:, 1, 1] - boxes[:, 0, 1])
+        low_enough = boxes[:, 1, 2] < self.extents[2] / 2 - 1e-6  # not the top of a backrest
+        cand = np.where(low_enough & (area > 0.6 * area.max()), area, -1.0)
+        i = int(np.argmax(cand if cand.max() > 0 else area))
+        centre = boxes[i].mean(0)
+        return np.array([centre[0], centre[1], boxes[i, 1, 2]])
+
+    def volume(self) -> float:
+        return float(sum(8 * np.prod(p["half_extents"]) for p in self.primitives))
+
+    def params(self) -> dict[str, Any]:
+        return {"object_id": self.object_id, "family": self.family, "extents": self.extents.tolist(),
+                "mass_kg": self.mass_kg, "friction": self.friction, "primitives": self.primitives}
+
+
+def box_object(size: tuple[float, float, float], mass_kg: float = 3.0, friction: float = 0.8,
+               object_id: str = "box", family: str = "box") -> SceneObject:
+    """A single-box object of full edge lengths ``size`` (m)."""
+    half = (np.asarray(size, float) / 2).tolist()
+    return SceneObject(object_id, family, [{"type": "box", "center": [0, 0, 0], "half_extents": half, "quat": [1, 0, 0, 0]}],
+                       np.asarray(size, float), mass_kg, friction)
+
+
+def object_body_xml(obj: SceneObject, fixed: bool) -> str:
+    """``<body name="object">`` with one box geom per primitive (density sets the catalog mass)."""
+    density = obj.mass_kg / max(obj.volume(), 1e-9)
+    lines = ['    <body name="object" pos="0 0 {:.6f}">'.format(obj.extents[2] / 2)]
+    if not fixed:
+        lines.append('      <freejoint name="object_root"/>')
+    for i, p in enumerate(obj.primitives):
+        c, h, q = p["center"], p["half_extents"], p["quat"]
+        lines.append(
+            f'      <geom name="object_{i}" class="env" type="box" pos="{c[0]:.6f} {c[1]:.6f} {c[2]:.6f}" '
+            f'size="{h[0]:.6f} {h[1]:.6f} {h[2]:.6f}" quat="{q[0]:.6f} {q[1]:.6f} {q[2]:.6f} {q[3]:.6f}" '
+            f'density="{density:.6g}" friction="{obj.friction:g} 0.01 0.001" condim="4" rgba="0.8 0.55 0.3 1"/>'
+        )
+    lines.append('    </body>')
+    return "\n".join(lines)
+
+
+def scene_mjcf(cfg: SimConfig, obj: SceneObject | None = None, fixed: bool = False, pin_root: bool = False) -> str:
+    """Complete MJCF: floor + humanoid + optional object (free joint unless ``fixed``).
+
+    ``pin_root`` welds the pelvis to the world (diagnostics and grasp tests only, never data)."""
+    parts = [mjcf_header(cfg, "padhoi_scene"), "  <worldbody>", floor_xml(cfg), humanoid_body_xml(cfg)]
+    if obj is not None:
+        parts.append(object_body_xml(obj, fixed))
+    parts.append("  </worldbody>")
+    if pin_root:
+        parts.append('  <equality><weld name="pin_root" body1="pelvis"/></equality>')
+    parts += ["  <actuator>", humanoid_actuator_xml(cfg), "  </actuator>", "</mujoco>"]
+    return "\n".join(parts)
+
+
+_MODEL_CACHE: dict[tuple[str, str], mujoco.MjModel] = {}
+
+
+def compile_scene_model(cfg: SimConfig, obj: SceneObject | None, fixed: bool, pin_root: bool = False) -> mujoco.MjModel:
+    """Compiled model (cached per MJCF text); callers get a private copy they may edit."""
+    xml = scene_mjcf(cfg, obj, fixed, pin_root)
+    key = (obj.object_id if obj else "", xml)
+    if key not in _MODEL_CACHE:
+        _MODEL_CACHE[key] = mujoco.MjModel.from_xml_string(xml)
+    return _MODEL_CACHE[key].__copy__()
+
+
+@dataclass
+class EpisodeLayout:
+    """Sampled start of one episode (world frame)."""
+
+    humanoid_xy: np.ndarray  # (2,)
+    humanoid_yaw: float
+    object_pos: np.ndarray  # (3,) object-frame origin in world
+    object_yaw: float
+    goal: np.ndarray  # (3,) carry: box centre goal; sit: pelvis seat target; climb: pelvis standing target
+    mass_kg: float
+    friction: float
+
+
+class Scene:
+    """One env's compiled humanoid + object model with index tables for fast state access."""
+
+    def __init__(self, cfg: SimConfig, obj: SceneObject | None, fixed: bool, pin_root: bool = False) -> None:
+        self.cfg = cfg
+        self.obj = obj
+        self.fixed = fixed
+        self.model = compile_scene_model(cfg, obj, fixed, pin_root)
+        self.data = mujoco.MjData(self.model)
+        self.spec: HumanoidSpec = humanoid_spec(cfg)
+        m = self.model
+        self.body_ids = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in HUMANOID_BODY_NAMES])
+        if (self.body_ids < 0).any():
+            raise RuntimeError("scene model lacks humanoid bodies; MJCF generation is broken")
+        self.root_body = int(self.body_ids[0])
+        self.obj_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "object") if obj is not None else -1
+        self.joint_qpos_adr = np.array([m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in self.spec.joint_names])
+        self.joint_dof_adr = np.array([m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in self.spec.joint_names])
+        if obj is not None and not fixed:
+            j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "object_root")
+            self.obj_qpos_adr, self.obj_dof_adr = int(m.jnt_qposadr[j]), int(m.jnt_dofadr[j])
+        else:
+            self.obj_qpos_adr = self.obj_dof_adr = -1
+        gclass = np.full(m.ngeom, GC_BODY, np.int8)
+        gclass[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, LEFT_HAND_GEOM)] = GC_LHAND
+        gclass[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, RIGHT_HAND_GEOM)] = GC_RHAND
+        for f in FOOT_GEOMS:
+            gclass[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f)] = GC_FOOT
+        gclass[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")] = GC_FLOOR
+        if self.obj_body >= 0:
+            gclass[m.geom_bodyid == self.obj_body] = GC_OBJECT
+        self.geom_class = gclass
+        self.obj_geoms = np.flatnonzero(gclass == GC_OBJECT)
+        self.base_obj_mass = float(m.body_mass[self.obj_body]) if self.obj_body >= 0 else 0.0
+        self.base_obj_inertia = m.body_inertia[self.obj_body].copy() if self.obj_body >= 0 else None
+        self.action_scale = self.spec.action_scale(cfg.action_scale)
+
+    # ------------------------------------------------------------------ state writes
+    def set_object_params(self, mass_kg: float, friction: float) -> None:
+        """Write the episode's object mass (inertia scaled with it) and friction into this scene's model."""
+        if self.obj_body < 0:
+            return
+        m = self.model
+        m.body_mass[self.obj_body] = mass_kg
+        m.body_inertia[self.obj_body] = self.base_obj_inertia * (mass_kg / self.base_obj_mass)
+        m.geom_friction[self.obj_geoms, 0] = friction
+
+    def reset(self, layout: EpisodeLayout, humanoid_qpos: np.ndarray | None = None,
+              humanoid_qvel: np.ndarray | None = None) -> None:
+        """Reset physics to ``layout``; optional humanoid state (root 7 + joints, root 6 + joints) for RSI.
+
+        A given humanoid state is re-anchored: its root xy moves to ``layout.humanoid_xy`` and its
+        heading to ``layout.humanoid_yaw`` (height, tilt and joint angles kept).
+        """
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        self.set_object_params(layout.mass_kg, layout.friction)
+        if self.obj_body >= 0:
+            q_obj = yaw_quat(np.array(layout.object_yaw))
+            if self.fixed:
+                m.body_pos[self.obj_body] = layout.object_pos
+                m.body_quat[self.obj_body] = q_obj
+            else:
+                d.qpos[self.obj_qpos_adr:self.obj_qpos_adr + 3] = layout.object_pos
+                d.qpos[self.obj_qpos_adr + 3:self.obj_qpos_adr + 7] = q_obj
+        q_yaw = yaw_quat(np.array(layout.humanoid_yaw))
+        nj = self.spec.num_actions
+        if humanoid_qpos is None:
+            d.qpos[0:2] = layout.humanoid_xy
+            d.qpos[2] = HUMANOID_STANDING_PELVIS_HEIGHT
+            d.qpos[3:7] = q_yaw
+            d.qpos[self.joint_qpos_adr] = self.spec.default_pose
+        else:
+            hq = np.asarray(humanoid_qpos, float)
+            if hq.shape != (7 + nj,):
+                raise ValueError(f"humanoid_qpos must be (7+{nj},) = root pos, root quat wxyz, joint angles; got {hq.shape}")
+            dyaw = layout.humanoid_yaw - float(heading_angle(hq[3:7]))
+            rot = yaw_quat(np.array(dyaw))
+            d.qpos[0:2] = layout.humanoid_xy
+            d.qpos[2] = hq[2]
+            d.qpos[3:7] = quat_mul(rot, hq[3:7])
+            d.qpos[self.joint_qpos_adr] = hq[7:]
+            if humanoid_qvel is not None:
+                hv = np.asarray(humanoid_qvel, float)
+                if hv.shape != (6 + nj,):
+                    raise ValueError(f"humanoid_qvel must be (6+{nj},); got {hv.shape}")
+                d.qvel[0:3] = quat_rotate(rot, hv[0:3])
+                d.qvel[3:6] = hv[3:6]  # free-joint angular velocity is in the body frame
+                d.qvel[self.joint_dof_adr] = hv[6:]
+        d.ctrl[:] = self.spec.default_pose if humanoid_qpos is None else np.clip(
+            d.qpos[self.joint_qpos_adr], self.spec.joint_range[:, 0], self.spec.joint_range[:, 1])
+        mujoco.mj_forward(m, d)
+        if humanoid_qpos is not None:  # lift a reference pose that penetrates the floor
+            lowest = self.min_humanoid_height()
+            if lowest < 0.0:
+                d.qpos[2] -= lowest - 0.005
+                mujoco.mj_forward(m, d)
+
+    def min_humanoid_height(self) -> float:
+        """Lowest z of the humanoid's feet boxes and other geoms' surfaces (approximate, metres)."""
+        m, d = self.model, self.data
+        z = np.inf
+        for g in np.flatnonzero(np.isin(self.geom_class, (GC_BODY, GC_LHAND, GC_RHAND, GC_FOOT))):
+            if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
+                corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * m.geom_size[g]
+                zz = (d.geom_xmat[g].reshape(3, 3) @ corners.T)[2] + d.geom_xpos[g, 2]
+                z = min(z, float(zz.min()))
+            elif m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE:
+                axis = d.geom_xmat[g].reshape(3, 3)[:, 2] * m.geom_size[g, 1]
+                z = min(z, float(d.geom_xpos[g, 2] - abs(axis[2]) - m.geom_size[g, 0]))
+            else:
+                z = min(z, float(d.geom_xpos[g, 2] - m.geom_size[g, 0]))
+        return z
+
+    # ------------------------------------------------------------------ reads
+    def hand_object_contacts(self) -> np.ndarray:
+        """(2,) bool [left, right]: a hand geom touches an object geom in the current contact list."""
+        return contact_flags(self.data, self.geom_class)[:2]
+
+
+def contact_flags(data: mujoco.MjData, geom_class: np.ndarray) -> np.ndarray:
+    """(3,) bool: [left hand–object, right hand–object, non-foot/non-hand humanoid geom–floor]."""
+    n = data.ncon
+    if n == 0:
+        return np.zeros(3, bool)
+    g = data.contact.geom[:n]
+    ok = data.contact.dist[:n] <= 0.0
+    a, b = geom_class[g[:, 0]], geom_class[g[:, 1]]
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    left = np.any(ok & (lo == GC_LHAND) & (hi == GC_OBJECT))
+    right = np.any(ok & (lo == GC_RHAND) & (hi == GC_OBJECT))
+    fall = np.any(ok & (lo == GC_BODY) & (hi == GC_FLOOR))
+    return np.array([left, right, fall])
+
+
+def sample_layout(task: TaskConfig, obj: SceneObject, rng: np.random.Generator) -> EpisodeLayout:
+    """Paper randomisation (DESIGN.md §7): humanoid ``start_distance`` from the object, carry goal
+    ``goal_distance`` around the box's start; mass × U(mass_scale), friction ~ U(friction_range)."""
+    obj_yaw = float(rng.uniform(-np.pi, np.pi))
+    obj_pos = np.array([0.0, 0.0, obj.extents[2] / 2])
+    r = rng.uniform(*task.start_distance)
+    ang = rng.uniform(-np.pi, np.pi)
+    hxy = np.array([r * np.cos(ang), r * np.sin(ang)])
+    if rng.random() < task.face_object_prob:
+        hyaw = float(np.arctan2(-hxy[1], -hxy[0]))
+    else:
+        hyaw = float(rng.uniform(-np.pi, np.pi))
+    q_obj = yaw_quat(np.array(obj_yaw))
+    if task.task == "carry":
+        rg = rng.uniform(*task.goal_distance)
+        ag = rng.uniform(-np.pi, np.pi)
+        goal = np.array([rg * np.cos(ag), rg * np.sin(ag), obj.extents[2] / 2])
+    elif task.task == "sit":
+        goal = obj_pos + quat_rotate(q_obj, obj.seat_point()) + np.array([0, 0, SEAT_PELVIS_CLEARANCE])
+    else:  # climb: stand on the top surface
+        goal = np.array([0.0, 0.0, obj.top_height() + HUMANOID_STANDING_PELVIS_HEIGHT])
+    return EpisodeLayout(
+        humanoid_xy=hxy, humanoid_yaw=hyaw, object_pos=obj_pos, object_yaw=obj_yaw, goal=goal,
+        mass_kg=float(obj.mass_kg * rng.uniform(*task.mass_scale)), friction=float(rng.uniform(*task.friction_range)),
+    )
+
+
+def object_world_corners(obj_pos: np.ndarray, obj_quat: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """(N, 8, 3) world corners from (N,3) positions, (N,4) quats and (N,8,3) object-frame corners."""
+    return np.einsum("nij,nkj->nki", quat_to_matrix(obj_quat), corners) + obj_pos[:, None, :]
+
+
+
+
+def fallback_objects(task: str, count: int = 8, seed: int = 0) -> list[SceneObject]:
+    """Small built-in object set for when no ``objects`` artifact is given (tests, quick RL starts).
+
+    carry: boxes with edges U[0.3, 0.4] m (paper), density 40–120 kg/m³; sit: four-legged chairs
+    (seat 0.42–0.5 m high) with a backrest; climb: platforms 1.0×1.0 m, 0.2–0.45 m high. Production
+    runs use the ``objects`` stage (``padhoi.objects.load_library``).
+    """
+    rng = np.random.default_rng(seed)
+    out: list[SceneObject] = []
+    for k in range(count):
+        if task == "carry":
+            size = rng.uniform(0.3, 0.4, 3)
+            out.append(box_object(tuple(size), mass_kg=float(np.prod(size) * rng.uniform(40, 120)),
+                                  friction=float(rng.uniform(0.6, 1.0)), object_id=f"fallback_box_{k}"))
+        elif task == "sit":
+            w, dpt = rng.uniform(0.42, 0.5), rng.uniform(0.42, 0.5)
+            seat_h, back_h, th, leg = rng.uniform(0.42, 0.5), rng.uniform(0.35, 0.5), 0.05, 0.04
+            total_h = seat_h + back_h
+            z0 = -total_h / 2  # object frame: origin at the AABB centre
+            prims = [{"type": "box", "center": [0, 0, z0 + seat_h - th / 2], "half_extents": [dpt / 2, w / 2, th / 2], "quat": [1, 0, 0, 0]},
+                     {"type": "box", "center": [-dpt / 2 + leg / 2, 0, z0 + seat_h + back_h / 2], "half_extents": [leg / 2, w / 2, back_h / 2], "quat": [1, 0, 0, 0]}]
+            lh = (seat_h - th) / 2
+            for sx in (-1, 1):
+                for sy in (-1, 1):
+                    prims.append({"type": "box", "center": [sx * (dpt / 2 - leg / 2), sy * (w / 2 - leg / 2), z0 + lh],
+                                  "half_extents": [leg / 2, leg / 2, lh], "quat": [1, 0, 0, 0]})
+            out.append(SceneObject(f"fallback_chair_{k}", "chair", prims, np.array([dpt, w, total_h]), 6.0, 0.8))
+        elif task == "climb":
+            h = rng.uniform(0.2, 0.45)
+            out.append(box_object((1.0, 1.0, h), mass_kg=50.0, friction=0.9, object_id=f"fallback_platform_{k}", family="platform"))
+        else:
+            raise ValueError(f"task must be carry/sit/climb, got {task!r}")
+    return out
+
+
+__all__ = [
+    "SceneObject", "box_object", "scene_mjcf", "compile_scene_model", "Scene", "EpisodeLayout",
+    "sample_layout", "contact_flags", "object_world_corners", "fallback_objects",
+]

@@ -1,0 +1,75 @@
+"""Task interface: task observations, TokenHSI-style task rewards and success, vectorised over N envs."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from padhoi.geometry.rotations import matrix_to_rot6d, quat_to_matrix
+from padhoi.sim.observations import BatchState, heading_frame, to_heading
+
+TARGET_SPEED = 1.5  # m/s, approach speed of the TokenHSI speed terms
+NEAR_RADIUS = 0.5  # m: within this the approach terms saturate at 1
+
+
+@dataclass
+class TaskContext:
+    """Per-env episode constants (world frame)."""
+
+    goal: np.ndarray  # (N, 3)
+    extents: np.ndarray  # (N, 3) object bounding-box size, m
+    corners: np.ndarray  # (N, 8, 3) object-frame bounding-box corners
+    top_height: np.ndarray  # (N,) object top surface height above the floor, m
+
+
+def approach_speed_reward(pos_xy: np.ndarray, vel_xy: np.ndarray, target_xy: np.ndarray) -> np.ndarray:
+    """exp(-2 (1.5 - v·dir)²), 0 when moving away, 1 within ``NEAR_RADIUS`` (TokenHSI)."""
+    delta = target_xy - pos_xy
+    dist = np.linalg.norm(delta, axis=-1)
+    direction = delta / np.maximum(dist, 1e-6)[:, None]
+    speed = (direction * vel_xy).sum(-1)
+    r = np.exp(-2.0 * (TARGET_SPEED - speed) ** 2)
+    r = np.where(speed <= 0.0, 0.0, r)
+    return np.where(dist < NEAR_RADIUS, 1.0, r)
+
+
+def object_obs(state: BatchState, ctx: TaskContext, with_velocity: bool) -> list[np.ndarray]:
+    """Object pose (pos 3, rot 6D 6[, linvel 3, angvel 3]), size 3 and bbox corners 24, heading frame."""
+    n = state.n
+    h_inv = heading_frame(state.body_quat[:, 0])
+    root = state.body_pos[:, 0]
+    r_obj = quat_to_matrix(state.obj_quat)
+    corners_w = np.einsum("nij,nkj->nki", r_obj, ctx.corners) + state.obj_pos[:, None]
+    parts = [to_heading(h_inv, state.obj_pos - root), matrix_to_rot6d(h_inv @ r_obj)]
+    if with_velocity:
+        parts += [to_heading(h_inv, state.obj_linvel), to_heading(h_inv, state.obj_angvel)]
+    parts += [ctx.extents, to_heading(h_inv, corners_w - root[:, None]).reshape(n, -1)]
+    return parts
+
+
+def goal_obs(state: BatchState, ctx: TaskContext) -> np.ndarray:
+    h_inv = heading_frame(state.body_quat[:, 0])
+    return to_heading(h_inv, ctx.goal - state.body_pos[:, 0])
+
+
+class Task(ABC):
+    """One HOI task. ``reward`` returns the task reward r_G in [0, 1] and its named terms."""
+
+    name: str
+    fixed_object: bool  # static object (sit/climb) or free body (carry)
+    text: str
+    task_obs_dim: int
+
+    @abstractmethod
+    def task_obs(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
+        """(N, task_obs_dim) float32."""
+
+    @abstractmethod
+    def reward(self, state: BatchState, ctx: TaskContext) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """(N,) task reward and a dict of (N,) terms."""
+
+    @abstractmethod
+    def success(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
+        """(N,) bool success at this frame."""

@@ -1,0 +1,40 @@
+"""climb: climb onto a platform/table. r = 0.2 speed + 0.5 exp(-10 d²) + 0.3 exp(-50 foot-height err²)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from padhoi.body.constants import HUMANOID_FOOT_BODIES
+from padhoi.sim.observations import BatchState
+from padhoi.sim.tasks.base import Task, TaskContext, approach_speed_reward, goal_obs, object_obs
+
+ANKLE_HEIGHT = 0.0586  # m, foot body origin above the support surface when standing
+FOOT_TERM_RADIUS = 1.0  # m (xy): foot-height term active this close to the target
+CLIMB_SUCCESS_RADIUS = 0.25  # m, pelvis to standing target (3D)
+
+
+class ClimbTask(Task):
+    name = "climb"
+    fixed_object = True
+    text = "A person climbs onto a platform."
+    task_obs_dim = 3 + 6 + 3 + 24 + 3
+
+    def task_obs(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
+        return np.concatenate([*object_obs(state, ctx, with_velocity=False), goal_obs(state, ctx)], 1).astype(np.float32)
+
+    def _foot_err(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
+        feet_z = state.body_pos[:, list(HUMANOID_FOOT_BODIES), 2].mean(-1)
+        return feet_z - (ctx.top_height + ANKLE_HEIGHT)
+
+    def reward(self, state: BatchState, ctx: TaskContext) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        root = state.body_pos[:, 0]
+        d2 = ((ctx.goal - root) ** 2).sum(-1)
+        dxy2 = ((ctx.goal[:, :2] - root[:, :2]) ** 2).sum(-1)
+        vel = approach_speed_reward(root[:, :2], state.body_linvel[:, 0, :2], ctx.goal[:, :2])
+        pos = np.exp(-10.0 * d2)
+        foot = np.where(dxy2 < FOOT_TERM_RADIUS ** 2, np.exp(-50.0 * self._foot_err(state, ctx) ** 2), 0.0)
+        return 0.2 * vel + 0.5 * pos + 0.3 * foot, {"vel": vel, "pos": pos, "foot": foot}
+
+    def success(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
+        d2 = ((ctx.goal - state.body_pos[:, 0]) ** 2).sum(-1)
+        return (d2 < CLIMB_SUCCESS_RADIUS ** 2) & (self._foot_err(state, ctx) > -0.05)

@@ -1,0 +1,30 @@
+"""sit: approach a chair and sit on it. r = 0.7 exp(-10 d²) + 0.3 approach speed (TokenHSI)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from padhoi.sim.observations import BatchState
+from padhoi.sim.tasks.base import Task, TaskContext, approach_speed_reward, goal_obs, object_obs
+
+SIT_SUCCESS_RADIUS = 0.25  # m, pelvis to seat target (3D)
+
+
+class SitTask(Task):
+    name = "sit"
+    fixed_object = True
+    text = "A person approaches and sits on a chair."
+    task_obs_dim = 3 + 6 + 3 + 24 + 3
+
+    def task_obs(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
+        return np.concatenate([*object_obs(state, ctx, with_velocity=False), goal_obs(state, ctx)], 1).astype(np.float32)
+
+    def reward(self, state: BatchState, ctx: TaskContext) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        root = state.body_pos[:, 0]
+        d2 = ((ctx.goal - root) ** 2).sum(-1)
+        pos = np.exp(-10.0 * d2)
+        vel = approach_speed_reward(root[:, :2], state.body_linvel[:, 0, :2], ctx.goal[:, :2])
+        return 0.7 * pos + 0.3 * vel, {"pos": pos, "vel": vel}
+
+    def success(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
+        return ((ctx.goal - state.body_pos[:, 0]) ** 2).sum(-1) < SIT_SUCCESS_RADIUS ** 2

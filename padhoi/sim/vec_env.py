@@ -1,0 +1,460 @@
+"""Batched HOI environment: N MuJoCo scenes stepped by a thread pool, numpy-vectorised obs/reward.
+
+``BatchedHOISim`` is the engine (no RL library); ``HOIVecEnv`` is its stable-baselines3 ``VecEnv``
+face (auto-reset, ``terminal_observation`` / ``TimeLimit.truncated`` in infos) and ``HOIEnv`` a thin
+``gymnasium.Env`` for one scene. Create them with :func:`make_vec_env` / :func:`make_env`.
+
+Physics: each control step writes PD targets into ``ctrl`` and runs ``substeps`` physics steps per
+scene as ``mj_step2 → (substeps-1)×mj_step → mj_step1`` (bit-identical to ``substeps×mj_step``),
+so positions, velocities and contacts read afterwards belong to the *current* state at no extra
+cost. The MuJoCo calls release the GIL, so a thread pool scales across cores. ``mujoco.rollout``
+needs identical model sizes across the batch, which per-object scenes do not have (and it returns
+states, not the kinematics/contacts the observation needs), so it is only a benchmark reference.
+
+Per step ``infos[i]`` holds ``amp_obs`` (this frame's AMP features, see ``observations.py``),
+``task_reward``, ``power``, ``success``, ``fell``, ``contacts`` ([left, right]) and, at episode end,
+``terminal_observation``, ``terminal_amp_obs``, ``TimeLimit.truncated``, ``episode`` ({r, l, success}).
+``last_amp_obs`` (N, D) holds the AMP features of the current frames for fast batched access.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from stable_baselines3.common.vec_env import VecEnv
+
+from padhoi.sim.configuration_sim import SimConfig, TaskConfig, default_task_config
+from padhoi.sim.episode import EpisodeRecord
+from padhoi.sim.observations import BatchState, amp_features, amp_obs_dim, humanoid_obs, humanoid_obs_dim
+from padhoi.sim.scene import Scene, SceneObject, contact_flags, fallback_objects, sample_layout
+from padhoi.sim.tasks import Task, TaskContext, get_task
+
+ResetStateFn = Callable[[np.random.Generator], tuple[np.ndarray, np.ndarray]]
+"""``fn(rng) -> (qpos (7+A,), qvel (6+A,))`` humanoid state for reference-state initialisation."""
+
+_NB = 15
+
+
+def _as_scene_objects(objects: Any, task: Task) -> list[SceneObject]:
+    if objects is None:
+        return fallback_objects(task.name)
+    if isinstance(objects, (str, os.PathLike)):
+        from padhoi.objects import load_library  # objects stage API (ARCHITECTURE.md)
+
+        lib = load_library(objects)
+        families = {"carry": ("box",), "sit": ("chair",), "climb": ("platform", "table")}[task.name]
+        items = [lib[i] for i in lib.ids]
+        chosen = [a for a in items if getattr(a, "family", None) in families] or items
+        return [SceneObject.from_asset(a) for a in chosen]
+    out = [o if isinstance(o, SceneObject) else SceneObject.from_asset(o) for o in objects]
+    if not out:
+        raise ValueError("objects is empty; pass at least one object (or None for the built-in fallback set)")
+    return out
+
+
+class BatchedHOISim:
+    """N envs of one task; each env draws an object per episode from ``objects``."""
+
+    def __init__(self, task: str | Task, n_envs: int, objects: Sequence[Any] | str | None = None,
+                 sim: SimConfig | None = None, task_config: TaskConfig | None = None, seed: int = 0,
+                 reset_state_fn: ResetStateFn | None = None, record_episodes: bool = False) -> None:
+        if n_envs < 1:
+            raise ValueError(f"n_envs must be >= 1, got {n_envs}")
+        self.task = get_task(task) if isinstance(task, str) else task
+        self.sim = sim or SimConfig()
+        self.task_cfg = task_config or default_task_config(self.task.name)
+        if self.task_cfg.task != self.task.name:
+            raise ValueError(f"task_config.task={self.task_cfg.task!r} does not match task {self.task.name!r}")
+        self.objects = _as_scene_objects(objects, self.task)
+        self.n = n_envs
+        self.reset_state_fn = reset_state_fn
+        self.record_episodes = record_episodes
+        self.completed_episodes: list[EpisodeRecord] = []
+        self._scene_cache: list[dict[int, Scene]] = [{} for _ in range(n_envs)]
+        self.scenes: list[Scene] = [None] * n_envs  # type: ignore[list-item]
+        self.obj_index = np.zeros(n_envs, int)
+        self.seed(seed)
+        probe = self._get_scene(0, 0)
+        self.spec = probe.spec
+        self.num_actions = self.spec.num_actions
+        self.obs_dim = humanoid_obs_dim(_NB) + self.task.task_obs_dim
+        self.amp_dim = amp_obs_dim(self.num_actions)
+        a = self.num_actions
+        self.goal = np.zeros((n_envs, 3))
+        self.extents = np.zeros((n_envs, 3))
+        self.corners = np.zeros((n_envs, 8, 3))
+        self.top_height = np.zeros(n_envs)
+        self.frame = np.zeros(n_envs, int)
+        self.ep_return = np.zeros(n_envs)
+        self.ep_success = np.zeros(n_envs, bool)
+        self.episode_seed = np.zeros(n_envs, int)
+        self.object_params: list[dict[str, Any]] = [{} for _ in range(n_envs)]
+        self._buf = {
+            "body_pos": np.zeros((n_envs, _NB, 3)), "body_quat": np.zeros((n_envs, _NB, 4)),
+            "cvel": np.zeros((n_envs, _NB, 6)), "com": np.zeros((n_envs, 3)),
+            "joint_pos": np.zeros((n_envs, a)), "joint_vel": np.zeros((n_envs, a)),
+            "obj_pos": np.zeros((n_envs, 3)), "obj_quat": np.tile([1.0, 0, 0, 0], (n_envs, 1)),
+            "obj_cvel": np.zeros((n_envs, 6)), "obj_com": np.zeros((n_envs, 3)),
+            "flags": np.zeros((n_envs, 3), bool), "power": np.zeros(n_envs),
+        }
+        self._frames: list[list[dict[str, np.ndarray]]] = [[] for _ in range(n_envs)]
+        threads = self.sim.num_threads or (os.cpu_count() or 1)
+        self.num_threads = 1 if self.sim.physics_backend == "serial" else max(1, min(threads, n_envs))
+        self._pool = ThreadPoolExecutor(self.num_threads) if self.num_threads > 1 else None
+        self._chunks = [c for c in np.array_split(np.arange(n_envs), self.num_threads) if len(c)]
+        self.last_actions = np.zeros((n_envs, a), np.float32)
+        self.state: BatchState | None = None
+
+    # ------------------------------------------------------------------ seeding / scenes
+    def seed(self, seed: int) -> None:
+        """Reseed every env's generator (env i uses ``SeedSequence([seed, i])``)."""
+        self.base_seed = int(seed)
+        self.rngs = [np.random.default_rng([self.base_seed, i]) for i in range(self.n)]
+
+    def _get_scene(self, env: int, obj_idx: int) -> Scene:
+        cache = self._scene_cache[env]
+        if obj_idx not in cache:
+            cache[obj_idx] = Scene(self.sim, self.objects[obj_idx], fixed=self.task.fixed_object)
+        return cache[obj_idx]
+
+    # ------------------------------------------------------------------ reset
+    def reset_env(self, i: int) -> None:
+        """Start a new episode in env ``i`` (object, layout, mass/friction, optional RSI)."""
+        rng = self.rngs[i]
+        self.episode_seed[i] = int(rng.integers(2**31 - 1))
+        ep_rng = np.random.default_rng(self.episode_seed[i])
+        k = int(ep_rng.integers(len(self.objects)))
+        scene = self._get_scene(i, k)
+        obj = self.objects[k]
+        layout = sample_layout(self.task_cfg, obj, ep_rng)
+        qpos = qvel = None
+        if self.reset_state_fn is not None and ep_rng.random() < self.task_cfg.rsi_prob:
+            qpos, qvel = self.reset_state_fn(ep_rng)
+        scene.reset(layout, qpos, qvel)
+        self.scenes[i] = scene
+        self.obj_index[i] = k
+        self.goal[i] = layout.goal
+        self.extents[i] = obj.extents
+        self.corners[i] = obj.corners()
+        self.top_height[i] = obj.top_height()
+        self.frame[i] = 0
+        self.ep_return[i] = 0.0
+        self.ep_success[i] = False
+        self.object_params[i] = {**obj.params(), "mass_kg": layout.mass_kg, "friction": layout.friction,
+                                 "fixed": self.task.fixed_object, "initial_object_pos": layout.object_pos.tolist(),
+                                 "initial_object_yaw": layout.object_yaw}
+        self._frames[i] = []
+
+    def reset(self) -> np.ndarray:
+        for i in range(self.n):
+            self.reset_env(i)
+        self.last_actions[:] = 0.0
+        self.state = self.gather()
+        obs = self.observe(self.state)
+        self.last_amp_obs = self.amp(self.state)
+        return obs
+
+    # ------------------------------------------------------------------ physics
+    def _physics_chunk(self, idx: np.ndarray) -> None:
+        sub = self.sim.substeps
+        step, step1, step2 = mujoco.mj_step, mujoco.mj_step1, mujoco.mj_step2
+        for i in idx:
+            sc = self.scenes[i]
+            m, d = sc.model, sc.data
+            step2(m, d)
+            for _ in range(sub - 1):
+                step(m, d)
+            step1(m, d)
+            self._gather_env(i)  # numpy copies overlap with the other threads' physics
+
+    def physics(self, ctrl: np.ndarray) -> None:
+        """Write (N, A) PD targets and advance every scene one control step."""
+        for i, sc in enumerate(self.scenes):
+            sc.data.ctrl[:] = ctrl[i]
+        if self._pool is None:
+            self._physics_chunk(np.arange(self.n))
+        else:
+            list(self._pool.map(self._physics_chunk, self._chunks))
+
+    # ------------------------------------------------------------------ state
+    def _gather_env(self, i: int) -> None:
+        """Copy env ``i``'s current MuJoCo state into the batch buffers (called from worker threads)."""
+        b = self._buf
+        sc = self.scenes[i]
+        d = sc.data
+        b["body_pos"][i] = d.xpos[1:16]
+        b["body_quat"][i] = d.xquat[1:16]
+        b["cvel"][i] = d.cvel[1:16]
+        b["com"][i] = d.subtree_com[1]
+        b["joint_pos"][i] = d.qpos[sc.joint_qpos_adr]
+        qd = d.qvel[sc.joint_dof_adr]
+        b["joint_vel"][i] = qd
+        b["power"][i] = np.abs(d.actuator_force * qd).sum()  # actuators are in joint order
+        if sc.obj_body >= 0:
+            ob = sc.obj_body
+            b["obj_pos"][i] = d.xpos[ob]
+            b["obj_quat"][i] = d.xquat[ob]
+            b["obj_cvel"][i] = d.cvel[ob]
+            b["obj_com"][i] = d.subtree_com[ob]
+        b["flags"][i] = contact_flags(d, sc.geom_class)
+
+    def gather(self, refresh: bool = True) -> BatchState:
+        """Batch state of all scenes (world frame); ``refresh=False`` reuses buffers the workers filled."""
+        if refresh:
+            for i in range(self.n):
+                self._gather_env(i)
+        b = self._buf
+        bp, cv, com = b["body_pos"], b["cvel"], b["com"]
+        op, ocv, ocom, fl = b["obj_pos"], b["obj_cvel"], b["obj_com"], b["flags"]
+        ang = cv[..., :3]
+        lin = cv[..., 3:] + np.cross(ang, bp - com[:, None])
+        o_ang = ocv[:, :3]
+        o_lin = ocv[:, 3:] + np.cross(o_ang, op - ocom)
+        return BatchState(
+            body_pos=bp.copy(), body_quat=b["body_quat"].copy(), body_linvel=lin, body_angvel=ang.copy(),
+            joint_pos=b["joint_pos"].copy(), joint_vel=b["joint_vel"].copy(), obj_pos=op.copy(),
+            obj_quat=b["obj_quat"].copy(), obj_linvel=o_lin, obj_angvel=o_ang.copy(), contacts=fl[:, :2].copy(),
+            floor_contact=fl[:, 2].copy(), power=b["power"].copy(),
+        )
+
+    def context(self) -> TaskContext:
+        return TaskContext(goal=self.goal, extents=self.extents, corners=self.corners, top_height=self.top_height)
+
+    def observe(self, state: BatchState) -> np.ndarray:
+        """(N, obs_dim) float32: proprioception (223) + task observation."""
+        prop = humanoid_obs(state.body_pos, state.body_quat, state.body_linvel, state.body_angvel)
+        return np.concatenate([prop, self.task.task_obs(state, self.context())], 1)
+
+    def amp(self, state: BatchState) -> np.ndarray:
+        return amp_features(state.body_pos, state.body_quat, state.body_linvel, state.body_angvel,
+                            state.joint_pos, state.joint_vel)
+
+    # ------------------------------------------------------------------ step
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        """Advance all envs one control step; auto-resets finished envs (SB3 semantics)."""
+        actions = np.clip(np.asarray(actions, np.float64).reshape(self.n, self.num_actions), -1.0, 1.0)
+        prev = self.state
+        if self.record_episodes:
+            self._record(prev, actions)
+        self.physics(self.spec.actions_to_ctrl(actions, self.sim.action_scale))
+        self.last_actions = actions.astype(np.float32)
+        self.frame += 1
+        state = self.gather(refresh=False)
+        ctx = self.context()
+        obs = self.observe(state)
+        amp = self.amp(state)
+        task_r, _terms = self.task.reward(state, ctx)
+        reward = task_r - self.task_cfg.power_coef * state.power
+        success = self.task.success(state, ctx)
+        self.ep_success |= success
+        head_low = state.body_pos[:, 2, 2] < self.task_cfg.fall_height
+        fell = ((state.floor_contact & (self.frame > self.task_cfg.fall_grace_frames)) | head_low)
+        timeout = self.frame >= self.task_cfg.episode_frames
+        done = fell | timeout
+        if self.task_cfg.terminate_on_success:
+            done |= success
+        self.ep_return += reward
+        infos: list[dict[str, Any]] = []
+        for i in range(self.n):
+            info = {"amp_obs": amp[i], "task_reward": float(task_r[i]), "power": float(state.power[i]),
+                    "success": bool(success[i]), "fell": bool(fell[i]), "contacts": state.contacts[i].copy()}
+            if done[i]:
+                info["terminal_observation"] = obs[i].copy()
+                info["terminal_amp_obs"] = amp[i].copy()
+                info["TimeLimit.truncated"] = bool(timeout[i] and not fell[i])
+                info["episode"] = {"r": float(self.ep_return[i]), "l": int(self.frame[i]),
+                                   "success": bool(self.ep_success[i])}
+                if self.record_episodes:
+                    self._finish_episode(i, fell=bool(fell[i]))
+            infos.append(info)
+        done_idx = np.flatnonzero(done)
+        if len(done_idx):
+            for i in done_idx:
+                self.reset_env(int(i))
+                self._gather_env(int(i))
+            fresh = self.gather(refresh=False)
+            obs_new = self.observe(fresh)
+            amp_new = self.amp(fresh)
+            obs[done_idx] = obs_new[done_idx]
+            amp[done_idx] = amp_new[done_idx]
+            state = _merge_state(state, fresh, done_idx)
+        self.state = state
+        self.last_amp_obs = amp
+        return obs, reward.astype(np.float32), done, infos
+
+    # ------------------------------------------------------------------ recording
+    def _record(self, state: BatchState, actions: np.ndarray) -> None:
+        for i in range(self.n):
+            self._frames[i].append({
+                "body_pos": state.body_pos[i], "body_quat": state.body_quat[i], "body_linvel": state.body_linvel[i],
+                "body_angvel": state.body_angvel[i], "actions": actions[i], "obj_pos": state.obj_pos[i],
+                "obj_quat": state.obj_quat[i], "contacts": state.contacts[i],
+            })
+
+    def _finish_episode(self, i: int, fell: bool) -> None:
+        frames = self._frames[i]
+        if not frames:
+            return
+        arrays = {k: np.stack([f[k] for f in frames]) for k in frames[0]}
+        self.completed_episodes.append(EpisodeRecord(
+            **arrays, task=self.task.name, object_id=self.objects[self.obj_index[i]].object_id, text=self.task.text,
+            success=bool(self.ep_success[i]), fell=fell, seed=int(self.episode_seed[i]),
+            figures={"return": float(self.ep_return[i]), "frames": float(len(frames))},
+            object_params=self.object_params[i], goal=self.goal[i], fps=float(self.sim.control_hz),
+        ))
+        self._frames[i] = []
+
+    def pop_episodes(self) -> list[EpisodeRecord]:
+        """Finished recorded episodes since the last call."""
+        out, self.completed_episodes = self.completed_episodes, []
+        return out
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+
+
+def _merge_state(a: BatchState, b: BatchState, idx: np.ndarray) -> BatchState:
+    out = {}
+    for name in a.__dataclass_fields__:
+        x = getattr(a, name).copy()
+        x[idx] = getattr(b, name)[idx]
+        out[name] = x
+    return BatchState(**out)
+
+
+class HOIVecEnv(VecEnv):
+    """stable-baselines3 VecEnv over :class:`BatchedHOISim` (Box(-1, 1) actions, float32 obs)."""
+
+    render_mode = None
+
+    def __init__(self, sim: BatchedHOISim) -> None:
+        self.sim = sim
+        obs_space = gym.spaces.Box(-np.inf, np.inf, (sim.obs_dim,), np.float32)
+        act_space = gym.spaces.Box(-1.0, 1.0, (sim.num_actions,), np.float32)
+        super().__init__(sim.n, obs_space, act_space)
+        self._actions: np.ndarray | None = None
+
+    @property
+    def amp_obs_dim(self) -> int:
+        return self.sim.amp_dim
+
+    @property
+    def last_amp_obs(self) -> np.ndarray:
+        """(N, amp_dim) AMP features of the frames the last returned observations describe."""
+        return self.sim.last_amp_obs
+
+    def set_reset_state_fn(self, fn: ResetStateFn | None, rsi_prob: float | None = None) -> None:
+        """Install a reference-state-initialisation sampler (e.g. ``ReferenceMotion.sample_state``)."""
+        self.sim.reset_state_fn = fn
+        if rsi_prob is not None:
+            self.sim.task_cfg = self.sim.task_cfg.model_copy(update={"rsi_prob": float(rsi_prob)})
+
+    def reset(self) -> np.ndarray:
+        if any(s is not None for s in self._seeds):
+            first = next(s for s in self._seeds if s is not None)
+            self.sim.seed(int(first))
+        self._reset_seeds()
+        self._reset_options()
+        return self.sim.reset()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
+
+    def step_wait(self):
+        if self._actions is None:
+            raise RuntimeError("step_wait() called without step_async(actions)")
+        obs, rew, done, infos = self.sim.step(self._actions)
+        self._actions = None
+        return obs, rew, done, infos
+
+    def close(self) -> None:
+        self.sim.close()
+
+    def _indices(self, indices) -> list[int]:
+        if indices is None:
+            return list(range(self.num_envs))
+        if isinstance(indices, int):
+            return [indices]
+        return list(indices)
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        target = self if attr_name in ("render_mode",) or not hasattr(self.sim, attr_name) else self.sim
+        return [getattr(target, attr_name) for _ in self._indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        setattr(self.sim, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
+        fn = getattr(self.sim, method_name)
+        return [fn(*method_args, **method_kwargs) for _ in self._indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False for _ in self._indices(indices)]
+
+    def get_images(self) -> list[None]:
+        return [None] * self.num_envs
+
+
+class HOIEnv(gym.Env):
+    """Gymnasium single-scene env (same task/obs/reward as the VecEnv, no auto-reset)."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, task: str = "carry", objects: Sequence[Any] | str | None = None, sim: SimConfig | None = None,
+                 task_config: TaskConfig | None = None, reset_state_fn: ResetStateFn | None = None) -> None:
+        cfg = (sim or SimConfig()).model_copy(update={"physics_backend": "serial"})
+        self.core = BatchedHOISim(task, 1, objects, cfg, task_config, seed=0, reset_state_fn=reset_state_fn)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (self.core.obs_dim,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (self.core.num_actions,), np.float32)
+        self._needs_reset = True
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self.core.seed(seed)
+        self.core.reset_env(0)
+        self.core.state = self.core.gather()
+        self.core.last_amp_obs = self.core.amp(self.core.state)
+        self._needs_reset = False
+        obs = self.core.observe(self.core.state)[0]
+        return obs, {"amp_obs": self.core.last_amp_obs[0]}
+
+    def step(self, action):
+        if self._needs_reset:
+            raise RuntimeError("HOIEnv.step() before reset(); call env.reset() first")
+        core = self.core
+        # run one step without the core's auto-reset: temporarily remember the finished state
+        obs, rew, done, infos = core.step(np.asarray(action)[None])
+        info = infos[0]
+        terminated = bool(done[0]) and not info.get("TimeLimit.truncated", False)
+        truncated = bool(done[0]) and info.get("TimeLimit.truncated", False)
+        if done[0]:
+            obs = info["terminal_observation"][None]
+            self._needs_reset = True
+        return obs[0], float(rew[0]), terminated, truncated, info
+
+
+def make_vec_env(task: str, n_envs: int, objects: Sequence[Any] | str | None = None, sim: SimConfig | None = None,
+                 task_config: TaskConfig | None = None, seed: int = 0, reset_state_fn: ResetStateFn | None = None,
+                 record_episodes: bool = False) -> HOIVecEnv:
+    """SB3 VecEnv of ``n_envs`` scenes of ``task`` ("carry"|"sit"|"climb").
+
+    ``objects``: list of ``SceneObject``/``ObjectAsset``/catalog dicts, a path to an ``objects``
+    artifact, or None for the built-in fallback set.
+    """
+    return HOIVecEnv(BatchedHOISim(task, n_envs, objects, sim, task_config, seed, reset_state_fn, record_episodes))
+
+
+def make_env(task: str = "carry", **kwargs) -> HOIEnv:
+    return HOIEnv(task, **kwargs)
+
+
+__all__ = ["BatchedHOISim", "HOIVecEnv", "HOIEnv", "make_vec_env", "make_env", "ResetStateFn"]
