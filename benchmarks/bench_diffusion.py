@@ -1,7 +1,9 @@
 """Benchmark: diffusion training steps/s (fp32 vs bf16 autocast), seconds per 120-frame sample
-DDPM-1000 vs DDIM-50 (same run), and metric evaluation time.
+DDPM-1000 vs DDIM-50 (same run, smoke and paper model sizes), and metric evaluation time per window
+(``padhoi.diffusion.evaluation.score_window`` on the real OMOMO box's grid SDF and a procedural box).
 
-Usage: python benchmarks/bench_diffusion.py [--size smoke|paper] [--batch 8] [--threads 2] [--device cpu]
+Usage: python benchmarks/bench_diffusion.py [--sizes smoke,paper] [--threads 2] [--device cpu]
+           [--paper-samples 1] [--hand-vertices]
 """
 
 from __future__ import annotations
@@ -17,23 +19,29 @@ from padhoi.diffusion.modeling_diffusion import HOIDenoiser, count_parameters
 from padhoi.diffusion.sampling import HOISampler, Normalizer
 from padhoi.diffusion.schedule import CosineSchedule
 from padhoi.diffusion.train import diffusion_loss
-from padhoi.metrics import (contact_scores, foot_sliding, hand_contact, hand_penetration, hand_signed_distance, mpjpe,
-                            object_orientation_error)
 
+# model sizes and training micro-batch of the profiles (configs/smoke.toml, DESIGN.md §7)
 SIZES = {
-    "smoke": dict(d_model=64, num_layers=2, num_heads=2, head_dim=32, ff_dim=128, bps_hidden=64, bps_dim=32, dropout=0.0),
-    "paper": dict(),
+    "smoke": (dict(d_model=64, num_layers=2, num_heads=2, head_dim=32, ff_dim=128, bps_hidden=64, bps_dim=32, dropout=0.0), 8),
+    "paper": (dict(), 32),
 }
 
 
-def bench_train(cfg, batch, device, dtype, steps=5):
+def _sync(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize()
+
+
+def bench_train(cfg: DenoiserConfig, batch: int, device: torch.device, dtype: torch.dtype | None, steps: int) -> float:
+    """Optimiser steps/s of one micro-batch (120-frame windows, 216-d) with Adam."""
     model = HOIDenoiser(cfg).to(device)
     opt = torch.optim.Adam(model.parameters(), 2e-4)
     sched = CosineSchedule(ScheduleConfig())
     x0 = torch.randn(batch, 120, 216, device=device)
     mask = torch.zeros_like(x0, dtype=torch.bool)
     mask[:, 0] = True
-    bps, text, lengths = torch.randn(batch, 1024, 3, device=device), torch.randn(batch, 384, device=device), torch.full((batch,), 120, device=device)
+    bps, text = torch.randn(batch, 1024, 3, device=device), torch.randn(batch, 384, device=device)
+    lengths = torch.full((batch,), 120, device=device)
 
     def step():
         opt.zero_grad()
@@ -43,75 +51,105 @@ def bench_train(cfg, batch, device, dtype, steps=5):
         opt.step()
 
     step()
-    if device.type == "cuda":
-        torch.cuda.synchronize()
+    _sync(device)
     t0 = time.perf_counter()
     for _ in range(steps):
         step()
-    if device.type == "cuda":
-        torch.cuda.synchronize()
-    return steps / (time.perf_counter() - t0), count_parameters(model)
+    _sync(device)
+    return steps / (time.perf_counter() - t0)
 
 
-def bench_sampling(cfg, device, ddpm_steps=1000, ddim_steps=50, batch=1):
-    model = HOIDenoiser(cfg)
-    sampler = HOISampler(model, Normalizer(np.zeros(216), np.ones(216)), ScheduleConfig(num_steps=ddpm_steps), device)
-    known = np.zeros((batch, 120, 216), np.float32)
-    mask = np.zeros_like(known, bool)
-    mask[:, 0] = True
-    args = (known, mask, np.zeros((batch, 1024, 3)), np.zeros((batch, 384)))
-    sampler.sample(*args, method="ddim", steps=2)  # warm-up
+def bench_sampling(cfg: DenoiserConfig, device: torch.device, runs: list[tuple[str, str, int, int]]) -> dict[str, float]:
+    """Seconds per 120-frame sample for (label, method, steps, batch) runs with a 1,000-step schedule."""
+    sampler = HOISampler(HOIDenoiser(cfg), Normalizer(np.zeros(216), np.ones(216)), ScheduleConfig(num_steps=1000), device)
     out = {}
-    for name, method, steps in (("DDPM-1000", "ddpm", ddpm_steps), (f"DDIM-{ddim_steps}", "ddim", ddim_steps)):
+    for label, method, steps, batch in runs:
+        known = np.zeros((batch, 120, 216), np.float32)
+        mask = np.zeros_like(known, bool)
+        mask[:, 0] = True
+        args = (known, mask, np.zeros((batch, 1024, 3)), np.zeros((batch, 384)))
+        sampler.sample(*args, method="ddim", steps=2)  # warm-up at this batch size
+        _sync(device)
         t0 = time.perf_counter()
         sampler.sample(*args, method=method, steps=steps)
-        out[name] = (time.perf_counter() - t0) / batch
+        _sync(device)
+        out[label] = (time.perf_counter() - t0) / batch
     return out
 
 
-def bench_metrics(windows=64):
+def bench_metrics(windows: int = 32, hand_vertices: bool = False) -> dict[str, float]:
+    """Seconds per 120-frame window of ``score_window`` (all CHOIS metrics) on real object SDFs."""
+    from padhoi.dataset.features import condition_mask
+    from padhoi.diffusion.evaluation import score_window
+    from padhoi.diffusion.long_horizon import features_to_smpl_params
+    from padhoi.objects import ObjectsConfig, build_library
+
+    lib = build_library(ObjectsConfig.model_validate({"boxes": {"count": 1}, "tables": {"count": 0}, "chairs": {"count": 0},
+                                                      "platforms": {"count": 0}, "bps_surface_samples": 2000}))
+    sdf = lambda oid, p: np.asarray(lib[oid].sdf(p), np.float64)  # noqa: E731
     rng = np.random.default_rng(0)
-    sdf = lambda p: np.linalg.norm(np.maximum(np.abs(p) - 0.2, 0), axis=-1) + np.minimum((np.abs(p) - 0.2).max(-1), 0)  # noqa: E731
-    eye = np.tile(np.eye(3), (120, 1, 1))
-    t_obj = rng.normal(size=(120, 3))
-    joints = [rng.normal(size=(120, 24, 3)) for _ in range(windows)]
-    verts = rng.normal(size=(120, 1400, 3))  # ~ two SMPL-size hand vertex sets
-    t0 = time.perf_counter()
-    for j in joints:
-        c = hand_contact(hand_signed_distance(j, t_obj, eye, sdf))
-        contact_scores(c, c)
-        mpjpe(j, j)
-        foot_sliding(j)
-        object_orientation_error(eye, eye)
-    per_window_joint = (time.perf_counter() - t0) / windows
-    t0 = time.perf_counter()
-    for _ in range(5):
-        hand_penetration(verts, t_obj, eye, sdf)
-    per_window_phand = (time.perf_counter() - t0) / 5
-    return per_window_joint, per_window_phand
+    from padhoi.geometry.rotations import matrix_to_rot6d
+
+    def window() -> np.ndarray:
+        f = np.zeros((120, 216), np.float32)
+        f[:, 0:3] = rng.normal(scale=0.3, size=(120, 3)) + [0.5, 0, 0.4]
+        f[:, 3:12] = np.eye(3).reshape(-1)
+        f[:, 12:84] = (rng.normal(scale=0.3, size=(120, 24, 3)) + [0, 0, 0.9]).reshape(120, -1)
+        f[:, 84:216] = np.tile(matrix_to_rot6d(np.eye(3)), (120, 22))
+        return f
+
+    mask = condition_mask(120, 120, 216)
+    out = {}
+    for oid, label in ((lib.ids[0], "procedural box (box-union SDF)"), ("omomo_largebox", "OMOMO large box (grid SDF)")):
+        pairs = [(window(), window()) for _ in range(windows)]
+        t0 = time.perf_counter()
+        for p, g in pairs:
+            score_window(p, g, mask, 120, oid, sdf)
+        out[f"score_window, {label}, P_hand on hand joints"] = (time.perf_counter() - t0) / windows
+    if hand_vertices:
+        from padhoi.body.configuration_body import BodyConfig
+        from padhoi.diffusion.stage import _hand_vertex_fn
+
+        t0 = time.perf_counter()
+        verts = _hand_vertex_fn(BodyConfig())
+        out["body model load (anny, warm cache)"] = time.perf_counter() - t0
+        pairs = [(window(), window()) for _ in range(4)]
+        t0 = time.perf_counter()
+        for p, g in pairs:
+            score_window(p, g, mask, 120, "omomo_largebox", sdf, hand_vertices=verts)
+        out["score_window, OMOMO large box, P_hand on skinned hand vertices"] = (time.perf_counter() - t0) / len(pairs)
+        features_to_smpl_params(pairs[0][0])
+    return out
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--size", default="paper", choices=list(SIZES))
-    ap.add_argument("--batch", type=int, default=32)
+    ap.add_argument("--sizes", default="smoke,paper", help="comma list of " + ",".join(SIZES))
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--device", default="cpu")
-    ap.add_argument("--ddpm-steps", type=int, default=1000)
+    ap.add_argument("--paper-samples", type=int, default=1, help="DDPM-1000 samples at the paper size (each ~minutes on CPU)")
+    ap.add_argument("--hand-vertices", action="store_true", help="also time P_hand on anny hand vertices")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     device = torch.device(args.device)
-    cfg = DenoiserConfig(**SIZES[args.size])
-    print(f"device={device} threads={args.threads} size={args.size} batch={args.batch}")
-    print("| measurement | value |\n|---|---:|")
-    for label, dtype in (("fp32", None), ("bf16 autocast", torch.bfloat16)):
-        sps, n = bench_train(cfg, args.batch, device, dtype)
-        print(f"| train steps/s ({label}, batch {args.batch}, {n / 1e6:.1f}M params) | {sps:.3f} |")
-    for name, sec in bench_sampling(cfg, device, args.ddpm_steps).items():
-        print(f"| s per 120-frame sample, {name} (batch 1) | {sec:.2f} |")
-    j, p = bench_metrics()
-    print(f"| metrics per 120-frame window, joint-based (contact, MPJPE, FS, O_obj) | {j * 1e3:.2f} ms |")
-    print(f"| P_hand per 120-frame window (1,400 hand vertices, box SDF) | {p * 1e3:.1f} ms |")
+    print(f"device={device} threads={args.threads} torch={torch.__version__} cpu_capability={torch.backends.cpu.get_cpu_capability()}")
+    print("| size | measurement | value |\n|---|---|---:|")
+    for size in args.sizes.split(","):
+        kw, batch = SIZES[size]
+        cfg = DenoiserConfig(**kw)
+        n = count_parameters(HOIDenoiser(cfg))
+        steps = 20 if size == "smoke" else 4
+        for label, dtype in (("fp32", None), ("bf16 autocast", torch.bfloat16)):
+            sps = bench_train(cfg, batch, device, dtype, steps)
+            print(f"| {size} ({n / 1e6:.2f}M params) | train steps/s, {label}, micro-batch {batch} | {sps:.2f} |", flush=True)
+        nb = 1 if size == "smoke" else args.paper_samples
+        runs = [("DDPM-1000, batch %d" % nb, "ddpm", 1000, nb), ("DDIM-50, batch %d" % nb, "ddim", 50, nb)]
+        if size == "smoke":
+            runs.append(("DDIM-50, batch 16", "ddim", 50, 16))
+        for label, sec in bench_sampling(cfg, device, runs).items():
+            print(f"| {size} | s per 120-frame sample, {label} | {sec:.3f} |", flush=True)
+    for label, sec in bench_metrics(hand_vertices=args.hand_vertices).items():
+        print(f"| – | {label} | {sec * 1e3:.1f} ms |")
 
 
 if __name__ == "__main__":

@@ -67,7 +67,7 @@ def _stage_table(rows: list[dict], title: str) -> Table:
 
 @app.command()
 def run(
-    flow_name: Annotated[str, typer.Argument(help="Flow: full | objects | dataset | diffusion | evaluate.")] = "full",
+    flow_name: Annotated[str, typer.Argument(help="Flow: full | objects | rollouts | retarget-eval | dataset | diffusion | evaluate.")] = "full",
     config: ConfigOpt = "smoke",
     set_: SetOpt = None,
 ) -> None:

@@ -14,6 +14,7 @@ from typing import Any
 from prefect import flow, get_run_logger
 from prefect.artifacts import create_markdown_artifact, create_table_artifact
 
+from flows.reports import publish_stage_reports
 from flows.runners import make_task_runner
 from flows.tasks import configure_task_storage, stage_finalize_task, stage_part_task, stage_task
 from padhoi.pipeline import PadhoiConfig, Pipeline, load_config, stage_order
@@ -26,6 +27,8 @@ FLOW_TARGETS: dict[str, tuple[str, ...] | None] = {
     "dataset": ("shards",),
     "diffusion": ("diffusion",),
     "evaluate": ("evaluate",),
+    "retarget-eval": ("retarget_eval",),
+    "rollouts": ("rollouts",),
 }
 
 
@@ -82,6 +85,11 @@ def execute(config: PadhoiConfig, targets: list[str] | None) -> list[dict[str, A
             "figures": _figure_summary(man.figures),
         })
         logger.info("stage %-12s %-8s %s %s", name, status, ref.key[:12], rows[-1]["figures"])
+        if status == "computed":
+            try:
+                publish_stage_reports(name, pipe.store.open_local(ref, verify=False))
+            except Exception as exc:  # UI niceties never fail a run
+                logger.warning("stage %s: could not publish reports: %s", name, exc)
     pipe.store.record_run(f"{config.profile}-{started_utc.strftime('%Y%m%dT%H%M%S%f')}", refs,
                           {"profile": config.profile, "statuses": states})
     try:

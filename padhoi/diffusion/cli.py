@@ -1,8 +1,14 @@
 """``padhoi generate``: long-horizon HOI generation for an object, text and object waypoints.
 
+``--object`` is an object id of the objects artifact (``--objects``) or a mesh file of an unseen
+object, turned into an asset by ``padhoi.objects.asset_from_mesh`` with the library's BPS basis
+(``bps_basis.npy``; without ``--objects`` the default-seed basis ``make_bps_basis()``, which is what
+the objects stage uses with default settings).
+
 Writes ``<out>/sequence.npz`` (SMPL-22 params: ``root_trans`` (pelvis, m), ``root_rot`` wxyz,
 ``local_rot (N, 21, 4)`` wxyz, ``joints (N, 24, 3)``, object ``obj_trans``/``obj_rot`` wxyz, ``fps``,
-window starts, seam statistics), ``<out>/summary.json`` and ``<out>/video.mp4``.
+window starts, seam statistics), ``<out>/summary.json`` and ``<out>/video.mp4`` (``padhoi.viz``
+stick figure with the object's oriented box).
 """
 
 from __future__ import annotations
@@ -10,10 +16,18 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import typer
 
+if TYPE_CHECKING:
+    from padhoi.objects import ObjectAsset
+
 app = typer.Typer(help="HOI diffusion: generation.", no_args_is_help=True)
+
+MESH_SUFFIXES = (".obj", ".ply", ".stl", ".glb", ".off")
+MESH_SDF_RESOLUTION = 32  # grid SDF of a new mesh: generation reads only its BPS and extents, so keep it cheap
 
 
 def parse_waypoints(text: str) -> np.ndarray:
@@ -27,87 +41,78 @@ def parse_waypoints(text: str) -> np.ndarray:
     return np.asarray(pts, np.float32)
 
 
-def resolve_object(obj: str, objects_dir: Path | None) -> tuple[np.ndarray, float, str]:
-    """``--object`` id (looked up in the objects artifact) or mesh path → (BPS (1024, 3), rest height z (m), name)."""
+def default_bps_basis() -> np.ndarray:
+    """The BPS basis the ``objects`` stage builds with its default settings ``(1024, 3)``."""
+    from padhoi.objects import ObjectsConfig, make_bps_basis
+
+    cfg = ObjectsConfig()
+    return make_bps_basis(cfg.bps_points, cfg.bps_radius, cfg.bps_seed)
+
+
+def resolve_object(obj: str, objects_dir: Path | None) -> ObjectAsset:
+    """``--object`` id (looked up in the objects artifact) or mesh path (new asset, library BPS basis)."""
+    from padhoi.objects import asset_from_mesh, load_library
+
+    library = load_library(objects_dir) if objects_dir is not None else None
     path = Path(obj)
-    if path.suffix.lower() in (".obj", ".ply", ".stl", ".glb", ".off") :
-        if not path.exists():
+    if path.suffix.lower() in MESH_SUFFIXES:
+        if not path.is_file():
             raise typer.BadParameter(f"--object {obj}: mesh file not found")
-        import trimesh
-
-        mesh = trimesh.load(path, force="mesh")
-        mesh.apply_translation(-mesh.bounds.mean(0))  # object frame: AABB centre at the origin
-        try:
-            from padhoi.objects import bps_features  # type: ignore[attr-defined]
-        except ImportError:
-            raise typer.BadParameter("--object <mesh> needs padhoi.objects.bps_features (objects component); "
-                                     "pass an object id with --objects instead") from None
-        basis = None
-        if objects_dir is not None and (objects_dir / "bps_basis.npy").exists():
-            basis = np.load(objects_dir / "bps_basis.npy")
-        bps = bps_features(mesh, basis) if basis is not None else bps_features(mesh)
-        return np.asarray(bps, np.float32), float(mesh.extents[2] / 2), path.stem
-    if objects_dir is None:
-        raise typer.BadParameter(f"--object {obj!r} is an id: pass --objects <objects artifact dir> (or a mesh path)")
-    from padhoi.dataset.build import load_object_table
-
-    table = load_object_table(objects_dir)
-    if obj not in table.ids:
-        raise typer.BadParameter(f"--object {obj!r} not in {objects_dir}/catalog.json; known: {table.ids[:10]}...")
-    catalog = json.loads((objects_dir / "catalog.json").read_text())
-    entries = catalog["objects"] if isinstance(catalog, dict) else catalog
-    extents = next(e for e in entries if str(e["object_id"]) == obj).get("extents", [0, 0, 0.4])
-    return table.bps[table.index(obj)], float(extents[2]) / 2, obj
+        if library is not None:
+            return library.new_asset(path, grid_resolution=MESH_SDF_RESOLUTION)
+        return asset_from_mesh(path, default_bps_basis(), grid_resolution=MESH_SDF_RESOLUTION)
+    if library is None:
+        raise typer.BadParameter(f"--object {obj!r} is an id: pass --objects <objects artifact dir> (or a mesh path "
+                                 f"ending in one of {', '.join(MESH_SUFFIXES)})")
+    if obj not in library:
+        raise typer.BadParameter(f"--object {obj!r} not in {objects_dir}/catalog.json; known: {library.ids[:10]}...")
+    return library[obj]
 
 
-def write_skeleton_video(joints: np.ndarray, obj_trans: np.ndarray, path: Path, fps: float = 30.0) -> Path:
-    """Video of the skeleton + object centre: ``padhoi.viz`` when present, else a matplotlib stick figure."""
-    try:
-        from padhoi.viz.video import render_skeleton_video  # type: ignore[attr-defined]
+def render_generation_video(params: dict[str, np.ndarray], asset: ObjectAsset, path: Path, title: str = "",
+                            stride: int = 1, size_px: int = 400) -> Path:
+    """Stick-figure video (``padhoi.viz``) of generated SMPL params with the object as its oriented box
+    (object-frame AABB = ``asset.extents``); every ``stride``-th frame at ``fps / stride``."""
+    from padhoi.viz.skeleton import render_skeleton_frames
+    from padhoi.viz.video import write_video
 
-        return Path(render_skeleton_video(joints, path, fps=fps, object_positions=obj_trans))
-    except (ImportError, TypeError):
-        pass
-    import imageio.v2 as imageio
-    import matplotlib
+    sl = slice(None, None, max(1, stride))
+    contacts = params["contacts"][sl, :2] > 0.5 if "contacts" in params else None
+    frames = render_skeleton_frames(params["joints"][sl], "smpl22", obj_trans=params["obj_trans"][sl],
+                                    obj_rot=params["obj_rot"][sl], obj_half_extents=np.asarray(asset.extents) / 2,
+                                    contacts=contacts, title=title, size_px=size_px, follow=False)
+    return write_video(frames, path, fps=float(params["fps"]) / max(1, stride))
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    from padhoi.body.constants import SMPL_PARENTS
+def start_state(template: np.ndarray, object_xy: np.ndarray, rest_height: float) -> np.ndarray:
+    """World frame-0 features ``(216,)``: the training template's human pose (canonical: pelvis at the
+    origin facing +X) moved rigidly so that the object, upright (identity rotation) at ``rest_height``,
+    sits at ``object_xy`` with the template's human-to-object offset."""
+    from padhoi.dataset.features import FEATURE_DIM, OBJ_ROT, OBJ_TRANS, OBJ_XY, decanonicalize
 
-    lo, hi = joints.reshape(-1, 3).min(0) - 0.5, joints.reshape(-1, 3).max(0) + 0.5
-    fig = plt.figure(figsize=(4, 4), dpi=80)
-    ax = fig.add_subplot(projection="3d")
-    path = path.with_suffix(".mp4")
-    with imageio.get_writer(path, fps=fps, macro_block_size=1) as w:
-        for t in range(0, len(joints), 2):
-            ax.cla()
-            ax.set_xlim(lo[0], hi[0]); ax.set_ylim(lo[1], hi[1]); ax.set_zlim(0, max(hi[2], 2.0))  # noqa: E702
-            for j, p in enumerate(SMPL_PARENTS):
-                if p >= 0:
-                    ax.plot(*zip(joints[t, j], joints[t, p]), color="tab:blue")
-            ax.scatter(*obj_trans[t], color="tab:orange", s=60)
-            fig.canvas.draw()
-            w.append_data(np.asarray(fig.canvas.buffer_rgba())[..., :3])
-    plt.close(fig)
-    return path
+    frame = np.asarray(template[:FEATURE_DIM], np.float64).copy()
+    shift = np.asarray(object_xy, np.float64) - frame[OBJ_XY]
+    world = decanonicalize(frame[None], np.array([0.0, shift[0], shift[1]]))[0]
+    world[OBJ_TRANS] = [object_xy[0], object_xy[1], rest_height]
+    world[OBJ_ROT] = np.eye(3).reshape(-1)
+    return world.astype(np.float32)
 
 
 @app.command()
 def generate(
-    object: str = typer.Option(..., "--object", help="Object id (from --objects) or a mesh path (.obj/.ply/.stl)."),
+    object: str = typer.Option(..., "--object", help="Object id (from --objects) or a mesh path (.obj/.ply/.stl/.glb/.off)."),
     text: str = typer.Option(..., "--text", help="Prompt; several segments separated by '|' are spread over the frames."),
     waypoints: str = typer.Option(..., "--waypoints", help="Object xy waypoints 'x,y;x,y;...' (m, world); first = start."),
     frames: int = typer.Option(300, "--frames", min=2, help="Total frames (30 fps)."),
     out: Path = typer.Option(..., "--out", help="Output folder."),
     model: Path = typer.Option(..., "--model", help="Diffusion artifact folder (the 'diffusion' stage)."),
-    objects: Path | None = typer.Option(None, "--objects", help="Objects artifact folder (for object ids)."),
+    objects: Path | None = typer.Option(None, "--objects", help="Objects artifact folder (ids; BPS basis for meshes)."),
     method: str = typer.Option("ddim", "--method", help="'ddim' or 'ddpm'."),
     steps: int = typer.Option(50, "--steps", min=1, help="DDIM steps."),
     seed: int = typer.Option(0, "--seed"),
     device: str = typer.Option("auto", "--device"),
     video: bool = typer.Option(True, "--video/--no-video"),
+    video_stride: int = typer.Option(2, "--video-stride", min=1, help="Render every n-th frame (video at 30/n fps)."),
 ) -> None:
     """Generate a long-horizon interaction window by window and stitch it in the world frame."""
     import torch
@@ -119,28 +124,34 @@ def generate(
     if method not in ("ddim", "ddpm"):
         raise typer.BadParameter(f"--method {method!r}: use 'ddim' or 'ddpm'")
     trained = load_trained(model, device)
-    bps, rest_z, name = resolve_object(object, objects)
+    asset = resolve_object(object, objects)
+    want = trained.config.model.bps_points
+    if asset.bps.shape != (want, 3):
+        raise typer.BadParameter(f"--object {object}: BPS has shape {asset.bps.shape} but the model expects ({want}, 3); "
+                                 "pass --objects with the objects artifact the model's dataset was built from")
     wps = parse_waypoints(waypoints)
-    start = trained.start_frame[:216].copy()  # canonical human start pose (facing +X at the origin)
-    start[0:3] = [wps[0, 0], wps[0, 1], rest_z]
-    start[3:12] = np.eye(3, dtype=np.float32).reshape(-1)
+    rest_z = asset.resting_height
+    start = start_state(trained.start_frame, wps[0], rest_z)
     k = len(wps)
     wp_frames = np.round(np.linspace(0, frames - 1, k)).astype(int)[1:-1] if k > 2 else np.zeros(0, int)
-    plan = LongHorizonPlan(frames=frames, start_frame=start, waypoint_frames=wp_frames, waypoint_xy=wps[1:-1] if k > 2 else np.zeros((0, 2)),
+    plan = LongHorizonPlan(frames=frames, start_frame=start, waypoint_frames=wp_frames,
+                           waypoint_xy=wps[1:-1] if k > 2 else np.zeros((0, 2)),
                            final_object_xyz=np.array([wps[-1, 0], wps[-1, 1], rest_z], np.float32),
-                           texts=[t.strip() for t in text.split("|") if t.strip()], bps=bps)
+                           texts=[t.strip() for t in text.split("|") if t.strip()], bps=asset.bps)
     res = generate_long_horizon(trained.sampler, trained.text.encode, plan, overlap=trained.config.sampling.overlap,
                                 method=method, steps=steps, seed=seed, progress=True)
     out.mkdir(parents=True, exist_ok=True)
     params = features_to_smpl_params(res.features)
     np.savez(out / "sequence.npz", **params, features=res.features, window_starts=np.array(res.starts),
-             boundary_jump=res.boundary_jump, within_max=res.within_max, object=np.array(name),
+             boundary_jump=res.boundary_jump, within_max=res.within_max, object=np.array(asset.object_id),
              texts=np.array(res.texts))
-    summary = {"frames": frames, "windows": len(res.starts), "window_starts": res.starts, "object": name,
+    summary = {"frames": frames, "windows": len(res.starts), "window_starts": res.starts, "overlap": res.overlap,
+               "object": asset.object_id, "object_source": asset.source, "object_extents_m": [float(v) for v in asset.extents],
                "max_joint_jump_at_seams_m": res.boundary_jump, "max_joint_jump_within_windows_m": res.within_max,
                "method": method, "steps": steps, "seed": seed}
     if video:
-        summary["video"] = str(write_skeleton_video(params["joints"], params["obj_trans"], out / "video.mp4"))
+        title = f"{asset.object_id}: {res.texts[0][:40]}"
+        summary["video"] = str(render_generation_video(params, asset, out / "video.mp4", title, video_stride))
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     typer.echo(json.dumps(summary, indent=2))
 

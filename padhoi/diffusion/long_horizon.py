@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from padhoi.body.constants import SMPL_PARENTS
 from padhoi.dataset.features import (
     FEATURE_DIM,
     JOINTS,
@@ -30,6 +29,7 @@ from padhoi.dataset.features import (
 )
 from padhoi.diffusion.sampling import HOISampler
 from padhoi.geometry.rotations import matrix_to_quat
+from padhoi.motion.loaders import smpl24_local_from_global
 
 
 @dataclass
@@ -169,12 +169,11 @@ def features_to_smpl_params(features: np.ndarray, fps: float = 30.0) -> dict[str
     """
     seq = features_to_sequence(np.asarray(features, np.float64))
     glob = seq["rot_mats"]  # (N, 22, 3, 3)
-    parents = np.asarray(SMPL_PARENTS[1:22])
-    local = np.einsum("njki,njkl->njil", glob[:, parents], glob[:, 1:22])
+    glob_q = matrix_to_quat(glob)
     out = {
         "root_trans": seq["joints"][:, 0].astype(np.float32),
-        "root_rot": matrix_to_quat(glob[:, 0]).astype(np.float32),
-        "local_rot": matrix_to_quat(local).astype(np.float32),
+        "root_rot": glob_q[:, 0].astype(np.float32),
+        "local_rot": smpl24_local_from_global(glob_q).astype(np.float32),
         "joints": seq["joints"].astype(np.float32),
         "global_rot": glob.astype(np.float32),
         "obj_trans": seq["obj_trans"].astype(np.float32),

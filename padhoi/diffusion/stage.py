@@ -49,31 +49,13 @@ def run_diffusion(ctx: StageContext) -> dict[str, Any]:
 
 
 def object_sdf_from_artifact(objects_dir: Path):
-    """``(object_id, points) -> φ`` from ``padhoi.objects.load_library``, else from catalog box primitives."""
-    try:
-        from padhoi.objects import load_library  # type: ignore[attr-defined]
+    """``(object_id, object-frame points (..., 3)) -> φ (...)`` [m] of the objects library (``padhoi.objects``)."""
+    from padhoi.dataset.build import library_sdf
 
-        lib = load_library(objects_dir)
-        return lambda oid, pts: np.asarray(lib[oid].sdf(pts), np.float64)
-    except (ImportError, ValueError, FileNotFoundError):  # no objects library (yet): catalog box primitives
-        from padhoi.objects.sdf import BoxUnionSDF
-
-        catalog = json.loads((objects_dir / "catalog.json").read_text())
-        entries = catalog["objects"] if isinstance(catalog, dict) else catalog
-        sdfs = {}
-        for e in entries:
-            prims = [p for p in e.get("primitives", []) if p.get("type") == "box"]
-            if prims:
-                sdfs[str(e["object_id"])] = BoxUnionSDF.from_quats(
-                    np.array([p["center"] for p in prims]), np.array([p["half_extents"] for p in prims]),
-                    np.array([p["quat"] for p in prims]))
-
-        def sdf(oid: str, pts: np.ndarray) -> np.ndarray:
-            if oid not in sdfs:
-                raise KeyError(f"object {oid!r} has no box primitives in {objects_dir}/catalog.json")
-            return np.asarray(sdfs[oid](pts), np.float64)
-
-        return sdf
+    sdf = library_sdf(objects_dir)
+    if sdf is None:
+        raise RuntimeError("evaluate: padhoi.objects is not importable; the object SDF comes from the objects library")
+    return sdf
 
 
 def _hand_vertex_fn(body_cfg):
@@ -132,7 +114,8 @@ DIFFUSION_STAGE = StageSpec(
 
 EVALUATE_STAGE = StageSpec(
     name="evaluate", schema_version=1, config_section="evaluate", upstream=("diffusion", "shards", "objects"),
-    code_modules=("padhoi.diffusion", "padhoi.metrics", "padhoi.dataset.loader", "padhoi.dataset.features"),
+    code_modules=("padhoi.diffusion", "padhoi.metrics", "padhoi.dataset.loader", "padhoi.dataset.features",
+                  "padhoi.objects.library", "padhoi.objects.sdf", "padhoi.body", "padhoi.motion.loaders"),
     run=run_evaluate, shared_sections=("body",),
     description="CHOIS metric table (seen / unseen held-out windows, one fixed-seed sample per window).",
 )

@@ -44,23 +44,30 @@ class ArmPose:
 
 
 class VertexSubset:
-    """Vertices ``ids`` — ``(S,)`` (same for every frame) or ``(T, K)`` (per frame) — prepared for skinning."""
+    """Vertices ``ids`` — ``(S,)`` (same for every frame) or ``(T, K)`` (per frame) — prepared for skinning.
+
+    Stored coordinate-major (``rest_t (3,S) | (T,3,K)``, ``weights_t (J,S) | (T,J,K)``) so that the
+    blend is one matrix product and the transform of the rest positions runs on contiguous rows."""
 
     def __init__(self, poser: "ArmPoser", ids: torch.Tensor) -> None:
         self.ids = ids.long()
         self.per_frame = ids.ndim == 2
-        self.rest = poser.rest_verts[self.ids]  # (S,3) | (T,K,3)
-        if poser.has_correctives:
-            self.weights = poser.weights[self.ids]  # all 22 joints: correctives move every vertex
-            self.static = None
+        rest = poser.rest_verts[self.ids]  # (S,3) | (T,K,3)
+        self.rest_t = rest.transpose(-1, -2).contiguous()
+        weights = poser.weights[self.ids]  # (S,22) | (T,K,22)
+        if poser.has_correctives:  # correctives move every vertex: blend all 22 joints every time
+            self.weights_t = weights.transpose(-1, -2).contiguous()
+            self.static_t = self.folded = None
         else:
-            self.weights = poser.weights[self.ids][..., poser.arm_cols]  # (S,8) | (T,K,8)
-            w_static = poser.weights[self.ids].clone()
+            self.weights_t = weights[..., poser.arm_cols].transpose(-1, -2).contiguous()  # (8,S) | (T,8,K)
+            # LBS folded into one product: x_i = Σ_{a,j} M[i, a·J+j] · (w_j r_a), r_3 = 1 (see _blend_matrix)
+            ones = torch.ones_like(self.rest_t[..., :1, :])
+            r_aug = torch.cat([self.rest_t, ones], -2)  # (4,S) | (T,4,K)
+            self.folded = (self.weights_t.unsqueeze(-3) * r_aug.unsqueeze(-2)).flatten(-3, -2)  # (4·8,S) | (T,4·8,K)
+            w_static = weights.clone()
             w_static[..., poser.arm_cols] = 0.0
-            t0 = poser.joints0[:, :NUM_SMPL_BODY_JOINTS] - (poser.grot0 @ poser.rest[:NUM_SMPL_BODY_JOINTS, :, None])[..., 0]
-            m0 = torch.cat([poser.grot0.flatten(-2), t0], -1)  # (T,22,12)
-            mv = torch.einsum("tkj,tjc->tkc" if self.per_frame else "kj,tjc->tkc", w_static, m0)
-            self.static = _apply_blended(mv, self.rest)
+            self.static_t = _lbs_t(self.rest_t, w_static.transpose(-1, -2), poser.joints0[:, :NUM_SMPL_BODY_JOINTS], poser.grot0,
+                                   poser.rest[:NUM_SMPL_BODY_JOINTS])
 
 
 class ArmPoser:
@@ -122,32 +129,44 @@ class ArmPoser:
 
     def skin(self, pose: ArmPose, subset: VertexSubset) -> torch.Tensor:
         """World positions ``(T, S, 3)`` / ``(T, K, 3)`` of ``subset`` in ``pose`` (equals ``body.skin`` there)."""
-        eq = "tkj,tjc->tkc" if subset.per_frame else "kj,tjc->tkc"
         if self.has_correctives:
             corr = self.body._pose_correctives(pose.local)  # (T,V,3)
             if subset.per_frame:
                 corr = torch.gather(corr, 1, subset.ids[..., None].expand(-1, -1, 3))
             else:
                 corr = corr[:, subset.ids]
-            rest = subset.rest + corr
-            return _lbs(rest, subset.weights, pose.joints[:, :NUM_SMPL_BODY_JOINTS], pose.global_rot, self.rest[:NUM_SMPL_BODY_JOINTS], eq)
-        moving = _lbs(subset.rest, subset.weights, pose.arm_trans, pose.arm_rot, self.rest[self.refined], eq)
-        return subset.static + moving
+            rest_t = subset.rest_t + corr.transpose(-1, -2)
+            out = _lbs_t(rest_t, subset.weights_t, pose.joints[:, :NUM_SMPL_BODY_JOINTS], pose.global_rot, self.rest[:NUM_SMPL_BODY_JOINTS])
+        else:
+            m = _blend_matrix(pose.arm_trans, pose.arm_rot, self.rest[self.refined])  # (T,3,4·8)
+            out = subset.static_t + m @ subset.folded
+        return out.transpose(-1, -2).contiguous()  # downstream reductions over xyz are slow on strided views
 
 
-def _lbs(rest: torch.Tensor, weights: torch.Tensor, joints: torch.Tensor, grot: torch.Tensor, rest_joints: torch.Tensor, eq: str) -> torch.Tensor:
-    """LBS over a joint subset: ``rest (T|·,S,3)``, ``weights (T|·,S,J)``, posed ``joints (T,J,3)``, ``grot (T,J,3,3)``."""
+def _blend_matrix(joints: torch.Tensor, grot: torch.Tensor, rest_joints: torch.Tensor) -> torch.Tensor:
+    """``M (T, 3, 4·J)`` with ``M[t, i, a·J + j] = G_j[i, a]`` (a < 3) and ``t_j[i]`` (a = 3), where
+    ``t_j = p_j − G_j J_j``: LBS of rest point r with weights w is ``M @ (w ⊗ [r, 1])``."""
+    trans = joints - (grot @ rest_joints[:, :, None])[..., 0]  # (T,J,3)
+    return torch.cat([grot.permute(0, 2, 3, 1), trans.transpose(1, 2)[:, :, None]], 2).flatten(2)
+
+
+def _lbs_t(rest_t: torch.Tensor, weights_t: torch.Tensor, joints: torch.Tensor, grot: torch.Tensor, rest_joints: torch.Tensor) -> torch.Tensor:
+    """Linear blend skinning over a joint subset, coordinate-major: ``rest_t (3,S) | (T,3,S)``,
+    ``weights_t (J,S) | (T,J,S)``, posed ``joints (T,J,3)``, ``grot (T,J,3,3)`` and rest ``rest_joints (J,3)``
+    → ``(T,3,S)``. Elementwise on contiguous rows: a bmm of millions of 3×3 @ 3×1 products is several
+    times slower on CPU, and ``unbind`` is cheap in backward (strided slices scatter into zeros)."""
+    t, j = joints.shape[:2]
     trans = joints - (grot @ rest_joints[:, :, None])[..., 0]
-    m = torch.cat([grot.flatten(-2), trans], -1)  # (T,J,12)
-    mv = torch.einsum(eq, weights, m)  # (T,S,12): blended [rotation rows | translation]
-    return _apply_blended(mv, rest)
-
-
-def _apply_blended(mv: torch.Tensor, rest: torch.Tensor) -> torch.Tensor:
-    """``mv (T,S,12)`` blended transforms applied to ``rest (T|·,S,3)``; elementwise (a bmm of
-    millions of 3×3 @ 3×1 products is several times slower on CPU)."""
-    x, y, z = rest[..., 0:1], rest[..., 1:2], rest[..., 2:3]
-    return mv[..., 0:9:3] * x + mv[..., 1:9:3] * y + mv[..., 2:9:3] * z + mv[..., 9:]
+    m = torch.cat([grot.transpose(-1, -2), trans[..., None, :]], -2).reshape(t, j, 12).transpose(1, 2)  # (T,12,J)
+    if weights_t.ndim == 2:  # one (T·12, J) @ (J, S) product (a broadcast matmul would run T small ones)
+        mv = (m.reshape(t * 12, j) @ weights_t).view(t, 12, -1)
+    else:
+        mv = m @ weights_t  # (T,12,S): blended [rotation columns 0..2 | translation]
+    c0, c1, c2, tr = mv.unflatten(1, (4, 3)).unbind(1)  # (T,3,S) each
+    x, y, z = rest_t.unbind(-2)
+    if rest_t.ndim == 3:
+        x, y, z = x[:, None], y[:, None], z[:, None]
+    return c0 * x + c1 * y + c2 * z + tr
 
 
 __all__ = ["ArmPoser", "ArmPose", "VertexSubset", "REFINED_JOINTS", "ARM_CHAINS"]

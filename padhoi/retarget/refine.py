@@ -56,6 +56,7 @@ from padhoi.retarget.body_utils import BodyModelLike, hand_vertex_ids
 from padhoi.retarget.configuration_retarget import RefineConfig
 
 TorchSDF = Callable[[torch.Tensor], torch.Tensor]
+SDF_SLOPE_BOUND = 3.0**0.5  # |∇φ| ≤ √3 for trilinear interpolation of a 1-Lipschitz grid; 1 for exact SDFs
 L_ELBOW, R_ELBOW = 18, 19
 
 
@@ -213,18 +214,15 @@ class _Evaluator:
         self.poser = ArmPoser(body, pelvis, root_rot, local_rot, betas)
         ids = hand_vertex_ids(body)
         self.ids = ids
-        # skinned hand subset ordered [left palm, rest of left hand, right palm, rest of right hand], so every
-        # set is a slice (slicing is free in backward; fancy indexing scatters into a full-size zero tensor)
-        order, self.slices, start = [], {}, 0
+        # skinned hand subset ordered [left palm, rest of left hand, right palm, rest of right hand]; split with
+        # torch.split + cat (cheap in backward; slicing/fancy indexing scatter into full-size zeros)
+        order = []
         for side in ("left", "right"):
             hand, palm = ids[f"{side}_hand"], ids[f"{side}_palm"]
             if not bool(torch.isin(palm, hand).all()):
                 raise ValueError(f"body vertex set {side}_palm is not inside {side}_hand; the body layer's vertex sets are inconsistent")
-            rest = hand[~torch.isin(hand, palm)]
-            order += [palm, rest]
-            self.slices[f"{side}_palm"] = slice(start, start + palm.numel())
-            self.slices[f"{side}_hand"] = slice(start, start + hand.numel())
-            start += hand.numel()
+            order += [palm, hand[~torch.isin(hand, palm)]]
+        self.split_sizes = [int(o.numel()) for o in order]
         self.hand_subset = self.poser.subset(torch.cat(order))
         self._body_ready = False
         s = torch.arange(config.clearance_samples, dtype=pelvis.dtype) / config.clearance_samples
@@ -253,7 +251,10 @@ class _Evaluator:
             width = max(int(n_mov.max()), 1)
             order = torch.argsort((~moving).to(torch.int8), dim=1, stable=True)[:, :width]  # moving entries first
             self.body_mask = torch.arange(width)[None] < n_mov[:, None]  # (T, width)
-            self.body_subset = self.poser.subset(torch.gather(body_ids, 1, order))
+            chosen = torch.gather(body_ids, 1, order)
+            self.body_subset = self.poser.subset(chosen)
+            self.body_pts0 = torch.gather(verts, 1, chosen[..., None].expand(-1, -1, 3))  # (T, width, 3) initial positions
+            self.body_phi0 = torch.gather(near.values, 1, order)  # their initial φ
         self._body_ready = True
 
     def phi(self, pts: torch.Tensor) -> torch.Tensor:
@@ -264,20 +265,48 @@ class _Evaluator:
     def pose(self, delta: torch.Tensor) -> torch.Tensor:
         return self.poser.pose(delta).local
 
-    def __call__(self, delta: torch.Tensor, masks: dict[str, torch.Tensor] | None, contact_terms: bool) -> dict[str, torch.Tensor]:
+    def _hand_phi(self, side_verts: torch.Tensor, contact: torch.Tensor | None) -> torch.Tensor:
+        """φ ``(T, H)`` of one hand's vertices ``(T, H, 3)``. With ``contact (T,)`` given (optimisation
+        iterations), frames where the hand provably cannot touch the object and no contact term is active
+        get the lower bound φ(c) − L·r (> 0) instead of per-vertex values: every term is then exactly what
+        per-vertex φ gives (E_hand's relu(−φ) is 0 for both, contact terms are masked out), and only the
+        SDF evaluations of far-away hands are skipped. c = vertex centroid, r = max vertex distance from c,
+        L = √3 bounds the slope of a trilinearly interpolated grid SDF (1 for exact SDFs)."""
+        if contact is None:
+            return self.phi(side_verts)
+        with torch.no_grad():
+            centre = side_verts.mean(1, keepdim=True)
+            radius = ((side_verts - centre) ** 2).sum(-1).max(1).values.sqrt()
+            bound = self.phi(centre)[:, 0] - SDF_SLOPE_BOUND * radius
+            near = (bound <= 0) | contact
+            idx = torch.nonzero(near).squeeze(1)
+        if idx.numel() == near.numel():
+            return self.phi(side_verts)
+        phi = bound[:, None].expand(side_verts.shape[:2])
+        if idx.numel() == 0:
+            return phi
+        near_phi = sdf_world(self.sdf, side_verts[idx], self.obj_trans[idx], self.obj_rot[idx])
+        return phi.index_copy(0, idx, near_phi)
+
+    def __call__(self, delta: torch.Tensor, masks: dict[str, torch.Tensor] | None, contact_terms: bool, cull: bool = False) -> dict[str, torch.Tensor]:
+        """Energy terms at ``delta``. ``cull`` (iterations only): skip SDF evaluations of hands far from the
+        object (exact for every energy term; ``hand_min_sdf`` is then a lower bound on far frames)."""
         pose = self.poser.pose(delta)
         joints, grot = pose.joints, pose.global_rot
-        hand_verts = self.poser.skin(pose, self.hand_subset)  # (T, V_l + V_r, 3)
-        phi_hands = self.phi(hand_verts)
-        c = self.slices
-        lh, rh = hand_verts[:, c["left_hand"]], hand_verts[:, c["right_hand"]]
-        lp, rp = hand_verts[:, c["left_palm"]], hand_verts[:, c["right_palm"]]
-        phi_lh, phi_rh = phi_hands[:, c["left_hand"]], phi_hands[:, c["right_hand"]]
-        phi_lp, phi_rp = phi_hands[:, c["left_palm"]], phi_hands[:, c["right_palm"]]
+        hand_verts = self.poser.skin(pose, self.hand_subset)  # (T, V_l + V_r, 3), order [lp, lo, rp, ro]
+        n_l = self.split_sizes[0] + self.split_sizes[1]
+        lh, rh = torch.split(hand_verts, [n_l, hand_verts.shape[1] - n_l], 1)
+        gate = masks["contact"] if (cull and masks is not None) else None
+        phi_lh = self._hand_phi(lh, None if gate is None else gate[:, 0])
+        phi_rh = self._hand_phi(rh, None if gate is None else gate[:, 1])
+        lp, _ = torch.split(lh, self.split_sizes[:2], 1)
+        rp, _ = torch.split(rh, self.split_sizes[2:], 1)
+        phi_lp, _ = torch.split(phi_lh, self.split_sizes[:2], 1)
+        phi_rp, _ = torch.split(phi_rh, self.split_sizes[2:], 1)
         out: dict[str, torch.Tensor] = {"joints": joints, "local": pose.local}
         hand_min = torch.stack([phi_lh.min(-1).values, phi_rh.min(-1).values], -1)
         out["hand_min_sdf"] = hand_min
-        out["pen_depth_mean"] = torch.relu(-phi_hands).mean()
+        out["pen_depth_mean"] = torch.cat([torch.relu(-phi_lh), torch.relu(-phi_rh)], -1).mean()
         if masks is None:
             return out
         cfg = self.cfg
@@ -285,8 +314,16 @@ class _Evaluator:
         e_h = 0.5 * (e_hand_pen(phi_lh[:, None], valid[:, :1], cfg.hand_pen_clamp) + e_hand_pen(phi_rh[:, None], valid[:, 1:], cfg.hand_pen_clamp))
         if not self._body_ready:
             self._prepare_body_term()
-        phi_body = self.phi(self.poser.skin(pose, self.body_subset))
-        moving_sum = ((torch.relu(-phi_body) ** 2) * self.body_mask).sum()
+        body_pts = self.poser.skin(pose, self.body_subset)
+        if cull:  # φ(p) ≥ φ(p0) − L·|p − p0| > 0 ⇒ relu(−φ) = 0: evaluate φ only where it may be ≤ 0 (exact)
+            with torch.no_grad():
+                moved = ((body_pts - self.body_pts0) ** 2).sum(-1).sqrt()
+                t_idx, k_idx = torch.nonzero(self.body_mask & (self.body_phi0 - SDF_SLOPE_BOUND * moved <= 0), as_tuple=True)
+            local = torch.einsum("ni,nij->nj", body_pts[t_idx, k_idx] - self.obj_trans[t_idx], self.obj_rot[t_idx])
+            moving_sum = (torch.relu(-self.sdf(local)) ** 2).sum()
+        else:
+            phi_body = self.phi(body_pts)
+            moving_sum = ((torch.relu(-phi_body) ** 2) * self.body_mask).sum()
         e_b = (moving_sum + self.body_static) / self.body_count  # = e_body_pen over the (T, k) chosen vertices
         elbows, wrists = joints[:, [L_ELBOW, R_ELBOW]], joints[:, [L_WRIST, R_WRIST]]
         seg = elbows[:, :, None] + self.seg_s[None, None, :, None] * (wrists - elbows)[:, :, None]
@@ -348,7 +385,7 @@ def refine_motion(
     curve: list[dict[str, float]] = []
     for it in range(n_total):
         contact_terms = it >= config.iters_no_contact
-        terms = ev(delta, masks, contact_terms)
+        terms = ev(delta, masks, contact_terms, cull=True)
         opt.zero_grad(set_to_none=True)
         terms["total"].backward()
         opt.step()

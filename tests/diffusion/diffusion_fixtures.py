@@ -34,10 +34,10 @@ def synthetic_world_window(rng, frames):
 
 
 class SyntheticWindows(torch.utils.data.Dataset):
-    def __init__(self, n=16, window=32, seed=0):
+    def __init__(self, n=16, window=32, seed=0, bps_points=16):
         rng = np.random.default_rng(seed)
         self.items = []
-        bps = [rng.normal(scale=0.2, size=(16, 3)).astype(np.float32) for _ in range(2)]
+        bps = [rng.normal(scale=0.2, size=(bps_points, 3)).astype(np.float32) for _ in range(2)]
         for i in range(n):
             length = window if i % 4 else window - 6
             world = synthetic_world_window(rng, window)
@@ -72,13 +72,13 @@ class HashTextEncoder:
         return np.asarray(out, np.float32)
 
 
-def tiny_config(**train):
+def tiny_config(bps_points=16, **train):
     t = {"steps": 30, "batch_size": 8, "grad_accum": 1, "lr": 2e-3, "checkpoint_every": 10, "log_every": 5,
          "precision": "fp32", "device": "cpu", "max_norm_windows": 64}
     t.update(train)
     return DiffusionConfig.model_validate({
         "model": {"window": 32, "use_contacts": False, "d_model": 32, "num_layers": 1, "num_heads": 2, "head_dim": 16,
-                  "ff_dim": 64, "bps_points": 16, "bps_hidden": 32, "bps_dim": 16, "dropout": 0.0},
+                  "ff_dim": 64, "bps_points": bps_points, "bps_hidden": 32, "bps_dim": 16, "dropout": 0.0},
         "schedule": {"num_steps": 50}, "train": t, "sampling": {"ddim_steps": 5, "overlap": 4},
     })
 

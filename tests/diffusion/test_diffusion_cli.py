@@ -1,36 +1,111 @@
 import json
 
 import numpy as np
+import pytest
 from typer.testing import CliRunner
 
-from diffusion_fixtures import tiny_config
-from padhoi.diffusion.cli import app, parse_waypoints
+from diffusion_fixtures import SyntheticWindows, tiny_config
+from padhoi.diffusion.cli import app, default_bps_basis, parse_waypoints
 from padhoi.diffusion.train import train_diffusion
+from padhoi.objects import ObjectsConfig, build_library, write_library
+
+PROMPT = "carry the box"
 
 
 def test_parse_waypoints():
     np.testing.assert_allclose(parse_waypoints("1,2; 3.5,-1"), [[1, 2], [3.5, -1]])
 
 
-def test_generate_cli_writes_sequence(tmp_path, synthetic_dataset, hash_text):
-    model = tmp_path / "m"
-    train_diffusion(tiny_config(steps=5), synthetic_dataset, model, hash_text)
+def _tiny_library_config():
+    return ObjectsConfig.model_validate({"boxes": {"count": 1}, "tables": {"count": 0}, "chairs": {"count": 0},
+                                         "platforms": {"count": 0}, "include_omomo_largebox": False,
+                                         "bps_surface_samples": 2000})
+
+
+@pytest.fixture(scope="module")
+def tiny_library(tmp_path_factory):
+    lib = build_library(_tiny_library_config())
+    return lib, write_library(lib, tmp_path_factory.mktemp("objects"))
+
+
+def _model(tmp_path, hash_text, bps_points):
+    model = tmp_path / f"model{bps_points}"
+    train_diffusion(tiny_config(bps_points=bps_points, steps=5), SyntheticWindows(bps_points=bps_points), model, hash_text)
+    hash_text.encode([PROMPT])  # pre-cache the prompt: the CLI reads the artifact's cache, no text model loads
     hash_text.save(model / "text_cache.npz")
-    # pre-cache the prompt so no text model loads (the CLI reads the artifact's cache)
-    hash_text.encode(["carry the box"])
-    hash_text.save(model / "text_cache.npz")
-    objects = tmp_path / "objects"
-    objects.mkdir()
-    (objects / "catalog.json").write_text(json.dumps([{"object_id": "box0", "family": "box", "split": "seen",
-                                                        "extents": [0.3, 0.3, 0.3]}]))
-    np.save(objects / "bps.npy", np.zeros((1, 16, 3), np.float32))
-    res = CliRunner().invoke(app, ["generate", "--object", "box0", "--objects", str(objects), "--text", "carry the box",
-                                   "--waypoints", "1,0;2,1", "--frames", "70", "--out", str(tmp_path / "run"),
-                                   "--model", str(model), "--steps", "3", "--device", "cpu", "--no-video"])
+    return model
+
+
+def _box_obj(path, size):
+    """A closed box mesh (OBJ, 8 vertices, 12 triangles) of ``size`` (m), off-centre to test the recentring."""
+    sx, sy, sz = size
+    v = [(x * sx + 2.0, y * sy - 1.0, z * sz + 0.5) for x in (0, 1) for y in (0, 1) for z in (0, 1)]
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    faces = [f for a, b, c, d in quads for f in ((a, b, c), (a, c, d))]
+    path.write_text("".join(f"v {x} {y} {z}\n" for x, y, z in v) + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in faces))
+    return path
+
+
+def _generate(model, out, obj, *extra):
+    return CliRunner().invoke(app, ["generate", "--object", str(obj), "--text", PROMPT, "--waypoints", "1,0;1.5,0.5;2,1",
+                                    "--frames", "70", "--out", str(out), "--model", str(model), "--steps", "3",
+                                    "--device", "cpu", *extra])
+
+
+def test_default_basis_is_the_library_basis(tiny_library):
+    lib, _ = tiny_library
+    np.testing.assert_array_equal(default_bps_basis(), lib.bps_basis)
+    assert default_bps_basis().shape == (1024, 3)
+
+
+def test_generate_cli_library_object_with_video(tmp_path, hash_text, tiny_library):
+    lib, objects = tiny_library
+    box = lib.ids[0]
+    res = _generate(_model(tmp_path, hash_text, 1024), tmp_path / "run", box, "--objects", str(objects),
+                    "--video-stride", "7")
     assert res.exit_code == 0, res.output
     seq = np.load(tmp_path / "run" / "sequence.npz")
     assert seq["joints"].shape == (70, 24, 3) and seq["local_rot"].shape == (70, 21, 4)
-    np.testing.assert_allclose(seq["obj_trans"][0], [1, 0, 0.15], atol=1e-5)
-    np.testing.assert_allclose(seq["obj_trans"][-1], [2, 1, 0.15], atol=1e-5)
+    rest = lib[box].extents[2] / 2
+    np.testing.assert_allclose(seq["obj_trans"][0], [1, 0, rest], atol=1e-5)  # start object at waypoint 0, resting
+    np.testing.assert_allclose(seq["obj_trans"][-1], [2, 1, rest], atol=1e-5)  # final object xyz
+    mid = int(np.round(np.linspace(0, 69, 3))[1])  # the middle waypoint is pinned at its frame
+    np.testing.assert_allclose(seq["obj_trans"][mid, :2], [1.5, 0.5], atol=1e-5)
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
-    assert summary["windows"] == 3
+    assert summary["windows"] == 3 and summary["object"] == box
+    video = tmp_path / "run" / "video.mp4"
+    assert summary["video"] == str(video) and video.stat().st_size > 1000
+    import imageio.v2 as imageio
+
+    assert imageio.get_reader(video).count_frames() == 10  # frames 0, 7, ..., 63
+
+
+def test_generate_cli_unseen_mesh_uses_the_library_basis(tmp_path, hash_text, tiny_library):
+    lib, objects = tiny_library
+    mesh = _box_obj(tmp_path / "crate.obj", (0.3, 0.2, 0.4))
+    model = _model(tmp_path, hash_text, 1024)
+    res = _generate(model, tmp_path / "run", mesh, "--no-video")
+    assert res.exit_code == 0, res.output
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["object"] == "crate" and summary["object_source"] == "real"
+    np.testing.assert_allclose(summary["object_extents_m"], [0.3, 0.2, 0.4], atol=1e-6)
+    seq = np.load(tmp_path / "run" / "sequence.npz")
+    np.testing.assert_allclose(seq["obj_trans"][[0, -1], 2], [0.2, 0.2], atol=1e-5)  # resting height of a 0.4 m box
+    # the same mesh through the objects artifact: same BPS (library basis == default basis) => same sample
+    res2 = _generate(model, tmp_path / "run2", mesh, "--objects", str(objects), "--no-video")
+    assert res2.exit_code == 0, res2.output
+    np.testing.assert_array_equal(np.load(tmp_path / "run2" / "sequence.npz")["features"], seq["features"])
+
+
+def test_generate_cli_bps_size_mismatch_is_a_clear_error(tmp_path, hash_text):
+    mesh = _box_obj(tmp_path / "crate.obj", (0.3, 0.2, 0.4))
+    res = _generate(_model(tmp_path, hash_text, 16), tmp_path / "run", mesh, "--no-video")
+    assert res.exit_code != 0 and "expects (16, 3)" in res.output
+
+
+def test_generate_cli_unknown_id_names_the_fix(tmp_path, hash_text, tiny_library):
+    _, objects = tiny_library
+    res = _generate(_model(tmp_path, hash_text, 16), tmp_path / "run", "no_such_box", "--objects", str(objects))
+    assert res.exit_code != 0 and "not in" in res.output
+    res = _generate(_model(tmp_path, hash_text, 16), tmp_path / "run", "no_such_box")
+    assert res.exit_code != 0 and "--objects" in res.output

@@ -50,3 +50,24 @@ def test_named_flow_rejects_unknown(prefect_harness):
 
     with pytest.raises(ValueError, match="unknown flow"):
         padhoi_flow(flow_name="nope", profile="smoke")
+
+
+def test_stage_reports_become_prefect_artifacts(prefect_harness, tmp_path):
+    import json
+
+    from prefect import flow as _flow
+
+    from flows.reports import _as_rows, publish_stage_reports
+
+    (tmp_path / "results.md").write_text("# table\n| a | b |\n|---|---|\n| 1 | 2 |\n")
+    (tmp_path / "losses.json").write_text(json.dumps({"step": list(range(1000)), "loss": [1.0 / (i + 1) for i in range(1000)]}))
+    (tmp_path / "config.json").write_text(json.dumps({"lr": 0.1}))  # not tabular: skipped
+
+    @_flow
+    def _f():
+        return publish_stage_reports("diffusion", tmp_path)
+
+    keys = _f()
+    assert keys == ["diffusion-results", "diffusion-losses"]
+    rows = _as_rows(json.loads((tmp_path / "losses.json").read_text()))
+    assert len(rows) == 201 and rows[0] == {"step": 0, "loss": 1.0} and rows[-1]["step"] == 999
