@@ -2,6 +2,10 @@
 per 300-frame episode. Body: the synthetic SMPL-H-format test body (tests/retarget/conftest.py,
 ~400 vertices) unless --anny is given (13,718 vertices; needs the anny build cache).
 
+Side by side in the same run: one refinement iteration (energy + backward) the fast way (arm-chain FK,
+subset skinning, SDF culling; what ``refine_motion`` runs) vs straight from the definitions (full FK and
+skinning of every vertex, φ of every point; tests/retarget/test_retarget_fast_refine.py).
+
     python benchmarks/bench_retarget.py [--threads 2] [--iters 600] [--anny]
 """
 
@@ -26,7 +30,9 @@ def main() -> None:
     ap.add_argument("--anny", action="store_true")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
+    torch.manual_seed(0)
     from conftest import build_synthetic_smplh, synthetic_motion
+    from test_retarget_fast_refine import _reference_terms
 
     from padhoi.objects.sdf import BoxUnionSDF
     from padhoi.retarget.apply import coarse_retarget
@@ -62,6 +68,34 @@ def main() -> None:
     contacts = np.zeros((args.frames, 2), bool)
     contacts[:, 0] = True
     cfg = RefineConfig(iters_no_contact=args.iters // 3, iters_contact=args.iters - args.iters // 3)
+    from padhoi.retarget import refine as R
+
+    b = torch.as_tensor(betas)
+    obj_r = torch.eye(3).expand(args.frames, 3, 3)
+    ev = R._Evaluator(body, pose.pelvis, pose.root_rot, pose.local_rot, b, obj_t, obj_r, sdf, cfg)
+    with torch.no_grad():
+        masks = R.contact_masks(ev(torch.zeros(args.frames, 8, 3), None, False)["hand_min_sdf"], contacts, cfg)
+    delta = (0.02 * torch.randn(args.frames, 8, 3)).requires_grad_(True)
+    ev(delta, masks, True, cull=True)
+    body_ids = ev.body_subset.ids  # moving part of the body term (the reference skins these like the rest)
+
+    def fast() -> None:
+        ev(delta, masks, True, cull=True)["total"].backward()
+
+    def reference() -> None:
+        t = _reference_terms(body, pose.pelvis, pose.root_rot, pose.local_rot, b, delta, obj_t, obj_r, sdf, masks, cfg, body_ids)
+        (t["hand"] + t["body"] + t["surf"] + t["close"] + t["plane"]).backward()
+
+    per_iter = {}
+    for name, fn in (("fast", fast), ("reference", reference)):
+        fn()
+        t0 = time.perf_counter()
+        for _ in range(3):
+            fn()
+        per_iter[name] = (time.perf_counter() - t0) / 3
+    rows.append(("one iteration, definitions (full FK + skin + φ of all points)", f"{1000 * per_iter['reference']:.0f} ms"))
+    rows.append(("one iteration, fast path (refine_motion)", f"{1000 * per_iter['fast']:.0f} ms  "
+                 f"({per_iter['reference'] / per_iter['fast']:.1f}x)"))
     t0 = time.perf_counter()
     res = refine_motion(body, pose.pelvis, pose.root_rot, pose.local_rot, torch.as_tensor(betas), obj_t,
                         torch.eye(3).expand(args.frames, 3, 3), sdf, contacts, cfg)

@@ -33,6 +33,8 @@ CONFIGS: dict[str, dict] = {
                              n_envs=32, n_steps=32, batch_size=512, n_epochs=4),
     "mid_256x128_b2048_e2": dict(policy_hidden=(256, 128), value_hidden=(256, 128), disc_hidden=(256, 128),
                                  n_envs=64, n_steps=32, batch_size=2048, n_epochs=2),
+    "chosen_128x64_b1024_e4": dict(policy_hidden=(128, 64), value_hidden=(128, 64), disc_hidden=(128, 64),
+                                   n_envs=64, n_steps=32, batch_size=1024, n_epochs=4),
     "small_128x64_b2048_e2": dict(policy_hidden=(128, 64), value_hidden=(128, 64), disc_hidden=(128, 64),
                                   n_envs=64, n_steps=32, batch_size=2048, n_epochs=2),
 }
@@ -104,10 +106,11 @@ def main() -> None:
     print(f"\ntask={args.task} device={args.device} substeps={sim.substeps} torch_threads=1 "
           f"physics_threads={sim.num_threads or 'all'}; raw mj_step/s (median) = {raw_med:.0f} "
           f"(= {raw_med / sim.substeps:.0f} control steps/s)")
-    print(f"{'config':28s} {'samples/s':>10s} {'eta_train':>9s}")
+    print(f"{'config':28s} {'samples/s':>10s} {'eta(medians)':>12s} {'eta(median of rounds)':>22s}")
     for n in names:
         s = statistics.median(res[n])
-        print(f"{n:28s} {s:10.0f} {s * sim.substeps / raw_med:9.3f}")
+        per_round = statistics.median(x * sim.substeps / r for x, r in zip(res[n], raw))
+        print(f"{n:28s} {s:10.0f} {s * sim.substeps / raw_med:12.3f} {per_round:22.3f}")
 
 
 if __name__ == "__main__":

@@ -71,8 +71,8 @@ def resolve_object(obj: str, objects_dir: Path | None) -> ObjectAsset:
 
 def render_generation_video(params: dict[str, np.ndarray], asset: ObjectAsset, path: Path, title: str = "",
                             stride: int = 1, size_px: int = 400) -> Path:
-    """Stick-figure video (``padhoi.viz``) of generated SMPL params with the object as its oriented box
-    (object-frame AABB = ``asset.extents``); every ``stride``-th frame at ``fps / stride``."""
+    """Stick-figure video (``padhoi.viz``, camera following the pelvis) of generated SMPL params with the
+    object as its oriented box (object-frame AABB = ``asset.extents``); every ``stride``-th frame at ``fps / stride``."""
     from padhoi.viz.skeleton import render_skeleton_frames
     from padhoi.viz.video import write_video
 
@@ -80,7 +80,7 @@ def render_generation_video(params: dict[str, np.ndarray], asset: ObjectAsset, p
     contacts = params["contacts"][sl, :2] > 0.5 if "contacts" in params else None
     frames = render_skeleton_frames(params["joints"][sl], "smpl22", obj_trans=params["obj_trans"][sl],
                                     obj_rot=params["obj_rot"][sl], obj_half_extents=np.asarray(asset.extents) / 2,
-                                    contacts=contacts, title=title, size_px=size_px, follow=False)
+                                    contacts=contacts, title=title, size_px=size_px, follow=True)
     return write_video(frames, path, fps=float(params["fps"]) / max(1, stride))
 
 
@@ -150,7 +150,7 @@ def generate(
                "max_joint_jump_at_seams_m": res.boundary_jump, "max_joint_jump_within_windows_m": res.within_max,
                "method": method, "steps": steps, "seed": seed}
     if video:
-        title = f"{asset.object_id}: {res.texts[0][:40]}"
+        title = f"{asset.object_id}, every {video_stride} frames"
         summary["video"] = str(render_generation_video(params, asset, out / "video.mp4", title, video_stride))
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     typer.echo(json.dumps(summary, indent=2))

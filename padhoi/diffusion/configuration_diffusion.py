@@ -121,16 +121,18 @@ class EvaluateConfig(StrictConfig):
 
 
 PROFILE_RECOMMENDATIONS: dict[str, dict] = {
+    # smoke: measured 17 s for `diffusion` (300 steps, 1 CPU thread, fp32 — bf16 autocast is slower at this
+    # size) + < 1 s `evaluate` (2 windows, joints) / ~7 s with hand vertices (16 windows) on the 2 real clips.
     "smoke": {
         "diffusion": {
             "model": {"d_model": 64, "num_layers": 2, "num_heads": 2, "head_dim": 32, "ff_dim": 128,
-                      "bps_hidden": 64, "bps_dim": 32, "dropout": 0.0},
+                      "bps_hidden": 64, "bps_dim": 32},
             "schedule": {"num_steps": 100},
-            "train": {"steps": 300, "batch_size": 8, "grad_accum": 1, "lr": 1e-3, "checkpoint_every": 100,
-                      "log_every": 10, "precision": "fp32", "max_norm_windows": 500},
+            "train": {"steps": 300, "batch_size": 8, "lr": 1e-3, "checkpoint_every": 100, "log_every": 10,
+                      "precision": "fp32"},
             "sampling": {"ddim_steps": 10},
         },
-        "evaluate": {"ddim_steps": 10, "max_windows": 16, "batch_size": 16, "hand_vertices": False},
+        "evaluate": {"ddim_steps": 10, "max_windows": 16, "hand_vertices": False},
     },
     "default": {"diffusion": {"train": {"steps": 20_000}}, "evaluate": {}},
     "paper": {"diffusion": {"train": {"steps": 200_000}}, "evaluate": {"method": "ddim", "ddim_steps": 50}},

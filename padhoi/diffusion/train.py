@@ -104,6 +104,17 @@ def checkpoint_tag(cfg: DiffusionConfig, data_key: str = "") -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
+def start_template(dataset: Dataset) -> dict[str, Any]:
+    """Canonical frame 0 ``(D,)`` + prompt of the first window that opens an episode (item ``start == 0``;
+    item 0 when the items carry no ``start``): the human start pose ``padhoi generate`` begins from."""
+    for i in range(len(dataset)):
+        item = dataset[i]
+        if int(item.get("start", 0)) == 0:
+            return {"frame0": np.asarray(item["motion"], np.float32)[0], "text": str(item["text"])}
+    item = dataset[0]
+    return {"frame0": np.asarray(item["motion"], np.float32)[0], "text": str(item["text"])}
+
+
 @torch.no_grad()
 def ema_update(ema: torch.nn.Module, model: torch.nn.Module, decay: float) -> None:
     for pe, pm in zip(ema.parameters(), model.parameters()):
@@ -207,7 +218,6 @@ def train_diffusion(cfg: DiffusionConfig, dataset: Dataset, out_dir: str | Path,
             yield from loader
 
     it = batches()
-    template = None
 
     def save_checkpoint(step: int) -> None:
         tmp = ckpt_path.with_suffix(".tmp")
@@ -225,8 +235,6 @@ def train_diffusion(cfg: DiffusionConfig, dataset: Dataset, out_dir: str | Path,
         for _ in range(tc.grad_accum):
             batch = next(it)
             motion = _select_dims(batch["motion"], dim, "motion").to(device)
-            if template is None:
-                template = {"frame0": batch["motion"][0, 0].numpy(), "text": batch["text"][0]}
             mask = _select_dims(batch["cond_mask"], dim, "cond_mask").to(device)
             if tc.overlap_condition_prob > 0:
                 pick = torch.rand(motion.shape[0], device=device) < tc.overlap_condition_prob
@@ -257,9 +265,7 @@ def train_diffusion(cfg: DiffusionConfig, dataset: Dataset, out_dir: str | Path,
     elapsed = time.perf_counter() - t0
     trained = max(tc.steps - start, 0)
 
-    if template is None:  # resumed with nothing left to do: still write the template
-        item = dataset[0]
-        template = {"frame0": np.asarray(item["motion"], np.float32)[0], "text": str(item["text"])}
+    template = start_template(dataset)
     torch.save({"ema": ema.state_dict(), "step": max(start, tc.steps)}, out_dir / MODEL_FILE)
     (out_dir / CONFIG_FILE).write_text(cfg.model_dump_json(indent=2))
     normalizer.save(out_dir / NORMALIZER_FILE)

@@ -39,6 +39,13 @@ Terms (each a mean over its active (t, h) entries, 0 when none is active):
 * ``E_sm``    = mean_t Σ_j ‖Δθ_{t+1} − 2Δθ_t + Δθ_{t−1}‖² (weight 3); ``E_reg`` = mean_t Σ_j ‖Δθ_t‖²
   (weight 0.1).
 Phase 1 (200 iterations): E_pen + 3 E_sm + 0.1 E_reg. Phase 2 (400): + E_cont. Adam, lr 5e-3.
+
+Speed (same values and gradients as the definitions above; tests/retarget/test_retarget_fast_refine.py):
+only the two arm chains are re-posed (:mod:`padhoi.retarget.arm_pose`), only hand vertices and the
+body-term vertices are skinned (LBS folded into one matrix product; body vertices no arm drives are
+constant and summed once), and during the iterations φ is skipped where a Lipschitz bound proves it
+positive (far hands on frames without contact terms, body vertices that have not moved close).
+``benchmarks/bench_retarget.py --anny``: ~15× fewer seconds per iteration than full skinning.
 """
 
 from __future__ import annotations

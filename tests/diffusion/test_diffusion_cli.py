@@ -81,7 +81,7 @@ def test_generate_cli_library_object_with_video(tmp_path, hash_text, tiny_librar
 
 
 def test_generate_cli_unseen_mesh_uses_the_library_basis(tmp_path, hash_text, tiny_library):
-    lib, objects = tiny_library
+    _, objects = tiny_library
     mesh = _box_obj(tmp_path / "crate.obj", (0.3, 0.2, 0.4))
     model = _model(tmp_path, hash_text, 1024)
     res = _generate(model, tmp_path / "run", mesh, "--no-video")

@@ -10,7 +10,7 @@ from padhoi.diffusion.long_horizon import (
     generate_long_horizon,
     window_starts,
 )
-from padhoi.diffusion.train import load_trained, train_diffusion
+from padhoi.diffusion.train import load_trained, start_template, train_diffusion
 from padhoi.geometry.rotations import quat_to_matrix
 
 
@@ -54,3 +54,11 @@ def test_long_horizon_stitching_continuity(tmp_path, synthetic_dataset, hash_tex
 
     g = global_rotations(quat_to_matrix(params["root_rot"].astype(np.float64)), quat_to_matrix(params["local_rot"].astype(np.float64)))
     np.testing.assert_allclose(g, params["global_rot"], atol=1e-4)
+
+
+def test_start_template_is_an_episode_start(synthetic_dataset):
+    items = [dict(synthetic_dataset[i], start=s) for i, s in enumerate((30, 60, 0, 0))]
+    template = start_template(items)
+    np.testing.assert_array_equal(template["frame0"], items[2]["motion"][0])  # first window with start == 0
+    assert template["text"] == items[2]["text"]
+    np.testing.assert_array_equal(start_template(items[:2])["frame0"], items[0]["motion"][0])  # none starts: item 0

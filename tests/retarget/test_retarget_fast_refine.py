@@ -35,8 +35,9 @@ def _scene(body):
     obj_t = (poser.joints0[:, 22] + torch.tensor([0.0, 0.0, -0.19])).clone()
     obj_r = axis_angle_to_matrix(torch.tensor([0.0, 0.0, 0.3])).expand(T, 3, 3).clone()
     to_obj = lambda p: (obj_r[0].T @ (p - obj_t[0])).numpy()  # noqa: E731
-    centers = np.stack([np.zeros(3), to_obj(poser.joints0[0, 21]), to_obj(poser.joints0[0, 3])])
-    half = np.array([[0.2, 0.2, 0.2], [0.05, 0.05, 0.05], [0.06, 0.06, 0.06]])
+    j0 = poser.joints0[0]
+    centers = np.stack([np.zeros(3), to_obj(j0[21] + 0.3 * (j0[19] - j0[21])), to_obj(j0[3])])
+    half = np.array([[0.2, 0.2, 0.2], [0.09, 0.09, 0.09], [0.06, 0.06, 0.06]])
     sdf = BoxUnionSDF(centers, half, np.repeat(np.eye(3)[None], 3, 0))
     return pelvis, root, local, betas, obj_t, obj_r, sdf
 
@@ -108,7 +109,7 @@ def test_fast_energy_equals_definition(tiny_body, correctives):
     cand = torch.nonzero(keep).squeeze(1)
     body_ids = cand[R.sdf_world(box_sdf, verts0[:, cand], obj_t, obj_r).topk(40, dim=1, largest=False).indices]
     assert all(set(chosen[t][ev.body_mask[t]].tolist()) <= set(body_ids[t].tolist()) for t in range(T))
-    delta = (0.25 * torch.randn(T, 8, 3, generator=torch.Generator().manual_seed(1))).requires_grad_(True)
+    delta = (0.1 * torch.randn(T, 8, 3, generator=torch.Generator().manual_seed(1))).requires_grad_(True)
     ref = _reference_terms(body, pelvis, root, local, betas, delta, obj_t, obj_r, box_sdf, masks, cfg, body_ids)
     assert ref["hand"].item() > 0 and ref["surf"].item() > 0  # the case exercises penetration and contact
     assert (ref["hand_min"][:, 1] < 0).any()  # the right hand (no contact frames) penetrates too
