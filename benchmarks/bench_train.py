@@ -27,20 +27,57 @@ from padhoi.sim.configuration_sim import SimConfig
 from padhoi.sim.vec_env import make_vec_env
 
 CONFIGS: dict[str, dict] = {
-    "amp_1024x512_b512": dict(policy_hidden=(1024, 512), value_hidden=(1024, 512), disc_hidden=(1024, 512),
-                              n_envs=32, n_steps=32, batch_size=512, n_epochs=4),
-    "mid_256x128_b512": dict(policy_hidden=(256, 128), value_hidden=(256, 128), disc_hidden=(256, 128),
-                             n_envs=32, n_steps=32, batch_size=512, n_epochs=4),
-    "mid_256x128_b2048_e2": dict(policy_hidden=(256, 128), value_hidden=(256, 128), disc_hidden=(256, 128),
-                                 n_envs=64, n_steps=32, batch_size=2048, n_epochs=2),
-    "chosen_128x64_b1024_e4": dict(policy_hidden=(128, 64), value_hidden=(128, 64), disc_hidden=(128, 64),
-                                   n_envs=64, n_steps=32, batch_size=1024, n_epochs=4),
-    "small_128x64_b2048_e2": dict(policy_hidden=(128, 64), value_hidden=(128, 64), disc_hidden=(128, 64),
-                                  n_envs=64, n_steps=32, batch_size=2048, n_epochs=2),
+    "amp_1024x512_b512": {
+        "policy_hidden": (1024, 512),
+        "value_hidden": (1024, 512),
+        "disc_hidden": (1024, 512),
+        "n_envs": 32,
+        "n_steps": 32,
+        "batch_size": 512,
+        "n_epochs": 4,
+    },
+    "mid_256x128_b512": {
+        "policy_hidden": (256, 128),
+        "value_hidden": (256, 128),
+        "disc_hidden": (256, 128),
+        "n_envs": 32,
+        "n_steps": 32,
+        "batch_size": 512,
+        "n_epochs": 4,
+    },
+    "mid_256x128_b2048_e2": {
+        "policy_hidden": (256, 128),
+        "value_hidden": (256, 128),
+        "disc_hidden": (256, 128),
+        "n_envs": 64,
+        "n_steps": 32,
+        "batch_size": 2048,
+        "n_epochs": 2,
+    },
+    "chosen_128x64_b1024_e4": {
+        "policy_hidden": (128, 64),
+        "value_hidden": (128, 64),
+        "disc_hidden": (128, 64),
+        "n_envs": 64,
+        "n_steps": 32,
+        "batch_size": 1024,
+        "n_epochs": 4,
+    },
+    "small_128x64_b2048_e2": {
+        "policy_hidden": (128, 64),
+        "value_hidden": (128, 64),
+        "disc_hidden": (128, 64),
+        "n_envs": 64,
+        "n_steps": 32,
+        "batch_size": 2048,
+        "n_epochs": 2,
+    },
 }
 
 
-def raw_steps_per_s(task: str, n_envs: int, control_steps: int, sim: SimConfig) -> float:
+def raw_steps_per_s(
+    task: str, n_envs: int, control_steps: int, sim: SimConfig
+) -> float:
     """mj_step/s of the env's own compiled scenes on the env's thread pool."""
     venv = make_vec_env(task, n_envs, sim=sim, seed=0)
     venv.reset()
@@ -69,14 +106,24 @@ def raw_steps_per_s(task: str, n_envs: int, control_steps: int, sim: SimConfig) 
 
 
 def train_samples_per_s(task: str, overrides: dict, samples: int, device: str) -> float:
-    cfg = TaskTrainConfig(**overrides, eval_every_samples=10**12, checkpoint_every_samples=10**12)
-    ref = Reference(np.random.default_rng(0).standard_normal((4096, 184)).astype(np.float32), None, "synthetic")
+    cfg = TaskTrainConfig(
+        **overrides, eval_every_samples=10**12, checkpoint_every_samples=10**12
+    )
+    ref = Reference(
+        np.random.default_rng(0).standard_normal((4096, 184)).astype(np.float32),
+        None,
+        "synthetic",
+    )
     with tempfile.TemporaryDirectory() as d:
         tr = ExpertTrainer(task, cfg, d, device=device, reference=ref)
         rollout = cfg.n_envs * cfg.n_steps
         tr.train(rollout)  # warm-up rollout (allocations, first torch calls)
         n0, t = tr.samples, time.perf_counter()
-        tr.model.learn(total_timesteps=max(samples, rollout), callback=tr.amp_callback, reset_num_timesteps=False)
+        tr.model.learn(
+            total_timesteps=max(samples, rollout),
+            callback=tr.amp_callback,
+            reset_num_timesteps=False,
+        )
         dt = time.perf_counter() - t
         n = tr.samples - n0
         tr.close()
@@ -99,14 +146,23 @@ def main() -> None:
     for r in range(args.rounds):
         raw.append(raw_steps_per_s(args.task, 32, 64, sim))
         for n in names:
-            res[n].append(train_samples_per_s(args.task, CONFIGS[n], args.samples, args.device))
-        print(f"round {r + 1}/{args.rounds}: raw {raw[-1]:.0f} mj_step/s; " +
-              ", ".join(f"{n} {res[n][-1]:.0f} samples/s" for n in names), flush=True)
+            res[n].append(
+                train_samples_per_s(args.task, CONFIGS[n], args.samples, args.device)
+            )
+        print(
+            f"round {r + 1}/{args.rounds}: raw {raw[-1]:.0f} mj_step/s; "
+            + ", ".join(f"{n} {res[n][-1]:.0f} samples/s" for n in names),
+            flush=True,
+        )
     raw_med = statistics.median(raw)
-    print(f"\ntask={args.task} device={args.device} substeps={sim.substeps} torch_threads=1 "
-          f"physics_threads={sim.num_threads or 'all'}; raw mj_step/s (median) = {raw_med:.0f} "
-          f"(= {raw_med / sim.substeps:.0f} control steps/s)")
-    print(f"{'config':28s} {'samples/s':>10s} {'eta(medians)':>12s} {'eta(median of rounds)':>22s}")
+    print(
+        f"\ntask={args.task} device={args.device} substeps={sim.substeps} torch_threads=1 "
+        f"physics_threads={sim.num_threads or 'all'}; raw mj_step/s (median) = {raw_med:.0f} "
+        f"(= {raw_med / sim.substeps:.0f} control steps/s)"
+    )
+    print(
+        f"{'config':28s} {'samples/s':>10s} {'eta(medians)':>12s} {'eta(median of rounds)':>22s}"
+    )
     for n in names:
         s = statistics.median(res[n])
         per_round = statistics.median(x * sim.substeps / r for x, r in zip(res[n], raw))

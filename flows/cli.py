@@ -239,7 +239,9 @@ def doctor() -> None:
         checks.append(("torch.cuda", torch.cuda.is_available(), torch.version.cuda or "CPU build"))
     except ImportError:
         pass
-    cache = Path(os.environ.get("PADHOI_CACHE_DIR", Path.home() / ".cache" / "padhoi"))
+    from padhoi.paths import cache_root
+
+    cache = cache_root()
     anny_cache = Path(os.environ.get("ANNY_CACHE_DIR", cache / "anny"))
     size = sum(p.stat().st_size for p in anny_cache.rglob("*") if p.is_file()) / 1e6 if anny_cache.exists() else 0
     checks.append(("anny cache", anny_cache.exists(), f"{anny_cache} ({size:.0f} MB)"))

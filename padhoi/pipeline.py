@@ -26,6 +26,7 @@ from padhoi.configuration_pipeline import RunnerConfig, ScheduleConfig, StoreCon
 from padhoi.dataset.configuration_dataset import ShardsConfig
 from padhoi.diffusion.configuration_diffusion import DiffusionConfig, EvaluateConfig
 from padhoi.motion.configuration_motion import MotionsConfig
+from padhoi.paths import cache_root
 from padhoi.objects.configuration_objects import ObjectsConfig
 from padhoi.retarget.configuration_retarget import (
     BodyShapeConfig,
@@ -250,7 +251,7 @@ class Pipeline:
     def __init__(self, config: PadhoiConfig, store: ArtifactStore | None = None,
                  stages: Mapping[str, StageSpec] | None = None) -> None:
         self.config = config
-        self.store = store or ArtifactStore(config.store.root)
+        self.store = store or ArtifactStore(config.store.root, cache_dir=cache_root() / "artifacts")
         self.stages = dict(stages) if stages is not None else default_stages()
 
     def section(self, name: str) -> BaseModel:

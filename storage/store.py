@@ -87,8 +87,7 @@ class ArtifactStore:
             Path(path).mkdir(parents=True, exist_ok=True)
         self.root = path.rstrip("/")
         self.url = root if not self.is_local else self.root
-        default_cache = Path(os.environ.get("PADHOI_CACHE_DIR", Path.home() / ".cache" / "padhoi")) / "artifacts"
-        self.cache_dir = Path(cache_dir) if cache_dir else default_cache
+        self.cache_dir = Path(cache_dir) if cache_dir else Path(tempfile.gettempdir()) / "artifact-cache"
 
     # ------------------------------------------------------------------ paths
     def _join(self, *parts: str) -> str:

@@ -2,20 +2,17 @@
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
 from typing import Literal
 
 from pydantic import Field, field_validator, model_validator
 
 from padhoi.configuration_base import StrictConfig
+from padhoi.paths import cache_root
 
 
 def default_anny_cache_dir() -> str:
     """``$PADHOI_CACHE_DIR/anny`` if set, else ``~/.cache/padhoi/anny``."""
-    root = os.environ.get("PADHOI_CACHE_DIR")
-    base = Path(root).expanduser() if root else Path.home() / ".cache" / "padhoi"
-    return str(base / "anny")
+    return str(cache_root() / "anny")
 
 
 class BodyConfig(StrictConfig):

@@ -9,20 +9,14 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from padhoi.diffusion.configuration_diffusion import DiffusionConfig, EvaluateConfig
+from padhoi.paths import cache_root
 from padhoi.stage import StageContext, StageSpec
-
-
-def cache_root() -> Path:
-    """``$PADHOI_CACHE_DIR`` or ``~/.cache/padhoi`` (text embeddings, resumable checkpoints)."""
-    root = os.environ.get("PADHOI_CACHE_DIR")
-    return Path(root).expanduser() if root else Path.home() / ".cache" / "padhoi"
 
 
 def run_diffusion(ctx: StageContext) -> dict[str, Any]:

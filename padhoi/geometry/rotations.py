@@ -139,9 +139,8 @@ def matrix_to_quat(m: Array) -> Array:
 
 def axis_angle_to_quat(aa: Array) -> Array:
     """(..., 3) axis-angle -> (..., 4) wxyz. Smooth at the identity."""
-    xp = _xp(aa)
     half = 0.5 * _norm(aa)
-    parts = [xp.cos(half), aa * 0.5 * _sinc_safe(half)]
+    parts = [_xp(aa).cos(half), aa * 0.5 * _sinc_safe(half)]
     return torch.cat(parts, -1) if _is_torch(aa) else np.concatenate(parts, -1)
 
 

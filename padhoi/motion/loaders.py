@@ -51,7 +51,6 @@ from pathlib import Path
 
 import numpy as np
 
-from padhoi.body.constants import HUMANOID_PARENTS
 from padhoi.geometry import rotations as rot
 from padhoi.motion.configuration_motion import MotionSourceConfig
 from padhoi.motion.record import Y_UP_TO_Z_UP, MotionRecord, MotionRecordError

@@ -26,6 +26,8 @@ from typing import Any
 
 import numpy as np
 import torch
+
+from padhoi.paths import cache_root
 from torch import nn
 
 from padhoi.geometry.rotations import matrix_to_rot6d, rot6d_to_matrix
@@ -191,8 +193,7 @@ def _resume_hash(config: RetargeterTrainConfig, extra: dict[str, Any]) -> str:
 
 def default_checkpoint_root() -> Path:
     """``$PADHOI_CACHE_DIR/retargeter`` or ``~/.cache/padhoi/retargeter``: survives failed/aborted stage runs."""
-    root = os.environ.get("PADHOI_CACHE_DIR")
-    return (Path(root).expanduser() if root else Path.home() / ".cache" / "padhoi") / "retargeter"
+    return cache_root() / "retargeter"
 
 
 def _atomic_save(obj: Any, path: Path) -> None:

@@ -1,0 +1,12 @@
+"""Where padhoi keeps caches that outlive a run (anny rig, checkpoints, text embeddings)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+
+def cache_root() -> Path:
+    """``$PADHOI_CACHE_DIR`` if set, else ``~/.cache/padhoi``."""
+    root = os.environ.get("PADHOI_CACHE_DIR")
+    return Path(root).expanduser() if root else Path.home() / ".cache" / "padhoi"
