@@ -115,7 +115,6 @@ def quat_to_matrix(q: Array) -> Array:
 
 def matrix_to_quat(m: Array) -> Array:
     """(..., 3, 3) -> (..., 4) wxyz with w >= 0. Stable for all rotations (incl. angle π)."""
-    xp = _xp(m)
     m00, m11, m22 = m[..., 0, 0], m[..., 1, 1], m[..., 2, 2]
     # four candidate (un-normalised) quaternions, pick the best-conditioned one per element
     cands = _stack(
