@@ -78,6 +78,11 @@ def linear_blend_skinning(
     return (r @ rest_verts[..., None])[..., 0] + mv[..., 9:]
 
 
+def _gather_vertices(x: torch.Tensor, ids: torch.Tensor) -> torch.Tensor:
+    """``x (..., V, 3)``, per-frame ``ids (..., K)`` -> ``(..., K, 3)``."""
+    return torch.gather(x, -2, ids[..., None].expand(*ids.shape, x.shape[-1]))
+
+
 def vertex_normals(verts: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
     """Area-weighted unit vertex normals of ``verts (V, 3)`` with ``faces (F, 3)``."""
     v0, v1, v2 = verts[faces[:, 0]], verts[faces[:, 1]], verts[faces[:, 2]]
@@ -171,16 +176,70 @@ class BodyModel(ABC):
         root_rot: torch.Tensor,
         local_rot: torch.Tensor,
         betas: torch.Tensor | None = None,
+        vertex_ids: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """Skinned world vertices ``(..., V, 3)`` (same arguments as ``forward``). Memory ~ 48 bytes × V per frame."""
+        """Skinned world vertices ``(..., V, 3)`` (same arguments as ``forward``). Memory ~ 48 bytes × V per frame.
+
+        ``vertex_ids`` skins only a subset and returns ``skin(...)[..., vertex_ids, :]``: a LongTensor ``(S,)``
+        (the same vertices in every frame) -> ``(..., S, 3)``, or ``(..., K)`` with the pose's leading dims
+        (per-frame vertices) -> ``(..., K, 3)``.
+        """
         root_trans, root_rot, local_rot = self._check_pose(root_trans, root_rot, local_rot)
         verts, rest = self._shaped(self._check_betas(betas), with_vertices=True)
         assert verts is not None
-        corr = self._pose_correctives(local_rot)
+        joints, global_rot = forward_kinematics(rest, root_trans, root_rot, local_rot)
+        if vertex_ids is None:
+            corr = self._pose_correctives(local_rot)
+            if corr is not None:
+                verts = verts + corr
+            return linear_blend_skinning(verts, rest, self.weights, joints, global_rot)
+        ids = self._check_vertex_ids(vertex_ids, joints.shape[:-2])
+        if ids.ndim == 1:
+            verts, weights = verts[..., ids, :], self.weights[ids]
+        else:  # per frame: gather along the vertex axis
+            verts = _gather_vertices(verts.expand(*ids.shape[:-1], *verts.shape[-2:]), ids)
+            weights = self.weights[ids]  # (..., K, 22)
+        corr = self._corrective_subset(local_rot, ids)
         if corr is not None:
             verts = verts + corr
-        joints, global_rot = forward_kinematics(rest, root_trans, root_rot, local_rot)
-        return linear_blend_skinning(verts, rest, self.weights, joints, global_rot)
+        return linear_blend_skinning(verts, rest, weights, joints, global_rot)
+
+    def pose_correctives(self, local_rot: torch.Tensor, vertex_ids: torch.Tensor | None = None) -> torch.Tensor | None:
+        """Pose-dependent corrective offsets in the canonical (rest) frame, added to the shaped rest mesh
+        before LBS: ``(..., V, 3)``, or of ``vertex_ids`` (``(S,)`` -> ``(..., S, 3)``, per-frame ``(..., K)``
+        -> ``(..., K, 3)``); None when the backend has none (see ``has_pose_correctives``).
+        ``local_rot (..., 21, 3, 3)`` as in ``forward``."""
+        local_rot = self._check_pose(torch.zeros(3, dtype=self.dtype), torch.eye(3, dtype=self.dtype), local_rot)[2]
+        if vertex_ids is None:
+            return self._pose_correctives(local_rot)
+        return self._corrective_subset(local_rot, self._check_vertex_ids(vertex_ids, local_rot.shape[:-3]))
+
+    def _corrective_subset(self, local_rot: torch.Tensor, ids: torch.Tensor) -> torch.Tensor | None:
+        corr = self._pose_correctives(local_rot)
+        if corr is None:
+            return None
+        if ids.ndim == 1:
+            return corr[..., ids, :]
+        return _gather_vertices(corr.expand(*ids.shape[:-1], *corr.shape[-2:]), ids)
+
+    def has_pose_correctives(self) -> bool:
+        """Whether skinning adds pose-dependent corrective offsets (SMPL posedirs): then every vertex moves
+        slightly when any joint rotates; without them a vertex moves only with the joints that weight it."""
+        eye = torch.eye(3, dtype=self.dtype).expand(1, NUM_SMPL_BODY_JOINTS - 1, 3, 3)
+        return self._pose_correctives(eye) is not None
+
+    def _check_vertex_ids(self, vertex_ids, pose_lead: tuple[int, ...]) -> torch.Tensor:
+        ids = torch.as_tensor(vertex_ids)
+        if ids.dtype not in (torch.int64, torch.int32) or ids.ndim == 0:
+            raise ValueError(f"vertex_ids: expected an integer tensor (S,) or (..., K), got dtype {ids.dtype}, shape {tuple(ids.shape)}")
+        if ids.ndim > 1 and tuple(ids.shape[:-1]) != tuple(pose_lead):
+            raise ValueError(
+                f"vertex_ids: per-frame ids need the pose's leading dims {tuple(pose_lead)} + (K,), got {tuple(ids.shape)}; "
+                "pass (S,) for the same vertices in every frame"
+            )
+        if ids.numel() and (int(ids.min()) < 0 or int(ids.max()) >= self.num_vertices):
+            raise ValueError(f"vertex_ids: indices must lie in [0, {self.num_vertices}), got [{int(ids.min())}, {int(ids.max())}]")
+        return ids.long()
 
     # ------------------------------------------------------------------ vertex sets
     def _build_vertex_sets(self) -> dict[str, torch.Tensor]:

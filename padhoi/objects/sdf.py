@@ -384,30 +384,33 @@ class GridSDF:
         return float((self.values < 0).sum() * np.prod(self.spacing))
 
     # ---- query
-    def _arrays(self, ref: Array) -> tuple[Array, Array, Array]:
-        if not _is_torch(ref):
-            return self.values.astype(np.float64), self.origin, self.spacing
+    def _arrays(self, ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.values.astype(np.float64), self.origin, self.spacing
+
+    def _torch_arrays(self, ref: "torch.Tensor") -> tuple["torch.Tensor", "torch.Tensor", "torch.Tensor", "torch.Tensor"]:
+        """Cached per (dtype, device): the volume ``(1, 1, Rz, Ry, Rx)`` laid out for ``grid_sample`` (its
+        x coordinate indexes the last axis), ``origin (3,)``, ``upper (3,)`` and ``2 / (upper - origin) (3,)``."""
         key = (ref.dtype, ref.device)
         if key not in self._torch_cache:
+            upper = self.upper
+            volume = np.ascontiguousarray(self.values.transpose(2, 1, 0))[None, None]
             self._torch_cache[key] = tuple(
-                torch.as_tensor(a, dtype=ref.dtype, device=ref.device) for a in (self.values, self.origin, self.spacing)
+                torch.as_tensor(a, dtype=ref.dtype, device=ref.device)
+                for a in (volume, self.origin, upper, 2.0 / (upper - self.origin))
             )
         return self._torch_cache[key]
 
     def __call__(self, points: Array) -> Array:
         points = _check_points(points)
+        if _is_torch(points):
+            return self._query_torch(points)
         values, origin, spacing = self._arrays(points)
         shape = self.shape
-        top = _like(np.asarray(shape, dtype=np.float64) - 1.0, points)
+        top = np.asarray(shape, dtype=np.float64) - 1.0
         g = (points - origin) / spacing
-        if _is_torch(points):
-            gc = torch.minimum(torch.maximum(g, torch.zeros_like(g)), top)
-            i0 = torch.minimum(gc.floor(), top - 1).long()
-            t = gc - i0.to(points.dtype)
-        else:
-            gc = np.clip(g, 0.0, top)
-            i0 = np.minimum(np.floor(gc), top - 1).astype(np.int64)
-            t = gc - i0
+        gc = np.clip(g, 0.0, top)
+        i0 = np.minimum(np.floor(gc), top - 1).astype(np.int64)
+        t = gc - i0
         outside = _safe_norm((g - gc) * spacing)
         flat = values.reshape(-1)
         sy, sz = shape[1] * shape[2], shape[2]
@@ -423,3 +426,18 @@ class GridSDF:
                     wz = tz if dz else 1 - tz
                     result = result + wx * wy * wz * flat[base + (dx * sy + dy * sz + dz)]
         return result + outside
+
+    def _query_torch(self, points: "torch.Tensor") -> "torch.Tensor":
+        """Trilinear lookup as one ``grid_sample`` (5-D input, mode 'bilinear' = trilinear): the point is
+        clamped to the grid box, mapped to [-1, 1] with ``align_corners=True`` (-1 / 1 = first / last
+        sample, matching ``origin + index * spacing``), and the distance to the box is added."""
+        volume, origin, upper, scale = self._torch_arrays(points)
+        lead = points.shape[:-1]
+        flat = points.reshape(-1, 3)
+        clamped = torch.minimum(torch.maximum(flat, origin), upper)
+        outside = _safe_norm(flat - clamped)
+        coords = (clamped - origin) * scale - 1.0  # (N, 3) xyz in [-1, 1]
+        sampled = torch.nn.functional.grid_sample(
+            volume, coords.view(1, 1, 1, -1, 3), mode="bilinear", padding_mode="border", align_corners=True
+        )  # (1, 1, 1, 1, N)
+        return (sampled.view(-1) + outside).reshape(lead)

@@ -11,9 +11,11 @@ Refinement changes only the L/R collar, shoulder, elbow and wrist rotations (SMP
   transforms, so a vertex's position = Σ_{j ∉ arm} w_vj (G_j v + t_j) (constant, computed once)
   + Σ_{j ∈ arm} w_vj (G_j v + t_j) (8 joints, per iteration).
 
-Backends with pose-dependent correctives (SMPL posedirs) move every vertex slightly when an arm
-rotates; for them the subset is skinned in full with the correctives of the current pose, so the
-result equals ``BodyModel.skin(...)[..., ids, :]`` for every backend (tested).
+Backends with pose-dependent correctives (``BodyModel.has_pose_correctives()``, SMPL posedirs) move
+every vertex slightly when an arm rotates; for them the subset is skinned over all 22 joints with the
+subset's correctives (public ``BodyModel.pose_correctives(local, ids)``) and the arm-chain FK of this
+module -- the same as ``BodyModel.skin(..., vertex_ids=ids)`` (which would redo the full FK every call)
+and ``BodyModel.skin(...)[..., ids, :]`` for every backend (tested).
 """
 
 from __future__ import annotations
@@ -86,7 +88,7 @@ class ArmPoser:
             self.rest_verts = body.rest_vertices(betas).to(pelvis.dtype)  # (V,3)
         self.root_rot, self.betas = root_rot, betas
         self.weights = body.weights.to(pelvis.dtype)  # (V,22)
-        self.has_correctives = body._pose_correctives(local_rot[:1]) is not None
+        self.has_correctives = body.has_pose_correctives()
         chain = torch.tensor(ARM_CHAINS)  # (2,4)
         parent = torch.cat([torch.full((2, 1), CHAIN_ROOT), chain[:, :-1]], 1)
         self.chain = chain
@@ -129,17 +131,13 @@ class ArmPoser:
 
     def skin(self, pose: ArmPose, subset: VertexSubset) -> torch.Tensor:
         """World positions ``(T, S, 3)`` / ``(T, K, 3)`` of ``subset`` in ``pose`` (equals ``body.skin`` there)."""
-        if self.has_correctives:
-            corr = self.body._pose_correctives(pose.local)  # (T,V,3)
-            if subset.per_frame:
-                corr = torch.gather(corr, 1, subset.ids[..., None].expand(-1, -1, 3))
-            else:
-                corr = corr[:, subset.ids]
+        if self.has_correctives:  # = body.skin(..., vertex_ids=subset.ids), reusing this pose's FK
+            corr = self.body.pose_correctives(pose.local, subset.ids)  # (T,S,3) | (T,K,3)
             rest_t = subset.rest_t + corr.transpose(-1, -2)
             out = _lbs_t(rest_t, subset.weights_t, pose.joints[:, :NUM_SMPL_BODY_JOINTS], pose.global_rot, self.rest[:NUM_SMPL_BODY_JOINTS])
-        else:
-            m = _blend_matrix(pose.arm_trans, pose.arm_rot, self.rest[self.refined])  # (T,3,4·8)
-            out = subset.static_t + m @ subset.folded
+            return out.transpose(-1, -2).contiguous()
+        m = _blend_matrix(pose.arm_trans, pose.arm_rot, self.rest[self.refined])  # (T,3,4·8)
+        out = subset.static_t + m @ subset.folded
         return out.transpose(-1, -2).contiguous()  # downstream reductions over xyz are slow on strided views
 
 

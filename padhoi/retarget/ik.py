@@ -6,6 +6,10 @@ Unknowns per frame: root rotation (6D) and 21 local rotations (6D), initialised 
 pelvis quaternion. The pelvis joint is fixed at the humanoid pelvis plus the fitted pelvis offset.
 Loss = mean_t mean_b ‖FK_b − target_b‖² + pose_reg · mean ‖6D − 6D(I)‖² (+ optional temporal
 smoothness, 0 by default so frames stay independent). All frames are solved in one batched Adam run.
+β is fixed during the solve, so the shape's rest joints (``body.rest_joints``, the costly part of
+``BodyModel.forward`` for shape-blendshape backends such as anny) are computed once per call and
+every iteration runs only :func:`padhoi.body.kinematic.forward_kinematics` (same result as
+``forward_at_pelvis``).
 """
 
 from __future__ import annotations
@@ -16,8 +20,9 @@ import numpy as np
 import torch
 
 from padhoi.body.constants import HUMANOID_TO_SMPL
+from padhoi.body.kinematic import forward_kinematics
 from padhoi.geometry.rotations import matrix_to_rot6d, quat_to_matrix, rot6d_to_matrix
-from padhoi.retarget.body_utils import BodyModelLike, forward_at_pelvis, pelvis_rest_offset
+from padhoi.retarget.body_utils import BodyModelLike, pelvis_rest_offset
 from padhoi.retarget.configuration_retarget import IKConfig
 
 
@@ -58,9 +63,18 @@ def mapping_ik(
     root6 = matrix_to_rot6d(quat_to_matrix(quat[:, 0])).clone().requires_grad_(True)
     local6 = eye6.expand(t, 21, 6).clone().requires_grad_(True)
     offset = pelvis_rest_offset(body, b)
+    with torch.no_grad():
+        rest = body.rest_joints(b)  # (24, 3) in the body's dtype; fixed: β does not change during IK
+    body_dtype = rest.dtype
+    root_trans = (pelvis - offset).to(body_dtype)
+
+    def fk(root: torch.Tensor, local: torch.Tensor) -> torch.Tensor:
+        """Joints ``(T, 24, 3)`` with the pelvis joint at ``pelvis`` (= ``forward_at_pelvis(...)[0]``)."""
+        return forward_kinematics(rest, root_trans, root.to(body_dtype), local.to(body_dtype))[0]
+
     opt = torch.optim.Adam([root6, local6], lr=config.lr)
     for _ in range(config.iterations):
-        joints, _, _ = forward_at_pelvis(body, pelvis, rot6d_to_matrix(root6), rot6d_to_matrix(local6), b, offset)
+        joints = fk(rot6d_to_matrix(root6), rot6d_to_matrix(local6))
         loss = ((joints[:, idx] - targets) ** 2).sum(-1).mean() + config.pose_reg * ((local6 - eye6) ** 2).mean()
         if config.smooth_reg > 0 and t > 2:
             loss = loss + config.smooth_reg * ((local6[2:] - 2 * local6[1:-1] + local6[:-2]) ** 2).mean()
@@ -69,5 +83,5 @@ def mapping_ik(
         opt.step()
     with torch.no_grad():
         root, local = rot6d_to_matrix(root6), rot6d_to_matrix(local6)
-        joints, _, _ = forward_at_pelvis(body, pelvis, root, local, b, offset)
+        joints = fk(root, local)
     return PoseSolution(pelvis, root.detach(), local.detach(), joints.detach())

@@ -179,3 +179,33 @@ def test_load_body_model_is_cached(anny_body):
     from padhoi.body.kinematic import load_body_model
 
     assert load_body_model(BodyConfig()) is anny_body
+
+
+@pytest.mark.parametrize("backend", ["anny", "smplx"])
+def test_skin_vertex_subset_equals_full_skin(backend, anny_body, smplx_body):
+    body = anny_body if backend == "anny" else smplx_body
+    dt = body.dtype
+    gen = torch.Generator().manual_seed(0)
+    t = 3
+    local = rot.axis_angle_to_matrix(0.4 * torch.randn(t, 21, 3, generator=gen).to(dt))
+    root = rot.axis_angle_to_matrix(0.3 * torch.randn(t, 3, generator=gen).to(dt))
+    trans = torch.randn(t, 3, generator=gen).to(dt)
+    betas = 0.3 * torch.randn(body.num_betas, generator=gen).to(dt)
+    full = body.skin(trans, root, local, betas)
+    shared = torch.randperm(body.num_vertices, generator=gen)[:40]
+    assert torch.allclose(body.skin(trans, root, local, betas, vertex_ids=shared), full[:, shared], atol=1e-6)
+    per_frame = torch.stack([torch.randperm(body.num_vertices, generator=gen)[:25] for _ in range(t)])
+    got = body.skin(trans, root, local, betas, vertex_ids=per_frame)
+    assert got.shape == (t, 25, 3)
+    assert torch.allclose(got, torch.gather(full, 1, per_frame[..., None].expand(-1, -1, 3)), atol=1e-6)
+    # the public correctives of a subset are those of the full mesh (None for anny)
+    assert body.has_pose_correctives() == (backend == "smplx")
+    corr = body.pose_correctives(local, shared)
+    if backend == "smplx":
+        assert corr.abs().max() > 0 and torch.allclose(corr, body.pose_correctives(local)[:, shared])
+    else:
+        assert corr is None and body.pose_correctives(local) is None
+    with pytest.raises(ValueError, match="vertex_ids"):
+        body.skin(trans, root, local, betas, vertex_ids=torch.tensor([body.num_vertices]))
+    with pytest.raises(ValueError, match="leading dims"):
+        body.skin(trans, root, local, betas, vertex_ids=per_frame[:2])

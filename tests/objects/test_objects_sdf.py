@@ -149,3 +149,26 @@ def test_union_mesh_rejects_edge_only_contact():
     boxes = [BoxPrimitive.from_bounds([0, 0, 0], [1, 1, 1]), BoxPrimitive.from_bounds([1, 1, 0], [2, 2, 1])]
     with pytest.raises(ValueError, match="not watertight"):
         union_mesh(boxes)
+
+
+def test_grid_sdf_torch_matches_numpy_inside_and_outside(capsule_grid, rng):
+    """The torch path (one grid_sample) equals the numpy trilinear path, in the grid and beyond it, and its
+    gradient matches central differences of the numpy path away from cell faces."""
+    _, grid = capsule_grid
+    points = rng.uniform(grid.origin - 0.15, grid.upper + 0.15, size=(2000, 3))
+    assert (np.any(points < grid.origin, axis=1) | np.any(points > grid.upper, axis=1)).mean() > 0.3
+    points_t = torch.tensor(points, requires_grad=True)
+    values = grid(points_t)
+    assert values.shape == (2000,) and values.dtype == torch.float64
+    assert np.allclose(values.detach().numpy(), grid(points), atol=1e-9)
+    assert np.allclose(grid(torch.tensor(points, dtype=torch.float32)).numpy(), grid(points), atol=1e-5)
+    values.sum().backward()
+    eps = 1e-6
+    cell_pos = (points - grid.origin) / grid.spacing
+    frac = cell_pos - np.round(cell_pos)
+    away = np.all(np.abs(frac) > 1e-3, axis=1)  # trilinear gradients jump across cell faces
+    numeric = np.stack([(grid(points + eps * e) - grid(points - eps * e)) / (2 * eps) for e in np.eye(3)], -1)
+    assert away.sum() > 1500
+    assert np.allclose(points_t.grad.numpy()[away], numeric[away], atol=1e-5)
+    batched = grid(torch.tensor(points.reshape(4, 500, 3)))
+    assert np.allclose(batched.numpy().reshape(-1), values.detach().numpy(), atol=1e-12)

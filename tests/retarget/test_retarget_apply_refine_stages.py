@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from conftest import synthetic_motion
+from retarget_fixtures import synthetic_motion
 from padhoi.retarget import stage as S
 from padhoi.retarget.configuration_retarget import CoarseModelConfig, RefineConfig, RetargetApplyConfig
 from padhoi.stage import StageContext

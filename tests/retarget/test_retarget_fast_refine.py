@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import synthetic_motion
+from retarget_fixtures import synthetic_motion
 from padhoi.geometry.rotations import axis_angle_to_matrix
 from padhoi.objects.sdf import BoxUnionSDF
 from padhoi.retarget import refine as R

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import synthetic_motion
+from retarget_fixtures import synthetic_motion
 from padhoi.geometry.rotations import matrix_to_rot6d
 from padhoi.retarget.configuration_retarget import (
     BodyShapeConfig, CoarseModelConfig, IKConfig, RefineConfig, RetargeterTrainConfig,

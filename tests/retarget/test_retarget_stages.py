@@ -4,7 +4,7 @@ import json
 
 import numpy as np
 
-from conftest import synthetic_motion
+from retarget_fixtures import synthetic_motion
 from padhoi.geometry.rotations import matrix_to_quat
 from padhoi.motion.record import MotionRecord, write_records
 from padhoi.retarget import stage as S
