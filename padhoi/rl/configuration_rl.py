@@ -1,0 +1,173 @@
+"""Configs of the RL experts (``experts`` section) and of episode generation (``rollouts`` section).
+
+Units: samples = environment control steps (30 Hz) summed over all parallel envs.
+"""
+
+from __future__ import annotations
+
+import itertools
+from typing import Literal
+
+from pydantic import Field, field_validator, model_validator
+
+from padhoi.configuration_base import StrictConfig
+
+Task = Literal["carry", "sit", "climb"]
+TASKS: tuple[str, ...] = ("carry", "sit", "climb")
+
+
+class CurriculumStage(StrictConfig):
+    """One curriculum stage: active until ``until_samples`` samples have been seen in total.
+
+    Task-scene overrides are handed to the simulator's ``TaskConfig`` (None = keep the task default).
+    """
+
+    name: str = Field(description="stage label, e.g. 'approach', 'lift', 'carry'")
+    until_samples: int = Field(ge=1, description="stage ends once this many samples were seen in total (cumulative)")
+    w_goal: float = Field(0.5, ge=0, description="weight of the task reward r_G")
+    w_style: float = Field(0.5, ge=0, description="weight of the AMP style reward r_S")
+    rsi_prob: float = Field(0.0, ge=0, le=1, description="probability of reference-state initialisation at reset")
+    start_distance: tuple[float, float] | None = Field(
+        None, description="humanoid start distance from the object, metres [min, max]; None = task default"
+    )
+    face_object_prob: float | None = Field(None, ge=0, le=1, description="probability to start facing the object")
+    terminate_on_success: bool = Field(True, description="end the episode at success (RL only)")
+
+    @model_validator(mode="after")
+    def _weights(self) -> CurriculumStage:
+        if self.w_goal + self.w_style <= 0:
+            raise ValueError(f"curriculum stage {self.name!r}: w_goal + w_style must be > 0")
+        if self.start_distance is not None and not 0 <= self.start_distance[0] <= self.start_distance[1]:
+            raise ValueError(f"curriculum stage {self.name!r}: start_distance must satisfy 0 <= min <= max")
+        return self
+
+
+def _default_curriculum(task: str) -> tuple[CurriculumStage, ...]:
+    """Easy → paper-hard: close starts with RSI from the clips, then the paper's ranges with AMP weight."""
+    near = {"carry": (0.6, 1.2), "sit": (0.6, 1.2), "climb": (0.6, 1.2)}[task]
+    mid = {"carry": (1.5, 2.5), "sit": (1.0, 2.0), "climb": (1.0, 2.0)}[task]
+    first = {"carry": "approach_lift", "sit": "approach_sit", "climb": "approach_climb"}[task]
+    return (
+        CurriculumStage(name=first, until_samples=2_000_000, w_goal=0.7, w_style=0.3, rsi_prob=0.5,
+                        start_distance=near, face_object_prob=0.8),
+        CurriculumStage(name="mid", until_samples=6_000_000, w_goal=0.6, w_style=0.4, rsi_prob=0.3,
+                        start_distance=mid, face_object_prob=0.5),
+        CurriculumStage(name="full", until_samples=10**12, w_goal=0.5, w_style=0.5, rsi_prob=0.1),
+    )
+
+
+class TaskTrainConfig(StrictConfig):
+    """PPO + AMP hyper-parameters of one task's expert."""
+
+    policy_hidden: tuple[int, ...] = Field(
+        (128, 64), description="actor MLP widths (AMP uses 1024,512: eta_train 0.13 on 2 CPU cores; see bench_train.py)"
+    )
+    value_hidden: tuple[int, ...] = Field((128, 64), description="critic MLP widths")
+    disc_hidden: tuple[int, ...] = Field((128, 64), description="discriminator MLP widths")
+    n_envs: int = Field(64, ge=1, description="parallel scenes of the batched env")
+    n_steps: int = Field(32, ge=2, description="control steps per env per PPO rollout (rollout = n_envs*n_steps samples)")
+    batch_size: int = Field(1024, ge=8, description="PPO minibatch size, samples")
+    n_epochs: int = Field(4, ge=1, description="PPO epochs per rollout")
+    learning_rate: float = Field(
+        1e-4, gt=0, description="Adam learning rate of the policy/value (3e-4 gave KL ≈ 0.08 per update with std 0.08)"
+    )
+    target_kl: float | None = Field(0.03, gt=0, description="stop a rollout's PPO epochs early above 1.5× this KL (None = off)")
+    gamma: float = Field(0.99, gt=0, le=1, description="discount per control step (30 Hz; 0.99 ≈ 3 s horizon, AMP/TokenHSI)")
+    gae_lambda: float = Field(0.95, ge=0, le=1, description="GAE lambda")
+    clip_range: float = Field(0.2, gt=0, description="PPO ratio clip")
+    ent_coef: float = Field(0.0, ge=0, description="entropy bonus")
+    log_std_init: float = Field(
+        -2.5, description="initial log std of the Gaussian policy (normalised PD offsets; AMP: -2.9; -1 falls in 1 s)"
+    )
+    max_grad_norm: float = Field(1.0, gt=0, description="gradient clip norm")
+    power_coef: float = Field(1e-5, ge=0, description="reward penalty per watt of actuator power Σ|τ·q̇| (exploration noise ≈ 5-10 kW)")
+    disc_objective: Literal["bce", "lsgan"] = Field(
+        "bce", description="bce: r_S = -log(1 - D) clipped (paper formula); lsgan: AMP's max(0, 1 - 0.25 (d - 1)^2)"
+    )
+    disc_lr: float = Field(1e-4, gt=0, description="discriminator Adam learning rate")
+    disc_updates: int = Field(8, ge=0, description="discriminator minibatch steps per rollout")
+    disc_batch: int = Field(512, ge=8, description="discriminator minibatch (half reference, half policy)")
+    grad_penalty: float = Field(5.0, ge=0, description="gradient-penalty weight on reference samples")
+    logit_reg: float = Field(0.01, ge=0, description="weight decay of the discriminator's output layer")
+    style_reward_clip: float = Field(5.0, gt=0, description="upper clip of r_S (bce: -log(1-D) is unbounded)")
+    reference_clips: tuple[str, ...] | None = Field(
+        ("walk", "run", "jump", "punch", "kick", "dance_a", "dance_b"),
+        description="DeepMimic clips for the motion prior and RSI (None = all 15, incl. flips and rolls)",
+    )
+    replay_size: int = Field(200_000, ge=1, description="policy-transition replay for the discriminator, transitions")
+    total_samples: int = Field(20_000_000, ge=1, description="training budget, samples (resuming counts what was seen)")
+    curriculum: tuple[CurriculumStage, ...] | None = Field(
+        None, description="ordered stages; None = the task's default curriculum (approach → mid → full)"
+    )
+    eval_every_samples: int = Field(500_000, ge=1, description="evaluate + checkpoint every this many samples")
+    checkpoint_every_samples: int = Field(200_000, ge=1, description="write a resumable checkpoint every this many samples")
+    train_eval_episodes: int = Field(16, ge=1, description="episodes per periodic evaluation during training")
+
+    @model_validator(mode="after")
+    def _stages_sorted(self) -> TaskTrainConfig:
+        st = self.curriculum or ()
+        if any(b.until_samples <= a.until_samples for a, b in itertools.pairwise(st)):
+            raise ValueError("experts.<task>.curriculum: until_samples must increase strictly from stage to stage")
+        if self.batch_size > self.n_envs * self.n_steps:
+            raise ValueError(
+                f"experts.<task>.batch_size={self.batch_size} exceeds the rollout n_envs*n_steps="
+                f"{self.n_envs * self.n_steps}; lower batch_size or raise n_steps"
+            )
+        return self
+
+    def stages(self, task: str) -> tuple[CurriculumStage, ...]:
+        return self.curriculum if self.curriculum else _default_curriculum(task)
+
+
+class ExpertsConfig(StrictConfig):
+    """The ``experts`` stage section: ship or train one expert per task."""
+
+    source: Literal["shipped", "train"] = Field(
+        "shipped", description="shipped: copy padhoi/assets/experts/<task>/ and evaluate; train: PPO+AMP from checkpoints"
+    )
+    tasks: tuple[Task, ...] = Field(TASKS, description="tasks to provide experts for")
+    carry: TaskTrainConfig = Field(default_factory=TaskTrainConfig, description="carry hyper-parameters")
+    sit: TaskTrainConfig = Field(default_factory=TaskTrainConfig, description="sit hyper-parameters")
+    climb: TaskTrainConfig = Field(default_factory=TaskTrainConfig, description="climb hyper-parameters")
+    eval_episodes: int = Field(8, ge=1, description="episodes per task for the stage's evaluation figures")
+    device: Literal["cpu", "cuda", "auto"] = Field("cpu", description="torch device for policy and discriminator")
+    torch_threads: int = Field(1, ge=1, description="torch intra-op threads (2-core machine: 1)")
+    checkpoint_dir: str = Field(".padhoi/training", description="resumable checkpoints, one folder per task")
+    shipped_dir: str | None = Field(None, description="folder of shipped experts; None = padhoi/assets/experts")
+    seed: int = Field(0, ge=0, description="training / evaluation seed")
+
+    @field_validator("tasks")
+    @classmethod
+    def _unique(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+        if not v or len(set(v)) != len(v):
+            raise ValueError(f"experts.tasks must be a non-empty list of distinct tasks from {TASKS}, got {v}")
+        return v
+
+    def task_config(self, task: str) -> TaskTrainConfig:
+        if task not in TASKS:
+            raise ValueError(f"task must be one of {TASKS}, got {task!r}")
+        return getattr(self, task)
+
+
+class RolloutsConfig(StrictConfig):
+    """The ``rollouts`` stage section: episodes of each expert over randomised scenes (D_phys)."""
+
+    tasks: tuple[Task, ...] = Field(TASKS, description="tasks to roll out (each needs an expert)")
+    carry_episodes: int = Field(64, ge=0, description="carry episodes (paper: 400 boxes + 2,048 tables/chairs)")
+    sit_episodes: int = Field(64, ge=0, description="sit episodes (paper: 1,024 × 200 frames)")
+    climb_episodes: int = Field(64, ge=0, description="climb episodes (paper: 1,024 × 200 frames)")
+    episodes_per_chunk: int = Field(32, ge=1, description="episodes per chunk file = per stage part (one writer each)")
+    n_envs: int = Field(16, ge=1, description="parallel scenes while rolling out a chunk")
+    deterministic: bool = Field(True, description="use the policy mean (True) or sample actions")
+    seed: int = Field(0, ge=0, description="master seed; chunk k of task t depends only on (seed, t, k)")
+    drop_falls: bool = Field(True, description="mark episodes where the humanoid fell as not kept (raw data stays)")
+    drop_failures: bool = Field(False, description="mark unsuccessful episodes as not kept (raw data stays)")
+    min_frames: int = Field(30, ge=1, description="mark episodes shorter than this (frames) as not kept")
+    video: bool = Field(True, description="render videos/<task>_success.mp4 (or the best episode if none succeeded)")
+    video_size: tuple[int, int] = Field((240, 320), description="video height, width in pixels")
+
+    def episodes_for(self, task: str) -> int:
+        return int(getattr(self, f"{task}_episodes"))
+
+
+__all__ = ["TASKS", "CurriculumStage", "ExpertsConfig", "RolloutsConfig", "Task", "TaskTrainConfig"]

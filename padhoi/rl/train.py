@@ -1,0 +1,335 @@
+"""Train one task's expert: SB3 PPO + adversarial motion prior, curriculum, evaluation, resumable checkpoints.
+
+Checkpoint folder ``<checkpoint_dir>/<task>/``::
+
+    latest/ppo.zip          SB3 PPO (policy, value, Adam state, num_timesteps = samples seen)
+    latest/vecnormalize.pkl observation normaliser statistics
+    latest/amp.pt           discriminator + its Adam state + a recent slice of the policy replay
+    latest/state.json       {samples, stage, evals: [...], best, config, reference}
+    best/                   the same files for the best evaluation so far (+ policy.pt, disc.pt, eval.json)
+    tb/                     TensorBoard logs
+
+A second run with the same folder resumes from ``latest/`` (the sample counter continues); it never
+restarts. Optimisation hyper-parameters (n_steps, batch, epochs, lr, gamma, lambda, clip, entropy) of the
+current config apply on resume; network sizes come from the checkpoint. ``python -m padhoi.rl.train --task carry --samples 2000000`` trains until 2e6 samples in
+total; ``--device cuda --n-envs 256`` is the GPU path (same code).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import signal
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import torch
+import typer
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+from torch import nn
+
+from padhoi.rl.amp import AMPRewardCallback, AMPTrainer, RewardWeights
+from padhoi.rl.configuration_rl import CurriculumStage, TaskTrainConfig
+from padhoi.rl.evaluate import run_expert
+from padhoi.rl.policy import ExpertPolicy
+from padhoi.sim.configuration_sim import SimConfig, TaskConfig, default_task_config
+
+ACTIVATION = "relu"
+_STOP = {"flag": False}
+
+
+def _request_stop(signum: int, frame: Any) -> None:  # SIGTERM/SIGINT: finish the rollout, save, exit
+    _STOP["flag"] = True
+
+
+# --------------------------------------------------------------------------- reference motion
+@dataclass
+class Reference:
+    """AMP reference transitions ``(M, 2F)`` and an optional RSI sampler ``fn(rng) -> (qpos, qvel)``."""
+
+    transitions: np.ndarray
+    sample_state: Any = None
+    source: str = ""
+
+
+def load_reference(sim: SimConfig, clips: Sequence[str] | None = None) -> Reference:
+    """DeepMimic clips played back in the simulator (``padhoi.sim.reference.ReferenceMotion``)."""
+    from padhoi.sim.reference import ReferenceMotion
+
+    ref = ReferenceMotion.from_deepmimic(tuple(clips) if clips else None, sim=sim)
+    pairs = np.asarray(ref.amp_transitions(), np.float32)
+    return Reference(pairs.reshape(len(pairs), -1), ref.sample_state,
+                     source=f"padhoi.sim.reference.ReferenceMotion DeepMimic {list(clips) if clips else 'all clips'}")
+
+
+# --------------------------------------------------------------------------- curriculum
+def stage_at(stages: Sequence[CurriculumStage], samples: int) -> int:
+    """Index of the stage active after ``samples`` samples (the last stage once all are passed)."""
+    for i, s in enumerate(stages):
+        if samples < s.until_samples:
+            return i
+    return len(stages) - 1
+
+
+def stage_task_config(task: str, stage: CurriculumStage, base: TaskConfig | None = None) -> TaskConfig:
+    base = base or default_task_config(task)
+    upd: dict[str, Any] = {"rsi_prob": stage.rsi_prob, "terminate_on_success": stage.terminate_on_success}
+    if stage.start_distance is not None:
+        upd["start_distance"] = tuple(stage.start_distance)
+    if stage.face_object_prob is not None:
+        upd["face_object_prob"] = stage.face_object_prob
+    return base.model_copy(update=upd)
+
+
+# --------------------------------------------------------------------------- trainer
+class _TrainCallback(BaseCallback):
+    """Curriculum switches, checkpoints, periodic evaluation, graceful stop."""
+
+    def __init__(self, trainer: ExpertTrainer) -> None:
+        super().__init__(0)
+        self.t = trainer
+        self._t0 = time.time()
+        self._n0 = 0
+
+    def _on_training_start(self) -> None:
+        self._t0, self._n0 = time.time(), self.num_timesteps
+
+    def _on_rollout_start(self) -> None:
+        self.t.apply_stage(self.num_timesteps)
+
+    def _on_step(self) -> bool:
+        return not _STOP["flag"]
+
+    def _on_rollout_end(self) -> None:
+        t = self.t
+        n = self.num_timesteps
+        self.logger.record("train/samples_per_s", (n - self._n0) / max(time.time() - self._t0, 1e-6))
+        self.logger.record("curriculum/stage", t.stage_index)
+        if n - t.last_checkpoint >= t.cfg.checkpoint_every_samples:
+            t.save("latest")
+        if n - t.last_eval >= t.cfg.eval_every_samples:
+            t.evaluate_and_keep_best(t.cfg.train_eval_episodes)
+            for k, v in t.evals[-1].items():
+                if isinstance(v, (int, float)):
+                    self.logger.record(f"eval/{k}", v)
+
+
+class ExpertTrainer:
+    """PPO + AMP for one task, resuming from ``<checkpoint_dir>/<task>/latest`` when it exists."""
+
+    def __init__(self, task: str, cfg: TaskTrainConfig, checkpoint_dir: str | Path, sim: SimConfig | None = None,
+                 objects: Any = None, device: str = "cpu", seed: int = 0, reference: Reference | None = None,
+                 n_envs: int | None = None, verbose: int = 0) -> None:
+        self.task, self.cfg, self.sim = task, cfg, sim or SimConfig()
+        self.dir = Path(checkpoint_dir) / task
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.device = "cuda" if device == "auto" and torch.cuda.is_available() else ("cpu" if device == "auto" else device)
+        self.objects, self.seed = objects, seed
+        self.stages = cfg.stages(task)
+        self.reference = reference if reference is not None else load_reference(self.sim, cfg.reference_clips)
+        self.n_envs = n_envs or cfg.n_envs
+        from padhoi.sim.vec_env import make_vec_env
+
+        state = self._read_state()
+        samples = int(state.get("samples", 0))
+        self.stage_index = stage_at(self.stages, samples)
+        raw = make_vec_env(task, self.n_envs, objects=objects, sim=self.sim,
+                           task_config=stage_task_config(task, self.stages[self.stage_index]),
+                           seed=seed + 7919 * (samples // max(cfg.n_envs * cfg.n_steps, 1) + 1),
+                           reset_state_fn=self.reference.sample_state)
+        self.raw_env = raw
+        mon = VecMonitor(raw, info_keywords=("success",))
+        latest = self.dir / "latest"
+        if (latest / "ppo.zip").exists():
+            self.venv = VecNormalize.load(str(latest / "vecnormalize.pkl"), mon)
+            self.venv.training, self.venv.norm_reward = True, False
+            self.model = PPO.load(str(latest / "ppo.zip"), env=self.venv, device=self.device,
+                                  custom_objects={"n_steps": cfg.n_steps, "batch_size": cfg.batch_size,
+                                                  "n_epochs": cfg.n_epochs, "learning_rate": cfg.learning_rate,
+                                                  "gamma": cfg.gamma, "gae_lambda": cfg.gae_lambda,
+                                                  "clip_range": cfg.clip_range, "ent_coef": cfg.ent_coef,
+                                                  "target_kl": cfg.target_kl})
+            self.model.tensorboard_log = str(self.dir / "tb")
+            self.resumed = True
+        else:
+            self.venv = VecNormalize(mon, norm_obs=True, norm_reward=False, clip_obs=10.0, gamma=cfg.gamma)
+            self.model = PPO(
+                "MlpPolicy", self.venv, learning_rate=cfg.learning_rate, n_steps=cfg.n_steps, batch_size=cfg.batch_size,
+                n_epochs=cfg.n_epochs, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range,
+                ent_coef=cfg.ent_coef, max_grad_norm=cfg.max_grad_norm, target_kl=cfg.target_kl, device=self.device,
+                seed=seed, verbose=verbose,
+                tensorboard_log=str(self.dir / "tb"),
+                policy_kwargs={"net_arch": {"pi": list(cfg.policy_hidden), "vf": list(cfg.value_hidden)},
+                               "activation_fn": nn.ReLU, "log_std_init": cfg.log_std_init},
+            )
+            self.resumed = False
+        self.amp = AMPTrainer(self.reference.transitions, cfg.disc_hidden, cfg.disc_objective, cfg.disc_lr,
+                              cfg.grad_penalty, cfg.logit_reg, cfg.style_reward_clip, cfg.replay_size, cfg.disc_batch,
+                              self.device, seed)
+        if (latest / "amp.pt").exists():
+            self.amp.load_state_dict(torch.load(latest / "amp.pt", map_location=self.device, weights_only=False))
+        st = self.stages[self.stage_index]
+        self.weights = RewardWeights(st.w_goal, st.w_style, cfg.power_coef)
+        self.amp_callback = AMPRewardCallback(self.amp, self.weights, cfg.disc_updates)
+        self.evals: list[dict[str, Any]] = list(state.get("evals", []))
+        self.best: dict[str, Any] | None = state.get("best")
+        self.last_checkpoint = samples
+        self.last_eval = int(self.evals[-1]["samples"]) if self.evals else samples
+        self.wall_s = float(state.get("wall_s", 0.0))
+
+    # ------------------------------------------------------------------ state
+    def _read_state(self) -> dict[str, Any]:
+        p = self.dir / "latest" / "state.json"
+        return json.loads(p.read_text()) if p.exists() else {}
+
+    @property
+    def samples(self) -> int:
+        return int(self.model.num_timesteps)
+
+    def apply_stage(self, samples: int) -> None:
+        i = stage_at(self.stages, samples)
+        if i != self.stage_index:
+            self.stage_index = i
+            st = self.stages[i]
+            self.raw_env.sim.task_cfg = stage_task_config(self.task, st)
+            self.weights.w_goal, self.weights.w_style = st.w_goal, st.w_style
+
+    def expert(self) -> ExpertPolicy:
+        return ExpertPolicy.from_sb3(self.task, self.model, self.venv.obs_rms, ACTIVATION, self.venv.clip_obs)
+
+    def save(self, which: str = "latest", extra: dict[str, Any] | None = None) -> Path:
+        """Atomic-ish checkpoint: write into ``<which>.tmp`` then swap."""
+        tmp = self.dir / f"{which}.tmp"
+        if tmp.exists():
+            shutil.rmtree(tmp)
+        tmp.mkdir(parents=True)
+        self.model.save(tmp / "ppo.zip")
+        self.venv.save(str(tmp / "vecnormalize.pkl"))
+        torch.save(self.amp.state_dict(), tmp / "amp.pt")
+        state = {
+            "task": self.task, "samples": self.samples, "stage": self.stage_index,
+            "stage_name": self.stages[self.stage_index].name, "evals": self.evals, "best": self.best,
+            "config": self.cfg.model_dump(mode="json"), "reference": self.reference.source,
+            "disc_updates": self.amp.updates, "device": self.device, "n_envs": self.n_envs,
+            "wall_s": self.wall_s, "saved_at": datetime.now(UTC).isoformat(timespec="seconds"),
+            **(extra or {}),
+        }
+        (tmp / "state.json").write_text(json.dumps(state, indent=1))
+        if which == "best":
+            self.expert().save(tmp / "policy.pt")
+            self.amp.save_scorer(tmp / "disc.pt")
+        final = self.dir / which
+        old = self.dir / f"{which}.old"
+        if final.exists():
+            if old.exists():
+                shutil.rmtree(old)
+            final.rename(old)
+        tmp.rename(final)
+        if old.exists():
+            shutil.rmtree(old)
+        if which == "latest":
+            self.last_checkpoint = self.samples
+        return final
+
+    def evaluate(self, n_episodes: int, seed: int = 10_000, task_config: TaskConfig | None = None) -> dict[str, Any]:
+        """Deterministic expert on the paper's scene ranges (full episodes); figures incl. style score."""
+        res = run_expert(self.expert(), self.task, n_episodes, n_envs=min(16, n_episodes), sim=self.sim,
+                         task_config=task_config or default_task_config(self.task), objects=self.objects, seed=seed,
+                         style_fn=self.amp.style_reward)
+        return {"samples": self.samples, "stage": self.stages[self.stage_index].name, **res.figures()}
+
+    def evaluate_and_keep_best(self, n_episodes: int) -> dict[str, Any]:
+        fig = self.evaluate(n_episodes)
+        self.evals.append(fig)
+        self.last_eval = self.samples
+        key = (fig["success_rate"], -fig["fall_rate"], fig["episode_return"])
+        if self.best is None or key > (self.best["success_rate"], -self.best["fall_rate"], self.best["episode_return"]):
+            self.best = fig
+            self.save("best", {"eval": fig})
+        self.save("latest")
+        return fig
+
+    def train(self, total_samples: int | None = None) -> dict[str, Any]:
+        """Train until ``total_samples`` samples in total (default: config); resumes, then saves ``latest``."""
+        total = int(total_samples or self.cfg.total_samples)
+        remaining = total - self.samples
+        if remaining > 0:
+            # SIGTERM/SIGINT -> save and stop; only the main thread may install handlers (a flow's
+            # thread runner calls this from worker threads, where the task runner handles stops)
+            in_main = threading.current_thread() is threading.main_thread()
+            old = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)} if in_main else {}
+            for s in old:
+                signal.signal(s, _request_stop)
+            t0 = time.time()
+            try:
+                self.model.learn(total_timesteps=remaining, callback=CallbackList([self.amp_callback, _TrainCallback(self)]),
+                                 reset_num_timesteps=False, tb_log_name="ppo_amp", progress_bar=False)
+            finally:
+                self.wall_s += time.time() - t0
+                for s, h in old.items():
+                    signal.signal(s, h)
+                self.save("latest")
+        return {"task": self.task, "samples": self.samples, "stage": self.stages[self.stage_index].name,
+                "resumed": self.resumed, "stopped": _STOP["flag"], "last_eval": self.evals[-1] if self.evals else None,
+                "best": self.best}
+
+    def close(self) -> None:
+        self.venv.close()
+
+
+def train_expert(task: str, cfg: TaskTrainConfig, checkpoint_dir: str | Path, total_samples: int | None = None,
+                 **kwargs: Any) -> dict[str, Any]:
+    """Convenience: build an :class:`ExpertTrainer`, train to ``total_samples``, close."""
+    tr = ExpertTrainer(task, cfg, checkpoint_dir, **kwargs)
+    try:
+        return tr.train(total_samples)
+    finally:
+        tr.close()
+
+
+# --------------------------------------------------------------------------- CLI (python -m padhoi.rl.train)
+def main(
+    task: Annotated[list[str], typer.Option("--task", help="carry | sit | climb (repeatable)")],
+    samples: int = 2_000_000,
+    chunk_samples: int = 0,
+    checkpoint_dir: str = ".padhoi/training",
+    device: str = "cpu",
+    n_envs: int = 0,
+    seed: int = 0,
+    threads: int = 1,
+    config_json: str = "",
+) -> None:
+    """Train each ``--task`` to ``--samples`` total samples; with ``--chunk-samples`` rotate tasks in chunks."""
+    torch.set_num_threads(threads)
+    cfg = TaskTrainConfig.model_validate_json(config_json) if config_json else TaskTrainConfig()
+    goal = {t: 0 for t in task}
+    step = chunk_samples or samples
+    while not _STOP["flag"]:
+        progressed = False
+        for t in task:
+            target = min(samples, goal[t] + step)
+            if goal[t] >= samples:
+                continue
+            tr = ExpertTrainer(t, cfg, checkpoint_dir, device=device, seed=seed, n_envs=n_envs or None)
+            target = max(target, min(samples, tr.samples + step))
+            out = tr.train(target)
+            goal[t] = tr.samples
+            tr.close()
+            print(json.dumps({k: out[k] for k in ("task", "samples", "stage", "last_eval")}, default=str), flush=True)
+            progressed = True
+            if _STOP["flag"]:
+                break
+        if not progressed:
+            break
+
+
+if __name__ == "__main__":
+    typer.run(main)

@@ -1,0 +1,106 @@
+"""experts (shipped) and rollouts stages on tiny configs: episodes readable with read_episodes."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from padhoi.rl.amp import AMPTrainer
+from padhoi.rl.configuration_rl import ExpertsConfig, RolloutsConfig
+from padhoi.rl.policy import ExpertPolicy
+from padhoi.rl.stage import EXPERTS_STAGE, ROLLOUTS_STAGE, rollout_parts
+from padhoi.sim.configuration_sim import SimConfig
+from padhoi.sim.episode import read_episodes
+from padhoi.stage import StageContext
+
+OBS_DIM = {"sit": 262, "carry": 268, "climb": 262}
+
+
+def _ship_tiny_expert(folder, task, seed=0):
+    """A small random-weight expert in the shipped format (policy.pt, disc.pt, manifest.json)."""
+    import torch
+
+    torch.manual_seed(seed)
+    folder.mkdir(parents=True, exist_ok=True)
+    pol = ExpertPolicy(task, OBS_DIM[task], 32, (16,), "relu", log_std=np.full(32, -1.0))
+    pol.save(folder / "policy.pt")
+    amp = AMPTrainer(np.random.default_rng(seed).standard_normal((64, 184)).astype(np.float32), hidden=(8,))
+    amp.save_scorer(folder / "disc.pt")
+    (folder / "manifest.json").write_text(json.dumps({"task": task, "samples_seen": 0, "success_rate": 0.0,
+                                                     "command": "tests/rl fixture"}))
+
+
+@pytest.fixture
+def shipped(tmp_path):
+    root = tmp_path / "shipped"
+    _ship_tiny_expert(root / "sit", "sit")
+    return root
+
+
+def _run(spec, cfg, inputs, out):
+    out.mkdir(parents=True, exist_ok=True)
+    ctx = StageContext(config=cfg, inputs=inputs, out_dir=out, shared={"sim": SimConfig()})
+    ctx.part_figures = [spec.run_part(ctx, i) for i in range(spec.num_parts(ctx))]
+    return spec.run(ctx)
+
+
+def test_experts_shipped_then_rollouts(tmp_path, shipped):
+    ecfg = ExpertsConfig(source="shipped", tasks=("sit",), eval_episodes=2, shipped_dir=str(shipped))
+    efig = _run(EXPERTS_STAGE, ecfg, {}, tmp_path / "experts")
+    assert efig["tasks"]["sit"]["episodes"] == 2
+    assert 0.0 <= efig["tasks"]["sit"]["success_rate"] <= 1.0
+    assert (tmp_path / "experts" / "sit" / "policy.pt").exists()
+
+    rcfg = RolloutsConfig(tasks=("sit",), sit_episodes=5, episodes_per_chunk=3, n_envs=3, video=True, drop_falls=True,
+                          video_size=(96, 128))
+    assert [(t, k, n) for t, k, n in rollout_parts(rcfg)] == [("sit", 0, 3), ("sit", 1, 2)]
+    out = tmp_path / "rollouts"
+    fig = _run(ROLLOUTS_STAGE, rcfg, {"experts": tmp_path / "experts"}, out)
+    eps = read_episodes(out)
+    assert len(eps) == 5 == fig["episodes"]
+    rows = json.loads((out / "episodes.json").read_text())
+    assert len(rows) == 5
+    for e, r in zip(eps, rows):
+        assert e.task == "sit" and e.actions.shape[1] == 32
+        assert r["kept"] == (not e.fell) and e.figures["kept"] == float(not e.fell)  # marked, not deleted
+        assert r["success"] == e.success
+    v = fig["tasks"]["sit"]["video"]
+    assert v["renderer"] in ("egl", "osmesa", "matplotlib") and (out / v["file"]).stat().st_size > 0
+    assert fig["tasks"]["sit"]["episodes"] == 5
+    assert 0.0 <= fig["tasks"]["sit"]["fall_rate"] <= 1.0
+    assert json.loads((out / "index.json").read_text())["episodes"] == 5
+
+    # deterministic per seed: the same chunk again gives identical frames
+    again = tmp_path / "again"
+    _run(ROLLOUTS_STAGE, rcfg, {"experts": tmp_path / "experts"}, again)
+    for a, b in zip(eps, read_episodes(again)):
+        np.testing.assert_array_equal(a.body_pos, b.body_pos)
+
+
+def test_experts_shipped_missing_weights_is_a_clear_error(tmp_path):
+    cfg = ExpertsConfig(source="shipped", tasks=("climb",), shipped_dir=str(tmp_path / "none"))
+    ctx = StageContext(config=cfg, inputs={}, out_dir=tmp_path / "o", shared={})
+    with pytest.raises(FileNotFoundError, match="source='train'"):
+        EXPERTS_STAGE.run_part(ctx, 0)
+
+
+def test_experts_train_mode_resumes_and_writes_manifest(tmp_path):
+    from padhoi.rl.configuration_rl import CurriculumStage, TaskTrainConfig
+
+    tiny = TaskTrainConfig(policy_hidden=(16,), value_hidden=(16,), disc_hidden=(16,), n_envs=2, n_steps=16,
+                           batch_size=32, n_epochs=1, disc_updates=1, disc_batch=32, total_samples=32,
+                           eval_every_samples=32, checkpoint_every_samples=32, train_eval_episodes=2,
+                           curriculum=(CurriculumStage(name="full", until_samples=10**9),))
+    cfg = ExpertsConfig(source="train", tasks=("climb",), climb=tiny, eval_episodes=2,
+                        checkpoint_dir=str(tmp_path / "ckpt"))
+    fig = _run(EXPERTS_STAGE, cfg, {}, tmp_path / "experts")
+    man = json.loads((tmp_path / "experts" / "climb" / "manifest.json").read_text())
+    assert man["samples_seen"] == 32 and man["task"] == "climb" and "DeepMimic" in man["reference"]
+    assert fig["tasks"]["climb"]["episodes"] == 2
+    # a second stage run with a larger budget continues the same checkpoint
+    cfg2 = cfg.model_copy(update={"climb": tiny.model_copy(update={"total_samples": 64})})
+    _run(EXPERTS_STAGE, cfg2, {}, tmp_path / "experts2")
+    state = json.loads((tmp_path / "ckpt" / "climb" / "latest" / "state.json").read_text())
+    assert state["samples"] == 64

@@ -1,0 +1,99 @@
+"""Training resumes from its checkpoint (sample counter, discriminator, evaluations continue)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from padhoi.rl.configuration_rl import CurriculumStage, ExpertsConfig, TaskTrainConfig
+from padhoi.rl.policy import ExpertPolicy
+from padhoi.rl.train import ExpertTrainer, Reference, stage_at, stage_task_config
+
+
+def _tiny_cfg(**kw):
+    return TaskTrainConfig(
+        policy_hidden=(16,), value_hidden=(16,), disc_hidden=(16,), n_envs=2, n_steps=16, batch_size=32, n_epochs=1,
+        disc_updates=2, disc_batch=32, eval_every_samples=64, checkpoint_every_samples=32, train_eval_episodes=2,
+        curriculum=(CurriculumStage(name="near", until_samples=64, start_distance=(0.5, 1.0), rsi_prob=0.5),
+                    CurriculumStage(name="full", until_samples=10**9)), **kw)
+
+
+@pytest.fixture
+def reference():
+    rng = np.random.default_rng(0)
+    return Reference(rng.standard_normal((200, 184)).astype(np.float32), None, "synthetic test reference")
+
+
+def test_training_resumes_from_checkpoint(tmp_path, reference):
+    cfg = _tiny_cfg()
+    tr = ExpertTrainer("sit", cfg, tmp_path, reference=reference)
+    assert not tr.resumed
+    out = tr.train(64)
+    updates = tr.amp.updates
+    tr.close()
+    assert out["samples"] == 64
+    state = json.loads((tmp_path / "sit" / "latest" / "state.json").read_text())
+    assert state["samples"] == 64 and state["evals"]
+    assert (tmp_path / "sit" / "best" / "policy.pt").exists()
+
+    tr2 = ExpertTrainer("sit", cfg, tmp_path, reference=reference)
+    assert tr2.resumed and tr2.samples == 64
+    assert tr2.amp.updates == updates  # discriminator + its counter restored
+    assert tr2.stage_index == 1  # curriculum position restored from the sample counter
+    out2 = tr2.train(128)
+    tr2.close()
+    assert out2["samples"] == 128  # continued, not restarted (a restart would stop at 64)
+    state2 = json.loads((tmp_path / "sit" / "latest" / "state.json").read_text())
+    assert state2["samples"] == 128 and len(state2["evals"]) > len(state["evals"])
+    assert state2["evals"][0] == state["evals"][0]
+    pol = ExpertPolicy.load(tmp_path / "sit" / "best" / "policy.pt")
+    assert pol.act(np.zeros((3, pol.obs_dim), np.float32)).shape == (3, 32)
+
+
+def test_curriculum_helpers():
+    st = (CurriculumStage(name="a", until_samples=10, start_distance=(0.5, 1.0), face_object_prob=1.0),
+          CurriculumStage(name="b", until_samples=20))
+    assert [stage_at(st, n) for n in (0, 9, 10, 19, 20, 10**6)] == [0, 0, 1, 1, 1, 1]
+    tc = stage_task_config("carry", st[0])
+    assert tc.start_distance == (0.5, 1.0) and tc.face_object_prob == 1.0 and tc.terminate_on_success
+    assert stage_task_config("carry", st[1]).start_distance == (3.0, 4.0)  # paper default kept
+
+
+def test_config_errors_name_the_field():
+    with pytest.raises(ValueError, match="batch_size"):
+        TaskTrainConfig(n_envs=2, n_steps=4, batch_size=64)
+    with pytest.raises(ValueError, match="until_samples"):
+        TaskTrainConfig(curriculum=(CurriculumStage(name="a", until_samples=5), CurriculumStage(name="b", until_samples=5)))
+    with pytest.raises(ValueError, match="tasks"):
+        ExpertsConfig(tasks=("sit", "sit"))
+    with pytest.raises(ValueError):
+        ExpertsConfig(sorce="train")  # unknown key
+
+
+def test_ship_command_writes_manifest(tmp_path, reference):
+    from typer.testing import CliRunner
+
+    from padhoi.rl.cli import app
+
+    tr = ExpertTrainer("climb", _tiny_cfg(), tmp_path / "ckpt", reference=reference)
+    tr.train(64)
+    tr.close()
+    res = CliRunner().invoke(app, ["ship", "--task", "climb", "--checkpoint-dir", str(tmp_path / "ckpt"),
+                                   "--dest", str(tmp_path / "assets"), "--episodes", "2"])
+    assert res.exit_code == 0, res.output
+    man = json.loads((tmp_path / "assets" / "climb" / "manifest.json").read_text())
+    assert man["samples_seen"] == 64 and man["eval_episodes"] == 2 and 0 <= man["success_rate"] <= 1
+    assert man["config"]["n_envs"] == 2 and "ship" in man["command"]
+    assert (tmp_path / "assets" / "climb" / "policy.pt").exists() and (tmp_path / "assets" / "climb" / "disc.pt").exists()
+
+
+def test_exported_expert_matches_sb3_policy(tmp_path, reference):
+    tr = ExpertTrainer("carry", _tiny_cfg(), tmp_path, reference=reference)
+    tr.train(32)
+    obs = np.random.default_rng(0).standard_normal((5, tr.venv.observation_space.shape[0])).astype(np.float32) * 3
+    want, _ = tr.model.predict(tr.venv.normalize_obs(obs), deterministic=True)
+    got = tr.expert().act(obs, deterministic=True)
+    tr.close()
+    np.testing.assert_allclose(got, np.clip(want, -1, 1), atol=1e-5)
