@@ -36,6 +36,7 @@ SUBCOMMANDS: tuple[tuple[str, str], ...] = (
     ("padhoi.viz.cli", "viz"),
     ("padhoi.dataset.cli", "dataset"),
     ("padhoi.retarget.cli", "eval"),
+    ("padhoi.rl.cli", "experts"),
     ("padhoi.diffusion.cli", "+"),
 )
 
