@@ -224,6 +224,11 @@ def stage_order(stages: Mapping[str, StageSpec], targets: Iterable[str] | None =
 
 
 # --------------------------------------------------------------------------- runner
+def _key_dump(section: BaseModel) -> dict[str, Any]:
+    """What of a config section enters artifact keys (fields marked NOT_HASHED stay out)."""
+    return section.key_dump() if isinstance(section, StrictConfig) else section.model_dump(mode="json")
+
+
 @dataclass
 class StageRun:
     """Outcome of one stage: its artifact and whether it was computed now or reused."""
@@ -267,8 +272,8 @@ class Pipeline:
             raise ValueError(f"stage {name!r} needs upstream artifacts {missing}")
         section = self.section(spec.config_section)
         cfg_json = {
-            "section": section.model_dump(mode="json"),
-            "shared": {s: self.section(s).model_dump(mode="json") for s in spec.shared_sections},
+            "section": _key_dump(section),
+            "shared": {s: _key_dump(self.section(s)) for s in spec.shared_sections},
         }
         if spec.external_inputs is not None:
             cfg_json["external"] = {str(p): file_fingerprint(p) for p in sorted(spec.external_inputs(section))}

@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from padhoi.configuration_base import StrictConfig
+from padhoi.configuration_base import NOT_HASHED, StrictConfig
 from padhoi.paths import cache_root
 
 
@@ -56,6 +56,7 @@ class BodyConfig(StrictConfig):
     cache_dir: str = Field(
         default_factory=default_anny_cache_dir,
         description="Folder for the anny build cache (~0.8 GB); exported as ANNY_CACHE_DIR before anny builds.",
+        json_schema_extra=NOT_HASHED,
     )
     dtype: Literal["float32", "float64"] = Field("float32", description="Torch dtype of the model buffers.")
 

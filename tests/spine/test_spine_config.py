@@ -35,3 +35,13 @@ def test_bad_value_and_override():
 def test_unknown_profile():
     with pytest.raises(ConfigError, match="unknown profile"):
         load_config("nope")
+
+
+def test_not_hashed_fields_stay_out_of_keys():
+    """A cache location cannot change outputs, so it must not change artifact keys."""
+    a = load_config("smoke", ["body.cache_dir=/tmp/a"])
+    b = load_config("smoke", ["body.cache_dir=/tmp/b"])
+    assert a.body.cache_dir != b.body.cache_dir
+    assert a.body.key_dump() == b.body.key_dump() and "cache_dir" not in a.body.key_dump()
+    assert load_config("smoke", ["body.dtype=float64"]).body.key_dump() != a.body.key_dump()
+    assert "boxes" in a.objects.key_dump() and a.objects.key_dump()["boxes"]["count"] == 12
