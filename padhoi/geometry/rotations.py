@@ -204,7 +204,8 @@ def yaw_quat(yaw: Array) -> Array:
 
 
 def heading_inverse_matrix(rot: Array) -> Array:
-    """(..., 3, 3) that maps world vectors into the heading frame (yaw removed, roll/pitch kept)."""
+    """(..., 3, 3) that maps world vectors into the heading frame (yaw removed, roll/pitch kept),
+    from a (..., 3, 3) matrix or (..., 4) wxyz quaternion."""
     return yaw_matrix(-heading_angle(rot))
 
 

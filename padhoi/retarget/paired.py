@@ -26,7 +26,7 @@ import torch
 
 from padhoi.geometry.rotations import (
     axis_angle_to_matrix,
-    heading_angle,
+    heading_inverse_matrix,
     matrix_to_quat,
     quat_to_matrix,
     slerp,
@@ -148,7 +148,7 @@ def humanoid_playback(clip: Clip, body: BodyModelLike, betas: np.ndarray) -> tup
 def heading_root(root_rot: np.ndarray) -> np.ndarray:
     """World root rotations ``(T,3,3)`` → the same in the root's own heading frame, ``H_tᵀ R_t`` (the
     features are yaw-invariant, so the network predicts the root orientation without its yaw)."""
-    return yaw_matrix(-heading_angle(root_rot)) @ root_rot
+    return heading_inverse_matrix(root_rot) @ root_rot
 
 
 def build_pairs(clips: list[Clip], body: BodyModelLike, betas: np.ndarray) -> PairedClips:

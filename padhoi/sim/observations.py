@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from padhoi.body.constants import HUMANOID_BODY_INDEX
-from padhoi.geometry.rotations import heading_angle, matrix_to_rot6d, quat_to_matrix, yaw_matrix
+from padhoi.geometry.rotations import heading_inverse_matrix, matrix_to_rot6d, quat_to_matrix
 
 KEY_BODIES: tuple[int, ...] = tuple(
     HUMANOID_BODY_INDEX[n] for n in ("head", "right_hand", "left_hand", "right_foot", "left_foot")
@@ -52,7 +52,7 @@ class BatchState:
 
 def heading_frame(root_quat: np.ndarray) -> np.ndarray:
     """(N, 4) pelvis quats -> (N, 3, 3) matrices mapping world vectors into the heading frame."""
-    return yaw_matrix(-heading_angle(root_quat))
+    return heading_inverse_matrix(root_quat)
 
 
 def to_heading(h_inv: np.ndarray, vec: np.ndarray) -> np.ndarray:
