@@ -153,6 +153,9 @@ def _atomic_write_bytes(target: Path, write) -> None:
     os.close(fd)
     try:
         write(tmp)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; chunk files are shared data
         os.replace(tmp, target)
     finally:
         if os.path.exists(tmp):

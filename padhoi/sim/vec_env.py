@@ -58,6 +58,8 @@ def _as_scene_objects(objects: Any, task: Task) -> list[SceneObject]:
     return out
 
 
+_DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC)
+
 class BatchedHOISim:
     """N envs of one task; each env draws an object per episode from ``objects``."""
 
@@ -102,6 +104,7 @@ class BatchedHOISim:
             "obj_pos": np.zeros((n_envs, 3)), "obj_quat": np.tile([1.0, 0, 0, 0], (n_envs, 1)),
             "obj_cvel": np.zeros((n_envs, 6)), "obj_com": np.zeros((n_envs, 3)),
             "flags": np.zeros((n_envs, 3), bool), "power": np.zeros(n_envs),
+            "unstable": np.zeros(n_envs, bool),
         }
         self._frames: list[list[dict[str, np.ndarray]]] = [[] for _ in range(n_envs)]
         threads = self.sim.num_threads or (os.cpu_count() or 1)
@@ -203,6 +206,8 @@ class BatchedHOISim:
             b["obj_cvel"][i] = d.cvel[ob]
             b["obj_com"][i] = d.subtree_com[ob]
         b["flags"][i] = contact_flags(d, sc.geom_class)
+        # MuJoCo silently resets data on a diverged step (BADQPOS/BADQVEL/BADQACC); never let that pass as motion
+        b["unstable"][i] = any(d.warning[w].number > 0 for w in _DIVERGENCE_WARNINGS) or not np.isfinite(d.qpos).all()
 
     def gather(self, refresh: bool = True) -> BatchState:
         """Batch state of all scenes (world frame); ``refresh=False`` reuses buffers the workers filled."""
@@ -254,7 +259,8 @@ class BatchedHOISim:
         success = self.task.success(state, ctx)
         self.ep_success |= success
         head_low = state.body_pos[:, 2, 2] < self.task_cfg.fall_height
-        fell = ((state.floor_contact & (self.frame > self.task_cfg.fall_grace_frames)) | head_low)
+        unstable = self._buf["unstable"].copy()  # diverged physics ends the episode as a failure (a "fall")
+        fell = ((state.floor_contact & (self.frame > self.task_cfg.fall_grace_frames)) | head_low | unstable)
         timeout = self.frame >= self.task_cfg.episode_frames
         done = fell | timeout
         if self.task_cfg.terminate_on_success:
@@ -262,7 +268,7 @@ class BatchedHOISim:
         self.ep_return += reward
         infos: list[dict[str, Any]] = []
         for i in range(self.n):
-            info = {"amp_obs": amp[i], "task_reward": float(task_r[i]), "power": float(state.power[i]),
+            info = {"amp_obs": amp[i].copy(), "unstable": bool(unstable[i]), "task_reward": float(task_r[i]), "power": float(state.power[i]),
                     "success": bool(success[i]), "fell": bool(fell[i]), "contacts": state.contacts[i].copy()}
             if done[i]:
                 info["terminal_observation"] = obs[i].copy()

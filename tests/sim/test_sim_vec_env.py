@@ -144,3 +144,21 @@ def test_carry_reward_and_success_by_phase():
     assert terms["put_down"][2] == pytest.approx(1.0) and terms["put_down"][0] == 0.0
     assert r[0] < r[1] < r[2]
     np.testing.assert_array_equal(task.success(_state(3, root, box, hands), ctx), [False, False, True])
+
+
+def test_diverged_physics_ends_the_episode_as_a_failure(sim_cfg, tmp_path):
+    """A NaN state (MuJoCo resets such data silently) must end the episode, never pass as motion."""
+    env = make_vec_env("carry", 2, sim=sim_cfg, seed=0, record_episodes=True)
+    env.reset()
+    env.sim.scenes[1].data.qvel[0] = np.nan  # env 1 diverges on the next step
+    _, _, done, infos = env.step(np.zeros((2, env.action_space.shape[0]), np.float32))
+    assert not done[0] and not infos[0]["unstable"]
+    assert done[1] and infos[1]["unstable"] and infos[1]["fell"] and not infos[1]["TimeLimit.truncated"]
+    # the reset env is healthy again and its stored episode is marked as a fall
+    _, _, done, infos = env.step(np.zeros((2, env.action_space.shape[0]), np.float32))
+    assert not infos[1]["unstable"]
+    eps = env.sim.pop_episodes()
+    assert len(eps) == 1 and eps[0].fell and not eps[0].success
+    write_episodes(tmp_path / "eps", eps)
+    mode = next((tmp_path / "eps").glob("chunk_*.npz")).stat().st_mode & 0o777
+    assert mode & 0o044, f"episode chunks must be readable by others, got {oct(mode)}"
