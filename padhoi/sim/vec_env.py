@@ -58,7 +58,8 @@ def _as_scene_objects(objects: Any, task: Task) -> list[SceneObject]:
     return out
 
 
-_DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC)
+_BADQPOS, _BADQVEL, _BADQACC = (int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                                                   mujoco.mjtWarning.mjWARN_BADQACC))
 
 class BatchedHOISim:
     """N envs of one task; each env draws an object per episode from ``objects``."""
@@ -207,7 +208,8 @@ class BatchedHOISim:
             b["obj_com"][i] = d.subtree_com[ob]
         b["flags"][i] = contact_flags(d, sc.geom_class)
         # MuJoCo silently resets data on a diverged step (BADQPOS/BADQVEL/BADQACC); never let that pass as motion
-        b["unstable"][i] = any(d.warning[w].number > 0 for w in _DIVERGENCE_WARNINGS) or not np.isfinite(d.qpos).all()
+        counts = d.warning.number  # one read of all warning counters (per-item access costs ~1 µs each)
+        b["unstable"][i] = counts[_BADQPOS] + counts[_BADQVEL] + counts[_BADQACC] > 0
 
     def gather(self, refresh: bool = True) -> BatchState:
         """Batch state of all scenes (world frame); ``refresh=False`` reuses buffers the workers filled."""
