@@ -163,7 +163,7 @@ class RolloutsConfig(StrictConfig):
     drop_falls: bool = Field(True, description="mark episodes where the humanoid fell as not kept (raw data stays)")
     drop_failures: bool = Field(False, description="mark unsuccessful episodes as not kept (raw data stays)")
     min_frames: int = Field(30, ge=1, description="mark episodes shorter than this (frames) as not kept")
-    video: bool = Field(True, description="render videos/<task>_success.mp4 (or the best episode if none succeeded)")
+    video: bool = Field(True, description="render videos/<task>_success.mp4 (or <task>_best_no_success.mp4 if none succeeded)")
     video_size: tuple[int, int] = Field((240, 320), description="video height, width in pixels")
 
     def episodes_for(self, task: str) -> int:

@@ -13,7 +13,8 @@
     chunk_<task>_<kkkk>_00000.npz   episodes of chunk k of task (one writer per file)
     index.json                      padhoi.sim.episodes index over all chunks
     episodes.json                   one row per episode: chunk file, position, task, success, fell, kept, reasons, figures
-    videos/<task>_success.mp4       one successful episode per task (or the best one; figures say which)
+    videos/<task>_success.mp4       one successful episode per task, or
+    videos/<task>_best_no_success.mp4  the best non-falling episode when none succeeded
 
 Filtering (``drop_falls``/``drop_failures``/``min_frames``) only marks episodes (``kept`` in
 ``episodes.json`` and ``figures["kept"]`` in each record); raw episodes are never deleted.
@@ -262,8 +263,9 @@ def run_rollouts(ctx: StageContext) -> dict[str, Any]:
             succ = [x for x in r if x["success"]]
             pick = succ[0] if succ else max(r, key=lambda x: (not x["fell"], x["figures"].get("return", 0.0)))
             (ctx.out_dir / "videos").mkdir(exist_ok=True)
-            how = _render_video(ctx.out_dir, pick, ctx.out_dir / "videos" / f"{task}_success.mp4", cfg.video_size)
-            per_task[task]["video"] = {"file": f"videos/{task}_success.mp4", "episode_is_success": bool(succ),
+            name = f"videos/{task}_{'success' if succ else 'best_no_success'}.mp4"  # the name never claims a success
+            how = _render_video(ctx.out_dir, pick, ctx.out_dir / name, cfg.video_size)
+            per_task[task]["video"] = {"file": name, "episode_is_success": bool(succ),
                                        "chosen": "first success" if succ else "best episode (no success)",
                                        "renderer": how, "chunk": pick["chunk"], "position": pick["position"]}
     ctx.progress(1.0, f"{len(rows)} episodes")
