@@ -40,15 +40,13 @@ import uuid
 from collections import OrderedDict
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
-import fsspec
 import numpy as np
-import pyarrow as pa
-import pyarrow.parquet as pq
 import zarr
 from zarr.codecs import ZstdCodec
+
+from storage.urls import filesystem, is_local, local_path
 
 FORMAT_VERSION = 1
 _ATTR = "episodic"
@@ -85,26 +83,10 @@ class ChecksumMismatchError(StoreIntegrityError):
 
 
 # --------------------------------------------------------------------------- url helpers
-def _is_local(url: str | os.PathLike) -> bool:
-    s = str(url)
-    return "://" not in s or s.startswith("file://")
-
-
-def _local_path(url: str | os.PathLike) -> Path:
-    s = str(url)
-    return Path(s[len("file://"):] if s.startswith("file://") else s)
-
-
 def _zarr_store(url: str | os.PathLike, read_only: bool, storage_options: dict | None = None):
-    if _is_local(url):
-        return zarr.storage.LocalStore(_local_path(url), read_only=read_only)
+    if is_local(url):
+        return zarr.storage.LocalStore(local_path(url), read_only=read_only)
     return zarr.storage.FsspecStore.from_url(str(url), storage_options=storage_options or {}, read_only=read_only)
-
-
-def _fs(url: str | os.PathLike, storage_options: dict | None = None) -> tuple[Any, str]:
-    if _is_local(url):
-        return fsspec.filesystem("file"), str(_local_path(url).absolute())
-    return fsspec.core.url_to_fs(str(url), **(storage_options or {}))
 
 
 def _join(url: str, *parts: str) -> str:
@@ -191,11 +173,11 @@ class EpisodeStoreWriter:
         if chunk_frames <= 0 or shard_frames <= 0 or shard_frames % chunk_frames:
             raise ValueError(f"EpisodeStoreWriter.create: shard_frames={shard_frames} must be a positive multiple "
                              f"of chunk_frames={chunk_frames}")
-        fs, final_path = _fs(url, storage_options)
+        fs, final_path = filesystem(url, storage_options)
         if fs.exists(final_path) and not overwrite:
             raise FileExistsError(f"episode store {url} already exists; pass overwrite=True to replace it")
-        if _is_local(url):
-            p = _local_path(url).absolute()
+        if is_local(url):
+            p = local_path(url).absolute()
             p.parent.mkdir(parents=True, exist_ok=True)
             staging = str(p.parent / f".{p.name}.staging-{uuid.uuid4().hex[:8]}")
         else:
@@ -276,7 +258,7 @@ class EpisodeStoreWriter:
                 self._group[f"data/{name}"][start:stop] = block
             sums[name] = _sha256(block)
         receipt = ShardReceipt(index=index, n_frames=stop - start, sha256=sums)
-        fs, root = _fs(self.staging_url, self._storage_options)
+        fs, root = filesystem(self.staging_url, self._storage_options)
         fs.makedirs(_join(root, _RECEIPTS), exist_ok=True)
         with fs.open(_join(root, _RECEIPTS, f"{index}.json"), "w") as fh:
             json.dump({"index": index, "n_frames": stop - start, "sha256": sums}, fh)
@@ -319,7 +301,7 @@ class EpisodeStoreWriter:
 
         Returns the final URL.
         """
-        fs, root = _fs(self.staging_url, self._storage_options)
+        fs, root = filesystem(self.staging_url, self._storage_options)
         receipts: dict[int, dict] = {}
         rdir = _join(root, _RECEIPTS)
         if fs.exists(rdir):
@@ -348,8 +330,8 @@ class EpisodeStoreWriter:
         info.pop("episode_lengths", None)
         fs.rm(rdir, recursive=True) if fs.exists(rdir) else None
         self._group.attrs.update({_ATTR: info})  # the commit flag lands last
-        if _is_local(self.final_url) and self.staging_url != self.final_url:
-            final = _local_path(self.final_url).absolute()
+        if is_local(self.final_url) and self.staging_url != self.final_url:
+            final = local_path(self.final_url).absolute()
             old = None
             if final.exists():
                 old = final.parent / f".{final.name}.old-{uuid.uuid4().hex[:8]}"
@@ -361,7 +343,7 @@ class EpisodeStoreWriter:
 
     def abort(self) -> None:
         """Delete the staging store (nothing becomes visible)."""
-        fs, root = _fs(self.staging_url, self._storage_options)
+        fs, root = filesystem(self.staging_url, self._storage_options)
         if fs.exists(root):
             fs.rm(root, recursive=True)
 
@@ -403,7 +385,7 @@ class EpisodeStoreReader:
                  storage_options: dict | None = None, cache_bytes: int = 512 * 2**20):
         self.url = str(url)
         self._storage_options = storage_options
-        fs, root = _fs(self.url, storage_options)
+        fs, root = filesystem(self.url, storage_options)
         if not fs.exists(_join(root, "zarr.json")):
             raise IncompleteStoreError(f"{self.url}: no episode store here (zarr.json missing); an interrupted "
                                        "write leaves only a hidden '.<name>.staging-*' folder — rebuild the store")
@@ -526,7 +508,7 @@ class EpisodeStoreReader:
         """Check counts, array shapes, shard files (existence, byte size) and, with ``checksums``,
         each shard's sha256 against what was recorded at write time. Raises a ``StoreIntegrityError``
         subclass naming the array and shard on the first problem."""
-        fs, root = _fs(self.url, self._storage_options)
+        fs, root = filesystem(self.url, self._storage_options)
         ends = self.episode_ends
         if len(ends) != self.n_episodes or (len(ends) and int(ends[-1]) != self.n_frames):
             raise TruncatedArrayError(f"{self.url}: episode_ends has {len(ends)} entries ending at "
@@ -570,56 +552,8 @@ class EpisodeStoreReader:
         return VerifyReport(self.n_frames, self.n_episodes, self.n_shards, self.array_names, checksums)
 
 
-# --------------------------------------------------------------------------- Parquet helpers
-def write_parquet(url: str | os.PathLike, table: pa.Table | Mapping[str, Sequence] | Sequence[Mapping[str, Any]], *,
-                  schema: pa.Schema | None = None, metadata: Mapping[str, str] | None = None,
-                  storage_options: dict | None = None) -> str:
-    """Write a Parquet table from a ``pa.Table``, a column dict or a list of row dicts.
-
-    ``schema`` fixes column types (recommended, so an empty table keeps its columns); ``metadata``
-    goes into the file's key-value metadata. Local writes go to a temp file and are renamed.
-    """
-    if isinstance(table, pa.Table):
-        t = table.cast(schema) if schema is not None else table
-    elif isinstance(table, Mapping):
-        t = pa.table(dict(table), schema=schema)
-    else:
-        rows = list(table)
-        t = pa.Table.from_pylist(rows, schema=schema) if rows or schema is not None else pa.table({})
-    if metadata:
-        t = t.replace_schema_metadata({**(t.schema.metadata or {}), **{str(k): str(v) for k, v in metadata.items()}})
-    if _is_local(url):
-        path = _local_path(url)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.parent / f".{path.name}.tmp-{uuid.uuid4().hex[:8]}"
-        pq.write_table(t, tmp)
-        os.replace(tmp, path)
-    else:
-        fs, p = _fs(url, storage_options)
-        with fs.open(p, "wb") as fh:
-            pq.write_table(t, fh)
-    return str(url)
-
-
-def read_parquet(url: str | os.PathLike, columns: Sequence[str] | None = None, filters: Any = None,
-                 storage_options: dict | None = None) -> pa.Table:
-    """Read a Parquet table (``filters`` in pyarrow DNF form, e.g. ``[("source", "=", "sim")]``)."""
-    fs, p = _fs(url, storage_options)
-    if not fs.exists(p):
-        raise FileNotFoundError(f"Parquet table {url} does not exist")
-    return pq.read_table(p, columns=list(columns) if columns else None, filters=filters, filesystem=fs)
-
-
-def parquet_metadata(url: str | os.PathLike, storage_options: dict | None = None) -> dict[str, str]:
-    """The key-value metadata of a Parquet file (decoded to str)."""
-    fs, p = _fs(url, storage_options)
-    with fs.open(p, "rb") as fh:
-        md = pq.read_schema(fh).metadata or {}
-    return {k.decode(): v.decode() for k, v in md.items() if not k.startswith(b"ARROW")}
-
-
 __all__ = [
     "FORMAT_VERSION", "ArraySpec", "ShardReceipt", "EpisodeStoreWriter", "EpisodeStoreReader", "VerifyReport",
     "EpisodeStoreError", "IncompleteStoreError", "SchemaMismatchError", "StoreIntegrityError", "MissingShardError",
-    "TruncatedArrayError", "ChecksumMismatchError", "write_parquet", "read_parquet", "parquet_metadata",
+    "TruncatedArrayError", "ChecksumMismatchError",
 ]

@@ -53,7 +53,8 @@ from padhoi.dataset.store import (
     window_starts,
 )
 from padhoi.geometry.rotations import matrix_to_rot6d, quat_to_matrix
-from storage.episodic import ArraySpec, EpisodeStoreWriter, write_parquet
+from storage.episodic import ArraySpec, EpisodeStoreWriter
+from storage.tables import write_parquet
 
 EPISODE_SCHEMA = pa.schema([
     ("episode", pa.int64()), ("episode_id", pa.string()), ("name", pa.string()), ("source", pa.string()),

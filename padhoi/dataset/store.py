@@ -23,7 +23,8 @@ import numpy as np
 import pyarrow as pa
 
 from padhoi.dataset.features import FEATURE_DIM_WITH_CONTACTS, sequence_to_features
-from storage.episodic import EpisodeStoreReader, StoreIntegrityError, read_parquet
+from storage.episodic import EpisodeStoreReader, StoreIntegrityError
+from storage.tables import read_parquet
 
 HOI_SCHEMA = "padhoi.hoi"
 HOI_SCHEMA_VERSION = 1

@@ -14,9 +14,9 @@ import pytest
 
 from storage.episodic import (
     ArraySpec, ChecksumMismatchError, EpisodeStoreReader, EpisodeStoreWriter, IncompleteStoreError,
-    MissingShardError, SchemaMismatchError, StoreIntegrityError, TruncatedArrayError, parquet_metadata,
-    read_parquet, write_parquet,
+    MissingShardError, SchemaMismatchError, TruncatedArrayError,
 )
+from storage.tables import parquet_metadata, read_parquet, write_parquet
 
 SPECS = {"pos": ArraySpec((3,)), "flag": ArraySpec((2,), "uint8")}
 LENGTHS = [100, 37, 250, 5, 300, 1]
