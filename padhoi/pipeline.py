@@ -276,7 +276,8 @@ class Pipeline:
             "shared": {s: _key_dump(self.section(s)) for s in spec.shared_sections},
         }
         if spec.external_inputs is not None:
-            cfg_json["external"] = {str(p): file_fingerprint(p) for p in sorted(spec.external_inputs(section))}
+            # by content (file name + fingerprint), not location: the same files installed elsewhere give the same key
+            cfg_json["external"] = sorted(f"{Path(p).name}:{file_fingerprint(p)}" for p in spec.external_inputs(section))
         cv = code_version(spec.code_modules)
         ups = {u: upstream[u] for u in spec.upstream}
         key = artifact_key(name, spec.schema_version, cfg_json, {u: r.key for u, r in ups.items()}, cv)

@@ -65,3 +65,18 @@ def test_external_input_file_changes_key(toy_stages, toy_profile, tmp_path, monk
     data.write_text("v 1 0 0\n")
     res = Pipeline(cfg).run(["a"])["a"]
     assert res.status == "computed" and res.ref.key != key1
+
+
+def test_external_inputs_keyed_by_content_not_location(toy_stages, toy_profile, tmp_path, monkeypatch):
+    a_dir, b_dir = tmp_path / "install_a", tmp_path / "install_b"
+    for d in (a_dir, b_dir):
+        d.mkdir()
+        (d / "largebox.obj").write_text("v 0 0 0\n")
+    spec = toy_stages["stages"]["a"]
+    cfg = load_config(toy_profile())
+    keys = []
+    for d in (a_dir, b_dir):
+        monkeypatch.setitem(toy_stages["stages"], "a",
+                            type(spec)(**{**spec.__dict__, "external_inputs": lambda c, d=d: [d / "largebox.obj"]}))
+        keys.append(Pipeline(cfg).plan("a", {}).key)
+    assert keys[0] == keys[1]
