@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections import Counter
+from typing import TYPE_CHECKING
 from pathlib import Path
 
 import numpy as np
@@ -10,8 +11,10 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from padhoi.dataset.store import HOIDataStore, DatasetError
 from storage.episodic import EpisodeStoreError
+
+if TYPE_CHECKING:
+    from padhoi.dataset.store import HOIDataStore
 
 app = typer.Typer(help="Inspect the hybrid HOI dataset (Zarr store + Parquet manifest).", no_args_is_help=True)
 console = Console()
@@ -20,6 +23,7 @@ StoreOpt = typer.Option(..., "--store", help="Dataset folder (the shards artifac
 
 
 def _open(store: Path) -> HOIDataStore:
+    from padhoi.dataset.store import DatasetError, HOIDataStore  # heavy: torch, zarr
     try:
         return HOIDataStore(store)
     except (DatasetError, EpisodeStoreError) as exc:

@@ -1,23 +1,31 @@
-"""Object library: procedural families and real meshes with collision primitives, SDF and BPS features."""
+"""Object library: procedural families and real meshes with collision primitives, SDF and BPS features.
 
-from padhoi.objects.bps import bps_features, make_bps_basis
-from padhoi.objects.configuration_objects import ObjectsConfig
-from padhoi.objects.library import ObjectAsset, ObjectLibrary, asset_from_mesh, build_library, load_library, write_library
-from padhoi.objects.primitives import BoxPrimitive
-from padhoi.objects.sdf import BoxUnionSDF, GridSDF, oriented_box_sdf
+Names resolve lazily (PEP 562) so importing the config class does not import trimesh/torch.
+"""
 
-__all__ = [
-    "BoxPrimitive",
-    "BoxUnionSDF",
-    "GridSDF",
-    "ObjectAsset",
-    "ObjectLibrary",
-    "ObjectsConfig",
-    "asset_from_mesh",
-    "bps_features",
-    "build_library",
-    "load_library",
-    "make_bps_basis",
-    "oriented_box_sdf",
-    "write_library",
-]
+from __future__ import annotations
+
+import importlib
+
+_EXPORTS = {
+    "bps_features": "padhoi.objects.bps",
+    "make_bps_basis": "padhoi.objects.bps",
+    "ObjectsConfig": "padhoi.objects.configuration_objects",
+    "ObjectAsset": "padhoi.objects.library",
+    "ObjectLibrary": "padhoi.objects.library",
+    "asset_from_mesh": "padhoi.objects.library",
+    "build_library": "padhoi.objects.library",
+    "load_library": "padhoi.objects.library",
+    "write_library": "padhoi.objects.library",
+    "BoxPrimitive": "padhoi.objects.primitives",
+    "BoxUnionSDF": "padhoi.objects.sdf",
+    "GridSDF": "padhoi.objects.sdf",
+    "oriented_box_sdf": "padhoi.objects.sdf",
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module 'padhoi.objects' has no attribute {name!r}")

@@ -19,8 +19,6 @@ from rich.progress import Progress
 from rich.table import Table
 
 from padhoi.objects.configuration_objects import ObjectsConfig
-from padhoi.objects.bps import bps_features
-from padhoi.objects.library import build_library, load_library, load_mesh, write_library
 
 app = typer.Typer(help="Object library: procedural families, real meshes, SDF and BPS.", no_args_is_help=True)
 console = Console()
@@ -51,6 +49,8 @@ def build(
         raise typer.BadParameter(f"OUT_DIR: {out_dir} is not empty; pick a new folder")
     with Progress(console=console) as bar:
         task = bar.add_task("objects", total=1.0)
+        from padhoi.objects.library import build_library, write_library  # heavy: trimesh, torch
+
         library = build_library(cfg, progress=lambda f, m: bar.update(task, completed=f, description=m))
     write_library(library, out_dir)
     console.print(f"wrote {len(library)} objects to {out_dir}")
@@ -59,6 +59,8 @@ def build(
 @app.command()
 def show(library_dir: Path = typer.Argument(..., help="objects artifact folder")) -> None:
     """List the objects of a library (verifies the folder)."""
+    from padhoi.objects.library import load_library
+
     library = load_library(library_dir)
     table = Table(title=f"{len(library)} objects")
     for col in ("id", "family", "split", "sdf", "extents m", "mass kg", "boxes", "watertight"):
@@ -79,6 +81,9 @@ def bps(
     scale: float = typer.Option(1.0, "--scale", help="mesh unit -> metres"),
 ) -> None:
     """Compute BPS features of a new mesh with a library's basis."""
+    from padhoi.objects.bps import bps_features
+    from padhoi.objects.library import load_library, load_mesh
+
     basis = load_library(library).bps_basis
     loaded = load_mesh(mesh, scale, field_name="MESH")
     features = bps_features(loaded, basis)

@@ -7,13 +7,7 @@ import shlex
 from pathlib import Path
 from typing import Annotated
 
-import torch
 import typer
-
-from padhoi.rl.amp import load_discriminator
-from padhoi.rl.evaluate import run_expert
-from padhoi.rl.policy import ExpertPolicy
-from padhoi.sim.configuration_sim import default_task_config
 
 app = typer.Typer(help="RL experts: PPO + adversarial motion prior (train / evaluate / ship).", no_args_is_help=True)
 
@@ -37,6 +31,11 @@ def train(
 
 
 def _evaluate_folder(folder: Path, task: str, episodes: int, seed: int, n_envs: int) -> dict:
+    from padhoi.rl.amp import load_discriminator
+    from padhoi.rl.evaluate import run_expert
+    from padhoi.rl.policy import ExpertPolicy
+    from padhoi.sim.configuration_sim import default_task_config
+
     policy = ExpertPolicy.load(folder / "policy.pt")
     disc = folder / "disc.pt"
     style = load_discriminator(disc).style_reward if disc.exists() else None
@@ -55,6 +54,8 @@ def evaluate(
     n_envs: int = 10,
 ) -> None:
     """Success rate, falls, return and style score of an expert on the paper's scene ranges."""
+    import torch
+
     torch.set_num_threads(1)
     f = Path(folder) if folder else Path(checkpoint_dir) / task / "best"
     typer.echo(json.dumps({"task": task, "folder": str(f), **_evaluate_folder(f, task, episodes, seed, n_envs)}, indent=1))
@@ -72,6 +73,8 @@ def ship(
     """Evaluate the checkpoint and copy its small weights + manifest.json into ``padhoi/assets/experts/<task>/``."""
     from padhoi.rl.stage import ASSET_DIR, write_manifest
 
+    import torch
+
     torch.set_num_threads(1)
     root = Path(dest) if dest else ASSET_DIR
     for t in task:
@@ -80,6 +83,7 @@ def ship(
         cmd = (f"python -m typer padhoi.rl.cli run ship --task {t} --checkpoint-dir {shlex.quote(checkpoint_dir)} "
                f"--which {which} --episodes {episodes} --seed {seed}" + (f" --dest {shlex.quote(dest)}" if dest else ""))
         state = json.loads((src / "state.json").read_text())
+        from padhoi.rl.amp import load_discriminator
         from padhoi.rl.train import load_reference
         from padhoi.sim.configuration_sim import SimConfig
 
