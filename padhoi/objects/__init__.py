@@ -1,13 +1,11 @@
 """Object library: procedural families and real meshes with collision primitives, SDF and BPS features.
 
-Names resolve lazily (PEP 562) so importing the config class does not import trimesh/torch.
+Names resolve lazily so importing the config class does not import trimesh/torch.
 """
 
-from __future__ import annotations
+from padhoi._lazy import lazy_exports
 
-import importlib
-
-_EXPORTS = {
+__getattr__, __all__ = lazy_exports(__name__, {
     "bps_features": "padhoi.objects.bps",
     "make_bps_basis": "padhoi.objects.bps",
     "ObjectsConfig": "padhoi.objects.configuration_objects",
@@ -21,11 +19,4 @@ _EXPORTS = {
     "BoxUnionSDF": "padhoi.objects.sdf",
     "GridSDF": "padhoi.objects.sdf",
     "oriented_box_sdf": "padhoi.objects.sdf",
-}
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str):
-    if name in _EXPORTS:
-        return getattr(importlib.import_module(_EXPORTS[name]), name)
-    raise AttributeError(f"module 'padhoi.objects' has no attribute {name!r}")
+})
