@@ -274,6 +274,14 @@ def run_rollouts(ctx: StageContext) -> dict[str, Any]:
             "filters": {"drop_falls": cfg.drop_falls, "drop_failures": cfg.drop_failures, "min_frames": cfg.min_frames}}
 
 
+def shipped_expert_files(cfg: ExpertsConfig) -> list[Path]:
+    """With ``source="shipped"`` the weights are an input from outside the store: their contents join the key."""
+    if cfg.source != "shipped":
+        return []
+    root = shipped_dir(cfg)
+    return [root / task / f for task in cfg.tasks for f in EXPERT_FILES if (root / task / f).exists()]
+
+
 EXPERTS_STAGE = StageSpec(
     name="experts",
     schema_version=1,
@@ -285,6 +293,7 @@ EXPERTS_STAGE = StageSpec(
     shared_sections=("sim",),
     num_parts=experts_num_parts,
     run_part=experts_run_part,
+    external_inputs=shipped_expert_files,  # type: ignore[arg-type]
 )
 
 ROLLOUTS_STAGE = StageSpec(

@@ -104,3 +104,20 @@ def test_experts_train_mode_resumes_and_writes_manifest(tmp_path):
     _run(EXPERTS_STAGE, cfg2, {}, tmp_path / "experts2")
     state = json.loads((tmp_path / "ckpt" / "climb" / "latest" / "state.json").read_text())
     assert state["samples"] == 64
+
+
+def test_shipped_weights_join_the_experts_key(tmp_path):
+    """Replacing shipped weights must recompute the experts stage (they are inputs from outside the store)."""
+    import shutil
+
+    from padhoi.pipeline import Pipeline, load_config
+    from padhoi.rl.stage import ASSET_DIR
+
+    ship = tmp_path / "ship"
+    shutil.copytree(ASSET_DIR, ship)
+    cfg = load_config("smoke", [f"experts.shipped_dir={ship}", f"store.root={tmp_path / 'store'}"])
+    pipe = Pipeline(cfg)
+    objects_ref = pipe.store.ref("objects", "0" * 64)
+    key1 = pipe.plan("experts", {"objects": objects_ref}).key
+    (ship / "sit" / "manifest.json").write_text((ship / "sit" / "manifest.json").read_text() + "\n")
+    assert pipe.plan("experts", {"objects": objects_ref}).key != key1
