@@ -73,3 +73,13 @@ class Task(ABC):
     @abstractmethod
     def success(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
         """(N,) bool success at this frame."""
+
+
+class StaticObjectTask(Task):
+    """Tasks on a fixed object (sit, climb): the object's pose/size and the pelvis goal as task obs."""
+
+    fixed_object = True
+    task_obs_dim = 3 + 6 + 3 + 24 + 3
+
+    def task_obs(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
+        return np.concatenate([*object_obs(state, ctx, with_velocity=False), goal_obs(state, ctx)], 1).astype(np.float32)

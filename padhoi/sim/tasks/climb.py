@@ -6,21 +6,16 @@ import numpy as np
 
 from padhoi.body.constants import HUMANOID_FOOT_BODIES
 from padhoi.sim.observations import BatchState
-from padhoi.sim.tasks.base import Task, TaskContext, approach_speed_reward, goal_obs, object_obs
+from padhoi.sim.tasks.base import StaticObjectTask, TaskContext, approach_speed_reward
 
 ANKLE_HEIGHT = 0.0586  # m, foot body origin above the support surface when standing
 FOOT_TERM_RADIUS = 1.0  # m (xy): foot-height term active this close to the target
 CLIMB_SUCCESS_RADIUS = 0.25  # m, pelvis to standing target (3D)
 
 
-class ClimbTask(Task):
+class ClimbTask(StaticObjectTask):
     name = "climb"
-    fixed_object = True
     text = "A person climbs onto a platform."
-    task_obs_dim = 3 + 6 + 3 + 24 + 3
-
-    def task_obs(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
-        return np.concatenate([*object_obs(state, ctx, with_velocity=False), goal_obs(state, ctx)], 1).astype(np.float32)
 
     def _foot_err(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
         feet_z = state.body_pos[:, list(HUMANOID_FOOT_BODIES), 2].mean(-1)

@@ -5,19 +5,14 @@ from __future__ import annotations
 import numpy as np
 
 from padhoi.sim.observations import BatchState
-from padhoi.sim.tasks.base import Task, TaskContext, approach_speed_reward, goal_obs, object_obs
+from padhoi.sim.tasks.base import StaticObjectTask, TaskContext, approach_speed_reward
 
 SIT_SUCCESS_RADIUS = 0.25  # m, pelvis to seat target (3D)
 
 
-class SitTask(Task):
+class SitTask(StaticObjectTask):
     name = "sit"
-    fixed_object = True
     text = "A person approaches and sits on a chair."
-    task_obs_dim = 3 + 6 + 3 + 24 + 3
-
-    def task_obs(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
-        return np.concatenate([*object_obs(state, ctx, with_velocity=False), goal_obs(state, ctx)], 1).astype(np.float32)
 
     def reward(self, state: BatchState, ctx: TaskContext) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         root = state.body_pos[:, 0]
