@@ -4,6 +4,12 @@ DDPM-1000 vs DDIM-50 (same run, smoke and paper model sizes), and metric evaluat
 
 Usage: python benchmarks/bench_diffusion.py [--sizes smoke,paper] [--threads 2] [--device cpu]
            [--paper-samples 1] [--hand-vertices]
+
+Long-horizon seams (issue 8) of a trained model instead:
+       python benchmarks/bench_diffusion.py --long-horizon MODEL_DIR --objects OBJECTS_DIR [--object omomo_largebox]
+           [--frames 330] [--waypoints "0.5,0;1.5,0;2.5,0.5;3.5,0.5"] [--blend 0,10] [--steps 50]
+prints, per seam-blend setting, the max joint jump at the seams (before and after the blend), in the blend zones,
+and the max / median within windows (metres per frame, 30 fps) — the `padhoi generate` protocol.
 """
 
 from __future__ import annotations
@@ -122,8 +128,46 @@ def bench_metrics(windows: int = 32, hand_vertices: bool = False) -> dict[str, f
     return out
 
 
+def bench_long_horizon(model_dir: str, objects_dir: str, object_id: str, frames: int, waypoints: str, text: str,
+                       blends: list[int], steps: int, seed: int) -> list[dict]:
+    """Seam figures of ``padhoi generate`` (same plan construction) for each seam-blend setting."""
+    from pathlib import Path
+
+    from padhoi.diffusion.cli import parse_waypoints, resolve_object, start_state
+    from padhoi.diffusion.long_horizon import LongHorizonPlan, generate_long_horizon
+    from padhoi.diffusion.train import load_trained
+
+    trained = load_trained(model_dir, "cpu")
+    asset = resolve_object(object_id, Path(objects_dir))
+    wps = parse_waypoints(waypoints)
+    same = bool(trained.start_object_id) and trained.start_object_id == asset.object_id
+    start = start_state(trained.start_frame, wps[0], asset.resting_height, keep_object_pose=same)
+    k = len(wps)
+    plan = LongHorizonPlan(frames=frames, start_frame=start,
+                           waypoint_frames=np.round(np.linspace(0, frames - 1, k)).astype(int)[1:-1],
+                           waypoint_xy=wps[1:-1], final_object_xyz=np.array([*wps[-1], start[2]], np.float32),
+                           texts=[text], bps=asset.bps)
+    rows = []
+    for blend in blends:
+        t0 = time.perf_counter()
+        res = generate_long_horizon(trained.sampler, trained.text.encode, plan, overlap=trained.config.sampling.overlap,
+                                    steps=steps, seed=seed, blend_frames=blend)
+        rows.append({"windows": len(res.starts), "start_object_pose": "template" if same else "upright",
+                     **res.seam_figures(), "seconds": time.perf_counter() - t0})
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
+    ap.add_argument("--long-horizon", metavar="MODEL_DIR", help="measure long-horizon seams of this diffusion artifact")
+    ap.add_argument("--objects", help="objects artifact folder (with --long-horizon)")
+    ap.add_argument("--object", default="omomo_largebox")
+    ap.add_argument("--frames", type=int, default=330)
+    ap.add_argument("--waypoints", default="0.5,0;1.5,0;2.5,0.5;3.5,0.5")
+    ap.add_argument("--text", default="A person approaches a box, picks it up, and places it in the designated location.")
+    ap.add_argument("--blend", default="0,10", help="comma list of seam-blend frames")
+    ap.add_argument("--steps", type=int, default=50, help="DDIM steps")
+    ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--sizes", default="smoke,paper", help="comma list of " + ",".join(SIZES))
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--device", default="cpu")
@@ -131,6 +175,14 @@ def main() -> None:
     ap.add_argument("--hand-vertices", action="store_true", help="also time P_hand on anny hand vertices")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
+    if args.long_horizon:
+        rows = bench_long_horizon(args.long_horizon, args.objects, args.object, args.frames, args.waypoints, args.text,
+                                  [int(b) for b in args.blend.split(",")], args.steps, args.seed)
+        keys = list(rows[0])
+        print("| " + " | ".join(keys) + " |\n|" + "---|" * len(keys))
+        for r in rows:
+            print("| " + " | ".join(f"{v:.3f}" if isinstance(v, float) else str(v) for v in r.values()) + " |")
+        return
     device = torch.device(args.device)
     print(f"device={device} threads={args.threads} torch={torch.__version__} cpu_capability={torch.backends.cpu.get_cpu_capability()}")
     print("| size | measurement | value |\n|---|---|---:|")

@@ -7,7 +7,9 @@ the objects stage uses with default settings).
 
 Writes ``<out>/sequence.npz`` (SMPL-22 params: ``root_trans`` (pelvis, m), ``root_rot`` wxyz,
 ``local_rot (N, 21, 4)`` wxyz, ``joints (N, 24, 3)``, object ``obj_trans``/``obj_rot`` wxyz, ``fps``,
-window starts, seam statistics), ``<out>/summary.json`` and ``<out>/video.mp4`` (``padhoi.viz``
+window starts, seam statistics), ``<out>/summary.json`` (also printed: window starts and the seam figures of
+``LongHorizonResult.seam_figures`` — max joint jump at the seams before/after the seam blend, max and median
+joint jump within windows, metres per frame) and ``<out>/video.mp4`` (``padhoi.viz``
 stick figure with the object's oriented box).
 """
 
@@ -84,17 +86,22 @@ def render_generation_video(params: dict[str, np.ndarray], asset: ObjectAsset, p
     return write_video(frames, path, fps=float(params["fps"]) / max(1, stride))
 
 
-def start_state(template: np.ndarray, object_xy: np.ndarray, rest_height: float) -> np.ndarray:
+def start_state(template: np.ndarray, object_xy: np.ndarray, rest_height: float,
+                keep_object_pose: bool = False) -> np.ndarray:
     """World frame-0 features ``(216,)``: the training template's human pose (canonical: pelvis at the
-    origin facing +X) moved rigidly so that the object, upright (identity rotation) at ``rest_height``,
-    sits at ``object_xy`` with the template's human-to-object offset."""
+    origin facing +X) moved rigidly so that the object sits at ``object_xy`` with the template's
+    human-to-object offset. The object is upright (identity rotation) at ``rest_height``, unless
+    ``keep_object_pose`` (the object is the template's own): then it keeps the template's rotation and
+    height — the condition the model saw in training (an OMOMO box rests in its source orientation, far
+    from identity; forcing identity made the first generated frame jump, issue 8)."""
     from padhoi.dataset.features import FEATURE_DIM, OBJ_ROT, OBJ_TRANS, OBJ_XY, decanonicalize
 
     frame = np.asarray(template[:FEATURE_DIM], np.float64).copy()
     shift = np.asarray(object_xy, np.float64) - frame[OBJ_XY]
     world = decanonicalize(frame[None], np.array([0.0, shift[0], shift[1]]))[0]
-    world[OBJ_TRANS] = [object_xy[0], object_xy[1], rest_height]
-    world[OBJ_ROT] = np.eye(3).reshape(-1)
+    if not keep_object_pose:
+        world[OBJ_TRANS] = [object_xy[0], object_xy[1], rest_height]
+        world[OBJ_ROT] = np.eye(3).reshape(-1)
     return world.astype(np.float32)
 
 
@@ -110,6 +117,10 @@ def generate(
     method: str = typer.Option("ddim", "--method", help="'ddim' or 'ddpm'."),
     steps: int = typer.Option(50, "--steps", min=1, help="DDIM steps."),
     seed: int = typer.Option(0, "--seed"),
+    blend_frames: int | None = typer.Option(
+        None, "--blend-frames", min=0,
+        help="Frames after each window seam over which the model's jump is faded out (0 = off; default: the model's "
+        "sampling.seam_blend)."),
     device: str = typer.Option("auto", "--device"),
     video: bool = typer.Option(True, "--video/--no-video"),
     video_stride: int = typer.Option(2, "--video-stride", min=1, help="Render every n-th frame (video at 30/n fps)."),
@@ -130,25 +141,28 @@ def generate(
         raise typer.BadParameter(f"--object {object}: BPS has shape {asset.bps.shape} but the model expects ({want}, 3); "
                                  "pass --objects with the objects artifact the model's dataset was built from")
     wps = parse_waypoints(waypoints)
-    rest_z = asset.resting_height
-    start = start_state(trained.start_frame, wps[0], rest_z)
+    same_object = bool(trained.start_object_id) and trained.start_object_id == asset.object_id
+    start = start_state(trained.start_frame, wps[0], asset.resting_height, keep_object_pose=same_object)
+    rest_z = float(start[2])  # the object ends resting as it started
     k = len(wps)
     wp_frames = np.round(np.linspace(0, frames - 1, k)).astype(int)[1:-1] if k > 2 else np.zeros(0, int)
     plan = LongHorizonPlan(frames=frames, start_frame=start, waypoint_frames=wp_frames,
                            waypoint_xy=wps[1:-1] if k > 2 else np.zeros((0, 2)),
                            final_object_xyz=np.array([wps[-1, 0], wps[-1, 1], rest_z], np.float32),
                            texts=[t.strip() for t in text.split("|") if t.strip()], bps=asset.bps)
+    blend = trained.config.sampling.seam_blend if blend_frames is None else blend_frames
     res = generate_long_horizon(trained.sampler, trained.text.encode, plan, overlap=trained.config.sampling.overlap,
-                                method=method, steps=steps, seed=seed, progress=True)
+                                method=method, steps=steps, seed=seed, progress=True, blend_frames=blend)
     out.mkdir(parents=True, exist_ok=True)
     params = features_to_smpl_params(res.features)
     np.savez(out / "sequence.npz", **params, features=res.features, window_starts=np.array(res.starts),
-             boundary_jump=res.boundary_jump, within_max=res.within_max, object=np.array(asset.object_id),
+             boundary_jump=res.boundary_jump, within_max=res.within_max, within_median=res.within_median,
+             raw_boundary_jump=res.raw_boundary_jump, per_frame_jump=res.per_frame_jump, object=np.array(asset.object_id),
              texts=np.array(res.texts))
     summary = {"frames": frames, "windows": len(res.starts), "window_starts": res.starts, "overlap": res.overlap,
-               "object": asset.object_id, "object_source": asset.source, "object_extents_m": [float(v) for v in asset.extents],
-               "max_joint_jump_at_seams_m": res.boundary_jump, "max_joint_jump_within_windows_m": res.within_max,
-               "method": method, "steps": steps, "seed": seed}
+               "object": asset.object_id, "object_source": asset.source,
+               "start_object_pose": "training template" if same_object else "upright", "object_extents_m": [float(v) for v in asset.extents],
+               **res.seam_figures(), "method": method, "steps": steps, "seed": seed}
     if video:
         title = f"{asset.object_id}, every {video_stride} frames"
         summary["video"] = str(render_generation_video(params, asset, out / "video.mp4", title, video_stride))

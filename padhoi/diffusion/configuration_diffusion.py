@@ -64,6 +64,9 @@ class TrainConfig(StrictConfig):
         "(teaches the long-horizon overlap constraint).",
     )
     overlap: int = Field(10, ge=1, description="Overlap frames used by overlap_condition_prob (CHOIS 10).")
+    window_stride: int | None = Field(
+        None, ge=1, description="Frames between the starts of training windows cut from an episode; None = the loader's "
+        "default (window // 4). Smaller = more (overlapping) windows from few clips.")
     max_norm_windows: int = Field(20_000, ge=1, description="Windows sampled to fit the feature normaliser.")
     seed: int = Field(0, description="Training seed.")
 
@@ -75,6 +78,11 @@ class SamplingConfig(StrictConfig):
     seed: int = Field(0, description="Sampling seed.")
     batch_size: int = Field(32, ge=1, description="Windows sampled together.")
     overlap: int = Field(10, ge=1, description="Long horizon: overlap frames between windows (CHOIS 10).")
+    seam_blend: int = Field(
+        10, ge=0,
+        description="Long horizon: frames after each seam over which the model's jump away from the injected overlap "
+        "is faded out (cosine, padhoi.diffusion.long_horizon.blend_seam); 0 = plain hard-constraint stitching.",
+    )
 
 
 class DiffusionConfig(StrictConfig):

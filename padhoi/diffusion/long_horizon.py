@@ -7,6 +7,12 @@ segments spread evenly over the frames. Window ``k`` covers frames ``[k·(W−o)
 conditions are the CHOIS mask (window frame 0 full state — for ``k > 0`` the ``o`` overlap frames —,
 object xy of the densified path at window frames 29/59/89 and at its last frame, object xyz at the
 sequence's last frame) plus the user's waypoints at their exact frames.
+
+Seams (issue 8): the injected overlap frames are kept bit-exact, so any jump sits at the transition from the
+last injected frame to the first generated one and comes from the denoiser not continuing the overlap (the
+bookkeeping itself reproduces a known trajectory exactly: ``tests/diffusion/test_long_horizon_seams.py``).
+``blend_frames > 0`` then fades that jump out over the next frames (``blend_seam``, an extra on top of the
+CHOIS scheme); the result reports both the raw and the blended seam figures.
 """
 
 from __future__ import annotations
@@ -91,6 +97,17 @@ class LongHorizonResult:
     boundary_jump: float = 0.0  # max joint displacement [m] between consecutive frames at window seams
     within_max: float = 0.0  # max joint displacement [m] between consecutive frames elsewhere
     per_frame_jump: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    within_median: float = 0.0  # median joint displacement [m] between consecutive frames away from seams
+    raw_boundary_jump: float = 0.0  # boundary_jump before the seam blend (= boundary_jump when blend_frames = 0)
+    blend_frames: int = 0
+    blend_zone_max: float = 0.0  # max joint displacement [m] over each seam and the blend_frames − 1 transitions after it
+
+    def seam_figures(self) -> dict[str, float | int]:
+        """The issue-8 seam statistics (metres per frame at 30 fps; 'jump' = max over the 24 joints)."""
+        return {"max_joint_jump_at_seams_m": self.boundary_jump, "max_joint_jump_within_windows_m": self.within_max,
+                "median_joint_jump_within_windows_m": self.within_median,
+                "max_joint_jump_at_seams_before_blend_m": self.raw_boundary_jump, "seam_blend_frames": self.blend_frames,
+                "max_joint_jump_in_seam_blend_zones_m": self.blend_zone_max}
 
 
 def joint_jumps(features: np.ndarray) -> np.ndarray:
@@ -99,13 +116,68 @@ def joint_jumps(features: np.ndarray) -> np.ndarray:
     return np.linalg.norm(j[1:] - j[:-1], axis=-1).max(-1)
 
 
+def seam_transitions(starts: list[int], overlap: int, frames: int) -> list[int]:
+    """Transition indices ``t`` (frame t → t+1) at the seams: last injected frame ``s + overlap − 1`` of each
+    window after the first → its first generated frame."""
+    return [s + overlap - 1 for s in starts[1:] if s + overlap < frames]
+
+
+def seam_statistics(features: np.ndarray, starts: list[int], overlap: int, zone: int = 0) -> dict[str, object]:
+    """Joint-jump figures [m per frame] of stitched ``features (N, D)``: ``seam_max`` (the seam transitions),
+    ``within_max`` / ``within_median`` (every other transition), ``zone_max`` (the seam transition and the
+    ``zone − 1`` after it, where a seam blend spreads the jump), ``jumps (N−1,)``."""
+    jumps = joint_jumps(features)
+    seams = seam_transitions(starts, overlap, len(features))
+    seam = np.zeros(len(jumps), bool)
+    seam[seams] = True
+    in_zone = np.zeros(len(jumps), bool)
+    for t in seams:
+        in_zone[t: t + max(int(zone), 1)] = True
+    rest = jumps[~seam]
+    return {"seam_max": float(jumps[seam].max()) if seam.any() else 0.0,
+            "within_max": float(rest.max()) if rest.size else 0.0,
+            "within_median": float(np.median(rest)) if rest.size else 0.0,
+            "zone_max": float(jumps[in_zone].max()) if in_zone.any() else 0.0, "jumps": jumps}
+
+
+def blend_seam(window: np.ndarray, given: int, frames: int) -> np.ndarray:
+    """Fade out the jump after ``given`` injected frames of a (world-frame) window ``(L, D)`` over ``frames`` frames.
+
+    The residual ``r = x[given] − (x[given−1] + v)`` (``v`` = last injected velocity, a constant-velocity
+    continuation of the previous window) is subtracted from the generated frames with cosine weights
+    ``c_i = ½(1 + cos(π i / frames))``, i = 0..frames−1: the first generated frame continues the previous
+    window exactly and the correction is gone ``frames`` frames after the seam. Every channel is shifted
+    alike (joints and object in metres, 6D/matrix entries are re-orthonormalised by their readers); the
+    injected frames are untouched. ``frames = 0`` returns the window unchanged.
+    """
+    x = np.array(window, dtype=np.float64, copy=True)
+    k = min(int(frames), len(x) - given)
+    if k <= 0 or given < 1:
+        return x.astype(window.dtype)
+    if given >= 2:
+        v = x[given - 1] - x[given - 2]
+    elif given + 1 < len(x):
+        v = x[given + 1] - x[given]
+    else:
+        v = np.zeros_like(x[0])
+    r = x[given] - (x[given - 1] + v)
+    c = 0.5 * (1.0 + np.cos(np.pi * np.arange(k) / max(int(frames), 1)))
+    x[given: given + k] -= c[:, None] * r[None]
+    return x.astype(window.dtype)
+
+
 def generate_long_horizon(sampler: HOISampler, text_embed, plan: LongHorizonPlan, overlap: int = 10,
                           method: str = "ddim", steps: int = 50, eta: float = 0.0, seed: int = 0,
-                          progress: bool = False) -> LongHorizonResult:
+                          progress: bool = False, blend_frames: int = 0) -> LongHorizonResult:
     """Generate ``plan.frames`` frames window by window (see module docstring).
 
-    ``text_embed(list[str]) -> (B, text_dim)`` (e.g. ``CachedTextEncoder.encode``).
+    ``text_embed(list[str]) -> (B, text_dim)`` (e.g. ``CachedTextEncoder.encode``). ``blend_frames``: frames
+    after each seam over which the model's jump is faded out (``blend_seam``; 0 = off); the window's hard
+    constraints after the overlap (object waypoints) are re-imposed after blending.
     """
+    if blend_frames < 0:
+        raise ValueError(f"blend_frames must be >= 0; got {blend_frames}")
+    raw_out = None
     w = sampler.cfg.window
     d = sampler.cfg.feature_dim
     plan.validate(w)
@@ -147,15 +219,18 @@ def generate_long_horizon(sampler: HOISampler, text_embed, plan: LongHorizonPlan
         world = decanonicalize(sample, canon).astype(np.float32)
         if k > 0:  # the injected overlap frames are the previous window's frames: keep them bit-exact
             world[:overlap] = out[s: s + overlap]
+        if blend_frames and k > 0:
+            if raw_out is None:
+                raw_out = out.copy()
+            raw_out[s + overlap: s + length] = world[overlap:length]
+            blended = blend_seam(world[:length], overlap, blend_frames)
+            world[:length] = np.where(mask[:length], known[:length], blended)  # constraints stay exact
         out[s: s + length] = world[:length]
-    jumps = joint_jumps(out)
-    seam = np.zeros(len(jumps), bool)
-    for s in starts[1:]:
-        seam[s + overlap - 1] = True  # last injected frame -> first freely generated frame
-    return LongHorizonResult(out, starts, overlap, used_texts,
-                             boundary_jump=float(jumps[seam].max()) if seam.any() else 0.0,
-                             within_max=float(jumps[~seam].max()) if (~seam).any() else 0.0,
-                             per_frame_jump=jumps)
+    st = seam_statistics(out, starts, overlap, blend_frames)
+    raw_boundary = seam_statistics(raw_out, starts, overlap)["seam_max"] if raw_out is not None else st["seam_max"]
+    return LongHorizonResult(out, starts, overlap, used_texts, boundary_jump=st["seam_max"], within_max=st["within_max"],
+                             per_frame_jump=st["jumps"], within_median=st["within_median"], raw_boundary_jump=raw_boundary,
+                             blend_frames=int(blend_frames), blend_zone_max=st["zone_max"])
 
 
 def features_to_smpl_params(features: np.ndarray, fps: float = 30.0) -> dict[str, np.ndarray]:

@@ -25,7 +25,7 @@ def run_diffusion(ctx: StageContext) -> dict[str, Any]:
     from padhoi.text import CachedTextEncoder
 
     cfg: DiffusionConfig = ctx.config  # type: ignore[assignment]
-    data = HOIWindowDataset(ctx.inputs["shards"], cfg.train_split, window=cfg.model.window,
+    data = HOIWindowDataset(ctx.inputs["shards"], cfg.train_split, window=cfg.model.window, stride=cfg.train.window_stride,
                             with_contacts=cfg.model.use_contacts, normalize=False)
     if len(data) == 0:
         raise ValueError(f"diffusion: the shards artifact has no windows in split {cfg.train_split!r}; "

@@ -105,14 +105,17 @@ def checkpoint_tag(cfg: DiffusionConfig, data_key: str = "") -> str:
 
 
 def start_template(dataset: Dataset) -> dict[str, Any]:
-    """Canonical frame 0 ``(D,)`` + prompt of the first window that opens an episode (item ``start == 0``;
-    item 0 when the items carry no ``start``): the human start pose ``padhoi generate`` begins from."""
+    """Canonical frame 0 ``(D,)`` + prompt + object id of the first window that opens an episode (item
+    ``start == 0``; item 0 when the items carry no ``start``): the start pose ``padhoi generate`` begins from."""
+    def pick(item: dict[str, Any]) -> dict[str, Any]:
+        return {"frame0": np.asarray(item["motion"], np.float32)[0], "text": str(item["text"]),
+                "object_id": str(item.get("object_id", ""))}
+
     for i in range(len(dataset)):
         item = dataset[i]
         if int(item.get("start", 0)) == 0:
-            return {"frame0": np.asarray(item["motion"], np.float32)[0], "text": str(item["text"])}
-    item = dataset[0]
-    return {"frame0": np.asarray(item["motion"], np.float32)[0], "text": str(item["text"])}
+            return pick(item)
+    return pick(dataset[0])
 
 
 @torch.no_grad()
@@ -272,7 +275,8 @@ def train_diffusion(cfg: DiffusionConfig, dataset: Dataset, out_dir: str | Path,
     (out_dir / LOSS_FILE).write_text(json.dumps({"losses": losses}, indent=1))
     _plot_losses(losses, out_dir / LOSS_PLOT)
     text.save(out_dir / TEXT_CACHE_FILE)
-    np.savez(out_dir / TEMPLATE_FILE, frame0=template["frame0"], text=np.array(template["text"]))
+    np.savez(out_dir / TEMPLATE_FILE, frame0=template["frame0"], text=np.array(template["text"]),
+             object_id=np.array(template["object_id"]))
     return TrainResult(steps=max(start, tc.steps), resumed_from=start,
                        final_loss=float(losses[-1][1]) if losses else float("nan"),
                        steps_per_second=trained / elapsed if trained and elapsed > 0 else float("nan"),
@@ -289,6 +293,7 @@ class TrainedDiffusion:
     text: CachedTextEncoder
     start_frame: np.ndarray  # (D_data,) canonical frame-0 features of a training window (human start pose)
     path: Path
+    start_object_id: str = ""  # object of that window ("" when the artifact predates it)
 
 
 def load_trained(model_dir: str | Path, device: str = "auto") -> TrainedDiffusion:
@@ -307,7 +312,8 @@ def load_trained(model_dir: str | Path, device: str = "auto") -> TrainedDiffusio
     text.cache_path = None  # never write into a (read-only) artifact
     with np.load(model_dir / TEMPLATE_FILE) as t:
         start = t["frame0"].astype(np.float32)
-    return TrainedDiffusion(sampler, cfg, text, start, model_dir)
+        start_object = str(t["object_id"]) if "object_id" in t.files else ""
+    return TrainedDiffusion(sampler, cfg, text, start, model_dir, start_object)
 
 
 __all__ = ["DenoiserConfig", "ScheduleConfig", "TrainResult", "TrainedDiffusion", "diffusion_loss", "fit_normalizer",

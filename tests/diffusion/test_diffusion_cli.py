@@ -5,7 +5,7 @@ import pytest
 from typer.testing import CliRunner
 
 from diffusion_fixtures import SyntheticWindows, tiny_config
-from padhoi.diffusion.cli import app, default_bps_basis, parse_waypoints
+from padhoi.diffusion.cli import app, default_bps_basis, parse_waypoints, start_state
 from padhoi.diffusion.train import train_diffusion
 from padhoi.objects import ObjectsConfig, build_library, write_library
 
@@ -73,6 +73,14 @@ def test_generate_cli_library_object_with_video(tmp_path, hash_text, tiny_librar
     np.testing.assert_allclose(seq["obj_trans"][mid, :2], [1.5, 0.5], atol=1e-5)
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["windows"] == 3 and summary["object"] == box
+    jumps = seq["per_frame_jump"]  # issue 8: the seam figures are reported and measured on the output
+    seams = [s + summary["overlap"] - 1 for s in summary["window_starts"][1:]]
+    assert summary["max_joint_jump_at_seams_m"] == pytest.approx(float(jumps[seams].max()), abs=1e-6)
+    others = np.delete(jumps, seams)
+    assert summary["max_joint_jump_within_windows_m"] == pytest.approx(float(others.max()), abs=1e-6)
+    assert summary["median_joint_jump_within_windows_m"] == pytest.approx(float(np.median(others)), abs=1e-6)
+    assert summary["seam_blend_frames"] == 10 and summary["max_joint_jump_at_seams_before_blend_m"] > 0
+    np.testing.assert_allclose(jumps, np.linalg.norm(np.diff(seq["joints"], axis=0), axis=-1).max(-1), atol=1e-5)
     video = tmp_path / "run" / "video.mp4"
     assert summary["video"] == str(video) and video.stat().st_size > 1000
     import imageio.v2 as imageio
@@ -109,3 +117,15 @@ def test_generate_cli_unknown_id_names_the_fix(tmp_path, hash_text, tiny_library
     assert res.exit_code != 0 and "not in" in res.output
     res = _generate(_model(tmp_path, hash_text, 16), tmp_path / "run", "no_such_box")
     assert res.exit_code != 0 and "--objects" in res.output
+
+
+def test_start_state_keeps_the_template_object_pose_for_the_template_object():
+    world = SyntheticWindows()[0]["motion"][0, :216].astype(np.float64)
+    world[3:12] = np.array([[1, 0, 0], [0, -1, 0], [0, 0, -1]], float).reshape(-1)  # a box resting upside down
+    up = start_state(world, np.array([2.0, -1.0]), 0.25)
+    np.testing.assert_allclose(up[:3], [2.0, -1.0, 0.25], atol=1e-6)
+    np.testing.assert_allclose(up[3:12], np.eye(3).reshape(-1), atol=1e-6)
+    kept = start_state(world, np.array([2.0, -1.0]), 0.25, keep_object_pose=True)
+    np.testing.assert_allclose(kept[:3], [2.0, -1.0, world[2]], atol=1e-6)
+    np.testing.assert_allclose(kept[3:12], world[3:12], atol=1e-6)
+    np.testing.assert_allclose(kept[12:] - up[12:], 0, atol=1e-6)  # the human is placed the same way

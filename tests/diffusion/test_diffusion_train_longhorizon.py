@@ -60,5 +60,5 @@ def test_start_template_is_an_episode_start(synthetic_dataset):
     items = [dict(synthetic_dataset[i], start=s) for i, s in enumerate((30, 60, 0, 0))]
     template = start_template(items)
     np.testing.assert_array_equal(template["frame0"], items[2]["motion"][0])  # first window with start == 0
-    assert template["text"] == items[2]["text"]
+    assert template["text"] == items[2]["text"] and template["object_id"] == items[2]["object_id"]
     np.testing.assert_array_equal(start_template(items[:2])["frame0"], items[0]["motion"][0])  # none starts: item 0
