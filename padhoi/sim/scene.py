@@ -144,30 +144,142 @@ def object_body_xml(obj: SceneObject, fixed: bool) -> str:
     return "\n".join(lines)
 
 
-def scene_mjcf(cfg: SimConfig, obj: SceneObject | None = None, fixed: bool = False, pin_root: bool = False) -> str:
+# bodies whose geoms are all GC_BODY (no hand, no foot geom): their floor contacts end an episode as a fall
+FALL_BODIES: tuple[str, ...] = tuple(n for n in HUMANOID_BODY_NAMES if not n.endswith(("_hand", "_foot")))
+
+
+def state_sensor_xml(cfg: SimConfig, with_object: bool) -> str:
+    """``<sensor>`` block that puts everything the batched env reads into ``d.sensordata``.
+
+    Order (names ``s_*``; addresses are read back from the model by :class:`SensorLayout`):
+    15 × framepos, framequat (wxyz), framelinvel, frameangvel of the humanoid bodies (xbody frame,
+    world axes); jointpos, jointvel per actuated joint; then, with an object, its xbody
+    framepos/framequat/framelinvel/frameangvel and one MuJoCo ``contact`` sensor per hand (hand geom
+    vs the object body) with ``data="found dist" reduce="mindist"``; finally one such contact sensor
+    per :data:`FALL_BODIES` body vs the floor. A flag is ``found > 0 and dist <= 0`` (the same rule
+    as :func:`contact_flags`). All of them are stage POS/VEL sensors, computed in ``mj_step1`` (and
+    ``mj_forward``) after collision, so they describe the current state; the batched env therefore
+    disables sensors for the other substeps (``mjDSBL_SENSOR``) and pays for them once per control
+    step. Actuator forces (stage ACC) are read from ``d.actuator_force`` instead."""
+    spec = humanoid_spec(cfg)
+    lines = ["  <sensor>"]
+    for kind in ("framepos", "framequat", "framelinvel", "frameangvel"):
+        for b in HUMANOID_BODY_NAMES:
+            lines.append(f'    <{kind} name="s_{kind}_{b}" objtype="xbody" objname="{b}"/>')
+    for kind in ("jointpos", "jointvel"):
+        for j in spec.joint_names:
+            lines.append(f'    <{kind} name="s_{kind}_{j}" joint="{j}"/>')
+    contact = 'data="found dist" reduce="mindist" num="1"'
+    if with_object:
+        for kind in ("framepos", "framequat", "framelinvel", "frameangvel"):
+            lines.append(f'    <{kind} name="s_{kind}_object" objtype="xbody" objname="object"/>')
+        for h in (LEFT_HAND_GEOM, RIGHT_HAND_GEOM):
+            lines.append(f'    <contact name="s_contact_{h}" geom1="{h}" body2="object" {contact}/>')
+    for b in FALL_BODIES:
+        lines.append(f'    <contact name="s_floor_{b}" body1="{b}" geom2="floor" {contact}/>')
+    lines.append("  </sensor>")
+    return "\n".join(lines)
+
+
+def scene_mjcf(cfg: SimConfig, obj: SceneObject | None = None, fixed: bool = False, pin_root: bool = False,
+               sensors: bool = True) -> str:
     """Complete MJCF: floor + humanoid + optional object (free joint unless ``fixed``).
 
-    ``pin_root`` welds the pelvis to the world (diagnostics and grasp tests only, never data)."""
+    ``pin_root`` welds the pelvis to the world (diagnostics and grasp tests only, never data);
+    ``sensors`` adds the state sensors of :func:`state_sensor_xml` (the batched env needs them)."""
     parts = [mjcf_header(cfg, "padhoi_scene"), "  <worldbody>", floor_xml(cfg), humanoid_body_xml(cfg)]
     if obj is not None:
         parts.append(object_body_xml(obj, fixed))
     parts.append("  </worldbody>")
     if pin_root:
         parts.append('  <equality><weld name="pin_root" body1="pelvis"/></equality>')
-    parts += ["  <actuator>", humanoid_actuator_xml(cfg), "  </actuator>", "</mujoco>"]
+    parts += ["  <actuator>", humanoid_actuator_xml(cfg), "  </actuator>"]
+    if sensors:
+        parts.append(state_sensor_xml(cfg, obj is not None))
+    parts.append("</mujoco>")
     return "\n".join(parts)
 
 
 _MODEL_CACHE: dict[tuple[str, str], mujoco.MjModel] = {}
 
 
-def compile_scene_model(cfg: SimConfig, obj: SceneObject | None, fixed: bool, pin_root: bool = False) -> mujoco.MjModel:
+def compile_scene_model(cfg: SimConfig, obj: SceneObject | None, fixed: bool, pin_root: bool = False,
+                        sensors: bool = True) -> mujoco.MjModel:
     """Compiled model (cached per MJCF text); callers get a private copy they may edit."""
-    xml = scene_mjcf(cfg, obj, fixed, pin_root)
+    xml = scene_mjcf(cfg, obj, fixed, pin_root, sensors)
     key = (obj.object_id if obj else "", xml)
     if key not in _MODEL_CACHE:
         _MODEL_CACHE[key] = mujoco.MjModel.from_xml_string(xml)
     return _MODEL_CACHE[key].__copy__()
+
+
+def _sensor_block(m: mujoco.MjModel, names: list[str], dim: int) -> slice:
+    """Column range of consecutive ``dim``-wide sensors ``names`` in ``sensordata``."""
+    adr = [int(m.sensor_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, n)]) for n in names]
+    if any(a != adr[0] + k * dim for k, a in enumerate(adr)):
+        raise RuntimeError(f"state sensors {names[0]}.. are not contiguous; state_sensor_xml and SensorLayout disagree")
+    return slice(adr[0], adr[0] + dim * len(names))
+
+
+def _contact_adr(m: mujoco.MjModel, names: list[str]) -> tuple[int, ...]:
+    """``sensordata`` address of each contact sensor's ``found`` value (``dist`` follows it)."""
+    return tuple(int(m.sensor_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, n)]) for n in names)
+
+
+@dataclass(frozen=True)
+class SensorLayout:
+    """Where the :func:`state_sensor_xml` quantities sit in ``d.sensordata`` (columns; world frame, SI).
+
+    ``body_*`` cover 15 bodies (×3, or ×4 wxyz for quats) in ``HUMANOID_BODY_NAMES`` order,
+    ``joint_pos/joint_vel`` the A actuated joints; ``obj_*`` are None without an object.
+    ``hand_contact`` / ``floor_contact``: address of each contact sensor's ``found`` (``dist`` = +1).
+    """
+
+    nsensordata: int
+    body_pos: slice
+    body_quat: slice
+    body_linvel: slice
+    body_angvel: slice
+    joint_pos: slice
+    joint_vel: slice
+    obj_pos: slice | None
+    obj_quat: slice | None
+    obj_linvel: slice | None
+    obj_angvel: slice | None
+    hand_contact: tuple[int, ...]  # [left, right] or () without an object
+    floor_contact: tuple[int, ...]  # one per FALL_BODIES body
+
+    @classmethod
+    def from_model(cls, m: mujoco.MjModel, joint_names: list[str]) -> SensorLayout:
+        bodies = list(HUMANOID_BODY_NAMES)
+        with_obj = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, "s_framepos_object") >= 0
+        blk = {k: _sensor_block(m, [f"s_{k}_{b}" for b in bodies], 4 if k == "framequat" else 3)
+               for k in ("framepos", "framequat", "framelinvel", "frameangvel")}
+        jb = {k: _sensor_block(m, [f"s_{k}_{j}" for j in joint_names], 1) for k in ("jointpos", "jointvel")}
+        ob = {k: _sensor_block(m, [f"s_{k}_object"], 4 if k == "framequat" else 3) if with_obj else None
+              for k in ("framepos", "framequat", "framelinvel", "frameangvel")}
+        return cls(
+            nsensordata=int(m.nsensordata), body_pos=blk["framepos"], body_quat=blk["framequat"],
+            body_linvel=blk["framelinvel"], body_angvel=blk["frameangvel"], joint_pos=jb["jointpos"],
+            joint_vel=jb["jointvel"], obj_pos=ob["framepos"], obj_quat=ob["framequat"],
+            obj_linvel=ob["framelinvel"], obj_angvel=ob["frameangvel"],
+            hand_contact=_contact_adr(m, [f"s_contact_{h}" for h in (LEFT_HAND_GEOM, RIGHT_HAND_GEOM)]) if with_obj else (),
+            floor_contact=_contact_adr(m, [f"s_floor_{b}" for b in FALL_BODIES]),
+        )
+
+    def flags(self, sensordata: np.ndarray) -> np.ndarray:
+        """(..., nsensordata) -> (..., 3) bool [left hand–object, right hand–object, fall body–floor]."""
+        s = np.asarray(sensordata)
+        out = np.zeros(s.shape[:-1] + (3,), bool)
+
+        def touching(adr: tuple[int, ...]) -> np.ndarray:
+            a = np.asarray(adr)
+            return (s[..., a] > 0) & (s[..., a + 1] <= 0.0)
+
+        if self.hand_contact:
+            out[..., :2] = touching(self.hand_contact)
+        out[..., 2] = touching(self.floor_contact).any(-1)
+        return out
 
 
 @dataclass
@@ -186,11 +298,12 @@ class EpisodeLayout:
 class Scene:
     """One env's compiled humanoid + object model with index tables for fast state access."""
 
-    def __init__(self, cfg: SimConfig, obj: SceneObject | None, fixed: bool, pin_root: bool = False) -> None:
+    def __init__(self, cfg: SimConfig, obj: SceneObject | None, fixed: bool, pin_root: bool = False,
+                 sensors: bool = True) -> None:
         self.cfg = cfg
         self.obj = obj
         self.fixed = fixed
-        self.model = compile_scene_model(cfg, obj, fixed, pin_root)
+        self.model = compile_scene_model(cfg, obj, fixed, pin_root, sensors)
         self.data = mujoco.MjData(self.model)
         self.spec: HumanoidSpec = humanoid_spec(cfg)
         m = self.model
@@ -215,6 +328,10 @@ class Scene:
         if self.obj_body >= 0:
             gclass[m.geom_bodyid == self.obj_body] = GC_OBJECT
         self.geom_class = gclass
+        fall_geoms = np.isin(m.geom_bodyid, self.body_ids[[HUMANOID_BODY_NAMES.index(b) for b in FALL_BODIES]])
+        if not np.array_equal(fall_geoms, gclass == GC_BODY):  # the floor contact sensors match whole bodies
+            raise RuntimeError("FALL_BODIES do not hold exactly the non-hand, non-foot humanoid geoms")
+        self.sensors = SensorLayout.from_model(m, self.spec.joint_names) if m.nsensordata else None
         self.obj_geoms = np.flatnonzero(gclass == GC_OBJECT)
         self.base_obj_mass = float(m.body_mass[self.obj_body]) if self.obj_body >= 0 else 0.0
         self.base_obj_inertia = m.body_inertia[self.obj_body].copy() if self.obj_body >= 0 else None
@@ -238,6 +355,7 @@ class Scene:
         heading to ``layout.humanoid_yaw`` (height, tilt and joint angles kept).
         """
         m, d = self.model, self.data
+        m.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_SENSOR)  # a stepping loop may have left them off
         mujoco.mj_resetData(m, d)
         self.set_object_params(layout.mass_kg, layout.friction)
         if self.obj_body >= 0:
@@ -298,9 +416,16 @@ class Scene:
         return z
 
     # ------------------------------------------------------------------ reads
+    def contact_flags(self) -> np.ndarray:
+        """(3,) bool [left hand–object, right hand–object, fall body–floor] of the current contact list
+        (from the contact sensors; a scene compiled without sensors scans ``d.contact``)."""
+        if self.sensors is None:
+            return contact_flags(self.data, self.geom_class)
+        return self.sensors.flags(self.data.sensordata)
+
     def hand_object_contacts(self) -> np.ndarray:
         """(2,) bool [left, right]: a hand geom touches an object geom in the current contact list."""
-        return contact_flags(self.data, self.geom_class)[:2]
+        return self.contact_flags()[:2]
 
 
 def contact_flags(data: mujoco.MjData, geom_class: np.ndarray) -> np.ndarray:
@@ -388,6 +513,6 @@ def fallback_objects(task: str, count: int = 8, seed: int = 0) -> list[SceneObje
 
 
 __all__ = [
-    "SceneObject", "box_object", "scene_mjcf", "compile_scene_model", "Scene", "EpisodeLayout",
+    "SceneObject", "box_object", "scene_mjcf", "state_sensor_xml", "SensorLayout", "FALL_BODIES", "compile_scene_model", "Scene", "EpisodeLayout",
     "sample_layout", "contact_flags", "object_world_corners", "fallback_objects",
 ]

@@ -7,9 +7,16 @@ face (auto-reset, ``terminal_observation`` / ``TimeLimit.truncated`` in infos) a
 Physics: each control step writes PD targets into ``ctrl`` and runs ``substeps`` physics steps per
 scene as ``mj_step2 → (substeps-1)×mj_step → mj_step1`` (bit-identical to ``substeps×mj_step``),
 so positions, velocities and contacts read afterwards belong to the *current* state at no extra
-cost. The MuJoCo calls release the GIL, so a thread pool scales across cores. ``mujoco.rollout``
-needs identical model sizes across the batch, which per-object scenes do not have (and it returns
-states, not the kinematics/contacts the observation needs), so it is only a benchmark reference.
+cost. Everything the env reads (body poses/velocities, joints, object pose and velocity, hand–object
+and body–floor contacts) is a MuJoCo POS/VEL-stage sensor (``scene.state_sensor_xml``), evaluated
+only in the final ``mj_step1`` (sensors are disabled for the other substeps, which leaves physics
+bit-identical). Per env and step the Python work is one ``ctrl`` write, the five MuJoCo calls (GIL
+released) and two row copies (``sensordata``, ``actuator_force``) into an (N, nsensordata + A)
+batch buffer; the decoding is vectorised over the batch (:meth:`BatchedHOISim.gather`). The main
+thread steps the first chunk of scenes itself while ``num_threads - 1`` pool threads step the others. ``mujoco.rollout`` needs one size signature
+across the batch (per-object scenes may differ) and its sensordata belong to the state *before*
+each step's integration, so reading the current state would cost an extra ``mj_step1`` per env; it
+measured no faster than this pool (BENCHMARKS.md) and is only a benchmark reference.
 
 Per step ``infos[i]`` holds ``amp_obs`` (this frame's AMP features, see ``observations.py``),
 ``task_reward``, ``power``, ``success``, ``fell``, ``contacts`` ([left, right]) and, at episode end,
@@ -31,8 +38,10 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from padhoi.sim.configuration_sim import SimConfig, TaskConfig, default_task_config
 from padhoi.sim.episode import EpisodeRecord
-from padhoi.sim.observations import BatchState, amp_features, amp_obs_dim, humanoid_obs, humanoid_obs_dim
-from padhoi.sim.scene import Scene, SceneObject, contact_flags, fallback_objects, sample_layout
+from padhoi.sim.observations import (
+    BatchState, amp_features, amp_obs_dim, humanoid_obs, humanoid_obs_and_amp, humanoid_obs_dim,
+)
+from padhoi.sim.scene import Scene, SceneObject, fallback_objects, sample_layout
 from padhoi.sim.tasks import Task, TaskContext, get_task
 
 ResetStateFn = Callable[[np.random.Generator], tuple[np.ndarray, np.ndarray]]
@@ -60,6 +69,7 @@ def _as_scene_objects(objects: Any, task: Task) -> list[SceneObject]:
 
 _BADQPOS, _BADQVEL, _BADQACC = (int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
                                                    mujoco.mjtWarning.mjWARN_BADQACC))
+_DSBL_SENSOR = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 
 class BatchedHOISim:
     """N envs of one task; each env draws an object per episode from ``objects``."""
@@ -84,6 +94,9 @@ class BatchedHOISim:
         self.obj_index = np.zeros(n_envs, int)
         self.seed(seed)
         probe = self._get_scene(0, 0)
+        if probe.sensors is None:
+            raise RuntimeError("scene compiled without state sensors; the batched env reads everything from sensordata")
+        self.layout = probe.sensors
         self.spec = probe.spec
         self.num_actions = self.spec.num_actions
         self.obs_dim = humanoid_obs_dim(_NB) + self.task.task_obs_dim
@@ -98,20 +111,20 @@ class BatchedHOISim:
         self.ep_success = np.zeros(n_envs, bool)
         self.episode_seed = np.zeros(n_envs, int)
         self.object_params: list[dict[str, Any]] = [{} for _ in range(n_envs)]
-        self._buf = {
-            "body_pos": np.zeros((n_envs, _NB, 3)), "body_quat": np.zeros((n_envs, _NB, 4)),
-            "cvel": np.zeros((n_envs, _NB, 6)), "com": np.zeros((n_envs, 3)),
-            "joint_pos": np.zeros((n_envs, a)), "joint_vel": np.zeros((n_envs, a)),
-            "obj_pos": np.zeros((n_envs, 3)), "obj_quat": np.tile([1.0, 0, 0, 0], (n_envs, 1)),
-            "obj_cvel": np.zeros((n_envs, 6)), "obj_com": np.zeros((n_envs, 3)),
-            "flags": np.zeros((n_envs, 3), bool), "power": np.zeros(n_envs),
-            "unstable": np.zeros(n_envs, bool),
-        }
+        # (N, nsensordata + A): sensordata | actuator_force of the current frames; a fresh array per step,
+        # so the BatchState views into it stay valid
+        self._ns = self.layout.nsensordata
+        self._sens = np.zeros((n_envs, self._ns + a))
+        self._unstable = np.zeros(n_envs, bool)
+        # per env: (model, data, ctrl, sensordata row, actuator_force row, warning counters, model options,
+        # disableflags with / without sensors) of its current scene (live views into MjData/MjModel)
+        self._views: list[tuple[Any, ...]] = [()] * n_envs
         self._frames: list[list[dict[str, np.ndarray]]] = [[] for _ in range(n_envs)]
         threads = self.sim.num_threads or (os.cpu_count() or 1)
         self.num_threads = 1 if self.sim.physics_backend == "serial" else max(1, min(threads, n_envs))
-        self._pool = ThreadPoolExecutor(self.num_threads) if self.num_threads > 1 else None
         self._chunks = [c for c in np.array_split(np.arange(n_envs), self.num_threads) if len(c)]
+        # the main thread steps _chunks[0] itself: num_threads - 1 pool threads for the rest
+        self._pool = ThreadPoolExecutor(len(self._chunks) - 1) if len(self._chunks) > 1 else None
         self.last_actions = np.zeros((n_envs, a), np.float32)
         self.state: BatchState | None = None
 
@@ -124,7 +137,10 @@ class BatchedHOISim:
     def _get_scene(self, env: int, obj_idx: int) -> Scene:
         cache = self._scene_cache[env]
         if obj_idx not in cache:
-            cache[obj_idx] = Scene(self.sim, self.objects[obj_idx], fixed=self.task.fixed_object)
+            scene = Scene(self.sim, self.objects[obj_idx], fixed=self.task.fixed_object)
+            if getattr(self, "layout", scene.sensors) != scene.sensors:
+                raise RuntimeError(f"object {self.objects[obj_idx].object_id!r}: scene sensor layout differs from the batch's")
+            cache[obj_idx] = scene
         return cache[obj_idx]
 
     # ------------------------------------------------------------------ reset
@@ -142,6 +158,9 @@ class BatchedHOISim:
             qpos, qvel = self.reset_state_fn(ep_rng)
         scene.reset(layout, qpos, qvel)
         self.scenes[i] = scene
+        m, d = scene.model, scene.data
+        on = int(m.opt.disableflags) & ~_DSBL_SENSOR
+        self._views[i] = (m, d, d.ctrl, d.sensordata, d.actuator_force, d.warning.number, m.opt, on, on | _DSBL_SENSOR)
         self.obj_index[i] = k
         self.goal[i] = layout.goal
         self.extents[i] = obj.extents
@@ -165,69 +184,75 @@ class BatchedHOISim:
         return obs
 
     # ------------------------------------------------------------------ physics
-    def _physics_chunk(self, idx: np.ndarray) -> None:
+    def _physics_chunk(self, idx: np.ndarray, ctrl: np.ndarray, sens: np.ndarray) -> None:
+        """Step envs ``idx`` one control step and copy their sensordata rows into ``sens`` (any thread)."""
         sub = self.sim.substeps
         step, step1, step2 = mujoco.mj_step, mujoco.mj_step1, mujoco.mj_step2
+        views, unstable, ns = self._views, self._unstable, self._ns
         for i in idx:
-            sc = self.scenes[i]
-            m, d = sc.model, sc.data
+            m, d, c, sd, af, warn, opt, sensors_on, sensors_off = views[i]
+            c[:] = ctrl[i]
+            opt.disableflags = sensors_off  # the state sensors are needed only after the last mj_step1
             step2(m, d)
             for _ in range(sub - 1):
                 step(m, d)
+            opt.disableflags = sensors_on
             step1(m, d)
-            self._gather_env(i)  # numpy copies overlap with the other threads' physics
+            row = sens[i]
+            row[:ns] = sd
+            row[ns:] = af  # force of the last mj_step2 (what d.actuator_force holds after mj_step1)
+            # MuJoCo silently resets data on a diverged step (BADQPOS/BADQVEL/BADQACC); never let that pass as motion
+            unstable[i] = warn[_BADQPOS] + warn[_BADQVEL] + warn[_BADQACC] > 0
 
     def physics(self, ctrl: np.ndarray) -> None:
-        """Write (N, A) PD targets and advance every scene one control step."""
-        for i, sc in enumerate(self.scenes):
-            sc.data.ctrl[:] = ctrl[i]
+        """Write (N, A) PD targets and advance every scene one control step (fills a fresh sensordata buffer)."""
+        sens = np.empty_like(self._sens)
         if self._pool is None:
-            self._physics_chunk(np.arange(self.n))
+            self._physics_chunk(np.arange(self.n), ctrl, sens)
         else:
-            list(self._pool.map(self._physics_chunk, self._chunks))
+            futures = [self._pool.submit(self._physics_chunk, c, ctrl, sens) for c in self._chunks[1:]]
+            self._physics_chunk(self._chunks[0], ctrl, sens)
+            for f in futures:
+                f.result()
+        self._sens = sens
 
     # ------------------------------------------------------------------ state
-    def _gather_env(self, i: int) -> None:
-        """Copy env ``i``'s current MuJoCo state into the batch buffers (called from worker threads)."""
-        b = self._buf
-        sc = self.scenes[i]
-        d = sc.data
-        b["body_pos"][i] = d.xpos[1:16]
-        b["body_quat"][i] = d.xquat[1:16]
-        b["cvel"][i] = d.cvel[1:16]
-        b["com"][i] = d.subtree_com[1]
-        b["joint_pos"][i] = d.qpos[sc.joint_qpos_adr]
-        qd = d.qvel[sc.joint_dof_adr]
-        b["joint_vel"][i] = qd
-        b["power"][i] = np.abs(d.actuator_force * qd).sum()  # actuators are in joint order
-        if sc.obj_body >= 0:
-            ob = sc.obj_body
-            b["obj_pos"][i] = d.xpos[ob]
-            b["obj_quat"][i] = d.xquat[ob]
-            b["obj_cvel"][i] = d.cvel[ob]
-            b["obj_com"][i] = d.subtree_com[ob]
-        b["flags"][i] = contact_flags(d, sc.geom_class)
-        # MuJoCo silently resets data on a diverged step (BADQPOS/BADQVEL/BADQACC); never let that pass as motion
-        counts = d.warning.number  # one read of all warning counters (per-item access costs ~1 µs each)
-        b["unstable"][i] = counts[_BADQPOS] + counts[_BADQVEL] + counts[_BADQACC] > 0
+    def _read_env(self, i: int, sens: np.ndarray) -> None:
+        """Copy env ``i``'s current sensordata and divergence flag (valid after ``mj_forward``/``mj_step1``)."""
+        _, _, _, sd, af, warn = self._views[i][:6]
+        row = sens[i]
+        row[:self._ns] = sd
+        row[self._ns:] = af
+        self._unstable[i] = warn[_BADQPOS] + warn[_BADQVEL] + warn[_BADQACC] > 0
 
     def gather(self, refresh: bool = True) -> BatchState:
-        """Batch state of all scenes (world frame); ``refresh=False`` reuses buffers the workers filled."""
+        """Batch state of all scenes (world frame) decoded from the (N, nsensordata) buffer.
+
+        ``refresh=False`` decodes the buffer the last :meth:`physics` call filled. The returned arrays
+        are views of that step's buffer (never written again), vectorised over the batch."""
         if refresh:
+            sens = np.empty_like(self._sens)
             for i in range(self.n):
-                self._gather_env(i)
-        b = self._buf
-        bp, cv, com = b["body_pos"], b["cvel"], b["com"]
-        op, ocv, ocom, fl = b["obj_pos"], b["obj_cvel"], b["obj_com"], b["flags"]
-        ang = cv[..., :3]
-        lin = cv[..., 3:] + np.cross(ang, bp - com[:, None])
-        o_ang = ocv[:, :3]
-        o_lin = ocv[:, 3:] + np.cross(o_ang, op - ocom)
+                self._read_env(i, sens)
+            self._sens = sens
+        return self._decode(self._sens)
+
+    def _decode(self, s: np.ndarray) -> BatchState:
+        lay, n = self.layout, self.n
+        if lay.obj_pos is not None:
+            obj_pos, obj_quat = s[:, lay.obj_pos], s[:, lay.obj_quat]
+            obj_linvel, obj_angvel = s[:, lay.obj_linvel], s[:, lay.obj_angvel]
+        else:
+            obj_pos, obj_linvel, obj_angvel = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
+            obj_quat = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+        joint_vel = s[:, lay.joint_vel]
+        flags = lay.flags(s)
         return BatchState(
-            body_pos=bp.copy(), body_quat=b["body_quat"].copy(), body_linvel=lin, body_angvel=ang.copy(),
-            joint_pos=b["joint_pos"].copy(), joint_vel=b["joint_vel"].copy(), obj_pos=op.copy(),
-            obj_quat=b["obj_quat"].copy(), obj_linvel=o_lin, obj_angvel=o_ang.copy(), contacts=fl[:, :2].copy(),
-            floor_contact=fl[:, 2].copy(), power=b["power"].copy(),
+            body_pos=s[:, lay.body_pos].reshape(n, _NB, 3), body_quat=s[:, lay.body_quat].reshape(n, _NB, 4),
+            body_linvel=s[:, lay.body_linvel].reshape(n, _NB, 3), body_angvel=s[:, lay.body_angvel].reshape(n, _NB, 3),
+            joint_pos=s[:, lay.joint_pos], joint_vel=joint_vel, obj_pos=obj_pos, obj_quat=obj_quat,
+            obj_linvel=obj_linvel, obj_angvel=obj_angvel, contacts=flags[:, :2], floor_contact=flags[:, 2],
+            power=np.abs(s[:, self._ns:] * joint_vel).sum(1),  # actuators are in joint order
         )
 
     def context(self) -> TaskContext:
@@ -242,6 +267,12 @@ class BatchedHOISim:
         return amp_features(state.body_pos, state.body_quat, state.body_linvel, state.body_angvel,
                             state.joint_pos, state.joint_vel)
 
+    def observe_and_amp(self, state: BatchState) -> tuple[np.ndarray, np.ndarray]:
+        """``(observe(state), amp(state))`` sharing the heading-frame work (same values)."""
+        prop, amp = humanoid_obs_and_amp(state.body_pos, state.body_quat, state.body_linvel, state.body_angvel,
+                                         state.joint_pos, state.joint_vel)
+        return np.concatenate([prop, self.task.task_obs(state, self.context())], 1), amp
+
     # ------------------------------------------------------------------ step
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         """Advance all envs one control step; auto-resets finished envs (SB3 semantics)."""
@@ -254,44 +285,46 @@ class BatchedHOISim:
         self.frame += 1
         state = self.gather(refresh=False)
         ctx = self.context()
-        obs = self.observe(state)
-        amp = self.amp(state)
+        obs, amp = self.observe_and_amp(state)
         task_r, _terms = self.task.reward(state, ctx)
         reward = task_r - self.task_cfg.power_coef * state.power
         success = self.task.success(state, ctx)
         self.ep_success |= success
         head_low = state.body_pos[:, 2, 2] < self.task_cfg.fall_height
-        unstable = self._buf["unstable"].copy()  # diverged physics ends the episode as a failure (a "fall")
+        unstable = self._unstable.copy()  # diverged physics ends the episode as a failure (a "fall")
         fell = ((state.floor_contact & (self.frame > self.task_cfg.fall_grace_frames)) | head_low | unstable)
         timeout = self.frame >= self.task_cfg.episode_frames
         done = fell | timeout
         if self.task_cfg.terminate_on_success:
             done |= success
         self.ep_return += reward
-        infos: list[dict[str, Any]] = []
-        for i in range(self.n):
-            info = {"amp_obs": amp[i].copy(), "unstable": bool(unstable[i]), "task_reward": float(task_r[i]), "power": float(state.power[i]),
-                    "success": bool(success[i]), "fell": bool(fell[i]), "contacts": state.contacts[i].copy()}
-            if done[i]:
-                info["terminal_observation"] = obs[i].copy()
-                info["terminal_amp_obs"] = amp[i].copy()
-                info["TimeLimit.truncated"] = bool(timeout[i] and not fell[i])
-                info["episode"] = {"r": float(self.ep_return[i]), "l": int(self.frame[i]),
-                                   "success": bool(self.ep_success[i])}
-                if self.record_episodes:
-                    self._finish_episode(i, fell=bool(fell[i]))
-            infos.append(info)
+        # per-env infos from whole-batch conversions (rows of private copies: no per-element numpy calls)
+        amp_rows, contact_rows = list(amp.copy()), list(state.contacts.copy())
+        infos: list[dict[str, Any]] = [
+            {"amp_obs": a_i, "unstable": u, "task_reward": r, "power": p, "success": s_i, "fell": f, "contacts": c}
+            for a_i, u, r, p, s_i, f, c in zip(amp_rows, unstable.tolist(), task_r.astype(float).tolist(),
+                                                state.power.tolist(), success.astype(bool).tolist(), fell.tolist(), contact_rows)
+        ]
         done_idx = np.flatnonzero(done)
+        for i in done_idx.tolist():
+            info = infos[i]
+            info["terminal_observation"] = obs[i].copy()
+            info["terminal_amp_obs"] = amp[i].copy()
+            info["TimeLimit.truncated"] = bool(timeout[i] and not fell[i])
+            info["episode"] = {"r": float(self.ep_return[i]), "l": int(self.frame[i]),
+                               "success": bool(self.ep_success[i])}
+            if self.record_episodes:
+                self._finish_episode(i, fell=bool(fell[i]))
         if len(done_idx):
-            for i in done_idx:
-                self.reset_env(int(i))
-                self._gather_env(int(i))
-            fresh = self.gather(refresh=False)
-            obs_new = self.observe(fresh)
-            amp_new = self.amp(fresh)
+            sens = self._sens.copy()  # the finished frames stay in the old buffer (infos, recordings)
+            for i in done_idx.tolist():
+                self.reset_env(i)
+                self._read_env(i, sens)
+            self._sens = sens
+            state = self._decode(sens)  # = old state with the reset envs' rows replaced
+            obs_new, amp_new = self.observe_and_amp(state)
             obs[done_idx] = obs_new[done_idx]
             amp[done_idx] = amp_new[done_idx]
-            state = _merge_state(state, fresh, done_idx)
         self.state = state
         self.last_amp_obs = amp
         return obs, reward.astype(np.float32), done, infos
@@ -327,15 +360,6 @@ class BatchedHOISim:
         if self._pool is not None:
             self._pool.shutdown(wait=True)
             self._pool = None
-
-
-def _merge_state(a: BatchState, b: BatchState, idx: np.ndarray) -> BatchState:
-    out = {}
-    for name in a.__dataclass_fields__:
-        x = getattr(a, name).copy()
-        x[idx] = getattr(b, name)[idx]
-        out[name] = x
-    return BatchState(**out)
 
 
 class HOIVecEnv(VecEnv):
