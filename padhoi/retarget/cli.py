@@ -41,3 +41,23 @@ def retarget_quality(
     figures = run_retarget_eval(ctx)
     typer.echo((out / "retarget_quality.md").read_text())
     typer.echo(f"{len(figures)} figures written to {out}")
+
+
+@app.command("ship")
+def ship_retargeter(
+    motions: Path = typer.Option(..., help="motions artifact folder of the profile"),
+    body_shape: Path = typer.Option(..., help="body_shape artifact folder of the profile"),
+    config: str = typer.Option("smoke", help="profile whose [retargeter] recipe is trained"),
+    set_: list[str] = typer.Option([], "--set", help="config override, e.g. retargeter.steps=5000 (repeatable)"),
+    out: Path = typer.Option(Path(__file__).resolve().parent.parent / "assets" / "retargeter", help="asset folder to write"),
+    eval_every: int = typer.Option(500, help="steps between held-out MPJPE evaluations (training resumes in blocks)"),
+) -> None:
+    """Train the profile's coarse retargeter recipe and ship it (weights + manifest) for ``use_shipped``."""
+    import sys
+
+    from padhoi.pipeline import load_config
+    from padhoi.retarget.shipped import train_and_ship
+
+    man = train_and_ship(load_config(config, list(set_)), motions, body_shape, out, eval_every, command=" ".join(sys.argv),
+                         progress=lambda r: typer.echo(str(r)))
+    typer.echo(f"shipped {out}: steps {man['steps']}, held-out MPJPE {man['heldout_mpjpe_cm']:.2f} cm, config hash {man['config_hash']}")

@@ -5,6 +5,8 @@ contact-aware refinement and the quality evaluation. Defaults are the paper's nu
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field, field_validator, model_validator
 
 from padhoi.configuration_base import StrictConfig
@@ -96,6 +98,15 @@ class RetargeterTrainConfig(StrictConfig):
     checkpoint_dir: str | None = Field(
         None, description="persistent folder for resumable checkpoints (a second run continues); None = <out_dir>/checkpoints only"
     )
+    use_shipped: bool = Field(
+        False,
+        description=(
+            "use the shipped model (padhoi/assets/retargeter/) when its manifest's config hash (this section minus "
+            "bookkeeping fields) and training-data fingerprint (train clips + fitted β + body model) match; otherwise train. "
+            "The shipped files' contents join the artifact key"
+        ),
+    )
+    shipped_dir: str | None = Field(None, description="folder of the shipped retargeter; None = padhoi/assets/retargeter")
 
     @field_validator("lr_milestones")
     @classmethod
@@ -130,6 +141,23 @@ class RefineConfig(StrictConfig):
     skip_below: float = Field(-0.15, lt=0, description="frames whose initial hand SDF is below this (m, deep inside) are skipped")
     dilate_frames: int = Field(4, ge=0, description="dilation of the simulator contact mask (frames each side)")
     weight_scale: float = Field(0.01, gt=0, description="w = exp(−|φ|/scale) (m) for E_surf")
+    close_point: Literal["hand_joint", "nearest_vertex"] = Field(
+        "hand_joint",
+        description=(
+            "point whose φ E_close pulls into the strict band. 'hand_joint' (default, deviation from a literal reading of "
+            "DESIGN.md §7): the SMPL hand joint 22/23, the point §8's contact rule reads. 'nearest_vertex': the nearest hand "
+            "vertex; with the anny hand (relaxed fingers curl ~6 cm below the hand joint) a fingertip within 2 cm leaves the "
+            "joint outside the 0.05 m contact rule, so refinement could not raise recall (issue 6)"
+        ),
+    )
+    palm_wrist_only: bool = Field(
+        True,
+        description=(
+            "E_palm turns the palm with the wrist offset only (its gradient into collar/shoulder/elbow is cut; its value is "
+            "unchanged). Deviation (issue 6): E_palm is O(1) while the distance terms are O(cm²), so with every arm joint "
+            "free it dominated Adam's step and swung whole arms off the surface to turn the palm (recall dropped)"
+        ),
+    )
     w_surf: float = Field(3.0, ge=0, description="weight of E_surf")
     w_close: float = Field(1.0, ge=0, description="weight of E_close")
     w_slip: float = Field(1.0, ge=0, description="weight of E_slip")

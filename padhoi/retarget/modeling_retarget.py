@@ -186,7 +186,7 @@ def predict_rotations(model: CoarseRetargeter, features: np.ndarray | torch.Tens
 # --------------------------------------------------------------------------- training
 def _resume_hash(config: RetargeterTrainConfig, extra: dict[str, Any]) -> str:
     d = config.model_dump(mode="json")
-    for k in ("steps", "checkpoint_every", "log_every", "checkpoint_dir", "num_threads"):
+    for k in ("steps", "checkpoint_every", "log_every", "checkpoint_dir", "num_threads", "use_shipped", "shipped_dir"):
         d.pop(k, None)
     return hashlib.sha256(json.dumps({"config": d, **extra}, sort_keys=True, default=str).encode()).hexdigest()[:16]
 

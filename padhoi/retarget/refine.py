@@ -19,13 +19,19 @@ Masks (per frame t, hand h ∈ [left, right]), from the simulator contacts ``c (
 Terms (each a mean over its active (t, h) entries, 0 when none is active):
 * ``E_surf``  = Σ_v w_v φ_v² / Σ_v w_v over palm vertices, w_v = exp(−|φ_v|/0.01) (weights
   detached): snaps the palm vertices that are already near the surface onto it. [contact]
-* ``E_close`` = relu(min_v φ_v − τ_strict)² over hand vertices: pulls a hand that is within
-  τ_close but not within τ_strict until its nearest vertex is within τ_strict. [contact]
+* ``E_close`` = relu(φ(p) − τ_strict)²: pulls a hand that is within τ_close but not within τ_strict
+  until p is within τ_strict. p = the hand joint 22/23 (``close_point="hand_joint"``, default: the
+  point §8's 0.05 m contact rule reads) or the nearest hand vertex (``"nearest_vertex"``, the
+  literal reading; with anny's curled fingers it leaves the hand joint ~6 cm off). [contact]
 * ``E_slip``  = ‖p_{t+1} − p_t‖² of the hand joint (22/23) in the object frame, for pairs with
   contact at t and t+1: no sliding over the surface during a grasp.
 * ``E_palm``  = 1 − ⟨n_palm, −∇φ̂⟩: n_palm = palm-vertex centroid minus hand-vertex centroid with
   its component along the wrist→hand axis removed, normalised; ∇φ̂ = normalised SDF gradient (central
   differences, 1 mm, detached) at the palm centroid: the palm faces the surface. [contact]
+  With ``palm_wrist_only`` (default) its gradient reaches only the wrist offsets (value unchanged:
+  n is rewritten as G_elbow⁻ L_wrist G_wrist⁻ᵀ n⁻ with ⁻ = detached), so turning the palm never
+  swings the upper arm off the surface (issue 6: with all joints free this O(1) term outweighed
+  the O(cm²) distance terms in Adam's step and recall dropped).
 * ``E_plane`` = variance over palm vertices of φ: the palm lies flat on the surface. [contact]
 * ``E_orient``= ‖R^obj_{t+1} − R^obj_t‖_F² of the wrist's global rotation in the object frame
   (Rᵀ_obj R_wrist), for contact pairs: the grasp orientation is rigid while holding.
@@ -340,7 +346,11 @@ class _Evaluator:
         if contact_terms:
             cl, cr = contact[:, :1], contact[:, 1:]
             surf = 0.5 * (e_surf(phi_lp[:, None], cl, cfg.weight_scale) + e_surf(phi_rp[:, None], cr, cfg.weight_scale))
-            close = 0.5 * (e_close(phi_lh[:, None], cl, cfg.strict_tau) + e_close(phi_rh[:, None], cr, cfg.strict_tau))
+            if cfg.close_point == "hand_joint":
+                phi_j = self.phi(joints[:, [L_HAND, R_HAND]][:, :, None])  # (T,2,1)
+                close = 0.5 * (e_close(phi_j[:, :1], cl, cfg.strict_tau) + e_close(phi_j[:, 1:], cr, cfg.strict_tau))
+            else:
+                close = 0.5 * (e_close(phi_lh[:, None], cl, cfg.strict_tau) + e_close(phi_rh[:, None], cr, cfg.strict_tau))
             plane = 0.5 * (e_plane(phi_lp[:, None], cl) + e_plane(phi_rp[:, None], cr))
             hands = joints[:, [L_HAND, R_HAND]]
             hands_obj = torch.einsum("tni,tij->tnj", hands - self.obj_trans[:, None], self.obj_rot)
@@ -348,6 +358,11 @@ class _Evaluator:
             n_l, c_l = palm_directions(lp[:, None], lh[:, None], wrists[:, :1], hands[:, :1])
             n_r, c_r = palm_directions(rp[:, None], rh[:, None], wrists[:, 1:], hands[:, 1:])
             normals, centres = torch.cat([n_l, n_r], 1), torch.cat([c_l, c_r], 1)
+            if cfg.palm_wrist_only:  # same value, gradient only through the wrist's local rotation
+                g_par, g_wr = grot[:, [L_ELBOW, R_ELBOW]].detach(), grot[:, [L_WRIST, R_WRIST]].detach()
+                l_wr = pose.local[:, [L_WRIST - 1, R_WRIST - 1]]
+                n_wrist = (g_wr.transpose(-1, -2) @ normals.detach()[..., None])  # (T,2,3,1) in the wrist frame
+                normals = (g_par @ l_wr @ n_wrist)[..., 0]
             grad = sdf_gradient_world(self.sdf, centres.detach(), self.obj_trans, self.obj_rot)
             palm = e_palm(normals, grad, contact)
             wrist_obj = self.obj_rot[:, None].transpose(-1, -2) @ grot[:, [L_WRIST, R_WRIST]]

@@ -3,7 +3,9 @@
 * ``body_shape``  (section ``body_shape``: BodyShapeConfig; shared ``body``): ``betas.npy (B,)``,
   ``pelvis_offset.npy (3,)``, ``shape_fit.json``.
 * ``retargeter``  (``retargeter``: RetargeterTrainConfig; upstream motions, body_shape): ``model.pt``,
-  ``loss_curve.json``, ``holdout.json``; checkpoints outside the artifact (resumable).
+  ``loss_curve.json``, ``holdout.json``; checkpoints outside the artifact (resumable). With
+  ``use_shipped`` the model in ``padhoi/assets/retargeter/`` is reused when its manifest's config hash and
+  training-data fingerprint match (``padhoi.retarget.shipped``; its files join the key), else it trains.
 * ``retarget``    (``retarget``: RetargetApplyConfig; upstream rollouts, retargeter, body_shape, objects):
   ``records/`` MotionRecords (smpl22, source "sim"), ``figures.json``.
 * ``refine``      (``refine``: RefineConfig; upstream retarget, objects, rollouts): ``records/``, ``figures.json``.
@@ -13,6 +15,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
@@ -82,34 +85,46 @@ def holdout_split(records: list[Any], holdout: tuple[str, ...]) -> tuple[list[An
 
 def run_retargeter(ctx: StageContext) -> dict[str, Any]:
     from padhoi.motion.record import read_records
-    from padhoi.retarget.modeling_retarget import default_checkpoint_root, save_model, train_retargeter
+    from padhoi.retarget.modeling_retarget import default_checkpoint_root, load_model, save_model, train_retargeter
+    from padhoi.retarget.shipped import config_hash, data_fingerprint, match_shipped
     from padhoi.retarget.paired import augment, build_pairs, clip_from_record, humanoid_playback
     from padhoi.retarget.apply import coarse_retarget
     from padhoi.retarget.shape import load_shape
 
     cfg = ctx.config
     torch.set_num_threads(cfg.num_threads)
-    body, _ = _body(ctx)
+    body, bcfg = _body(ctx)
     betas, offset = load_shape(ctx.inputs["body_shape"])
     records = read_records(_records_dir(ctx.inputs["motions"]))
     train, held = holdout_split(records, cfg.holdout_clips)
     clips = augment(train, cfg.augmentation)
     pairs = build_pairs(clips, body, betas)
-    ck_root = Path(cfg.checkpoint_dir) if cfg.checkpoint_dir else default_checkpoint_root()
-    result = train_retargeter(pairs, body, betas, cfg, ck_root, resume_extra=dict(sorted(ctx.upstream_keys.items())), progress=ctx.progress)
-    save_model(result.model, ctx.out_dir / "model.pt", betas, offset)
-    (ctx.out_dir / "loss_curve.json").write_text(json.dumps(result.loss_curve))
+    fingerprint = data_fingerprint(train, bcfg)
+    shipped, why = match_shipped(cfg, fingerprint, betas)
+    if shipped is not None:  # the same recipe on the same data was trained longer offline: reuse it
+        model, _, _ = load_model(shipped)
+        curve = json.loads((shipped / "loss_curve.json").read_text())
+        manifest = json.loads((shipped / "manifest.json").read_text())
+        steps, resumed, seconds = int(manifest["steps"]), int(manifest["steps"]), 0.0
+    else:
+        ck_root = Path(cfg.checkpoint_dir) if cfg.checkpoint_dir else default_checkpoint_root()
+        result = train_retargeter(pairs, body, betas, cfg, ck_root, resume_extra=dict(sorted(ctx.upstream_keys.items())), progress=ctx.progress)
+        model, curve, steps, resumed, seconds = result.model, result.loss_curve, result.steps_done, result.resumed_from, result.seconds
+    save_model(model, ctx.out_dir / "model.pt", betas, offset)
+    (ctx.out_dir / "loss_curve.json").write_text(json.dumps(curve))
     held_err = []
     for r in held:
         clip = clip_from_record(r)
         joints, _, pos, quat = humanoid_playback(clip, body, betas)
-        pose = coarse_retarget(result.model, body, betas, offset, pos, quat, clip.fps)
+        pose = coarse_retarget(model, body, betas, offset, pos, quat, clip.fps)
         held_err.append(float(np.linalg.norm((pose.joints.numpy() - pose.joints.numpy()[:, :1]) - (joints - joints[:, :1]), axis=-1).mean() * 100))
     (ctx.out_dir / "holdout.json").write_text(json.dumps({"train": [r.name for r in train], "held_out": [r.name for r in held]}))
     return {
         "train_clips": len(train), "augmented_clips": len(pairs), "train_frames": pairs.frames,
-        "steps": result.steps_done, "resumed_from_step": result.resumed_from, "train_seconds": result.seconds,
-        "final_loss": result.loss_curve[-1]["loss"] if result.loss_curve else None,
+        "steps": steps, "resumed_from_step": resumed, "train_seconds": seconds,
+        "final_loss": curve[-1]["loss"] if curve else None,
+        "source": "shipped" if shipped is not None else "train", "shipped_reason": why,
+        "config_hash": config_hash(cfg), "data_fingerprint": fingerprint,
         "heldout_mpjpe_cm": float(np.mean(held_err)) if held_err else None,
     }
 
@@ -256,7 +271,17 @@ def _spec(name, section, upstream, run, shared, description) -> StageSpec:
 
 
 BODY_SHAPE_STAGE = _spec("body_shape", "body_shape", (), run_body_shape, ("body",), "fit β to the physics humanoid's bones and pelvis height")
-RETARGETER_STAGE = _spec("retargeter", "retargeter", ("motions", "body_shape"), run_retargeter, ("body",), "train the coarse retargeter on paired real motion")
+def _shipped_retargeter_files(cfg):
+    from padhoi.retarget.shipped import shipped_files
+
+    return shipped_files(cfg)
+
+
+RETARGETER_STAGE = dataclasses.replace(
+    _spec("retargeter", "retargeter", ("motions", "body_shape"), run_retargeter, ("body",),
+          "train the coarse retargeter on paired real motion (or reuse the shipped model when recipe and data match)"),
+    external_inputs=_shipped_retargeter_files,
+)
 RETARGET_STAGE = _spec("retarget", "retarget", ("rollouts", "retargeter", "body_shape", "objects"), run_retarget, ("body",), "coarse-retarget rollouts to SMPL-22")
 REFINE_STAGE = _spec("refine", "refine", ("retarget", "objects", "rollouts"), run_refine, ("body",), "contact-aware arm refinement")
 RETARGET_EVAL_STAGE = _spec("retarget_eval", "retarget_eval", ("motions", "retargeter", "body_shape", "objects"), run_retarget_eval,

@@ -58,7 +58,11 @@ def _reference_terms(body, pelvis, root, local, betas, delta, obj_t, obj_r, sdf,
     hand = 0.5 * (R.e_hand_pen(pl[:, None], v[:, :1], cfg.hand_pen_clamp) + R.e_hand_pen(pr[:, None], v[:, 1:], cfg.hand_pen_clamp))
     body_pts = torch.gather(verts, 1, body_ids[..., None].expand(-1, -1, 3))
     surf = 0.5 * (R.e_surf(ppl[:, None], c[:, :1], cfg.weight_scale) + R.e_surf(ppr[:, None], c[:, 1:], cfg.weight_scale))
-    close = 0.5 * (R.e_close(pl[:, None], c[:, :1], cfg.strict_tau) + R.e_close(pr[:, None], c[:, 1:], cfg.strict_tau))
+    if cfg.close_point == "hand_joint":  # φ of the hand joints 22/23
+        pj = phi(out.joints[:, [22, 23]])[..., None]  # (T,2,1)
+        close = 0.5 * (R.e_close(pj[:, :1], c[:, :1], cfg.strict_tau) + R.e_close(pj[:, 1:], c[:, 1:], cfg.strict_tau))
+    else:
+        close = 0.5 * (R.e_close(pl[:, None], c[:, :1], cfg.strict_tau) + R.e_close(pr[:, None], c[:, 1:], cfg.strict_tau))
     plane = 0.5 * (R.e_plane(ppl[:, None], c[:, :1]) + R.e_plane(ppr[:, None], c[:, 1:]))
     return {"hand": hand, "body": R.e_body_pen(phi(body_pts)), "surf": surf, "close": close, "plane": plane,
             "joints": out.joints, "verts": verts, "hand_min": torch.stack([pl.min(-1).values, pr.min(-1).values], -1)}
