@@ -43,13 +43,19 @@ class CurriculumStage(StrictConfig):
 
 
 def _default_curriculum(task: str) -> tuple[CurriculumStage, ...]:
-    """Easy → paper-hard: close starts with RSI from the clips, then the paper's ranges with AMP weight."""
-    near = {"carry": (0.6, 1.2), "sit": (0.6, 1.2), "climb": (0.6, 1.2)}[task]
+    """Easy → paper-hard: close starts with RSI from the clips, then the paper's ranges with AMP weight.
+
+    carry starts right at the box (0.5–0.9 m from its centre, always facing it) with a small style
+    weight: the reference clips hold no bending/lifting, so a strong motion prior fights the pick-up.
+    """
+    near = {"carry": (0.5, 0.9), "sit": (0.6, 1.2), "climb": (0.6, 1.2)}[task]
     mid = {"carry": (1.5, 2.5), "sit": (1.0, 2.0), "climb": (1.0, 2.0)}[task]
     first = {"carry": "approach_lift", "sit": "approach_sit", "climb": "approach_climb"}[task]
+    w_first = {"carry": (0.8, 0.2)}.get(task, (0.7, 0.3))
     return (
-        CurriculumStage(name=first, until_samples=2_000_000, w_goal=0.7, w_style=0.3, rsi_prob=0.5,
-                        start_distance=near, face_object_prob=0.8),
+        CurriculumStage(name=first, until_samples=2_000_000, w_goal=w_first[0], w_style=w_first[1],
+                        rsi_prob=0.2 if task == "carry" else 0.5, start_distance=near,
+                        face_object_prob=1.0 if task == "carry" else 0.8),
         CurriculumStage(name="mid", until_samples=6_000_000, w_goal=0.6, w_style=0.4, rsi_prob=0.3,
                         start_distance=mid, face_object_prob=0.5),
         CurriculumStage(name="full", until_samples=10**12, w_goal=0.5, w_style=0.5, rsi_prob=0.1),

@@ -3,6 +3,12 @@
 Unbiased, deterministic episode sampling: with ``n_envs`` scenes and ``n`` wanted episodes each env
 contributes its first ``ceil(n / n_envs)`` episodes and the first ``n`` in (episode index, env) order are
 kept, so short (fallen) episodes are not over-represented; the result depends only on the seed.
+
+Object-interaction figures: ``lift_rate`` = fraction of episodes whose object centre rose at least
+``LIFT_RATE_RISE`` (0.1 m) above its height at the episode's first frame (free objects only; the
+terminal frame is not seen, the env auto-resets it), ``hands_on_rate`` = fraction of episodes with both
+hands touching the object (simulator contacts) in at least ``HANDS_ON_FRAMES`` (10) frames, not
+necessarily consecutive.
 """
 
 from __future__ import annotations
@@ -19,6 +25,9 @@ from padhoi.rl.policy import ExpertPolicy
 from padhoi.sim.configuration_sim import SimConfig, TaskConfig, default_task_config
 from padhoi.sim.episode import EpisodeRecord
 
+LIFT_RATE_RISE = 0.1  # m: an episode "lifted" its object when the centre rose this much above its start height
+HANDS_ON_FRAMES = 10  # frames with both hands in contact for an episode to count in hands_on_rate
+
 
 @dataclass
 class EpisodeStats:
@@ -29,6 +38,8 @@ class EpisodeStats:
     ret: float
     length: int
     style: float  # mean r_S over the episode's transitions (nan without a discriminator)
+    lift: float = float("nan")  # max rise of the object centre above its start height, m (nan: fixed object)
+    hands_on_frames: int = 0  # frames with both hands in contact with the object
 
 
 @dataclass
@@ -41,6 +52,9 @@ class EvalResult:
         if not e:
             return {"episodes": 0}
         style = [x.style for x in e if not math.isnan(x.style)]
+        lifts = [x.lift for x in e if not math.isnan(x.lift)]
+        extra = {"lift_rate": float(np.mean([x >= LIFT_RATE_RISE for x in lifts])),
+                 "max_lift_m": float(np.max(lifts))} if lifts else {}
         return {
             "episodes": len(e),
             "success_rate": float(np.mean([x.success for x in e])),
@@ -48,6 +62,8 @@ class EvalResult:
             "episode_return": float(np.mean([x.ret for x in e])),
             "episode_length": float(np.mean([x.length for x in e])),
             "style_score": float(np.mean(style)) if style else float("nan"),
+            "hands_on_rate": float(np.mean([x.hands_on_frames >= HANDS_ON_FRAMES for x in e])),
+            **extra,
         }
 
 
@@ -77,6 +93,10 @@ def run_expert(policy: ExpertPolicy | Callable[[np.ndarray], np.ndarray], task: 
         done_count = np.zeros(n_envs, int)
         style_sum = np.zeros(n_envs)
         style_n = np.zeros(n_envs)
+        free_object = not venv.sim.task.fixed_object
+        start_z = np.array(venv.sim.state.obj_pos[:, 2], copy=True)
+        max_rise = np.zeros(n_envs)
+        both_on = np.zeros(n_envs, int)
         kept: dict[tuple[int, int], EpisodeStats] = {}
         recs: dict[tuple[int, int], EpisodeRecord] = {}
         act_fn = policy.act if isinstance(policy, ExpertPolicy) else None
@@ -92,6 +112,9 @@ def run_expert(policy: ExpertPolicy | Callable[[np.ndarray], np.ndarray], task: 
                 style_sum += style_fn(np.concatenate([prev_amp, nxt], 1))
                 style_n += 1
             prev_amp = np.array(venv.last_amp_obs, copy=True)
+            both_on += np.array([bool(np.all(inf["contacts"])) for inf in infos], int)
+            live = ~np.asarray(dones, bool)  # done envs already hold their next episode's first frame
+            max_rise[live] = np.maximum(max_rise[live], venv.sim.state.obj_pos[live, 2] - start_z[live])
             finished = venv.sim.pop_episodes() if record else []
             by_env = {}
             if record:  # completed_episodes are appended in env order within a step
@@ -105,7 +128,8 @@ def run_expert(policy: ExpertPolicy | Callable[[np.ndarray], np.ndarray], task: 
                     ep = infos[i]["episode"]
                     kept[(i, k)] = EpisodeStats(
                         env=i, index=k, success=bool(ep["success"]), fell=bool(infos[i]["fell"]), ret=float(ep["r"]),
-                        length=int(ep["l"]), style=float(style_sum[i] / max(style_n[i], 1)) if style_fn else float("nan"))
+                        length=int(ep["l"]), style=float(style_sum[i] / max(style_n[i], 1)) if style_fn else float("nan"),
+                        lift=float(max_rise[i]) if free_object else float("nan"), hands_on_frames=int(both_on[i]))
                     if record and i in by_env:
                         rec = by_env[i]
                         rec.figures.update({"style_score": kept[(i, k)].style} if style_fn else {})
@@ -114,6 +138,9 @@ def run_expert(policy: ExpertPolicy | Callable[[np.ndarray], np.ndarray], task: 
                 done_count[i] += 1
                 style_sum[i] = 0.0
                 style_n[i] = 0
+                start_z[i] = venv.sim.state.obj_pos[i, 2]
+                max_rise[i] = 0.0
+                both_on[i] = 0
         bar.close()
     finally:
         venv.close()

@@ -89,6 +89,12 @@ def stage_task_config(task: str, stage: CurriculumStage, base: TaskConfig | None
     return base.model_copy(update=upd)
 
 
+def _best_key(fig: dict[str, Any]) -> tuple[float, ...]:
+    """Order of evaluations for ``best/``: success, then object progress (carry: lifts, two-hand grips), falls, return."""
+    return (fig["success_rate"], fig.get("lift_rate", 0.0), fig.get("hands_on_rate", 0.0), -fig["fall_rate"],
+            fig["episode_return"])
+
+
 # --------------------------------------------------------------------------- trainer
 class _TrainCallback(BaseCallback):
     """Curriculum switches, checkpoints, periodic evaluation, graceful stop."""
@@ -247,11 +253,17 @@ class ExpertTrainer:
         return {"samples": self.samples, "stage": self.stages[self.stage_index].name, **res.figures()}
 
     def evaluate_and_keep_best(self, n_episodes: int) -> dict[str, Any]:
+        """Paper-range evaluation (selects ``best``); while a curriculum stage changes the scene, the same
+        figures on that stage's scenes are added with a ``stage_`` prefix (full episodes, no early stop)."""
         fig = self.evaluate(n_episodes)
+        st = self.stages[self.stage_index]
+        if st.start_distance is not None or st.face_object_prob is not None:
+            tc = stage_task_config(self.task, st).model_copy(update={"rsi_prob": 0.0, "terminate_on_success": False})
+            staged = self.evaluate(n_episodes, task_config=tc)
+            fig.update({f"stage_{k}": v for k, v in staged.items() if k not in ("samples", "stage")})
         self.evals.append(fig)
         self.last_eval = self.samples
-        key = (fig["success_rate"], -fig["fall_rate"], fig["episode_return"])
-        if self.best is None or key > (self.best["success_rate"], -self.best["fall_rate"], self.best["episode_return"]):
+        if self.best is None or _best_key(fig) > _best_key(self.best):
             self.best = fig
             self.save("best", {"eval": fig})
         self.save("latest")

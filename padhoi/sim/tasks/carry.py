@@ -1,22 +1,65 @@
-"""carry: walk to the box, lift it above h/2 + 0.2 m, carry it to the goal, put it down (TokenHSI style)."""
+"""carry: walk to the box, grip it by two opposite side faces, lift it, carry it to the goal, put it down.
+
+TokenHSI-style staged reward (DESIGN.md §7), every term in [0, 1], weights sum to 1. A stage's terms
+saturate at 1 once a later stage is reached, so progress never lowers the reward:
+
+* walk (pelvis → box): ``exp(-0.5 d²)`` and the approach-speed term; 1 within 0.5 m or once lifted.
+* hands: each hand (body origin) to a target on one of the box's two side faces that face the
+  humanoid's left/right, ``0.5 exp(-5 d²) + 0.5 exp(-d²)`` averaged over hands (TokenHSI's
+  ``exp(-5 d²)`` alone is ≈ 0.01 with a gradient of ≈ 0.1 /m for a standing humanoid, whose hands are
+  ≈ 0.9 m from the faces of a box on the floor; the wide half keeps a slope there), plus a grip term
+  = the fraction of hands touching the box (simulator contacts); active within 0.7 m (or lifted).
+* lift: the box's **bottom clearance** (lowest bbox corner above the floor) / 0.2 m, clipped to
+  [0, 1]: 0 at rest, linear in height, 1 at ``h/2 + 0.2`` m for an upright box; tipping the box onto
+  an edge does not count (its lowest corner stays on the floor).
+* carry (box → goal, only while lifted): ``exp(-10 d²)`` on the xy distance and the approach speed.
+* put down (box within 0.3 m of the goal in xy): ``1 − lift``, i.e. 1 once the box rests again.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
-from padhoi.body.constants import HUMANOID_HAND_BODIES
+from padhoi.body.constants import HUMANOID_BODY_INDEX
+from padhoi.geometry.rotations import heading_angle, quat_to_matrix
 from padhoi.sim.observations import BatchState
 from padhoi.sim.tasks.base import Task, TaskContext, approach_speed_reward, goal_obs, object_obs
 
-# weights of the terms (sum 1): walk pos/vel, hands near box, lift, box→goal pos/vel, put down
+# weights of the terms (sum 1)
 CARRY_WEIGHTS: dict[str, float] = {
-    "walk_pos": 0.1, "walk_vel": 0.1, "hands": 0.2, "lift": 0.1, "carry_pos": 0.2, "carry_vel": 0.1, "put_down": 0.2,
+    "walk_pos": 0.1, "walk_vel": 0.1, "hands": 0.2, "grip": 0.1, "lift": 0.2, "carry_pos": 0.1, "carry_vel": 0.05,
+    "put_down": 0.15,
 }
-LIFT_CLEARANCE = 0.2  # m above the resting height
-HANDS_RADIUS = 0.7  # m: hand term active when the pelvis is this close to the box (or the box is lifted)
+LIFT_CLEARANCE = 0.2  # m: bottom clearance at which the lift term saturates (centre at h/2 + 0.2 m)
+LIFTED_CLEARANCE = 0.03  # m: the box counts as lifted (carry stage) above this bottom clearance
+NEAR_BOX_RADIUS = 0.5  # m (xy, pelvis to box centre): walk terms saturate
+HANDS_RADIUS = 0.7  # m (xy): hand terms active when the pelvis is this close to the box (or the box is lifted)
+HAND_FACE_OFFSET = 0.045  # m: hand body origin (wrist) outside the face = palm half thickness + its inward shift
 GOAL_RADIUS = 0.2  # m (xy): success radius
 PUT_DOWN_RADIUS = 0.3  # m (xy): put-down term active within this distance of the goal
 REST_TOLERANCE = 0.05  # m: box counts as put down when its centre is within this of the goal height
+LEFT_HAND, RIGHT_HAND = HUMANOID_BODY_INDEX["left_hand"], HUMANOID_BODY_INDEX["right_hand"]
+
+
+def box_bottom_clearance(obj_pos: np.ndarray, obj_quat: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """(N,) height of the lowest bounding-box corner above the floor, m (0 when resting)."""
+    world_z = np.einsum("nj,nkj->nk", quat_to_matrix(obj_quat)[:, 2], corners) + obj_pos[:, 2:3]
+    return world_z.min(-1)
+
+
+def side_face_targets(root_quat: np.ndarray, obj_pos: np.ndarray, obj_quat: np.ndarray,
+                      extents: np.ndarray, offset: float = HAND_FACE_OFFSET) -> np.ndarray:
+    """(N, 2, 3) world hand targets [left, right]: centres of the two box faces most aligned with the
+    humanoid's left/right (heading) axis, pushed ``offset`` m outward along the face normal."""
+    yaw = heading_angle(root_quat)
+    left = np.stack([-np.sin(yaw), np.cos(yaw), np.zeros_like(yaw)], -1)  # (N, 3) heading +Y
+    axes = quat_to_matrix(obj_quat)  # columns = box axes in world
+    dots = np.einsum("nij,ni->nj", axes, left)  # (N, 3) alignment of each box axis with "left"
+    k = np.abs(dots).argmax(-1)
+    idx = np.arange(len(k))
+    normal = axes[idx, :, k] * np.sign(dots[idx, k])[:, None]  # box axis pointing to the humanoid's left
+    reach = (extents[idx, k] / 2 + offset)[:, None]
+    return np.stack([obj_pos + reach * normal, obj_pos - reach * normal], 1)
 
 
 class CarryTask(Task):
@@ -31,25 +74,34 @@ class CarryTask(Task):
     def reward(self, state: BatchState, ctx: TaskContext) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         root = state.body_pos[:, 0]
         box = state.obj_pos
-        rest_z = ctx.extents[:, 2] / 2
-        d_rb2 = ((box[:, :2] - root[:, :2]) ** 2).sum(-1)
-        near_box = d_rb2 < 0.5 ** 2
-        walk_pos = np.where(near_box, 1.0, np.exp(-0.5 * d_rb2))
-        walk_vel = approach_speed_reward(root[:, :2], state.body_linvel[:, 0, :2], box[:, :2])
-        hands = state.body_pos[:, list(HUMANOID_HAND_BODIES)]
-        hand_err = ((hands - box[:, None]) ** 2).sum(-1).mean(-1)
-        lifted = box[:, 2] > rest_z + 0.05
+        clearance = box_bottom_clearance(box, state.obj_quat, ctx.corners)
+        lift_r = np.clip(clearance / LIFT_CLEARANCE, 0.0, 1.0)
+        lifted = clearance > LIFTED_CLEARANCE
         d_bg2 = ((ctx.goal[:, :2] - box[:, :2]) ** 2).sum(-1)
         at_goal = d_bg2 < PUT_DOWN_RADIUS ** 2
-        hands_r = np.where((d_rb2 < HANDS_RADIUS ** 2) | lifted, np.exp(-5.0 * hand_err), 0.0)
-        hands_r = np.where(at_goal & ~lifted, 1.0, hands_r)
-        lift_target = rest_z + LIFT_CLEARANCE
-        lift_r = np.where(box[:, 2] >= lift_target, 1.0, np.exp(-10.0 * (lift_target - box[:, 2]) ** 2))
+        done_stage = lifted | at_goal  # walking/gripping no longer the question
+        # walk
+        d_rb2 = ((box[:, :2] - root[:, :2]) ** 2).sum(-1)
+        walk_pos = np.where((d_rb2 < NEAR_BOX_RADIUS ** 2) | done_stage, 1.0, np.exp(-0.5 * d_rb2))
+        walk_vel = np.where(done_stage, 1.0, approach_speed_reward(root[:, :2], state.body_linvel[:, 0, :2], box[:, :2]))
+        # hands on the two side faces
+        targets = side_face_targets(state.body_quat[:, 0], box, state.obj_quat, ctx.extents)
+        hands = state.body_pos[:, [LEFT_HAND, RIGHT_HAND]]
+        d2 = ((hands - targets) ** 2).sum(-1)
+        hand_close = (0.5 * np.exp(-5.0 * d2) + 0.5 * np.exp(-d2)).mean(-1)
+        hands_active = (d_rb2 < HANDS_RADIUS ** 2) | lifted
+        hands_r = np.where(hands_active, hand_close, 0.0)
+        grip = np.where(hands_active, state.contacts.astype(float).mean(-1), 0.0)
+        placed = at_goal & ~lifted
+        hands_r = np.where(placed, 1.0, hands_r)
+        grip = np.where(placed, 1.0, grip)
+        # lift, carry, put down
         lift_r = np.where(at_goal, 1.0, lift_r)
-        carry_pos = np.exp(-10.0 * d_bg2)
+        carry_pos = np.where(done_stage, np.exp(-10.0 * d_bg2), 0.0)
         carry_vel = approach_speed_reward(box[:, :2], state.obj_linvel[:, :2], ctx.goal[:, :2])
-        put_down = np.where(at_goal, np.exp(-10.0 * (box[:, 2] - ctx.goal[:, 2]) ** 2), 0.0)
-        terms = {"walk_pos": walk_pos, "walk_vel": walk_vel, "hands": hands_r, "lift": lift_r,
+        carry_vel = np.where(done_stage, carry_vel, 0.0)
+        put_down = np.where(at_goal, 1.0 - np.clip(clearance / LIFT_CLEARANCE, 0.0, 1.0), 0.0)
+        terms = {"walk_pos": walk_pos, "walk_vel": walk_vel, "hands": hands_r, "grip": grip, "lift": lift_r,
                  "carry_pos": carry_pos, "carry_vel": carry_vel, "put_down": put_down}
         total = sum(CARRY_WEIGHTS[k] * v for k, v in terms.items())
         return total, terms
