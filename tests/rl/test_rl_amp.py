@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from conftest import smooth_reference
+from rl_fixtures import smooth_reference
 from stable_baselines3 import PPO
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.buffers import RolloutBuffer
 
 from padhoi.rl.amp import (
@@ -129,6 +130,7 @@ def test_callback_relabels_inside_ppo(fake_env):
 
     cb = Check(trainer, weights, disc_updates=2)
     model = PPO("MlpPolicy", fake_env, n_steps=8, batch_size=16, n_epochs=1, device="cpu", seed=0)
+    model.set_logger(Logger(folder=None, output_formats=[]))  # SB3's default logger would create a /tmp/SB3-* folder
     before = trainer.updates
     model.learn(32, callback=cb)
     assert trainer.updates - before == 2 * (32 // (8 * fake_env.num_envs))
