@@ -98,7 +98,15 @@ class TaskTrainConfig(StrictConfig):
     style_reward_clip: float = Field(5.0, gt=0, description="upper clip of r_S (bce: -log(1-D) is unbounded)")
     reference_clips: tuple[str, ...] | None = Field(
         ("walk", "run", "jump", "punch", "kick", "dance_a", "dance_b"),
-        description="DeepMimic clips for the motion prior and RSI (None = all 15, incl. flips and rolls)",
+        description="motion-prior and RSI clips: DeepMimic names, or 'omomo_demo:<clip>' for real mocap played back on the "
+                    "humanoid (AMP only); None = all 15 DeepMimic clips, incl. flips and rolls",
+    )
+    rsi_clips: tuple[str, ...] = Field(
+        (), description="human-object clips for object-aware RSI, 'omomo_demo:<clip>' (the episode uses the clip's object at "
+                        "the clip's pose relative to the humanoid; it must be in the training objects); () = humanoid-only RSI"
+    )
+    rsi_clip_frac: float = Field(
+        1.0, ge=0, le=1, description="fraction of RSI resets drawn from rsi_clips (the rest from reference_clips)"
     )
     replay_size: int = Field(200_000, ge=1, description="policy-transition replay for the discriminator, transitions")
     total_samples: int = Field(20_000_000, ge=1, description="training budget, samples (resuming counts what was seen)")
@@ -120,6 +128,16 @@ class TaskTrainConfig(StrictConfig):
                 f"{self.n_envs * self.n_steps}; lower batch_size or raise n_steps"
             )
         return self
+
+    @field_validator("rsi_clips", "reference_clips")
+    @classmethod
+    def _no_held_out(cls, v: tuple[str, ...] | None) -> tuple[str, ...] | None:
+        from padhoi.sim.reference import HELD_OUT_CLIPS
+
+        bad = [c for c in v or () if c.partition(":")[2] in HELD_OUT_CLIPS]
+        if bad:
+            raise ValueError(f"clips {bad} are held out for evaluation; do not train on them")
+        return v
 
     def stages(self, task: str) -> tuple[CurriculumStage, ...]:
         return self.curriculum if self.curriculum else _default_curriculum(task)

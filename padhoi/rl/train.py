@@ -60,14 +60,44 @@ class Reference:
     source: str = ""
 
 
-def load_reference(sim: SimConfig, clips: Sequence[str] | None = None) -> Reference:
-    """DeepMimic clips played back in the simulator (``padhoi.sim.reference.ReferenceMotion``)."""
-    from padhoi.sim.reference import ReferenceMotion
+def load_reference(sim: SimConfig, clips: Sequence[str] | None = None, rsi_clips: Sequence[str] = (),
+                   rsi_clip_frac: float = 1.0, objects: Any = None, task: str = "carry") -> Reference:
+    """Clips played back in the simulator (``padhoi.sim.reference``): DeepMimic names and
+    ``omomo_demo:<clip>`` real mocap for AMP; ``rsi_clips`` (human-object mocap) add object-aware RSI
+    states (fraction ``rsi_clip_frac`` of RSI resets). ``objects`` as for ``make_vec_env``."""
+    from padhoi.sim.reference import InteractionReference, ReferenceMotion, load_interaction_records
 
-    ref = ReferenceMotion.from_deepmimic(tuple(clips) if clips else None, sim=sim)
-    pairs = np.asarray(ref.amp_transitions(), np.float32)
-    return Reference(pairs.reshape(len(pairs), -1), ref.sample_state,
-                     source=f"padhoi.sim.reference.ReferenceMotion DeepMimic {list(clips) if clips else 'all clips'}")
+    names = list(clips) if clips else []
+    mocap = [c for c in names if ":" in c]
+    deepmimic = [c for c in names if ":" not in c]
+    # clips None: every DeepMimic clip; only mocap names: no DeepMimic clip (and no humanoid-only RSI)
+    ref = ReferenceMotion.from_deepmimic(tuple(deepmimic) or None, sim=sim) if deepmimic or not names else None
+    parts = [ref.amp_transitions()] if ref is not None else []
+    inter = None
+    if mocap or rsi_clips:
+        from padhoi.sim.tasks import get_task
+        from padhoi.sim.vec_env import _as_scene_objects
+
+        objs = _as_scene_objects(objects, get_task(task))
+        recs = {r.name: r for r in load_interaction_records(list(dict.fromkeys([*mocap, *rsi_clips])))}
+        inter = InteractionReference(list(recs.values()), objs, sim)
+        amp_names = {f"omomo_demo/{c.partition(':')[2]}" for c in mocap}
+        parts += [np.stack([a[:-1], a[1:]], 1) for a, c in zip(inter.motion._amp, inter.motion.clips) if c.name in amp_names]
+    if not parts:
+        raise ValueError("reference: no AMP clips (reference_clips is empty)")
+    pairs = np.asarray(np.concatenate(parts, 0), np.float32)
+    sample = ref.sample_state if ref is not None else None
+    if rsi_clips:
+        base = sample
+
+        def sample(rng: np.random.Generator) -> Any:
+            if base is None or rng.random() < rsi_clip_frac:
+                return inter.sample_state(rng)
+            return base(rng)
+
+    return Reference(pairs.reshape(len(pairs), -1), sample,
+                     source=f"padhoi.sim.reference DeepMimic {deepmimic or ('all clips' if not names else [])} + mocap "
+                            f"{mocap} (AMP), object-aware RSI {list(rsi_clips)} (frac {rsi_clip_frac})")
 
 
 # --------------------------------------------------------------------------- curriculum
@@ -123,7 +153,7 @@ class _TrainCallback(BaseCallback):
             t.save("latest")
         if n - t.last_eval >= t.cfg.eval_every_samples:
             t.evaluate_and_keep_best(t.cfg.train_eval_episodes)
-            for k, v in t.evals[-1].items():
+            for k, v in t.evals[-1].items():  # (train_rsi_* figures included)
                 if isinstance(v, (int, float)):
                     self.logger.record(f"eval/{k}", v)
 
@@ -140,7 +170,8 @@ class ExpertTrainer:
         self.device = "cuda" if device == "auto" and torch.cuda.is_available() else ("cpu" if device == "auto" else device)
         self.objects, self.seed = objects, seed
         self.stages = cfg.stages(task)
-        self.reference = reference if reference is not None else load_reference(self.sim, cfg.reference_clips)
+        self.reference = reference if reference is not None else load_reference(
+            self.sim, cfg.reference_clips, cfg.rsi_clips, cfg.rsi_clip_frac, objects, task)
         self.n_envs = n_envs or cfg.n_envs
         from padhoi.sim.vec_env import make_vec_env
 
@@ -152,7 +183,7 @@ class ExpertTrainer:
                            seed=seed + 7919 * (samples // max(cfg.n_envs * cfg.n_steps, 1) + 1),
                            reset_state_fn=self.reference.sample_state)
         self.raw_env = raw
-        mon = VecMonitor(raw, info_keywords=("success",))
+        mon = VecMonitor(raw, info_keywords=("success", "rsi_object", "rsi_lift_frac"))
         latest = self.dir / "latest"
         if (latest / "ppo.zip").exists():
             self.venv = VecNormalize.load(str(latest / "vecnormalize.pkl"), mon)
@@ -245,6 +276,16 @@ class ExpertTrainer:
             self.last_checkpoint = self.samples
         return final
 
+    def train_rsi_figures(self) -> dict[str, float]:
+        """Recent training episodes (SB3's last 100): ``train_rsi_object_frac`` = fraction started from
+        object-aware RSI; ``train_rsi_lift_frac`` = mean fraction of those episodes' frames with the object lifted."""
+        buf = list(getattr(self.model, "ep_info_buffer", None) or [])
+        rsi = [e for e in buf if e.get("rsi_object", 0.0) > 0.5]
+        out = {"train_rsi_object_frac": float(len(rsi) / len(buf)) if buf else 0.0}
+        if rsi:
+            out["train_rsi_lift_frac"] = float(np.mean([e["rsi_lift_frac"] for e in rsi]))
+        return out
+
     def evaluate(self, n_episodes: int, seed: int = 10_000, task_config: TaskConfig | None = None) -> dict[str, Any]:
         """Deterministic expert on the paper's scene ranges (full episodes); figures incl. style score."""
         res = run_expert(self.expert(), self.task, n_episodes, n_envs=min(16, n_episodes), sim=self.sim,
@@ -256,6 +297,7 @@ class ExpertTrainer:
         """Paper-range evaluation (selects ``best``); while a curriculum stage changes the scene, the same
         figures on that stage's scenes are added with a ``stage_`` prefix (full episodes, no early stop)."""
         fig = self.evaluate(n_episodes)
+        fig.update(self.train_rsi_figures())
         st = self.stages[self.stage_index]
         if st.start_distance is not None or st.face_object_prob is not None:
             tc = stage_task_config(self.task, st).model_copy(update={"rsi_prob": 0.0, "terminate_on_success": False})
@@ -318,6 +360,7 @@ def main(
     seed: int = 0,
     threads: int = 1,
     config_json: str = "",
+    objects: str = "",
 ) -> None:
     """Train each ``--task`` to ``--samples`` total samples; with ``--chunk-samples`` rotate tasks in chunks."""
     torch.set_num_threads(threads)
@@ -330,7 +373,8 @@ def main(
             target = min(samples, goal[t] + step)
             if goal[t] >= samples:
                 continue
-            tr = ExpertTrainer(t, cfg, checkpoint_dir, device=device, seed=seed, n_envs=n_envs or None)
+            tr = ExpertTrainer(t, cfg, checkpoint_dir, device=device, seed=seed, n_envs=n_envs or None,
+                               objects=objects or None)
             target = max(target, min(samples, tr.samples + step))
             out = tr.train(target)
             goal[t] = tr.samples

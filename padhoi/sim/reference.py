@@ -90,7 +90,7 @@ class ReferenceMotion:
         return cls(load_source(src), sim)
 
     def _playback(self, record) -> PlaybackFrames:
-        m, d = self.model, self.data
+        m = self.model
         qpos = record_to_qpos(record, self.sim)
         t = qpos.shape[0]
         fps = float(record.fps)
@@ -99,6 +99,12 @@ class ReferenceMotion:
             mujoco.mj_differentiatePos(m, qvel[k], 1.0 / fps, qpos[k], qpos[k + 1])
         if t > 1:
             qvel[-1] = qvel[-2]
+        return self._replay(PlaybackFrames(record.name, None, None, None, None, qpos, qvel, fps))  # type: ignore[arg-type]
+
+    def _replay(self, pb: PlaybackFrames) -> PlaybackFrames:
+        """Body poses/velocities of ``pb.qpos``/``pb.qvel`` by MuJoCo kinematics (new PlaybackFrames)."""
+        m, d = self.model, self.data
+        qpos, qvel, t = pb.qpos, pb.qvel, pb.qpos.shape[0]
         pos = np.zeros((t, 15, 3))
         quat = np.zeros((t, 15, 4))
         lin = np.zeros((t, 15, 3))
@@ -114,7 +120,7 @@ class ReferenceMotion:
             cv = d.cvel[1:16]
             ang[k] = cv[:, :3]
             lin[k] = cv[:, 3:] + np.cross(cv[:, :3], pos[k] - d.subtree_com[1])
-        return PlaybackFrames(record.name, pos, quat, lin, ang, qpos, qvel, fps)
+        return PlaybackFrames(pb.name, pos, quat, lin, ang, qpos, qvel, pb.fps)
 
     def amp_features(self, clip: int) -> np.ndarray:
         """(T, amp_dim) AMP features of clip ``clip`` (same layout as the env's ``amp_obs``)."""
@@ -141,4 +147,326 @@ class ReferenceMotion:
         return q, c.qvel[k].copy()
 
 
-__all__ = ["ReferenceMotion", "PlaybackFrames", "record_to_qpos"]
+# --------------------------------------------------------------------------- human–object clips (RSI)
+HELD_OUT_CLIPS: tuple[str, ...] = ("sub10_largebox_049",)
+"""OMOMO demo clips kept out of training (evaluation only)."""
+
+LIFTED_CLEARANCE_M = 0.05
+"""An object counts as lifted when its lowest corner is this far above the floor, metres."""
+
+
+def smpl22_to_humanoid15(record):
+    """A ``smpl22`` ``MotionRecord`` (with rotations) -> ``humanoid15`` record (object fields kept).
+
+    World joint rotations are accumulated along ``SMPL_PARENTS``; humanoid body b takes the world
+    rotation of SMPL joint ``HUMANOID_TO_SMPL[b]`` (``smpl_to_humanoid_bodies``) and its local
+    rotation follows from the humanoid tree; the root is the SMPL pelvis. The humanoid's own bone
+    lengths then place the bodies (heights are fixed later, in the simulator)."""
+    from padhoi.body.constants import SMPL_PARENTS
+    from padhoi.body.humanoid import humanoid_local_quats, smpl_to_humanoid_bodies
+    from padhoi.geometry import rotations as rot
+
+    if record.skeleton != "smpl22" or record.root_rot is None or record.local_rot is None:
+        raise ValueError(f"record {record.name!r}: need an smpl22 record with rotations, got skeleton={record.skeleton!r}")
+    local = np.asarray(record.local_rot, float)
+    glob = [np.asarray(record.root_rot, float)]
+    for j in range(1, 22):
+        glob.append(rot.quat_mul(glob[SMPL_PARENTS[j]], local[:, j - 1]))
+    g = rot.quat_normalize(np.stack(glob, 1))
+    joints = np.asarray(record.joints, float) if record.joints is not None else np.zeros((len(g), 24, 3))
+    _, body_quat = smpl_to_humanoid_bodies(joints, rot.quat_to_matrix(g))
+    # rest poses differ at the arms: SMPL's T-pose arms point along ±Y, the humanoid's hang along -Z;
+    # R_body = R_smpl · C with C = Rx(±90°) taking the humanoid's rest arm onto the SMPL one
+    c = np.sqrt(0.5)
+    for names, cq in ((("left_upper_arm", "left_lower_arm", "left_hand"), np.array([c, c, 0.0, 0.0])),
+                      (("right_upper_arm", "right_lower_arm", "right_hand"), np.array([c, -c, 0.0, 0.0]))):
+        for n in names:
+            b = HUMANOID_BODY_NAMES.index(n)
+            body_quat[:, b] = rot.quat_mul(body_quat[:, b], np.broadcast_to(cq, body_quat[:, b].shape))
+    return record.replace(skeleton="humanoid15", root_trans=np.asarray(record.root_trans, float),
+                          root_rot=body_quat[:, 0], local_rot=humanoid_local_quats(body_quat), joints=None)
+
+
+@dataclass
+class InteractionState:
+    """One RSI start of a human–object clip, in the clip's world orientation with the humanoid root
+    at the origin of xy: humanoid ``qpos (7+A,)``/``qvel (6+A,)``; object ``obj_pos (3,)`` (centre,
+    m), ``obj_quat (4,)`` wxyz, ``obj_linvel (3,)`` world m/s, ``obj_angvel (3,)`` body-frame rad/s."""
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    object_id: str
+    obj_pos: np.ndarray
+    obj_quat: np.ndarray
+    obj_linvel: np.ndarray
+    obj_angvel: np.ndarray
+    clip: str = ""
+    frame: int = 0
+    contacts: np.ndarray | None = None  # (2,) clip's [left, right] hand contacts at this frame
+    lifted: bool = False
+
+    def object_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        return self.obj_pos, self.obj_quat, self.obj_linvel, self.obj_angvel
+
+
+@dataclass
+class InteractionClip:
+    """Per-frame humanoid and object states of one clip in the simulator (world frame, fixed floor)."""
+
+    name: str
+    object_id: str
+    qpos: np.ndarray  # (T, 7+A)
+    qvel: np.ndarray  # (T, 6+A)
+    obj_pos: np.ndarray  # (T, 3)
+    obj_quat: np.ndarray  # (T, 4)
+    obj_linvel: np.ndarray  # (T, 3) world
+    obj_angvel: np.ndarray  # (T, 3) body frame
+    contacts: np.ndarray  # (T, 2) bool
+    lifted: np.ndarray  # (T,) bool
+    valid: np.ndarray  # (T,) bool: passed the physics check
+    check: dict[str, np.ndarray]  # per-frame figures of the physics check
+
+
+class InteractionReference:
+    """Object-aware RSI from real human–object mocap (e.g. ``omomo_demo:sub3_largebox_003``).
+
+    Conversion per clip: SMPL-22 -> humanoid qpos (``smpl22_to_humanoid15`` + ``record_to_qpos``),
+    qvel by ``mj_differentiatePos`` at the clip fps; the floor level is moved to the object's resting
+    bottom (lowest primitive corner over the clip = 0); the humanoid root height is shifted per clip
+    so its lowest foot touches that floor on the clip's lowest frame. On frames where both hands hold
+    the object, the object moves with the humanoid hands: its centre is offset by the mean of
+    (sim hand body - mocap wrist) of both hands (different bone lengths), keeping the clip's grip.
+    Physics check (per frame, at construction): place in a scene; where the object penetrates the
+    humanoid's trunk/legs deeper than ``max_penetration_m`` (its capsules are thicker than the
+    person), move it forward along the humanoid heading by the smallest 1 cm step up to
+    ``max_shift_m`` that clears it, else reject the frame; where arms/hands overlap the object
+    deeper than ``max_limb_penetration_m``, open both shoulders' roll hinges by the smallest 0.02 rad
+    step (≤ 0.6) that brings the overlap under it (PD targets keep the clip pose: a squeezing grip),
+    else reject; run ``check_steps`` control steps of zero-offset PD and reject frames
+    that diverge, fall (pelvis < 0.5 m) or - when held and lifted in the clip - let the object sink
+    more than ``max_drop_m`` (the 15-body humanoid's grip is weaker than the person's: the default
+    keeps slipping-but-held states, measured ~0.15-0.2 m sink over 10 steps).
+    """
+
+    def __init__(self, records: Sequence, objects: Sequence, sim: SimConfig | None = None,
+                 check_steps: int = 10, max_penetration_m: float = 0.02, max_limb_penetration_m: float = 0.05,
+                 max_shift_m: float = 0.3, max_drop_m: float = 0.3) -> None:
+        from padhoi.sim.scene import Scene
+
+        if not records:
+            raise ValueError("InteractionReference needs at least one human-object MotionRecord")
+        self.sim = sim or SimConfig()
+        self.spec = humanoid_spec(self.sim)
+        self.shifts_m = np.arange(0.01, max_shift_m + 1e-9, 0.01)
+        self.max_limb_penetration_m = max_limb_penetration_m
+        self.open_rad = np.arange(0.02, 0.6 + 1e-9, 0.02)
+        self.max_drop_m = max_drop_m
+        by_id = {o.object_id: o for o in objects}
+        self.objects = by_id
+        self.motion = ReferenceMotion([smpl22_to_humanoid15(r) if r.skeleton == "smpl22" else r for r in records], self.sim)
+        self.clips: list[InteractionClip] = []
+        for rec, pb in zip(records, self.motion.clips):
+            if rec.name.split(":")[-1].split("/")[-1] in HELD_OUT_CLIPS:
+                raise ValueError(f"clip {rec.name!r} is held out for evaluation; do not train on it")
+            if rec.obj_id not in by_id or rec.obj_trans is None or rec.obj_rot is None:
+                raise ValueError(f"clip {rec.name!r}: object {rec.obj_id!r} is not among the given objects {sorted(by_id)}")
+            self.clips.append(self._convert(rec, pb, Scene(self.sim, by_id[rec.obj_id], fixed=False), check_steps,
+                                            max_penetration_m))
+        # the ReferenceMotion's playback used the un-shifted root heights: replay with the corrected qpos
+        for pb, c in zip(self.motion.clips, self.clips):
+            pb.qpos[:], pb.qvel[:] = c.qpos, c.qvel
+        self.motion.clips = [self.motion._replay(pb) for pb in self.motion.clips]
+        self.motion._amp = [self.motion.amp_features(i) for i in range(len(self.motion.clips))]
+        self._valid = [np.flatnonzero(c.valid) for c in self.clips]
+        if not any(len(v) for v in self._valid):
+            raise RuntimeError("InteractionReference: no clip frame passed the physics check")
+
+    # ------------------------------------------------------------------ conversion
+    def _convert(self, rec, pb: PlaybackFrames, scene, check_steps: int, max_pen: float) -> InteractionClip:
+        from padhoi.geometry import rotations as rot
+        from padhoi.sim.scene import GC_FLOOR, GC_OBJECT
+
+        m, d = scene.model, scene.data
+        obj = scene.obj
+        t = pb.qpos.shape[0]
+        qpos = pb.qpos.copy()
+        o_pos = np.asarray(rec.obj_trans, float).copy()
+        o_quat = rot.quat_normalize(np.asarray(rec.obj_rot, float))
+        contacts = np.asarray(rec.contacts, bool) if rec.contacts is not None else np.zeros((t, 2), bool)
+        # floor: the object's lowest primitive corner over the clip rests at z = 0
+        prim = _primitive_corners(obj)  # (P*8, 3) object frame
+        low = np.array([(rot.quat_rotate(np.broadcast_to(o_quat[k], prim.shape[:-1] + (4,)), prim)[:, 2]).min()
+                        for k in range(t)]) + o_pos[:, 2]
+        floor = float(low.min())
+        o_pos[:, 2] -= floor
+        qpos[:, 2] -= floor
+        # humanoid height: lowest humanoid point over the clip touches the floor
+        lows = np.zeros(t)
+        hands = np.zeros((t, 2, 3))
+        lh, rh = HUMANOID_BODY_NAMES.index("left_hand"), HUMANOID_BODY_NAMES.index("right_hand")
+        mujoco.mj_resetData(m, d)
+        for k in range(t):
+            d.qpos[:7] = qpos[k, :7]
+            d.qpos[scene.joint_qpos_adr] = qpos[k, 7:]
+            mujoco.mj_kinematics(m, d)
+            lows[k] = scene.min_humanoid_height()
+            hands[k] = d.xpos[scene.body_ids[[lh, rh]]]
+        qpos[:, 2] -= lows.min()
+        hands[:, :, 2] -= lows.min()
+        held = contacts.all(1)
+        if rec.joints is not None and held.any():
+            wrists = np.asarray(rec.joints, float)[:, [20, 21]].copy()
+            wrists[:, :, 2] -= floor
+            o_pos[held] += (hands[held] - wrists[held]).mean(1)
+        mh = self.motion.model
+        qvel = np.zeros((t, mh.nv))
+        for k in range(t - 1):
+            mujoco.mj_differentiatePos(mh, qvel[k], 1.0 / pb.fps, qpos[k], qpos[k + 1])
+        qvel[-1] = qvel[-2] if t > 1 else 0.0
+        o_lin = np.gradient(o_pos, 1.0 / pb.fps, axis=0) if t > 1 else np.zeros_like(o_pos)
+        o_ang = np.zeros((t, 3))
+        for k in range(t - 1):  # body-frame angular velocity: log(q_k^-1 q_k+1) * fps
+            dq = rot.quat_mul(rot.quat_conjugate(o_quat[k]), o_quat[k + 1])
+            o_ang[k] = rot.quat_to_axis_angle(dq * np.sign(dq[0] + 1e-12)) * pb.fps
+        if t > 1:
+            o_ang[-1] = o_ang[-2]
+        lifted = (low - floor) > LIFTED_CLEARANCE_M
+        # physics check
+        from padhoi.sim.scene import EpisodeLayout
+
+        pen = np.zeros(t)
+        shift = np.zeros(t)
+        drift = np.zeros(t)
+        ok = np.zeros(t, bool)
+        obj_geoms = np.flatnonzero(scene.geom_class == GC_OBJECT)
+        gname = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "" for g in range(m.ngeom)]
+        limbs = np.array([g for g in range(m.ngeom) if gname[g].endswith(("_arm", "_hand"))])
+        trunk = np.array([g for g in range(m.ngeom) if scene.geom_class[g] not in (GC_OBJECT, GC_FLOOR) and g not in limbs])
+        limb_pen = np.zeros(t)
+        opened = np.zeros(t)
+        arm_x = [self.spec.joint_names.index(f"{side}_upper_arm_x") for side in ("right", "left")]
+        for k in range(t):
+            q0 = qpos[k].copy()
+            q0[7:] = np.clip(q0[7:], self.spec.joint_range[:, 0], self.spec.joint_range[:, 1])
+            lay = EpisodeLayout(humanoid_xy=q0[:2].copy(), humanoid_yaw=float(rot.heading_angle(rot.quat_to_matrix(q0[3:7]))),
+                                object_pos=o_pos[k], object_yaw=0.0, goal=np.zeros(3), mass_kg=obj.mass_kg,
+                                friction=obj.friction)
+            scene.reset(lay, q0, qvel[k], (o_pos[k], o_quat[k], o_lin[k], o_ang[k]))
+
+            def penetration(geoms: np.ndarray) -> float:
+                """Deepest overlap (m) between the object and humanoid ``geoms``."""
+                n = d.ncon
+                g = d.contact.geom[:n]
+                on = np.isin(g, obj_geoms).any(1) & np.isin(g, geoms).any(1)
+                return float(-d.contact.dist[:n][on].min()) if on.any() else 0.0
+
+            pen[k] = penetration(trunk)
+            if pen[k] > max_pen:
+                # the humanoid's capsules are thicker than the person: move the object forward (heading
+                # direction) out of the torso/arms by the smallest shift that clears it
+                fwd = np.array([np.cos(lay.humanoid_yaw), np.sin(lay.humanoid_yaw), 0.0])
+                a = scene.obj_qpos_adr
+                base = d.qpos[a:a + 3].copy()
+                for sh in self.shifts_m:
+                    d.qpos[a:a + 3] = base + sh * fwd
+                    mujoco.mj_forward(m, d)
+                    pen[k] = penetration(trunk)
+                    if pen[k] <= max_pen:
+                        o_pos[k] += sh * fwd
+                        shift[k] = sh
+                        break
+                if pen[k] > max_pen:
+                    continue
+            ctrl = d.ctrl.copy()  # PD targets: the clip's (clipped) pose, also for an opened grip
+            limb_pen[k] = penetration(limbs)
+            if limb_pen[k] > self.max_limb_penetration_m:
+                # the humanoid's arms are thicker: open both shoulders (roll) by the smallest step that
+                # leaves only a shallow overlap; the PD targets keep the clip pose (the grip squeezes)
+                j0 = d.qpos[scene.joint_qpos_adr].copy()
+                for da in self.open_rad:
+                    jq = j0.copy()
+                    jq[arm_x[0]] -= da
+                    jq[arm_x[1]] += da
+                    jq = np.clip(jq, self.spec.joint_range[:, 0], self.spec.joint_range[:, 1])
+                    d.qpos[scene.joint_qpos_adr] = jq
+                    mujoco.mj_forward(m, d)
+                    limb_pen[k] = penetration(limbs)
+                    if limb_pen[k] <= self.max_limb_penetration_m:
+                        qpos[k, 7:] = jq
+                        opened[k] = da
+                        break
+                if limb_pen[k] > self.max_limb_penetration_m or penetration(trunk) > max_pen:
+                    continue
+            z0 = d.qpos[scene.obj_qpos_adr + 2]
+            fine = True
+            for _ in range(check_steps):
+                d.ctrl[:] = ctrl
+                for _ in range(self.sim.substeps):
+                    mujoco.mj_step(m, d)
+                w = d.warning
+                if (w[mujoco.mjtWarning.mjWARN_BADQACC].number + w[mujoco.mjtWarning.mjWARN_BADQVEL].number
+                        + w[mujoco.mjtWarning.mjWARN_BADQPOS].number) or not np.isfinite(d.qpos).all() or d.qpos[2] < 0.5:
+                    fine = False
+                    break
+            drift[k] = float(d.qpos[scene.obj_qpos_adr + 2] - z0)
+            ok[k] = fine and not (lifted[k] and held[k] and drift[k] < -self.max_drop_m)
+        return InteractionClip(rec.name, rec.obj_id, qpos, qvel, o_pos, o_quat, o_lin, o_ang, contacts, lifted, ok,
+                               {"penetration_m": pen, "limb_penetration_m": limb_pen, "object_dz_m": drift,
+                                "forward_shift_m": shift, "arm_open_rad": opened})
+
+    # ------------------------------------------------------------------ sampling
+    def amp_transitions(self) -> np.ndarray:
+        """(M, 2, amp_dim) consecutive AMP feature pairs of the clips' humanoid motion."""
+        return self.motion.amp_transitions()
+
+    def sample_state(self, rng: np.random.Generator) -> InteractionState:
+        """Random valid clip frame (clips weighted by valid frames), humanoid root xy moved to 0."""
+        w = np.array([len(v) for v in self._valid], float)
+        c = int(rng.choice(len(self.clips), p=w / w.sum()))
+        k = int(self._valid[c][int(rng.integers(len(self._valid[c])))])
+        return self.state_at(c, k)
+
+    def state_at(self, clip: int, frame: int) -> InteractionState:
+        c = self.clips[clip]
+        q = c.qpos[frame].copy()
+        q[7:] = np.clip(q[7:], self.spec.joint_range[:, 0], self.spec.joint_range[:, 1])
+        xy = q[:2].copy()
+        q[:2] = 0.0
+        p = c.obj_pos[frame].copy()
+        p[:2] -= xy
+        return InteractionState(q, c.qvel[frame].copy(), c.object_id, p, c.obj_quat[frame].copy(),
+                                c.obj_linvel[frame].copy(), c.obj_angvel[frame].copy(), c.name, frame,
+                                c.contacts[frame].copy(), bool(c.lifted[frame]))
+
+
+def _primitive_corners(obj) -> np.ndarray:
+    """(8P, 3) object-frame corners of every box primitive of a ``SceneObject``."""
+    from padhoi.geometry import rotations as rot
+
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
+    out = [rot.quat_rotate(np.broadcast_to(np.asarray(p["quat"], float), (8, 4)), signs * np.asarray(p["half_extents"], float))
+           + np.asarray(p["center"], float) for p in obj.primitives]
+    return np.concatenate(out, 0)
+
+
+def load_interaction_records(clips: Sequence[str]) -> list:
+    """``"omomo_demo:<clip>"`` names -> MotionRecords (held-out clips refused)."""
+    from padhoi.motion.configuration_motion import MotionSourceConfig
+    from padhoi.motion.loaders import load_source
+
+    by_kind: dict[str, list[str]] = {}
+    for name in clips:
+        kind, _, clip = name.partition(":")
+        if kind != "omomo_demo" or not clip:
+            raise ValueError(f"interaction clip {name!r}: use 'omomo_demo:<clip>'")
+        if clip in HELD_OUT_CLIPS:
+            raise ValueError(f"interaction clip {name!r} is held out for evaluation; do not train on it")
+        by_kind.setdefault(kind, []).append(clip)
+    out = []
+    for kind, names in by_kind.items():
+        out += load_source(MotionSourceConfig(name=kind, kind=kind, clips=tuple(names)))
+    return out
+
+
+__all__ = ["ReferenceMotion", "PlaybackFrames", "record_to_qpos", "smpl22_to_humanoid15", "InteractionReference",
+           "InteractionState", "InteractionClip", "load_interaction_records", "HELD_OUT_CLIPS", "LIFTED_CLEARANCE_M"]

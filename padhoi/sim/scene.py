@@ -348,12 +348,17 @@ class Scene:
         m.geom_friction[self.obj_geoms, 0] = friction
 
     def reset(self, layout: EpisodeLayout, humanoid_qpos: np.ndarray | None = None,
-              humanoid_qvel: np.ndarray | None = None) -> None:
+              humanoid_qvel: np.ndarray | None = None, object_state: tuple[np.ndarray, ...] | None = None) -> None:
         """Reset physics to ``layout``; optional humanoid state (root 7 + joints, root 6 + joints) for RSI.
 
         A given humanoid state is re-anchored: its root xy moves to ``layout.humanoid_xy`` and its
-        heading to ``layout.humanoid_yaw`` (height, tilt and joint angles kept).
+        heading to ``layout.humanoid_yaw`` (height, tilt and joint angles kept). ``object_state``
+        ``(pos (3,), quat (4,) wxyz, linvel (3,) world, angvel (3,) body frame)`` of a free object,
+        given in the same frame as ``humanoid_qpos``, overrides the layout's object pose and moves
+        rigidly with the humanoid (object-aware RSI; requires ``humanoid_qpos``).
         """
+        if object_state is not None and (humanoid_qpos is None or self.obj_qpos_adr < 0):
+            raise ValueError("object_state needs a humanoid_qpos and a free (non-fixed) object in the scene")
         m, d = self.model, self.data
         m.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_SENSOR)  # a stepping loop may have left them off
         mujoco.mj_resetData(m, d)
@@ -390,6 +395,15 @@ class Scene:
                 d.qvel[0:3] = quat_rotate(rot, hv[0:3])
                 d.qvel[3:6] = hv[3:6]  # free-joint angular velocity is in the body frame
                 d.qvel[self.joint_dof_adr] = hv[6:]
+            if object_state is not None:
+                o_pos, o_quat, o_lin, o_ang = (np.asarray(x, float) for x in object_state)
+                a = self.obj_qpos_adr
+                d.qpos[a:a + 2] = layout.humanoid_xy + quat_rotate(rot, np.append(o_pos[:2] - hq[:2], 0.0))[:2]
+                d.qpos[a + 2] = o_pos[2]
+                d.qpos[a + 3:a + 7] = quat_mul(rot, o_quat)
+                v = self.obj_dof_adr
+                d.qvel[v:v + 3] = quat_rotate(rot, o_lin)
+                d.qvel[v + 3:v + 6] = o_ang  # body-frame angular velocity: unchanged by a world yaw
         d.ctrl[:] = self.spec.default_pose if humanoid_qpos is None else np.clip(
             d.qpos[self.joint_qpos_adr], self.spec.joint_range[:, 0], self.spec.joint_range[:, 1])
         mujoco.mj_forward(m, d)
@@ -397,6 +411,8 @@ class Scene:
             lowest = self.min_humanoid_height()
             if lowest < 0.0:
                 d.qpos[2] -= lowest - 0.005
+                if object_state is not None:  # keep the hands' hold on the object
+                    d.qpos[self.obj_qpos_adr + 2] -= lowest - 0.005
                 mujoco.mj_forward(m, d)
 
     def min_humanoid_height(self) -> float:

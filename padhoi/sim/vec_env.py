@@ -44,8 +44,11 @@ from padhoi.sim.observations import (
 from padhoi.sim.scene import Scene, SceneObject, fallback_objects, sample_layout
 from padhoi.sim.tasks import Task, TaskContext, get_task
 
-ResetStateFn = Callable[[np.random.Generator], tuple[np.ndarray, np.ndarray]]
-"""``fn(rng) -> (qpos (7+A,), qvel (6+A,))`` humanoid state for reference-state initialisation."""
+ResetStateFn = Callable[[np.random.Generator], Any]
+"""``fn(rng) -> (qpos (7+A,), qvel (6+A,))`` humanoid state for reference-state initialisation, or an
+``InteractionState`` (``padhoi.sim.reference``) that also names the object and its pose (object-aware RSI)."""
+
+_LIFTED_M = 0.05  # RSI figure: object centre this far above its resting height (extents_z / 2) counts as lifted, m
 
 _NB = 15
 
@@ -92,6 +95,8 @@ class BatchedHOISim:
         self._scene_cache: list[dict[int, Scene]] = [{} for _ in range(n_envs)]
         self.scenes: list[Scene] = [None] * n_envs  # type: ignore[list-item]
         self.obj_index = np.zeros(n_envs, int)
+        self.rsi_object = np.zeros(n_envs, bool)  # episode started from an object-aware RSI state
+        self.rsi_lift_frames = np.zeros(n_envs, int)  # frames with the object lifted (_LIFTED_M)
         self.seed(seed)
         probe = self._get_scene(0, 0)
         if probe.sensors is None:
@@ -153,10 +158,24 @@ class BatchedHOISim:
         scene = self._get_scene(i, k)
         obj = self.objects[k]
         layout = sample_layout(self.task_cfg, obj, ep_rng)
-        qpos = qvel = None
+        qpos = qvel = obj_state = None
         if self.reset_state_fn is not None and ep_rng.random() < self.task_cfg.rsi_prob:
-            qpos, qvel = self.reset_state_fn(ep_rng)
-        scene.reset(layout, qpos, qvel)
+            st = self.reset_state_fn(ep_rng)
+            if isinstance(st, tuple):
+                qpos, qvel = st
+            else:  # object-aware RSI (``InteractionState``): that object, its pose relative to the humanoid
+                k = self._object_index(st.object_id)
+                scene, obj = self._get_scene(i, k), self.objects[k]
+                layout = sample_layout(self.task_cfg, obj, ep_rng)
+                qpos, qvel, obj_state = st.qpos, st.qvel, st.object_state()
+                # the object keeps the layout's xy (goal sampled around it); the humanoid is placed around it
+                from padhoi.geometry.rotations import heading_angle, quat_rotate, yaw_quat
+
+                rot = yaw_quat(np.array(layout.humanoid_yaw - float(heading_angle(np.asarray(qpos[3:7], float)))))
+                rel = quat_rotate(rot, np.append(np.asarray(obj_state[0][:2], float) - np.asarray(qpos[:2], float), 0.0))
+                layout.humanoid_xy = layout.object_pos[:2] - rel[:2]
+        self.rsi_object[i] = obj_state is not None
+        scene.reset(layout, qpos, qvel, obj_state)
         self.scenes[i] = scene
         m, d = scene.model, scene.data
         on = int(m.opt.disableflags) & ~_DSBL_SENSOR
@@ -167,12 +186,22 @@ class BatchedHOISim:
         self.corners[i] = obj.corners()
         self.top_height[i] = obj.top_height()
         self.frame[i] = 0
+        self.rsi_lift_frames[i] = 0
         self.ep_return[i] = 0.0
         self.ep_success[i] = False
         self.object_params[i] = {**obj.params(), "mass_kg": layout.mass_kg, "friction": layout.friction,
                                  "fixed": self.task.fixed_object, "initial_object_pos": layout.object_pos.tolist(),
                                  "initial_object_yaw": layout.object_yaw}
         self._frames[i] = []
+
+    def _object_index(self, object_id: str) -> int:
+        """Index of ``object_id`` in ``self.objects`` (object-aware RSI); raises if it is not in the set."""
+        idx = getattr(self, "_obj_ids", None)
+        if idx is None:
+            idx = self._obj_ids = {o.object_id: j for j, o in enumerate(self.objects)}
+        if object_id not in idx:
+            raise ValueError(f"RSI state needs object {object_id!r}, which is not among this env's objects")
+        return idx[object_id]
 
     def reset(self) -> np.ndarray:
         for i in range(self.n):
@@ -298,6 +327,8 @@ class BatchedHOISim:
         if self.task_cfg.terminate_on_success:
             done |= success
         self.ep_return += reward
+        if self.rsi_object.any():  # object lifted: centre this much above its resting height (RSI figures)
+            self.rsi_lift_frames += self.rsi_object & (state.obj_pos[:, 2] > self.extents[:, 2] / 2 + _LIFTED_M)
         # per-env infos from whole-batch conversions (rows of private copies: no per-element numpy calls)
         amp_rows, contact_rows = list(amp.copy()), list(state.contacts.copy())
         infos: list[dict[str, Any]] = [
@@ -313,6 +344,8 @@ class BatchedHOISim:
             info["TimeLimit.truncated"] = bool(timeout[i] and not fell[i])
             info["episode"] = {"r": float(self.ep_return[i]), "l": int(self.frame[i]),
                                "success": bool(self.ep_success[i])}
+            info["rsi_object"] = float(self.rsi_object[i])
+            info["rsi_lift_frac"] = float(self.rsi_lift_frames[i] / max(int(self.frame[i]), 1)) if self.rsi_object[i] else float("nan")
             if self.record_episodes:
                 self._finish_episode(i, fell=bool(fell[i]))
         if len(done_idx):
