@@ -150,6 +150,16 @@ class RefineConfig(StrictConfig):
             "joint outside the 0.05 m contact rule, so refinement could not raise recall (issue 6)"
         ),
     )
+    close_joint_max: float | None = Field(
+        None,
+        gt=0,
+        description=(
+            "hand-thickness band of E_close with close_point='hand_joint' (m): the joint's target grows with the hand's depth "
+            "below it, target = min(strict_tau + φ_joint − φ_nearest, close_joint_max) (depth detached), so the pull stops once "
+            "the nearest hand vertex is within strict_tau (fingers not pushed in) but never before the joint is within "
+            "close_joint_max (keep it under §8's 0.05 m contact rule). None = the fixed band strict_tau for the joint"
+        ),
+    )
     palm_wrist_only: bool = Field(
         True,
         description=(
@@ -181,6 +191,8 @@ class RefineConfig(StrictConfig):
 
     @model_validator(mode="after")
     def _check(self) -> "RefineConfig":
+        if self.close_joint_max is not None and not self.strict_tau <= self.close_joint_max < self.close_tau:
+            raise ValueError(f"close_joint_max={self.close_joint_max} must lie in [strict_tau={self.strict_tau}, close_tau={self.close_tau}); e.g. 0.045")
         if self.close_tau <= self.strict_tau:
             raise ValueError(f"close_tau={self.close_tau} must exceed strict_tau={self.strict_tau}; e.g. 0.12 and 0.02")
         return self

@@ -23,6 +23,10 @@ Terms (each a mean over its active (t, h) entries, 0 when none is active):
   until p is within τ_strict. p = the hand joint 22/23 (``close_point="hand_joint"``, default: the
   point §8's 0.05 m contact rule reads) or the nearest hand vertex (``"nearest_vertex"``, the
   literal reading; with anny's curled fingers it leaves the hand joint ~6 cm off). [contact]
+  With ``close_joint_max`` set (hand-thickness band, ``close_point="hand_joint"``) the joint's band is
+  b = min(τ_strict + (φ_joint − φ_nearest)⁻, close_joint_max): the pull stops once the nearest hand vertex is
+  within τ_strict, so a hand whose fingers reach below the joint is not pushed into the object, but never
+  before the joint is within close_joint_max (under §8's 0.05 m rule).
 * ``E_slip``  = ‖p_{t+1} − p_t‖² of the hand joint (22/23) in the object frame, for pairs with
   contact at t and t+1: no sliding over the surface during a grasp.
 * ``E_palm``  = 1 − ⟨n_palm, −∇φ̂⟩: n_palm = palm-vertex centroid minus hand-vertex centroid with
@@ -133,6 +137,14 @@ def e_surf(phi_palm: torch.Tensor, mask: torch.Tensor, weight_scale: float) -> t
 def e_close(phi_hand: torch.Tensor, mask: torch.Tensor, strict_tau: float) -> torch.Tensor:
     """relu(min_v φ − τ_strict)² over ``mask``; ``phi_hand (T,2,V)``."""
     return _masked_mean(torch.relu(phi_hand.min(-1).values - strict_tau) ** 2, mask)
+
+
+def e_close_band(phi_joint: torch.Tensor, phi_nearest: torch.Tensor, mask: torch.Tensor, strict_tau: float, joint_max: float) -> torch.Tensor:
+    """relu(φ_j − b)² over ``mask`` with the hand-thickness band b = min(τ_strict + (φ_j − φ_nearest), joint_max), the
+    depth φ_j − φ_nearest detached; ``phi_joint``/``phi_nearest`` ``(T,2)``. Zero once the nearest vertex is within
+    τ_strict (b ≥ φ_j) or the joint is within ``joint_max``."""
+    band = (strict_tau + (phi_joint - phi_nearest).detach()).clamp(max=joint_max)
+    return _masked_mean(torch.relu(phi_joint - band) ** 2, mask)
 
 
 def _pair_mask(mask: torch.Tensor) -> torch.Tensor:
@@ -348,7 +360,12 @@ class _Evaluator:
             surf = 0.5 * (e_surf(phi_lp[:, None], cl, cfg.weight_scale) + e_surf(phi_rp[:, None], cr, cfg.weight_scale))
             if cfg.close_point == "hand_joint":
                 phi_j = self.phi(joints[:, [L_HAND, R_HAND]][:, :, None])  # (T,2,1)
-                close = 0.5 * (e_close(phi_j[:, :1], cl, cfg.strict_tau) + e_close(phi_j[:, 1:], cr, cfg.strict_tau))
+                if cfg.close_joint_max is None:
+                    close = 0.5 * (e_close(phi_j[:, :1], cl, cfg.strict_tau) + e_close(phi_j[:, 1:], cr, cfg.strict_tau))
+                else:
+                    near = torch.stack([phi_lh.min(-1).values, phi_rh.min(-1).values], -1)  # (T,2)
+                    close = 0.5 * sum(e_close_band(phi_j[:, h, 0, None], near[:, h, None], contact[:, h, None], cfg.strict_tau,
+                                                   cfg.close_joint_max) for h in (0, 1))
             else:
                 close = 0.5 * (e_close(phi_lh[:, None], cl, cfg.strict_tau) + e_close(phi_rh[:, None], cr, cfg.strict_tau))
             plane = 0.5 * (e_plane(phi_lp[:, None], cl) + e_plane(phi_rp[:, None], cr))

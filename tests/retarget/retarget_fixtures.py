@@ -35,8 +35,11 @@ def _box_between(a: np.ndarray, b: np.ndarray, half: float, subdiv: int = 0) -> 
     return m
 
 
-def build_synthetic_smplh(num_betas: int = 4) -> types.SimpleNamespace:
-    """An SMPL-H-format model object (native Y-up frame) with the attributes ``SmplxBody`` reads."""
+def build_synthetic_smplh(num_betas: int = 4, finger_curl: float = 0.0) -> types.SimpleNamespace:
+    """An SMPL-H-format model object (native Y-up frame) with the attributes ``SmplxBody`` reads.
+
+    ``finger_curl`` (m) > 0 adds "curled fingers" to each flat hand box: a block under the hand's distal end
+    (last 3 cm) reaching ``finger_curl`` below the palm face, like anny's relaxed fingers below the hand joint."""
     joints = np.zeros((52, 3))
     joints[:22] = _BODY_JOINTS
     parents = np.zeros(52, dtype=np.int64)
@@ -61,6 +64,13 @@ def build_synthetic_smplh(num_betas: int = 4) -> types.SimpleNamespace:
         faces.append(m.faces + sum(len(v) for v in verts))
         verts.append(m.vertices)
         owner += [wrist] * len(m.vertices)
+        if finger_curl > 0:
+            y0 = 0.15 if sgn > 0 else -0.18
+            f_lo = a + np.array([-0.04, y0, -0.015 - finger_curl])
+            m = trimesh.creation.box(bounds=np.stack([f_lo, f_lo + np.array([0.08, 0.03, finger_curl])])).subdivide().subdivide()
+            faces.append(m.faces + sum(len(v) for v in verts))
+            verts.append(m.vertices)
+            owner += [wrist] * len(m.vertices)
     n_skin = sum(len(v) for v in verts)
     verts.append(joints.copy())  # one vertex per joint, picked by the joint regressor
     owner += list(range(52))
