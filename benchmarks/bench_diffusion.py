@@ -9,12 +9,14 @@ Long-horizon seams (issue 8) of a trained model instead:
        python benchmarks/bench_diffusion.py --long-horizon MODEL_DIR --objects OBJECTS_DIR [--object omomo_largebox]
            [--frames 330] [--waypoints "0.5,0;1.5,0;2.5,0.5;3.5,0.5"] [--blend 0,10] [--steps 50]
 prints, per seam-blend setting, the max joint jump at the seams (before and after the blend), in the blend zones,
-and the max / median within windows (metres per frame, 30 fps) — the `padhoi generate` protocol.
+and the max / median within windows (metres per frame, 30 fps) — the `padhoi generate` protocol — plus the same
+maxima as joint speeds (m/s) and the model's training loss (mean of its last 5 logged points).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import time
 
 import numpy as np
@@ -147,13 +149,21 @@ def bench_long_horizon(model_dir: str, objects_dir: str, object_id: str, frames:
                            waypoint_frames=np.round(np.linspace(0, frames - 1, k)).astype(int)[1:-1],
                            waypoint_xy=wps[1:-1], final_object_xyz=np.array([*wps[-1], start[2]], np.float32),
                            texts=[text], bps=asset.bps)
+    losses = [v for _, v in json.loads((Path(model_dir) / "losses.json").read_text())["losses"]]
+    train_steps = int(torch.load(Path(model_dir) / "model.pt", map_location="cpu", weights_only=False)["step"])
+    fps = 30.0
     rows = []
     for blend in blends:
         t0 = time.perf_counter()
         res = generate_long_horizon(trained.sampler, trained.text.encode, plan, overlap=trained.config.sampling.overlap,
                                     steps=steps, seed=seed, blend_frames=blend)
-        rows.append({"windows": len(res.starts), "start_object_pose": "template" if same else "upright",
-                     **res.seam_figures(), "seconds": time.perf_counter() - t0})
+        fig = res.seam_figures()
+        rows.append({"train_steps": train_steps,
+                     "loss_last5": float(np.mean(losses[-5:])) if losses else float("nan"),
+                     "windows": len(res.starts), "start_object_pose": "template" if same else "upright", **fig,
+                     "max_joint_speed_at_seams_mps": fig["max_joint_jump_at_seams_m"] * fps,
+                     "max_joint_speed_within_windows_mps": fig["max_joint_jump_within_windows_m"] * fps,
+                     "seconds": time.perf_counter() - t0})
     return rows
 
 

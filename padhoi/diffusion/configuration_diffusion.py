@@ -64,6 +64,14 @@ class TrainConfig(StrictConfig):
         "(teaches the long-horizon overlap constraint).",
     )
     overlap: int = Field(10, ge=1, description="Overlap frames used by overlap_condition_prob (CHOIS 10).")
+    last_xy_only_prob: float = Field(
+        0.5, ge=0.0, le=1.0,
+        description="Probability that a training window's last-frame object condition is xy only instead of xyz, as "
+        "in every long-horizon window but the last (padhoi.diffusion.train.training_conditions).")
+    short_window_prob: float = Field(
+        0.2, ge=0.0, le=1.0,
+        description="Probability that a training window is cut to a random shorter valid length (its conditions "
+        "rebuilt for that length), as the padded last long-horizon window is.")
     window_stride: int | None = Field(
         None, ge=1, description="Frames between the starts of training windows cut from an episode; None = the loader's "
         "default (window // 4). Smaller = more (overlapping) windows from few clips.")
@@ -107,6 +115,9 @@ class DiffusionConfig(StrictConfig):
                              f"set model.text_dim={want}")
         if self.sampling.overlap >= self.model.window:
             raise ValueError(f"sampling.overlap ({self.sampling.overlap}) must be < model.window ({self.model.window})")
+        if self.train.overlap_condition_prob > 0 and self.train.overlap != self.sampling.overlap:
+            raise ValueError(f"train.overlap ({self.train.overlap}) must equal sampling.overlap ({self.sampling.overlap}): "
+                             "the model is taught the overlap the long-horizon sampler injects")
         return self
 
 

@@ -21,7 +21,8 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 from tqdm.auto import tqdm
 
-from padhoi.diffusion.configuration_diffusion import DenoiserConfig, DiffusionConfig, ScheduleConfig
+from padhoi.dataset.features import FEATURE_DIM, OBJ_XYZ, condition_mask
+from padhoi.diffusion.configuration_diffusion import DenoiserConfig, DiffusionConfig, ScheduleConfig, TrainConfig
 from padhoi.diffusion.modeling_diffusion import HOIDenoiser, count_parameters
 from padhoi.diffusion.sampling import HOISampler, Normalizer
 from padhoi.diffusion.schedule import CosineSchedule
@@ -116,6 +117,37 @@ def start_template(dataset: Dataset) -> dict[str, Any]:
         if int(item.get("start", 0)) == 0:
             return pick(item)
     return pick(dataset[0])
+
+
+def training_conditions(mask: torch.Tensor, lengths: torch.Tensor, tc: TrainConfig,
+                        generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """Randomise the loader's CHOIS condition mask ``(B, W, D)`` bool and valid ``lengths (B,)`` so that training
+    covers every condition pattern ``generate_long_horizon`` gives the model (the train/sample match, issue 8):
+
+    - ``short_window_prob``: valid length cut to a random value in ``[overlap + 2, length − 1]`` and the mask rebuilt
+      for it (``features.condition_mask``) — the padded last window of a long sequence;
+    - ``last_xy_only_prob``: the last valid frame's object condition is xy only (no z) — every window but the last;
+    - ``overlap_condition_prob``: the first ``overlap`` frames carry the full state (dims 0:216) — every window but
+      the first.
+
+    Draws are independent per window (CPU generator; default torch's global one). Returns new tensors."""
+    b, w, d = mask.shape
+    dev = mask.device
+    u = torch.rand(b, 4, generator=generator).to(dev)
+    lengths = lengths.clone()
+    mask = mask.clone()
+    lo = tc.overlap + 2
+    short = (u[:, 0] < tc.short_window_prob) & (lengths > lo)
+    for i in torch.nonzero(short).flatten().tolist():
+        n = int(lo + torch.floor(u[i, 3] * (int(lengths[i]) - lo)).item())  # in [lo, length − 1]
+        lengths[i] = n
+        mask[i] = torch.as_tensor(condition_mask(w, n, d), device=dev)
+    xy_only = (u[:, 1] < tc.last_xy_only_prob) & (lengths > tc.overlap)  # never strip the given start frames
+    rows = torch.nonzero(xy_only).flatten()
+    mask[rows, lengths[rows] - 1, OBJ_XYZ.stop - 1] = False  # object z of the last valid frame
+    overlap = (u[:, 2] < tc.overlap_condition_prob)[:, None, None] & (torch.arange(w, device=dev) < tc.overlap)[None, :, None]
+    overlap = overlap & (torch.arange(d, device=dev) < FEATURE_DIM)[None, None, :]
+    return mask | overlap, lengths
 
 
 @torch.no_grad()
@@ -239,15 +271,11 @@ def train_diffusion(cfg: DiffusionConfig, dataset: Dataset, out_dir: str | Path,
             batch = next(it)
             motion = _select_dims(batch["motion"], dim, "motion").to(device)
             mask = _select_dims(batch["cond_mask"], dim, "cond_mask").to(device)
-            if tc.overlap_condition_prob > 0:
-                pick = torch.rand(motion.shape[0], device=device) < tc.overlap_condition_prob
-                ov = torch.zeros_like(mask)
-                ov[:, : tc.overlap, :216] = True
-                mask = mask | (ov & pick[:, None, None])
+            mask, lengths = training_conditions(mask, batch["length"].to(device), tc)
             x0 = normalizer.normalize(motion)
             emb = torch.as_tensor(text.encode(batch["text"]), device=device)
             with torch.autocast(device.type, dtype=amp_dtype or torch.float32, enabled=amp_dtype is not None):
-                loss = diffusion_loss(model, schedule, x0, mask, batch["bps"].to(device), emb, batch["length"].to(device))
+                loss = diffusion_loss(model, schedule, x0, mask, batch["bps"].to(device), emb, lengths)
             (loss / tc.grad_accum).backward()
             running += float(loss.detach())
             count += 1
@@ -317,4 +345,4 @@ def load_trained(model_dir: str | Path, device: str = "auto") -> TrainedDiffusio
 
 
 __all__ = ["DenoiserConfig", "ScheduleConfig", "TrainResult", "TrainedDiffusion", "diffusion_loss", "fit_normalizer",
-           "load_trained", "resolve_device", "resolve_precision", "train_diffusion"]
+           "load_trained", "resolve_device", "resolve_precision", "train_diffusion", "training_conditions"]

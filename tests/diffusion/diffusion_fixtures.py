@@ -74,7 +74,7 @@ class HashTextEncoder:
 
 def tiny_config(bps_points=16, **train):
     t = {"steps": 30, "batch_size": 8, "grad_accum": 1, "lr": 2e-3, "checkpoint_every": 10, "log_every": 5,
-         "precision": "fp32", "device": "cpu", "max_norm_windows": 64}
+         "precision": "fp32", "device": "cpu", "max_norm_windows": 64, "overlap": 4}
     t.update(train)
     return DiffusionConfig.model_validate({
         "model": {"window": 32, "use_contacts": False, "d_model": 32, "num_layers": 1, "num_heads": 2, "head_dim": 16,
