@@ -13,6 +13,7 @@ from typing import Any
 
 from prefect import flow, get_run_logger
 from prefect.artifacts import create_markdown_artifact, create_table_artifact
+from prefect.futures import wait
 
 from flows.reports import publish_stage_reports
 from flows.runners import make_task_runner
@@ -68,7 +69,12 @@ def execute(config: PadhoiConfig, targets: list[str] | None) -> list[dict[str, A
                 n = spec.num_parts(pipe.context(plan, staging))
                 logger.info("stage %s: fanning out %d parts", name, n)
                 part_futs = [stage_part_task.submit(name, cfg_json, ups, str(staging), i) for i in range(n)]
-                figs = [f.result() for f in part_futs]
+                try:
+                    figs = [f.result() for f in part_futs]
+                except BaseException:  # one part failed: let the others stop writing, then drop the staging
+                    wait(part_futs)
+                    pipe.store.discard(staging)
+                    raise
                 ref = stage_finalize_task(name, cfg_json, ups, str(staging), figs, wall0)
                 state_name = "Completed"
         else:

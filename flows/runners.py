@@ -1,4 +1,11 @@
-"""Task-runner choice from config: threads, processes, Dask or Ray (existing engines only)."""
+"""Task-runner choice from config: threads, processes, Dask or Ray (existing engines only).
+
+Dask: without ``runner.address`` a ``distributed.LocalCluster`` of ``max_workers`` worker
+*processes* (one thread each) starts per flow run; with an address the flow connects to that
+scheduler. Stage parts write into the store's staging folder (``ArtifactStore.staging_dir``: inside
+a local root, else a temp folder of the flow's machine), so remote workers must see the same local
+``store.root`` and ``store.state_dir`` paths (a shared file system).
+"""
 
 from __future__ import annotations
 
@@ -8,9 +15,18 @@ from prefect.task_runners import ProcessPoolTaskRunner, ThreadPoolTaskRunner
 
 from padhoi.configuration_pipeline import RunnerConfig
 
+# runner.kind -> (extra in pyproject.toml, the package it installs)
+EXTRAS = {"dask": ("dask", "prefect-dask>=0.3"), "ray": ("ray", "prefect-ray>=0.4")}
+
+
+def _missing_extra(kind: str, exc: ImportError) -> RuntimeError:
+    extra, package = EXTRAS[kind]
+    return RuntimeError(f"runner.kind='{kind}' needs the '{extra}' extra ({package}): "
+                        f"pip install -e '.[{extra}]' (or pip install '{package}'); import failed: {exc}")
+
 
 def make_task_runner(cfg: RunnerConfig) -> Any:
-    """Build the Prefect task runner named by ``runner.kind``."""
+    """Build the Prefect task runner named by ``runner.kind`` (raises RuntimeError when its extra is missing)."""
     if cfg.kind == "threads":
         return ThreadPoolTaskRunner(max_workers=cfg.max_workers)
     if cfg.kind == "processes":
@@ -19,14 +35,14 @@ def make_task_runner(cfg: RunnerConfig) -> Any:
         try:
             from prefect_dask import DaskTaskRunner
         except ImportError as exc:
-            raise RuntimeError("runner.kind='dask' needs the dask extra: pip install -e '.[dask]'") from exc
+            raise _missing_extra("dask", exc) from exc
         if cfg.address:
             return DaskTaskRunner(address=cfg.address)
-        return DaskTaskRunner(cluster_kwargs={"n_workers": cfg.max_workers, "threads_per_worker": 1})
+        return DaskTaskRunner(cluster_kwargs={"n_workers": cfg.max_workers, "threads_per_worker": 1, "processes": True})
     if cfg.kind == "ray":
         try:
             from prefect_ray import RayTaskRunner
         except ImportError as exc:
-            raise RuntimeError("runner.kind='ray' needs the ray extra: pip install -e '.[ray]'") from exc
+            raise _missing_extra("ray", exc) from exc
         return RayTaskRunner(address=cfg.address) if cfg.address else RayTaskRunner()
     raise ValueError(f"runner.kind {cfg.kind!r} is not one of threads, processes, dask, ray")
