@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from padhoi.body.constants import HUMANOID_OFFSETS, HUMANOID_PARENTS, HUMANOID_TO_SMPL
+from padhoi.body.constants import HUMANOID_BODY_NAMES, HUMANOID_OFFSETS, HUMANOID_PARENTS, HUMANOID_TO_SMPL
 from padhoi.geometry import rotations as rot
 
 NUM_HUMANOID_BODIES = 15
@@ -107,21 +107,43 @@ def humanoid_features(body_pos, body_quat, fps: float):
     return feat.reshape(feat.shape[0], HUMANOID_FEATURE_DIM)
 
 
+# Rest-pose difference at the arms: SMPL's T-pose arms point along ±Y (palms down), the humanoid's hang
+# along -Z (palms inward). A humanoid arm body's world rotation is R_smpl · C with C = Rx(±90°), which takes
+# the humanoid's rest arm onto the SMPL one (left +90°, right -90°; upper arm, lower arm and hand alike).
+_S = 0.5 ** 0.5
+ARM_REST_CORRECTION: dict[str, tuple[float, float, float, float]] = {
+    **{n: (_S, _S, 0.0, 0.0) for n in ("left_upper_arm", "left_lower_arm", "left_hand")},
+    **{n: (_S, -_S, 0.0, 0.0) for n in ("right_upper_arm", "right_lower_arm", "right_hand")},
+}
+HUMANOID_FEATURE_VERSION = 2  # 2: arm rest correction in smpl_to_humanoid_bodies (1 treated both rests as equal)
+
+
 def smpl_to_humanoid_bodies(joints, global_rot):
     """What the simulator would report for an SMPL-22 motion.
 
     ``joints (..., 24, 3)``, ``global_rot (..., 22, 3, 3)`` world (canonical body frame, see
     ``padhoi.body.kinematic``) -> ``body_pos (..., 15, 3)``, ``body_quat (..., 15, 4)`` wxyz: body
-    b takes position and world rotation of SMPL joint ``HUMANOID_TO_SMPL[b]`` (both rest frames
-    are Z-up, facing +X, left +Y, so identity means the rest pose in both).
+    b takes position of SMPL joint ``HUMANOID_TO_SMPL[b]`` and its world rotation times the body's rest
+    correction (``ARM_REST_CORRECTION``; identity for every non-arm body: both rests are Z-up, facing +X,
+    left +Y, legs straight), so that a humanoid posed with these rotations points its bones where the
+    SMPL body does.
     """
     idx = list(HUMANOID_TO_SMPL)
     if joints.shape[-2:] != (24, 3) or global_rot.shape[-3:] != (22, 3, 3):
         raise ValueError(f"smpl_to_humanoid_bodies: expected (...,24,3) and (...,22,3,3), got {tuple(joints.shape)}, {tuple(global_rot.shape)}")
-    return joints[..., idx, :], rot.matrix_to_quat(global_rot[..., idx, :, :])
+    quat = rot.matrix_to_quat(global_rot[..., idx, :, :])
+    corr = np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (len(HUMANOID_BODY_NAMES), 1))
+    for name, q in ARM_REST_CORRECTION.items():
+        corr[HUMANOID_BODY_NAMES.index(name)] = q
+    if isinstance(quat, torch.Tensor):
+        c = torch.as_tensor(corr, dtype=quat.dtype, device=quat.device).expand(quat.shape)
+    else:
+        c = np.broadcast_to(corr.astype(quat.dtype), quat.shape)
+    return joints[..., idx, :], rot.quat_mul(quat, c)
 
 
 __all__ = [
-    "humanoid_fk", "humanoid_local_quats", "humanoid_features", "smpl_to_humanoid_bodies",
+    "humanoid_fk", "humanoid_local_quats", "humanoid_features", "smpl_to_humanoid_bodies", "ARM_REST_CORRECTION",
+    "HUMANOID_FEATURE_VERSION",
     "HUMANOID_FEATURE_DIM", "FEATURE_SLICES", "NUM_HUMANOID_BODIES",
 ]

@@ -8,7 +8,7 @@ Asset layout: ``model.pt`` (``save_model`` bundle), ``loss_curve.json``, ``manif
 Match rule: ``config_hash(cfg)`` = sha256 of the section without bookkeeping fields (checkpoint and
 log cadence, thread count, checkpoint folder, the shipped switches), *with* ``steps``;
 ``data_fingerprint`` = sha256 of the training clips (names + rotations + root translation, rounded
-to 1e-5) + the body model choice; both must equal the manifest's. The fitted β is compared with a
+to 1e-5) + the body model choice + ``HUMANOID_FEATURE_VERSION`` (the feature convention); both must equal the manifest's. The fitted β is compared with a
 tolerance instead (``BETAS_ATOL``; a hash of rounded values would flip on float noise that crosses a
 rounding boundary, and a fresh machine would then retrain for minutes). The asset files' contents join the stage key
 (``StageSpec.external_inputs``), so re-shipping recomputes the stage.
@@ -46,7 +46,9 @@ def config_hash(cfg: RetargeterTrainConfig) -> str:
 
 def data_fingerprint(train_records: list[Any], body_config: Any | None) -> str:
     """sha256 (16 hex) of the training clips and the body model choice (see module docstring)."""
-    h = hashlib.sha256()
+    from padhoi.body.humanoid import HUMANOID_FEATURE_VERSION
+
+    h = hashlib.sha256(f"features-v{HUMANOID_FEATURE_VERSION}|".encode())
     for r in sorted(train_records, key=lambda r: r.name):
         h.update(r.name.encode())
         for a in (r.root_rot, r.local_rot, r.root_trans):

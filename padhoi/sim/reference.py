@@ -175,14 +175,6 @@ def smpl22_to_humanoid15(record):
     g = rot.quat_normalize(np.stack(glob, 1))
     joints = np.asarray(record.joints, float) if record.joints is not None else np.zeros((len(g), 24, 3))
     _, body_quat = smpl_to_humanoid_bodies(joints, rot.quat_to_matrix(g))
-    # rest poses differ at the arms: SMPL's T-pose arms point along ±Y, the humanoid's hang along -Z;
-    # R_body = R_smpl · C with C = Rx(±90°) taking the humanoid's rest arm onto the SMPL one
-    c = np.sqrt(0.5)
-    for names, cq in ((("left_upper_arm", "left_lower_arm", "left_hand"), np.array([c, c, 0.0, 0.0])),
-                      (("right_upper_arm", "right_lower_arm", "right_hand"), np.array([c, -c, 0.0, 0.0]))):
-        for n in names:
-            b = HUMANOID_BODY_NAMES.index(n)
-            body_quat[:, b] = rot.quat_mul(body_quat[:, b], np.broadcast_to(cq, body_quat[:, b].shape))
     return record.replace(skeleton="humanoid15", root_trans=np.asarray(record.root_trans, float),
                           root_rot=body_quat[:, 0], local_rot=humanoid_local_quats(body_quat), joints=None)
 

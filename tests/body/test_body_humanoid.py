@@ -5,8 +5,10 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from padhoi.body.constants import HUMANOID_OFFSETS
-from padhoi.body.humanoid import humanoid_features, humanoid_fk, humanoid_local_quats, smpl_to_humanoid_bodies
+from padhoi.body.constants import HUMANOID_BODY_NAMES, HUMANOID_OFFSETS, HUMANOID_PARENTS
+from padhoi.body.humanoid import (
+    ARM_REST_CORRECTION, humanoid_features, humanoid_fk, humanoid_local_quats, smpl_to_humanoid_bodies,
+)
 from padhoi.geometry import rotations as rot
 
 
@@ -83,5 +85,24 @@ def test_smpl_to_humanoid_bodies_rest(anny_body):
     out = anny_body.forward(rest[0], torch.eye(3), torch.eye(3).expand(21, 3, 3))
     pos, quat = smpl_to_humanoid_bodies(out.joints[None], out.global_rot[None])
     assert pos.shape == (1, 15, 3) and quat.shape == (1, 15, 4)
-    assert torch.allclose(quat, torch.tensor([1.0, 0, 0, 0]).expand_as(quat), atol=1e-6)
+    arms = [HUMANOID_BODY_NAMES.index(n) for n in ARM_REST_CORRECTION]
+    others = [b for b in range(15) if b not in arms]
+    assert torch.allclose(quat[0, others], torch.tensor([1.0, 0, 0, 0]).expand(len(others), 4), atol=1e-6)
     assert pos[0, 3, 1] < 0 < pos[0, 6, 1]  # right upper arm at -Y, left at +Y (same frame as the humanoid)
+
+
+def test_smpl_to_humanoid_bodies_bones_point_like_smpl(anny_body):
+    """Posing the humanoid with the reported rotations points each arm/leg bone where SMPL's points (any pose)."""
+    g = torch.Generator().manual_seed(0)
+    local = rot.axis_angle_to_matrix(0.6 * torch.randn(4, 21, 3, generator=g, dtype=torch.float64)).float()
+    rest = anny_body.rest_joints()
+    out = anny_body.forward(rest[0].expand(4, 3), rot.axis_angle_to_matrix(0.3 * torch.randn(4, 3, generator=g, dtype=torch.float64)).float(), local)
+    pos, quat = smpl_to_humanoid_bodies(out.joints, out.global_rot)
+    hpos, _ = humanoid_fk(pos[:, 0], quat[:, 0], humanoid_local_quats(quat))
+    for child in ("right_lower_arm", "left_lower_arm", "right_hand", "left_hand", "right_shin", "left_shin"):
+        b = HUMANOID_BODY_NAMES.index(child)
+        p = HUMANOID_PARENTS[b]
+        h_dir = torch.nn.functional.normalize(hpos[:, b] - hpos[:, p], dim=-1)
+        s_dir = torch.nn.functional.normalize(pos[:, b] - pos[:, p], dim=-1)
+        cos = (h_dir * s_dir).sum(-1)
+        assert torch.all(cos > 0.97), (child, cos)

@@ -78,7 +78,7 @@ def test_retarget_then_refine_stages(tiny_body, artifacts, tmp_path, monkeypatch
     assert len(refined) == 1 and refined[0].meta["refine"]["frames"] == FRAMES
     # only the arm joints moved: legs, spine and head are untouched, the arms changed
     moved = np.abs(refined[0].joints - coarse[0].joints).max(-1).max(0)
-    assert moved[[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 15]].max() < 1e-5
+    assert moved[[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 15]].max() < 1e-4  # float32 FK round-off only
     assert moved[[18, 20, 22]].max() > 1e-4
     assert figs["hand_pen_depth_mean_m_after"] <= figs["hand_pen_depth_mean_m_before"]
     summary = json.loads((refined_dir / "figures.json").read_text())
