@@ -3,7 +3,7 @@
     python benchmarks/bench_train.py [--samples 8192] [--rounds 3] [--task carry] [--device cpu]
 
 Raw ceiling: the same N compiled carry scenes stepped with ``mj_step`` only (no Python obs/reward,
-no policy), on the same physics thread pool as the env. Training: ``ExpertTrainer.train`` (SB3 PPO +
+no policy, sensors disabled), on the same physics thread pool as the env. Training: ``ExpertTrainer.train`` (SB3 PPO +
 AMP callback: rollout, relabel, D updates, PPO epochs) on a fresh checkpoint folder. Rounds are
 interleaved (raw, then each config) and medians reported. The AMP reference set is synthetic here
 (its content does not change the cost).
@@ -85,6 +85,9 @@ def raw_steps_per_s(
     sub = sim.substeps
     chunks = core._chunks
     zero = core.spec.default_pose
+
+    for sc in core.scenes:  # the env evaluates sensors once per control step; the ceiling evaluates none
+        sc.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 
     def run(idx: np.ndarray) -> None:
         for i in idx:
