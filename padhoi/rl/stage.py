@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import shutil
 from datetime import UTC, datetime
 from pathlib import Path
@@ -39,7 +38,6 @@ from padhoi.rl.policy import ExpertPolicy
 from padhoi.sim.configuration_sim import SimConfig, default_task_config
 from padhoi.stage import StageContext, StageSpec
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco (headless video of the rollouts)
 ASSET_DIR = Path(__file__).resolve().parent.parent / "assets" / "experts"
 EXPERT_FILES = ("policy.pt", "disc.pt", "manifest.json")
 

@@ -1,7 +1,7 @@
 """Headless MuJoCo rendering of simulator episodes and reference playback (shadows off).
 
-Backend choice: ``MUJOCO_GL`` is set to ``egl`` before MuJoCo is first imported (unless the caller
-set it); if EGL fails we retry ``osmesa``; if no GL works the matplotlib stick figure of
+Backend choice: ``padhoi/__init__.py`` sets ``MUJOCO_GL=egl`` before MuJoCo is first imported (unless the
+caller set it); if EGL fails we retry ``osmesa``; if no GL works the matplotlib stick figure of
 ``padhoi.viz.skeleton`` is used. Every function returns the backend that ran ("egl", "osmesa",
 "matplotlib"). Needs Debian ``libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0`` (EGL) or ``libosmesa6``.
 
@@ -15,11 +15,9 @@ import os
 import subprocess
 import sys
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import numpy as np
 
-import numpy as np  # noqa: E402
-
-from padhoi.geometry.rotations import quat_mul, quat_rotate, quat_to_matrix  # noqa: E402
+from padhoi.geometry.rotations import quat_mul, quat_rotate, quat_to_matrix
 
 _GL_OK: dict[str, bool] = {}
 
