@@ -7,7 +7,8 @@ Usage: python benchmarks/bench_diffusion.py [--sizes smoke,paper] [--threads 2] 
 
 Long-horizon seams (issue 8) of a trained model instead:
        python benchmarks/bench_diffusion.py --long-horizon MODEL_DIR --objects OBJECTS_DIR [--object omomo_largebox]
-           [--frames 330] [--waypoints "0.5,0;1.5,0;2.5,0.5;3.5,0.5"] [--blend 0,10] [--steps 50]
+           [--frames 330] [--waypoints "0.5,0;1.5,0;2.5,0.5;3.5,0.5"] [--blend 0,10] [--steps 50] [--seed 0]
+           [--condition-window-end all|final_only] [--boundaries fixed|avoid_conditions]
 prints, per seam-blend setting, the max joint jump at the seams (before and after the blend), in the blend zones,
 and the max / median within windows (metres per frame, 30 fps) — the `padhoi generate` protocol — plus the same
 maxima as joint speeds (m/s) and the model's training loss (mean of its last 5 logged points).
@@ -131,7 +132,8 @@ def bench_metrics(windows: int = 32, hand_vertices: bool = False) -> dict[str, f
 
 
 def bench_long_horizon(model_dir: str, objects_dir: str, object_id: str, frames: int, waypoints: str, text: str,
-                       blends: list[int], steps: int, seed: int) -> list[dict]:
+                       blends: list[int], steps: int, seed: int, condition_window_end: str | None = None,
+                       boundaries: str | None = None) -> list[dict]:
     """Seam figures of ``padhoi generate`` (same plan construction) for each seam-blend setting."""
     from pathlib import Path
 
@@ -140,6 +142,8 @@ def bench_long_horizon(model_dir: str, objects_dir: str, object_id: str, frames:
     from padhoi.diffusion.train import load_trained
 
     trained = load_trained(model_dir, "cpu")
+    condition_window_end = condition_window_end or trained.config.sampling.condition_window_end
+    boundaries = boundaries or trained.config.sampling.window_boundaries
     asset = resolve_object(object_id, Path(objects_dir))
     wps = parse_waypoints(waypoints)
     same = bool(trained.start_object_id) and trained.start_object_id == asset.object_id
@@ -156,11 +160,13 @@ def bench_long_horizon(model_dir: str, objects_dir: str, object_id: str, frames:
     for blend in blends:
         t0 = time.perf_counter()
         res = generate_long_horizon(trained.sampler, trained.text.encode, plan, overlap=trained.config.sampling.overlap,
-                                    steps=steps, seed=seed, blend_frames=blend)
+                                    steps=steps, seed=seed, blend_frames=blend,
+                                    condition_window_end=condition_window_end, boundaries=boundaries)
         fig = res.seam_figures()
         rows.append({"train_steps": train_steps,
                      "loss_last5": float(np.mean(losses[-5:])) if losses else float("nan"),
-                     "windows": len(res.starts), "start_object_pose": "template" if same else "upright", **fig,
+                     "windows": len(res.starts), "window_end": condition_window_end, "boundaries": boundaries,
+                     "start_object_pose": "template" if same else "upright", **fig,
                      "max_joint_speed_at_seams_mps": fig["max_joint_jump_at_seams_m"] * fps,
                      "max_joint_speed_within_windows_mps": fig["max_joint_jump_within_windows_m"] * fps,
                      "seconds": time.perf_counter() - t0})
@@ -178,6 +184,11 @@ def main() -> None:
     ap.add_argument("--blend", default="0,10", help="comma list of seam-blend frames")
     ap.add_argument("--steps", type=int, default=50, help="DDIM steps")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--condition-window-end", default=None, choices=["all", "final_only"],
+                    help="long horizon: condition each window's last frame ('all') or only the sequence's ('final_only'); default: the model's sampling config")
+    ap.add_argument("--boundaries", default=None, choices=["fixed", "avoid_conditions"],
+                    help="long horizon: fixed stride or windows shifted so no overlap frame is a conditioned one; "
+                         "default: the model's sampling config")
     ap.add_argument("--sizes", default="smoke,paper", help="comma list of " + ",".join(SIZES))
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--device", default="cpu")
@@ -187,7 +198,8 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     if args.long_horizon:
         rows = bench_long_horizon(args.long_horizon, args.objects, args.object, args.frames, args.waypoints, args.text,
-                                  [int(b) for b in args.blend.split(",")], args.steps, args.seed)
+                                  [int(b) for b in args.blend.split(",")], args.steps, args.seed,
+                                  args.condition_window_end, args.boundaries)
         keys = list(rows[0])
         print("| " + " | ".join(keys) + " |\n|" + "---|" * len(keys))
         for r in rows:

@@ -152,7 +152,9 @@ def generate(
                            texts=[t.strip() for t in text.split("|") if t.strip()], bps=asset.bps)
     blend = trained.config.sampling.seam_blend if blend_frames is None else blend_frames
     res = generate_long_horizon(trained.sampler, trained.text.encode, plan, overlap=trained.config.sampling.overlap,
-                                method=method, steps=steps, seed=seed, progress=True, blend_frames=blend)
+                                method=method, steps=steps, seed=seed, progress=True, blend_frames=blend,
+                                condition_window_end=trained.config.sampling.condition_window_end,
+                                boundaries=trained.config.sampling.window_boundaries)
     out.mkdir(parents=True, exist_ok=True)
     params = features_to_smpl_params(res.features)
     np.savez(out / "sequence.npz", **params, features=res.features, window_starts=np.array(res.starts),

@@ -68,6 +68,11 @@ class TrainConfig(StrictConfig):
         0.5, ge=0.0, le=1.0,
         description="Probability that a training window's last-frame object condition is xy only instead of xyz, as "
         "in every long-horizon window but the last (padhoi.diffusion.train.training_conditions).")
+    last_free_prob: float = Field(
+        0.5, ge=0.0, le=1.0,
+        description="Of the windows drawn xy-only at the last frame, the probability that the last frame carries no "
+        "object condition at all — the long-horizon sampler's default for every window but the last "
+        "(sampling.condition_window_end = 'final_only').")
     short_window_prob: float = Field(
         0.2, ge=0.0, le=1.0,
         description="Probability that a training window is cut to a random shorter valid length (its conditions "
@@ -90,6 +95,20 @@ class SamplingConfig(StrictConfig):
         10, ge=0,
         description="Long horizon: frames after each seam over which the model's jump away from the injected overlap "
         "is faded out (cosine, padhoi.diffusion.long_horizon.blend_seam); 0 = plain hard-constraint stitching.",
+    )
+    condition_window_end: Literal["all", "final_only"] = Field(
+        "final_only",
+        description="Long horizon: 'all' gives every window's last frame the densified path's object xy (CHOIS); "
+        "'final_only' (default) conditions only the sequence's last frame — user waypoints stay hard constraints either "
+        "way. Measured over 5 seeds: raw seam 0.685 -> 0.472 m, faded seam 0.263 -> 0.043 m, within-window max "
+        "unchanged (a mask pattern training does not draw; issue 8, BENCHMARKS.md).",
+    )
+    window_boundaries: Literal["fixed", "avoid_conditions"] = Field(
+        "fixed",
+        description="Long horizon: 'fixed' stride window−overlap; 'avoid_conditions' starts each window early enough "
+        "that no overlap frame is one the previous window conditions (padhoi.diffusion.long_horizon.plan_window_starts; "
+        "lower raw seam and within-window jumps, may add a window, but raises the within-window max when seam_blend > 0; "
+        "issue 8, BENCHMARKS.md).",
     )
 
 

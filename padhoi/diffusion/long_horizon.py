@@ -3,10 +3,13 @@ previous window's overlap frames injected as hard constraints, stitched in the w
 
 Plan (world frame, Z-up, metres, 30 fps): a start state (object pose + human pose at frame 0), object
 xy waypoints at given frames (densified to a piecewise-linear path), the final object xyz, and text
-segments spread evenly over the frames. Window ``k`` covers frames ``[k·(W−o), k·(W−o)+W)``; its
-conditions are the CHOIS mask (window frame 0 full state — for ``k > 0`` the ``o`` overlap frames —,
-object xy of the densified path at window frames 29/59/89 and at its last frame, object xyz at the
-sequence's last frame) plus the user's waypoints at their exact frames.
+segments spread evenly over the frames. With ``boundaries = "fixed"`` window ``k`` covers frames
+``[k·(W−o), k·(W−o)+W)``; ``"avoid_conditions"`` (``sampling.window_boundaries``, issue 8) starts a window
+earlier where one of its overlap frames would be a frame the previous window conditions (``plan_window_starts``).
+Its conditions (``window_conditions``) are the CHOIS mask (window frame 0 full state — for ``k > 0`` the ``o`` overlap frames —,
+object xy of the densified path at window frames 29/59/89 and at its last frame — unless
+``condition_window_end = "final_only"`` —, object xyz at the sequence's last frame) plus the user's waypoints at their
+exact frames.
 
 Seams (issue 8): the injected overlap frames are kept bit-exact, so any jump sits at the transition from the
 last injected frame to the first generated one and comes from the denoiser not continuing the overlap (the
@@ -85,6 +88,85 @@ def window_starts(frames: int, window: int, overlap: int) -> list[int]:
     starts = [0]
     while starts[-1] + window < frames:
         starts.append(starts[-1] + stride)
+    return starts
+
+
+def window_conditions(plan: LongHorizonPlan, path: np.ndarray, start: int, length: int, given: np.ndarray | None,
+                      window: int, dim: int, condition_window_end: str = "all") -> tuple[np.ndarray, np.ndarray]:
+    """World-frame ``known (window, dim)`` and ``mask (window, dim)`` bool of the window starting at ``start``.
+
+    ``given``: the injected first frames ``(g, dim)`` (the start state for the first window, the previous window's
+    overlap frames after it); ``path``: ``plan.object_xy_path()``. Conditioned after them: the path's object xy at
+    window frames 29/59/89 (not the last frame), the user's waypoints at their exact frames, and the window's last
+    frame — object xyz when it is the sequence's last frame; otherwise the path's xy when ``condition_window_end =
+    "all"`` (CHOIS) and nothing when ``"final_only"`` (the next window carries the path on from its overlap).
+    """
+    if condition_window_end not in ("all", "final_only"):
+        raise ValueError(f"condition_window_end must be 'all' or 'final_only'; got {condition_window_end!r}")
+    known = np.zeros((window, dim), np.float32)
+    mask = np.zeros((window, dim), bool)
+    g = 0 if given is None else len(given)
+    if g:
+        known[:g] = given
+        mask[:g, :FEATURE_DIM] = True
+    for f in WAYPOINT_FRAMES:
+        if g <= f < length - 1:
+            known[f, OBJ_XY] = path[start + f]
+            mask[f, OBJ_XY] = True
+    for f, xy in zip(plan.waypoint_frames, plan.waypoint_xy):  # user waypoints are hard constraints too
+        if g <= f - start < length:
+            known[f - start, OBJ_XY] = xy
+            mask[f - start, OBJ_XY] = True
+    last = length - 1
+    if start + last == plan.frames - 1:
+        known[last, OBJ_XYZ] = plan.final_object_xyz
+        mask[last, OBJ_XYZ] = True
+    elif condition_window_end == "all":
+        known[last, OBJ_XY] = path[start + last]
+        mask[last, OBJ_XY] = True
+    return known, mask
+
+
+def conditioned_frames(plan: LongHorizonPlan, start: int, length: int, given: int, condition_window_end: str = "all") -> list[int]:
+    """Absolute frames (after the ``given`` injected ones) that ``window_conditions`` constrains in a window."""
+    out = [start + f for f in WAYPOINT_FRAMES if given <= f < length - 1]
+    out += [int(f) for f in plan.waypoint_frames if given <= f - start < length]
+    if start + length - 1 == plan.frames - 1 or condition_window_end == "all":
+        out.append(start + length - 1)
+    return sorted(set(out))
+
+
+def plan_window_starts(plan: LongHorizonPlan, window: int, overlap: int, boundaries: str = "fixed",
+                       condition_window_end: str = "all") -> list[int]:
+    """Window start frames: ``"fixed"`` = ``window_starts`` (stride ``window − overlap``); ``"avoid_conditions"`` =
+    each next window starts early enough that none of its ``overlap`` frames is a frame the previous window
+    conditions (``conditioned_frames``), so no spiked, conditioned frame is handed on as overlap (may add a window);
+    the final window starts at the earliest such frame from ``max(previous start + its given frames, frames − window)``.
+    """
+    if boundaries == "fixed":
+        return window_starts(plan.frames, window, overlap)
+    if boundaries != "avoid_conditions":
+        raise ValueError(f"boundaries must be 'fixed' or 'avoid_conditions'; got {boundaries!r}")
+    window_starts(plan.frames, window, overlap)  # validates the overlap
+    n, stride = plan.frames, window - overlap
+    starts = [0]
+    while starts[-1] + window < n:
+        s = starts[-1]
+        cond = conditioned_frames(plan, s, window, overlap if s > 0 else 1, condition_window_end)
+        nxt = s + stride
+        while True:
+            hit = [c for c in cond if nxt <= c < nxt + overlap]
+            if not hit:
+                break
+            nxt = min(hit) - overlap
+        g = overlap if s > 0 else 1
+        if nxt <= s + g - 1:  # cannot avoid: keep the fixed stride
+            nxt = s + stride
+        if nxt + window >= n:  # the final window: start it as early as allowed so it is not a stub
+            free = [c for c in range(max(s + g, n - window), nxt + 1)
+                    if not any(c <= f < c + overlap for f in cond)]
+            nxt = free[0] if free else nxt
+        starts.append(nxt)
     return starts
 
 
@@ -168,12 +250,14 @@ def blend_seam(window: np.ndarray, given: int, frames: int) -> np.ndarray:
 
 def generate_long_horizon(sampler: HOISampler, text_embed, plan: LongHorizonPlan, overlap: int = 10,
                           method: str = "ddim", steps: int = 50, eta: float = 0.0, seed: int = 0,
-                          progress: bool = False, blend_frames: int = 0) -> LongHorizonResult:
+                          progress: bool = False, blend_frames: int = 0, condition_window_end: str = "final_only",
+                          boundaries: str = "fixed") -> LongHorizonResult:
     """Generate ``plan.frames`` frames window by window (see module docstring).
 
     ``text_embed(list[str]) -> (B, text_dim)`` (e.g. ``CachedTextEncoder.encode``). ``blend_frames``: frames
     after each seam over which the model's jump is faded out (``blend_seam``; 0 = off); the window's hard
-    constraints after the overlap (object waypoints) are re-imposed after blending.
+    constraints after the overlap (object waypoints) are re-imposed after blending. ``condition_window_end``
+    (``window_conditions``) and ``boundaries`` (``plan_window_starts``) place the conditions and the seams.
     """
     if blend_frames < 0:
         raise ValueError(f"blend_frames must be >= 0; got {blend_frames}")
@@ -183,33 +267,15 @@ def generate_long_horizon(sampler: HOISampler, text_embed, plan: LongHorizonPlan
     plan.validate(w)
     n = plan.frames
     path = plan.object_xy_path()
-    starts = window_starts(n, w, overlap)
+    starts = plan_window_starts(plan, w, overlap, boundaries, condition_window_end)
     out = np.zeros((n, d), np.float32)
     start = np.zeros(d, np.float32)
     start[:FEATURE_DIM] = plan.start_frame[:FEATURE_DIM]
     used_texts = []
     for k, s in enumerate(starts):
         length = min(w, n - s)
-        known = np.zeros((w, d), np.float32)
-        mask = np.zeros((w, d), bool)
-        given = overlap if k > 0 else 1
-        known[:given] = out[s: s + given] if k > 0 else start[None]
-        mask[:given, :FEATURE_DIM] = True
-        for f in WAYPOINT_FRAMES:
-            if given <= f < length - 1:
-                known[f, OBJ_XY] = path[s + f]
-                mask[f, OBJ_XY] = True
-        for f, xy in zip(plan.waypoint_frames, plan.waypoint_xy):  # user waypoints are hard constraints too
-            if given <= f - s < length:
-                known[f - s, OBJ_XY] = xy
-                mask[f - s, OBJ_XY] = True
-        last = length - 1
-        if s + last == n - 1:
-            known[last, OBJ_XYZ] = plan.final_object_xyz
-            mask[last, OBJ_XYZ] = True
-        else:
-            known[last, OBJ_XY] = path[s + last]
-            mask[last, OBJ_XY] = True
+        given = out[s: s + overlap] if k > 0 else start[None]
+        known, mask = window_conditions(plan, path, s, length, given, w, d, condition_window_end)
         canon = canonical_transform(known[:1].astype(np.float64)).astype(np.float32)
         known_c = to_canonical(known, canon)
         text = plan.text_at(s + length // 2)

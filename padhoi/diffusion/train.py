@@ -126,14 +126,16 @@ def training_conditions(mask: torch.Tensor, lengths: torch.Tensor, tc: TrainConf
 
     - ``short_window_prob``: valid length cut to a random value in ``[overlap + 2, length − 1]`` and the mask rebuilt
       for it (``features.condition_mask``) — the padded last window of a long sequence;
-    - ``last_xy_only_prob``: the last valid frame's object condition is xy only (no z) — every window but the last;
+    - ``last_xy_only_prob``: the last valid frame's object condition is xy only (no z) — every window but the last
+      with ``condition_window_end = "all"``; of those, ``last_free_prob`` drop it entirely — every window but the last
+      with ``"final_only"``;
     - ``overlap_condition_prob``: the first ``overlap`` frames carry the full state (dims 0:216) — every window but
       the first.
 
     Draws are independent per window (CPU generator; default torch's global one). Returns new tensors."""
     b, w, d = mask.shape
     dev = mask.device
-    u = torch.rand(b, 4, generator=generator).to(dev)
+    u = torch.rand(b, 5, generator=generator).to(dev)
     lengths = lengths.clone()
     mask = mask.clone()
     lo = tc.overlap + 2
@@ -145,6 +147,8 @@ def training_conditions(mask: torch.Tensor, lengths: torch.Tensor, tc: TrainConf
     xy_only = (u[:, 1] < tc.last_xy_only_prob) & (lengths > tc.overlap)  # never strip the given start frames
     rows = torch.nonzero(xy_only).flatten()
     mask[rows, lengths[rows] - 1, OBJ_XYZ.stop - 1] = False  # object z of the last valid frame
+    free = torch.nonzero(xy_only & (u[:, 4] < tc.last_free_prob)).flatten()
+    mask[free, lengths[free] - 1, OBJ_XYZ.start:OBJ_XYZ.stop - 1] = False  # and its object xy
     overlap = (u[:, 2] < tc.overlap_condition_prob)[:, None, None] & (torch.arange(w, device=dev) < tc.overlap)[None, :, None]
     overlap = overlap & (torch.arange(d, device=dev) < FEATURE_DIM)[None, None, :]
     return mask | overlap, lengths

@@ -16,7 +16,7 @@ from padhoi.diffusion.configuration_diffusion import (
 from padhoi.diffusion.long_horizon import LongHorizonPlan, generate_long_horizon
 from padhoi.diffusion.train import train_diffusion, training_conditions
 
-W, OVERLAP, FRAMES = 32, 4, 80  # starts 0, 28, 56; the last window has 24 valid frames
+W, OVERLAP, FRAMES = 32, 4, 80  # fixed stride: starts 0, 28, 56; the last window has 24 valid frames
 
 
 class RecordingSampler:
@@ -32,21 +32,23 @@ class RecordingSampler:
         return np.where(mask, known, 0.0).astype(np.float32)
 
 
-def long_horizon_patterns() -> list[tuple[np.ndarray, int]]:
+def long_horizon_patterns(boundaries: str) -> list[tuple[np.ndarray, int]]:
     start = np.zeros(FEATURE_DIM, np.float32)
     start[84:216] = np.tile([1, 0, 0, 0, 1, 0], 22)  # identity 6D rotations
     plan = LongHorizonPlan(frames=FRAMES, start_frame=start, waypoint_frames=np.zeros(0, int), waypoint_xy=np.zeros((0, 2)),
                            final_object_xyz=np.array([2.0, 0.0, 0.2]), texts=["a"], bps=np.zeros((4, 3)))
     sampler = RecordingSampler()
-    generate_long_horizon(sampler, lambda p: np.zeros((len(p), 384), np.float32), plan, overlap=OVERLAP, steps=2)
+    generate_long_horizon(sampler, lambda p: np.zeros((len(p), 384), np.float32), plan, overlap=OVERLAP, steps=2,
+                          boundaries=boundaries)
     return sampler.seen
 
 
-def test_every_long_horizon_condition_pattern_is_drawn_in_training():
-    patterns = long_horizon_patterns()
-    assert [n for _, n in patterns] == [32, 32, 24]
+@pytest.mark.parametrize("boundaries, lengths", [("fixed", [32, 32, 24]), ("avoid_conditions", [32, 32, 32])])
+def test_every_long_horizon_condition_pattern_is_drawn_in_training(boundaries, lengths):
+    patterns = long_horizon_patterns(boundaries)  # avoid_conditions: starts 0, 25, 48 (see test_long_horizon_conditions)
+    assert [n for _, n in patterns] == lengths
     first, middle, last = (m for m, _ in patterns)
-    assert not first[W - 1, 2] and not middle[W - 1, 2] and last[23, 2]  # object z only at the sequence's end
+    assert not first[W - 1, 2] and not middle[W - 1, 2] and last[lengths[-1] - 1, 2]  # object z only at the sequence's end
     n = 20_000
     base = torch.as_tensor(condition_mask(W, W, FEATURE_DIM))[None].repeat(n, 1, 1)
     tc = TrainConfig(overlap=OVERLAP)  # the default probabilities
@@ -60,7 +62,9 @@ def test_every_long_horizon_condition_pattern_is_drawn_in_training():
     assert masks[:, 1:OVERLAP].all(-1).all(-1).float().mean().item() == pytest.approx(tc.overlap_condition_prob, abs=0.02)
     no_z = ~masks[torch.arange(n), lengths - 1, 2]
     assert no_z.float().mean().item() == pytest.approx(tc.last_xy_only_prob, abs=0.02)
-    assert masks[torch.arange(n), lengths - 1][:, OBJ_XY].all()  # the last frame's object xy is always given
+    xy_given = masks[torch.arange(n), lengths - 1][:, OBJ_XY].all(-1)
+    assert xy_given[~no_z].all()  # z is never given without xy
+    assert (~xy_given).float().mean().item() == pytest.approx(tc.last_xy_only_prob * tc.last_free_prob, abs=0.02)
 
 
 def test_training_conditions_without_augmentation_keep_the_loader_mask():

@@ -39,7 +39,8 @@ def test_long_horizon_stitching_continuity(tmp_path, synthetic_dataset, hash_tex
     plan = LongHorizonPlan(frames=frames, start_frame=start, waypoint_frames=np.array([40]),
                            waypoint_xy=np.array([[1.0, 0.5]]), final_object_xyz=np.array([2.0, 0.0, 0.1]),
                            texts=["a", "b", "c"], bps=synthetic_dataset[0]["bps"])
-    res = generate_long_horizon(trained.sampler, trained.text.encode, plan, overlap=4, method="ddim", steps=4, seed=1)
+    res = generate_long_horizon(trained.sampler, trained.text.encode, plan, overlap=4, method="ddim", steps=4, seed=1,
+                                boundaries="fixed")
     assert res.features.shape == (frames, 216) and np.isfinite(res.features).all()
     assert res.starts == [0, 28, 56] and res.texts == ["a", "b", "c"]
     np.testing.assert_allclose(res.features[0], start, atol=1e-5)  # start state honoured

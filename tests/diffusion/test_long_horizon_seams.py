@@ -139,10 +139,12 @@ def test_biased_model_jumps_at_the_seam_and_the_blend_removes_it():
     bias[0:3] = [0.3, -0.2, 0.0]
     plan = plan_from(world)
     plan.waypoint_frames, plan.waypoint_xy = np.zeros(0, int), np.zeros((0, 2))  # the path no longer matches
-    raw = generate_long_horizon(oracle_sampler(world, bias)[0], text_embed, plan, overlap=OVERLAP, steps=5, blend_frames=0)
+    raw = generate_long_horizon(oracle_sampler(world, bias)[0], text_embed, plan, overlap=OVERLAP, steps=5, blend_frames=0,
+                                boundaries="fixed")  # the oracle knows the fixed-stride starts
     step = joint_jumps(world).max()
     assert raw.boundary_jump > 0.3  # hard-injected overlap, biased free frames: a visible jump
-    blended = generate_long_horizon(oracle_sampler(world, bias)[0], text_embed, plan, overlap=OVERLAP, steps=5, blend_frames=10)
+    blended = generate_long_horizon(oracle_sampler(world, bias)[0], text_embed, plan, overlap=OVERLAP, steps=5,
+                                    blend_frames=10, boundaries="fixed")
     assert blended.raw_boundary_jump == pytest.approx(raw.boundary_jump, abs=1e-6)
     assert blended.boundary_jump < 3 * step  # spread over 10 frames: the seam is an ordinary frame step
     assert blended.blend_zone_max < 3 * step and raw.blend_zone_max == pytest.approx(raw.boundary_jump)
