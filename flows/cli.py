@@ -42,7 +42,9 @@ SUBCOMMANDS: tuple[tuple[str, str], ...] = (
 
 
 def _fail(msg: str, code: int = 2) -> None:
-    console.print(f"[bold red]error:[/] {msg}")
+    from rich.markup import escape
+
+    console.print(f"[bold red]error:[/] {escape(msg)}")  # messages quote brackets (e.g. '.[ray]'): not markup
     raise typer.Exit(code)
 
 
@@ -77,7 +79,13 @@ def run(
 
     if flow_name not in FLOW_TARGETS:
         _fail(f"unknown flow {flow_name!r}; choose one of {sorted(FLOW_TARGETS)}")
-    _load(config, set_)  # validate before any work starts
+    from flows.runners import MissingExtraError, make_task_runner
+
+    cfg = _load(config, set_)  # validate before any work starts
+    try:
+        make_task_runner(cfg.runner)  # a missing optional extra is a short error, not a traceback
+    except MissingExtraError as exc:
+        _fail(str(exc))
     t0 = time.perf_counter()
     rows = run_flow(flow_name, config, list(set_ or []))
     console.print(_stage_table(rows, f"padhoi run {flow_name} --config {config}"))

@@ -19,14 +19,18 @@ from padhoi.configuration_pipeline import RunnerConfig
 EXTRAS = {"dask": ("dask", "prefect-dask>=0.3"), "ray": ("ray", "prefect-ray>=0.4")}
 
 
-def _missing_extra(kind: str, exc: ImportError) -> RuntimeError:
+class MissingExtraError(RuntimeError):
+    """``runner.kind`` names a task runner whose optional extra is not installed (the message says how to install it)."""
+
+
+def _missing_extra(kind: str, exc: ImportError) -> MissingExtraError:
     extra, package = EXTRAS[kind]
-    return RuntimeError(f"runner.kind='{kind}' needs the '{extra}' extra ({package}): "
+    return MissingExtraError(f"runner.kind='{kind}' needs the '{extra}' extra ({package}): "
                         f"pip install -e '.[{extra}]' (or pip install '{package}'); import failed: {exc}")
 
 
 def make_task_runner(cfg: RunnerConfig) -> Any:
-    """Build the Prefect task runner named by ``runner.kind`` (raises RuntimeError when its extra is missing)."""
+    """Build the Prefect task runner named by ``runner.kind`` (raises ``MissingExtraError`` when its extra is missing)."""
     if cfg.kind == "threads":
         return ThreadPoolTaskRunner(max_workers=cfg.max_workers)
     if cfg.kind == "processes":

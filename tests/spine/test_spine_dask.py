@@ -112,6 +112,17 @@ def test_missing_extra_is_a_clear_error(kind, module, extra, monkeypatch):
         make_task_runner(RunnerConfig(kind=kind))
 
 
+def test_cli_run_with_missing_extra_is_a_short_error(monkeypatch):
+    from typer.testing import CliRunner
+
+    from flows.cli import app
+
+    monkeypatch.setitem(sys.modules, "prefect_ray", None)
+    res = CliRunner().invoke(app, ["run", "objects", "-c", "smoke", "--set", "runner.kind=ray"])
+    text = " ".join(res.output.split())  # rich wraps long lines
+    assert res.exit_code == 2 and "pip install -e '.[ray]'" in text and "Traceback" not in text
+
+
 def test_missing_ray_fails_before_any_work(toy_stages, toy_profile, monkeypatch):
     """`run_flow` builds the task runner before the flow starts: no stage runs."""
     monkeypatch.setitem(sys.modules, "prefect_ray", None)
