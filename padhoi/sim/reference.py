@@ -37,6 +37,18 @@ class PlaybackFrames:
     fps: float
 
 
+def finite_difference_qvel(model: mujoco.MjModel, qpos: np.ndarray, fps: float) -> np.ndarray:
+    """``(T, nv)`` forward-difference velocities of ``qpos (T, nq)`` at ``fps`` (``mj_differentiatePos``; the
+    last frame repeats the previous one, a single frame gives zeros)."""
+    t = qpos.shape[0]
+    qvel = np.zeros((t, model.nv))
+    for k in range(t - 1):
+        mujoco.mj_differentiatePos(model, qvel[k], 1.0 / fps, qpos[k], qpos[k + 1])
+    if t > 1:
+        qvel[-1] = qvel[-2]
+    return qvel
+
+
 def record_to_qpos(record, sim: SimConfig | None = None) -> np.ndarray:
     """(T, 7+A) qpos of this humanoid MJCF from a ``MotionRecord`` with ``skeleton='humanoid15'``."""
     if getattr(record, "skeleton", None) != "humanoid15":
@@ -90,15 +102,9 @@ class ReferenceMotion:
         return cls(load_source(src), sim)
 
     def _playback(self, record) -> PlaybackFrames:
-        m = self.model
         qpos = record_to_qpos(record, self.sim)
-        t = qpos.shape[0]
         fps = float(record.fps)
-        qvel = np.zeros((t, m.nv))
-        for k in range(t - 1):
-            mujoco.mj_differentiatePos(m, qvel[k], 1.0 / fps, qpos[k], qpos[k + 1])
-        if t > 1:
-            qvel[-1] = qvel[-2]
+        qvel = finite_difference_qvel(self.model, qpos, fps)
         return self._replay(PlaybackFrames(record.name, None, None, None, None, qpos, qvel, fps))  # type: ignore[arg-type]
 
     def _replay(self, pb: PlaybackFrames) -> PlaybackFrames:
@@ -276,7 +282,7 @@ class InteractionReference:
     # ------------------------------------------------------------------ conversion
     def _convert(self, rec, pb: PlaybackFrames, scene, check_steps: int, max_pen: float) -> InteractionClip:
         from padhoi.geometry import rotations as rot
-        from padhoi.sim.scene import GC_FLOOR, GC_OBJECT
+        from padhoi.sim.scene import GC_FLOOR, GC_OBJECT, diverged
 
         m, d = scene.model, scene.data
         obj = scene.obj
@@ -286,7 +292,7 @@ class InteractionReference:
         o_quat = rot.quat_normalize(np.asarray(rec.obj_rot, float))
         contacts = np.asarray(rec.contacts, bool) if rec.contacts is not None else np.zeros((t, 2), bool)
         # floor: the object's lowest primitive corner over the clip rests at z = 0
-        prim = _primitive_corners(obj)  # (P*8, 3) object frame
+        prim = obj.primitive_corners().reshape(-1, 3)  # (P*8, 3) object frame
         low = np.array([(rot.quat_rotate(np.broadcast_to(o_quat[k], prim.shape[:-1] + (4,)), prim)[:, 2]).min()
                         for k in range(t)]) + o_pos[:, 2]
         floor = float(low.min())
@@ -310,11 +316,7 @@ class InteractionReference:
             wrists = np.asarray(rec.joints, float)[:, [20, 21]].copy()
             wrists[:, :, 2] -= floor
             o_pos[held] += (hands[held] - wrists[held]).mean(1)
-        mh = self.motion.model
-        qvel = np.zeros((t, mh.nv))
-        for k in range(t - 1):
-            mujoco.mj_differentiatePos(mh, qvel[k], 1.0 / pb.fps, qpos[k], qpos[k + 1])
-        qvel[-1] = qvel[-2] if t > 1 else 0.0
+        qvel = finite_difference_qvel(self.motion.model, qpos, pb.fps)
         o_lin = np.gradient(o_pos, 1.0 / pb.fps, axis=0) if t > 1 else np.zeros_like(o_pos)
         o_ang = np.zeros((t, 3))
         for k in range(t - 1):  # body-frame angular velocity: log(q_k^-1 q_k+1) * fps
@@ -395,9 +397,7 @@ class InteractionReference:
                 d.ctrl[:] = ctrl
                 for _ in range(self.sim.substeps):
                     mujoco.mj_step(m, d)
-                w = d.warning
-                if (w[mujoco.mjtWarning.mjWARN_BADQACC].number + w[mujoco.mjtWarning.mjWARN_BADQVEL].number
-                        + w[mujoco.mjtWarning.mjWARN_BADQPOS].number) or not np.isfinite(d.qpos).all() or d.qpos[2] < 0.5:
+                if diverged(d) or not np.isfinite(d.qpos).all() or d.qpos[2] < 0.5:
                     fine = False
                     break
             drift[k] = float(d.qpos[scene.obj_qpos_adr + 2] - z0)
@@ -431,16 +431,6 @@ class InteractionReference:
                                 c.contacts[frame].copy(), bool(c.lifted[frame]))
 
 
-def _primitive_corners(obj) -> np.ndarray:
-    """(8P, 3) object-frame corners of every box primitive of a ``SceneObject``."""
-    from padhoi.geometry import rotations as rot
-
-    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
-    out = [rot.quat_rotate(np.broadcast_to(np.asarray(p["quat"], float), (8, 4)), signs * np.asarray(p["half_extents"], float))
-           + np.asarray(p["center"], float) for p in obj.primitives]
-    return np.concatenate(out, 0)
-
-
 def load_interaction_records(clips: Sequence[str]) -> list:
     """``"omomo_demo:<clip>"`` names -> MotionRecords (held-out clips refused)."""
     from padhoi.motion.configuration_motion import MotionSourceConfig
@@ -460,5 +450,5 @@ def load_interaction_records(clips: Sequence[str]) -> list:
     return out
 
 
-__all__ = ["ReferenceMotion", "PlaybackFrames", "record_to_qpos", "smpl22_to_humanoid15", "InteractionReference",
+__all__ = ["ReferenceMotion", "PlaybackFrames", "record_to_qpos", "finite_difference_qvel", "smpl22_to_humanoid15", "InteractionReference",
            "InteractionState", "InteractionClip", "load_interaction_records", "HELD_OUT_CLIPS", "LIFTED_CLEARANCE_M"]

@@ -27,6 +27,17 @@ NUM_BODIES = len(HUMANOID_BODY_NAMES)
 LEFT_HAND_GEOM, RIGHT_HAND_GEOM = "left_hand", "right_hand"
 FOOT_GEOMS = ("left_foot", "right_foot")
 SEAT_PELVIS_CLEARANCE = 0.08  # metres: pelvis origin above the seat surface when sitting
+BOX_CORNER_SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
+"""(8, 3) ±1 signs of a box's corners (multiply by half extents)."""
+DIVERGENCE_WARNINGS = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                                              mujoco.mjtWarning.mjWARN_BADQACC))
+"""MuJoCo warnings raised when it resets diverged data (BADQPOS/BADQVEL/BADQACC)."""
+
+
+def diverged(data: mujoco.MjData) -> bool:
+    """Has MuJoCo reset this data after a diverged step since the last ``mj_resetData``?"""
+    counts = data.warning.number  # one read of all counters (per-item access costs ~1 µs each)
+    return bool(sum(counts[w] for w in DIVERGENCE_WARNINGS) > 0)
 
 # geom classes for contact classification
 GC_BODY, GC_LHAND, GC_RHAND, GC_FOOT, GC_OBJECT, GC_FLOOR = 0, 1, 2, 3, 4, 5
@@ -82,20 +93,20 @@ class SceneObject:
             friction=float(_get(asset, "friction", 0.8) or 0.8),
         )
 
+    def primitive_corners(self) -> np.ndarray:
+        """(P, 8, 3) corners of each box primitive in the object frame."""
+        return np.asarray([quat_rotate(np.broadcast_to(np.asarray(p["quat"], float), (8, 4)),
+                                       BOX_CORNER_SIGNS * np.asarray(p["half_extents"], float)) + np.asarray(p["center"], float)
+                           for p in self.primitives])
+
     def primitive_aabbs(self) -> np.ndarray:
         """(P, 2, 3) [min, max] of each primitive's corners in the object frame."""
-        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
-        out = []
-        for p in self.primitives:
-            corners = signs * np.asarray(p["half_extents"], float)
-            world = quat_rotate(np.broadcast_to(np.asarray(p["quat"], float), (8, 4)), corners) + np.asarray(p["center"])
-            out.append([world.min(0), world.max(0)])
-        return np.asarray(out)
+        corners = self.primitive_corners()
+        return np.stack([corners.min(1), corners.max(1)], 1)
 
     def corners(self) -> np.ndarray:
         """(8, 3) corners of the object-frame bounding box (``±extents/2``)."""
-        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
-        return signs * self.extents / 2
+        return BOX_CORNER_SIGNS * self.extents / 2
 
     def top_height(self) -> float:
         """Height of the highest surface above the object's bottom, metres (climb target)."""
@@ -421,7 +432,7 @@ class Scene:
         z = np.inf
         for g in np.flatnonzero(np.isin(self.geom_class, (GC_BODY, GC_LHAND, GC_RHAND, GC_FOOT))):
             if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
-                corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * m.geom_size[g]
+                corners = BOX_CORNER_SIGNS * m.geom_size[g]
                 zz = (d.geom_xmat[g].reshape(3, 3) @ corners.T)[2] + d.geom_xpos[g, 2]
                 z = min(z, float(zz.min()))
             elif m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE:
@@ -530,5 +541,6 @@ def fallback_objects(task: str, count: int = 8, seed: int = 0) -> list[SceneObje
 
 __all__ = [
     "SceneObject", "box_object", "scene_mjcf", "state_sensor_xml", "SensorLayout", "FALL_BODIES", "compile_scene_model", "Scene", "EpisodeLayout",
-    "sample_layout", "contact_flags", "object_world_corners", "fallback_objects",
+    "sample_layout", "contact_flags", "object_world_corners", "fallback_objects", "BOX_CORNER_SIGNS",
+    "DIVERGENCE_WARNINGS", "diverged",
 ]

@@ -41,7 +41,8 @@ from padhoi.sim.episode import EpisodeRecord
 from padhoi.sim.observations import (
     BatchState, amp_features, amp_obs_dim, humanoid_obs, humanoid_obs_and_amp, humanoid_obs_dim,
 )
-from padhoi.sim.scene import Scene, SceneObject, fallback_objects, sample_layout
+from padhoi.geometry.rotations import heading_angle, quat_rotate, yaw_quat
+from padhoi.sim.scene import DIVERGENCE_WARNINGS, Scene, SceneObject, fallback_objects, sample_layout
 from padhoi.sim.tasks import Task, TaskContext, get_task
 
 ResetStateFn = Callable[[np.random.Generator], Any]
@@ -70,8 +71,7 @@ def _as_scene_objects(objects: Any, task: Task) -> list[SceneObject]:
     return out
 
 
-_BADQPOS, _BADQVEL, _BADQACC = (int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
-                                                   mujoco.mjtWarning.mjWARN_BADQACC))
+_BADQPOS, _BADQVEL, _BADQACC = DIVERGENCE_WARNINGS  # read in the hot path from each env's cached counters
 _DSBL_SENSOR = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 
 class BatchedHOISim:
@@ -88,6 +88,7 @@ class BatchedHOISim:
         if self.task_cfg.task != self.task.name:
             raise ValueError(f"task_config.task={self.task_cfg.task!r} does not match task {self.task.name!r}")
         self.objects = _as_scene_objects(objects, self.task)
+        self._obj_ids = {o.object_id: j for j, o in enumerate(self.objects)}  # object-aware RSI picks by id
         self.n = n_envs
         self.reset_state_fn = reset_state_fn
         self.record_episodes = record_episodes
@@ -169,8 +170,6 @@ class BatchedHOISim:
                 layout = sample_layout(self.task_cfg, obj, ep_rng)
                 qpos, qvel, obj_state = st.qpos, st.qvel, st.object_state()
                 # the object keeps the layout's xy (goal sampled around it); the humanoid is placed around it
-                from padhoi.geometry.rotations import heading_angle, quat_rotate, yaw_quat
-
                 rot = yaw_quat(np.array(layout.humanoid_yaw - float(heading_angle(np.asarray(qpos[3:7], float)))))
                 rel = quat_rotate(rot, np.append(np.asarray(obj_state[0][:2], float) - np.asarray(qpos[:2], float), 0.0))
                 layout.humanoid_xy = layout.object_pos[:2] - rel[:2]
@@ -196,12 +195,9 @@ class BatchedHOISim:
 
     def _object_index(self, object_id: str) -> int:
         """Index of ``object_id`` in ``self.objects`` (object-aware RSI); raises if it is not in the set."""
-        idx = getattr(self, "_obj_ids", None)
-        if idx is None:
-            idx = self._obj_ids = {o.object_id: j for j, o in enumerate(self.objects)}
-        if object_id not in idx:
+        if object_id not in self._obj_ids:
             raise ValueError(f"RSI state needs object {object_id!r}, which is not among this env's objects")
-        return idx[object_id]
+        return self._obj_ids[object_id]
 
     def reset(self) -> np.ndarray:
         for i in range(self.n):
