@@ -115,6 +115,10 @@ ARM_REST_CORRECTION: dict[str, tuple[float, float, float, float]] = {
     **{n: (_S, _S, 0.0, 0.0) for n in ("left_upper_arm", "left_lower_arm", "left_hand")},
     **{n: (_S, -_S, 0.0, 0.0) for n in ("right_upper_arm", "right_lower_arm", "right_hand")},
 }
+_REST_CORRECTION = np.tile([1.0, 0.0, 0.0, 0.0], (len(HUMANOID_BODY_NAMES), 1))  # (15, 4) wxyz, identity off the arms
+for _name, _q in ARM_REST_CORRECTION.items():
+    _REST_CORRECTION[HUMANOID_BODY_NAMES.index(_name)] = _q
+del _name, _q
 HUMANOID_FEATURE_VERSION = 2  # 2: arm rest correction in smpl_to_humanoid_bodies (1 treated both rests as equal)
 
 
@@ -132,13 +136,10 @@ def smpl_to_humanoid_bodies(joints, global_rot):
     if joints.shape[-2:] != (24, 3) or global_rot.shape[-3:] != (22, 3, 3):
         raise ValueError(f"smpl_to_humanoid_bodies: expected (...,24,3) and (...,22,3,3), got {tuple(joints.shape)}, {tuple(global_rot.shape)}")
     quat = rot.matrix_to_quat(global_rot[..., idx, :, :])
-    corr = np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (len(HUMANOID_BODY_NAMES), 1))
-    for name, q in ARM_REST_CORRECTION.items():
-        corr[HUMANOID_BODY_NAMES.index(name)] = q
     if isinstance(quat, torch.Tensor):
-        c = torch.as_tensor(corr, dtype=quat.dtype, device=quat.device).expand(quat.shape)
+        c = torch.as_tensor(_REST_CORRECTION, dtype=quat.dtype, device=quat.device).expand(quat.shape)
     else:
-        c = np.broadcast_to(corr.astype(quat.dtype), quat.shape)
+        c = np.broadcast_to(_REST_CORRECTION.astype(quat.dtype), quat.shape)
     return joints[..., idx, :], rot.quat_mul(quat, c)
 
 
