@@ -79,15 +79,14 @@ def run(
 
     if flow_name not in FLOW_TARGETS:
         _fail(f"unknown flow {flow_name!r}; choose one of {sorted(FLOW_TARGETS)}")
-    from flows.runners import MissingExtraError, make_task_runner
+    from flows.runners import MissingExtraError
 
-    cfg = _load(config, set_)  # validate before any work starts
-    try:
-        make_task_runner(cfg.runner)  # a missing optional extra is a short error, not a traceback
-    except MissingExtraError as exc:
-        _fail(str(exc))
+    _load(config, set_)  # validate before any work starts
     t0 = time.perf_counter()
-    rows = run_flow(flow_name, config, list(set_ or []))
+    try:  # run_flow builds the task runner before any stage runs
+        rows = run_flow(flow_name, config, list(set_ or []))
+    except MissingExtraError as exc:  # a missing optional extra is a short error, not a traceback
+        _fail(str(exc))
     console.print(_stage_table(rows, f"padhoi run {flow_name} --config {config}"))
     console.print(f"total {time.perf_counter() - t0:.1f} s")
 
