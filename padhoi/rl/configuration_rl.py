@@ -31,6 +31,9 @@ class CurriculumStage(StrictConfig):
         None, description="humanoid start distance from the object, metres [min, max]; None = task default"
     )
     face_object_prob: float | None = Field(None, ge=0, le=1, description="probability to start facing the object")
+    max_top_height: float | None = Field(
+        None, gt=0, description="draw only objects whose top is at most this high, metres (climb: low steps first); None = all"
+    )
     terminate_on_success: bool = Field(True, description="end the episode at success (RL only)")
 
     @model_validator(mode="after")

@@ -116,12 +116,15 @@ def stage_task_config(task: str, stage: CurriculumStage, base: TaskConfig | None
         upd["start_distance"] = tuple(stage.start_distance)
     if stage.face_object_prob is not None:
         upd["face_object_prob"] = stage.face_object_prob
+    if stage.max_top_height is not None:
+        upd["max_top_height"] = stage.max_top_height
     return base.model_copy(update=upd)
 
 
 def _best_key(fig: dict[str, Any]) -> tuple[float, ...]:
-    """Order of evaluations for ``best/``: success, then object progress (carry: lifts, two-hand grips), falls, return."""
-    return (fig["success_rate"], fig.get("lift_rate", 0.0), fig.get("hands_on_rate", 0.0), -fig["fall_rate"],
+    """Order of evaluations for ``best/``: success (paper scenes, then the curriculum stage's scenes), then
+    object progress (carry: lifts, two-hand grips), falls, return."""
+    return (fig["success_rate"], fig.get("stage_success_rate", 0.0), fig.get("lift_rate", 0.0), fig.get("hands_on_rate", 0.0), -fig["fall_rate"],
             fig["episode_return"])
 
 
@@ -299,7 +302,7 @@ class ExpertTrainer:
         fig = self.evaluate(n_episodes)
         fig.update(self.train_rsi_figures())
         st = self.stages[self.stage_index]
-        if st.start_distance is not None or st.face_object_prob is not None:
+        if st.start_distance is not None or st.face_object_prob is not None or st.max_top_height is not None:
             tc = stage_task_config(self.task, st).model_copy(update={"rsi_prob": 0.0, "terminate_on_success": False})
             staged = self.evaluate(n_episodes, task_config=tc)
             fig.update({f"stage_{k}": v for k, v in staged.items() if k not in ("samples", "stage")})

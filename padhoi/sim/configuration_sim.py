@@ -94,6 +94,13 @@ class TaskConfig(StrictConfig):
     )
     mass_scale: tuple[float, float] = Field((0.7, 1.3), description="object mass multiplier range [min, max] (×catalog mass)")
     friction_range: tuple[float, float] = Field((0.6, 1.2), description="object sliding friction range [min, max]")
+    start_clearance: float = Field(
+        0.3, ge=0, description="minimum xy gap between the humanoid start and the object's footprint, metres "
+        "(a start inside or against the object is moved outward along its ray from the object centre)"
+    )
+    max_top_height: float | None = Field(
+        None, gt=0, description="curriculum: draw only objects whose top surface is at most this high, metres (None = all)"
+    )
     face_object_prob: float = Field(
         0.0, ge=0, le=1, description="probability that the humanoid starts facing the object (else uniform heading)"
     )

@@ -470,9 +470,22 @@ def contact_flags(data: mujoco.MjData, geom_class: np.ndarray) -> np.ndarray:
     return np.array([left, right, fall])
 
 
+def clear_of_footprint(xy: np.ndarray, half_xy: np.ndarray, yaw: float, clearance: float) -> np.ndarray:
+    """(2,) ``xy`` (object at the origin) moved outward along its ray from the object centre until it lies
+    outside the object's footprint (rectangle of half sizes ``half_xy``, rotated by ``yaw``) grown by
+    ``clearance`` metres on every side, so the humanoid never starts inside or against the object."""
+    r = float(np.hypot(*xy))
+    u = xy / r if r > 1e-9 else np.array([1.0, 0.0])
+    c, s = np.cos(yaw), np.sin(yaw)
+    local = np.abs([c * u[0] + s * u[1], -s * u[0] + c * u[1]])  # ray direction in the object frame
+    exit_r = min((h + clearance) / a for h, a in zip(half_xy, local) if a > 1e-9)
+    return u * exit_r if r < exit_r else np.asarray(xy, float)
+
+
 def sample_layout(task: TaskConfig, obj: SceneObject, rng: np.random.Generator) -> EpisodeLayout:
-    """Paper randomisation (DESIGN.md §7): humanoid ``start_distance`` from the object, carry goal
-    ``goal_distance`` around the box's start; mass × U(mass_scale), friction ~ U(friction_range)."""
+    """Paper randomisation (DESIGN.md §7): humanoid ``start_distance`` from the object centre (at least
+    ``start_clearance`` outside its footprint), carry goal ``goal_distance`` around the box's start;
+    mass × U(mass_scale), friction ~ U(friction_range)."""
     obj_yaw = float(rng.uniform(-np.pi, np.pi))
     obj_pos = np.array([0.0, 0.0, obj.extents[2] / 2])
     r = rng.uniform(*task.start_distance)
@@ -482,6 +495,7 @@ def sample_layout(task: TaskConfig, obj: SceneObject, rng: np.random.Generator) 
         hyaw = float(np.arctan2(-hxy[1], -hxy[0]))
     else:
         hyaw = float(rng.uniform(-np.pi, np.pi))
+    hxy = clear_of_footprint(hxy, obj.extents[:2] / 2, obj_yaw, task.start_clearance)
     q_obj = yaw_quat(np.array(obj_yaw))
     if task.task == "carry":
         rg = rng.uniform(*task.goal_distance)

@@ -89,6 +89,7 @@ class BatchedHOISim:
             raise ValueError(f"task_config.task={self.task_cfg.task!r} does not match task {self.task.name!r}")
         self.objects = _as_scene_objects(objects, self.task)
         self._obj_ids = {o.object_id: j for j, o in enumerate(self.objects)}  # object-aware RSI picks by id
+        self._top_heights = np.array([o.top_height() for o in self.objects])  # (K,) m, height curriculum
         self.n = n_envs
         self.reset_state_fn = reset_state_fn
         self.record_episodes = record_episodes
@@ -155,7 +156,7 @@ class BatchedHOISim:
         rng = self.rngs[i]
         self.episode_seed[i] = int(rng.integers(2**31 - 1))
         ep_rng = np.random.default_rng(self.episode_seed[i])
-        k = int(ep_rng.integers(len(self.objects)))
+        k = self._draw_object(ep_rng)
         scene = self._get_scene(i, k)
         obj = self.objects[k]
         layout = sample_layout(self.task_cfg, obj, ep_rng)
@@ -192,6 +193,18 @@ class BatchedHOISim:
                                  "fixed": self.task.fixed_object, "initial_object_pos": layout.object_pos.tolist(),
                                  "initial_object_yaw": layout.object_yaw}
         self._frames[i] = []
+
+    def _draw_object(self, rng: np.random.Generator) -> int:
+        """Index of this episode's object: uniform over the set, or over those at most
+        ``task_cfg.max_top_height`` high (curriculum)."""
+        limit = self.task_cfg.max_top_height
+        if limit is None:
+            return int(rng.integers(len(self.objects)))
+        allowed = np.flatnonzero(self._top_heights <= limit + 1e-9)
+        if allowed.size == 0:
+            raise ValueError(f"{self.task.name}.max_top_height={limit} m is below every object's top "
+                             f"(lowest {self._top_heights.min():.3f} m): raise it or add lower objects")
+        return int(allowed[rng.integers(allowed.size)])
 
     def _object_index(self, object_id: str) -> int:
         """Index of ``object_id`` in ``self.objects`` (object-aware RSI); raises if it is not in the set."""

@@ -59,6 +59,9 @@ def test_curriculum_helpers():
     tc = stage_task_config("carry", st[0])
     assert tc.start_distance == (0.5, 1.0) and tc.face_object_prob == 1.0 and tc.terminate_on_success
     assert stage_task_config("carry", st[1]).start_distance == (3.0, 4.0)  # paper default kept
+    assert stage_task_config("carry", st[1]).max_top_height is None
+    low = CurriculumStage(name="low", until_samples=5, max_top_height=0.3)
+    assert stage_task_config("climb", low).max_top_height == 0.3
 
 
 def test_config_errors_name_the_field():

@@ -1,4 +1,9 @@
-"""climb: climb onto a platform/table. r = 0.2 speed + 0.5 exp(-10 d²) + 0.3 exp(-50 foot-height err²)."""
+"""climb: climb onto a platform/table. r = 0.2 speed + 0.5 pos + 0.3 exp(-50 foot-height err²).
+
+pos = 0.5 exp(-10 d²) + 0.5 exp(-2 d²) on the 3D pelvis-to-target distance d: TokenHSI's
+``exp(-10 d²)`` alone is ≈ 0.002 with no slope for a humanoid standing at the edge of a 1.5 m
+platform (d ≈ 0.8 m); the wide half keeps a gradient there (as carry's hand term does).
+"""
 
 from __future__ import annotations
 
@@ -26,7 +31,7 @@ class ClimbTask(StaticObjectTask):
         d2 = ((ctx.goal - root) ** 2).sum(-1)
         dxy2 = ((ctx.goal[:, :2] - root[:, :2]) ** 2).sum(-1)
         vel = approach_speed_reward(root[:, :2], state.body_linvel[:, 0, :2], ctx.goal[:, :2])
-        pos = np.exp(-10.0 * d2)
+        pos = 0.5 * np.exp(-10.0 * d2) + 0.5 * np.exp(-2.0 * d2)
         foot = np.where(dxy2 < FOOT_TERM_RADIUS ** 2, np.exp(-50.0 * self._foot_err(state, ctx) ** 2), 0.0)
         return 0.2 * vel + 0.5 * pos + 0.3 * foot, {"vel": vel, "pos": pos, "foot": foot}
 
