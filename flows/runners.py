@@ -5,6 +5,15 @@ Dask: without ``runner.address`` a ``distributed.LocalCluster`` of ``max_workers
 scheduler. Stage parts write into the store's staging folder (``ArtifactStore.staging_dir``: inside
 a local root, else a temp folder of the flow's machine), so remote workers must see the same local
 ``store.root`` and ``store.state_dir`` paths (a shared file system).
+
+Ray: without ``runner.address`` a fresh local Ray instance with ``max_workers`` CPUs starts per flow
+run (``ray.init(address="local")``: never attaches to a Ray cluster that happens to run on the
+machine or is named by ``RAY_ADDRESS``; no dashboard); each Prefect task is one Ray task (1 CPU),
+run by Ray worker *processes*. With an address (``"<head>:6379"``, ``"ray://<head>:10001"``, or
+``"auto"``: the cluster ``ray start`` runs on this machine, an error if none) the flow connects to
+that cluster; its workers need padhoi installed and the same local store paths, as with Dask.
+Workers inherit the environment the driver had when Ray started; the Prefect API URL and settings
+travel with each task (Prefect's serialized context).
 """
 
 from __future__ import annotations
@@ -16,7 +25,7 @@ from prefect.task_runners import ProcessPoolTaskRunner, ThreadPoolTaskRunner
 from padhoi.configuration_pipeline import RunnerConfig
 
 # runner.kind -> (extra in pyproject.toml, the package it installs)
-EXTRAS = {"dask": ("dask", "prefect-dask>=0.3"), "ray": ("ray", "prefect-ray>=0.4")}
+EXTRAS = {"dask": ("dask", "prefect-dask>=0.3"), "ray": ("ray", "prefect-ray>=0.6")}
 
 
 class MissingExtraError(RuntimeError):
@@ -27,6 +36,11 @@ def _missing_extra(kind: str, exc: ImportError) -> MissingExtraError:
     extra, package = EXTRAS[kind]
     return MissingExtraError(f"runner.kind='{kind}' needs the '{extra}' extra ({package}): "
                         f"pip install -e '.[{extra}]' (or pip install '{package}'); import failed: {exc}")
+
+
+def ray_local_init_kwargs(num_cpus: int) -> dict[str, Any]:
+    """``ray.init`` keyword arguments for a fresh local Ray instance of ``num_cpus`` CPUs (no dashboard)."""
+    return {"address": "local", "num_cpus": num_cpus, "include_dashboard": False}
 
 
 def make_task_runner(cfg: RunnerConfig) -> Any:
@@ -48,5 +62,9 @@ def make_task_runner(cfg: RunnerConfig) -> Any:
             from prefect_ray import RayTaskRunner
         except ImportError as exc:
             raise _missing_extra("ray", exc) from exc
-        return RayTaskRunner(address=cfg.address) if cfg.address else RayTaskRunner()
+        if cfg.address == "auto":  # prefect-ray alone would start a local instance when no cluster runs
+            return RayTaskRunner(address="auto", init_kwargs={"address": "auto"})
+        if cfg.address:
+            return RayTaskRunner(address=cfg.address)
+        return RayTaskRunner(init_kwargs=ray_local_init_kwargs(cfg.max_workers))
     raise ValueError(f"runner.kind {cfg.kind!r} is not one of threads, processes, dask, ray")

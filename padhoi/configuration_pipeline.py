@@ -19,8 +19,9 @@ class RunnerConfig(StrictConfig):
     kind: Literal["threads", "processes", "dask", "ray"] = Field(
         "threads", description="Prefect task runner for fanned-out stage parts. dask/ray need the optional extras."
     )
-    max_workers: int = Field(2, ge=1, description="Workers for threads/processes/dask-local runners.")
-    address: str | None = Field(None, description="Existing Dask scheduler or Ray cluster address (None = start a local one).")
+    max_workers: int = Field(2, ge=1, description="Workers for threads/processes/dask-local runners; CPUs of a local Ray instance.")
+    address: str | None = Field(None, description="Existing Dask scheduler (tcp://host:8786) or Ray cluster "
+                                "(ray://host:10001, host:6379, auto) address (None = start a local one).")
 
 
 class ScheduleConfig(StrictConfig):
