@@ -350,7 +350,9 @@ class BatchedHOISim:
             info = infos[i]
             info["terminal_observation"] = obs[i].copy()
             info["terminal_amp_obs"] = amp[i].copy()
-            info["TimeLimit.truncated"] = bool(timeout[i] and not fell[i])
+            # a success stop is a truncation too: PPO bootstraps V(s_T) there, so ending the episode at
+            # success never costs the agent the reward it would have kept collecting (no bonus needed)
+            info["TimeLimit.truncated"] = bool((timeout[i] or success[i]) and not fell[i])
             info["episode"] = {"r": float(self.ep_return[i]), "l": int(self.frame[i]),
                                "success": bool(self.ep_success[i])}
             info["rsi_object"] = float(self.rsi_object[i])

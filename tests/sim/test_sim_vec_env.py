@@ -163,3 +163,22 @@ def test_diverged_physics_ends_the_episode_as_a_failure(sim_cfg, tmp_path):
     write_episodes(tmp_path / "eps", eps)
     mode = next((tmp_path / "eps").glob("chunk_*.npz")).stat().st_mode & 0o777
     assert mode & 0o044, f"episode chunks must be readable by others, got {oct(mode)}"
+
+
+def test_success_stop_is_a_truncation_so_ppo_bootstraps(sim_cfg):
+    """terminate_on_success ends the episode at success as a *truncation*: a terminal there would make
+    success worth less than hovering next to the goal (the agent loses every later reward)."""
+    import mujoco
+
+    tc = default_task_config("climb", terminate_on_success=True)
+    env = make_vec_env("climb", 1, sim=sim_cfg, task_config=tc, seed=0)
+    env.reset()
+    sim = env.sim
+    d = sim.scenes[0].data
+    d.qpos[:3] = sim.goal[0] + np.array([0.0, 0.0, 0.01])  # stand on the platform at the target
+    d.qvel[:] = 0.0
+    mujoco.mj_forward(sim.scenes[0].model, d)
+    sim.state = sim.gather()
+    _, _, done, infos = env.step(np.zeros((1, env.action_space.shape[0]), np.float32))
+    assert done[0] and infos[0]["success"] and not infos[0]["fell"]
+    assert infos[0]["TimeLimit.truncated"] is True and infos[0]["episode"]["success"]
