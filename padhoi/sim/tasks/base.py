@@ -24,15 +24,16 @@ class TaskContext:
     top_height: np.ndarray  # (N,) object top surface height above the floor, m
 
 
-def approach_speed_reward(pos_xy: np.ndarray, vel_xy: np.ndarray, target_xy: np.ndarray) -> np.ndarray:
-    """exp(-2 (1.5 - v·dir)²), 0 when moving away, 1 within ``NEAR_RADIUS`` (TokenHSI)."""
+def approach_speed_reward(pos_xy: np.ndarray, vel_xy: np.ndarray, target_xy: np.ndarray,
+                          near_radius: float = NEAR_RADIUS) -> np.ndarray:
+    """exp(-2 (1.5 - v·dir)²), 0 when moving away, 1 within ``near_radius`` m (TokenHSI: 0.5)."""
     delta = target_xy - pos_xy
     dist = np.linalg.norm(delta, axis=-1)
     direction = delta / np.maximum(dist, 1e-6)[:, None]
     speed = (direction * vel_xy).sum(-1)
     r = np.exp(-2.0 * (TARGET_SPEED - speed) ** 2)
     r = np.where(speed <= 0.0, 0.0, r)
-    return np.where(dist < NEAR_RADIUS, 1.0, r)
+    return np.where(dist < near_radius, 1.0, r)
 
 
 def object_obs(state: BatchState, ctx: TaskContext, with_velocity: bool) -> list[np.ndarray]:

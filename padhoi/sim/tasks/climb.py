@@ -3,6 +3,12 @@
 pos = 0.5 exp(-10 d²) + 0.5 exp(-2 d²) on the 3D pelvis-to-target distance d: TokenHSI's
 ``exp(-10 d²)`` alone is ≈ 0.002 with no slope for a humanoid standing at the edge of a 1.5 m
 platform (d ≈ 0.8 m); the wide half keeps a gradient there (as carry's hand term does).
+
+Two gates close a reward hack the paper's terms leave open at small scale (measured: a policy sat on
+the platform edge with raised feet, pelvis 0.3–0.5 m above the floor, and collected ≈ 0.5 per frame):
+the foot term counts only while the legs are under the pelvis (``upright``: pelvis ≥ 0.6 m above the
+feet for the full term, linear from 0.3 m), and the speed term saturates at 1 near the target only
+once the pelvis is at least ``ON_TOP_PELVIS`` above the top surface (else it pays approach speed).
 """
 
 from __future__ import annotations
@@ -16,6 +22,8 @@ from padhoi.sim.tasks.base import StaticObjectTask, TaskContext, approach_speed_
 ANKLE_HEIGHT = 0.0586  # m, foot body origin above the support surface when standing
 FOOT_TERM_RADIUS = 1.0  # m (xy): foot-height term active this close to the target
 CLIMB_SUCCESS_RADIUS = 0.25  # m, pelvis to standing target (3D)
+UPRIGHT_LEGS = (0.3, 0.6)  # m, pelvis height above the mean foot height: foot term gated from 0 to 1 over this range
+ON_TOP_PELVIS = 0.6  # m, pelvis above the top surface: standing on it (speed term saturates near the target)
 
 
 class ClimbTask(StaticObjectTask):
@@ -30,9 +38,13 @@ class ClimbTask(StaticObjectTask):
         root = state.body_pos[:, 0]
         d2 = ((ctx.goal - root) ** 2).sum(-1)
         dxy2 = ((ctx.goal[:, :2] - root[:, :2]) ** 2).sum(-1)
-        vel = approach_speed_reward(root[:, :2], state.body_linvel[:, 0, :2], ctx.goal[:, :2])
+        on_top = root[:, 2] > ctx.top_height + ON_TOP_PELVIS
+        vel_args = (root[:, :2], state.body_linvel[:, 0, :2], ctx.goal[:, :2])
+        vel = np.where(on_top, approach_speed_reward(*vel_args), approach_speed_reward(*vel_args, near_radius=0.0))
         pos = 0.5 * np.exp(-10.0 * d2) + 0.5 * np.exp(-2.0 * d2)
-        foot = np.where(dxy2 < FOOT_TERM_RADIUS ** 2, np.exp(-50.0 * self._foot_err(state, ctx) ** 2), 0.0)
+        legs = root[:, 2] - state.body_pos[:, list(HUMANOID_FOOT_BODIES), 2].mean(-1)
+        upright = np.clip((legs - UPRIGHT_LEGS[0]) / (UPRIGHT_LEGS[1] - UPRIGHT_LEGS[0]), 0.0, 1.0)
+        foot = np.where(dxy2 < FOOT_TERM_RADIUS ** 2, upright * np.exp(-50.0 * self._foot_err(state, ctx) ** 2), 0.0)
         return 0.2 * vel + 0.5 * pos + 0.3 * foot, {"vel": vel, "pos": pos, "foot": foot}
 
     def success(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
