@@ -6,7 +6,7 @@ Units: samples = environment control steps (30 Hz) summed over all parallel envs
 from __future__ import annotations
 
 import itertools
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import Field, field_validator, model_validator
 
@@ -192,9 +192,29 @@ class RolloutsConfig(StrictConfig):
     min_frames: int = Field(30, ge=1, description="mark episodes shorter than this (frames) as not kept")
     video: bool = Field(True, description="render videos/<task>_success.mp4 (or <task>_best_no_success.mp4 if none succeeded)")
     video_size: tuple[int, int] = Field((240, 320), description="video height, width in pixels")
+    scenes: dict[Task, dict[str, Any]] = Field(
+        default_factory=dict,
+        description="per task, TaskConfig fields that replace the paper's scene randomisation "
+        "(e.g. climb = {start_distance = [0.5, 1.2], max_top_height = 0.3}); empty = paper ranges",
+    )
+
+    @model_validator(mode="after")
+    def _scenes(self) -> RolloutsConfig:
+        for task in self.scenes:
+            try:
+                self.task_config(task)
+            except (ValueError, TypeError) as exc:  # TypeError: a key 'task' (the task is the dict key)
+                raise ValueError(f"rollouts.scenes.{task}: {exc}") from exc
+        return self
 
     def episodes_for(self, task: str) -> int:
         return int(getattr(self, f"{task}_episodes"))
+
+    def task_config(self, task: str) -> Any:
+        """The ``TaskConfig`` this stage rolls ``task`` out under: the paper's, with ``scenes[task]`` applied."""
+        from padhoi.sim.configuration_sim import default_task_config
+
+        return default_task_config(task, **self.scenes.get(task, {}))
 
 
 __all__ = ["TASKS", "CurriculumStage", "ExpertsConfig", "RolloutsConfig", "Task", "TaskTrainConfig"]

@@ -186,7 +186,7 @@ def rollouts_run_part(ctx: StageContext, i: int) -> dict[str, Any]:
     exp_dir = Path(ctx.inputs["experts"]) / task
     policy = ExpertPolicy.load(exp_dir / "policy.pt")
     seed = chunk_seed(cfg.seed, task, k)
-    res = run_expert(policy, task, n, n_envs=cfg.n_envs, sim=_sim(ctx), task_config=default_task_config(task),
+    res = run_expert(policy, task, n, n_envs=cfg.n_envs, sim=_sim(ctx), task_config=cfg.task_config(task),
                      objects=_objects(ctx), seed=seed, deterministic=cfg.deterministic,
                      style_fn=_style_fn(exp_dir / "disc.pt"), record=True, progress=True)
     rows = []
@@ -256,6 +256,7 @@ def run_rollouts(ctx: StageContext) -> dict[str, Any]:
             "frames": int(sum(x["frames"] for x in r)),
             "style_score": float(np.nanmean([x["figures"].get("style_score", np.nan) for x in r]))
             if any("style_score" in x["figures"] for x in r) else None,
+            "scenes": "paper ranges" if task not in cfg.scenes else cfg.task_config(task).model_dump(mode="json"),
         }
         if cfg.video:
             succ = [x for x in r if x["success"]]

@@ -121,3 +121,22 @@ def test_shipped_weights_join_the_experts_key(tmp_path):
     key1 = pipe.plan("experts", {"objects": objects_ref}).key
     (ship / "sit" / "manifest.json").write_text((ship / "sit" / "manifest.json").read_text() + "\n")
     assert pipe.plan("experts", {"objects": objects_ref}).key != key1
+
+
+def test_rollout_scenes_override_the_paper_ranges(tmp_path, shipped):
+    """``rollouts.scenes.<task>`` sets that task's scene randomisation (checked per episode) and is recorded."""
+    ecfg = ExpertsConfig(source="shipped", tasks=("sit",), eval_episodes=1, shipped_dir=str(shipped))
+    _run(EXPERTS_STAGE, ecfg, {}, tmp_path / "experts")
+    rcfg = RolloutsConfig(tasks=("sit",), sit_episodes=3, episodes_per_chunk=3, n_envs=3, video=False,
+                          scenes={"sit": {"start_distance": [2.9, 3.0], "episode_frames": 20}})
+    fig = _run(ROLLOUTS_STAGE, rcfg, {"experts": tmp_path / "experts"}, tmp_path / "rollouts")
+    assert fig["tasks"]["sit"]["scenes"]["start_distance"] == [2.9, 3.0]
+    for ep in read_episodes(tmp_path / "rollouts"):
+        start = ep.body_pos[0, 0, :2] - np.asarray(ep.object_params["initial_object_pos"][:2])
+        assert 2.9 - 1e-6 <= np.linalg.norm(start) <= 3.0 + 0.02  # the pelvis starts where the scene says
+        assert ep.num_frames <= 20
+    assert RolloutsConfig().task_config("sit").start_distance == (1.0, 3.0)  # default: the paper's
+    with pytest.raises(ValueError, match=r"(?s)rollouts\.scenes\.climb.*start_dist"):
+        RolloutsConfig(scenes={"climb": {"start_dist": [0.5, 1.0]}})
+    with pytest.raises(ValueError, match=r"rollouts\.scenes\.sit"):
+        RolloutsConfig(scenes={"sit": {"task": "climb"}})
