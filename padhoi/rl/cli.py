@@ -23,11 +23,14 @@ def train(
     seed: int = 0,
     threads: int = typer.Option(1, help="torch threads"),
     config_json: str = typer.Option("", help="TaskTrainConfig as JSON (default: the pydantic defaults)"),
+    objects: str = typer.Option("", help="objects artifact folder (default: the built-in fallback objects)"),
+    init_from: str = typer.Option("", help="fresh runs only: start from this checkpoint folder of another task "
+                                  "with the same observation layout (e.g. .padhoi/training/sit/latest for climb)"),
 ) -> None:
     """Train (resuming) each task's expert; GPU: ``--device cuda --n-envs 512``."""
     from padhoi.rl.train import main
 
-    main(task, samples, chunk_samples, checkpoint_dir, device, n_envs, seed, threads, config_json)
+    main(task, samples, chunk_samples, checkpoint_dir, device, n_envs, seed, threads, config_json, objects, init_from)
 
 
 def _evaluate_folder(folder: Path, task: str, episodes: int, seed: int, n_envs: int) -> dict:

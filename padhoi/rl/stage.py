@@ -140,6 +140,7 @@ def write_manifest(src: Path, dst: Path, task: str, command: str, extra: dict[st
         "episode_return": ev.get("episode_return"), "eval_episodes": ev.get("episodes"),
         "curriculum_stage": state.get("stage_name"), "config": state.get("config"), "reference": state.get("reference"),
         "train_wall_s": state.get("wall_s"), "date": datetime.now(UTC).isoformat(timespec="seconds"),
+        "warm_start": state.get("warm_start"),  # {from, task, samples} when the run started from another task's weights
         "command": command, **(extra or {}),
     }
     (dst / "manifest.json").write_text(json.dumps(manifest, indent=1))

@@ -166,7 +166,7 @@ class ExpertTrainer:
 
     def __init__(self, task: str, cfg: TaskTrainConfig, checkpoint_dir: str | Path, sim: SimConfig | None = None,
                  objects: Any = None, device: str = "cpu", seed: int = 0, reference: Reference | None = None,
-                 n_envs: int | None = None, verbose: int = 0) -> None:
+                 n_envs: int | None = None, verbose: int = 0, init_from: str | Path | None = None) -> None:
         self.task, self.cfg, self.sim = task, cfg, sim or SimConfig()
         self.dir = Path(checkpoint_dir) / task
         self.dir.mkdir(parents=True, exist_ok=True)
@@ -211,11 +211,14 @@ class ExpertTrainer:
                                "activation_fn": nn.ReLU, "log_std_init": cfg.log_std_init},
             )
             self.resumed = False
+        self.warm_start: dict[str, Any] | None = state.get("warm_start")
         self.amp = AMPTrainer(self.reference.transitions, cfg.disc_hidden, cfg.disc_objective, cfg.disc_lr,
                               cfg.grad_penalty, cfg.logit_reg, cfg.style_reward_clip, cfg.replay_size, cfg.disc_batch,
                               self.device, seed)
         if (latest / "amp.pt").exists():
             self.amp.load_state_dict(torch.load(latest / "amp.pt", map_location=self.device, weights_only=False))
+        elif init_from is not None:
+            self._warm_start(Path(init_from))
         st = self.stages[self.stage_index]
         self.weights = RewardWeights(st.w_goal, st.w_style, cfg.power_coef)
         self.amp_callback = AMPRewardCallback(self.amp, self.weights, cfg.disc_updates)
@@ -224,6 +227,29 @@ class ExpertTrainer:
         self.last_checkpoint = samples
         self.last_eval = int(self.evals[-1]["samples"]) if self.evals else samples
         self.wall_s = float(state.get("wall_s", 0.0))
+
+    def _warm_start(self, src: Path) -> None:
+        """Start a fresh run from another checkpoint folder (e.g. the sit expert's ``latest`` for climb: same
+        observation layout, so its walking transfers): policy/value weights, observation normalisation and the
+        discriminator are copied; samples, curriculum and evaluations start at 0. Shapes must match."""
+        if not (src / "ppo.zip").exists():
+            raise FileNotFoundError(f"init_from={src}: no ppo.zip there (give a checkpoint folder: <dir>/<task>/latest or best)")
+        other = PPO.load(str(src / "ppo.zip"), device=self.device)
+        mine = (self.model.observation_space.shape, self.model.action_space.shape)
+        theirs = (other.observation_space.shape, other.action_space.shape)
+        if mine != theirs:
+            raise ValueError(f"init_from={src}: observation/action shapes {theirs} differ from {self.task}'s {mine}; "
+                             "warm starts need the same task observation layout (sit <-> climb)")
+        self.model.policy.load_state_dict(other.policy.state_dict())
+        with open(src / "vecnormalize.pkl", "rb") as fh:
+            import pickle
+
+            norm = pickle.load(fh)
+        self.venv.obs_rms = norm.obs_rms
+        if (src / "amp.pt").exists():
+            self.amp.load_state_dict(torch.load(src / "amp.pt", map_location=self.device, weights_only=False))
+        src_state = json.loads((src / "state.json").read_text()) if (src / "state.json").exists() else {}
+        self.warm_start = {"from": str(src), "task": src_state.get("task"), "samples": src_state.get("samples")}
 
     # ------------------------------------------------------------------ state
     def _read_state(self) -> dict[str, Any]:
@@ -260,6 +286,7 @@ class ExpertTrainer:
             "config": self.cfg.model_dump(mode="json"), "reference": self.reference.source,
             "disc_updates": self.amp.updates, "device": self.device, "n_envs": self.n_envs,
             "wall_s": self.wall_s, "saved_at": datetime.now(UTC).isoformat(timespec="seconds"),
+            "warm_start": self.warm_start,
             **(extra or {}),
         }
         (tmp / "state.json").write_text(json.dumps(state, indent=1))
@@ -364,6 +391,7 @@ def main(
     threads: int = 1,
     config_json: str = "",
     objects: str = "",
+    init_from: str = "",
 ) -> None:
     """Train each ``--task`` to ``--samples`` total samples; with ``--chunk-samples`` rotate tasks in chunks."""
     torch.set_num_threads(threads)
@@ -377,7 +405,7 @@ def main(
             if goal[t] >= samples:
                 continue
             tr = ExpertTrainer(t, cfg, checkpoint_dir, device=device, seed=seed, n_envs=n_envs or None,
-                               objects=objects or None)
+                               objects=objects or None, init_from=init_from or None)
             target = max(target, min(samples, tr.samples + step))
             out = tr.train(target)
             goal[t] = tr.samples

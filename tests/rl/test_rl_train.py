@@ -52,6 +52,33 @@ def test_training_resumes_from_checkpoint(tmp_path, reference):
     assert pol.act(np.zeros((3, pol.obs_dim), np.float32)).shape == (3, 32)
 
 
+def test_warm_start_copies_another_tasks_policy_then_resumes_itself(tmp_path, reference):
+    """``init_from`` (fresh runs only): climb starts from sit's weights, normalisation and discriminator."""
+    import torch
+
+    cfg = _tiny_cfg()
+    src = ExpertTrainer("sit", cfg, tmp_path / "a", reference=reference)
+    src.train(64)
+    src.close()
+    warm = ExpertTrainer("climb", cfg, tmp_path / "b", reference=reference, init_from=tmp_path / "a" / "sit" / "latest")
+    assert not warm.resumed and warm.samples == 0 and warm.stage_index == 0
+    for (name, a), b in zip(src.model.policy.state_dict().items(), warm.model.policy.state_dict().values()):
+        assert torch.equal(a, b), name
+    np.testing.assert_array_equal(warm.venv.obs_rms.mean, src.venv.obs_rms.mean)
+    assert warm.amp.updates == src.amp.updates
+    warm.train(64)
+    warm.close()
+    state = json.loads((tmp_path / "b" / "climb" / "latest" / "state.json").read_text())
+    assert state["warm_start"] == {"from": str(tmp_path / "a" / "sit" / "latest"), "task": "sit", "samples": 64}
+    again = ExpertTrainer("climb", cfg, tmp_path / "b", reference=reference, init_from=tmp_path / "a" / "sit" / "latest")
+    assert again.resumed and again.samples == 64 and again.warm_start["task"] == "sit"  # resume wins over init_from
+    again.close()
+    with pytest.raises(ValueError, match="observation/action shapes"):
+        ExpertTrainer("carry", cfg, tmp_path / "c", reference=reference, init_from=tmp_path / "a" / "sit" / "latest")
+    with pytest.raises(FileNotFoundError, match="init_from"):
+        ExpertTrainer("climb", cfg, tmp_path / "d", reference=reference, init_from=tmp_path / "nowhere")
+
+
 def test_curriculum_helpers():
     st = (CurriculumStage(name="a", until_samples=10, start_distance=(0.5, 1.0), face_object_prob=1.0),
           CurriculumStage(name="b", until_samples=20))
