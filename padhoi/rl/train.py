@@ -18,6 +18,7 @@ total; ``--device cuda --n-envs 256`` is the GPU path (same code).
 from __future__ import annotations
 
 import json
+import pickle
 import shutil
 import signal
 import threading
@@ -242,10 +243,7 @@ class ExpertTrainer:
                              "warm starts need the same task observation layout (sit <-> climb)")
         self.model.policy.load_state_dict(other.policy.state_dict())
         with open(src / "vecnormalize.pkl", "rb") as fh:
-            import pickle
-
-            norm = pickle.load(fh)
-        self.venv.obs_rms = norm.obs_rms
+            self.venv.obs_rms = pickle.load(fh).obs_rms  # VecNormalize pickles without its env
         if (src / "amp.pt").exists():
             self.amp.load_state_dict(torch.load(src / "amp.pt", map_location=self.device, weights_only=False))
         src_state = json.loads((src / "state.json").read_text()) if (src / "state.json").exists() else {}

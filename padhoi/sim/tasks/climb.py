@@ -30,9 +30,13 @@ class ClimbTask(StaticObjectTask):
     name = "climb"
     text = "A person climbs onto a platform."
 
+    @staticmethod
+    def _feet_z(state: BatchState) -> np.ndarray:
+        """(N,) mean height of the two foot bodies, m."""
+        return state.body_pos[:, list(HUMANOID_FOOT_BODIES), 2].mean(-1)
+
     def _foot_err(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
-        feet_z = state.body_pos[:, list(HUMANOID_FOOT_BODIES), 2].mean(-1)
-        return feet_z - (ctx.top_height + ANKLE_HEIGHT)
+        return self._feet_z(state) - (ctx.top_height + ANKLE_HEIGHT)
 
     def reward(self, state: BatchState, ctx: TaskContext) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         root = state.body_pos[:, 0]
@@ -42,7 +46,7 @@ class ClimbTask(StaticObjectTask):
         vel_args = (root[:, :2], state.body_linvel[:, 0, :2], ctx.goal[:, :2])
         vel = np.where(on_top, approach_speed_reward(*vel_args), approach_speed_reward(*vel_args, near_radius=0.0))
         pos = 0.5 * np.exp(-10.0 * d2) + 0.5 * np.exp(-2.0 * d2)
-        legs = root[:, 2] - state.body_pos[:, list(HUMANOID_FOOT_BODIES), 2].mean(-1)
+        legs = root[:, 2] - self._feet_z(state)
         upright = np.clip((legs - UPRIGHT_LEGS[0]) / (UPRIGHT_LEGS[1] - UPRIGHT_LEGS[0]), 0.0, 1.0)
         foot = np.where(dxy2 < FOOT_TERM_RADIUS ** 2, upright * np.exp(-50.0 * self._foot_err(state, ctx) ** 2), 0.0)
         return 0.2 * vel + 0.5 * pos + 0.3 * foot, {"vel": vel, "pos": pos, "foot": foot}
