@@ -10,6 +10,10 @@ import torch
 import trimesh
 
 from padhoi.body.smplx_backend import NATIVE_FROM_CANONICAL
+from padhoi.objects.sdf import BoxUnionSDF
+from padhoi.retarget.body_utils import identity_pose
+
+PALM_Z = 0.435  # m, the left palm (bottom face of the synthetic hand box) at root_trans 0, T-pose
 
 # canonical T-pose joints (Z-up, facing +X, left +Y), metres
 _BODY_JOINTS = np.array([
@@ -114,3 +118,17 @@ def synthetic_motion(frames: int = 60, seed: int = 0) -> tuple[np.ndarray, np.nd
     root = axis_angle_to_matrix(np.stack([0.05 * np.sin(2 * t), 0.05 * np.cos(t), yaw], -1))
     pelvis = np.stack([0.5 * t, 0.1 * np.sin(t), 0.93 + 0.02 * np.sin(4 * t)], -1)
     return pelvis, root, local
+
+
+def palm_box_scene(body, frames: int, gap: float, half_extents: tuple[float, float, float], centre_y: float):
+    """T-pose ``frames`` (pelvis fixed) over a box whose top lies ``gap`` m under the left palm, centred at
+    ``(0, centre_y)``; contact on every frame, left hand only.
+    Returns ``(pelvis (T,3), root, local, betas, sdf, contacts (T,2))`` as ``refine_motion`` takes them."""
+    root, local = identity_pose(frames)
+    b = torch.zeros(body.num_betas)
+    pelvis = body.forward(torch.zeros(1, 3), root[:1], local[:1], b).joints[0, 0].expand(frames, 3).clone()
+    half = np.array([half_extents])
+    sdf = BoxUnionSDF(np.array([[0.0, centre_y, PALM_Z - gap - half[0, 2]]]), half, np.eye(3)[None])
+    contacts = np.zeros((frames, 2), bool)
+    contacts[:, 0] = True
+    return pelvis, root, local, b, sdf, contacts

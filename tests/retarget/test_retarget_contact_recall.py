@@ -8,12 +8,12 @@ curled fingers satisfy the strict band while the hand joint (what §8's 0.05 m r
 import numpy as np
 import pytest
 import torch
+from retarget_fixtures import palm_box_scene
 
 from padhoi.body.constants import L_HAND
-from padhoi.objects.sdf import BoxUnionSDF
 from padhoi.retarget import refine as R
 from padhoi.retarget.arm_pose import REFINED_JOINTS
-from padhoi.retarget.body_utils import hand_vertex_ids, identity_pose
+from padhoi.retarget.body_utils import hand_vertex_ids
 from padhoi.retarget.configuration_retarget import RefineConfig
 
 T = 12
@@ -21,16 +21,8 @@ GAP = 0.05  # the left palm (bottom face of the hand box, z = 0.435 at root_tran
 
 
 def _scene(body):
-    """T-pose frames (pelvis fixed) and a small box 5 cm under the left palm; contact on every frame, left hand only."""
-    root, local = identity_pose(T)
-    b = torch.zeros(body.num_betas)
-    pelvis = body.forward(torch.zeros(1, 3), root[:1], local[:1], b).joints[0, 0].expand(T, 3).clone()
-    top = 0.435 - GAP
-    half = np.array([[0.06, 0.05, 0.08]])
-    sdf = BoxUnionSDF(np.array([[0.0, 0.80, top - half[0, 2]]]), half, np.eye(3)[None])
-    contacts = np.zeros((T, 2), bool)
-    contacts[:, 0] = True
-    return pelvis, root, local, b, sdf, contacts
+    """A small box 5 cm under the left palm; contact on every frame, left hand only."""
+    return palm_box_scene(body, T, GAP, (0.06, 0.05, 0.08), 0.80)
 
 
 def _run(body, **overrides):

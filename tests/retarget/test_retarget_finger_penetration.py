@@ -8,14 +8,14 @@ with fingers curled 3.5 cm below the joint that drives them ~1.5 cm into the box
 import numpy as np
 import pytest
 import torch
-from retarget_fixtures import build_synthetic_smplh
+from retarget_fixtures import build_synthetic_smplh, palm_box_scene
 
 from padhoi.body.constants import L_HAND
 from padhoi.body.smplx_backend import SmplxBody
 from padhoi.objects.sdf import BoxUnionSDF
 from padhoi.retarget import refine as R
 from padhoi.retarget.arm_pose import REFINED_JOINTS
-from padhoi.retarget.body_utils import hand_vertex_ids, identity_pose
+from padhoi.retarget.body_utils import hand_vertex_ids
 from padhoi.retarget.configuration_retarget import RefineConfig
 
 T = 10
@@ -29,15 +29,8 @@ def curled_body() -> SmplxBody:
 
 
 def _scene(body):
-    root, local = identity_pose(T)
-    b = torch.zeros(body.num_betas)
-    pelvis = body.forward(torch.zeros(1, 3), root[:1], local[:1], b).joints[0, 0].expand(T, 3).clone()
-    top = 0.435 - GAP
-    half = np.array([[0.06, 0.10, 0.08]])  # under the whole hand (y 0.72..0.92), clear of the forearm (ends at y 0.70)
-    sdf = BoxUnionSDF(np.array([[0.0, 0.82, top - half[0, 2]]]), half, np.eye(3)[None])
-    contacts = np.zeros((T, 2), bool)
-    contacts[:, 0] = True
-    return pelvis, root, local, b, sdf, contacts
+    # under the whole hand (y 0.72..0.92), clear of the forearm (ends at y 0.70)
+    return palm_box_scene(body, T, GAP, (0.06, 0.10, 0.08), 0.82)
 
 
 def _refine(body, **overrides):
