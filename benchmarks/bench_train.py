@@ -26,70 +26,21 @@ from padhoi.rl.train import ExpertTrainer, Reference
 from padhoi.sim.configuration_sim import SimConfig
 from padhoi.sim.vec_env import make_vec_env
 
+def _config(hidden: tuple[int, int], n_envs: int, n_steps: int, batch_size: int, n_epochs: int) -> dict:
+    """One benchmarked setting: the same MLP sizes for policy, value and discriminator."""
+    return {"policy_hidden": hidden, "value_hidden": hidden, "disc_hidden": hidden, "n_envs": n_envs,
+            "n_steps": n_steps, "batch_size": batch_size, "n_epochs": n_epochs}
+
+
+# name -> (hidden, n_envs, n_steps, batch_size, n_epochs)
 CONFIGS: dict[str, dict] = {
-    "amp_1024x512_b512": {
-        "policy_hidden": (1024, 512),
-        "value_hidden": (1024, 512),
-        "disc_hidden": (1024, 512),
-        "n_envs": 32,
-        "n_steps": 32,
-        "batch_size": 512,
-        "n_epochs": 4,
-    },
-    "mid_256x128_b512": {
-        "policy_hidden": (256, 128),
-        "value_hidden": (256, 128),
-        "disc_hidden": (256, 128),
-        "n_envs": 32,
-        "n_steps": 32,
-        "batch_size": 512,
-        "n_epochs": 4,
-    },
-    "mid_256x128_b2048_e2": {
-        "policy_hidden": (256, 128),
-        "value_hidden": (256, 128),
-        "disc_hidden": (256, 128),
-        "n_envs": 64,
-        "n_steps": 32,
-        "batch_size": 2048,
-        "n_epochs": 2,
-    },
-    "chosen_128x64_b1024_e4": {
-        "policy_hidden": (128, 64),
-        "value_hidden": (128, 64),
-        "disc_hidden": (128, 64),
-        "n_envs": 64,
-        "n_steps": 32,
-        "batch_size": 1024,
-        "n_epochs": 4,
-    },
-    "small_128x64_e128_b2048_e2": {
-        "policy_hidden": (128, 64),
-        "value_hidden": (128, 64),
-        "disc_hidden": (128, 64),
-        "n_envs": 128,
-        "n_steps": 32,
-        "batch_size": 2048,
-        "n_epochs": 2,
-    },
-    "small_128x64_b4096_e2_s64": {
-        "policy_hidden": (128, 64),
-        "value_hidden": (128, 64),
-        "disc_hidden": (128, 64),
-        "n_envs": 64,
-        "n_steps": 64,
-        "batch_size": 4096,
-        "n_epochs": 2,
-    },
-    "small_128x64_b2048_e2": {
-        "policy_hidden": (128, 64),
-        "value_hidden": (128, 64),
-        "disc_hidden": (128, 64),
-        "n_envs": 64,
-        "n_steps": 32,
-        "batch_size": 2048,
-        "n_epochs": 2,
-    },
+    "amp_1024x512_b512": _config((1024, 512), 32, 32, 512, 4),
+    "mid_256x128_b512": _config((256, 128), 32, 32, 512, 4),
+    "mid_256x128_b2048_e2": _config((256, 128), 64, 32, 2048, 2),
+    "chosen_128x64_b1024_e4": _config((128, 64), 64, 32, 1024, 4),
+    "small_128x64_e128_b2048_e2": _config((128, 64), 128, 32, 2048, 2),
+    "small_128x64_b4096_e2_s64": _config((128, 64), 64, 64, 4096, 2),
+    "small_128x64_b2048_e2": _config((128, 64), 64, 32, 2048, 2),
 }
 
 
