@@ -17,7 +17,7 @@ import numpy as np
 
 from padhoi.body.constants import HUMANOID_FOOT_BODIES
 from padhoi.sim.observations import BatchState
-from padhoi.sim.tasks.base import StaticObjectTask, TaskContext, approach_speed_reward
+from padhoi.sim.tasks.base import NEAR_RADIUS, StaticObjectTask, TaskContext, approach_speed_reward
 
 ANKLE_HEIGHT = 0.0586  # m, foot body origin above the support surface when standing
 FOOT_TERM_RADIUS = 1.0  # m (xy): foot-height term active this close to the target
@@ -35,22 +35,25 @@ class ClimbTask(StaticObjectTask):
         """(N,) mean height of the two foot bodies, m."""
         return state.body_pos[:, list(HUMANOID_FOOT_BODIES), 2].mean(-1)
 
-    def _foot_err(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
-        return self._feet_z(state) - (ctx.top_height + ANKLE_HEIGHT)
+    @staticmethod
+    def _foot_err(feet_z: np.ndarray, ctx: TaskContext) -> np.ndarray:
+        """(N,) mean foot height minus its standing height on the top surface, m."""
+        return feet_z - (ctx.top_height + ANKLE_HEIGHT)
 
     def reward(self, state: BatchState, ctx: TaskContext) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         root = state.body_pos[:, 0]
         d2 = ((ctx.goal - root) ** 2).sum(-1)
         dxy2 = ((ctx.goal[:, :2] - root[:, :2]) ** 2).sum(-1)
         on_top = root[:, 2] > ctx.top_height + ON_TOP_PELVIS
-        vel_args = (root[:, :2], state.body_linvel[:, 0, :2], ctx.goal[:, :2])
-        vel = np.where(on_top, approach_speed_reward(*vel_args), approach_speed_reward(*vel_args, near_radius=0.0))
+        speed = approach_speed_reward(root[:, :2], state.body_linvel[:, 0, :2], ctx.goal[:, :2], near_radius=0.0)
+        vel = np.where(on_top & (dxy2 < NEAR_RADIUS ** 2), 1.0, speed)  # saturates near the target only on top
         pos = 0.5 * np.exp(-10.0 * d2) + 0.5 * np.exp(-2.0 * d2)
-        legs = root[:, 2] - self._feet_z(state)
-        upright = np.clip((legs - UPRIGHT_LEGS[0]) / (UPRIGHT_LEGS[1] - UPRIGHT_LEGS[0]), 0.0, 1.0)
-        foot = np.where(dxy2 < FOOT_TERM_RADIUS ** 2, upright * np.exp(-50.0 * self._foot_err(state, ctx) ** 2), 0.0)
+        feet_z = self._feet_z(state)
+        # legs under the pelvis: pelvis height above the feet, gated over UPRIGHT_LEGS
+        upright = np.clip((root[:, 2] - feet_z - UPRIGHT_LEGS[0]) / (UPRIGHT_LEGS[1] - UPRIGHT_LEGS[0]), 0.0, 1.0)
+        foot = np.where(dxy2 < FOOT_TERM_RADIUS ** 2, upright * np.exp(-50.0 * self._foot_err(feet_z, ctx) ** 2), 0.0)
         return 0.2 * vel + 0.5 * pos + 0.3 * foot, {"vel": vel, "pos": pos, "foot": foot}
 
     def success(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
         d2 = ((ctx.goal - state.body_pos[:, 0]) ** 2).sum(-1)
-        return (d2 < CLIMB_SUCCESS_RADIUS ** 2) & (self._foot_err(state, ctx) > -0.05)
+        return (d2 < CLIMB_SUCCESS_RADIUS ** 2) & (self._foot_err(self._feet_z(state), ctx) > -0.05)
