@@ -36,6 +36,11 @@ class CurriculumStage(StrictConfig):
     )
     terminate_on_success: bool = Field(True, description="end the episode at success (RL only)")
 
+    def scene_overrides(self) -> dict[str, Any]:
+        """The task-scene fields this stage sets (``TaskConfig`` names; the ones left None keep the task default)."""
+        return {f: getattr(self, f) for f in ("start_distance", "face_object_prob", "max_top_height")
+                if getattr(self, f) is not None}
+
     @model_validator(mode="after")
     def _weights(self) -> CurriculumStage:
         if self.w_goal + self.w_style <= 0:

@@ -112,21 +112,16 @@ def stage_at(stages: Sequence[CurriculumStage], samples: int) -> int:
 
 def stage_task_config(task: str, stage: CurriculumStage, base: TaskConfig | None = None) -> TaskConfig:
     base = base or default_task_config(task)
-    upd: dict[str, Any] = {"rsi_prob": stage.rsi_prob, "terminate_on_success": stage.terminate_on_success}
-    if stage.start_distance is not None:
-        upd["start_distance"] = tuple(stage.start_distance)
-    if stage.face_object_prob is not None:
-        upd["face_object_prob"] = stage.face_object_prob
-    if stage.max_top_height is not None:
-        upd["max_top_height"] = stage.max_top_height
+    upd: dict[str, Any] = {"rsi_prob": stage.rsi_prob, "terminate_on_success": stage.terminate_on_success,
+                           **stage.scene_overrides()}
     return base.model_copy(update=upd)
 
 
 def _best_key(fig: dict[str, Any]) -> tuple[float, ...]:
     """Order of evaluations for ``best/``: success (paper scenes, then the curriculum stage's scenes), then
     object progress (carry: lifts, two-hand grips), falls, return."""
-    return (fig["success_rate"], fig.get("stage_success_rate", 0.0), fig.get("lift_rate", 0.0), fig.get("hands_on_rate", 0.0), -fig["fall_rate"],
-            fig["episode_return"])
+    return (fig["success_rate"], fig.get("stage_success_rate", 0.0), fig.get("lift_rate", 0.0),
+            fig.get("hands_on_rate", 0.0), -fig["fall_rate"], fig["episode_return"])
 
 
 # --------------------------------------------------------------------------- trainer
@@ -218,7 +213,7 @@ class ExpertTrainer:
                               self.device, seed)
         if (latest / "amp.pt").exists():
             self.amp.load_state_dict(torch.load(latest / "amp.pt", map_location=self.device, weights_only=False))
-        elif init_from is not None:
+        if init_from is not None and not self.resumed:  # a run that has its own checkpoint resumes it instead
             self._warm_start(Path(init_from))
         st = self.stages[self.stage_index]
         self.weights = RewardWeights(st.w_goal, st.w_style, cfg.power_coef)
@@ -327,7 +322,7 @@ class ExpertTrainer:
         fig = self.evaluate(n_episodes)
         fig.update(self.train_rsi_figures())
         st = self.stages[self.stage_index]
-        if st.start_distance is not None or st.face_object_prob is not None or st.max_top_height is not None:
+        if st.scene_overrides():
             tc = stage_task_config(self.task, st).model_copy(update={"rsi_prob": 0.0, "terminate_on_success": False})
             staged = self.evaluate(n_episodes, task_config=tc)
             fig.update({f"stage_{k}": v for k, v in staged.items() if k not in ("samples", "stage")})
