@@ -34,19 +34,28 @@ class CurriculumStage(StrictConfig):
     max_top_height: float | None = Field(
         None, gt=0, description="draw only objects whose top is at most this high, metres (climb: low steps first); None = all"
     )
+    goal_distance: tuple[float, float] | None = Field(
+        None, description="carry: goal distance from the box's start, metres [min, max] (near goals first); None = task default"
+    )
     terminate_on_success: bool = Field(True, description="end the episode at success (RL only)")
+    terminate_on_drop: bool | None = Field(
+        None, description="carry: end the episode as a failure when a lifted box is back on the floor away from the goal"
+    )
 
     def scene_overrides(self) -> dict[str, Any]:
         """The task-scene fields this stage sets (``TaskConfig`` names; the ones left None keep the task default)."""
-        return {f: getattr(self, f) for f in ("start_distance", "face_object_prob", "max_top_height")
+        return {f: getattr(self, f) for f in ("start_distance", "goal_distance", "face_object_prob", "max_top_height",
+                                               "terminate_on_drop")
                 if getattr(self, f) is not None}
 
     @model_validator(mode="after")
     def _weights(self) -> CurriculumStage:
         if self.w_goal + self.w_style <= 0:
             raise ValueError(f"curriculum stage {self.name!r}: w_goal + w_style must be > 0")
-        if self.start_distance is not None and not 0 <= self.start_distance[0] <= self.start_distance[1]:
-            raise ValueError(f"curriculum stage {self.name!r}: start_distance must satisfy 0 <= min <= max")
+        for f in ("start_distance", "goal_distance"):
+            r = getattr(self, f)
+            if r is not None and not 0 <= r[0] <= r[1]:
+                raise ValueError(f"curriculum stage {self.name!r}: {f}={r} must satisfy 0 <= min <= max")
         return self
 
 
@@ -115,6 +124,10 @@ class TaskTrainConfig(StrictConfig):
     )
     rsi_clip_frac: float = Field(
         1.0, ge=0, le=1, description="fraction of RSI resets drawn from rsi_clips (the rest from reference_clips)"
+    )
+    rsi_held_frac: float = Field(
+        0.0, ge=0, le=1, description="fraction of object-aware RSI resets drawn from the clips' held-and-lifted frames only "
+                                     "(carry: start with the box in the hands; the rest from any valid frame)"
     )
     replay_size: int = Field(200_000, ge=1, description="policy-transition replay for the discriminator, transitions")
     total_samples: int = Field(20_000_000, ge=1, description="training budget, samples (resuming counts what was seen)")

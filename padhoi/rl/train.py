@@ -62,10 +62,12 @@ class Reference:
 
 
 def load_reference(sim: SimConfig, clips: Sequence[str] | None = None, rsi_clips: Sequence[str] = (),
-                   rsi_clip_frac: float = 1.0, objects: Any = None, task: str = "carry") -> Reference:
+                   rsi_clip_frac: float = 1.0, objects: Any = None, task: str = "carry",
+                   rsi_held_frac: float = 0.0) -> Reference:
     """Clips played back in the simulator (``padhoi.sim.reference``): DeepMimic names and
     ``omomo_demo:<clip>`` real mocap for AMP; ``rsi_clips`` (human-object mocap) add object-aware RSI
-    states (fraction ``rsi_clip_frac`` of RSI resets). ``objects`` as for ``make_vec_env``."""
+    states (fraction ``rsi_clip_frac`` of RSI resets; of those, ``rsi_held_frac`` from held-and-lifted
+    frames only). ``objects`` as for ``make_vec_env``."""
     from padhoi.sim.reference import InteractionReference, ReferenceMotion, load_interaction_records
 
     names = list(clips) if clips else []
@@ -93,12 +95,12 @@ def load_reference(sim: SimConfig, clips: Sequence[str] | None = None, rsi_clips
 
         def sample(rng: np.random.Generator) -> Any:
             if base is None or rng.random() < rsi_clip_frac:
-                return inter.sample_state(rng)
+                return inter.sample_state(rng, held_only=bool(rsi_held_frac) and rng.random() < rsi_held_frac)
             return base(rng)
 
     return Reference(pairs.reshape(len(pairs), -1), sample,
                      source=f"padhoi.sim.reference DeepMimic {deepmimic or ('all clips' if not names else [])} + mocap "
-                            f"{mocap} (AMP), object-aware RSI {list(rsi_clips)} (frac {rsi_clip_frac})")
+                            f"{mocap} (AMP), object-aware RSI {list(rsi_clips)} (frac {rsi_clip_frac}, held {rsi_held_frac})")
 
 
 # --------------------------------------------------------------------------- curriculum
@@ -170,7 +172,7 @@ class ExpertTrainer:
         self.objects, self.seed = objects, seed
         self.stages = cfg.stages(task)
         self.reference = reference if reference is not None else load_reference(
-            self.sim, cfg.reference_clips, cfg.rsi_clips, cfg.rsi_clip_frac, objects, task)
+            self.sim, cfg.reference_clips, cfg.rsi_clips, cfg.rsi_clip_frac, objects, task, cfg.rsi_held_frac)
         self.n_envs = n_envs or cfg.n_envs
         from padhoi.sim.vec_env import make_vec_env
 
@@ -323,7 +325,8 @@ class ExpertTrainer:
         fig.update(self.train_rsi_figures())
         st = self.stages[self.stage_index]
         if st.scene_overrides():
-            tc = stage_task_config(self.task, st).model_copy(update={"rsi_prob": 0.0, "terminate_on_success": False})
+            tc = stage_task_config(self.task, st).model_copy(update={"rsi_prob": 0.0, "terminate_on_success": False,
+                                                                          "terminate_on_drop": False})
             staged = self.evaluate(n_episodes, task_config=tc)
             fig.update({f"stage_{k}": v for k, v in staged.items() if k not in ("samples", "stage")})
         self.evals.append(fig)

@@ -105,6 +105,9 @@ class TaskConfig(StrictConfig):
         0.0, ge=0, le=1, description="probability that the humanoid starts facing the object (else uniform heading)"
     )
     terminate_on_success: bool = Field(False, description="end the episode early on success (RL); data keeps fixed lengths")
+    terminate_on_drop: bool = Field(
+        False, description="carry (RL): end the episode as a failure once a lifted box is back on the floor away from the goal"
+    )
     fall_grace_frames: int = Field(5, ge=0, description="frames after reset during which floor contacts do not count as a fall")
     fall_height: float = Field(0.35, ge=0, description="fall when the head is below this height, metres")
     power_coef: float = Field(0.0005, ge=0, description="reward penalty per watt of actuator power Σ|τ·q̇| (TokenHSI)")

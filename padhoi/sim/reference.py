@@ -276,6 +276,7 @@ class InteractionReference:
         self.motion.clips = [self.motion._replay(pb) for pb in self.motion.clips]
         self.motion._amp = [self.motion.amp_features(i) for i in range(len(self.motion.clips))]
         self._valid = [np.flatnonzero(c.valid) for c in self.clips]
+        self._held = [np.flatnonzero(c.valid & c.lifted & c.contacts.all(1)) for c in self.clips]
         if not any(len(v) for v in self._valid):
             raise RuntimeError("InteractionReference: no clip frame passed the physics check")
 
@@ -411,11 +412,13 @@ class InteractionReference:
         """(M, 2, amp_dim) consecutive AMP feature pairs of the clips' humanoid motion."""
         return self.motion.amp_transitions()
 
-    def sample_state(self, rng: np.random.Generator) -> InteractionState:
-        """Random valid clip frame (clips weighted by valid frames), humanoid root xy moved to 0."""
-        w = np.array([len(v) for v in self._valid], float)
+    def sample_state(self, rng: np.random.Generator, held_only: bool = False) -> InteractionState:
+        """Random valid clip frame (clips weighted by valid frames), humanoid root xy moved to 0;
+        ``held_only``: among the frames where both hands hold the lifted object (all valid frames if none)."""
+        pools = self._held if held_only and any(len(v) for v in self._held) else self._valid
+        w = np.array([len(v) for v in pools], float)
         c = int(rng.choice(len(self.clips), p=w / w.sum()))
-        k = int(self._valid[c][int(rng.integers(len(self._valid[c])))])
+        k = int(pools[c][int(rng.integers(len(pools[c])))])
         return self.state_at(c, k)
 
     def state_at(self, clip: int, frame: int) -> InteractionState:

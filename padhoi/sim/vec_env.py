@@ -99,6 +99,7 @@ class BatchedHOISim:
         self.obj_index = np.zeros(n_envs, int)
         self.rsi_object = np.zeros(n_envs, bool)  # episode started from an object-aware RSI state
         self.rsi_lift_frames = np.zeros(n_envs, int)  # frames with the object lifted (_LIFTED_M)
+        self.obj_was_lifted = np.zeros(n_envs, bool)  # the object was off the floor earlier in this episode (drops)
         self.seed(seed)
         probe = self._get_scene(0, 0)
         if probe.sensors is None:
@@ -187,6 +188,7 @@ class BatchedHOISim:
         self.top_height[i] = obj.top_height()
         self.frame[i] = 0
         self.rsi_lift_frames[i] = 0
+        self.obj_was_lifted[i] = False
         self.ep_return[i] = 0.0
         self.ep_success[i] = False
         self.object_params[i] = {**obj.params(), "mass_kg": layout.mass_kg, "friction": layout.friction,
@@ -332,7 +334,11 @@ class BatchedHOISim:
         unstable = self._unstable.copy()  # diverged physics ends the episode as a failure (a "fall")
         fell = ((state.floor_contact & (self.frame > self.task_cfg.fall_grace_frames)) | head_low | unstable)
         timeout = self.frame >= self.task_cfg.episode_frames
+        dropped = self.task.dropped(state, ctx, self.obj_was_lifted)
+        self.obj_was_lifted |= self.task.object_lifted(state, ctx)
         done = fell | timeout
+        if self.task_cfg.terminate_on_drop:
+            done |= dropped
         if self.task_cfg.terminate_on_success:
             done |= success
         self.ep_return += reward
@@ -341,9 +347,11 @@ class BatchedHOISim:
         # per-env infos from whole-batch conversions (rows of private copies: no per-element numpy calls)
         amp_rows, contact_rows = list(amp.copy()), list(state.contacts.copy())
         infos: list[dict[str, Any]] = [
-            {"amp_obs": a_i, "unstable": u, "task_reward": r, "power": p, "success": s_i, "fell": f, "contacts": c}
-            for a_i, u, r, p, s_i, f, c in zip(amp_rows, unstable.tolist(), task_r.astype(float).tolist(),
-                                                state.power.tolist(), success.astype(bool).tolist(), fell.tolist(), contact_rows)
+            {"amp_obs": a_i, "unstable": u, "task_reward": r, "power": p, "success": s_i, "fell": f, "dropped": dr,
+             "contacts": c}
+            for a_i, u, r, p, s_i, f, dr, c in zip(amp_rows, unstable.tolist(), task_r.astype(float).tolist(),
+                                                    state.power.tolist(), success.astype(bool).tolist(), fell.tolist(),
+                                                    dropped.tolist(), contact_rows)
         ]
         done_idx = np.flatnonzero(done)
         for i in done_idx.tolist():
@@ -352,7 +360,9 @@ class BatchedHOISim:
             info["terminal_amp_obs"] = amp[i].copy()
             # a success stop is a truncation too: PPO bootstraps V(s_T) there, so ending the episode at
             # success never costs the agent the reward it would have kept collecting (no bonus needed)
-            info["TimeLimit.truncated"] = bool((timeout[i] or success[i]) and not fell[i])
+            # a drop (terminate_on_drop) is a failure like a fall: terminal, no bootstrap
+            info["TimeLimit.truncated"] = bool((timeout[i] or success[i]) and not fell[i]
+                                               and not (dropped[i] and self.task_cfg.terminate_on_drop))
             info["episode"] = {"r": float(self.ep_return[i]), "l": int(self.frame[i]),
                                "success": bool(self.ep_success[i])}
             info["rsi_object"] = float(self.rsi_object[i])

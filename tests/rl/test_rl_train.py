@@ -89,6 +89,12 @@ def test_curriculum_helpers():
     assert stage_task_config("carry", st[1]).max_top_height is None
     low = CurriculumStage(name="low", until_samples=5, max_top_height=0.3)
     assert stage_task_config("climb", low).max_top_height == 0.3
+    hold = CurriculumStage(name="hold", until_samples=5, goal_distance=(0.4, 0.8), terminate_on_drop=True)
+    tc = stage_task_config("carry", hold)
+    assert tc.goal_distance == (0.4, 0.8) and tc.terminate_on_drop
+    assert stage_task_config("carry", st[1]).goal_distance == (1.5, 3.0) and not stage_task_config("carry", st[1]).terminate_on_drop
+    with pytest.raises(ValueError, match="goal_distance"):
+        CurriculumStage(name="bad", until_samples=5, goal_distance=(1.0, 0.5))
 
 
 def test_config_errors_name_the_field():

@@ -129,3 +129,16 @@ def test_hand_term_has_a_slope_for_a_standing_humanoid():
     _, far = _reward(root, box, hands=faces + 0.9 * up)
     _, nearer = _reward(root, box, hands=faces + 0.8 * up)
     assert nearer["hands"] - far["hands"] > 0.04  # 0.053 here; exp(-5 d²) alone: 0.023
+
+
+def test_a_once_lifted_box_back_on_the_floor_away_from_the_goal_is_a_drop():
+    task = get_task("carry")
+    resting, lifted = _state((0, 0, 0.9), (0.5, 0, REST_Z)), _state((0, 0, 0.9), (0.5, 0, REST_Z + 0.1))
+    at_goal = _state((0, 0, 0.9), (2.0, 0.1, REST_Z))  # the goal is at x = 2 m
+    yes, no = np.ones(1, bool), np.zeros(1, bool)
+    assert task.object_lifted(lifted, _ctx(1))[0] and not task.object_lifted(resting, _ctx(1))[0]
+    assert task.dropped(resting, _ctx(1), yes)[0]  # was lifted, now resting 1.5 m from the goal
+    assert not task.dropped(resting, _ctx(1), no)[0]  # never lifted: the box simply waits to be picked up
+    assert not task.dropped(lifted, _ctx(1), yes)[0]  # still in the air
+    assert not task.dropped(at_goal, _ctx(1), yes)[0]  # put down at the goal: that is the task, not a drop
+    assert not get_task("sit").dropped(resting, _ctx(1), yes)[0]  # fixed-object tasks never drop

@@ -181,3 +181,31 @@ def test_load_reference_adds_mocap_amp_transitions_and_object_rsi(largebox):
     assert 0.35 < np.mean(kinds) < 0.65  # rsi_clip_frac 0.5
     yaw = rot.heading_angle(both.sample_state(np.random.default_rng(1))[0][3:7]) if not kinds[0] else 0.0
     assert np.isfinite(yaw)
+
+
+def test_held_only_rsi_starts_with_the_box_in_both_hands_and_a_drop_ends_the_episode(iref, largebox):
+    """``held_only`` draws only held-and-lifted frames; with ``terminate_on_drop`` the zero-action humanoid
+    (no squeeze) lets the box fall and the episode ends as a failure (terminal, not a truncation)."""
+    from padhoi.sim.vec_env import BatchedHOISim
+
+    c = iref.clips[0]
+    held = set(np.flatnonzero(c.valid & c.lifted & c.contacts.all(1)).tolist())
+    assert held and len(held) < c.valid.sum()
+    rng = np.random.default_rng(0)
+    assert all(iref.sample_state(rng, held_only=True).frame in held for _ in range(40))
+    assert not all(iref.sample_state(rng).frame in held for _ in range(40))
+    tc = default_task_config("carry").model_copy(update={"rsi_prob": 1.0, "episode_frames": 120, "terminate_on_drop": True,
+                                                         "goal_distance": (2.0, 2.5)})
+    env = BatchedHOISim("carry", 2, [largebox], SimConfig(num_threads=1, physics_backend="serial"), tc, seed=0,
+                        reset_state_fn=lambda r: iref.sample_state(r, held_only=True))
+    env.reset()
+    ended = None
+    for t in range(120):
+        _, _, done, infos = env.step(np.zeros((2, env.num_actions)))
+        if done.any():
+            ended = (t, infos[int(np.flatnonzero(done)[0])])
+            break
+    assert ended is not None and ended[0] < 119
+    info = ended[1]
+    assert info["dropped"] and not info["fell"]  # measured: the box is on the floor after 11 frames, upright humanoid
+    assert info["TimeLimit.truncated"] is False

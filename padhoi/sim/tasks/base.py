@@ -75,6 +75,15 @@ class Task(ABC):
     def success(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
         """(N,) bool success at this frame."""
 
+    def object_lifted(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
+        """(N,) bool: the (movable) object is off the floor this frame; never for fixed-object tasks."""
+        return np.zeros(len(state.obj_pos), bool)
+
+    def dropped(self, state: BatchState, ctx: TaskContext, was_lifted: np.ndarray) -> np.ndarray:
+        """(N,) bool: an object that was lifted earlier in the episode (``was_lifted``) is back on the floor
+        away from the goal, i.e. the task failed (``TaskConfig.terminate_on_drop``); never for fixed objects."""
+        return np.zeros(len(state.obj_pos), bool)
+
 
 class StaticObjectTask(Task):
     """Tasks on a fixed object (sit, climb): the object's pose/size and the pelvis goal as task obs."""

@@ -38,6 +38,7 @@ HAND_FACE_OFFSET = 0.045  # m: hand body origin (wrist) outside the face = palm 
 GOAL_RADIUS = 0.2  # m (xy): success radius
 PUT_DOWN_RADIUS = 0.3  # m (xy): put-down term active within this distance of the goal
 REST_TOLERANCE = 0.05  # m: box counts as put down when its centre is within this of the goal height
+DROPPED_CLEARANCE = 0.01  # m: a once-lifted box whose lowest corner is this close to the floor is back down
 LEFT_HAND, RIGHT_HAND = HUMANOID_BODY_INDEX["left_hand"], HUMANOID_BODY_INDEX["right_hand"]
 
 
@@ -105,6 +106,16 @@ class CarryTask(Task):
                  "carry_pos": carry_pos, "carry_vel": carry_vel, "put_down": put_down}
         total = sum(CARRY_WEIGHTS[k] * v for k, v in terms.items())
         return total, terms
+
+    def object_lifted(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
+        return box_bottom_clearance(state.obj_pos, state.obj_quat, ctx.corners) > LIFTED_CLEARANCE
+
+    def dropped(self, state: BatchState, ctx: TaskContext, was_lifted: np.ndarray) -> np.ndarray:
+        """Once lifted, the box's lowest corner is back within ``DROPPED_CLEARANCE`` of the floor (dropped,
+        or tipped onto an edge) more than ``PUT_DOWN_RADIUS`` (xy) from the goal."""
+        down = box_bottom_clearance(state.obj_pos, state.obj_quat, ctx.corners) < DROPPED_CLEARANCE
+        away = ((ctx.goal[:, :2] - state.obj_pos[:, :2]) ** 2).sum(-1) >= PUT_DOWN_RADIUS ** 2
+        return was_lifted & down & away
 
     def success(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
         d_bg2 = ((ctx.goal[:, :2] - state.obj_pos[:, :2]) ** 2).sum(-1)
