@@ -24,3 +24,16 @@ def prefect_harness():
 
     with prefect_test_harness(server_startup_timeout=180):
         yield
+
+
+@pytest.fixture(scope="session")
+def omomo_largebox():
+    """The OMOMO large box (from the installed holosoma_retargeting) as a simulator object, small BPS/SDF grids."""
+    pytest.importorskip("holosoma_retargeting")
+    from padhoi.objects.bps import make_bps_basis
+    from padhoi.objects.library import asset_from_mesh, omomo_largebox_path
+    from padhoi.sim.scene import SceneObject
+
+    asset = asset_from_mesh(omomo_largebox_path(), make_bps_basis(64, 1.0, 0), object_id="omomo_largebox", family="box",
+                            split="seen", density_kg_m3=100.0, friction=0.9, grid_resolution=16, bps_samples=500)
+    return SceneObject.from_asset(asset)

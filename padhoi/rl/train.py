@@ -54,11 +54,13 @@ def _request_stop(signum: int, frame: Any) -> None:  # SIGTERM/SIGINT: finish th
 # --------------------------------------------------------------------------- reference motion
 @dataclass
 class Reference:
-    """AMP reference transitions ``(M, 2F)`` and an optional RSI sampler ``fn(rng) -> (qpos, qvel)``."""
+    """AMP reference transitions ``(M, 2F)``, an optional RSI sampler ``fn(rng) -> (qpos, qvel)`` (or an
+    ``InteractionState``), and, with object-aware RSI, a sampler of held-and-lifted clip frames only (hold evaluation)."""
 
     transitions: np.ndarray
     sample_state: Any = None
     source: str = ""
+    sample_held_state: Any = None
 
 
 def load_reference(sim: SimConfig, clips: Sequence[str] | None = None, rsi_clips: Sequence[str] = (),
@@ -98,9 +100,11 @@ def load_reference(sim: SimConfig, clips: Sequence[str] | None = None, rsi_clips
                 return inter.sample_state(rng, held_only=bool(rsi_held_frac) and rng.random() < rsi_held_frac)
             return base(rng)
 
+    held = (lambda rng: inter.sample_state(rng, held_only=True)) if rsi_clips else None
     return Reference(pairs.reshape(len(pairs), -1), sample,
                      source=f"padhoi.sim.reference DeepMimic {deepmimic or ('all clips' if not names else [])} + mocap "
-                            f"{mocap} (AMP), object-aware RSI {list(rsi_clips)} (frac {rsi_clip_frac}, held {rsi_held_frac})")
+                            f"{mocap} (AMP), object-aware RSI {list(rsi_clips)} (frac {rsi_clip_frac}, held {rsi_held_frac})",
+                     sample_held_state=held)
 
 
 # --------------------------------------------------------------------------- curriculum
@@ -121,9 +125,10 @@ def stage_task_config(task: str, stage: CurriculumStage, base: TaskConfig | None
 
 def _best_key(fig: dict[str, Any]) -> tuple[float, ...]:
     """Order of evaluations for ``best/``: success (paper scenes, then the curriculum stage's scenes), then
-    object progress (carry: lifts, two-hand grips), falls, return."""
+    object progress (carry: lifts, two-hand grips, then success and frames held from held RSI starts), falls, return."""
     return (fig["success_rate"], fig.get("stage_success_rate", 0.0), fig.get("lift_rate", 0.0),
-            fig.get("hands_on_rate", 0.0), -fig["fall_rate"], fig["episode_return"])
+            fig.get("hands_on_rate", 0.0), fig.get("hold_success_rate", 0.0), fig.get("hold_episode_length", 0.0),
+            -fig["fall_rate"], fig["episode_return"])
 
 
 # --------------------------------------------------------------------------- trainer
@@ -303,19 +308,22 @@ class ExpertTrainer:
 
     def train_rsi_figures(self) -> dict[str, float]:
         """Recent training episodes (SB3's last 100): ``train_rsi_object_frac`` = fraction started from
-        object-aware RSI; ``train_rsi_lift_frac`` = mean fraction of those episodes' frames with the object lifted."""
+        object-aware RSI; ``train_rsi_lift_frac`` = mean fraction of those episodes' frames with the object lifted;
+        ``train_rsi_episode_length`` = their mean length, frames (with ``terminate_on_drop``: frames until the drop)."""
         buf = list(getattr(self.model, "ep_info_buffer", None) or [])
         rsi = [e for e in buf if e.get("rsi_object", 0.0) > 0.5]
         out = {"train_rsi_object_frac": float(len(rsi) / len(buf)) if buf else 0.0}
         if rsi:
             out["train_rsi_lift_frac"] = float(np.mean([e["rsi_lift_frac"] for e in rsi]))
+            out["train_rsi_episode_length"] = float(np.mean([e["l"] for e in rsi]))
         return out
 
-    def evaluate(self, n_episodes: int, seed: int = 10_000, task_config: TaskConfig | None = None) -> dict[str, Any]:
+    def evaluate(self, n_episodes: int, seed: int = 10_000, task_config: TaskConfig | None = None,
+                 reset_state_fn: Any = None) -> dict[str, Any]:
         """Deterministic expert on the paper's scene ranges (full episodes); figures incl. style score."""
         res = run_expert(self.expert(), self.task, n_episodes, n_envs=min(16, n_episodes), sim=self.sim,
                          task_config=task_config or default_task_config(self.task), objects=self.objects, seed=seed,
-                         style_fn=self.amp.style_reward)
+                         style_fn=self.amp.style_reward, reset_state_fn=reset_state_fn)
         return {"samples": self.samples, "stage": self.stages[self.stage_index].name, **res.figures()}
 
     def evaluate_and_keep_best(self, n_episodes: int) -> dict[str, Any]:
@@ -329,6 +337,12 @@ class ExpertTrainer:
                                                                           "terminate_on_drop": False})
             staged = self.evaluate(n_episodes, task_config=tc)
             fig.update({f"stage_{k}": v for k, v in staged.items() if k not in ("samples", "stage")})
+        if self.cfg.rsi_held_frac > 0 and self.reference.sample_held_state is not None:
+            # hold: every episode starts with the box held and lifted (clip frame), stage scene, ends at a drop
+            tc = stage_task_config(self.task, st).model_copy(update={"rsi_prob": 1.0, "terminate_on_success": False,
+                                                                          "terminate_on_drop": True})
+            held = self.evaluate(n_episodes, task_config=tc, reset_state_fn=self.reference.sample_held_state)
+            fig.update({f"hold_{k}": held[k] for k in ("success_rate", "fall_rate", "episode_length")})
         self.evals.append(fig)
         self.last_eval = self.samples
         if self.best is None or _best_key(fig) > _best_key(self.best):

@@ -133,3 +133,23 @@ def test_exported_expert_matches_sb3_policy(tmp_path, reference):
     got = tr.expert().act(obs, deterministic=True)
     tr.close()
     np.testing.assert_allclose(got, np.clip(want, -1, 1), atol=1e-5)
+
+
+def test_carry_with_held_rsi_reports_hold_figures(tmp_path, omomo_largebox):
+    """rsi_held_frac > 0: every evaluation adds the hold figures (episodes from held-and-lifted clip frames,
+    ended by a drop), and the held sampler only returns frames where both hands hold the lifted box."""
+    from padhoi.rl.train import load_reference
+    from padhoi.sim.configuration_sim import SimConfig
+
+    box = omomo_largebox
+    clip = "omomo_demo:sub3_largebox_003"
+    ref = load_reference(SimConfig(num_threads=1), ("walk",), (clip,), 1.0, [box], "carry", rsi_held_frac=0.5)
+    st = ref.sample_held_state(np.random.default_rng(0))
+    assert st.lifted and st.contacts.all()
+    cfg = _tiny_cfg(rsi_clips=(clip,), rsi_held_frac=0.5)
+    tr = ExpertTrainer("carry", cfg, tmp_path, reference=ref, objects=[box])
+    fig = tr.evaluate_and_keep_best(2)
+    tr.close()
+    assert 1 <= fig["hold_episode_length"] < 300  # an untrained policy lets the box drop: the episode ends early
+    assert 0.0 <= fig["hold_success_rate"] <= 1.0
+    assert "train_rsi_object_frac" in fig

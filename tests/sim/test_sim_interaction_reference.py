@@ -14,13 +14,8 @@ CLIP = "omomo_demo:sub3_largebox_003"
 
 
 @pytest.fixture(scope="module")
-def largebox() -> SceneObject:
-    from padhoi.objects.bps import make_bps_basis
-    from padhoi.objects.library import asset_from_mesh, omomo_largebox_path
-
-    asset = asset_from_mesh(omomo_largebox_path(), make_bps_basis(64, 1.0, 0), object_id="omomo_largebox", family="box",
-                            split="seen", density_kg_m3=100.0, friction=0.9, grid_resolution=16, bps_samples=500)
-    return SceneObject.from_asset(asset)
+def largebox(omomo_largebox) -> SceneObject:
+    return omomo_largebox
 
 
 @pytest.fixture(scope="module")
