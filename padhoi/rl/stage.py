@@ -194,7 +194,8 @@ def rollouts_run_part(ctx: StageContext, i: int) -> dict[str, Any]:
     prefix = f"{task}_{k:04d}"
     for j, (rec, st) in enumerate(zip(res.records, res.episodes)):
         reasons = keep_reasons(cfg, rec.success, rec.fell, rec.num_frames)
-        rec.figures.update({"kept": float(not reasons), "return": st.ret})
+        rec.figures.update({"kept": float(not reasons), "return": st.ret, "hands_on_frames": float(st.hands_on_frames),
+                            **({} if math.isnan(st.lift) else {"max_lift_m": st.lift})})
         rows.append({"chunk": f"chunk_{prefix}_00000.npz", "position": j, "task": task, "chunk_index": k,
                      "object_id": rec.object_id, "seed": rec.seed, "success": rec.success, "fell": rec.fell,
                      "frames": rec.num_frames, "kept": not reasons, "reasons": reasons,

@@ -66,6 +66,7 @@ def test_experts_shipped_then_rollouts(tmp_path, shipped):
         assert e.task == "sit" and e.actions.shape[1] == 32
         assert r["kept"] == (not e.fell) and e.figures["kept"] == float(not e.fell)  # marked, not deleted
         assert r["success"] == e.success
+        assert 0 <= e.figures["hands_on_frames"] <= e.num_frames and "max_lift_m" not in e.figures  # the chair is fixed
     v = fig["tasks"]["sit"]["video"]
     assert v["renderer"] in ("egl", "osmesa", "matplotlib") and (out / v["file"]).stat().st_size > 0
     assert fig["tasks"]["sit"]["episodes"] == 5
