@@ -33,17 +33,35 @@ def train(
     main(task, samples, chunk_samples, checkpoint_dir, device, n_envs, seed, threads, config_json, objects, init_from)
 
 
-def _evaluate_folder(folder: Path, task: str, episodes: int, seed: int, n_envs: int) -> dict:
+def _evaluate_folder(folder: Path, task: str, episodes: int, seed: int, n_envs: int, objects: str = "",
+                     scene: str = "", held_starts: str = "") -> dict:
+    """Deterministic figures of the expert in ``folder``: paper ranges, or ``scene`` (TaskConfig overrides as JSON);
+    ``objects`` = an objects artifact folder (default: the fallback set); ``held_starts`` = an ``omomo_demo:<clip>``
+    whose held-and-lifted frames start every episode (carry), which then ends at a drop."""
     from padhoi.rl.amp import load_discriminator
     from padhoi.rl.evaluate import run_expert
     from padhoi.rl.policy import ExpertPolicy
-    from padhoi.sim.configuration_sim import default_task_config
+    from padhoi.sim.configuration_sim import SimConfig, default_task_config
 
     policy = ExpertPolicy.load(folder / "policy.pt")
     disc = folder / "disc.pt"
     style = load_discriminator(disc).style_reward if disc.exists() else None
-    res = run_expert(policy, task, episodes, n_envs=n_envs, task_config=default_task_config(task), seed=seed,
-                     style_fn=style, progress=True)
+    try:
+        overrides = json.loads(scene) if scene else {}
+    except json.JSONDecodeError as exc:
+        raise typer.BadParameter(f"--scene must be a JSON object of TaskConfig fields, e.g. '{{\"max_top_height\": 0.3}}' ({exc})")
+    if not isinstance(overrides, dict):
+        raise typer.BadParameter("--scene must be a JSON object of TaskConfig fields")
+    reset_fn = None
+    if held_starts:
+        from padhoi.rl.train import load_reference
+
+        ref = load_reference(SimConfig(), (), (held_starts,), 1.0, objects or None, task, rsi_held_frac=1.0)
+        reset_fn = ref.sample_held_state
+        overrides = {"rsi_prob": 1.0, "terminate_on_drop": True, **overrides}
+    tc = default_task_config(task, **overrides)
+    res = run_expert(policy, task, episodes, n_envs=n_envs, task_config=tc, objects=objects or None, seed=seed,
+                     style_fn=style, progress=True, reset_state_fn=reset_fn)
     return res.figures()
 
 
@@ -55,13 +73,20 @@ def evaluate(
     episodes: int = 20,
     seed: int = 12345,
     n_envs: int = 10,
+    objects: str = typer.Option("", help="objects artifact folder (default: the built-in fallback objects)"),
+    scene: str = typer.Option("", help="TaskConfig overrides as JSON, e.g. '{\"start_distance\": [0.3, 1.0], "
+                                       "\"max_top_height\": 0.26}' (default: the paper's ranges)"),
+    held_starts: str = typer.Option("", help="carry: start every episode from this clip's held-and-lifted frames "
+                                             "(omomo_demo:<clip>; the objects must hold its box); a drop ends it"),
 ) -> None:
-    """Success rate, falls, return and style score of an expert on the paper's scene ranges."""
+    """Success rate, falls, return and style score of an expert (deterministic; paper scene ranges by default)."""
     import torch
 
     torch.set_num_threads(1)
     f = Path(folder) if folder else Path(checkpoint_dir) / task / "best"
-    typer.echo(json.dumps({"task": task, "folder": str(f), **_evaluate_folder(f, task, episodes, seed, n_envs)}, indent=1))
+    fig = _evaluate_folder(f, task, episodes, seed, n_envs, objects, scene, held_starts)
+    typer.echo(json.dumps({"task": task, "folder": str(f), "objects": objects or "fallback", "scene": scene or "paper ranges",
+                           "held_starts": held_starts or None, **fig}, indent=1))
 
 
 @app.command()

@@ -124,6 +124,18 @@ def test_ship_command_writes_manifest(tmp_path, reference):
     assert man["config"]["n_envs"] == 2 and "ship" in man["command"]
     assert (tmp_path / "assets" / "climb" / "policy.pt").exists() and (tmp_path / "assets" / "climb" / "disc.pt").exists()
 
+    # evaluate on another scene distribution (TaskConfig overrides), recorded in the output; bad JSON is refused
+    folder = str(tmp_path / "assets" / "climb")
+    res = CliRunner().invoke(app, ["evaluate", "--task", "climb", "--folder", folder, "--episodes", "2", "--n-envs", "2",
+                                   "--scene", '{"start_distance": [0.3, 0.6], "episode_frames": 5}'])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.output[res.output.index("{"):])
+    assert out["episodes"] == 2 and out["episode_length"] <= 5 and "start_distance" in out["scene"]
+    bad = CliRunner().invoke(app, ["evaluate", "--task", "climb", "--folder", folder, "--scene", "[1, 2]"])
+    assert bad.exit_code != 0 and "--scene" in bad.output
+    unknown = CliRunner().invoke(app, ["evaluate", "--task", "climb", "--folder", folder, "--scene", '{"start_dist": [1, 2]}'])
+    assert unknown.exit_code != 0 and "start_dist" in str(unknown.exception or unknown.output)
+
 
 def test_exported_expert_matches_sb3_policy(tmp_path, reference):
     tr = ExpertTrainer("carry", _tiny_cfg(), tmp_path, reference=reference)
