@@ -142,3 +142,11 @@ def test_a_once_lifted_box_back_on_the_floor_away_from_the_goal_is_a_drop():
     assert not task.dropped(lifted, _ctx(1), yes)[0]  # still in the air
     assert not task.dropped(at_goal, _ctx(1), yes)[0]  # put down at the goal: that is the task, not a drop
     assert not get_task("sit").dropped(resting, _ctx(1), yes)[0]  # fixed-object tasks never drop
+
+
+def test_a_held_box_far_from_the_goal_is_pulled_towards_it():
+    """Goal at x = 2 m; a lifted box 1.5 m away earns noticeably more carry reward 0.3 m closer."""
+    z = REST_Z + LIFT_CLEARANCE
+    _, far = _reward((0.1, 0.0, 0.9), (0.5, 0.0, z))
+    _, nearer = _reward((0.4, 0.0, 0.9), (0.8, 0.0, z))
+    assert nearer["carry_pos"] - far["carry_pos"] > 0.05

@@ -12,7 +12,9 @@ saturate at 1 once a later stage is reached, so progress never lowers the reward
 * lift: the box's **bottom clearance** (lowest bbox corner above the floor) / 0.2 m, clipped to
   [0, 1]: 0 at rest, linear in height, 1 at ``h/2 + 0.2`` m for an upright box; tipping the box onto
   an edge does not count (its lowest corner stays on the floor).
-* carry (box → goal, only while lifted): ``exp(-10 d²)`` on the xy distance and the approach speed.
+* carry (box → goal, only while lifted): ``0.5 exp(-10 d²) + 0.5 exp(-d²)`` on the xy distance (TokenHSI's
+  ``exp(-10 d²)`` alone is ≈ 0.03 with no slope for a box held 0.6 m from the goal, ≈ 0 beyond 1 m: a held box
+  had no pull towards a goal 1.5–3 m away) and the approach speed.
 * put down (box within 0.3 m of the goal in xy): ``1 − lift``, i.e. 1 once the box rests again.
 """
 
@@ -98,7 +100,7 @@ class CarryTask(Task):
         grip = np.where(placed, 1.0, grip)
         # lift, carry, put down
         lift_r = np.where(at_goal, 1.0, lift_r)
-        carry_pos = np.where(done_stage, np.exp(-10.0 * d_bg2), 0.0)
+        carry_pos = np.where(done_stage, 0.5 * np.exp(-10.0 * d_bg2) + 0.5 * np.exp(-d_bg2), 0.0)
         carry_vel = approach_speed_reward(box[:, :2], state.obj_linvel[:, :2], ctx.goal[:, :2])
         carry_vel = np.where(done_stage, carry_vel, 0.0)
         put_down = np.where(at_goal, 1.0 - np.clip(clearance / LIFT_CLEARANCE, 0.0, 1.0), 0.0)
