@@ -40,6 +40,7 @@ class EpisodeStats:
     style: float  # mean r_S over the episode's transitions (nan without a discriminator)
     lift: float = float("nan")  # max rise of the object centre above its start height, m (nan: fixed object)
     hands_on_frames: int = 0  # frames with both hands in contact with the object
+    success_at_end: bool = False  # success holds on the episode's last frame (not only a pass through the goal)
 
 
 @dataclass
@@ -58,6 +59,7 @@ class EvalResult:
         return {
             "episodes": len(e),
             "success_rate": float(np.mean([x.success for x in e])),
+            "success_at_end_rate": float(np.mean([x.success_at_end for x in e])),
             "fall_rate": float(np.mean([x.fell for x in e])),
             "episode_return": float(np.mean([x.ret for x in e])),
             "episode_length": float(np.mean([x.length for x in e])),
@@ -129,7 +131,8 @@ def run_expert(policy: ExpertPolicy | Callable[[np.ndarray], np.ndarray], task: 
                     kept[(i, k)] = EpisodeStats(
                         env=i, index=k, success=bool(ep["success"]), fell=bool(infos[i]["fell"]), ret=float(ep["r"]),
                         length=int(ep["l"]), style=float(style_sum[i] / max(style_n[i], 1)) if style_fn else float("nan"),
-                        lift=float(max_rise[i]) if free_object else float("nan"), hands_on_frames=int(both_on[i]))
+                        lift=float(max_rise[i]) if free_object else float("nan"), hands_on_frames=int(both_on[i]),
+                        success_at_end=bool(ep.get("success_at_end", False)))
                     if record and i in by_env:
                         rec = by_env[i]
                         rec.figures.update({"style_score": kept[(i, k)].style} if style_fn else {})

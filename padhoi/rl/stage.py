@@ -254,6 +254,8 @@ def run_rollouts(ctx: StageContext) -> dict[str, Any]:
             continue
         per_task[task] = {
             "episodes": len(r), "success_rate": float(np.mean([x["success"] for x in r])),
+            # success on the last frame too (sit still seated, climb still standing on top; not a pass-through)
+            "success_at_end_rate": float(np.mean([x["figures"].get("success_at_end", 0.0) for x in r])),
             "fall_rate": float(np.mean([x["fell"] for x in r])), "kept": int(sum(x["kept"] for x in r)),
             "frames": int(sum(x["frames"] for x in r)),
             "style_score": float(np.nanmean([x["figures"].get("style_score", np.nan) for x in r]))
@@ -261,13 +263,16 @@ def run_rollouts(ctx: StageContext) -> dict[str, Any]:
             "scenes": "paper ranges" if task not in cfg.scenes else cfg.task_config(task).model_dump(mode="json"),
         }
         if cfg.video:
-            succ = [x for x in r if x["success"]]
+            # a success that still holds on the last frame first, then the first success, else the best episode
+            succ = sorted((x for x in r if x["success"]), key=lambda x: -x["figures"].get("success_at_end", 0.0))
             pick = succ[0] if succ else max(r, key=lambda x: (not x["fell"], x["figures"].get("return", 0.0)))
             (ctx.out_dir / "videos").mkdir(exist_ok=True)
             name = f"videos/{task}_{'success' if succ else 'best_no_success'}.mp4"  # the name never claims a success
             how = _render_video(ctx.out_dir, pick, ctx.out_dir / name, cfg.video_size)
-            per_task[task]["video"] = {"file": name, "episode_is_success": bool(succ),
-                                       "chosen": "first success" if succ else "best episode (no success)",
+            held = bool(succ) and bool(pick["figures"].get("success_at_end", 0.0))
+            per_task[task]["video"] = {"file": name, "episode_is_success": bool(succ), "success_at_end": held,
+                                       "chosen": ("success held to the end" if held else "first success (goal reached, "
+                                                  "not held to the end)") if succ else "best episode (no success)",
                                        "renderer": how, "chunk": pick["chunk"], "position": pick["position"]}
     ctx.progress(1.0, f"{len(rows)} episodes")
     return {"episodes": len(rows), "kept": int(sum(x["kept"] for x in rows)), "chunks": len(parts),

@@ -116,7 +116,9 @@ class BatchedHOISim:
         self.top_height = np.zeros(n_envs)
         self.frame = np.zeros(n_envs, int)
         self.ep_return = np.zeros(n_envs)
-        self.ep_success = np.zeros(n_envs, bool)
+        self.ep_success = np.zeros(n_envs, bool)  # success at any frame of the episode (the success flag)
+        self.success_frames = np.zeros(n_envs, int)  # frames at success; with the last frame's success below, tells
+        self.success_now = np.zeros(n_envs, bool)  # a momentary pass through the goal from staying there
         self.episode_seed = np.zeros(n_envs, int)
         self.object_params: list[dict[str, Any]] = [{} for _ in range(n_envs)]
         # (N, nsensordata + A): sensordata | actuator_force of the current frames; a fresh array per step,
@@ -191,6 +193,8 @@ class BatchedHOISim:
         self.obj_was_lifted[i] = False
         self.ep_return[i] = 0.0
         self.ep_success[i] = False
+        self.success_frames[i] = 0
+        self.success_now[i] = False
         self.object_params[i] = {**obj.params(), "mass_kg": layout.mass_kg, "friction": layout.friction,
                                  "fixed": self.task.fixed_object, "initial_object_pos": layout.object_pos.tolist(),
                                  "initial_object_yaw": layout.object_yaw}
@@ -330,6 +334,8 @@ class BatchedHOISim:
         reward = task_r - self.task_cfg.power_coef * state.power
         success = self.task.success(state, ctx)
         self.ep_success |= success
+        self.success_frames += success
+        self.success_now[:] = success
         head_low = state.body_pos[:, 2, 2] < self.task_cfg.fall_height
         unstable = self._unstable.copy()  # diverged physics ends the episode as a failure (a "fall")
         fell = ((state.floor_contact & (self.frame > self.task_cfg.fall_grace_frames)) | head_low | unstable)
@@ -364,7 +370,8 @@ class BatchedHOISim:
             info["TimeLimit.truncated"] = bool((timeout[i] or success[i]) and not fell[i]
                                                and not (dropped[i] and self.task_cfg.terminate_on_drop))
             info["episode"] = {"r": float(self.ep_return[i]), "l": int(self.frame[i]),
-                               "success": bool(self.ep_success[i])}
+                               "success": bool(self.ep_success[i]), "success_frames": int(self.success_frames[i]),
+                               "success_at_end": bool(self.success_now[i])}
             info["rsi_object"] = float(self.rsi_object[i])
             info["rsi_lift_frac"] = float(self.rsi_lift_frames[i] / max(int(self.frame[i]), 1)) if self.rsi_object[i] else float("nan")
             if self.record_episodes:
@@ -400,7 +407,8 @@ class BatchedHOISim:
         self.completed_episodes.append(EpisodeRecord(
             **arrays, task=self.task.name, object_id=self.objects[self.obj_index[i]].object_id, text=self.task.text,
             success=bool(self.ep_success[i]), fell=fell, seed=int(self.episode_seed[i]),
-            figures={"return": float(self.ep_return[i]), "frames": float(len(frames))},
+            figures={"return": float(self.ep_return[i]), "frames": float(len(frames)),
+                     "success_frames": float(self.success_frames[i]), "success_at_end": float(self.success_now[i])},
             object_params=self.object_params[i], goal=self.goal[i], fps=float(self.sim.control_hz),
         ))
         self._frames[i] = []

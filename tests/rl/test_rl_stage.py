@@ -67,10 +67,13 @@ def test_experts_shipped_then_rollouts(tmp_path, shipped):
         assert r["kept"] == (not e.fell) and e.figures["kept"] == float(not e.fell)  # marked, not deleted
         assert r["success"] == e.success
         assert 0 <= e.figures["hands_on_frames"] <= e.num_frames and "max_lift_m" not in e.figures  # the chair is fixed
+        assert e.figures["success_frames"] == 0 or e.success  # frames at the goal imply the success flag
+        assert not e.figures["success_at_end"] or e.figures["success_frames"] >= 1
     v = fig["tasks"]["sit"]["video"]
     assert v["renderer"] in ("egl", "osmesa", "matplotlib") and (out / v["file"]).stat().st_size > 0
     assert fig["tasks"]["sit"]["episodes"] == 5
     assert 0.0 <= fig["tasks"]["sit"]["fall_rate"] <= 1.0
+    assert 0.0 <= fig["tasks"]["sit"]["success_at_end_rate"] <= fig["tasks"]["sit"]["success_rate"]
     assert json.loads((out / "index.json").read_text())["episodes"] == 5
 
     # deterministic per seed: the same chunk again gives identical frames

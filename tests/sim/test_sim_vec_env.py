@@ -182,3 +182,26 @@ def test_success_stop_is_a_truncation_so_ppo_bootstraps(sim_cfg):
     _, _, done, infos = env.step(np.zeros((1, env.action_space.shape[0]), np.float32))
     assert done[0] and infos[0]["success"] and not infos[0]["fell"]
     assert infos[0]["TimeLimit.truncated"] is True and infos[0]["episode"]["success"]
+    assert infos[0]["episode"]["success_frames"] == 1 and infos[0]["episode"]["success_at_end"]
+
+
+def test_a_pass_through_the_goal_is_a_success_but_not_at_the_end(sim_cfg):
+    import mujoco
+
+    env = make_vec_env("climb", 1, sim=sim_cfg, task_config=default_task_config("climb", episode_frames=3), seed=0)
+    env.reset()
+    sim = env.sim
+    m, d = sim.scenes[0].model, sim.scenes[0].data
+    d.qpos[:3] = sim.goal[0] + np.array([0.0, 0.0, 0.01])  # on the platform at the target
+    d.qvel[:] = 0.0
+    mujoco.mj_forward(m, d)
+    sim.state = sim.gather()
+    a = np.zeros((1, env.action_space.shape[0]), np.float32)
+    _, _, done, infos = env.step(a)
+    assert not done[0] and infos[0]["success"]
+    d.qpos[:2] += 2.0  # carried 2 m away from the target, off the platform
+    mujoco.mj_forward(m, d)
+    for _ in range(2):
+        _, _, done, infos = env.step(a)
+    ep = infos[0]["episode"]
+    assert done[0] and ep["success"] and not ep["success_at_end"] and 1 <= ep["success_frames"] < 3
