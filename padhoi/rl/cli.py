@@ -97,6 +97,9 @@ def ship(
     dest: str = typer.Option("", help="destination root (default padhoi/assets/experts)"),
     episodes: int = typer.Option(20, help="evaluation episodes written into the manifest"),
     seed: int = 12345,
+    objects: str = typer.Option("", help="objects artifact folder holding the mocap clips' objects (needed when the "
+                                         "expert's reference_clips include omomo_demo clips, e.g. carry); evaluation "
+                                         "stays on the fallback objects"),
 ) -> None:
     """Evaluate the checkpoint and copy its small weights + manifest.json into ``padhoi/assets/experts/<task>/``."""
     from padhoi.rl.stage import ASSET_DIR, write_manifest
@@ -109,13 +112,14 @@ def ship(
         src = Path(checkpoint_dir) / t / which
         fig = _evaluate_folder(src, t, episodes, seed, min(10, episodes))
         cmd = (f"python -m typer padhoi.rl.cli run ship --task {t} --checkpoint-dir {shlex.quote(checkpoint_dir)} "
-               f"--which {which} --episodes {episodes} --seed {seed}" + (f" --dest {shlex.quote(dest)}" if dest else ""))
+               f"--which {which} --episodes {episodes} --seed {seed}" + (f" --dest {shlex.quote(dest)}" if dest else "")
+               + (f" --objects {shlex.quote(objects)}" if objects else ""))
         state = json.loads((src / "state.json").read_text())
         from padhoi.rl.amp import load_discriminator
         from padhoi.rl.train import load_reference
         from padhoi.sim.configuration_sim import SimConfig
 
-        ref = load_reference(SimConfig(), (state.get("config") or {}).get("reference_clips"))
+        ref = load_reference(SimConfig(), (state.get("config") or {}).get("reference_clips"), objects=objects or None, task=t)
         ref_style = float(load_discriminator(src / "disc.pt").style_reward(ref.transitions).mean())
         man = write_manifest(src, root / t, t, cmd, extra={
             "style_score_reference": ref_style,
