@@ -216,8 +216,19 @@ class RolloutsConfig(StrictConfig):
         "(e.g. climb = {start_distance = [0.5, 1.2], max_top_height = 0.3}); empty = paper ranges",
     )
 
+    held_starts: dict[Task, str] = Field(
+        default_factory=dict,
+        description="per task, an 'omomo_demo:<clip>' whose held-and-lifted frames start every episode (object-aware "
+        "RSI: carry starts with the box in both hands; the objects must hold the clip's box); empty = normal starts",
+    )
+
     @model_validator(mode="after")
     def _scenes(self) -> RolloutsConfig:
+        for task, clip in self.held_starts.items():
+            if task != "carry":
+                raise ValueError(f"rollouts.held_starts.{task}: only carry moves its object; remove it")
+            if not clip.startswith("omomo_demo:") or clip == "omomo_demo:":
+                raise ValueError(f"rollouts.held_starts.carry = {clip!r}: use 'omomo_demo:<clip>'")
         for task in self.scenes:
             try:
                 self.task_config(task)
@@ -232,7 +243,8 @@ class RolloutsConfig(StrictConfig):
         """The ``TaskConfig`` this stage rolls ``task`` out under: the paper's, with ``scenes[task]`` applied."""
         from padhoi.sim.configuration_sim import default_task_config
 
-        return default_task_config(task, **self.scenes.get(task, {}))
+        held = {"rsi_prob": 1.0} if task in self.held_starts else {}
+        return default_task_config(task, **{**held, **self.scenes.get(task, {})})
 
 
 __all__ = ["TASKS", "CurriculumStage", "ExpertsConfig", "RolloutsConfig", "Task", "TaskTrainConfig"]

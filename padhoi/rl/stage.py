@@ -187,9 +187,15 @@ def rollouts_run_part(ctx: StageContext, i: int) -> dict[str, Any]:
     exp_dir = Path(ctx.inputs["experts"]) / task
     policy = ExpertPolicy.load(exp_dir / "policy.pt")
     seed = chunk_seed(cfg.seed, task, k)
+    reset_fn = None
+    if task in cfg.held_starts:  # every episode starts at a held-and-lifted frame of the clip (object-aware RSI)
+        from padhoi.rl.train import load_reference
+
+        ref = load_reference(_sim(ctx), (), (cfg.held_starts[task],), 1.0, _objects(ctx), task, rsi_held_frac=1.0)
+        reset_fn = ref.sample_held_state
     res = run_expert(policy, task, n, n_envs=cfg.n_envs, sim=_sim(ctx), task_config=cfg.task_config(task),
                      objects=_objects(ctx), seed=seed, deterministic=cfg.deterministic,
-                     style_fn=_style_fn(exp_dir / "disc.pt"), record=True, progress=True)
+                     style_fn=_style_fn(exp_dir / "disc.pt"), record=True, progress=True, reset_state_fn=reset_fn)
     rows = []
     prefix = f"{task}_{k:04d}"
     for j, (rec, st) in enumerate(zip(res.records, res.episodes)):
@@ -260,7 +266,9 @@ def run_rollouts(ctx: StageContext) -> dict[str, Any]:
             "frames": int(sum(x["frames"] for x in r)),
             "style_score": float(np.nanmean([x["figures"].get("style_score", np.nan) for x in r]))
             if any("style_score" in x["figures"] for x in r) else None,
-            "scenes": "paper ranges" if task not in cfg.scenes else cfg.task_config(task).model_dump(mode="json"),
+            "scenes": "paper ranges" if task not in cfg.scenes and task not in cfg.held_starts
+            else cfg.task_config(task).model_dump(mode="json"),
+            "starts": f"held-and-lifted frames of {cfg.held_starts[task]}" if task in cfg.held_starts else "scene layout",
         }
         if cfg.video:
             # a success that still holds on the last frame first, then the first success, else the best episode

@@ -144,3 +144,31 @@ def test_rollout_scenes_override_the_paper_ranges(tmp_path, shipped):
         RolloutsConfig(scenes={"climb": {"start_dist": [0.5, 1.0]}})
     with pytest.raises(ValueError, match=r"rollouts\.scenes\.sit"):
         RolloutsConfig(scenes={"sit": {"task": "climb"}})
+
+
+def test_carry_rollouts_from_held_starts_begin_with_the_box_in_the_hands(tmp_path):
+    """rollouts.held_starts.carry: every episode starts at a held-and-lifted frame of the OMOMO clip (box in both
+    hands, off the floor); the per-task figures say so. Other tasks and bad clip names are refused."""
+    pytest.importorskip("holosoma_retargeting")
+    from padhoi.objects.configuration_objects import ObjectsConfig
+    from padhoi.objects.library import build_library, write_library
+
+    lib = build_library(ObjectsConfig.model_validate({
+        "boxes": {"count": 1}, "tables": {"count": 0}, "chairs": {"count": 0}, "platforms": {"count": 0},
+        "bps_points": 64, "bps_surface_samples": 2000, "sdf_grid_resolution": 16, "include_omomo_largebox": True}))
+    objects = write_library(lib, tmp_path / "objects")
+    _ship_tiny_expert(tmp_path / "experts" / "carry", "carry")
+    rcfg = RolloutsConfig(tasks=("carry",), carry_episodes=2, episodes_per_chunk=2, n_envs=2, video=False,
+                          held_starts={"carry": "omomo_demo:sub3_largebox_003"}, scenes={"carry": {"episode_frames": 8}})
+    assert rcfg.task_config("carry").rsi_prob == 1.0
+    fig = _run(ROLLOUTS_STAGE, rcfg, {"experts": tmp_path / "experts", "objects": objects}, tmp_path / "rollouts")
+    assert fig["tasks"]["carry"]["starts"].startswith("held-and-lifted frames")
+    eps = read_episodes(tmp_path / "rollouts")
+    assert len(eps) == 2
+    for e in eps:
+        assert e.object_id == "omomo_largebox" and e.num_frames == 8
+        assert e.obj_pos[0, 2] > 0.25  # first frame: the box (0.41 m tall, centre 0.20 m at rest) is up in the hands
+    with pytest.raises(ValueError, match="held_starts.sit"):
+        RolloutsConfig(held_starts={"sit": "omomo_demo:sub3_largebox_003"})
+    with pytest.raises(ValueError, match="omomo_demo:<clip>"):
+        RolloutsConfig(held_starts={"carry": "sub3_largebox_003"})
