@@ -178,7 +178,7 @@ class TrainResult:
     steps: int
     resumed_from: int
     final_loss: float
-    steps_per_second: float
+    steps_per_second: float | None  # None when nothing was trained (resumed a finished checkpoint)
     parameters: int
     precision: str
     device: str
@@ -311,7 +311,7 @@ def train_diffusion(cfg: DiffusionConfig, dataset: Dataset, out_dir: str | Path,
              object_id=np.array(template["object_id"]))
     return TrainResult(steps=max(start, tc.steps), resumed_from=start,
                        final_loss=float(losses[-1][1]) if losses else float("nan"),
-                       steps_per_second=trained / elapsed if trained and elapsed > 0 else float("nan"),
+                       steps_per_second=trained / elapsed if trained and elapsed > 0 else None,
                        parameters=count_parameters(model), precision=str(amp_dtype or "fp32").replace("torch.", ""),
                        device=str(device))
 

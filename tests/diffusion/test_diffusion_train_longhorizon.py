@@ -25,6 +25,12 @@ def test_tiny_train_lowers_loss_and_resumes(tmp_path, synthetic_dataset, hash_te
     assert r2.resumed_from == 40 and r2.steps == 50
     losses2 = json.loads((tmp_path / "b" / "losses.json").read_text())["losses"]
     assert [s for s, _ in losses2][: len(losses)] == [s for s, _ in losses] and losses2[-1][0] == 50
+    # resuming a finished checkpoint trains nothing; its figures stay JSON/hash-safe (no NaN steps/s)
+    r3 = train_diffusion(tiny_config(steps=50), synthetic_dataset, tmp_path / "d", hash_text, checkpoint_dir=ckpt)
+    assert r3.resumed_from == 50 and r3.steps == 50 and r3.steps_per_second is None
+    from storage.hashing import canonical_json
+
+    canonical_json({"steps_per_second": r3.steps_per_second, "final_loss": r3.final_loss})
     with pytest.raises(RuntimeError, match="different configuration"):
         train_diffusion(tiny_config(steps=60, lr=1e-4), synthetic_dataset, tmp_path / "c", hash_text, checkpoint_dir=ckpt)
 
