@@ -117,8 +117,7 @@ class BatchedHOISim:
         self.frame = np.zeros(n_envs, int)
         self.ep_return = np.zeros(n_envs)
         self.ep_success = np.zeros(n_envs, bool)  # success at any frame of the episode (the success flag)
-        self.success_frames = np.zeros(n_envs, int)  # frames at success; with the last frame's success below, tells
-        self.success_now = np.zeros(n_envs, bool)  # a momentary pass through the goal from staying there
+        self.success_frames = np.zeros(n_envs, int)  # frames at success (with success on the last frame: pass vs stay)
         self.episode_seed = np.zeros(n_envs, int)
         self.object_params: list[dict[str, Any]] = [{} for _ in range(n_envs)]
         # (N, nsensordata + A): sensordata | actuator_force of the current frames; a fresh array per step,
@@ -194,7 +193,6 @@ class BatchedHOISim:
         self.ep_return[i] = 0.0
         self.ep_success[i] = False
         self.success_frames[i] = 0
-        self.success_now[i] = False
         self.object_params[i] = {**obj.params(), "mass_kg": layout.mass_kg, "friction": layout.friction,
                                  "fixed": self.task.fixed_object, "initial_object_pos": layout.object_pos.tolist(),
                                  "initial_object_yaw": layout.object_yaw}
@@ -335,13 +333,12 @@ class BatchedHOISim:
         success = self.task.success(state, ctx)
         self.ep_success |= success
         self.success_frames += success
-        self.success_now[:] = success
         head_low = state.body_pos[:, 2, 2] < self.task_cfg.fall_height
         unstable = self._unstable.copy()  # diverged physics ends the episode as a failure (a "fall")
         fell = ((state.floor_contact & (self.frame > self.task_cfg.fall_grace_frames)) | head_low | unstable)
         timeout = self.frame >= self.task_cfg.episode_frames
-        dropped = self.task.dropped(state, ctx, self.obj_was_lifted)
-        self.obj_was_lifted |= self.task.object_lifted(state, ctx)
+        dropped, lifted = self.task.drop_and_lift(state, ctx, self.obj_was_lifted)
+        self.obj_was_lifted |= lifted
         done = fell | timeout
         if self.task_cfg.terminate_on_drop:
             done |= dropped
@@ -371,11 +368,11 @@ class BatchedHOISim:
                                                and not (dropped[i] and self.task_cfg.terminate_on_drop))
             info["episode"] = {"r": float(self.ep_return[i]), "l": int(self.frame[i]),
                                "success": bool(self.ep_success[i]), "success_frames": int(self.success_frames[i]),
-                               "success_at_end": bool(self.success_now[i])}
+                               "success_at_end": bool(success[i])}
             info["rsi_object"] = float(self.rsi_object[i])
             info["rsi_lift_frac"] = float(self.rsi_lift_frames[i] / max(int(self.frame[i]), 1)) if self.rsi_object[i] else float("nan")
             if self.record_episodes:
-                self._finish_episode(i, fell=bool(fell[i]))
+                self._finish_episode(i, fell=bool(fell[i]), success_at_end=bool(success[i]))
         if len(done_idx):
             sens = self._sens.copy()  # the finished frames stay in the old buffer (infos, recordings)
             for i in done_idx.tolist():
@@ -399,7 +396,7 @@ class BatchedHOISim:
                 "obj_quat": state.obj_quat[i], "contacts": state.contacts[i],
             })
 
-    def _finish_episode(self, i: int, fell: bool) -> None:
+    def _finish_episode(self, i: int, fell: bool, success_at_end: bool) -> None:
         frames = self._frames[i]
         if not frames:
             return
@@ -408,7 +405,7 @@ class BatchedHOISim:
             **arrays, task=self.task.name, object_id=self.objects[self.obj_index[i]].object_id, text=self.task.text,
             success=bool(self.ep_success[i]), fell=fell, seed=int(self.episode_seed[i]),
             figures={"return": float(self.ep_return[i]), "frames": float(len(frames)),
-                     "success_frames": float(self.success_frames[i]), "success_at_end": float(self.success_now[i])},
+                     "success_frames": float(self.success_frames[i]), "success_at_end": float(success_at_end)},
             object_params=self.object_params[i], goal=self.goal[i], fps=float(self.sim.control_hz),
         ))
         self._frames[i] = []

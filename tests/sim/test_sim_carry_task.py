@@ -136,12 +136,16 @@ def test_a_once_lifted_box_back_on_the_floor_away_from_the_goal_is_a_drop():
     resting, lifted = _state((0, 0, 0.9), (0.5, 0, REST_Z)), _state((0, 0, 0.9), (0.5, 0, REST_Z + 0.1))
     at_goal = _state((0, 0, 0.9), (2.0, 0.1, REST_Z))  # the goal is at x = 2 m
     yes, no = np.ones(1, bool), np.zeros(1, bool)
-    assert task.object_lifted(lifted, _ctx(1))[0] and not task.object_lifted(resting, _ctx(1))[0]
-    assert task.dropped(resting, _ctx(1), yes)[0]  # was lifted, now resting 1.5 m from the goal
-    assert not task.dropped(resting, _ctx(1), no)[0]  # never lifted: the box simply waits to be picked up
-    assert not task.dropped(lifted, _ctx(1), yes)[0]  # still in the air
-    assert not task.dropped(at_goal, _ctx(1), yes)[0]  # put down at the goal: that is the task, not a drop
-    assert not get_task("sit").dropped(resting, _ctx(1), yes)[0]  # fixed-object tasks never drop
+
+    def dropped(st, was):
+        return task.drop_and_lift(st, _ctx(1), was)[0][0]
+
+    assert task.drop_and_lift(lifted, _ctx(1), no)[1][0] and not task.drop_and_lift(resting, _ctx(1), no)[1][0]
+    assert dropped(resting, yes)  # was lifted, now resting 1.5 m from the goal
+    assert not dropped(resting, no)  # never lifted: the box simply waits to be picked up
+    assert not dropped(lifted, yes)  # still in the air
+    assert not dropped(at_goal, yes)  # put down at the goal: that is the task, not a drop
+    assert not get_task("sit").drop_and_lift(resting, _ctx(1), yes)[0][0]  # fixed-object tasks never drop
 
 
 def test_a_held_box_far_from_the_goal_is_pulled_towards_it():

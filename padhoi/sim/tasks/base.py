@@ -75,14 +75,12 @@ class Task(ABC):
     def success(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
         """(N,) bool success at this frame."""
 
-    def object_lifted(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
-        """(N,) bool: the (movable) object is off the floor this frame; never for fixed-object tasks."""
-        return np.zeros(len(state.obj_pos), bool)
-
-    def dropped(self, state: BatchState, ctx: TaskContext, was_lifted: np.ndarray) -> np.ndarray:
-        """(N,) bool: an object that was lifted earlier in the episode (``was_lifted``) is back on the floor
-        away from the goal, i.e. the task failed (``TaskConfig.terminate_on_drop``); never for fixed objects."""
-        return np.zeros(len(state.obj_pos), bool)
+    def drop_and_lift(self, state: BatchState, ctx: TaskContext, was_lifted: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(N,) bool pair: ``dropped`` = an object lifted earlier in the episode (``was_lifted``) is back on the floor
+        away from the goal, i.e. the task failed (``TaskConfig.terminate_on_drop``); ``lifted`` = the movable object
+        is off the floor this frame. Both never for fixed-object tasks."""
+        none = np.zeros(len(state.obj_pos), bool)
+        return none, none.copy()
 
 
 class StaticObjectTask(Task):

@@ -109,15 +109,12 @@ class CarryTask(Task):
         total = sum(CARRY_WEIGHTS[k] * v for k, v in terms.items())
         return total, terms
 
-    def object_lifted(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
-        return box_bottom_clearance(state.obj_pos, state.obj_quat, ctx.corners) > LIFTED_CLEARANCE
-
-    def dropped(self, state: BatchState, ctx: TaskContext, was_lifted: np.ndarray) -> np.ndarray:
-        """Once lifted, the box's lowest corner is back within ``DROPPED_CLEARANCE`` of the floor (dropped,
-        or tipped onto an edge) more than ``PUT_DOWN_RADIUS`` (xy) from the goal."""
-        down = box_bottom_clearance(state.obj_pos, state.obj_quat, ctx.corners) < DROPPED_CLEARANCE
+    def drop_and_lift(self, state: BatchState, ctx: TaskContext, was_lifted: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Lifted: the box's lowest corner above ``LIFTED_CLEARANCE``. Dropped: once lifted, that corner is back within
+        ``DROPPED_CLEARANCE`` of the floor (dropped, or tipped onto an edge) more than ``PUT_DOWN_RADIUS`` (xy) from the goal."""
+        clearance = box_bottom_clearance(state.obj_pos, state.obj_quat, ctx.corners)
         away = ((ctx.goal[:, :2] - state.obj_pos[:, :2]) ** 2).sum(-1) >= PUT_DOWN_RADIUS ** 2
-        return was_lifted & down & away
+        return was_lifted & (clearance < DROPPED_CLEARANCE) & away, clearance > LIFTED_CLEARANCE
 
     def success(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
         d_bg2 = ((ctx.goal[:, :2] - state.obj_pos[:, :2]) ** 2).sum(-1)
