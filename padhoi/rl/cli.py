@@ -54,10 +54,9 @@ def _evaluate_folder(folder: Path, task: str, episodes: int, seed: int, n_envs: 
         raise typer.BadParameter("--scene must be a JSON object of TaskConfig fields")
     reset_fn = None
     if held_starts:
-        from padhoi.rl.train import load_reference
+        from padhoi.rl.train import held_start_sampler
 
-        ref = load_reference(SimConfig(), (), (held_starts,), 1.0, objects or None, task, rsi_held_frac=1.0)
-        reset_fn = ref.sample_held_state
+        reset_fn = held_start_sampler(SimConfig(), held_starts, objects or None, task)
         overrides = {"rsi_prob": 1.0, "terminate_on_drop": True, **overrides}
     tc = default_task_config(task, **overrides)
     res = run_expert(policy, task, episodes, n_envs=n_envs, task_config=tc, objects=objects or None, seed=seed,

@@ -189,10 +189,9 @@ def rollouts_run_part(ctx: StageContext, i: int) -> dict[str, Any]:
     seed = chunk_seed(cfg.seed, task, k)
     reset_fn = None
     if task in cfg.held_starts:  # every episode starts at a held-and-lifted frame of the clip (object-aware RSI)
-        from padhoi.rl.train import load_reference
+        from padhoi.rl.train import held_start_sampler
 
-        ref = load_reference(_sim(ctx), (), (cfg.held_starts[task],), 1.0, _objects(ctx), task, rsi_held_frac=1.0)
-        reset_fn = ref.sample_held_state
+        reset_fn = held_start_sampler(_sim(ctx), cfg.held_starts[task], _objects(ctx), task)
     res = run_expert(policy, task, n, n_envs=cfg.n_envs, sim=_sim(ctx), task_config=cfg.task_config(task),
                      objects=_objects(ctx), seed=seed, deterministic=cfg.deterministic,
                      style_fn=_style_fn(exp_dir / "disc.pt"), record=True, progress=True, reset_state_fn=reset_fn)

@@ -107,6 +107,12 @@ def load_reference(sim: SimConfig, clips: Sequence[str] | None = None, rsi_clips
                      sample_held_state=held)
 
 
+def held_start_sampler(sim: SimConfig, clip: str, objects: Any, task: str = "carry") -> Any:
+    """``fn(rng) -> InteractionState`` at a held-and-lifted frame of ``clip`` (``omomo_demo:<clip>``; ``objects``
+    must hold the clip's object): every episode then starts with the object in both hands."""
+    return load_reference(sim, (), (clip,), 1.0, objects, task).sample_held_state
+
+
 # --------------------------------------------------------------------------- curriculum
 def stage_at(stages: Sequence[CurriculumStage], samples: int) -> int:
     """Index of the stage active after ``samples`` samples (the last stage once all are passed)."""
