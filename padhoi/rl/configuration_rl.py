@@ -41,11 +41,15 @@ class CurriculumStage(StrictConfig):
     terminate_on_drop: bool | None = Field(
         None, description="carry: end the episode as a failure when a lifted box is back on the floor away from the goal"
     )
+    reward_weights: dict[str, float] | None = Field(
+        None, description="task reward term weights to override in this stage (renormalised to sum 1), e.g. carry "
+        "{\"walk_pos\": 0, \"walk_vel\": 0, \"carry_pos\": 0.35, \"put_down\": 0.25}; None = the task's weights"
+    )
 
     def scene_overrides(self) -> dict[str, Any]:
         """The task-scene fields this stage sets (``TaskConfig`` names; the ones left None keep the task default)."""
         return {f: getattr(self, f) for f in ("start_distance", "goal_distance", "face_object_prob", "max_top_height",
-                                               "terminate_on_drop")
+                                               "terminate_on_drop", "reward_weights")
                 if getattr(self, f) is not None}
 
     @model_validator(mode="after")
@@ -128,6 +132,10 @@ class TaskTrainConfig(StrictConfig):
     rsi_held_frac: float = Field(
         0.0, ge=0, le=1, description="fraction of object-aware RSI resets drawn from the clips' held-and-lifted frames only "
                                      "(carry: start with the box in the hands; the rest from any valid frame)"
+    )
+    critic_warmup_samples: int = Field(
+        0, ge=0, description="after a warm start from a shipped expert folder (actor + normaliser only, no critic): train "
+                             "only the critic for this many samples so that PPO's first updates see fitted values"
     )
     replay_size: int = Field(200_000, ge=1, description="policy-transition replay for the discriminator, transitions")
     total_samples: int = Field(20_000_000, ge=1, description="training budget, samples (resuming counts what was seen)")

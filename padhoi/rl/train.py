@@ -123,10 +123,14 @@ def stage_at(stages: Sequence[CurriculumStage], samples: int) -> int:
 
 
 def stage_task_config(task: str, stage: CurriculumStage, base: TaskConfig | None = None) -> TaskConfig:
+    """The simulator's ``TaskConfig`` in ``stage`` (validated: e.g. the stage's reward term names against the task)."""
     base = base or default_task_config(task)
     upd: dict[str, Any] = {"rsi_prob": stage.rsi_prob, "terminate_on_success": stage.terminate_on_success,
                            **stage.scene_overrides()}
-    return base.model_copy(update=upd)
+    try:
+        return TaskConfig.model_validate({**base.model_dump(), **upd})
+    except ValueError as exc:
+        raise ValueError(f"curriculum stage {stage.name!r} of {task}: {exc}") from exc
 
 
 def _best_key(fig: dict[str, Any]) -> tuple[float, ...]:
@@ -138,6 +142,9 @@ def _best_key(fig: dict[str, Any]) -> tuple[float, ...]:
 
 
 # --------------------------------------------------------------------------- trainer
+EXPERT_NORMALISER_COUNT = 1e6  # samples the shipped observation normaliser counts for when a warm start resumes it
+
+
 class _TrainCallback(BaseCallback):
     """Curriculum switches, checkpoints, periodic evaluation, graceful stop."""
 
@@ -156,9 +163,10 @@ class _TrainCallback(BaseCallback):
     def _on_step(self) -> bool:
         return not _STOP["flag"]
 
-    def _on_rollout_end(self) -> None:
+    def _on_rollout_end(self) -> None:  # (runs before PPO's update of this rollout)
         t = self.t
         n = self.num_timesteps
+        t.set_actor_frozen(t.actor_only_warm_start and n <= t.cfg.critic_warmup_samples)
         self.logger.record("train/samples_per_s", (n - self._n0) / max(time.time() - self._t0, 1e-6))
         self.logger.record("curriculum/stage", t.stage_index)
         if n - t.last_checkpoint >= t.cfg.checkpoint_every_samples:
@@ -182,6 +190,8 @@ class ExpertTrainer:
         self.device = "cuda" if device == "auto" and torch.cuda.is_available() else ("cpu" if device == "auto" else device)
         self.objects, self.seed = objects, seed
         self.stages = cfg.stages(task)
+        for st in self.stages:  # every stage's TaskConfig is valid before any sample is spent
+            stage_task_config(task, st)
         self.reference = reference if reference is not None else load_reference(
             self.sim, cfg.reference_clips, cfg.rsi_clips, cfg.rsi_clip_frac, objects, task, cfg.rsi_held_frac)
         self.n_envs = n_envs or cfg.n_envs
@@ -237,12 +247,32 @@ class ExpertTrainer:
         self.last_eval = int(self.evals[-1]["samples"]) if self.evals else samples
         self.wall_s = float(state.get("wall_s", 0.0))
 
+    @property
+    def actor_only_warm_start(self) -> bool:
+        """This run started from a shipped expert (actor + normaliser, critic untrained)."""
+        return bool(self.warm_start and self.warm_start.get("kind") == "expert")
+
+    def set_actor_frozen(self, frozen: bool) -> None:
+        """Freeze/unfreeze the actor (policy MLP, action head, log std): frozen, PPO's updates fit only the critic
+        (frozen parameters get no gradient, and Adam skips them)."""
+        pol = self.model.policy
+        for mod in (pol.mlp_extractor.policy_net, pol.action_net):
+            for prm in mod.parameters():
+                prm.requires_grad_(not frozen)
+        pol.log_std.requires_grad_(not frozen)
+
     def _warm_start(self, src: Path) -> None:
         """Start a fresh run from another checkpoint folder (e.g. the sit expert's ``latest`` for climb: same
         observation layout, so its walking transfers): policy/value weights, observation normalisation and the
-        discriminator are copied; samples, curriculum and evaluations start at 0. Shapes must match."""
+        discriminator are copied; samples, curriculum and evaluations start at 0. Shapes must match.
+        ``src`` may also be a shipped expert folder (``policy.pt`` [+ ``disc.pt``], e.g. ``padhoi/assets/experts/carry``):
+        then only the actor, its normaliser and the discriminator carry over (``critic_warmup_samples`` fits the critic)."""
+        if not (src / "ppo.zip").exists() and (src / "policy.pt").exists():
+            self._warm_start_from_expert(src)
+            return
         if not (src / "ppo.zip").exists():
-            raise FileNotFoundError(f"init_from={src}: no ppo.zip there (give a checkpoint folder: <dir>/<task>/latest or best)")
+            raise FileNotFoundError(f"init_from={src}: no ppo.zip or policy.pt there (give a checkpoint folder "
+                                    "<dir>/<task>/latest or best, or a shipped expert folder padhoi/assets/experts/<task>)")
         other = PPO.load(str(src / "ppo.zip"), device=self.device)
         mine = (self.model.observation_space.shape, self.model.action_space.shape)
         theirs = (other.observation_space.shape, other.action_space.shape)
@@ -256,6 +286,37 @@ class ExpertTrainer:
             self.amp.load_state_dict(torch.load(src / "amp.pt", map_location=self.device, weights_only=False))
         src_state = json.loads((src / "state.json").read_text()) if (src / "state.json").exists() else {}
         self.warm_start = {"from": str(src), "task": src_state.get("task"), "samples": src_state.get("samples")}
+
+    def _warm_start_from_expert(self, src: Path) -> None:
+        """Actor weights, log std and observation normaliser from ``src/policy.pt``; discriminator from ``disc.pt``."""
+        expert = ExpertPolicy.load(src / "policy.pt")
+        obs_dim, act_dim = int(self.model.observation_space.shape[0]), int(self.model.action_space.shape[0])
+        if (expert.obs_dim, expert.act_dim) != (obs_dim, act_dim) or expert.activation != ACTIVATION:
+            raise ValueError(f"init_from={src}: expert ({expert.task}: obs {expert.obs_dim}, act {expert.act_dim}, "
+                             f"{expert.activation}) does not fit {self.task} (obs {obs_dim}, act {act_dim}, {ACTIVATION})")
+        if tuple(expert.hidden) != tuple(self.cfg.policy_hidden):
+            raise ValueError(f"init_from={src}: expert hidden {list(expert.hidden)} differs from policy_hidden "
+                             f"{list(self.cfg.policy_hidden)}; set policy_hidden to the expert's widths")
+        pol = self.model.policy
+        src_linears = [m for m in expert.actor if isinstance(m, nn.Linear)]
+        dst_linears = [m for m in pol.mlp_extractor.policy_net if isinstance(m, nn.Linear)] + [pol.action_net]
+        with torch.no_grad():
+            for a, b in zip(src_linears, dst_linears, strict=True):
+                b.weight.copy_(a.weight)
+                b.bias.copy_(a.bias)
+            pol.log_std.copy_(expert.log_std)
+        rms = self.venv.obs_rms
+        rms.mean, rms.var = expert.obs_mean.numpy().astype(np.float64), expert.obs_var.numpy().astype(np.float64)
+        rms.count = EXPERT_NORMALISER_COUNT
+        self.venv.clip_obs = expert.clip_obs
+        if (src / "disc.pt").exists():
+            d = torch.load(src / "disc.pt", map_location=self.device, weights_only=False)
+            if int(d["dim"]) != self.amp.dim or list(d["hidden"]) != list(self.amp.disc.hidden):
+                raise ValueError(f"init_from={src}: disc.pt (dim {d['dim']}, hidden {d['hidden']}) does not fit "
+                                 f"this run's discriminator (dim {self.amp.dim}, hidden {list(self.amp.disc.hidden)})")
+            self.amp.disc.load_state_dict(d["disc"])
+        manifest = json.loads((src / "manifest.json").read_text()) if (src / "manifest.json").exists() else {}
+        self.warm_start = {"from": str(src), "kind": "expert", "task": expert.task, "samples": manifest.get("samples_seen")}
 
     # ------------------------------------------------------------------ state
     def _read_state(self) -> dict[str, Any]:

@@ -112,6 +112,10 @@ class TaskConfig(StrictConfig):
     fall_height: float = Field(0.35, ge=0, description="fall when the head is below this height, metres")
     power_coef: float = Field(0.0005, ge=0, description="reward penalty per watt of actuator power Σ|τ·q̇| (TokenHSI)")
     rsi_prob: float = Field(0.0, ge=0, le=1, description="probability of reference-state initialisation at reset")
+    reward_weights: dict[str, float] | None = Field(
+        None, description="override some task reward term weights by name (others keep the task's default; the result "
+        "is renormalised to sum 1), e.g. carry {\"carry_pos\": 0.35, \"put_down\": 0.25}; None = the task's weights"
+    )
 
     @model_validator(mode="after")
     def _ranges(self) -> TaskConfig:
@@ -121,6 +125,11 @@ class TaskConfig(StrictConfig):
                 raise ValueError(f"{self.task}.{name}={(lo, hi)} must satisfy 0 <= min <= max")
         if self.mass_scale[0] <= 0 or self.friction_range[0] <= 0:
             raise ValueError(f"{self.task}.mass_scale and friction_range must be > 0")
+        if self.reward_weights is not None:
+            from padhoi.sim.tasks import TASK_REGISTRY
+            from padhoi.sim.tasks.base import resolve_reward_weights
+
+            resolve_reward_weights(TASK_REGISTRY[self.task].reward_weights, self.reward_weights, f"{self.task}.reward_weights")
         return self
 
 

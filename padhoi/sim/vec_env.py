@@ -328,7 +328,7 @@ class BatchedHOISim:
         state = self.gather(refresh=False)
         ctx = self.context()
         obs, amp = self.observe_and_amp(state)
-        task_r, _terms = self.task.reward(state, ctx)
+        task_r, _terms = self.task.reward(state, ctx, self.task_cfg.reward_weights)
         reward = task_r - self.task_cfg.power_coef * state.power
         success = self.task.success(state, ctx)
         self.ep_success |= success

@@ -97,6 +97,52 @@ def test_curriculum_helpers():
         CurriculumStage(name="bad", until_samples=5, goal_distance=(1.0, 0.5))
 
 
+def test_stage_reward_weights_reach_the_env_and_are_checked_early(tmp_path, reference):
+    deliver = CurriculumStage(name="deliver", until_samples=5, reward_weights={"walk_pos": 0.0, "carry_pos": 0.4})
+    assert stage_task_config("carry", deliver).reward_weights == {"walk_pos": 0.0, "carry_pos": 0.4}
+    with pytest.raises(ValueError, match=r"(?s)stage 'deliver' of sit: .*unknown reward term\(s\) \['carry_pos', 'walk_pos'\]"):
+        stage_task_config("sit", deliver)
+    bad = _tiny_cfg().model_copy(update={"curriculum": (
+        CurriculumStage(name="ok", until_samples=64),
+        CurriculumStage(name="late", until_samples=10**9, reward_weights={"seat": 1.0}))})
+    with pytest.raises(ValueError, match="stage 'late' of sit"):  # refused before any sample, not when the stage starts
+        ExpertTrainer("sit", bad, tmp_path, reference=reference)
+
+
+def test_warm_start_from_a_shipped_expert_folder_then_critic_warmup(tmp_path, reference):
+    """``init_from`` a folder with only ``policy.pt`` + ``disc.pt`` (what the repo ships): the actor, log std, observation
+    normaliser and discriminator carry over; for ``critic_warmup_samples`` PPO updates only the critic."""
+    import torch
+
+    cfg = _tiny_cfg(critic_warmup_samples=64)
+    src = ExpertTrainer("sit", cfg, tmp_path / "a", reference=reference)
+    src.train(64)
+    shipped = tmp_path / "shipped"
+    src.expert().save(shipped / "policy.pt")
+    src.amp.save_scorer(shipped / "disc.pt")
+    src.close()
+    warm = ExpertTrainer("sit", cfg, tmp_path / "b", reference=reference, init_from=shipped)
+    assert warm.actor_only_warm_start and warm.warm_start["kind"] == "expert" and warm.samples == 0
+    obs = np.random.default_rng(1).standard_normal((4, warm.venv.observation_space.shape[0])).astype(np.float32) * 2
+    want = ExpertPolicy.load(shipped / "policy.pt").act(obs)
+    np.testing.assert_allclose(warm.expert().act(obs), want, atol=1e-6)
+    for a, b in zip(src.amp.disc.state_dict().values(), warm.amp.disc.state_dict().values()):
+        assert torch.equal(a, b)
+    actor0 = {k: v.clone() for k, v in warm.model.policy.state_dict().items()}
+    warm.train(64)  # inside the warm-up: the actor stays, the critic learns
+    after = warm.model.policy.state_dict()
+    assert all(torch.equal(actor0[k], after[k]) for k in actor0 if k.startswith(("mlp_extractor.policy_net", "action_net", "log_std")))
+    assert not torch.equal(actor0["value_net.weight"], after["value_net.weight"])
+    warm.train(128)  # past it: the actor trains too
+    assert not torch.equal(actor0["action_net.weight"], warm.model.policy.state_dict()["action_net.weight"])
+    warm.close()
+    wide = cfg.model_copy(update={"policy_hidden": (8,)})
+    with pytest.raises(ValueError, match="policy_hidden"):
+        ExpertTrainer("sit", wide, tmp_path / "c", reference=reference, init_from=shipped)
+    with pytest.raises(ValueError, match="does not fit carry"):
+        ExpertTrainer("carry", cfg, tmp_path / "d", reference=reference, init_from=shipped)
+
+
 def test_config_errors_name_the_field():
     with pytest.raises(ValueError, match="batch_size"):
         TaskTrainConfig(n_envs=2, n_steps=4, batch_size=64)

@@ -154,3 +154,35 @@ def test_a_held_box_far_from_the_goal_is_pulled_towards_it():
     _, far = _reward((0.1, 0.0, 0.9), (0.5, 0.0, z))
     _, nearer = _reward((0.4, 0.0, 0.9), (0.8, 0.0, z))
     assert nearer["carry_pos"] - far["carry_pos"] > 0.05
+
+
+def test_reward_weight_overrides_reweight_the_same_terms():
+    """``weights`` override some terms by name (the rest keep their defaults), renormalised to sum 1."""
+    from padhoi.sim.tasks.base import resolve_reward_weights
+
+    state, ctx = _state((-0.35, 0.0, 0.9), (0.0, 0.0, REST_Z + 0.1), contacts=(True, True)), _ctx(1)
+    task = get_task("carry")
+    r_default, terms = task.reward(state, ctx)
+    assert r_default[0] == pytest.approx(sum(CARRY_WEIGHTS[k] * v[0] for k, v in terms.items()))
+    over = {"walk_pos": 0.0, "walk_vel": 0.0, "carry_pos": 0.5}
+    w = resolve_reward_weights(CARRY_WEIGHTS, over)
+    assert sum(w.values()) == pytest.approx(1.0) and w["walk_pos"] == 0.0
+    assert w["carry_pos"] / w["lift"] == pytest.approx(0.5 / CARRY_WEIGHTS["lift"])  # unnamed terms keep their ratio
+    r_over, terms_over = task.reward(state, ctx, over)
+    assert r_over[0] == pytest.approx(sum(w[k] * v[0] for k, v in terms.items()))
+    assert r_over[0] != pytest.approx(r_default[0])
+    assert terms_over.keys() == terms.keys()
+    with pytest.raises(ValueError, match=r"unknown reward term\(s\) \['carry'\]"):
+        resolve_reward_weights(CARRY_WEIGHTS, {"carry": 1.0})
+    with pytest.raises(ValueError, match="positive sum"):
+        resolve_reward_weights({"pos": 0.7, "vel": 0.3}, {"pos": 0.0, "vel": 0.0})
+
+
+def test_task_config_reward_weights_are_checked_against_the_task():
+    from padhoi.sim.configuration_sim import default_task_config
+
+    assert default_task_config("sit", reward_weights={"pos": 1.0}).reward_weights == {"pos": 1.0}
+    with pytest.raises(ValueError, match=r"sit\.reward_weights: unknown reward term\(s\) \['put_down'\]"):
+        default_task_config("sit", reward_weights={"put_down": 1.0})
+    with pytest.raises(ValueError, match="climb.reward_weights"):
+        default_task_config("climb", reward_weights={"foot": -1.0})

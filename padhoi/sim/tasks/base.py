@@ -55,21 +55,47 @@ def goal_obs(state: BatchState, ctx: TaskContext) -> np.ndarray:
     return to_heading(h_inv, ctx.goal - state.body_pos[:, 0])
 
 
+def resolve_reward_weights(defaults: dict[str, float], overrides: dict[str, float] | None,
+                           where: str = "reward_weights") -> dict[str, float]:
+    """The task's term weights with ``overrides`` applied (unnamed terms keep their default), normalised to sum 1
+    so that r_G stays in [0, 1]. Unknown term names or negative/all-zero weights raise a ``ValueError`` naming them."""
+    if not overrides:
+        return dict(defaults)
+    unknown = sorted(set(overrides) - set(defaults))
+    if unknown:
+        raise ValueError(f"{where}: unknown reward term(s) {unknown}; this task's terms are {sorted(defaults)}")
+    merged = {**defaults, **{k: float(v) for k, v in overrides.items()}}
+    if any(v < 0 for v in merged.values()) or sum(merged.values()) <= 0:
+        raise ValueError(f"{where}: weights must be >= 0 with a positive sum, got {merged}")
+    total = sum(merged.values())
+    return {k: v / total for k, v in merged.items()}
+
+
 class Task(ABC):
-    """One HOI task. ``reward`` returns the task reward r_G in [0, 1] and its named terms."""
+    """One HOI task. ``reward`` returns the task reward r_G in [0, 1] (the weighted sum of its terms, each in
+    [0, 1]) and the named terms; ``reward_weights`` are the default weights (sum 1), overridable per call."""
 
     name: str
     fixed_object: bool  # static object (sit/climb) or free body (carry)
     text: str
     task_obs_dim: int
+    reward_weights: dict[str, float]
 
     @abstractmethod
     def task_obs(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
         """(N, task_obs_dim) float32."""
 
     @abstractmethod
-    def reward(self, state: BatchState, ctx: TaskContext) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """(N,) task reward and a dict of (N,) terms."""
+    def reward_terms(self, state: BatchState, ctx: TaskContext) -> dict[str, np.ndarray]:
+        """The named (N,) reward terms, each in [0, 1] (keys = ``reward_weights``)."""
+
+    def reward(self, state: BatchState, ctx: TaskContext,
+               weights: dict[str, float] | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """(N,) task reward = Σ w_k term_k and the dict of (N,) terms; ``weights`` = overrides of some
+        ``reward_weights`` (e.g. a curriculum stage's, ``TaskConfig.reward_weights``), renormalised to sum 1."""
+        terms = self.reward_terms(state, ctx)
+        w = resolve_reward_weights(self.reward_weights, weights)
+        return sum(w[k] * v for k, v in terms.items()), terms
 
     @abstractmethod
     def success(self, state: BatchState, ctx: TaskContext) -> np.ndarray:

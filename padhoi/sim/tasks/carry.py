@@ -70,11 +70,12 @@ class CarryTask(Task):
     fixed_object = False
     text = "A person approaches a box, picks it up, and places it in the designated location."
     task_obs_dim = 3 + 6 + 3 + 3 + 3 + 24 + 3
+    reward_weights = CARRY_WEIGHTS
 
     def task_obs(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
         return np.concatenate([*object_obs(state, ctx, with_velocity=True), goal_obs(state, ctx)], 1).astype(np.float32)
 
-    def reward(self, state: BatchState, ctx: TaskContext) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    def reward_terms(self, state: BatchState, ctx: TaskContext) -> dict[str, np.ndarray]:
         root = state.body_pos[:, 0]
         box = state.obj_pos
         clearance = box_bottom_clearance(box, state.obj_quat, ctx.corners)
@@ -104,10 +105,8 @@ class CarryTask(Task):
         carry_vel = approach_speed_reward(box[:, :2], state.obj_linvel[:, :2], ctx.goal[:, :2])
         carry_vel = np.where(done_stage, carry_vel, 0.0)
         put_down = np.where(at_goal, 1.0 - np.clip(clearance / LIFT_CLEARANCE, 0.0, 1.0), 0.0)
-        terms = {"walk_pos": walk_pos, "walk_vel": walk_vel, "hands": hands_r, "grip": grip, "lift": lift_r,
-                 "carry_pos": carry_pos, "carry_vel": carry_vel, "put_down": put_down}
-        total = sum(CARRY_WEIGHTS[k] * v for k, v in terms.items())
-        return total, terms
+        return {"walk_pos": walk_pos, "walk_vel": walk_vel, "hands": hands_r, "grip": grip, "lift": lift_r,
+                "carry_pos": carry_pos, "carry_vel": carry_vel, "put_down": put_down}
 
     def drop_and_lift(self, state: BatchState, ctx: TaskContext, was_lifted: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Lifted: the box's lowest corner above ``LIFTED_CLEARANCE``. Dropped: once lifted, that corner is back within

@@ -29,6 +29,7 @@ ON_TOP_PELVIS = 0.6  # m, pelvis above the top surface: standing on it (speed te
 class ClimbTask(StaticObjectTask):
     name = "climb"
     text = "A person climbs onto a platform."
+    reward_weights = {"vel": 0.2, "pos": 0.5, "foot": 0.3}
 
     @staticmethod
     def _feet_z(state: BatchState) -> np.ndarray:
@@ -40,7 +41,7 @@ class ClimbTask(StaticObjectTask):
         """(N,) mean foot height minus its standing height on the top surface, m."""
         return feet_z - (ctx.top_height + ANKLE_HEIGHT)
 
-    def reward(self, state: BatchState, ctx: TaskContext) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    def reward_terms(self, state: BatchState, ctx: TaskContext) -> dict[str, np.ndarray]:
         root = state.body_pos[:, 0]
         d2 = ((ctx.goal - root) ** 2).sum(-1)
         dxy2 = ((ctx.goal[:, :2] - root[:, :2]) ** 2).sum(-1)
@@ -52,7 +53,7 @@ class ClimbTask(StaticObjectTask):
         # legs under the pelvis: pelvis height above the feet, gated over UPRIGHT_LEGS
         upright = np.clip((root[:, 2] - feet_z - UPRIGHT_LEGS[0]) / (UPRIGHT_LEGS[1] - UPRIGHT_LEGS[0]), 0.0, 1.0)
         foot = np.where(dxy2 < FOOT_TERM_RADIUS ** 2, upright * np.exp(-50.0 * self._foot_err(feet_z, ctx) ** 2), 0.0)
-        return 0.2 * vel + 0.5 * pos + 0.3 * foot, {"vel": vel, "pos": pos, "foot": foot}
+        return {"vel": vel, "pos": pos, "foot": foot}
 
     def success(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
         d2 = ((ctx.goal - state.body_pos[:, 0]) ** 2).sum(-1)

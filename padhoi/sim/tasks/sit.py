@@ -13,13 +13,14 @@ SIT_SUCCESS_RADIUS = 0.25  # m, pelvis to seat target (3D)
 class SitTask(StaticObjectTask):
     name = "sit"
     text = "A person approaches and sits on a chair."
+    reward_weights = {"pos": 0.7, "vel": 0.3}
 
-    def reward(self, state: BatchState, ctx: TaskContext) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    def reward_terms(self, state: BatchState, ctx: TaskContext) -> dict[str, np.ndarray]:
         root = state.body_pos[:, 0]
         d2 = ((ctx.goal - root) ** 2).sum(-1)
         pos = np.exp(-10.0 * d2)
         vel = approach_speed_reward(root[:, :2], state.body_linvel[:, 0, :2], ctx.goal[:, :2])
-        return 0.7 * pos + 0.3 * vel, {"pos": pos, "vel": vel}
+        return {"pos": pos, "vel": vel}
 
     def success(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
         return ((ctx.goal - state.body_pos[:, 0]) ** 2).sum(-1) < SIT_SUCCESS_RADIUS ** 2
