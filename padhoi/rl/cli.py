@@ -41,9 +41,10 @@ def _evaluate_folder(folder: Path, task: str, episodes: int, seed: int, n_envs: 
     from padhoi.rl.amp import load_discriminator
     from padhoi.rl.evaluate import run_expert
     from padhoi.rl.policy import ExpertPolicy
+    from padhoi.rl.train import export_checkpoint
     from padhoi.sim.configuration_sim import SimConfig, default_task_config
 
-    policy = ExpertPolicy.load(folder / "policy.pt")
+    policy = ExpertPolicy.load(export_checkpoint(folder) / "policy.pt")
     disc = folder / "disc.pt"
     style = load_discriminator(disc).style_reward if disc.exists() else None
     try:
@@ -67,7 +68,8 @@ def _evaluate_folder(folder: Path, task: str, episodes: int, seed: int, n_envs: 
 @app.command()
 def evaluate(
     task: str = typer.Option(..., help="carry | sit | climb"),
-    folder: str = typer.Option("", help="folder with policy.pt (+ disc.pt); default <checkpoint_dir>/<task>/best"),
+    folder: str = typer.Option("", help="folder with policy.pt (+ disc.pt), or a training checkpoint (ppo.zip: exported "
+                                       "into it first); default <checkpoint_dir>/<task>/best"),
     checkpoint_dir: str = ".padhoi/training",
     episodes: int = 20,
     seed: int = 12345,
@@ -92,7 +94,8 @@ def evaluate(
 def ship(
     task: Annotated[list[str], typer.Option("--task", help="tasks to ship")],
     checkpoint_dir: str = ".padhoi/training",
-    which: str = typer.Option("best", help="checkpoint to ship: best | latest (latest must hold policy.pt)"),
+    which: str = typer.Option("best", help="checkpoint to ship: best | latest (or any <task>/<name> checkpoint copy; "
+                                           "policy.pt/disc.pt are exported into it when missing)"),
     dest: str = typer.Option("", help="destination root (default padhoi/assets/experts)"),
     episodes: int = typer.Option(20, help="evaluation episodes written into the manifest"),
     seed: int = 12345,

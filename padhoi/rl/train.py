@@ -107,6 +107,29 @@ def load_reference(sim: SimConfig, clips: Sequence[str] | None = None, rsi_clips
                      sample_held_state=held)
 
 
+def export_checkpoint(folder: str | Path) -> Path:
+    """Write ``policy.pt`` (actor + observation normaliser) and ``disc.pt`` (discriminator scorer) into a training
+    checkpoint folder that holds only ``ppo.zip`` / ``vecnormalize.pkl`` / ``amp.pt`` (``latest`` or a copy of it), so
+    that ``experts evaluate`` / ``ship`` take it like ``best``. Existing files are kept; returns the folder."""
+    folder = Path(folder)
+    if not (folder / "policy.pt").exists():
+        if not (folder / "ppo.zip").exists() or not (folder / "vecnormalize.pkl").exists():
+            raise FileNotFoundError(f"{folder}: neither policy.pt nor ppo.zip + vecnormalize.pkl (a training checkpoint "
+                                    "folder <dir>/<task>/latest or best is expected)")
+        state = json.loads((folder / "state.json").read_text()) if (folder / "state.json").exists() else {}
+        model = PPO.load(str(folder / "ppo.zip"), device="cpu")
+        with open(folder / "vecnormalize.pkl", "rb") as fh:
+            norm = pickle.load(fh)  # VecNormalize pickles without its env
+        task = state.get("task") or folder.parent.name
+        ExpertPolicy.from_sb3(task, model, norm.obs_rms, ACTIVATION, norm.clip_obs).save(folder / "policy.pt")
+    if not (folder / "disc.pt").exists() and (folder / "amp.pt").exists():
+        amp = torch.load(folder / "amp.pt", map_location="cpu", weights_only=False)
+        cfg = (json.loads((folder / "state.json").read_text()).get("config") or {}) if (folder / "state.json").exists() else {}
+        torch.save({"disc": amp["disc"], "hidden": amp["hidden"], "objective": amp["objective"], "dim": amp["dim"],
+                    "reward_clip": float(cfg.get("style_reward_clip", TaskTrainConfig().style_reward_clip))}, folder / "disc.pt")
+    return folder
+
+
 def held_start_sampler(sim: SimConfig, clip: str, objects: Any, task: str = "carry") -> Any:
     """``fn(rng) -> InteractionState`` at a held-and-lifted frame of ``clip`` (``omomo_demo:<clip>``; ``objects``
     must hold the clip's object): every episode then starts with the object in both hands."""

@@ -183,6 +183,25 @@ def test_ship_command_writes_manifest(tmp_path, reference):
     assert unknown.exit_code != 0 and "start_dist" in str(unknown.exception or unknown.output)
 
 
+def test_export_checkpoint_turns_latest_into_a_shippable_folder(tmp_path, reference):
+    """``latest`` (ppo.zip + vecnormalize.pkl + amp.pt) gains policy.pt + disc.pt equal to the live trainer's."""
+    from padhoi.rl.amp import load_discriminator
+    from padhoi.rl.train import export_checkpoint
+
+    tr = ExpertTrainer("sit", _tiny_cfg(), tmp_path, reference=reference)
+    tr.train(32)
+    latest = tmp_path / "sit" / "latest"
+    assert not (latest / "policy.pt").exists()
+    export_checkpoint(latest)
+    obs = np.random.default_rng(2).standard_normal((3, tr.venv.observation_space.shape[0])).astype(np.float32)
+    np.testing.assert_allclose(ExpertPolicy.load(latest / "policy.pt").act(obs), tr.expert().act(obs), atol=1e-6)
+    np.testing.assert_allclose(load_discriminator(latest / "disc.pt").style_reward(reference.transitions[:8]),
+                               tr.amp.style_reward(reference.transitions[:8]), atol=1e-6)
+    tr.close()
+    with pytest.raises(FileNotFoundError, match="ppo.zip"):
+        export_checkpoint(tmp_path / "empty")
+
+
 def test_exported_expert_matches_sb3_policy(tmp_path, reference):
     tr = ExpertTrainer("carry", _tiny_cfg(), tmp_path, reference=reference)
     tr.train(32)
