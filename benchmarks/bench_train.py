@@ -1,10 +1,11 @@
 """η_train: end-to-end PPO+AMP training samples/s × substeps vs raw ``mj_step``/s of the same scenes, one run.
 
-    python benchmarks/bench_train.py [--samples 8192] [--rounds 3] [--task carry] [--device cpu]
+    python benchmarks/bench_train.py [--samples 8192] [--rounds 3] [--task carry] [--device cpu] [--cold]
 
 Raw ceiling: the same N compiled carry scenes stepped with ``mj_step`` only (no Python obs/reward,
 no policy, sensors disabled), on the same physics thread pool as the env. Training: ``ExpertTrainer.train`` (SB3 PPO +
-AMP callback: rollout, relabel, D updates, PPO epochs) on a fresh checkpoint folder. Rounds are
+AMP callback: rollout, relabel, D updates, PPO epochs) on a fresh checkpoint folder whose scenes are compiled up front
+(steady state; ``--cold`` leaves the ≈6 ms per (env, object) compiles inside the timed window). Rounds are
 interleaved (raw, then each config) and medians reported. The AMP reference set is synthetic here
 (its content does not change the cost).
 """
@@ -77,7 +78,7 @@ def raw_steps_per_s(
     return n_envs * sub * control_steps / dt
 
 
-def train_samples_per_s(task: str, overrides: dict, samples: int, device: str) -> float:
+def train_samples_per_s(task: str, overrides: dict, samples: int, device: str, steady: bool = True) -> float:
     cfg = TaskTrainConfig(
         **overrides, eval_every_samples=10**12, checkpoint_every_samples=10**12
     )
@@ -88,6 +89,8 @@ def train_samples_per_s(task: str, overrides: dict, samples: int, device: str) -
     )
     with tempfile.TemporaryDirectory() as d:
         tr = ExpertTrainer(task, cfg, d, device=device, reference=ref)
+        if steady:  # every (env, object) scene compiled up front, as a long run has them after its first minutes
+            tr.raw_env.sim.precompile_scenes()
         rollout = cfg.n_envs * cfg.n_steps
         tr.train(rollout)  # warm-up rollout (allocations, first torch calls)
         n0, t = tr.samples, time.perf_counter()
@@ -109,6 +112,8 @@ def main() -> None:
     ap.add_argument("--task", default="carry")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--configs", default=",".join(CONFIGS))
+    ap.add_argument("--cold", action="store_true", help="compile scenes at first draw inside the timed window "
+                    "(the first minutes of a run) instead of up front (steady state, default)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     sim = SimConfig()
@@ -119,7 +124,7 @@ def main() -> None:
         raw.append(raw_steps_per_s(args.task, 32, 64, sim))
         for n in names:
             res[n].append(
-                train_samples_per_s(args.task, CONFIGS[n], args.samples, args.device)
+                train_samples_per_s(args.task, CONFIGS[n], args.samples, args.device, steady=not args.cold)
             )
         print(
             f"round {r + 1}/{args.rounds}: raw {raw[-1]:.0f} mj_step/s; "
@@ -129,7 +134,7 @@ def main() -> None:
     raw_med = statistics.median(raw)
     print(
         f"\ntask={args.task} device={args.device} substeps={sim.substeps} torch_threads=1 "
-        f"physics_threads={sim.num_threads or 'all'}; raw mj_step/s (median) = {raw_med:.0f} "
+        f"physics_threads={sim.num_threads or 'all'} scenes={'cold' if args.cold else 'precompiled'}; raw mj_step/s (median) = {raw_med:.0f} "
         f"(= {raw_med / sim.substeps:.0f} control steps/s)"
     )
     print(

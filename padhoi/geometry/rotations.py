@@ -181,10 +181,14 @@ def rot6d_to_matrix(d6: Array) -> Array:
 
 
 # --------------------------------------------------------------------------- heading (yaw about +Z)
+def as_matrix(rot: Array) -> Array:
+    """(..., 4) wxyz quaternions -> (..., 3, 3) matrices; (..., 3, 3) matrices pass through unchanged."""
+    return quat_to_matrix(rot) if rot.shape[-1] == 4 else rot
+
+
 def heading_angle(rot: Array) -> Array:
     """Yaw (rad) of the local +X axis projected on the ground, from a (..., 3, 3) matrix or (..., 4) quat."""
-    if rot.shape[-1] == 4:
-        rot = quat_to_matrix(rot)
+    rot = as_matrix(rot)
     return _atan2(rot[..., 1, 0], rot[..., 0, 0])
 
 
@@ -254,6 +258,6 @@ def slerp(q0: Array, q1: Array, t: Array) -> Array:
 __all__ = [
     "quat_normalize", "quat_mul", "quat_conjugate", "quat_rotate", "quat_to_matrix", "matrix_to_quat",
     "axis_angle_to_quat", "quat_to_axis_angle", "axis_angle_to_matrix", "matrix_to_axis_angle",
-    "matrix_to_rot6d", "rot6d_to_matrix", "heading_angle", "yaw_matrix", "yaw_quat",
+    "matrix_to_rot6d", "rot6d_to_matrix", "as_matrix", "heading_angle", "yaw_matrix", "yaw_quat",
     "heading_inverse_matrix", "linear_velocity", "angular_velocity", "slerp",
 ]

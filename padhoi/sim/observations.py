@@ -16,6 +16,7 @@ removed (roll/pitch kept), Z-up. Body order = ``HUMANOID_BODY_NAMES``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -49,10 +50,26 @@ class BatchState:
     def n(self) -> int:
         return int(self.body_pos.shape[0])
 
+    # derived rotations, computed once per state (observations, AMP features and task rewards share them)
+    @cached_property
+    def body_rotmat(self) -> np.ndarray:
+        """(N, 15, 3, 3) world rotation matrices of the bodies."""
+        return quat_to_matrix(self.body_quat)
 
-def heading_frame(root_quat: np.ndarray) -> np.ndarray:
-    """(N, 4) pelvis quats -> (N, 3, 3) matrices mapping world vectors into the heading frame."""
-    return heading_inverse_matrix(root_quat)
+    @cached_property
+    def heading_inv(self) -> np.ndarray:
+        """(N, 3, 3) world -> pelvis heading frame (yaw removed), :func:`heading_frame` of the pelvis."""
+        return heading_frame(self.body_rotmat[:, 0])
+
+    @cached_property
+    def obj_rotmat(self) -> np.ndarray:
+        """(N, 3, 3) world rotation matrix of the object."""
+        return quat_to_matrix(self.obj_quat)
+
+
+def heading_frame(root_rot: np.ndarray) -> np.ndarray:
+    """(N, 4) pelvis quats or (N, 3, 3) matrices -> (N, 3, 3) matrices mapping world vectors into the heading frame."""
+    return heading_inverse_matrix(root_rot)
 
 
 def to_heading(h_inv: np.ndarray, vec: np.ndarray) -> np.ndarray:
@@ -102,17 +119,20 @@ def amp_features(body_pos: np.ndarray, body_quat: np.ndarray, body_linvel: np.nd
 
 
 def humanoid_obs_and_amp(body_pos: np.ndarray, body_quat: np.ndarray, body_linvel: np.ndarray, body_angvel: np.ndarray,
-                         joint_pos: np.ndarray, joint_vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                         joint_pos: np.ndarray, joint_vel: np.ndarray, body_rotmat: np.ndarray | None = None,
+                         h_inv: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``(humanoid_obs(...), amp_features(...))`` in one pass (the batched env's hot path).
 
     The AMP features are rows of the proprioception's heading-frame quantities (pelvis rotation,
     velocities, key-body positions), so the heading frame, the 15 rotation matrices and the rotated
-    vectors are computed once; the values equal the two separate functions (tested bit for bit)."""
+    vectors are computed once; the values equal the two separate functions (tested bit for bit).
+    ``body_rotmat`` (N, 15, 3, 3) / ``h_inv`` (N, 3, 3): already computed rotations (:class:`BatchState`'s)."""
     n = body_pos.shape[0]
-    h_inv = heading_frame(body_quat[:, 0])
+    body_rotmat = quat_to_matrix(body_quat) if body_rotmat is None else body_rotmat
+    h_inv = heading_frame(body_rotmat[:, 0]) if h_inv is None else h_inv
     root = body_pos[:, 0]
     local_pos = to_heading(h_inv, body_pos[:, 1:] - root[:, None])  # (N, 14, 3)
-    rot6d = matrix_to_rot6d(h_inv[:, None] @ quat_to_matrix(body_quat))  # (N, 15, 6)
+    rot6d = matrix_to_rot6d(h_inv[:, None] @ body_rotmat)  # (N, 15, 6)
     lin = to_heading(h_inv, body_linvel)
     ang = to_heading(h_inv, body_angvel)
     height = root[:, 2:3]

@@ -152,6 +152,15 @@ class BatchedHOISim:
             cache[obj_idx] = scene
         return cache[obj_idx]
 
+    def precompile_scenes(self) -> int:
+        """Compile every env's scene of every object now instead of at its first draw (each compile ≈ 5–7 ms;
+        a run meets them all within its first minutes). For steady-state benchmarks; returns the scenes compiled."""
+        before = sum(len(c) for c in self._scene_cache)
+        for i in range(self.n):
+            for k in range(len(self.objects)):
+                self._get_scene(i, k)
+        return sum(len(c) for c in self._scene_cache) - before
+
     # ------------------------------------------------------------------ reset
     def reset_env(self, i: int) -> None:
         """Start a new episode in env ``i`` (object, layout, mass/friction, optional RSI)."""
@@ -312,7 +321,7 @@ class BatchedHOISim:
     def observe_and_amp(self, state: BatchState) -> tuple[np.ndarray, np.ndarray]:
         """``(observe(state), amp(state))`` sharing the heading-frame work (same values)."""
         prop, amp = humanoid_obs_and_amp(state.body_pos, state.body_quat, state.body_linvel, state.body_angvel,
-                                         state.joint_pos, state.joint_vel)
+                                         state.joint_pos, state.joint_vel, state.body_rotmat, state.heading_inv)
         return np.concatenate([prop, self.task.task_obs(state, self.context())], 1), amp
 
     # ------------------------------------------------------------------ step

@@ -125,6 +125,16 @@ def test_joint_obs_and_amp_equal_the_separate_features():
     obs, amp = humanoid_obs_and_amp(*args)
     np.testing.assert_array_equal(obs, humanoid_obs(*args[:4]))
     np.testing.assert_array_equal(amp, amp_features(*args))
+    # the env passes the state's cached rotations (computed once per step): same bits
+    from padhoi.sim.observations import BatchState
+
+    z = np.zeros((n, 3))
+    st = BatchState(args[0], q, args[2], args[3], args[4], args[5], z, np.tile([1.0, 0, 0, 0], (n, 1)), z, z,
+                    np.zeros((n, 2), bool), np.zeros(n, bool), np.zeros(n))
+    obs_c, amp_c = humanoid_obs_and_amp(*args, st.body_rotmat, st.heading_inv)
+    np.testing.assert_array_equal(obs_c, obs)
+    np.testing.assert_array_equal(amp_c, amp)
+    np.testing.assert_array_equal(st.heading_inv, heading_frame(q[:, 0]))
 
 
 def test_to_heading_equals_the_einsum_definition():

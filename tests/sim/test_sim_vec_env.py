@@ -205,3 +205,17 @@ def test_a_pass_through_the_goal_is_a_success_but_not_at_the_end(sim_cfg):
         _, _, done, infos = env.step(a)
     ep = infos[0]["episode"]
     assert done[0] and ep["success"] and not ep["success_at_end"] and 1 <= ep["success_frames"] < 3
+
+
+def test_precompile_scenes_fills_every_env_object_pair_once():
+    from padhoi.sim.vec_env import make_vec_env
+
+    env = make_vec_env("carry", 2, seed=0)
+    core = env.sim
+    n_obj = len(core.objects)
+    already = sum(len(c) for c in core._scene_cache)  # the layout probe compiled env 0's first object
+    assert 1 <= already < 2 * n_obj
+    assert core.precompile_scenes() == 2 * n_obj - already
+    assert all(len(c) == n_obj for c in core._scene_cache)
+    assert core.precompile_scenes() == 0  # already there
+    env.close()

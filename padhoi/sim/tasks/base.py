@@ -7,8 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from padhoi.geometry.rotations import matrix_to_rot6d, quat_to_matrix
-from padhoi.sim.observations import BatchState, heading_frame, to_heading
+from padhoi.geometry.rotations import matrix_to_rot6d
+from padhoi.sim.observations import BatchState, to_heading
 
 TARGET_SPEED = 1.5  # m/s, approach speed of the TokenHSI speed terms
 NEAR_RADIUS = 0.5  # m: within this the approach terms saturate at 1
@@ -39,9 +39,9 @@ def approach_speed_reward(pos_xy: np.ndarray, vel_xy: np.ndarray, target_xy: np.
 def object_obs(state: BatchState, ctx: TaskContext, with_velocity: bool) -> list[np.ndarray]:
     """Object pose (pos 3, rot 6D 6[, linvel 3, angvel 3]), size 3 and bbox corners 24, heading frame."""
     n = state.n
-    h_inv = heading_frame(state.body_quat[:, 0])
+    h_inv = state.heading_inv
     root = state.body_pos[:, 0]
-    r_obj = quat_to_matrix(state.obj_quat)
+    r_obj = state.obj_rotmat
     corners_w = np.einsum("nij,nkj->nki", r_obj, ctx.corners) + state.obj_pos[:, None]
     parts = [to_heading(h_inv, state.obj_pos - root), matrix_to_rot6d(h_inv @ r_obj)]
     if with_velocity:
@@ -51,8 +51,7 @@ def object_obs(state: BatchState, ctx: TaskContext, with_velocity: bool) -> list
 
 
 def goal_obs(state: BatchState, ctx: TaskContext) -> np.ndarray:
-    h_inv = heading_frame(state.body_quat[:, 0])
-    return to_heading(h_inv, ctx.goal - state.body_pos[:, 0])
+    return to_heading(state.heading_inv, ctx.goal - state.body_pos[:, 0])
 
 
 def resolve_reward_weights(defaults: dict[str, float], overrides: dict[str, float] | None,

@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from padhoi.body.constants import HUMANOID_BODY_INDEX
-from padhoi.geometry.rotations import heading_angle, quat_to_matrix
+from padhoi.geometry.rotations import as_matrix, heading_angle
 from padhoi.sim.observations import BatchState
 from padhoi.sim.tasks.base import Task, TaskContext, approach_speed_reward, goal_obs, object_obs
 
@@ -44,19 +44,21 @@ DROPPED_CLEARANCE = 0.01  # m: a once-lifted box whose lowest corner is this clo
 LEFT_HAND, RIGHT_HAND = HUMANOID_BODY_INDEX["left_hand"], HUMANOID_BODY_INDEX["right_hand"]
 
 
-def box_bottom_clearance(obj_pos: np.ndarray, obj_quat: np.ndarray, corners: np.ndarray) -> np.ndarray:
-    """(N,) height of the lowest bounding-box corner above the floor, m (0 when resting)."""
-    world_z = np.einsum("nj,nkj->nk", quat_to_matrix(obj_quat)[:, 2], corners) + obj_pos[:, 2:3]
+def box_bottom_clearance(obj_pos: np.ndarray, obj_rot: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """(N,) height of the lowest bounding-box corner above the floor, m (0 when resting); ``obj_rot`` (N, 4) wxyz
+    quats or (N, 3, 3) matrices."""
+    world_z = np.einsum("nj,nkj->nk", as_matrix(obj_rot)[:, 2], corners) + obj_pos[:, 2:3]
     return world_z.min(-1)
 
 
-def side_face_targets(root_quat: np.ndarray, obj_pos: np.ndarray, obj_quat: np.ndarray,
+def side_face_targets(root_rot: np.ndarray, obj_pos: np.ndarray, obj_rot: np.ndarray,
                       extents: np.ndarray, offset: float = HAND_FACE_OFFSET) -> np.ndarray:
     """(N, 2, 3) world hand targets [left, right]: centres of the two box faces most aligned with the
-    humanoid's left/right (heading) axis, pushed ``offset`` m outward along the face normal."""
-    yaw = heading_angle(root_quat)
+    humanoid's left/right (heading) axis, pushed ``offset`` m outward along the face normal. Rotations: (N, 4)
+    wxyz quats or (N, 3, 3) matrices (pelvis, box)."""
+    yaw = heading_angle(root_rot)
     left = np.stack([-np.sin(yaw), np.cos(yaw), np.zeros_like(yaw)], -1)  # (N, 3) heading +Y
-    axes = quat_to_matrix(obj_quat)  # columns = box axes in world
+    axes = as_matrix(obj_rot)  # columns = box axes in world
     dots = np.einsum("nij,ni->nj", axes, left)  # (N, 3) alignment of each box axis with "left"
     k = np.abs(dots).argmax(-1)
     idx = np.arange(len(k))
@@ -78,7 +80,7 @@ class CarryTask(Task):
     def reward_terms(self, state: BatchState, ctx: TaskContext) -> dict[str, np.ndarray]:
         root = state.body_pos[:, 0]
         box = state.obj_pos
-        clearance = box_bottom_clearance(box, state.obj_quat, ctx.corners)
+        clearance = box_bottom_clearance(box, state.obj_rotmat, ctx.corners)
         lift_r = np.clip(clearance / LIFT_CLEARANCE, 0.0, 1.0)
         lifted = clearance > LIFTED_CLEARANCE
         d_bg2 = ((ctx.goal[:, :2] - box[:, :2]) ** 2).sum(-1)
@@ -89,7 +91,7 @@ class CarryTask(Task):
         walk_pos = np.where((d_rb2 < NEAR_BOX_RADIUS ** 2) | done_stage, 1.0, np.exp(-0.5 * d_rb2))
         walk_vel = np.where(done_stage, 1.0, approach_speed_reward(root[:, :2], state.body_linvel[:, 0, :2], box[:, :2]))
         # hands on the two side faces
-        targets = side_face_targets(state.body_quat[:, 0], box, state.obj_quat, ctx.extents)
+        targets = side_face_targets(state.body_rotmat[:, 0], box, state.obj_rotmat, ctx.extents)
         hands = state.body_pos[:, [LEFT_HAND, RIGHT_HAND]]
         d2 = ((hands - targets) ** 2).sum(-1)
         hand_close = (0.5 * np.exp(-5.0 * d2) + 0.5 * np.exp(-d2)).mean(-1)
@@ -111,7 +113,7 @@ class CarryTask(Task):
     def drop_and_lift(self, state: BatchState, ctx: TaskContext, was_lifted: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Lifted: the box's lowest corner above ``LIFTED_CLEARANCE``. Dropped: once lifted, that corner is back within
         ``DROPPED_CLEARANCE`` of the floor (dropped, or tipped onto an edge) more than ``PUT_DOWN_RADIUS`` (xy) from the goal."""
-        clearance = box_bottom_clearance(state.obj_pos, state.obj_quat, ctx.corners)
+        clearance = box_bottom_clearance(state.obj_pos, state.obj_rotmat, ctx.corners)
         away = ((ctx.goal[:, :2] - state.obj_pos[:, :2]) ** 2).sum(-1) >= PUT_DOWN_RADIUS ** 2
         return was_lifted & (clearance < DROPPED_CLEARANCE) & away, clearance > LIFTED_CLEARANCE
 
