@@ -237,6 +237,10 @@ class RolloutsConfig(StrictConfig):
                 raise ValueError(f"rollouts.held_starts.{task}: only carry moves its object; remove it")
             if not clip.startswith("omomo_demo:") or clip == "omomo_demo:":
                 raise ValueError(f"rollouts.held_starts.carry = {clip!r}: use 'omomo_demo:<clip>'")
+            from padhoi.sim.reference import HELD_OUT_CLIPS
+
+            if clip.partition(":")[2] in HELD_OUT_CLIPS:  # D_phys trains the diffusion model: keep evaluation clips out
+                raise ValueError(f"rollouts.held_starts.carry = {clip!r} is held out for evaluation; pick a training clip")
         for task in self.scenes:
             try:
                 self.task_config(task)

@@ -172,3 +172,5 @@ def test_carry_rollouts_from_held_starts_begin_with_the_box_in_the_hands(tmp_pat
         RolloutsConfig(held_starts={"sit": "omomo_demo:sub3_largebox_003"})
     with pytest.raises(ValueError, match="omomo_demo:<clip>"):
         RolloutsConfig(held_starts={"carry": "sub3_largebox_003"})
+    with pytest.raises(ValueError, match="held out for evaluation"):  # refused at config validation, not at run time
+        RolloutsConfig(held_starts={"carry": "omomo_demo:sub10_largebox_049"})
