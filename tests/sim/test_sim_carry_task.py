@@ -1,5 +1,7 @@
 """Carry reward on hand-built states with known answers (box at rest / held / tipped, hands on faces)."""
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -186,3 +188,13 @@ def test_task_config_reward_weights_are_checked_against_the_task():
         default_task_config("sit", reward_weights={"put_down": 1.0})
     with pytest.raises(ValueError, match="climb.reward_weights"):
         default_task_config("climb", reward_weights={"foot": -1.0})
+
+
+def test_put_down_pays_for_lowering_from_chest_height():
+    """Over the goal, a box held at the chest (bottom 0.6 m up) earns more the lower it is, long before the paper's
+    0.2 m band; resting on the floor earns 1; away from the goal lowering earns nothing."""
+    goal = np.array([2.0, 0.0, REST_Z])
+    over = [_reward((1.65, 0.0, 0.9), goal + [0, 0, h])[1]["put_down"] for h in (0.8, 0.6, 0.4, 0.2, 0.0)]
+    assert all(b > a for a, b in itertools.pairwise(over))
+    assert over[1] == pytest.approx(0.5 * 0.4) and over[-1] == pytest.approx(1.0)
+    assert _reward((0.0, 0.0, 0.9), goal + [-1.0, 0, 0.3])[1]["put_down"] == 0.0

@@ -15,7 +15,10 @@ saturate at 1 once a later stage is reached, so progress never lowers the reward
 * carry (box → goal, only while lifted): ``0.5 exp(-10 d²) + 0.5 exp(-d²)`` on the xy distance (TokenHSI's
   ``exp(-10 d²)`` alone is ≈ 0.03 with no slope for a box held 0.6 m from the goal, ≈ 0 beyond 1 m: a held box
   had no pull towards a goal 1.5–3 m away) and the approach speed.
-* put down (box within 0.3 m of the goal in xy): ``1 − lift``, i.e. 1 once the box rests again.
+* put down (box within 0.3 m of the goal in xy): ``0.5 (1 − c / 0.2) + 0.5 (1 − c / 1.0)`` on the bottom clearance
+  c (each half clipped to [0, 1]), i.e. 1 once the box rests again. The paper's ``1 − lift`` alone (the first half)
+  is 0 for a box held at the chest (c ≈ 0.6 m, measured on held-start episodes that carried the box over the goal and
+  never lowered it): no slope until the box is within 0.2 m of the floor; the wide half pays each decimetre lowered.
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ HANDS_RADIUS = 0.7  # m (xy): hand terms active when the pelvis is this close to
 HAND_FACE_OFFSET = 0.045  # m: hand body origin (wrist) outside the face = palm half thickness + its inward shift
 GOAL_RADIUS = 0.2  # m (xy): success radius
 PUT_DOWN_RADIUS = 0.3  # m (xy): put-down term active within this distance of the goal
+PUT_DOWN_SLOPE_HEIGHT = 1.0  # m: bottom clearance from which the wide half of the put-down term starts paying
 REST_TOLERANCE = 0.05  # m: box counts as put down when its centre is within this of the goal height
 DROPPED_CLEARANCE = 0.01  # m: a once-lifted box whose lowest corner is this close to the floor is back down
 LEFT_HAND, RIGHT_HAND = HUMANOID_BODY_INDEX["left_hand"], HUMANOID_BODY_INDEX["right_hand"]
@@ -81,7 +85,7 @@ class CarryTask(Task):
         root = state.body_pos[:, 0]
         box = state.obj_pos
         clearance = box_bottom_clearance(box, state.obj_rotmat, ctx.corners)
-        lift_r = np.clip(clearance / LIFT_CLEARANCE, 0.0, 1.0)
+        lift_raw = np.clip(clearance / LIFT_CLEARANCE, 0.0, 1.0)
         lifted = clearance > LIFTED_CLEARANCE
         d_bg2 = ((ctx.goal[:, :2] - box[:, :2]) ** 2).sum(-1)
         at_goal = d_bg2 < PUT_DOWN_RADIUS ** 2
@@ -102,11 +106,12 @@ class CarryTask(Task):
         hands_r = np.where(placed, 1.0, hands_r)
         grip = np.where(placed, 1.0, grip)
         # lift, carry, put down
-        lift_r = np.where(at_goal, 1.0, lift_r)
+        lift_r = np.where(at_goal, 1.0, lift_raw)
         carry_pos = np.where(done_stage, 0.5 * np.exp(-10.0 * d_bg2) + 0.5 * np.exp(-d_bg2), 0.0)
         carry_vel = approach_speed_reward(box[:, :2], state.obj_linvel[:, :2], ctx.goal[:, :2])
         carry_vel = np.where(done_stage, carry_vel, 0.0)
-        put_down = np.where(at_goal, 1.0 - np.clip(clearance / LIFT_CLEARANCE, 0.0, 1.0), 0.0)
+        lowered = 0.5 * (1.0 - lift_raw) + 0.5 * (1.0 - np.clip(clearance / PUT_DOWN_SLOPE_HEIGHT, 0.0, 1.0))
+        put_down = np.where(at_goal, lowered, 0.0)
         return {"walk_pos": walk_pos, "walk_vel": walk_vel, "hands": hands_r, "grip": grip, "lift": lift_r,
                 "carry_pos": carry_pos, "carry_vel": carry_vel, "put_down": put_down}
 
