@@ -112,11 +112,11 @@ def export_checkpoint(folder: str | Path) -> Path:
     checkpoint folder that holds only ``ppo.zip`` / ``vecnormalize.pkl`` / ``amp.pt`` (``latest`` or a copy of it), so
     that ``experts evaluate`` / ``ship`` take it like ``best``. Existing files are kept; returns the folder."""
     folder = Path(folder)
+    state = json.loads((folder / "state.json").read_text()) if (folder / "state.json").exists() else {}
     if not (folder / "policy.pt").exists():
         if not (folder / "ppo.zip").exists() or not (folder / "vecnormalize.pkl").exists():
             raise FileNotFoundError(f"{folder}: neither policy.pt nor ppo.zip + vecnormalize.pkl (a training checkpoint "
                                     "folder <dir>/<task>/latest or best is expected)")
-        state = json.loads((folder / "state.json").read_text()) if (folder / "state.json").exists() else {}
         model = PPO.load(str(folder / "ppo.zip"), device="cpu")
         with open(folder / "vecnormalize.pkl", "rb") as fh:
             norm = pickle.load(fh)  # VecNormalize pickles without its env
@@ -124,7 +124,7 @@ def export_checkpoint(folder: str | Path) -> Path:
         ExpertPolicy.from_sb3(task, model, norm.obs_rms, ACTIVATION, norm.clip_obs).save(folder / "policy.pt")
     if not (folder / "disc.pt").exists() and (folder / "amp.pt").exists():
         amp = torch.load(folder / "amp.pt", map_location="cpu", weights_only=False)
-        cfg = (json.loads((folder / "state.json").read_text()).get("config") or {}) if (folder / "state.json").exists() else {}
+        cfg = state.get("config") or {}
         torch.save({"disc": amp["disc"], "hidden": amp["hidden"], "objective": amp["objective"], "dim": amp["dim"],
                     "reward_clip": float(cfg.get("style_reward_clip", TaskTrainConfig().style_reward_clip))}, folder / "disc.pt")
     return folder
