@@ -41,6 +41,9 @@ class CurriculumStage(StrictConfig):
     terminate_on_drop: bool | None = Field(
         None, description="carry: end the episode as a failure when a lifted box is back on the floor away from the goal"
     )
+    rsi_clip_goal: bool | None = Field(
+        None, description="carry: episodes started from a human-object clip frame get the clip's put-down spot as goal"
+    )
     reward_weights: dict[str, float] | None = Field(
         None, description="task reward term weights to override in this stage (renormalised to sum 1), e.g. carry "
         "{\"walk_pos\": 0, \"walk_vel\": 0, \"carry_pos\": 0.35, \"put_down\": 0.25}; None = the task's weights"
@@ -49,7 +52,7 @@ class CurriculumStage(StrictConfig):
     def scene_overrides(self) -> dict[str, Any]:
         """The task-scene fields this stage sets (``TaskConfig`` names; the ones left None keep the task default)."""
         return {f: getattr(self, f) for f in ("start_distance", "goal_distance", "face_object_prob", "max_top_height",
-                                               "terminate_on_drop", "reward_weights")
+                                               "terminate_on_drop", "rsi_clip_goal", "reward_weights")
                 if getattr(self, f) is not None}
 
     @model_validator(mode="after")

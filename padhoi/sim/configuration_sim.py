@@ -112,6 +112,10 @@ class TaskConfig(StrictConfig):
     fall_height: float = Field(0.35, ge=0, description="fall when the head is below this height, metres")
     power_coef: float = Field(0.0005, ge=0, description="reward penalty per watt of actuator power Σ|τ·q̇| (TokenHSI)")
     rsi_prob: float = Field(0.0, ge=0, le=1, description="probability of reference-state initialisation at reset")
+    rsi_clip_goal: bool = Field(
+        False, description="carry (RL): an episode started from a human-object clip frame gets the clip's own put-down "
+        "spot as its goal (the demonstrated delivery, 0-2 m away) instead of a goal_distance sample; other starts keep it"
+    )
     reward_weights: dict[str, float] | None = Field(
         None, description="override some task reward term weights by name (others keep the task's default; the result "
         "is renormalised to sum 1), e.g. carry {\"carry_pos\": 0.35, \"put_down\": 0.25}; None = the task's weights"

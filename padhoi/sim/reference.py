@@ -202,6 +202,9 @@ class InteractionState:
     frame: int = 0
     contacts: np.ndarray | None = None  # (2,) clip's [left, right] hand contacts at this frame
     lifted: bool = False
+    # where the clip puts the object down after this frame: its resting centre (3,), same frame as obj_pos;
+    # None when the object is not set down again later in the clip
+    put_down_pos: np.ndarray | None = None
 
     def object_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         return self.obj_pos, self.obj_quat, self.obj_linvel, self.obj_angvel
@@ -223,6 +226,19 @@ class InteractionClip:
     lifted: np.ndarray  # (T,) bool
     valid: np.ndarray  # (T,) bool: passed the physics check
     check: dict[str, np.ndarray]  # per-frame figures of the physics check
+
+    def put_down_frame(self, frame: int) -> int | None:
+        """Where the clip sets the object down after ``frame``: the last frame of the rest that follows the next
+        lifted stretch (at or after ``frame``), i.e. the settled put-down; None when the clip does not set it down."""
+        lifted_after = np.flatnonzero(self.lifted[frame:])
+        if not lifted_after.size:
+            return None
+        first_lift = frame + int(lifted_after[0])
+        rest = np.flatnonzero(~self.lifted[first_lift:])
+        if not rest.size:
+            return None
+        down = first_lift + int(rest[0])
+        return down + int(np.flatnonzero(np.append(self.lifted[down:], True))[0]) - 1
 
 
 class InteractionReference:
@@ -429,9 +445,14 @@ class InteractionReference:
         q[:2] = 0.0
         p = c.obj_pos[frame].copy()
         p[:2] -= xy
+        down = c.put_down_frame(frame)
+        goal = None
+        if down is not None:  # the object's settled centre after the clip's put-down
+            goal = c.obj_pos[down].copy()
+            goal[:2] -= xy
         return InteractionState(q, c.qvel[frame].copy(), c.object_id, p, c.obj_quat[frame].copy(),
                                 c.obj_linvel[frame].copy(), c.obj_angvel[frame].copy(), c.name, frame,
-                                c.contacts[frame].copy(), bool(c.lifted[frame]))
+                                c.contacts[frame].copy(), bool(c.lifted[frame]), goal)
 
 
 def load_interaction_records(clips: Sequence[str]) -> list:

@@ -185,6 +185,10 @@ class BatchedHOISim:
                 rot = yaw_quat(np.array(layout.humanoid_yaw - float(heading_angle(np.asarray(qpos[3:7], float)))))
                 rel = quat_rotate(rot, np.append(np.asarray(obj_state[0][:2], float) - np.asarray(qpos[:2], float), 0.0))
                 layout.humanoid_xy = layout.object_pos[:2] - rel[:2]
+                if self.task_cfg.rsi_clip_goal and getattr(st, "put_down_pos", None) is not None:
+                    # the clip's own put-down spot, placed like the object (same yaw, relative to the box)
+                    to_goal = quat_rotate(rot, np.append(np.asarray(st.put_down_pos[:2], float) - obj_state[0][:2], 0.0))
+                    layout.goal = np.array([*(layout.object_pos[:2] + to_goal[:2]), layout.goal[2]])
         self.rsi_object[i] = obj_state is not None
         scene.reset(layout, qpos, qvel, obj_state)
         self.scenes[i] = scene

@@ -92,6 +92,8 @@ def test_curriculum_helpers():
     hold = CurriculumStage(name="hold", until_samples=5, goal_distance=(0.4, 0.8), terminate_on_drop=True)
     tc = stage_task_config("carry", hold)
     assert tc.goal_distance == (0.4, 0.8) and tc.terminate_on_drop
+    assert stage_task_config("carry", CurriculumStage(name="clip", until_samples=5, rsi_clip_goal=True)).rsi_clip_goal
+    assert not stage_task_config("carry", st[1]).rsi_clip_goal
     assert stage_task_config("carry", st[1]).goal_distance == (1.5, 3.0) and not stage_task_config("carry", st[1]).terminate_on_drop
     with pytest.raises(ValueError, match="goal_distance"):
         CurriculumStage(name="bad", until_samples=5, goal_distance=(1.0, 0.5))

@@ -204,3 +204,31 @@ def test_held_only_rsi_starts_with_the_box_in_both_hands_and_a_drop_ends_the_epi
     info = ended[1]
     assert info["dropped"] and not info["fell"]  # measured: the box is on the floor after 11 frames, upright humanoid
     assert info["TimeLimit.truncated"] is False
+
+
+def test_clip_goal_is_the_clips_own_put_down_spot(iref, largebox):
+    """``rsi_clip_goal``: a start from a clip frame before the put-down gets the clip's settled put-down spot as the
+    goal, placed like the box (same relative offset, rotated with the layout); frames after it keep a sampled goal."""
+    from padhoi.sim.vec_env import BatchedHOISim
+
+    c = iref.clips[0]
+    held = np.flatnonzero(c.valid & c.lifted & c.contacts.all(1))
+    down = c.put_down_frame(int(held[0]))
+    assert down is not None and down > held[-1] and not c.lifted[down]
+    assert c.put_down_frame(len(c.lifted) - 1) is None  # nothing is set down after the last frame
+    frame = int(held[len(held) // 2])
+    st = iref.state_at(0, frame)
+    want = np.linalg.norm(st.put_down_pos[:2] - st.obj_pos[:2])
+    assert 0.3 < want < 2.5  # the clip carries the box ~2 m
+    tc = default_task_config("carry", rsi_prob=1.0, rsi_clip_goal=True)
+    env = BatchedHOISim("carry", 2, [largebox], SimConfig(num_threads=1, physics_backend="serial"), tc, seed=3,
+                        reset_state_fn=lambda r: iref.state_at(0, frame))
+    env.reset()
+    got = np.linalg.norm(env.goal[:, :2] - env.state.obj_pos[:, :2], axis=1)
+    np.testing.assert_allclose(got, want, atol=0.05)  # (the box starts where the clip holds it, up to the reset's settling)
+    assert np.allclose(env.goal[:, 2], largebox.extents[2] / 2)
+    sampled = BatchedHOISim("carry", 2, [largebox], SimConfig(num_threads=1, physics_backend="serial"),
+                            tc.model_copy(update={"rsi_clip_goal": False, "goal_distance": (2.9, 3.0)}), seed=3,
+                            reset_state_fn=lambda r: iref.state_at(0, frame))
+    sampled.reset()
+    assert np.all(np.linalg.norm(sampled.goal[:, :2], axis=1) > 2.8)
