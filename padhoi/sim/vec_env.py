@@ -419,7 +419,7 @@ class BatchedHOISim:
             success=bool(self.ep_success[i]), fell=fell, seed=int(self.episode_seed[i]),
             figures={"return": float(self.ep_return[i]), "frames": float(len(frames)),
                      "success_frames": float(self.success_frames[i]), "success_at_end": float(success_at_end)},
-            object_params=self.object_params[i], goal=self.goal[i], fps=float(self.sim.control_hz),
+            object_params=self.object_params[i], goal=self.goal[i].copy(), fps=float(self.sim.control_hz),
         ))
         self._frames[i] = []
 

@@ -90,10 +90,14 @@ def test_recorded_episodes_roundtrip(tmp_path, sim_cfg):
     tc = default_task_config("carry", episode_frames=6)
     env = make_vec_env("carry", 2, sim=sim_cfg, task_config=tc, seed=4, record_episodes=True)
     env.reset()
+    goals = env.sim.goal.copy()
     for _ in range(6):
         env.step(np.zeros((2, 32), np.float32))
     eps = env.sim.pop_episodes()
     assert len(eps) == 2 and all(e.num_frames == 6 for e in eps)
+    # each record keeps its own episode's goal (was a view that the auto-reset overwrote with the next episode's)
+    np.testing.assert_array_equal(np.stack([e.goal for e in eps]), goals)
+    assert not np.array_equal(env.sim.goal, goals)
     assert eps[0].object_params["mass_kg"] > 0 and eps[0].text
     write_episodes(tmp_path, eps)
     back = read_episodes(tmp_path)
