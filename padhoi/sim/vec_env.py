@@ -311,7 +311,8 @@ class BatchedHOISim:
         )
 
     def context(self) -> TaskContext:
-        return TaskContext(goal=self.goal, extents=self.extents, corners=self.corners, top_height=self.top_height)
+        return TaskContext(goal=self.goal, extents=self.extents, corners=self.corners, top_height=self.top_height,
+                           was_lifted=self.obj_was_lifted)
 
     def observe(self, state: BatchState) -> np.ndarray:
         """(N, obs_dim) float32: proprioception (223) + task observation."""

@@ -18,9 +18,10 @@ REST_Z = SIZE[2] / 2
 SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
 
 
-def _ctx(n, goal=(2.0, 0.0, REST_Z)):
+def _ctx(n, goal=(2.0, 0.0, REST_Z), was_lifted=True):
+    """Context of ``n`` envs; ``was_lifted``: the box was lifted earlier in the episode (carried, not pushed)."""
     return TaskContext(np.tile(goal, (n, 1)), np.tile(SIZE, (n, 1)), np.tile(SIGNS * SIZE / 2, (n, 1, 1)),
-                       np.full(n, SIZE[2]))
+                       np.full(n, SIZE[2]), np.full(n, was_lifted))
 
 
 def _state(root, box, hands=None, box_quat=None, root_yaw=0.0, contacts=(False, False), obj_vel=(0, 0, 0)):
@@ -198,3 +199,14 @@ def test_put_down_pays_for_lowering_from_chest_height():
     assert all(b > a for a, b in itertools.pairwise(over))
     assert over[1] == pytest.approx(0.5 * 0.4) and over[-1] == pytest.approx(1.0)
     assert _reward((0.0, 0.0, 0.9), goal + [-1.0, 0, 0.3])[1]["put_down"] == 0.0
+
+
+def test_a_box_pushed_into_the_goal_is_neither_rewarded_nor_a_success():
+    task, goal = get_task("carry"), np.array([2.05, 0.0, REST_Z])
+    state = _state((1.6, 0, 0.9), goal)
+    assert task.success(state, _ctx(1, was_lifted=True))[0]
+    assert not task.success(state, _ctx(1, was_lifted=False))[0]
+    r_carried, t_carried = task.reward(state, _ctx(1, was_lifted=True))
+    r_pushed, t_pushed = task.reward(state, _ctx(1, was_lifted=False))
+    assert t_carried["put_down"][0] == 1.0 and t_pushed["put_down"][0] == 0.0
+    assert r_pushed[0] < 0.5 < r_carried[0]

@@ -139,7 +139,8 @@ def test_carry_reward_and_success_by_phase():
     task = get_task("carry")
     goal = np.array([[2.0, 0.0, 0.15]] * 3)
     corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * 0.15
-    ctx = TaskContext(goal, np.full((3, 3), 0.3), np.tile(corners, (3, 1, 1)), np.full(3, 0.3))
+    # env 2 carried its box to the goal (lifted earlier this episode)
+    ctx = TaskContext(goal, np.full((3, 3), 0.3), np.tile(corners, (3, 1, 1)), np.full(3, 0.3), np.array([False, False, True]))
     root = np.array([[-3.0, 0, 0.9], [0.0, 0, 0.9], [2.0, -0.4, 0.9]])
     box = np.array([[0.0, 0, 0.15], [0.0, 0, 0.5], [2.0, 0, 0.15]])
     hands = box[:, None] + np.array([[0, 0.16, 0], [0, -0.16, 0]])

@@ -22,6 +22,11 @@ class TaskContext:
     extents: np.ndarray  # (N, 3) object bounding-box size, m
     corners: np.ndarray  # (N, 8, 3) object-frame bounding-box corners
     top_height: np.ndarray  # (N,) object top surface height above the floor, m
+    was_lifted: np.ndarray | None = None  # (N,) bool: the movable object was lifted earlier this episode (None: never)
+
+    def lifted_before(self, n: int) -> np.ndarray:
+        """(N,) bool ``was_lifted`` (all False when the context carries no episode history)."""
+        return np.zeros(n, bool) if self.was_lifted is None else np.asarray(self.was_lifted, bool)
 
 
 def approach_speed_reward(pos_xy: np.ndarray, vel_xy: np.ndarray, target_xy: np.ndarray,

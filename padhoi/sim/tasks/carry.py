@@ -15,7 +15,9 @@ saturate at 1 once a later stage is reached, so progress never lowers the reward
 * carry (box → goal, only while lifted): ``0.5 exp(-10 d²) + 0.5 exp(-d²)`` on the xy distance (TokenHSI's
   ``exp(-10 d²)`` alone is ≈ 0.03 with no slope for a box held 0.6 m from the goal, ≈ 0 beyond 1 m: a held box
   had no pull towards a goal 1.5–3 m away) and the approach speed.
-* put down (box within 0.3 m of the goal in xy): ``0.5 (1 − c / 0.2) + 0.5 (1 − c / 1.0)`` on the bottom clearance
+* put down (box within 0.3 m of the goal in xy, carried there: lifted earlier in the episode — ``TaskContext.was_lifted``;
+  the same holds for the "at the goal" saturation of the other terms and for success, so pushing the box along the
+  floor into the goal earns neither): ``0.5 (1 − c / 0.2) + 0.5 (1 − c / 1.0)`` on the bottom clearance
   c (each half clipped to [0, 1]), i.e. 1 once the box rests again. The paper's ``1 − lift`` alone (the first half)
   is 0 for a box held at the chest (c ≈ 0.6 m, measured on held-start episodes that carried the box over the goal and
   never lowered it): no slope until the box is within 0.2 m of the floor; the wide half pays each decimetre lowered.
@@ -88,7 +90,8 @@ class CarryTask(Task):
         lift_raw = np.clip(clearance / LIFT_CLEARANCE, 0.0, 1.0)
         lifted = clearance > LIFTED_CLEARANCE
         d_bg2 = ((ctx.goal[:, :2] - box[:, :2]) ** 2).sum(-1)
-        at_goal = d_bg2 < PUT_DOWN_RADIUS ** 2
+        # at the goal counts only for a box that was carried there (lifted earlier or now), not pushed along the floor
+        at_goal = (d_bg2 < PUT_DOWN_RADIUS ** 2) & (ctx.lifted_before(len(box)) | lifted)
         done_stage = lifted | at_goal  # walking/gripping no longer the question
         # walk
         d_rb2 = ((box[:, :2] - root[:, :2]) ** 2).sum(-1)
@@ -123,5 +126,8 @@ class CarryTask(Task):
         return was_lifted & (clearance < DROPPED_CLEARANCE) & away, clearance > LIFTED_CLEARANCE
 
     def success(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
+        """The box rests within ``GOAL_RADIUS`` (xy) of the goal at its height, having been lifted earlier in the
+        episode (a box pushed or tipped into the goal along the floor is not a carry)."""
         d_bg2 = ((ctx.goal[:, :2] - state.obj_pos[:, :2]) ** 2).sum(-1)
-        return (d_bg2 < GOAL_RADIUS ** 2) & (np.abs(state.obj_pos[:, 2] - ctx.goal[:, 2]) < REST_TOLERANCE)
+        return ((d_bg2 < GOAL_RADIUS ** 2) & (np.abs(state.obj_pos[:, 2] - ctx.goal[:, 2]) < REST_TOLERANCE)
+                & ctx.lifted_before(state.n))
