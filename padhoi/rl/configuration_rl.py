@@ -136,6 +136,11 @@ class TaskTrainConfig(StrictConfig):
         0.0, ge=0, le=1, description="fraction of object-aware RSI resets drawn from the clips' held-and-lifted frames only "
                                      "(carry: start with the box in the hands; the rest from any valid frame)"
     )
+    rsi_put_down_frac: float = Field(
+        0.0, ge=0, le=1, description="fraction of object-aware RSI resets drawn from the clips' lowering phase (held "
+                                     "frames within 1 s of the clip's put-down: a reverse curriculum for putting down); "
+                                     "disjoint from rsi_held_frac"
+    )
     critic_warmup_samples: int = Field(
         0, ge=0, description="after a warm start from a shipped expert folder (actor + normaliser only, no critic): train "
                              "only the critic for this many samples so that PPO's first updates see fitted values"
@@ -154,6 +159,9 @@ class TaskTrainConfig(StrictConfig):
         st = self.curriculum or ()
         if any(b.until_samples <= a.until_samples for a, b in itertools.pairwise(st)):
             raise ValueError("experts.<task>.curriculum: until_samples must increase strictly from stage to stage")
+        if self.rsi_held_frac + self.rsi_put_down_frac > 1.0 + 1e-9:
+            raise ValueError(f"experts.<task>.rsi_held_frac + rsi_put_down_frac = {self.rsi_held_frac + self.rsi_put_down_frac} "
+                             "exceeds 1 (they split the object-aware RSI resets)")
         if self.batch_size > self.n_envs * self.n_steps:
             raise ValueError(
                 f"experts.<task>.batch_size={self.batch_size} exceeds the rollout n_envs*n_steps="

@@ -65,11 +65,12 @@ class Reference:
 
 def load_reference(sim: SimConfig, clips: Sequence[str] | None = None, rsi_clips: Sequence[str] = (),
                    rsi_clip_frac: float = 1.0, objects: Any = None, task: str = "carry",
-                   rsi_held_frac: float = 0.0) -> Reference:
+                   rsi_held_frac: float = 0.0, rsi_put_down_frac: float = 0.0) -> Reference:
     """Clips played back in the simulator (``padhoi.sim.reference``): DeepMimic names and
     ``omomo_demo:<clip>`` real mocap for AMP; ``rsi_clips`` (human-object mocap) add object-aware RSI
     states (fraction ``rsi_clip_frac`` of RSI resets; of those, ``rsi_held_frac`` from held-and-lifted
-    frames only). ``objects`` as for ``make_vec_env``."""
+    frames only and ``rsi_put_down_frac`` from the lowering phase before the clip's put-down). ``objects`` as for
+    ``make_vec_env``."""
     from padhoi.sim.reference import InteractionReference, ReferenceMotion, load_interaction_records
 
     names = list(clips) if clips else []
@@ -97,13 +98,16 @@ def load_reference(sim: SimConfig, clips: Sequence[str] | None = None, rsi_clips
 
         def sample(rng: np.random.Generator) -> Any:
             if base is None or rng.random() < rsi_clip_frac:
-                return inter.sample_state(rng, held_only=bool(rsi_held_frac) and rng.random() < rsi_held_frac)
+                u = rng.random() if (rsi_held_frac or rsi_put_down_frac) else 1.0
+                return inter.sample_state(rng, held_only=u < rsi_held_frac + rsi_put_down_frac,
+                                          lowering_only=u < rsi_put_down_frac)
             return base(rng)
 
     held = (lambda rng: inter.sample_state(rng, held_only=True)) if rsi_clips else None
     return Reference(pairs.reshape(len(pairs), -1), sample,
                      source=f"padhoi.sim.reference DeepMimic {deepmimic or ('all clips' if not names else [])} + mocap "
-                            f"{mocap} (AMP), object-aware RSI {list(rsi_clips)} (frac {rsi_clip_frac}, held {rsi_held_frac})",
+                            f"{mocap} (AMP), object-aware RSI {list(rsi_clips)} (frac {rsi_clip_frac}, held {rsi_held_frac}"
+                            + (f", lowering {rsi_put_down_frac}" if rsi_put_down_frac else "") + ")",
                      sample_held_state=held)
 
 
@@ -216,7 +220,8 @@ class ExpertTrainer:
         for st in self.stages:  # every stage's TaskConfig is valid before any sample is spent
             stage_task_config(task, st)
         self.reference = reference if reference is not None else load_reference(
-            self.sim, cfg.reference_clips, cfg.rsi_clips, cfg.rsi_clip_frac, objects, task, cfg.rsi_held_frac)
+            self.sim, cfg.reference_clips, cfg.rsi_clips, cfg.rsi_clip_frac, objects, task, cfg.rsi_held_frac,
+            cfg.rsi_put_down_frac)
         self.n_envs = n_envs or cfg.n_envs
         from padhoi.sim.vec_env import make_vec_env
 

@@ -155,6 +155,7 @@ class ReferenceMotion:
 
 # --------------------------------------------------------------------------- human–object clips (RSI)
 HELD_OUT_CLIPS: tuple[str, ...] = ("sub10_largebox_049",)
+PUT_DOWN_LEAD_FRAMES = 30  # frames (1 s at 30 Hz) before a clip's put-down that count as its lowering phase
 """OMOMO demo clips kept out of training (evaluation only)."""
 
 LIFTED_CLEARANCE_M = 0.05
@@ -293,6 +294,10 @@ class InteractionReference:
         self.motion._amp = [self.motion.amp_features(i) for i in range(len(self.motion.clips))]
         self._valid = [np.flatnonzero(c.valid) for c in self.clips]
         self._held = [np.flatnonzero(c.valid & c.lifted & c.contacts.all(1)) for c in self.clips]
+        # the lowering phase: held frames within PUT_DOWN_LEAD_FRAMES of the clip setting the object down
+        self._lowering = [np.array([k for k in h if c.put_down_frame(int(k)) is not None
+                                    and (~c.lifted[k + 1:k + 1 + PUT_DOWN_LEAD_FRAMES]).any()], int)
+                          for h, c in zip(self._held, self.clips)]
         if not any(len(v) for v in self._valid):
             raise RuntimeError("InteractionReference: no clip frame passed the physics check")
 
@@ -428,10 +433,16 @@ class InteractionReference:
         """(M, 2, amp_dim) consecutive AMP feature pairs of the clips' humanoid motion."""
         return self.motion.amp_transitions()
 
-    def sample_state(self, rng: np.random.Generator, held_only: bool = False) -> InteractionState:
+    def sample_state(self, rng: np.random.Generator, held_only: bool = False,
+                     lowering_only: bool = False) -> InteractionState:
         """Random valid clip frame (clips weighted by valid frames), humanoid root xy moved to 0;
-        ``held_only``: among the frames where both hands hold the lifted object (all valid frames if none)."""
-        pools = self._held if held_only and any(len(v) for v in self._held) else self._valid
+        ``held_only``: among the frames where both hands hold the lifted object (all valid frames if none);
+        ``lowering_only``: among those held frames within ``PUT_DOWN_LEAD_FRAMES`` of the clip's put-down
+        (the object on its way down; the held frames if the clips set nothing down)."""
+        if lowering_only and any(len(v) for v in self._lowering):
+            pools = self._lowering
+        else:
+            pools = self._held if (held_only or lowering_only) and any(len(v) for v in self._held) else self._valid
         w = np.array([len(v) for v in pools], float)
         c = int(rng.choice(len(self.clips), p=w / w.sum()))
         k = int(pools[c][int(rng.integers(len(pools[c])))])
@@ -475,4 +486,5 @@ def load_interaction_records(clips: Sequence[str]) -> list:
 
 
 __all__ = ["ReferenceMotion", "PlaybackFrames", "record_to_qpos", "finite_difference_qvel", "smpl22_to_humanoid15", "InteractionReference",
-           "InteractionState", "InteractionClip", "load_interaction_records", "HELD_OUT_CLIPS", "LIFTED_CLEARANCE_M"]
+           "InteractionState", "InteractionClip", "load_interaction_records", "HELD_OUT_CLIPS", "LIFTED_CLEARANCE_M",
+           "PUT_DOWN_LEAD_FRAMES"]

@@ -146,6 +146,8 @@ def test_warm_start_from_a_shipped_expert_folder_then_critic_warmup(tmp_path, re
 
 
 def test_config_errors_name_the_field():
+    with pytest.raises(ValueError, match="rsi_put_down_frac"):
+        TaskTrainConfig(rsi_held_frac=0.8, rsi_put_down_frac=0.3)
     with pytest.raises(ValueError, match="batch_size"):
         TaskTrainConfig(n_envs=2, n_steps=4, batch_size=64)
     with pytest.raises(ValueError, match="until_samples"):

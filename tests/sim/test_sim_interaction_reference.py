@@ -232,3 +232,17 @@ def test_clip_goal_is_the_clips_own_put_down_spot(iref, largebox):
                             reset_state_fn=lambda r: iref.state_at(0, frame))
     sampled.reset()
     assert np.all(np.linalg.norm(sampled.goal[:, :2], axis=1) > 2.8)
+
+
+def test_lowering_phase_starts_are_held_frames_just_before_the_put_down(iref):
+    from padhoi.sim.reference import PUT_DOWN_LEAD_FRAMES
+
+    c = iref.clips[0]
+    rng = np.random.default_rng(5)
+    frames = {iref.sample_state(rng, lowering_only=True).frame for _ in range(60)}
+    held = set(np.flatnonzero(c.valid & c.lifted & c.contacts.all(1)).tolist())
+    assert frames and frames <= held
+    last_held = max(np.flatnonzero(c.lifted[: c.put_down_frame(min(held))]))
+    assert all(last_held - k < PUT_DOWN_LEAD_FRAMES for k in frames)  # within 1 s of setting the box down
+    st = iref.sample_state(rng, lowering_only=True)
+    assert np.linalg.norm(st.put_down_pos[:2] - st.obj_pos[:2]) < 0.6  # the box is nearly there
