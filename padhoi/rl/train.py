@@ -402,12 +402,15 @@ class ExpertTrainer:
         return final
 
     def train_rsi_figures(self) -> dict[str, float]:
-        """Recent training episodes (SB3's last 100): ``train_rsi_object_frac`` = fraction started from
+        """Recent training episodes (SB3's last 100): ``train_success_rate`` = their success rate;
+        ``train_rsi_object_frac`` = fraction started from
         object-aware RSI; ``train_rsi_lift_frac`` = mean fraction of those episodes' frames with the object lifted;
         ``train_rsi_episode_length`` = their mean length, frames (with ``terminate_on_drop``: frames until the drop)."""
         buf = list(getattr(self.model, "ep_info_buffer", None) or [])
         rsi = [e for e in buf if e.get("rsi_object", 0.0) > 0.5]
         out = {"train_rsi_object_frac": float(len(rsi) / len(buf)) if buf else 0.0}
+        if buf:  # the training scenes' own success rate (stage scenes, RSI starts included, stochastic actions)
+            out["train_success_rate"] = float(np.mean([bool(e.get("success", False)) for e in buf]))
         if rsi:
             out["train_rsi_lift_frac"] = float(np.mean([e["rsi_lift_frac"] for e in rsi]))
             out["train_rsi_episode_length"] = float(np.mean([e["l"] for e in rsi]))

@@ -234,3 +234,17 @@ def test_carry_with_held_rsi_reports_hold_figures(tmp_path, omomo_largebox):
     assert 1 <= fig["hold_episode_length"] < 300  # an untrained policy lets the box drop: the episode ends early
     assert 0.0 <= fig["hold_success_rate"] <= 1.0
     assert "train_rsi_object_frac" in fig
+
+
+def test_train_figures_report_the_training_episodes_success(tmp_path, reference):
+    from collections import deque
+
+    tr = ExpertTrainer("sit", _tiny_cfg(), tmp_path, reference=reference)
+    assert "train_success_rate" not in tr.train_rsi_figures()  # no finished episode yet
+    tr.model.ep_info_buffer = deque([{"r": 1.0, "l": 10, "success": 1.0, "rsi_object": 0.0},
+                                     {"r": 0.0, "l": 30, "success": 0.0, "rsi_object": 1.0, "rsi_lift_frac": 0.5},
+                                     {"r": 0.0, "l": 20, "success": 0.0, "rsi_object": 0.0}])
+    fig = tr.train_rsi_figures()
+    tr.close()
+    assert fig["train_success_rate"] == pytest.approx(1 / 3)
+    assert fig["train_rsi_object_frac"] == pytest.approx(1 / 3) and fig["train_rsi_episode_length"] == 30
