@@ -155,8 +155,9 @@ class ReferenceMotion:
 
 # --------------------------------------------------------------------------- human–object clips (RSI)
 HELD_OUT_CLIPS: tuple[str, ...] = ("sub10_largebox_049",)
-PUT_DOWN_LEAD_FRAMES = 30  # frames (1 s at 30 Hz) before a clip's put-down that count as its lowering phase
 """OMOMO demo clips kept out of training (evaluation only)."""
+
+PUT_DOWN_LEAD_FRAMES = 30  # frames (1 s at 30 Hz) before a clip's put-down that count as its lowering phase
 
 LIFTED_CLEARANCE_M = 0.05
 """An object counts as lifted when its lowest corner is this far above the floor, metres."""
