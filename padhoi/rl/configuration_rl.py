@@ -141,6 +141,10 @@ class TaskTrainConfig(StrictConfig):
                                      "frames within 1 s of the clip's put-down: a reverse curriculum for putting down); "
                                      "disjoint from rsi_held_frac"
     )
+    warm_start_log_std: float | None = Field(
+        None, description="after a warm start (init_from), set the policy's action log std to this (e.g. -2.0 for more "
+                          "exploration than the source expert's); None = keep the source's"
+    )
     critic_warmup_samples: int = Field(
         0, ge=0, description="after a warm start from a shipped expert folder (actor + normaliser only, no critic): train "
                              "only the critic for this many samples so that PPO's first updates see fitted values"

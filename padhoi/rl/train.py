@@ -266,6 +266,10 @@ class ExpertTrainer:
             self.amp.load_state_dict(torch.load(latest / "amp.pt", map_location=self.device, weights_only=False))
         if init_from is not None and not self.resumed:  # a run that has its own checkpoint resumes it instead
             self._warm_start(Path(init_from))
+            if cfg.warm_start_log_std is not None:
+                with torch.no_grad():
+                    self.model.policy.log_std.fill_(cfg.warm_start_log_std)
+                self.warm_start["log_std"] = cfg.warm_start_log_std
         st = self.stages[self.stage_index]
         self.weights = RewardWeights(st.w_goal, st.w_style, cfg.power_coef)
         self.amp_callback = AMPRewardCallback(self.amp, self.weights, cfg.disc_updates)

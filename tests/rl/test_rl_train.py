@@ -138,6 +138,11 @@ def test_warm_start_from_a_shipped_expert_folder_then_critic_warmup(tmp_path, re
     warm.train(128)  # past it: the actor trains too
     assert not torch.equal(actor0["action_net.weight"], warm.model.policy.state_dict()["action_net.weight"])
     warm.close()
+    noisy = ExpertTrainer("sit", cfg.model_copy(update={"warm_start_log_std": -1.5}), tmp_path / "e", reference=reference,
+                          init_from=shipped)
+    assert float(noisy.model.policy.log_std.mean()) == pytest.approx(-1.5) and noisy.warm_start["log_std"] == -1.5
+    np.testing.assert_allclose(noisy.expert().act(obs), want, atol=1e-6)  # same mean actions, wider exploration
+    noisy.close()
     wide = cfg.model_copy(update={"policy_hidden": (8,)})
     with pytest.raises(ValueError, match="policy_hidden"):
         ExpertTrainer("sit", wide, tmp_path / "c", reference=reference, init_from=shipped)
