@@ -44,6 +44,13 @@ class CurriculumStage(StrictConfig):
     rsi_clip_goal: bool | None = Field(
         None, description="carry: episodes started from a human-object clip frame get the clip's put-down spot as goal"
     )
+    tracking_weight: float | None = Field(
+        None, ge=0, le=1, description="carry: weight of the DeepMimic-style tracking reward against the RSI clip in the "
+        "goal reward (r_G = (1-w) r_task + w r_track; a curriculum before the adversarial prior takes over); None = 0"
+    )
+    tracking_max_error_m: float | None = Field(
+        None, gt=0, description="carry: end a tracked episode once pelvis or object is this far from the clip, metres"
+    )
     reward_weights: dict[str, float] | None = Field(
         None, description="task reward term weights to override in this stage (renormalised to sum 1), e.g. carry "
         "{\"walk_pos\": 0, \"walk_vel\": 0, \"carry_pos\": 0.35, \"put_down\": 0.25}; None = the task's weights"
@@ -52,7 +59,8 @@ class CurriculumStage(StrictConfig):
     def scene_overrides(self) -> dict[str, Any]:
         """The task-scene fields this stage sets (``TaskConfig`` names; the ones left None keep the task default)."""
         return {f: getattr(self, f) for f in ("start_distance", "goal_distance", "face_object_prob", "max_top_height",
-                                               "terminate_on_drop", "rsi_clip_goal", "reward_weights")
+                                               "terminate_on_drop", "rsi_clip_goal", "reward_weights", "tracking_weight",
+                                               "tracking_max_error_m")
                 if getattr(self, f) is not None}
 
     @model_validator(mode="after")

@@ -436,13 +436,15 @@ class ExpertTrainer:
         st = self.stages[self.stage_index]
         if st.scene_overrides():
             tc = stage_task_config(self.task, st).model_copy(update={"rsi_prob": 0.0, "terminate_on_success": False,
-                                                                          "terminate_on_drop": False})
+                                                                          "terminate_on_drop": False,
+                                                                          "tracking_max_error_m": None})
             staged = self.evaluate(n_episodes, task_config=tc)
             fig.update({f"stage_{k}": v for k, v in staged.items() if k not in ("samples", "stage")})
         if self.cfg.rsi_held_frac > 0 and self.reference.sample_held_state is not None:
             # hold: every episode starts with the box held and lifted (clip frame), stage scene, ends at a drop
             tc = stage_task_config(self.task, st).model_copy(update={"rsi_prob": 1.0, "terminate_on_success": False,
-                                                                          "terminate_on_drop": True})
+                                                                          "terminate_on_drop": True,
+                                                                          "tracking_max_error_m": None})
             held = self.evaluate(n_episodes, task_config=tc, reset_state_fn=self.reference.sample_held_state)
             fig.update({f"hold_{k}": held[k] for k in ("success_rate", "fall_rate", "episode_length")})
         self.evals.append(fig)

@@ -116,6 +116,15 @@ class TaskConfig(StrictConfig):
         False, description="carry (RL): an episode started from a human-object clip frame gets the clip's own put-down "
         "spot as its goal (the demonstrated delivery, 0-2 m away) instead of a goal_distance sample; other starts keep it"
     )
+    tracking_weight: float = Field(
+        0.0, ge=0, le=1, description="RL: weight w of the DeepMimic-style tracking reward (padhoi.sim.tracking) against "
+        "the clip an episode started from (object-aware RSI) in the goal reward, r_G = (1-w) r_task + w r_track; "
+        "episodes not started from a clip keep r_task; 0 = off"
+    )
+    tracking_max_error_m: float | None = Field(
+        None, gt=0, description="RL: end a tracked episode as a failure once the pelvis or the object is this far from "
+        "the clip's reference, metres (DeepMimic early termination); None = never"
+    )
     reward_weights: dict[str, float] | None = Field(
         None, description="override some task reward term weights by name (others keep the task's default; the result "
         "is renormalised to sum 1), e.g. carry {\"carry_pos\": 0.35, \"put_down\": 0.25}; None = the task's weights"

@@ -20,6 +20,7 @@ from padhoi.body.constants import HUMANOID_BODY_NAMES
 from padhoi.sim.configuration_sim import SimConfig
 from padhoi.sim.humanoid import BALL_HINGE_ORDER, humanoid_mjcf, humanoid_spec
 from padhoi.sim.observations import amp_features
+from padhoi.sim.tracking import TrackingClip
 
 
 @dataclass
@@ -207,6 +208,8 @@ class InteractionState:
     # where the clip puts the object down after this frame: its resting centre (3,), same frame as obj_pos;
     # None when the object is not set down again later in the clip
     put_down_pos: np.ndarray | None = None
+    # the clip's per-frame reference (padhoi.sim.tracking), for a tracking reward from ``frame`` on
+    reference: TrackingClip | None = None
 
     def object_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         return self.obj_pos, self.obj_quat, self.obj_linvel, self.obj_angvel
@@ -293,6 +296,9 @@ class InteractionReference:
             pb.qpos[:], pb.qvel[:] = c.qpos, c.qvel
         self.motion.clips = [self.motion._replay(pb) for pb in self.motion.clips]
         self.motion._amp = [self.motion.amp_features(i) for i in range(len(self.motion.clips))]
+        self.tracking = [TrackingClip(c.name, np.clip(c.qpos[:, 7:], self.spec.joint_range[:, 0], self.spec.joint_range[:, 1]),
+                                      c.qvel[:, 6:].copy(), pb.body_pos, c.obj_pos)
+                         for c, pb in zip(self.clips, self.motion.clips)]
         self._valid = [np.flatnonzero(c.valid) for c in self.clips]
         self._held = [np.flatnonzero(c.valid & c.lifted & c.contacts.all(1)) for c in self.clips]
         # the lowering phase: held frames within PUT_DOWN_LEAD_FRAMES of the clip setting the object down
@@ -464,7 +470,7 @@ class InteractionReference:
             goal[:2] -= xy
         return InteractionState(q, c.qvel[frame].copy(), c.object_id, p, c.obj_quat[frame].copy(),
                                 c.obj_linvel[frame].copy(), c.obj_angvel[frame].copy(), c.name, frame,
-                                c.contacts[frame].copy(), bool(c.lifted[frame]), goal)
+                                c.contacts[frame].copy(), bool(c.lifted[frame]), goal, self.tracking[clip])
 
 
 def load_interaction_records(clips: Sequence[str]) -> list:

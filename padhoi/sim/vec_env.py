@@ -44,6 +44,7 @@ from padhoi.sim.observations import (
 from padhoi.geometry.rotations import heading_angle, quat_rotate, yaw_quat
 from padhoi.sim.scene import DIVERGENCE_WARNINGS, Scene, SceneObject, fallback_objects, sample_layout
 from padhoi.sim.tasks import Task, TaskContext, get_task
+from padhoi.sim.tracking import TrackingState, tracking_errors, tracking_reward, tracking_terms
 
 ResetStateFn = Callable[[np.random.Generator], Any]
 """``fn(rng) -> (qpos (7+A,), qvel (6+A,))`` humanoid state for reference-state initialisation, or an
@@ -100,6 +101,7 @@ class BatchedHOISim:
         self.rsi_object = np.zeros(n_envs, bool)  # episode started from an object-aware RSI state
         self.rsi_lift_frames = np.zeros(n_envs, int)  # frames with the object lifted (_LIFTED_M)
         self.obj_was_lifted = np.zeros(n_envs, bool)  # the object was off the floor earlier in this episode (drops)
+        self.tracking = TrackingState(n_envs)  # the clip each env's episode started from (tracking reward)
         self.seed(seed)
         probe = self._get_scene(0, 0)
         if probe.sensors is None:
@@ -172,6 +174,7 @@ class BatchedHOISim:
         obj = self.objects[k]
         layout = sample_layout(self.task_cfg, obj, ep_rng)
         qpos = qvel = obj_state = None
+        track = None
         if self.reset_state_fn is not None and ep_rng.random() < self.task_cfg.rsi_prob:
             st = self.reset_state_fn(ep_rng)
             if isinstance(st, tuple):
@@ -182,15 +185,24 @@ class BatchedHOISim:
                 layout = sample_layout(self.task_cfg, obj, ep_rng)
                 qpos, qvel, obj_state = st.qpos, st.qvel, st.object_state()
                 # the object keeps the layout's xy (goal sampled around it); the humanoid is placed around it
-                rot = yaw_quat(np.array(layout.humanoid_yaw - float(heading_angle(np.asarray(qpos[3:7], float)))))
+                dyaw = layout.humanoid_yaw - float(heading_angle(np.asarray(qpos[3:7], float)))
+                rot = yaw_quat(np.array(dyaw))
                 rel = quat_rotate(rot, np.append(np.asarray(obj_state[0][:2], float) - np.asarray(qpos[:2], float), 0.0))
                 layout.humanoid_xy = layout.object_pos[:2] - rel[:2]
                 if self.task_cfg.rsi_clip_goal and getattr(st, "put_down_pos", None) is not None:
                     # the clip's own put-down spot, placed like the object (same yaw, relative to the box)
                     to_goal = quat_rotate(rot, np.append(np.asarray(st.put_down_pos[:2], float) - obj_state[0][:2], 0.0))
                     layout.goal = np.array([*(layout.object_pos[:2] + to_goal[:2]), layout.goal[2]])
+                ref = getattr(st, "reference", None)
+                if ref is not None:
+                    track = (ref, int(st.frame), dyaw, ref.body_pos[int(st.frame), 0, :2])
         self.rsi_object[i] = obj_state is not None
         scene.reset(layout, qpos, qvel, obj_state)
+        if track is None:
+            self.tracking.start(i, None)
+        else:  # the start's floor correction (Scene.reset lifts a penetrating pose) shifts the reference too
+            self.tracking.start(i, track[0], track[1], track[2], track[3], layout.humanoid_xy,
+                                float(scene.data.qpos[2] - qpos[2]))
         self.scenes[i] = scene
         m, d = scene.model, scene.data
         on = int(m.opt.disableflags) & ~_DSBL_SENSOR
@@ -343,6 +355,7 @@ class BatchedHOISim:
         ctx = self.context()
         obs, amp = self.observe_and_amp(state)
         task_r, _terms = self.task.reward(state, ctx, self.task_cfg.reward_weights)
+        lost_track = self._track(state, task_r)
         reward = task_r - self.task_cfg.power_coef * state.power
         success = self.task.success(state, ctx)
         self.ep_success |= success
@@ -353,7 +366,7 @@ class BatchedHOISim:
         timeout = self.frame >= self.task_cfg.episode_frames
         dropped, lifted = self.task.drop_and_lift(state, ctx, self.obj_was_lifted)
         self.obj_was_lifted |= lifted
-        done = fell | timeout
+        done = fell | timeout | lost_track
         if self.task_cfg.terminate_on_drop:
             done |= dropped
         if self.task_cfg.terminate_on_success:
@@ -378,8 +391,9 @@ class BatchedHOISim:
             # a success stop is a truncation too: PPO bootstraps V(s_T) there, so ending the episode at
             # success never costs the agent the reward it would have kept collecting (no bonus needed)
             # a drop (terminate_on_drop) is a failure like a fall: terminal, no bootstrap
-            info["TimeLimit.truncated"] = bool((timeout[i] or success[i]) and not fell[i]
+            info["TimeLimit.truncated"] = bool((timeout[i] or success[i]) and not fell[i] and not lost_track[i]
                                                and not (dropped[i] and self.task_cfg.terminate_on_drop))
+            info["lost_track"] = bool(lost_track[i])
             info["episode"] = {"r": float(self.ep_return[i]), "l": int(self.frame[i]),
                                "success": bool(self.ep_success[i]), "success_frames": int(self.success_frames[i]),
                                "success_at_end": bool(success[i])}
@@ -400,6 +414,24 @@ class BatchedHOISim:
         self.state = state
         self.last_amp_obs = amp
         return obs, reward.astype(np.float32), done, infos
+
+    def _track(self, state: BatchState, task_r: np.ndarray) -> np.ndarray:
+        """Mix the tracking reward into ``task_r`` in place for the envs that track a clip (``tracking_weight``);
+        returns (N,) bool: tracked envs beyond ``tracking_max_error_m`` (episode ends as a failure)."""
+        lost = np.zeros(self.n, bool)
+        w, max_err = self.task_cfg.tracking_weight, self.task_cfg.tracking_max_error_m
+        if not w and max_err is None:
+            return lost
+        idx = np.flatnonzero(self.tracking.tracked)
+        if not len(idx):
+            return lost
+        ref = self.tracking.reference(idx, self.frame[idx])
+        if w:
+            terms = tracking_terms(state.joint_pos[idx], state.joint_vel[idx], state.body_pos[idx], state.obj_pos[idx], ref)
+            task_r[idx] = (1.0 - w) * task_r[idx] + w * tracking_reward(terms)
+        if max_err is not None:
+            lost[idx] = tracking_errors(state.body_pos[idx], state.obj_pos[idx], ref) > max_err
+        return lost
 
     # ------------------------------------------------------------------ recording
     def _record(self, state: BatchState, actions: np.ndarray) -> None:

@@ -111,6 +111,23 @@ def test_stage_reward_weights_reach_the_env_and_are_checked_early(tmp_path, refe
         ExpertTrainer("sit", bad, tmp_path, reference=reference)
 
 
+def test_stage_tracking_reaches_the_env_and_evaluations_never_end_on_it(tmp_path, reference):
+    track = CurriculumStage(name="track", until_samples=10**9, rsi_prob=1.0, tracking_weight=0.6, tracking_max_error_m=0.5)
+    tc = stage_task_config("carry", track)
+    assert (tc.tracking_weight, tc.tracking_max_error_m) == (0.6, 0.5)
+    assert stage_task_config("carry", CurriculumStage(name="plain", until_samples=5)).tracking_weight == 0.0
+    with pytest.raises(ValueError, match="tracking_weight"):
+        CurriculumStage(name="bad", until_samples=5, tracking_weight=1.5)
+    tr = ExpertTrainer("carry", _tiny_cfg().model_copy(update={"curriculum": (track,)}), tmp_path, reference=reference)
+    seen = []
+    tr.evaluate = lambda n, seed=10_000, task_config=None, reset_state_fn=None: seen.append(task_config) or {
+        "samples": 0, "stage": "track", "success_rate": 0.0}
+    tr.evaluate_and_keep_best(2)
+    tr.close()
+    staged = [tc for tc in seen if tc is not None]
+    assert staged and all(tc.tracking_max_error_m is None for tc in staged)  # figures on whole episodes
+
+
 def test_warm_start_from_a_shipped_expert_folder_then_critic_warmup(tmp_path, reference):
     """``init_from`` a folder with only ``policy.pt`` + ``disc.pt`` (what the repo ships): the actor, log std, observation
     normaliser and discriminator carry over; for ``critic_warmup_samples`` PPO updates only the critic."""
