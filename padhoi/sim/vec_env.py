@@ -50,6 +50,9 @@ ResetStateFn = Callable[[np.random.Generator], Any]
 """``fn(rng) -> (qpos (7+A,), qvel (6+A,))`` humanoid state for reference-state initialisation, or an
 ``InteractionState`` (``padhoi.sim.reference``) that also names the object and its pose (object-aware RSI)."""
 
+# an object faster than this is a contact blow-up, not motion (measured: a box squeezed between both hands shot from
+# 4 to 316 m/s in two frames, with no MuJoCo divergence warning); such an episode ends as a failure like diverged physics
+MAX_OBJECT_SPEED_MPS = 15.0
 _LIFTED_M = 0.05  # RSI figure: object centre this far above its resting height (extents_z / 2) counts as lifted, m
 
 _NB = 15
@@ -361,7 +364,8 @@ class BatchedHOISim:
         self.ep_success |= success
         self.success_frames += success
         head_low = state.body_pos[:, 2, 2] < self.task_cfg.fall_height
-        unstable = self._unstable.copy()  # diverged physics ends the episode as a failure (a "fall")
+        # diverged physics or a blown-up object contact ends the episode as a failure (a "fall")
+        unstable = self._unstable | ((state.obj_linvel ** 2).sum(-1) > MAX_OBJECT_SPEED_MPS ** 2)
         fell = ((state.floor_contact & (self.frame > self.task_cfg.fall_grace_frames)) | head_low | unstable)
         timeout = self.frame >= self.task_cfg.episode_frames
         dropped, lifted = self.task.drop_and_lift(state, ctx, self.obj_was_lifted)

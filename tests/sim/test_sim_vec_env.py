@@ -224,3 +224,16 @@ def test_precompile_scenes_fills_every_env_object_pair_once():
     assert all(len(c) == n_obj for c in core._scene_cache)
     assert core.precompile_scenes() == 0  # already there
     env.close()
+
+
+def test_blown_up_object_contact_ends_the_episode_as_a_failure(sim_cfg):
+    """A box shot away at contact-explosion speed (no MuJoCo warning is raised) is unstable physics, not a throw."""
+    from padhoi.sim.vec_env import MAX_OBJECT_SPEED_MPS
+
+    env = make_vec_env("carry", 2, sim=sim_cfg, seed=0)
+    env.reset()
+    sc = env.sim.scenes[1]
+    sc.data.qvel[sc.obj_dof_adr + 2] = 4 * MAX_OBJECT_SPEED_MPS  # env 1's box flies up
+    _, _, done, infos = env.step(np.zeros((2, env.action_space.shape[0]), np.float32))
+    assert not done[0] and not infos[0]["unstable"]
+    assert done[1] and infos[1]["unstable"] and infos[1]["fell"] and not infos[1]["TimeLimit.truncated"]
