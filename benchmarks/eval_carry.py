@@ -22,8 +22,6 @@ import shutil
 import tempfile
 from pathlib import Path
 
-import numpy as np
-
 from padhoi.rl.evaluate import run_expert
 from padhoi.rl.policy import ExpertPolicy
 from padhoi.rl.train import export_checkpoint
@@ -69,10 +67,9 @@ def main() -> None:
             for name, (tc, fn) in columns.items():
                 res = run_expert(pol, "carry", args.episodes, n_envs=args.n_envs, task_config=tc, objects=args.objects,
                                  seed=args.seed, reset_state_fn=fn)
-                eps = res.episodes
-                row[name] = {"success": float(np.mean([e.success for e in eps])),
-                             "clean_success": float(np.mean([e.success and not e.fell for e in eps])),
-                             "falls": float(np.mean([e.fell for e in eps]))}
+                fig = res.figures()
+                row[name] = {"success": fig["success_rate"], "clean_success": fig["clean_success_rate"],
+                             "falls": fig["fall_rate"]}
             rows[str(folder)] = row
             print(f"| {folder} | " + " | ".join(f"{v['success']:.1%} ({v['clean_success']:.1%} clean) / {v['falls']:.0%}"
                                               for v in row.values()) + " |", flush=True)

@@ -102,6 +102,9 @@ def ship(
     objects: str = typer.Option("", help="objects artifact folder holding the mocap clips' objects (needed when the "
                                          "expert's reference_clips include omomo_demo clips, e.g. carry); evaluation "
                                          "stays on the fallback objects"),
+    held_starts: str = typer.Option("", help="carry: also evaluate from this 'omomo_demo:<clip>''s held-and-lifted frames "
+                                             "with the clip's own put-down spot as the goal (the smoke rollouts' starts; "
+                                             "needs --objects) and record it in the manifest"),
 ) -> None:
     """Evaluate the checkpoint and copy its small weights + manifest.json into ``padhoi/assets/experts/<task>/``."""
     from padhoi.rl.stage import ASSET_DIR, write_manifest
@@ -115,7 +118,16 @@ def ship(
         fig = _evaluate_folder(src, t, episodes, seed, min(10, episodes))
         cmd = (f"python -m typer padhoi.rl.cli run ship --task {t} --checkpoint-dir {shlex.quote(checkpoint_dir)} "
                f"--which {which} --episodes {episodes} --seed {seed}" + (f" --dest {shlex.quote(dest)}" if dest else "")
-               + (f" --objects {shlex.quote(objects)}" if objects else ""))
+               + (f" --objects {shlex.quote(objects)}" if objects else "")
+               + (f" --held-starts {shlex.quote(held_starts)}" if held_starts else ""))
+        held_fig = None
+        if held_starts:
+            if not objects:
+                raise typer.BadParameter("--held-starts needs --objects (an objects artifact holding the clip's box)")
+            h = _evaluate_folder(src, t, episodes, seed, min(10, episodes), objects, json.dumps({"rsi_clip_goal": True}),
+                                 held_starts)
+            held_fig = {"starts": f"held-and-lifted frames of {held_starts}, goal = the clip's put-down spot, ends at a drop",
+                        **{k: h[k] for k in ("episodes", "success_rate", "clean_success_rate", "fall_rate", "episode_length")}}
         state = json.loads((src / "state.json").read_text())
         from padhoi.rl.amp import load_discriminator
         from padhoi.rl.train import load_reference
@@ -129,6 +141,7 @@ def ship(
             "episode_return": fig["episode_return"], "eval_episodes": fig["episodes"], "eval_seed": seed,
             "eval_scenes": "paper ranges (default_task_config), fallback objects, full-length episodes, deterministic",
             "training_eval": state.get("eval"),
+            **({"held_start_eval": held_fig} if held_fig else {}),
         })
         typer.echo(json.dumps({k: man[k] for k in ("task", "samples_seen", "success_rate", "fall_rate", "style_score")}))
 

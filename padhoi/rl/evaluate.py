@@ -60,6 +60,7 @@ class EvalResult:
             "episodes": len(e),
             "success_rate": float(np.mean([x.success for x in e])),
             "success_at_end_rate": float(np.mean([x.success_at_end for x in e])),
+            "clean_success_rate": float(np.mean([x.success and not x.fell for x in e])),  # success, and no fall after it
             "fall_rate": float(np.mean([x.fell for x in e])),
             "episode_return": float(np.mean([x.ret for x in e])),
             "episode_length": float(np.mean([x.length for x in e])),

@@ -20,6 +20,10 @@ def test_figures_known_answers():
     fig = EvalResult(eps).figures()
     assert fig["lift_rate"] == 0.5 and fig["hands_on_rate"] == 0.5 and fig["success_rate"] == 0.25
     assert fig["max_lift_m"] == pytest.approx(0.3)
+    fell_after = EpisodeStats(env=0, index=1, success=True, fell=True, ret=1.0, length=10, style=float("nan"),
+                              lift=0.3, hands_on_frames=40)
+    both = EvalResult([eps[-1], fell_after]).figures()
+    assert both["success_rate"] == 1.0 and both["clean_success_rate"] == 0.5  # a success then a fall is not clean
     fixed = EvalResult([_ep(float("nan"), 12), _ep(float("nan"), 0)]).figures()  # sit/climb: no lift figures
     assert "lift_rate" not in fixed and fixed["hands_on_rate"] == 0.5
 

@@ -195,6 +195,9 @@ def test_ship_command_writes_manifest(tmp_path, reference):
     assert man["samples_seen"] == 64 and man["eval_episodes"] == 2 and 0 <= man["success_rate"] <= 1
     assert man["config"]["n_envs"] == 2 and "ship" in man["command"]
     assert (tmp_path / "assets" / "climb" / "policy.pt").exists() and (tmp_path / "assets" / "climb" / "disc.pt").exists()
+    held = CliRunner().invoke(app, ["ship", "--task", "climb", "--checkpoint-dir", str(tmp_path / "ckpt"), "--dest",
+                                    str(tmp_path / "assets2"), "--episodes", "2", "--held-starts", "omomo_demo:sub3_largebox_003"])
+    assert held.exit_code != 0 and "--objects" in held.output and not (tmp_path / "assets2").exists()
 
     # evaluate on another scene distribution (TaskConfig overrides), recorded in the output; bad JSON is refused
     folder = str(tmp_path / "assets" / "climb")
