@@ -25,6 +25,7 @@ import numpy as np
 
 from padhoi.body.constants import HUMANOID_BODY_INDEX
 from padhoi.geometry.rotations import quat_rotate, yaw_quat
+from padhoi.sim.observations import BatchState
 
 TRACKING_WEIGHTS: dict[str, float] = {"pose": 0.4, "velocity": 0.1, "end_effector": 0.15, "root": 0.1, "object": 0.25}
 TRACKING_SCALES: dict[str, float] = {"pose": 0.5, "velocity": 0.05, "end_effector": 10.0, "root": 10.0, "object": 10.0}
@@ -65,13 +66,14 @@ class TrackingState:
         self.dz = np.zeros(n)  # height correction applied at the start (floor penetration lift)
 
     def start(self, i: int, clip: TrackingClip | None, frame: int = 0, yaw: float = 0.0,
-              clip_xy: np.ndarray | None = None, world_xy: np.ndarray | None = None, dz: float = 0.0) -> None:
-        """Env ``i`` tracks ``clip`` from ``frame`` (None: untracked); ``yaw`` rad rotates clip → world about z."""
+              world_xy: np.ndarray | None = None, dz: float = 0.0) -> None:
+        """Env ``i`` tracks ``clip`` from ``frame`` (None: untracked): ``yaw`` rad rotates clip → world about z, the
+        clip's root xy at ``frame`` lands on ``world_xy`` and heights shift by ``dz`` m."""
         self.clips[i] = clip
         if clip is None:
             return
         self.frame0[i], self.yaw[i], self.dz[i] = frame, yaw, dz
-        self.clip_xy[i] = np.zeros(2) if clip_xy is None else clip_xy
+        self.clip_xy[i] = clip.body_pos[frame, 0, :2]
         self.world_xy[i] = np.zeros(2) if world_xy is None else world_xy
 
     @property
@@ -100,6 +102,25 @@ class TrackingState:
             rows.append((c.joint_pos[j], c.joint_vel[j], c.body_pos[j], c.obj_pos[j]))
         jp, jv, bp, op = (np.stack(x) for x in zip(*rows))
         return {"joint_pos": jp, "joint_vel": jv, "body_pos": self._to_world(idx, bp), "obj_pos": self._to_world(idx, op)}
+
+    def mix(self, state: BatchState, frames: np.ndarray, task_r: np.ndarray, weight: float,
+            max_error_m: float | None) -> np.ndarray:
+        """Mix the tracking reward into ``task_r`` (N,) in place for the tracked envs, ``(1 − weight) r + weight r_track``,
+        ``frames`` (N,) control frames since each start; returns (N,) bool: tracked envs more than ``max_error_m`` off
+        their reference (None: never)."""
+        lost = np.zeros(len(task_r), bool)
+        if not weight and max_error_m is None:
+            return lost
+        idx = np.flatnonzero(self.tracked)
+        if not len(idx):
+            return lost
+        ref = self.reference(idx, frames[idx])
+        if weight:
+            terms = tracking_terms(state.joint_pos[idx], state.joint_vel[idx], state.body_pos[idx], state.obj_pos[idx], ref)
+            task_r[idx] = (1.0 - weight) * task_r[idx] + weight * tracking_reward(terms)
+        if max_error_m is not None:
+            lost[idx] = tracking_errors(state.body_pos[idx], state.obj_pos[idx], ref) > max_error_m
+        return lost
 
 
 def tracking_terms(joint_pos: np.ndarray, joint_vel: np.ndarray, body_pos: np.ndarray, obj_pos: np.ndarray,

@@ -44,7 +44,7 @@ from padhoi.sim.observations import (
 from padhoi.geometry.rotations import heading_angle, quat_rotate, yaw_quat
 from padhoi.sim.scene import DIVERGENCE_WARNINGS, Scene, SceneObject, fallback_objects, sample_layout
 from padhoi.sim.tasks import Task, TaskContext, get_task
-from padhoi.sim.tracking import TrackingState, tracking_errors, tracking_reward, tracking_terms
+from padhoi.sim.tracking import TrackingState
 
 ResetStateFn = Callable[[np.random.Generator], Any]
 """``fn(rng) -> (qpos (7+A,), qvel (6+A,))`` humanoid state for reference-state initialisation, or an
@@ -177,7 +177,7 @@ class BatchedHOISim:
         obj = self.objects[k]
         layout = sample_layout(self.task_cfg, obj, ep_rng)
         qpos = qvel = obj_state = None
-        track = None
+        track: tuple[Any, int, float] | None = None
         if self.reset_state_fn is not None and ep_rng.random() < self.task_cfg.rsi_prob:
             st = self.reset_state_fn(ep_rng)
             if isinstance(st, tuple):
@@ -198,14 +198,13 @@ class BatchedHOISim:
                     layout.goal = np.array([*(layout.object_pos[:2] + to_goal[:2]), layout.goal[2]])
                 ref = getattr(st, "reference", None)
                 if ref is not None:
-                    track = (ref, int(st.frame), dyaw, ref.body_pos[int(st.frame), 0, :2])
+                    track = (ref, int(st.frame), dyaw)
         self.rsi_object[i] = obj_state is not None
         scene.reset(layout, qpos, qvel, obj_state)
         if track is None:
             self.tracking.start(i, None)
         else:  # the start's floor correction (Scene.reset lifts a penetrating pose) shifts the reference too
-            self.tracking.start(i, track[0], track[1], track[2], track[3], layout.humanoid_xy,
-                                float(scene.data.qpos[2] - qpos[2]))
+            self.tracking.start(i, *track, layout.humanoid_xy, float(scene.data.qpos[2] - qpos[2]))
         self.scenes[i] = scene
         m, d = scene.model, scene.data
         on = int(m.opt.disableflags) & ~_DSBL_SENSOR
@@ -358,7 +357,8 @@ class BatchedHOISim:
         ctx = self.context()
         obs, amp = self.observe_and_amp(state)
         task_r, _terms = self.task.reward(state, ctx, self.task_cfg.reward_weights)
-        lost_track = self._track(state, task_r)
+        lost_track = self.tracking.mix(state, self.frame, task_r, self.task_cfg.tracking_weight,
+                                       self.task_cfg.tracking_max_error_m)
         reward = task_r - self.task_cfg.power_coef * state.power
         success = self.task.success(state, ctx)
         self.ep_success |= success
@@ -418,24 +418,6 @@ class BatchedHOISim:
         self.state = state
         self.last_amp_obs = amp
         return obs, reward.astype(np.float32), done, infos
-
-    def _track(self, state: BatchState, task_r: np.ndarray) -> np.ndarray:
-        """Mix the tracking reward into ``task_r`` in place for the envs that track a clip (``tracking_weight``);
-        returns (N,) bool: tracked envs beyond ``tracking_max_error_m`` (episode ends as a failure)."""
-        lost = np.zeros(self.n, bool)
-        w, max_err = self.task_cfg.tracking_weight, self.task_cfg.tracking_max_error_m
-        if not w and max_err is None:
-            return lost
-        idx = np.flatnonzero(self.tracking.tracked)
-        if not len(idx):
-            return lost
-        ref = self.tracking.reference(idx, self.frame[idx])
-        if w:
-            terms = tracking_terms(state.joint_pos[idx], state.joint_vel[idx], state.body_pos[idx], state.obj_pos[idx], ref)
-            task_r[idx] = (1.0 - w) * task_r[idx] + w * tracking_reward(terms)
-        if max_err is not None:
-            lost[idx] = tracking_errors(state.body_pos[idx], state.obj_pos[idx], ref) > max_err
-        return lost
 
     # ------------------------------------------------------------------ recording
     def _record(self, state: BatchState, actions: np.ndarray) -> None:

@@ -31,7 +31,7 @@ def test_reference_is_mapped_rigidly_into_the_env_world():
     body[:, 0] = np.stack([np.arange(t) * 0.1 + 2.0, np.full(t, 1.0), np.full(t, 0.9)], -1)  # root walks along +x
     clip = TrackingClip("c", np.zeros((t, 2)), np.zeros((t, 2)), body, body[:, 0] + [0.5, 0.0, 0.0])
     ts = TrackingState(2)
-    ts.start(1, clip, frame=1, yaw=np.pi / 2, clip_xy=body[1, 0, :2], world_xy=np.array([-1.0, 3.0]), dz=0.02)
+    ts.start(1, clip, frame=1, yaw=np.pi / 2, world_xy=np.array([-1.0, 3.0]), dz=0.02)
     assert ts.tracked.tolist() == [False, True]
     ref = ts.reference(np.array([1]), np.array([2]))  # clip frame 3: 0.2 m further along +x, i.e. +y in the world
     np.testing.assert_allclose(ref["body_pos"][0, 0], [-1.0, 3.2, 0.92], atol=1e-12)
