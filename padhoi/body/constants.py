@@ -65,6 +65,8 @@ HUMANOID_HAND_BODIES = (5, 8)  # right_hand, left_hand (body indices)
 HUMANOID_FOOT_BODIES = (11, 14)  # right_foot, left_foot
 HUMANOID_KNEE_BODIES = (10, 13)
 HUMANOID_STANDING_PELVIS_HEIGHT = 0.89  # metres, pelvis origin above the floor when standing
+# foot body origin (ankle) above the support surface when standing with the foot flat: pelvis height - thigh - shin
+HUMANOID_ANKLE_HEIGHT = HUMANOID_STANDING_PELVIS_HEIGHT + HUMANOID_OFFSETS[10][2] + HUMANOID_OFFSETS[11][2]
 
 # --------------------------------------------------------------------------- correspondence
 # Which SMPL-22 joint each humanoid body origin corresponds to (for retargeting features/IK).

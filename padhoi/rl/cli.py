@@ -90,6 +90,9 @@ def evaluate(
                            "held_starts": held_starts or None, **fig}, indent=1))
 
 
+FIXED_EVAL_MIN_EPISODES = 50  # a ship decision is made on at least this many episodes
+
+
 @app.command()
 def ship(
     task: Annotated[list[str], typer.Option("--task", help="tasks to ship")],
@@ -97,37 +100,56 @@ def ship(
     which: str = typer.Option("best", help="checkpoint to ship: best | latest (or any <task>/<name> checkpoint copy; "
                                            "policy.pt/disc.pt are exported into it when missing)"),
     dest: str = typer.Option("", help="destination root (default padhoi/assets/experts)"),
-    episodes: int = typer.Option(20, help="evaluation episodes written into the manifest"),
-    seed: int = 12345,
-    objects: str = typer.Option("", help="objects artifact folder holding the mocap clips' objects (needed when the "
-                                         "expert's reference_clips include omomo_demo clips, e.g. carry); evaluation "
-                                         "stays on the fallback objects"),
+    episodes: int = typer.Option(FIXED_EVAL_MIN_EPISODES, help="fixed-evaluation episodes (>= 50 unless --force)"),
+    seed: int = typer.Option(12345, help="fixed-evaluation seed (use one the candidate was not selected on)"),
+    objects: str = typer.Option("", help="objects artifact folder: the fixed evaluation runs on its objects (the "
+                                         "default profile's, `padhoi stage objects -c default`) and the reference "
+                                         "clips' objects come from it; default: the built-in fallback objects"),
     held_starts: str = typer.Option("", help="carry: also evaluate from this 'omomo_demo:<clip>''s held-and-lifted frames "
                                              "with the clip's own put-down spot as the goal (the smoke rollouts' starts; "
                                              "needs --objects) and record it in the manifest"),
+    force: bool = typer.Option(False, help="ship even when the candidate's strict success does not beat the shipped "
+                                           "expert's on the same evaluation (recorded in the manifest)"),
 ) -> None:
-    """Evaluate the checkpoint and copy its small weights + manifest.json into ``padhoi/assets/experts/<task>/``."""
+    """Measure the checkpoint and the shipped expert on the same fixed evaluation (paper ranges, ``--seed``,
+    ``--episodes``, ``--objects``); ship (copy policy.pt/disc.pt + a manifest whose every figure this command wrote)
+    only when the candidate's ``strict_success_rate`` beats the shipped one's."""
     from padhoi.rl.stage import ASSET_DIR, write_manifest
 
     import torch
 
     torch.set_num_threads(1)
+    if episodes < FIXED_EVAL_MIN_EPISODES and not force:
+        raise typer.BadParameter(f"--episodes {episodes}: a ship decision needs >= {FIXED_EVAL_MIN_EPISODES} episodes "
+                                 "(or --force for a trial ship)")
+    if held_starts and not objects:
+        raise typer.BadParameter("--held-starts needs --objects (an objects artifact holding the clip's box)")
     root = Path(dest) if dest else ASSET_DIR
     for t in task:
         src = Path(checkpoint_dir) / t / which
-        fig = _evaluate_folder(src, t, episodes, seed, min(10, episodes))
-        cmd = (f"python -m typer padhoi.rl.cli run ship --task {t} --checkpoint-dir {shlex.quote(checkpoint_dir)} "
+        n_envs = min(10, episodes)
+        fig = _evaluate_folder(src, t, episodes, seed, n_envs, objects)
+        shipped = root / t
+        before = _evaluate_folder(shipped, t, episodes, seed, n_envs, objects) if (shipped / "policy.pt").exists() else None
+        beats = before is None or fig["strict_success_rate"] > before["strict_success_rate"]
+        cmd = (f"padhoi experts ship --task {t} --checkpoint-dir {shlex.quote(checkpoint_dir)} "
                f"--which {which} --episodes {episodes} --seed {seed}" + (f" --dest {shlex.quote(dest)}" if dest else "")
                + (f" --objects {shlex.quote(objects)}" if objects else "")
-               + (f" --held-starts {shlex.quote(held_starts)}" if held_starts else ""))
+               + (f" --held-starts {shlex.quote(held_starts)}" if held_starts else "") + (" --force" if force else ""))
+        decision = {"candidate": {k: fig[k] for k in ("strict_success_rate", "success_rate", "fall_rate", "style_score")},
+                    "shipped_before": None if before is None else
+                    {k: before[k] for k in ("strict_success_rate", "success_rate", "fall_rate", "style_score")},
+                    "beats_shipped": beats, "forced": bool(force and not beats)}
+        if not beats and not force:
+            typer.echo(json.dumps({"task": t, "shipped": False, "reason": "strict_success_rate does not beat the shipped "
+                                   "expert's on the same fixed evaluation", **decision}))
+            continue
         held_fig = None
         if held_starts:
-            if not objects:
-                raise typer.BadParameter("--held-starts needs --objects (an objects artifact holding the clip's box)")
-            h = _evaluate_folder(src, t, episodes, seed, min(10, episodes), objects, json.dumps({"rsi_clip_goal": True}),
-                                 held_starts)
+            h = _evaluate_folder(src, t, episodes, seed, n_envs, objects, json.dumps({"rsi_clip_goal": True}), held_starts)
             held_fig = {"starts": f"held-and-lifted frames of {held_starts}, goal = the clip's put-down spot, ends at a drop",
-                        **{k: h[k] for k in ("episodes", "success_rate", "clean_success_rate", "fall_rate", "episode_length")}}
+                        **{k: h[k] for k in ("episodes", "strict_success_rate", "success_rate", "clean_success_rate",
+                                             "fall_rate", "episode_length")}}
         state = json.loads((src / "state.json").read_text())
         from padhoi.rl.amp import load_discriminator
         from padhoi.rl.train import load_reference
@@ -137,13 +159,17 @@ def ship(
         ref_style = float(load_discriminator(src / "disc.pt").style_reward(ref.transitions).mean())
         man = write_manifest(src, root / t, t, cmd, extra={
             "style_score_reference": ref_style,
-            "success_rate": fig["success_rate"], "fall_rate": fig["fall_rate"], "style_score": fig["style_score"],
-            "episode_return": fig["episode_return"], "eval_episodes": fig["episodes"], "eval_seed": seed,
-            "eval_scenes": "paper ranges (default_task_config), fallback objects, full-length episodes, deterministic",
+            **{k: fig[k] for k in ("strict_success_rate", "success_rate", "success_at_end_rate", "clean_success_rate",
+                                   "fall_rate", "style_score", "episode_return")},
+            "eval_episodes": fig["episodes"], "eval_seed": seed,
+            "eval_scenes": f"paper ranges (default_task_config), objects {objects or 'fallback'}, full-length episodes, "
+                           "deterministic",
+            "ship_decision": decision,
             "training_eval": state.get("eval"),
             **({"held_start_eval": held_fig} if held_fig else {}),
         })
-        typer.echo(json.dumps({k: man[k] for k in ("task", "samples_seen", "success_rate", "fall_rate", "style_score")}))
+        typer.echo(json.dumps({"shipped": True, **{k: man[k] for k in ("task", "samples_seen", "strict_success_rate",
+                                                                        "success_rate", "fall_rate", "style_score")}}))
 
 
 if __name__ == "__main__":

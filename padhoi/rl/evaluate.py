@@ -4,6 +4,10 @@ Unbiased, deterministic episode sampling: with ``n_envs`` scenes and ``n`` wante
 contributes its first ``ceil(n / n_envs)`` episodes and the first ``n`` in (episode index, env) order are
 kept, so short (fallen) episodes are not over-represented; the result depends only on the seed.
 
+Headline: ``strict_success_rate`` (each task's strict success, ``padhoi.sim.tasks``: sit seated upright with the feet
+on the floor for 1 s, climb standing on the top for 1 s, carry lifted, delivered, released and standing at the end;
+no fall); ``success_rate`` is the older any-frame figure (the pelvis or box within the goal radius once).
+
 Object-interaction figures: ``lift_rate`` = fraction of episodes whose object centre rose at least
 ``LIFT_RATE_RISE`` (0.1 m) above its height at the episode's first frame (free objects only; the
 terminal frame is not seen, the env auto-resets it), ``hands_on_rate`` = fraction of episodes with both
@@ -41,6 +45,7 @@ class EpisodeStats:
     lift: float = float("nan")  # max rise of the object centre above its start height, m (nan: fixed object)
     hands_on_frames: int = 0  # frames with both hands in contact with the object
     success_at_end: bool = False  # success holds on the episode's last frame (not only a pass through the goal)
+    strict_success: bool = False  # the task's strict success (Task.strict_condition held long enough, no fall)
 
 
 @dataclass
@@ -58,7 +63,8 @@ class EvalResult:
                  "max_lift_m": float(np.max(lifts))} if lifts else {}
         return {
             "episodes": len(e),
-            "success_rate": float(np.mean([x.success for x in e])),
+            "strict_success_rate": float(np.mean([x.strict_success for x in e])),  # the headline figure
+            "success_rate": float(np.mean([x.success for x in e])),  # any frame within the task's goal radius
             "success_at_end_rate": float(np.mean([x.success_at_end for x in e])),
             "clean_success_rate": float(np.mean([x.success and not x.fell for x in e])),  # success, and no fall after it
             "fall_rate": float(np.mean([x.fell for x in e])),
@@ -133,7 +139,8 @@ def run_expert(policy: ExpertPolicy | Callable[[np.ndarray], np.ndarray], task: 
                         env=i, index=k, success=bool(ep["success"]), fell=bool(infos[i]["fell"]), ret=float(ep["r"]),
                         length=int(ep["l"]), style=float(style_sum[i] / max(style_n[i], 1)) if style_fn else float("nan"),
                         lift=float(max_rise[i]) if free_object else float("nan"), hands_on_frames=int(both_on[i]),
-                        success_at_end=bool(ep.get("success_at_end", False)))
+                        success_at_end=bool(ep.get("success_at_end", False)),
+                        strict_success=bool(ep.get("strict_success", False)))
                     if record and i in by_env:
                         rec = by_env[i]
                         rec.figures.update({"style_score": kept[(i, k)].style} if style_fn else {})

@@ -136,6 +136,7 @@ def write_manifest(src: Path, dst: Path, task: str, command: str, extra: dict[st
     ev = state.get("eval") or state.get("best") or {}
     manifest = {
         "task": task, "format": "padhoi.rl.expert", "samples_seen": state.get("samples"),
+        "strict_success_rate": ev.get("strict_success_rate"),
         "success_rate": ev.get("success_rate"), "fall_rate": ev.get("fall_rate"), "style_score": ev.get("style_score"),
         "episode_return": ev.get("episode_return"), "eval_episodes": ev.get("episodes"),
         "curriculum_stage": state.get("stage_name"), "config": state.get("config"), "reference": state.get("reference"),
@@ -258,7 +259,9 @@ def run_rollouts(ctx: StageContext) -> dict[str, Any]:
             per_task[task] = {"episodes": 0}
             continue
         per_task[task] = {
-            "episodes": len(r), "success_rate": float(np.mean([x["success"] for x in r])),
+            "episodes": len(r),
+            "strict_success_rate": float(np.mean([x["figures"].get("strict_success", 0.0) for x in r])),  # headline
+            "success_rate": float(np.mean([x["success"] for x in r])),
             # success on the last frame too (sit still seated, climb still standing on top; not a pass-through)
             "success_at_end_rate": float(np.mean([x["figures"].get("success_at_end", 0.0) for x in r])),
             "fall_rate": float(np.mean([x["fell"] for x in r])), "kept": int(sum(x["kept"] for x in r)),

@@ -71,42 +71,56 @@ def load_reference(sim: SimConfig, clips: Sequence[str] | None = None, rsi_clips
     states (fraction ``rsi_clip_frac`` of RSI resets; of those, ``rsi_held_frac`` from held-and-lifted
     frames only and ``rsi_put_down_frac`` from the lowering phase before the clip's put-down). ``objects`` as for
     ``make_vec_env``."""
+    from padhoi.sim.authored import AUTHORED_PREFIX, AuthoredReference
     from padhoi.sim.reference import InteractionReference, ReferenceMotion, load_interaction_records
 
     names = list(clips) if clips else []
-    mocap = [c for c in names if ":" in c]
+    authored = [c.removeprefix(AUTHORED_PREFIX) for c in names if c.startswith(AUTHORED_PREFIX)]
+    authored_rsi = [c.removeprefix(AUTHORED_PREFIX) for c in rsi_clips if c.startswith(AUTHORED_PREFIX)]
+    mocap = [c for c in names if ":" in c and not c.startswith(AUTHORED_PREFIX)]
+    mocap_rsi = [c for c in rsi_clips if not c.startswith(AUTHORED_PREFIX)]
     deepmimic = [c for c in names if ":" not in c]
-    # clips None: every DeepMimic clip; only mocap names: no DeepMimic clip (and no humanoid-only RSI)
+    # clips None: every DeepMimic clip; only mocap/authored names: no DeepMimic clip (and no humanoid-only RSI)
     ref = ReferenceMotion.from_deepmimic(tuple(deepmimic) or None, sim=sim) if deepmimic or not names else None
     parts = [ref.amp_transitions()] if ref is not None else []
     inter = None
-    if mocap or rsi_clips:
+    objs = None
+    if mocap or rsi_clips or authored:
         from padhoi.sim.tasks import get_task
         from padhoi.sim.vec_env import _as_scene_objects
 
         objs = _as_scene_objects(objects, get_task(task))
-        recs = {r.name: r for r in load_interaction_records(list(dict.fromkeys([*mocap, *rsi_clips])))}
+    if mocap or mocap_rsi:
+        recs = {r.name: r for r in load_interaction_records(list(dict.fromkeys([*mocap, *mocap_rsi])))}
         inter = InteractionReference(list(recs.values()), objs, sim)
         amp_names = {f"omomo_demo/{c.partition(':')[2]}" for c in mocap}
         parts += [np.stack([a[:-1], a[1:]], 1) for a, c in zip(inter.motion._amp, inter.motion.clips) if c.name in amp_names]
+    made = None
+    if authored or authored_rsi:  # task motion authored from the objects' geometry (padhoi.sim.authored)
+        made = AuthoredReference(objs, tuple(dict.fromkeys([*authored, *authored_rsi])), sim, rsi_clips=authored_rsi)
+        parts += [np.stack([a[:-1], a[1:]], 1) for a, c in zip(made.motion._amp, made.motion.clips)
+                  if c.name.removeprefix(AUTHORED_PREFIX).split("/")[0] in authored]
     if not parts:
         raise ValueError("reference: no AMP clips (reference_clips is empty)")
     pairs = np.asarray(np.concatenate(parts, 0), np.float32)
     sample = ref.sample_state if ref is not None else None
-    if rsi_clips:
+    sources = [x for x in ((inter if mocap_rsi else None), (made if authored_rsi else None)) if x is not None]
+    if sources:
         base = sample
 
         def sample(rng: np.random.Generator) -> Any:
             if base is None or rng.random() < rsi_clip_frac:
+                src = sources[int(rng.integers(len(sources)))] if len(sources) > 1 else sources[0]
                 u = rng.random() if (rsi_held_frac or rsi_put_down_frac) else 1.0
-                return inter.sample_state(rng, held_only=u < rsi_held_frac + rsi_put_down_frac,
-                                          lowering_only=u < rsi_put_down_frac)
+                return src.sample_state(rng, held_only=u < rsi_held_frac + rsi_put_down_frac,
+                                        lowering_only=u < rsi_put_down_frac)
             return base(rng)
 
-    held = (lambda rng: inter.sample_state(rng, held_only=True)) if rsi_clips else None
+    held = (lambda rng: inter.sample_state(rng, held_only=True)) if inter is not None and mocap_rsi else None
     return Reference(pairs.reshape(len(pairs), -1), sample,
                      source=f"padhoi.sim.reference DeepMimic {deepmimic or ('all clips' if not names else [])} + mocap "
-                            f"{mocap} (AMP), object-aware RSI {list(rsi_clips)} (frac {rsi_clip_frac}, held {rsi_held_frac}"
+                            f"{mocap}" + (f" + authored {authored}" if authored else "")
+                            + f" (AMP), object-aware RSI {list(rsi_clips)} (frac {rsi_clip_frac}, held {rsi_held_frac}"
                             + (f", lowering {rsi_put_down_frac}" if rsi_put_down_frac else "") + ")",
                      sample_held_state=held)
 
@@ -161,9 +175,11 @@ def stage_task_config(task: str, stage: CurriculumStage, base: TaskConfig | None
 
 
 def _best_key(fig: dict[str, Any]) -> tuple[float, ...]:
-    """Order of evaluations for ``best/``: success (paper scenes, then the curriculum stage's scenes), then
-    object progress (carry: lifts, two-hand grips, then success and frames held from held RSI starts), falls, return."""
-    return (fig["success_rate"], fig.get("stage_success_rate", 0.0), fig.get("lift_rate", 0.0),
+    """Order of evaluations for ``best/``: strict success (paper scenes, then the curriculum stage's scenes), any-frame
+    success, then object progress (carry: lifts, two-hand grips, then success and frames held from held RSI starts),
+    falls, return."""
+    return (fig.get("strict_success_rate", 0.0), fig.get("stage_strict_success_rate", 0.0), fig["success_rate"],
+            fig.get("stage_success_rate", 0.0), fig.get("lift_rate", 0.0),
             fig.get("hands_on_rate", 0.0), fig.get("hold_success_rate", 0.0), fig.get("hold_episode_length", 0.0),
             -fig["fall_rate"], fig["episode_return"])
 

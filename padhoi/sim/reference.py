@@ -86,12 +86,33 @@ class ReferenceMotion:
     def __init__(self, records: Sequence, sim: SimConfig | None = None) -> None:
         if not records:
             raise ValueError("ReferenceMotion needs at least one humanoid15 MotionRecord")
+        self._setup(sim)
+        self.clips: list[PlaybackFrames] = [self._playback(r) for r in records]
+        self._amp = [self.amp_features(i) for i in range(len(self.clips))]
+
+    def _setup(self, sim: SimConfig | None) -> None:
         self.sim = sim or SimConfig()
         self.spec = humanoid_spec(self.sim)
         self.model = mujoco.MjModel.from_xml_string(humanoid_mjcf(self.sim))
         self.data = mujoco.MjData(self.model)
-        self.clips: list[PlaybackFrames] = [self._playback(r) for r in records]
+
+    @classmethod
+    def from_qpos(cls, clips: Sequence[tuple[str, np.ndarray, float]], sim: SimConfig | None = None) -> ReferenceMotion:
+        """Clips given directly in this MJCF's joint space: ``(name, qpos (T, 7+A), fps)`` each (joints clipped to
+        their ranges; ``qvel`` by finite differences)."""
+        if not clips:
+            raise ValueError("ReferenceMotion.from_qpos needs at least one (name, qpos, fps) clip")
+        self = cls.__new__(cls)
+        self._setup(sim)
+        lo, hi = self.spec.joint_range[:, 0], self.spec.joint_range[:, 1]
+        self.clips = []
+        for name, qpos, fps in clips:
+            q = np.asarray(qpos, float).copy()
+            q[:, 7:] = np.clip(q[:, 7:], lo, hi)
+            qvel = finite_difference_qvel(self.model, q, float(fps))
+            self.clips.append(self._replay(PlaybackFrames(name, None, None, None, None, q, qvel, float(fps))))  # type: ignore[arg-type]
         self._amp = [self.amp_features(i) for i in range(len(self.clips))]
+        return self
 
     @classmethod
     def from_deepmimic(cls, clips: Sequence[str] | None = None, sim: SimConfig | None = None) -> ReferenceMotion:

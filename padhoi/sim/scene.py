@@ -112,15 +112,19 @@ class SceneObject:
         """Height of the highest surface above the object's bottom, metres (climb target)."""
         return float(self.extents[2])
 
-    def seat_point(self) -> np.ndarray:
-        """(3,) object-frame point of the seat surface: top centre of the widest horizontal primitive."""
+    def seat_aabb(self) -> np.ndarray:
+        """(2, 3) object-frame [min, max] of the seat: the widest horizontal primitive below the object's top."""
         boxes = self.primitive_aabbs()
         area = (boxes[:, 1, 0] - boxes[:, 0, 0]) * (boxes[:, 1, 1] - boxes[:, 0, 1])
         low_enough = boxes[:, 1, 2] < self.extents[2] / 2 - 1e-6  # not the top of a backrest
         cand = np.where(low_enough & (area > 0.6 * area.max()), area, -1.0)
-        i = int(np.argmax(cand if cand.max() > 0 else area))
-        centre = boxes[i].mean(0)
-        return np.array([centre[0], centre[1], boxes[i, 1, 2]])
+        return boxes[int(np.argmax(cand if cand.max() > 0 else area))]
+
+    def seat_point(self) -> np.ndarray:
+        """(3,) object-frame point of the seat surface: top centre of :meth:`seat_aabb`."""
+        box = self.seat_aabb()
+        centre = box.mean(0)
+        return np.array([centre[0], centre[1], box[1, 2]])
 
     def volume(self) -> float:
         return float(sum(8 * np.prod(p["half_extents"]) for p in self.primitives))

@@ -104,6 +104,9 @@ class BatchedHOISim:
         self.rsi_object = np.zeros(n_envs, bool)  # episode started from an object-aware RSI state
         self.rsi_lift_frames = np.zeros(n_envs, int)  # frames with the object lifted (_LIFTED_M)
         self.obj_was_lifted = np.zeros(n_envs, bool)  # the object was off the floor earlier in this episode (drops)
+        self.obj_hand_lifted = np.zeros(n_envs, bool)  # ... lifted >= 0.1 m with a hand on it (strict carry)
+        self.strict_run = np.zeros(n_envs, int)  # frames in a row meeting the task's strict condition, up to now
+        self.strict_best = np.zeros(n_envs, int)  # longest such run this episode
         self.tracking = TrackingState(n_envs)  # the clip each env's episode started from (tracking reward)
         self.seed(seed)
         probe = self._get_scene(0, 0)
@@ -118,6 +121,7 @@ class BatchedHOISim:
         self.goal = np.zeros((n_envs, 3))
         self.extents = np.zeros((n_envs, 3))
         self.corners = np.zeros((n_envs, 8, 3))
+        self.seat_box = np.zeros((n_envs, 2, 3))  # object-frame seat AABB (strict sit)
         self.top_height = np.zeros(n_envs)
         self.frame = np.zeros(n_envs, int)
         self.ep_return = np.zeros(n_envs)
@@ -187,8 +191,12 @@ class BatchedHOISim:
                 scene, obj = self._get_scene(i, k), self.objects[k]
                 layout = sample_layout(self.task_cfg, obj, ep_rng)
                 qpos, qvel, obj_state = st.qpos, st.qvel, st.object_state()
-                # the object keeps the layout's xy (goal sampled around it); the humanoid is placed around it
-                dyaw = layout.humanoid_yaw - float(heading_angle(np.asarray(qpos[3:7], float)))
+                if self.task.fixed_object:
+                    # a fixed object keeps the layout's pose: the clip turns with it (its yaw, not the humanoid's)
+                    dyaw = layout.object_yaw - float(heading_angle(np.asarray(obj_state[1], float)))
+                    layout.humanoid_yaw = float(heading_angle(np.asarray(qpos[3:7], float))) + dyaw
+                else:  # the object keeps the layout's xy (goal sampled around it); the humanoid is placed around it
+                    dyaw = layout.humanoid_yaw - float(heading_angle(np.asarray(qpos[3:7], float)))
                 rot = yaw_quat(np.array(dyaw))
                 rel = quat_rotate(rot, np.append(np.asarray(obj_state[0][:2], float) - np.asarray(qpos[:2], float), 0.0))
                 layout.humanoid_xy = layout.object_pos[:2] - rel[:2]
@@ -200,7 +208,7 @@ class BatchedHOISim:
                 if ref is not None:
                     track = (ref, int(st.frame), dyaw)
         self.rsi_object[i] = obj_state is not None
-        scene.reset(layout, qpos, qvel, obj_state)
+        scene.reset(layout, qpos, qvel, None if self.task.fixed_object else obj_state)
         if track is None:
             self.tracking.start(i, None)
         else:  # the start's floor correction (Scene.reset lifts a penetrating pose) shifts the reference too
@@ -213,10 +221,14 @@ class BatchedHOISim:
         self.goal[i] = layout.goal
         self.extents[i] = obj.extents
         self.corners[i] = obj.corners()
+        self.seat_box[i] = obj.seat_aabb()
         self.top_height[i] = obj.top_height()
         self.frame[i] = 0
         self.rsi_lift_frames[i] = 0
         self.obj_was_lifted[i] = False
+        self.obj_hand_lifted[i] = False
+        self.strict_run[i] = 0
+        self.strict_best[i] = 0
         self.ep_return[i] = 0.0
         self.ep_success[i] = False
         self.success_frames[i] = 0
@@ -326,7 +338,7 @@ class BatchedHOISim:
 
     def context(self) -> TaskContext:
         return TaskContext(goal=self.goal, extents=self.extents, corners=self.corners, top_height=self.top_height,
-                           was_lifted=self.obj_was_lifted)
+                           was_lifted=self.obj_was_lifted, seat_box=self.seat_box, hand_lifted=self.obj_hand_lifted)
 
     def observe(self, state: BatchState) -> np.ndarray:
         """(N, obs_dim) float32: proprioception (223) + task observation."""
@@ -363,6 +375,10 @@ class BatchedHOISim:
         success = self.task.success(state, ctx)
         self.ep_success |= success
         self.success_frames += success
+        self.obj_hand_lifted |= self.task.hand_lift(state, ctx)  # ctx holds this array: strict carry sees it
+        strict_now = self.task.strict_condition(state, ctx)
+        self.strict_run = np.where(strict_now, self.strict_run + 1, 0)
+        self.strict_best = np.maximum(self.strict_best, self.strict_run)
         head_low = state.body_pos[:, 2, 2] < self.task_cfg.fall_height
         # diverged physics or a blown-up object contact ends the episode as a failure (a "fall")
         unstable = self._unstable | ((state.obj_linvel ** 2).sum(-1) > MAX_OBJECT_SPEED_MPS ** 2)
@@ -398,13 +414,15 @@ class BatchedHOISim:
             info["TimeLimit.truncated"] = bool((timeout[i] or success[i]) and not fell[i] and not lost_track[i]
                                                and not (dropped[i] and self.task_cfg.terminate_on_drop))
             info["lost_track"] = bool(lost_track[i])
+            strict = self.strict_success(i, bool(fell[i]))
             info["episode"] = {"r": float(self.ep_return[i]), "l": int(self.frame[i]),
                                "success": bool(self.ep_success[i]), "success_frames": int(self.success_frames[i]),
-                               "success_at_end": bool(success[i])}
+                               "success_at_end": bool(success[i]), "strict_success": strict,
+                               "strict_frames": int(self.strict_best[i])}
             info["rsi_object"] = float(self.rsi_object[i])
             info["rsi_lift_frac"] = float(self.rsi_lift_frames[i] / max(int(self.frame[i]), 1)) if self.rsi_object[i] else float("nan")
             if self.record_episodes:
-                self._finish_episode(i, fell=bool(fell[i]), success_at_end=bool(success[i]))
+                self._finish_episode(i, fell=bool(fell[i]), success_at_end=bool(success[i]), strict_success=strict)
         if len(done_idx):
             sens = self._sens.copy()  # the finished frames stay in the old buffer (infos, recordings)
             for i in done_idx.tolist():
@@ -428,7 +446,14 @@ class BatchedHOISim:
                 "obj_quat": state.obj_quat[i], "contacts": state.contacts[i],
             })
 
-    def _finish_episode(self, i: int, fell: bool, success_at_end: bool) -> None:
+    def strict_success(self, i: int, fell: bool) -> bool:
+        """Env ``i``'s episode (ending now) met the task's strict success: its strict condition held
+        ``strict_hold_frames`` frames in a row (up to the last frame for ``strict_until_end`` tasks) and it did not
+        fall."""
+        frames = self.strict_run[i] if self.task.strict_until_end else self.strict_best[i]
+        return bool(not fell and frames >= self.task.strict_hold_frames)
+
+    def _finish_episode(self, i: int, fell: bool, success_at_end: bool, strict_success: bool = False) -> None:
         frames = self._frames[i]
         if not frames:
             return
@@ -437,7 +462,8 @@ class BatchedHOISim:
             **arrays, task=self.task.name, object_id=self.objects[self.obj_index[i]].object_id, text=self.task.text,
             success=bool(self.ep_success[i]), fell=fell, seed=int(self.episode_seed[i]),
             figures={"return": float(self.ep_return[i]), "frames": float(len(frames)),
-                     "success_frames": float(self.success_frames[i]), "success_at_end": float(success_at_end)},
+                     "success_frames": float(self.success_frames[i]), "success_at_end": float(success_at_end),
+                     "strict_success": float(strict_success), "strict_frames": float(self.strict_best[i])},
             object_params=self.object_params[i], goal=self.goal[i].copy(), fps=float(self.sim.control_hz),
         ))
         self._frames[i] = []

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shlex
 
 import numpy as np
 import pytest
@@ -188,15 +189,31 @@ def test_ship_command_writes_manifest(tmp_path, reference):
     tr = ExpertTrainer("climb", _tiny_cfg(), tmp_path / "ckpt", reference=reference)
     tr.train(64)
     tr.close()
-    res = CliRunner().invoke(app, ["ship", "--task", "climb", "--checkpoint-dir", str(tmp_path / "ckpt"),
-                                   "--dest", str(tmp_path / "assets"), "--episodes", "2"])
+    ship = ["ship", "--task", "climb", "--checkpoint-dir", str(tmp_path / "ckpt")]
+    few = CliRunner().invoke(app, [*ship, "--dest", str(tmp_path / "assets"), "--episodes", "2"])
+    assert few.exit_code != 0 and "50" in few.output and not (tmp_path / "assets").exists()  # too few for a decision
+    res = CliRunner().invoke(app, [*ship, "--dest", str(tmp_path / "assets"), "--episodes", "2", "--force"])
     assert res.exit_code == 0, res.output
     man = json.loads((tmp_path / "assets" / "climb" / "manifest.json").read_text())
-    assert man["samples_seen"] == 64 and man["eval_episodes"] == 2 and 0 <= man["success_rate"] <= 1
-    assert man["config"]["n_envs"] == 2 and "ship" in man["command"]
+    assert man["samples_seen"] == 64 and man["eval_episodes"] == 2 and 0 <= man["strict_success_rate"] <= man["success_rate"] <= 1
+    assert man["config"]["n_envs"] == 2 and man["command"].startswith("padhoi experts ship")
+    assert man["ship_decision"]["shipped_before"] is None and man["ship_decision"]["beats_shipped"]
     assert (tmp_path / "assets" / "climb" / "policy.pt").exists() and (tmp_path / "assets" / "climb" / "disc.pt").exists()
+    # the recorded command reproduces the manifest's figures (deterministic evaluation)
+    again = shlex.split(man["command"].removeprefix("padhoi experts "))
+    again[again.index("--dest") + 1] = str(tmp_path / "assets_again")
+    assert CliRunner().invoke(app, again).exit_code == 0
+    man2 = json.loads((tmp_path / "assets_again" / "climb" / "manifest.json").read_text())
+    assert {k: man2[k] for k in ("strict_success_rate", "success_rate", "fall_rate", "episode_return")} == \
+        {k: man[k] for k in ("strict_success_rate", "success_rate", "fall_rate", "episode_return")}
+    # the same weights again: no better than the shipped expert on the same fixed evaluation -> not shipped
+    before = (tmp_path / "assets" / "climb" / "manifest.json").read_text()
+    same = CliRunner().invoke(app, [*ship, "--dest", str(tmp_path / "assets"), "--episodes", "50"])
+    assert same.exit_code == 0 and '"shipped": false' in same.output
+    assert (tmp_path / "assets" / "climb" / "manifest.json").read_text() == before
     held = CliRunner().invoke(app, ["ship", "--task", "climb", "--checkpoint-dir", str(tmp_path / "ckpt"), "--dest",
-                                    str(tmp_path / "assets2"), "--episodes", "2", "--held-starts", "omomo_demo:sub3_largebox_003"])
+                                    str(tmp_path / "assets2"), "--episodes", "2", "--force", "--held-starts",
+                                    "omomo_demo:sub3_largebox_003"])
     assert held.exit_code != 0 and "--objects" in held.output and not (tmp_path / "assets2").exists()
 
     # evaluate on another scene distribution (TaskConfig overrides), recorded in the output; bad JSON is refused

@@ -11,6 +11,8 @@ from padhoi.geometry.rotations import matrix_to_rot6d
 from padhoi.sim.observations import BatchState, to_heading
 
 TARGET_SPEED = 1.5  # m/s, approach speed of the TokenHSI speed terms
+FOOT_DOWN_TOLERANCE = 0.05  # m: a foot is on its support when its origin is at most this above ANKLE_HEIGHT
+MAX_TORSO_TILT_COS = float(np.cos(np.deg2rad(30.0)))  # strict sit: torso within 30° of vertical
 NEAR_RADIUS = 0.5  # m: within this the approach terms saturate at 1
 
 
@@ -23,6 +25,8 @@ class TaskContext:
     corners: np.ndarray  # (N, 8, 3) object-frame bounding-box corners
     top_height: np.ndarray  # (N,) object top surface height above the floor, m
     was_lifted: np.ndarray | None = None  # (N,) bool: the movable object was lifted earlier this episode (None: never)
+    seat_box: np.ndarray | None = None  # (N, 2, 3) object-frame [min, max] of the seat (sit; None: not known)
+    hand_lifted: np.ndarray | None = None  # (N,) bool: the object was lifted >= 0.1 m with a hand on it (strict carry)
 
     def lifted_before(self, n: int) -> np.ndarray:
         """(N,) bool ``was_lifted`` (all False when the context carries no episode history)."""
@@ -105,12 +109,41 @@ class Task(ABC):
     def success(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
         """(N,) bool success at this frame."""
 
+    strict_hold_frames: int = 30  # frames the strict condition must hold in a row (30 = 1 s at 30 Hz)
+    strict_until_end: bool = False  # the run must also last to the episode's last frame (carry: released at the end)
+
+    @abstractmethod
+    def strict_condition(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
+        """(N,) bool: this frame satisfies the task's strict success posture (module docs of each task); strict
+        success = held ``strict_hold_frames`` frames in a row (to the end with ``strict_until_end``), no fall."""
+
+    def hand_lift(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
+        """(N,) bool: a hand lifts the movable object this frame (strict carry; never for fixed-object tasks)."""
+        return np.zeros(state.n, bool)
+
     def drop_and_lift(self, state: BatchState, ctx: TaskContext, was_lifted: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(N,) bool pair: ``dropped`` = an object lifted earlier in the episode (``was_lifted``) is back on the floor
         away from the goal, i.e. the task failed (``TaskConfig.terminate_on_drop``); ``lifted`` = the movable object
         is off the floor this frame. Both never for fixed-object tasks."""
         none = np.zeros(len(state.obj_pos), bool)
         return none, none.copy()
+
+
+def torso_tilt_cos(state: BatchState) -> np.ndarray:
+    """(N,) cosine of the torso body's tilt from vertical (1 = upright)."""
+    return state.body_rotmat[:, 1, 2, 2]
+
+
+def feet_height(state: BatchState) -> np.ndarray:
+    """(N, 2) height of the [right, left] foot body origins above the floor, m."""
+    from padhoi.body.constants import HUMANOID_FOOT_BODIES
+
+    return state.body_pos[:, list(HUMANOID_FOOT_BODIES), 2]
+
+
+def in_object_frame(state: BatchState, points: np.ndarray) -> np.ndarray:
+    """(N, 3) world points -> the object's frame (centre origin, object axes)."""
+    return np.einsum("nji,nj->ni", state.obj_rotmat, points - state.obj_pos)
 
 
 class StaticObjectTask(Task):

@@ -30,7 +30,7 @@ import numpy as np
 from padhoi.body.constants import HUMANOID_BODY_INDEX
 from padhoi.geometry.rotations import as_matrix, heading_angle
 from padhoi.sim.observations import BatchState
-from padhoi.sim.tasks.base import Task, TaskContext, approach_speed_reward, goal_obs, object_obs
+from padhoi.sim.tasks.base import Task, TaskContext, approach_speed_reward, goal_obs, object_obs, torso_tilt_cos
 
 # weights of the terms (sum 1)
 CARRY_WEIGHTS: dict[str, float] = {
@@ -48,6 +48,10 @@ PUT_DOWN_SLOPE_HEIGHT = 1.0  # m: bottom clearance from which the wide half of t
 REST_TOLERANCE = 0.05  # m: box counts as put down when its centre is within this of the goal height
 DROPPED_CLEARANCE = 0.01  # m: a once-lifted box whose lowest corner is this close to the floor is back down
 LEFT_HAND, RIGHT_HAND = HUMANOID_BODY_INDEX["left_hand"], HUMANOID_BODY_INDEX["right_hand"]
+STRICT_LIFT_M = 0.1  # m: strict success needs the box's lowest corner this far off the floor with a hand on it
+STRICT_REST_SPEED = 0.2  # m/s: the box counts as resting below this speed
+STRICT_UPRIGHT_COS = float(np.cos(np.deg2rad(45.0)))  # the person stands (torso within 45° of vertical) ...
+STRICT_UPRIGHT_PELVIS = 0.7  # m: ... with the pelvis at least this high
 
 
 def box_bottom_clearance(obj_pos: np.ndarray, obj_rot: np.ndarray, corners: np.ndarray) -> np.ndarray:
@@ -74,7 +78,13 @@ def side_face_targets(root_rot: np.ndarray, obj_pos: np.ndarray, obj_rot: np.nda
 
 
 class CarryTask(Task):
+    """Strict success (the headline figure): the box was lifted ≥ ``STRICT_LIFT_M`` off the floor with a hand on it
+    (``TaskContext.hand_lifted``), rests (speed < ``STRICT_REST_SPEED``) within ``GOAL_RADIUS`` of the goal, no hand
+    touches it for the last ≥ 0.5 s of the episode, and the person stands upright at the end, no fall."""
+
     name = "carry"
+    strict_hold_frames = 15
+    strict_until_end = True
     fixed_object = False
     text = "A person approaches a box, picks it up, and places it in the designated location."
     task_obs_dim = 3 + 6 + 3 + 3 + 3 + 24 + 3
@@ -131,3 +141,14 @@ class CarryTask(Task):
         d_bg2 = ((ctx.goal[:, :2] - state.obj_pos[:, :2]) ** 2).sum(-1)
         return ((d_bg2 < GOAL_RADIUS ** 2) & (np.abs(state.obj_pos[:, 2] - ctx.goal[:, 2]) < REST_TOLERANCE)
                 & ctx.lifted_before(state.n))
+
+    def strict_condition(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
+        lifted = np.zeros(state.n, bool) if ctx.hand_lifted is None else np.asarray(ctx.hand_lifted, bool)
+        resting = (state.obj_linvel ** 2).sum(-1) < STRICT_REST_SPEED ** 2
+        released = ~state.contacts.any(-1)
+        upright = (torso_tilt_cos(state) > STRICT_UPRIGHT_COS) & (state.body_pos[:, 0, 2] >= STRICT_UPRIGHT_PELVIS)
+        return lifted & self.success(state, ctx) & resting & released & upright
+
+    def hand_lift(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
+        """(N,) bool: the box's lowest corner is ≥ ``STRICT_LIFT_M`` off the floor while a hand touches it."""
+        return (box_bottom_clearance(state.obj_pos, state.obj_rotmat, ctx.corners) >= STRICT_LIFT_M) & state.contacts.any(-1)

@@ -9,21 +9,33 @@ the platform edge with raised feet, pelvis 0.3–0.5 m above the floor, and coll
 the foot term counts only while the legs are under the pelvis (``upright``: pelvis ≥ 0.6 m above the
 feet for the full term, linear from 0.3 m), and the speed term saturates at 1 near the target only
 once the pelvis is at least ``ON_TOP_PELVIS`` above the top surface (else it pays approach speed).
+
+Strict success (the headline figure, :meth:`ClimbTask.strict_condition`): both feet on the top surface (inside the
+object's footprint, foot origin within ``FOOT_DOWN_TOLERANCE`` of its standing height on the top), standing (pelvis
+≥ ``STRICT_STANDING_PELVIS`` = 0.7 m above the top), held ≥ 1 s, no fall.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from padhoi.body.constants import HUMANOID_ANKLE_HEIGHT as ANKLE_HEIGHT
 from padhoi.body.constants import HUMANOID_FOOT_BODIES
 from padhoi.sim.observations import BatchState
-from padhoi.sim.tasks.base import NEAR_RADIUS, StaticObjectTask, TaskContext, approach_speed_reward
+from padhoi.sim.tasks.base import (
+    FOOT_DOWN_TOLERANCE,
+    NEAR_RADIUS,
+    StaticObjectTask,
+    TaskContext,
+    approach_speed_reward,
+    in_object_frame,
+)
 
-ANKLE_HEIGHT = 0.0586  # m, foot body origin above the support surface when standing
 FOOT_TERM_RADIUS = 1.0  # m (xy): foot-height term active this close to the target
 CLIMB_SUCCESS_RADIUS = 0.25  # m, pelvis to standing target (3D)
 UPRIGHT_LEGS = (0.3, 0.6)  # m, pelvis height above the mean foot height: foot term gated from 0 to 1 over this range
 ON_TOP_PELVIS = 0.6  # m, pelvis above the top surface: standing on it (speed term saturates near the target)
+STRICT_STANDING_PELVIS = 0.7  # m, strict success: pelvis at least this far above the top surface
 
 
 class ClimbTask(StaticObjectTask):
@@ -58,3 +70,13 @@ class ClimbTask(StaticObjectTask):
     def success(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
         d2 = ((ctx.goal - state.body_pos[:, 0]) ** 2).sum(-1)
         return (d2 < CLIMB_SUCCESS_RADIUS ** 2) & (self._foot_err(self._feet_z(state), ctx) > -0.05)
+
+    def strict_condition(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
+        """Standing on the top (module docstring)."""
+        feet = state.body_pos[:, list(HUMANOID_FOOT_BODIES)]  # (N, 2, 3)
+        local = np.stack([in_object_frame(state, feet[:, f]) for f in range(2)], 1)
+        inside = (np.abs(local[..., :2]) <= ctx.extents[:, None, :2] / 2).all(-1)
+        err = feet[..., 2] - (ctx.top_height + ANKLE_HEIGHT)[:, None]
+        on_top = inside & (err > -FOOT_DOWN_TOLERANCE) & (err < FOOT_DOWN_TOLERANCE)
+        standing = state.body_pos[:, 0, 2] >= ctx.top_height + STRICT_STANDING_PELVIS
+        return on_top.all(-1) & standing

@@ -1,0 +1,89 @@
+"""Authored sit reference (padhoi.sim.authored): planted feet by leg IK, playback check, RSI at the chair, PD playback."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from padhoi.body.constants import HUMANOID_ANKLE_HEIGHT, HUMANOID_BODY_INDEX
+from padhoi.sim.authored import AuthoredReference, author_sit_down, author_stand_up, leg_ik
+from padhoi.sim.configuration_sim import SimConfig, default_task_config
+from padhoi.sim.humanoid import humanoid_mjcf, humanoid_spec
+from padhoi.sim.scene import box_object, fallback_objects
+from padhoi.sim.vec_env import make_vec_env
+
+CHAIRS = fallback_objects("sit")[:3]
+
+
+def test_leg_ik_reaches_targets_and_bends_the_knee_forward():
+    hip = np.array([[0.0, 0.5], [0.0, 0.8], [0.1, 0.6]])
+    ankle = np.array([[0.4, 0.06], [0.0, 0.06], [0.5, 0.06]])
+    thigh, shin, err = leg_ik(hip, ankle)
+    l1, l2 = 0.421546, 0.40987
+    knee = hip + l1 * np.stack([-np.sin(thigh), -np.cos(thigh)], 1)
+    foot = knee + l2 * np.stack([-np.sin(shin), -np.cos(shin)], 1)
+    assert np.abs(foot - ankle).max() < 1e-6 and err.max() < 1e-9
+    assert (shin - thigh >= 0).all()  # knee flexion is positive (the knee points forward)
+
+
+def test_sit_down_feet_stay_planted_in_mujoco_kinematics_and_the_seated_pose_bends_hips_and_knees():
+    clip = author_sit_down(CHAIRS[0])
+    m = mujoco.MjModel.from_xml_string(humanoid_mjcf(SimConfig()))
+    d = mujoco.MjData(m)
+    spec = humanoid_spec(SimConfig())
+    feet = [1 + HUMANOID_BODY_INDEX[n] for n in ("right_foot", "left_foot")]
+    pos = []
+    for q in clip.qpos:
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        pos.append(d.xpos[feet].copy())
+    pos = np.array(pos)
+    assert np.abs(pos[..., 2] - HUMANOID_ANKLE_HEIGHT).max() < 1e-6  # ankles on the floor in every frame
+    assert np.abs(pos[..., :2] - pos[:1, :, :2]).max() < 1e-6  # and they never slide
+    j = {n: i for i, n in enumerate(spec.joint_names)}
+    seated, standing = clip.qpos[clip.seated_from, 7:], clip.qpos[0, 7:]
+    assert -2.0 < seated[j["right_thigh_y"]] < -1.2  # hip flexed ~70-115 deg
+    assert 1.1 < seated[j["right_shin_y"]] < 2.0  # knee bent ~65-115 deg
+    assert abs(standing[j["right_shin_y"]]) < 0.35 and abs(standing[j["right_thigh_y"]]) < 0.35
+    up = author_stand_up(CHAIRS[0])
+    assert np.allclose(up.qpos[0], clip.qpos[clip.seated_from]) and np.allclose(up.qpos[-1], clip.qpos[0])
+
+
+def test_playback_check_of_the_fallback_chairs():
+    ref = AuthoredReference(CHAIRS)
+    man = ref.manifest()
+    assert {r["source"] for r in man["clips"]} == {"authored"} and len(man["clips"]) == 2 * len(CHAIRS)
+    w = man["worst"]
+    assert w["max_object_penetration_m"] <= 0.011 and w["max_floor_penetration_m"] <= 1e-6
+    assert w["max_joint_limit_excess_rad"] == 0.0 and w["max_foot_skate_m"] < 1e-6
+    assert w["seated_hold_drift_m"] < 0.05  # the seated pose holds under zero-offset PD for 1 s
+    assert not any(r["seated_hold_fell"] == 1.0 for r in man["clips"])
+
+
+def test_authored_reference_needs_chairs_and_known_clips():
+    with pytest.raises(ValueError, match="chairs"):
+        AuthoredReference([box_object((0.4, 0.4, 0.4))])
+    with pytest.raises(ValueError, match="unknown"):
+        AuthoredReference(CHAIRS, clips=("cartwheel",))
+
+
+def test_rsi_from_the_clip_places_the_humanoid_at_the_chair_and_pd_playback_sits():
+    """Object-aware RSI on a fixed chair (any chair yaw): the env's start is the clip frame relative to the chair;
+    feeding the clip's joint angles as PD targets seats every env, and the strict sit condition holds."""
+    ref = AuthoredReference(CHAIRS, clips=("sit_down",))
+    tc = default_task_config("sit", rsi_prob=1.0)
+    env = make_vec_env("sit", 6, objects=CHAIRS, sim=SimConfig(num_threads=1), task_config=tc, seed=4,
+                       reset_state_fn=ref.sample_state)
+    env.reset()
+    sim = env.sim
+    idx = np.arange(6)
+    r0 = sim.tracking.reference(idx, np.zeros(6, int))
+    assert np.abs(r0["body_pos"][:, 0] - sim.state.body_pos[:, 0]).max() < 1e-6
+    assert np.abs(r0["obj_pos"] - sim.state.obj_pos).max() < 1e-6  # the clip's chair is where the scene's chair is
+    spec = sim.spec
+    for _ in range(60):
+        r = sim.tracking.reference(idx, sim.frame)
+        _, _, done, infos = env.step(np.clip((r["joint_pos"] - spec.default_pose) / spec.action_scale(1.0), -1, 1))
+        assert not done.any()
+    assert all(i["success"] for i in infos)
+    assert (sim.strict_best >= 26).all() and (sim.strict_best >= 30).sum() >= 3
+    env.close()
