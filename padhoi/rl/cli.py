@@ -34,10 +34,12 @@ def train(
 
 
 def _evaluate_folder(folder: Path, task: str, episodes: int, seed: int, n_envs: int, objects: str = "",
-                     scene: str = "", held_starts: str = "") -> dict:
+                     scene: str = "", held_starts: str = "", video: str = "") -> dict:
     """Deterministic figures of the expert in ``folder``: paper ranges, or ``scene`` (TaskConfig overrides as JSON);
     ``objects`` = an objects artifact folder (default: the fallback set); ``held_starts`` = an ``omomo_demo:<clip>``
-    whose held-and-lifted frames start every episode (carry), which then ends at a drop."""
+    whose held-and-lifted frames start every episode (carry), which then ends at a drop; ``video`` = an .mp4 path: the
+    first strict success (else success, else the longest episode without a fall) is rendered there, with an 8-frame
+    strip ``<video>_strip.png`` beside it."""
     from padhoi.rl.amp import load_discriminator
     from padhoi.rl.evaluate import run_expert
     from padhoi.rl.policy import ExpertPolicy
@@ -61,8 +63,22 @@ def _evaluate_folder(folder: Path, task: str, episodes: int, seed: int, n_envs: 
         overrides = {"rsi_prob": 1.0, "terminate_on_drop": True, **overrides}
     tc = default_task_config(task, **overrides)
     res = run_expert(policy, task, episodes, n_envs=n_envs, task_config=tc, objects=objects or None, seed=seed,
-                     style_fn=style, progress=True, reset_state_fn=reset_fn)
-    return res.figures()
+                     style_fn=style, progress=True, reset_state_fn=reset_fn, record=bool(video))
+    fig = res.figures()
+    if video:
+        from padhoi.viz.mujoco_render import render_episode, render_frame_strip
+        from padhoi.viz.video import write_video
+
+        k = max(range(len(res.records)), key=lambda i: (res.episodes[i].strict_success, res.episodes[i].success,
+                                                        not res.episodes[i].fell, res.episodes[i].length))
+        ep = res.records[k]
+        frames, backend = render_episode(ep, width=480, height=360)
+        out = write_video(frames, video, fps=ep.fps)
+        strip, _ = render_frame_strip(ep, out.with_name(f"{out.stem}_strip.png"))
+        fig["video"] = {"file": str(out), "strip": str(strip), "episode": k, "renderer": backend,
+                        "strict_success": res.episodes[k].strict_success, "success": res.episodes[k].success,
+                        "fell": res.episodes[k].fell}
+    return fig
 
 
 @app.command()
@@ -79,13 +95,17 @@ def evaluate(
                                        "\"max_top_height\": 0.26}' (default: the paper's ranges)"),
     held_starts: str = typer.Option("", help="carry: start every episode from this clip's held-and-lifted frames "
                                              "(omomo_demo:<clip>; the objects must hold its box); a drop ends it"),
+    video: str = typer.Option("", help="render the best episode (strict success first) to this .mp4, with an 8-frame "
+                                       "PNG strip <video>_strip.png beside it"),
 ) -> None:
-    """Success rate, falls, return and style score of an expert (deterministic; paper scene ranges by default)."""
+    """Strict success, success, falls, return and style score of an expert (deterministic; paper ranges by default)."""
     import torch
 
     torch.set_num_threads(1)
+    if video and not video.endswith(".mp4"):
+        raise typer.BadParameter(f"--video {video!r}: give a path ending in .mp4")
     f = Path(folder) if folder else Path(checkpoint_dir) / task / "best"
-    fig = _evaluate_folder(f, task, episodes, seed, n_envs, objects, scene, held_starts)
+    fig = _evaluate_folder(f, task, episodes, seed, n_envs, objects, scene, held_starts, video)
     typer.echo(json.dumps({"task": task, "folder": str(f), "objects": objects or "fallback", "scene": scene or "paper ranges",
                            "held_starts": held_starts or None, **fig}, indent=1))
 
@@ -114,9 +134,9 @@ def ship(
     """Measure the checkpoint and the shipped expert on the same fixed evaluation (paper ranges, ``--seed``,
     ``--episodes``, ``--objects``); ship (copy policy.pt/disc.pt + a manifest whose every figure this command wrote)
     only when the candidate's ``strict_success_rate`` beats the shipped one's."""
-    from padhoi.rl.stage import ASSET_DIR, write_manifest
-
     import torch
+
+    from padhoi.rl.stage import ASSET_DIR, write_manifest
 
     torch.set_num_threads(1)
     if episodes < FIXED_EVAL_MIN_EPISODES and not force:

@@ -228,13 +228,15 @@ def _render_video(ep_dir: Path, row: dict[str, Any], path: Path, size: tuple[int
             index += len(z["episode_ends"])
     episode = read_episode(ep_dir, index + row["position"])
     try:
-        from padhoi.viz.mujoco_render import render_episode
+        from padhoi.viz.mujoco_render import render_episode, render_frame_strip
         from padhoi.viz.video import write_video
     except ImportError as exc:
         return f"none: padhoi.viz renderer unavailable ({exc})"
     try:
         frames, backend = render_episode(episode, width=size[1], height=size[0])
         write_video(frames, path, fps=episode.fps)
+        if backend != "matplotlib":  # a frame strip beside the video (8 frames, humanoid >= 150 px tall)
+            render_frame_strip(episode, path.with_name(f"{path.stem}_strip.png"))
     except Exception as exc:  # noqa: BLE001 - rendering is best effort: the data is the product
         return f"failed: {type(exc).__name__}: {exc}"
     return backend
@@ -273,14 +275,18 @@ def run_rollouts(ctx: StageContext) -> dict[str, Any]:
             "starts": f"held-and-lifted frames of {cfg.held_starts[task]}" if task in cfg.held_starts else "scene layout",
         }
         if cfg.video:
-            # a success that still holds on the last frame first, then the first success, else the best episode
-            succ = sorted((x for x in r if x["success"]), key=lambda x: -x["figures"].get("success_at_end", 0.0))
+            # a strict success first, then a success that still holds on the last frame, then the first success, else the
+            # best episode
+            succ = sorted((x for x in r if x["success"]), key=lambda x: (-x["figures"].get("strict_success", 0.0),
+                                                                          -x["figures"].get("success_at_end", 0.0)))
             pick = succ[0] if succ else max(r, key=lambda x: (not x["fell"], x["figures"].get("return", 0.0)))
             (ctx.out_dir / "videos").mkdir(exist_ok=True)
             name = f"videos/{task}_{'success' if succ else 'best_no_success'}.mp4"  # the name never claims a success
             how = _render_video(ctx.out_dir, pick, ctx.out_dir / name, cfg.video_size)
             held = bool(succ) and bool(pick["figures"].get("success_at_end", 0.0))
-            per_task[task]["video"] = {"file": name, "episode_is_success": bool(succ), "success_at_end": held,
+            per_task[task]["video"] = {"file": name, "strip": name.replace(".mp4", "_strip.png"),
+                                       "episode_is_success": bool(succ), "success_at_end": held,
+                                       "strict_success": bool(pick["figures"].get("strict_success", 0.0)),
                                        "chosen": ("success held to the end" if held else "first success (goal reached, "
                                                   "not held to the end)") if succ else "best episode (no success)",
                                        "renderer": how, "chunk": pick["chunk"], "position": pick["position"]}

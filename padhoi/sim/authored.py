@@ -138,7 +138,7 @@ def seated_pose(chair: SceneObject, sim: SimConfig | None = None, max_penetratio
     sim = sim or SimConfig()
     seat = chair.seat_point()
     seat_top = chair.extents[2] / 2 + seat[2]
-    scene = _chair_scene(chair, sim)
+    scene = chair_scene(chair, sim)
     m, d = scene.model, scene.data
     obj = np.flatnonzero(scene.geom_class == GC_OBJECT)
     best: tuple[float, tuple[float, float, float]] | None = None
@@ -222,7 +222,8 @@ def author_stand_up(chair: SceneObject, sim: SimConfig | None = None) -> Authore
 AUTHORS = {"sit_down": author_sit_down, "stand_up": author_stand_up}
 
 
-def _chair_scene(chair: SceneObject, sim: SimConfig) -> Scene:
+def chair_scene(chair: SceneObject, sim: SimConfig) -> Scene:
+    """A sensor-less scene with ``chair`` fixed at the authoring pose (centre (0, 0, extents_z / 2), yaw 0)."""
     scene = Scene(sim, chair, fixed=True, sensors=False)
     lay = EpisodeLayout(humanoid_xy=np.zeros(2), humanoid_yaw=0.0, object_pos=np.array([0.0, 0.0, chair.extents[2] / 2]),
                         object_yaw=0.0, goal=np.zeros(3), mass_kg=chair.mass_kg, friction=chair.friction)
@@ -237,7 +238,7 @@ def check_clip(clip: AuthoredClip, chair: SceneObject, sim: SimConfig | None = N
     ``seated_hold_drift_m`` (pelvis displacement after ``hold_steps`` control steps of zero-offset PD from the seated
     frame; nan without a seated hold) and ``seated_hold_fell`` (1.0 when the head went below 0.6 m)."""
     sim = sim or SimConfig()
-    scene = _chair_scene(chair, sim)
+    scene = chair_scene(chair, sim)
     m, d = scene.model, scene.data
     spec = scene.spec
     body_geoms = np.flatnonzero(~np.isin(scene.geom_class, (GC_OBJECT, GC_FLOOR)))

@@ -25,16 +25,25 @@ def _object_half_extents(obj_id: str | None) -> np.ndarray | None:
 
 @app.command("motion")
 def motion(
-    spec: str = typer.Argument(..., help="'<kind>:<clip>', kind in deepmimic|omomo_demo|climb_demo|amass|omomo, e.g. deepmimic:walk"),
+    spec: str = typer.Argument(..., help="'<kind>:<clip>', kind in deepmimic|omomo_demo|climb_demo|amass|omomo|authored, "
+                                         "e.g. deepmimic:walk or authored:sit_down"),
     out: Path = typer.Option(Path("motion.mp4"), help="Output .mp4 or .gif"),
     path: str = typer.Option(None, help="Data file/folder (default: the installed demo data for the kind)"),
     max_frames: int = typer.Option(150, help="Render at most this many frames (after stride)"),
     stride: int = typer.Option(1, help="Render every n-th frame"),
     size: int = typer.Option(400, help="Frame size in pixels"),
     still: list[int] = typer.Option([], help="Also save these rendered frame indices as PNG stills next to --out"),
+    objects: str = typer.Option("", help="authored clips: objects artifact folder whose chairs they are authored for "
+                                         "(default: the built-in fallback chairs)"),
+    object_id: str = typer.Option("", help="authored clips: which chair (default: the first)"),
 ) -> None:
-    """Render one clip as a matplotlib 3D stick figure (+ object box) into an MP4/GIF."""
+    """Render one clip as a matplotlib 3D stick figure (+ object box) into an MP4/GIF; authored clips
+    (``authored:sit_down`` / ``authored:stand_up``) are played back in MuJoCo with their chair, plus an 8-frame strip."""
     import imageio.v2 as imageio
+
+    if spec.startswith("authored:"):
+        _authored_motion(spec.split(":", 1)[1], out, objects, object_id, size, still)
+        return
 
     from padhoi.motion.configuration_motion import MotionSourceConfig
     from padhoi.motion.loaders import load_source
@@ -55,6 +64,41 @@ def motion(
         if 0 <= k < len(frames):
             imageio.imwrite(out.with_name(f"{out.stem}_f{k:04d}.png"), frames[k])
     typer.echo(f"wrote {out} ({len(frames)} frames, {rec.name}, {rec.skeleton})")
+
+
+def _authored_motion(clip: str, out: Path, objects: str, object_id: str, size: int, still: list[int]) -> None:
+    import imageio.v2 as imageio
+
+    from padhoi.sim.authored import AUTHORED_CLIPS, AuthoredReference, chair_scene
+    from padhoi.sim.configuration_sim import SimConfig
+    from padhoi.sim.tasks import get_task
+    from padhoi.sim.vec_env import _as_scene_objects
+    from padhoi.viz.mujoco_render import render_qpos
+    from padhoi.viz.video import write_strip, write_video
+
+    if clip not in AUTHORED_CLIPS:
+        raise typer.BadParameter(f"authored:{clip}: choose one of {[f'authored:{c}' for c in AUTHORED_CLIPS]}")
+    chairs = [o for o in _as_scene_objects(objects or None, get_task("sit")) if o.family == "chair"]
+    if object_id:
+        chairs = [o for o in chairs if o.object_id == object_id]
+        if not chairs:
+            raise typer.BadParameter(f"--object-id {object_id!r}: no such chair among the objects")
+    if not chairs:
+        raise typer.BadParameter("no chairs among the objects: authored sit clips are made from a chair's geometry")
+    ref = AuthoredReference(chairs[:1], clips=(clip,))
+    scene = chair_scene(chairs[0], SimConfig())
+    frames, _ = render_qpos(scene.model, ref.motion.clips[0].qpos, width=size, height=size, distance=2.8, azimuth=90.0,
+                            elevation=-10.0)
+    write_video(frames, out, fps=ref.motion.clips[0].fps)
+    strip = write_strip([frames[i] for i in np.linspace(0, len(frames) - 1, 8).round().astype(int)],
+                        out.with_name(f"{out.stem}_strip.png"))
+    for k in still:
+        if 0 <= k < len(frames):
+            imageio.imwrite(out.with_name(f"{out.stem}_f{k:04d}.png"), frames[k])
+    chk = ref.checks[0]
+    typer.echo(f"wrote {out} and {strip} ({len(frames)} frames, authored:{clip} on {chairs[0].object_id}; playback check: "
+               f"penetration {chk['max_object_penetration_m'] * 100:.1f} cm, foot skate {chk['max_foot_skate_m'] * 100:.1f} cm, "
+               f"joint-limit excess {chk['max_joint_limit_excess_rad']:.3f} rad)")
 
 
 @app.command("episode")

@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -72,12 +73,15 @@ def _scene_for_episode(episode, sim=None):
 
 
 def render_episode(episode, width: int = 480, height: int = 360, stride: int = 1, max_frames: int | None = None,
-                   distance: float = 4.5, azimuth: float = 135.0, elevation: float = -20.0, sim=None
-                   ) -> tuple[list[np.ndarray], str]:
-    """Frames ``(H, W, 3)`` uint8 of an ``EpisodeRecord`` (camera follows the pelvis/object midpoint)."""
+                   distance: float = 4.5, azimuth: float = 135.0, elevation: float = -20.0, sim=None,
+                   frames: np.ndarray | None = None, follow_pelvis: bool = False) -> tuple[list[np.ndarray], str]:
+    """Frames ``(H, W, 3)`` uint8 of an ``EpisodeRecord`` (camera follows the pelvis/object midpoint, or the pelvis
+    with ``follow_pelvis``); ``frames``: render exactly these frame indices instead of every ``stride``-th."""
     idx = np.arange(0, episode.num_frames, max(1, stride))
     if max_frames is not None:
         idx = idx[:max_frames]
+    if frames is not None:
+        idx = np.clip(np.asarray(frames, int), 0, episode.num_frames - 1)
     backend = gl_backend()
     if backend == "matplotlib":
         from padhoi.viz.skeleton import render_skeleton_frames
@@ -110,7 +114,7 @@ def render_episode(episode, width: int = 480, height: int = 360, stride: int = 1
             data.geom_xmat[moving] = quat_to_matrix(gq).reshape(-1, 9)
             data.xpos[:] = bpos
             data.xquat[:] = bquat
-            look = 0.5 * (episode.body_pos[t, 0] + episode.obj_pos[t])
+            look = episode.body_pos[t, 0].copy() if follow_pelvis else 0.5 * (episode.body_pos[t, 0] + episode.obj_pos[t])
             look[2] = 0.8
             renderer.update_scene(data, _camera(look, distance, azimuth, elevation), opt)
             frames.append(renderer.render().copy())
@@ -137,4 +141,21 @@ def render_qpos(model, qpos: np.ndarray, width: int = 480, height: int = 360, di
     return frames, os.environ.get("MUJOCO_GL", "egl")
 
 
-__all__ = ["render_episode", "render_qpos", "gl_backend"]
+STRIP_FRAMES = 8
+STRIP_SIZE = (360, 300)  # px (height, width) per frame: a 1.7 m humanoid at STRIP_DISTANCE is ≈ 240 px tall
+STRIP_DISTANCE = 3.0  # m, camera distance of strip frames
+
+
+def render_frame_strip(episode, path, n: int = STRIP_FRAMES, size: tuple[int, int] = STRIP_SIZE,
+                       distance: float = STRIP_DISTANCE, sim=None) -> tuple[Path, str]:
+    """A PNG of ``n`` evenly spaced frames of ``episode`` side by side (first and last included), framed close enough
+    that the humanoid stands ≥ 150 px tall, so a person can look without a player. Returns (path, backend)."""
+    from padhoi.viz.video import write_strip
+
+    idx = np.linspace(0, episode.num_frames - 1, n).round().astype(int)
+    frames, backend = render_episode(episode, width=size[1], height=size[0], distance=distance, sim=sim, frames=idx,
+                                     follow_pelvis=True)
+    return write_strip(frames, path), backend
+
+
+__all__ = ["STRIP_FRAMES", "render_episode", "render_frame_strip", "render_qpos", "gl_backend"]

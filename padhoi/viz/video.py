@@ -1,4 +1,4 @@
-"""The one video writer of the project: MP4 via the ffmpeg bundled in imageio-ffmpeg, or GIF."""
+"""The one video writer of the project: MP4 via the ffmpeg bundled in imageio-ffmpeg, or GIF; and frame strips (PNG)."""
 
 from __future__ import annotations
 
@@ -46,4 +46,27 @@ def write_video(frames, path: str | os.PathLike, fps: float = 30.0) -> Path:
     return p
 
 
-__all__ = ["write_video"]
+def write_strip(frames, path: str | os.PathLike) -> Path:
+    """Write ``frames`` ``(N, H, W, 3)`` uint8 side by side as one PNG at ``path`` (temporary file, then renamed)."""
+    p = Path(path)
+    arr = np.asarray(frames)
+    if arr.ndim != 4 or arr.shape[-1] != 3 or arr.shape[0] == 0 or arr.dtype != np.uint8:
+        raise ValueError(f"write_strip: frames must be (N>0, H, W, 3) uint8, got {arr.shape} {arr.dtype}")
+    if p.suffix.lower() != ".png":
+        raise ValueError(f"write_strip: {p} must end in .png")
+    import imageio.v2 as imageio
+
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp_", suffix=".png", dir=p.parent)
+    os.close(fd)
+    try:
+        imageio.imwrite(tmp, np.concatenate(list(arr), axis=1))
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, p)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return p
+
+
+__all__ = ["write_strip", "write_video"]

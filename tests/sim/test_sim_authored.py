@@ -87,3 +87,22 @@ def test_rsi_from_the_clip_places_the_humanoid_at_the_chair_and_pd_playback_sits
     assert all(i["success"] for i in infos)
     assert (sim.strict_best >= 26).all() and (sim.strict_best >= 30).sum() >= 3
     env.close()
+
+
+def test_viz_motion_renders_an_authored_clip_with_its_chair_and_a_strip(tmp_path):
+    from typer.testing import CliRunner
+
+    from padhoi.viz.cli import app
+    from padhoi.viz.mujoco_render import gl_backend
+
+    if gl_backend() == "matplotlib":
+        pytest.skip("no GL backend (EGL/OSMesa) on this machine")
+    out = tmp_path / "sit.mp4"
+    res = CliRunner().invoke(app, ["motion", "authored:sit_down", "--out", str(out), "--size", "96"])
+    assert res.exit_code == 0, res.output
+    import imageio.v2 as imageio
+
+    strip = imageio.imread(tmp_path / "sit_strip.png")
+    assert out.stat().st_size > 0 and strip.shape == (96, 8 * 96, 3) and strip.std() > 5  # not a blank image
+    bad = CliRunner().invoke(app, ["motion", "authored:cartwheel", "--out", str(out)])
+    assert bad.exit_code != 0 and "authored:sit_down" in bad.output

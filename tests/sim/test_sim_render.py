@@ -35,3 +35,29 @@ def test_rendered_frame_shows_the_humanoid():
     frames, backend = render_episode(_episodes("carry", 2)[0], width=160, height=120)
     f = np.asarray(frames[0], float)
     assert f.shape == (120, 160, 3) and f.std() > 5.0  # not a blank image
+
+
+def test_frame_strip_of_an_episode_frames_the_humanoid_tall(tmp_path):
+    """8 frames side by side; the humanoid (non-background pixels in a column band) spans >= 150 px of the 360."""
+    import imageio.v2 as imageio
+
+    from padhoi.sim.configuration_sim import SimConfig, default_task_config
+    from padhoi.sim.vec_env import make_vec_env
+    from padhoi.viz.mujoco_render import gl_backend, render_frame_strip
+
+    if gl_backend() == "matplotlib":
+        pytest.skip("no GL backend (EGL/OSMesa) on this machine")
+    env = make_vec_env("sit", 1, sim=SimConfig(num_threads=1), task_config=default_task_config("sit", episode_frames=6),
+                       record_episodes=True)
+    env.reset()
+    for _ in range(6):
+        env.step(np.zeros((1, env.sim.num_actions), np.float32))
+    ep = env.sim.pop_episodes()[0]
+    env.close()
+    path, backend = render_frame_strip(ep, tmp_path / "strip.png")
+    img = imageio.imread(path)
+    assert img.shape == (360, 8 * 300, 3) and backend in ("egl", "osmesa")
+    first = img[:, :300].astype(int)
+    skin = (np.abs(first - np.array([191, 153, 128])) < 40).all(-1)  # the humanoid's geom colour (rgba 0.75 0.6 0.5)
+    rows = np.flatnonzero(skin.any(1))
+    assert rows.size and rows.max() - rows.min() >= 150

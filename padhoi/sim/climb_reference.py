@@ -1,0 +1,607 @@
+"""Climb reference motions on the 15-body humanoid from the joints-only climbing mocap (``climb_demo``), by IK.
+
+Pipeline per source clip (``MotionRecord`` with ``joints (T, 24, 3)`` SMPL-24 world positions, Z-up metres, 30 fps):
+
+1. **Scale** (:func:`leg_scale`): all joint positions × ``s`` = humanoid leg length (thigh + shin, 0.831 m) / the
+   clip's mean hip->knee->ankle length (both legs), so the legs match; the upper body keeps its own proportions
+   (the mocap neck sits ~0.11 m higher above the pelvis than the humanoid's head body origin: a fixed IK residual).
+2. **Segment** (:func:`find_climbs`): *support height* S(t) = lowest toe height among the planted feet (foot speed
+   < ``planted_speed``; held over frames with no planted foot); *standing* = pelvis ≥ ``standing_pelvis_m`` above S;
+   *stances* = runs of standing frames at one support level (± ``level_tol_m``, ≥ ``min_stance_s``; same-level runs
+   less than 1 s apart merged). A climb-up is a stance followed by one ≥ ``min_step_m`` higher, reached within
+   ``max_transition_s``; its segment runs from ``lead_s`` before the lead foot leaves the lower level (approach) to
+   ``hold_s`` after the humanoid stands on the upper level. Step height = difference of the two stances' median
+   planted-ankle heights (m, scaled).
+3. **Platform** (:func:`choose_platform`): among the climb objects (family ``platform`` / ``table``), the one whose
+   ``top_height()`` is closest to the step height (segments with no platform within ``max_height_mismatch_m`` are
+   skipped and listed in the manifest).
+4. **Clip frame**: rotated about z so the climb direction (mean feet xy before -> after) is +X; heights shifted so the
+   floor-standing ankles sit at ``HUMANOID_ANKLE_HEIGHT`` and the top-standing ankles at platform top + that, the
+   shift blended (smoothstep) from the trailing foot's lift-off to its landing on top (a step/platform mismatch
+   shows there); after IK, translated so the platform centre is at the xy origin: its near edge (x) midway between
+   the front of the humanoid foot boxes below the top surface and the back of those resting on top, its y at the
+   top-standing feet. Platform frame = clip frame (yaw 0), centre ``(0, 0, extents_z / 2)``.
+5. **IK** (:class:`HumanoidIK`): per frame, damped least squares on this MJCF's Jacobians (``mj_jac``) of the 15 body
+   origins (targets: SMPL joints ``HUMANOID_TO_SMPL``), plus a toe point on each foot (SMPL ``l_foot``/``r_foot``,
+   sets the foot pitch/yaw) and a head point (SMPL ``head``, sets the head pitch/roll); warm-started from the previous
+   frame, joints clipped to their ranges every iteration; a weak prior holds the knee side hinges, the foot roll and
+   the head twist at 0.
+
+Playback check per segment (:func:`check_segment`, kinematic in the platform scene): deepest humanoid–platform and
+humanoid–floor penetration, the largest amount the last IK update per frame pushed a joint past its range (clipped
+away), the fraction of frames with a joint at a limit, and foot skate (largest xy excursion of a humanoid foot within
+one planted run of the mocap foot).
+
+Units: metres, radians, seconds; quaternions wxyz. Clip names: ``<source clip>#<k>`` for the k-th climb-up found in
+that clip (``climb_demo/mocap_climb_seq_0#1``), k counting skipped climbs too.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from padhoi.body.constants import (
+    HUMANOID_ANKLE_HEIGHT,
+    HUMANOID_BODY_INDEX,
+    HUMANOID_BODY_NAMES,
+    HUMANOID_OFFSETS,
+    HUMANOID_TO_SMPL,
+    SMPL_JOINT_INDEX,
+)
+from padhoi.geometry.rotations import quat_rotate, yaw_quat
+from padhoi.sim.configuration_sim import SimConfig
+from padhoi.sim.humanoid import humanoid_mjcf, humanoid_spec
+from padhoi.sim.reference import InteractionState, ReferenceMotion
+from padhoi.sim.scene import BOX_CORNER_SIGNS, GC_FLOOR, GC_OBJECT, EpisodeLayout, Scene, SceneObject
+from padhoi.sim.tracking import TrackingClip
+
+CLIMB_FAMILIES: tuple[str, ...] = ("platform", "table")
+FPS = 30.0
+HUMANOID_LEG_M = float(-HUMANOID_OFFSETS[HUMANOID_BODY_INDEX["right_shin"]][2]
+                       - HUMANOID_OFFSETS[HUMANOID_BODY_INDEX["right_foot"]][2])  # hip -> ankle, straight leg, m
+# IK target points: (humanoid body, point in the body frame (m), SMPL-24 joint, weight)
+TOE_POINT = (0.145, 0.0, -0.058)  # foot frame: SMPL toe joint of a flat foot (mocap ankle->toe ≈ 0.159 m, 0.06 down)
+HEAD_POINT = (0.0, 0.0, 0.15)  # head frame: SMPL head joint (mocap neck->head ≈ 0.15 m, upward)
+_BODY_WEIGHTS = {"pelvis": 3.0, "torso": 1.0, "head": 0.3, "right_thigh": 1.0, "left_thigh": 1.0,
+                 "right_shin": 1.5, "left_shin": 1.5, "right_foot": 3.0, "left_foot": 3.0}
+_UPPER_LIMB_WEIGHT = 0.5  # shoulders, elbows, wrists (their bone lengths differ most from the mocap)
+IK_TARGETS: tuple[tuple[str, tuple[float, float, float], int, float], ...] = tuple(
+    [(b, (0.0, 0.0, 0.0), HUMANOID_TO_SMPL[i], _BODY_WEIGHTS.get(b, _UPPER_LIMB_WEIGHT))
+     for i, b in enumerate(HUMANOID_BODY_NAMES)]
+    + [("right_foot", TOE_POINT, SMPL_JOINT_INDEX["r_foot"], 1.5), ("left_foot", TOE_POINT, SMPL_JOINT_INDEX["l_foot"], 1.5),
+       ("head", HEAD_POINT, SMPL_JOINT_INDEX["head"], 0.3)])
+_PRIOR_JOINTS = ("right_shin_x", "right_shin_z", "left_shin_x", "left_shin_z", "right_foot_x", "left_foot_x", "head_z")
+_FOOT_SMPL = {"ankle": (SMPL_JOINT_INDEX["r_ankle"], SMPL_JOINT_INDEX["l_ankle"]),
+              "toe": (SMPL_JOINT_INDEX["r_foot"], SMPL_JOINT_INDEX["l_foot"])}  # [right, left], humanoid foot order
+
+
+# --------------------------------------------------------------------------- IK
+@dataclass
+class IKResult:
+    """IK of T frames: ``qpos (T, 7+A)`` (joints within range), ``body_error (T, 15)`` m distance of each body origin to
+    its target, ``limit_excess (T,)`` rad the last update of each frame pushed a joint past its range (clipped away),
+    ``at_limit (T,)`` bool some joint sits at a range end."""
+
+    qpos: np.ndarray
+    body_error: np.ndarray
+    limit_excess: np.ndarray
+    at_limit: np.ndarray
+
+
+class HumanoidIK:
+    """Position IK of the humanoid MJCF (``humanoid_mjcf(sim)``, free root + A hinges) onto :data:`IK_TARGETS`.
+
+    Each iteration: ``mj_kinematics`` + ``mj_comPos``, ``mj_jac`` of every target point, weighted damped least squares
+    ``(JᵀWJ + λ²I + P) dq = JᵀW e − P q`` (``P``: prior weight on :data:`_PRIOR_JOINTS`), ``mj_integratePos``, joints
+    clipped to their ranges."""
+
+    def __init__(self, sim: SimConfig | None = None, damping: float = 0.03, prior: float = 0.3) -> None:
+        self.sim = sim or SimConfig()
+        self.spec = humanoid_spec(self.sim)
+        self.model = mujoco.MjModel.from_xml_string(humanoid_mjcf(self.sim))
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self.body = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b, *_ in IK_TARGETS])
+        self.local = np.array([p for _, p, *_ in IK_TARGETS], float)
+        self.smpl = np.array([j for *_, j, _ in IK_TARGETS])
+        self.sqrt_w = np.sqrt(np.repeat([w for *_, w in IK_TARGETS], 3))
+        self.lo, self.hi = self.spec.joint_range[:, 0], self.spec.joint_range[:, 1]
+        reg = np.full(m.nv, damping ** 2)
+        prior_w = np.zeros(m.nv)
+        for j in _PRIOR_JOINTS:
+            if j in self.spec.joint_names:
+                prior_w[6 + self.spec.joint_names.index(j)] = prior ** 2
+        self.reg, self.prior_w = reg, prior_w
+        self._jac = np.zeros((3 * len(IK_TARGETS), m.nv))
+        self._dq = np.zeros(m.nv)
+
+    def targets(self, joints: np.ndarray) -> np.ndarray:
+        """``(T, 24, 3)`` SMPL-24 joints -> ``(T, K, 3)`` IK target positions (:data:`IK_TARGETS` order)."""
+        return np.asarray(joints, float)[:, self.smpl]
+
+    def points(self) -> np.ndarray:
+        """``(K, 3)`` world target points of the current ``data`` (after kinematics)."""
+        d = self.data
+        return d.xpos[self.body] + np.einsum("kij,kj->ki", d.xmat[self.body].reshape(-1, 3, 3), self.local)
+
+    def initial_qpos(self, joints: np.ndarray) -> np.ndarray:
+        """``(7+A,)`` start for frame 0 of ``joints (24, 3)``: root at the pelvis, yaw from the hips (left = +Y), rest pose."""
+        j = np.asarray(joints, float)
+        left = j[SMPL_JOINT_INDEX["l_hip"]] - j[SMPL_JOINT_INDEX["r_hip"]]
+        q = np.zeros(self.model.nq)
+        q[:3] = j[0]
+        q[3:7] = yaw_quat(np.array(np.arctan2(-left[0], left[1])))
+        return q
+
+    def _iterate(self, q: np.ndarray, target: np.ndarray) -> float:
+        """One DLS update of ``q (nq,)`` in place toward ``target (K, 3)``; returns the joint-range excess (rad) of the
+        unclipped update."""
+        m, d = self.model, self.data
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        pts = self.points()
+        jac = self._jac
+        for k in range(len(self.body)):
+            mujoco.mj_jac(m, d, jac[3 * k:3 * k + 3], None, pts[k], int(self.body[k]))
+        e = (target - pts).reshape(-1) * self.sqrt_w
+        jw = jac * self.sqrt_w[:, None]
+        h = jw.T @ jw
+        h[np.diag_indices_from(h)] += self.reg + self.prior_w
+        g = jw.T @ e
+        g[6:] -= self.prior_w[6:] * q[7:]
+        self._dq[:] = np.linalg.solve(h, g)
+        mujoco.mj_integratePos(m, q, self._dq, 1.0)
+        jq = q[7:]
+        excess = float(max((jq - self.hi).max(), (self.lo - jq).max(), 0.0))
+        np.clip(jq, self.lo, self.hi, out=jq)
+        return excess
+
+    def solve(self, targets: np.ndarray, iters: int = 6, first_iters: int = 80, q0: np.ndarray | None = None,
+              joints0: np.ndarray | None = None) -> IKResult:
+        """IK of ``targets (T, K, 3)`` frame by frame (``first_iters`` on frame 0 from ``q0`` or
+        :meth:`initial_qpos` of ``joints0 (24, 3)``, then ``iters`` per frame warm-started from the previous one)."""
+        t_n = len(targets)
+        if q0 is None:
+            if joints0 is None:
+                raise ValueError("HumanoidIK.solve needs q0 or joints0 to start frame 0")
+            q0 = self.initial_qpos(joints0)
+        q = np.asarray(q0, float).copy()
+        q[7:] = np.clip(q[7:], self.lo, self.hi)
+        out = np.zeros((t_n, self.model.nq))
+        excess = np.zeros(t_n)
+        for t in range(t_n):
+            for _ in range(first_iters if t == 0 else iters):
+                excess[t] = self._iterate(q, targets[t])
+            out[t] = q
+        pos, _ = self.forward(out)
+        err = np.linalg.norm(pos - targets[:, :15], axis=-1)
+        at_limit = ((out[:, 7:] <= self.lo + 1e-9) | (out[:, 7:] >= self.hi - 1e-9)).any(1)
+        return IKResult(out, err, excess, at_limit)
+
+    def forward(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Kinematics of ``qpos (T, nq)``: body origins ``(T, 15, 3)`` and foot-box corners ``(T, 2, 8, 3)`` [right, left]."""
+        m, d = self.model, self.data
+        feet = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in ("right_foot", "left_foot")]
+        half = [BOX_CORNER_SIGNS * m.geom_size[g] for g in feet]
+        pos = np.zeros((len(qpos), 15, 3))
+        corners = np.zeros((len(qpos), 2, 8, 3))
+        for t, q in enumerate(qpos):
+            d.qpos[:] = q
+            mujoco.mj_kinematics(m, d)
+            pos[t] = d.xpos[1:16]
+            for f, g in enumerate(feet):
+                corners[t, f] = half[f] @ d.geom_xmat[g].reshape(3, 3).T + d.geom_xpos[g]
+        return pos, corners
+
+
+# --------------------------------------------------------------------------- segmentation
+def leg_scale(joints: np.ndarray) -> float:
+    """Humanoid leg length / the clip's mean hip->knee->ankle length over both legs and all frames (``joints`` SMPL-24)."""
+    j = np.asarray(joints, float)
+    i = SMPL_JOINT_INDEX
+    legs = [np.linalg.norm(j[:, i[f"{s}_hip"]] - j[:, i[f"{s}_knee"]], axis=-1)
+            + np.linalg.norm(j[:, i[f"{s}_knee"]] - j[:, i[f"{s}_ankle"]], axis=-1) for s in ("l", "r")]
+    return HUMANOID_LEG_M / float(np.mean(legs))
+
+
+@dataclass(frozen=True)
+class Stance:
+    """Frames ``[start, stop)`` of standing at one support level: ``level_m`` median lowest planted toe height,
+    ``ankle_m`` median planted ankle height (m, in the clip being segmented)."""
+
+    start: int
+    stop: int
+    level_m: float
+    ankle_m: float
+
+
+@dataclass(frozen=True)
+class ClimbEvent:
+    """One climb-up in a source clip (frame indices of that clip): segment ``[start, stop)``; ``lift`` = last frame with
+    both feet at the lower level before the step up (the lead foot leaves after it); ``blend0``/``blend1`` = trailing
+    foot's last frame on the lower level / first frame with both feet on the upper one; ``top`` = first frame of the
+    upper stance. ``low``/``high`` are the two stances; ``step_m`` = difference of their ankle heights."""
+
+    start: int
+    stop: int
+    lift: int
+    blend0: int
+    blend1: int
+    top: int
+    low: Stance
+    high: Stance
+
+    @property
+    def step_m(self) -> float:
+        return self.high.ankle_m - self.low.ankle_m
+
+    @property
+    def transition_s(self) -> float:
+        return (self.top - self.lift) / FPS
+
+
+@dataclass(frozen=True)
+class SegmentRule:
+    """Thresholds of :func:`find_climbs` (m, m/s, s; module docstring)."""
+
+    planted_speed: float = 0.15
+    standing_pelvis_m: float = 0.75
+    min_double_support_frac: float = 0.1
+    level_tol_m: float = 0.05
+    min_stance_s: float = 0.5
+    min_step_m: float = 0.1
+    max_transition_s: float = 12.0
+    lead_s: float = 2.0
+    hold_s: float = 1.5
+
+
+def foot_signals(joints: np.ndarray, fps: float, planted_speed: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Toe heights ``(T, 2)``, ankle heights ``(T, 2)`` and planted flags ``(T, 2)`` [right, left] of SMPL-24 ``joints``
+    (planted: toe and ankle speed, 5-frame mean, below ``planted_speed`` m/s)."""
+    j = np.asarray(joints, float)
+    toe = j[:, list(_FOOT_SMPL["toe"])]
+    ankle = j[:, list(_FOOT_SMPL["ankle"])]
+    speed = np.maximum(np.linalg.norm(np.gradient(toe, axis=0), axis=-1),
+                       np.linalg.norm(np.gradient(ankle, axis=0), axis=-1)) * fps
+    kernel = np.ones(5) / 5
+    speed = np.stack([np.convolve(np.pad(speed[:, f], 2, mode="edge"), kernel, "valid") for f in range(2)], 1)
+    return toe[..., 2], ankle[..., 2], speed < planted_speed
+
+
+def support_height(toe_z: np.ndarray, planted: np.ndarray) -> np.ndarray:
+    """``(T,)`` lowest toe height among the planted feet, held over frames with no planted foot (m)."""
+    s = np.where(planted, toe_z, np.inf).min(1)
+    first = np.flatnonzero(np.isfinite(s))
+    s0 = float(s[first[0]]) if first.size else float(toe_z.min())
+    out = np.empty(len(s))
+    last = s0
+    for t, v in enumerate(s):
+        last = v if np.isfinite(v) else last
+        out[t] = last
+    return out
+
+
+def find_stances(joints: np.ndarray, fps: float = FPS, rule: SegmentRule = SegmentRule()) -> list[Stance]:
+    """Standing stances of SMPL-24 ``joints (T, 24, 3)`` (module docstring, step 2), in time order; a stance also needs
+    both feet planted at its level on at least ``rule.min_double_support_frac`` of its frames (standing on two feet, not
+    one foot on a lower level while the other creeps up)."""
+    toe_z, ankle_z, planted = foot_signals(joints, fps, rule.planted_speed)
+    s = support_height(toe_z, planted)
+    standing = np.asarray(joints, float)[:, 0, 2] - s >= rule.standing_pelvis_m
+    runs: list[list[int]] = []
+    start, total, count = -1, 0.0, 0
+    for t in range(len(s) + 1):
+        ok = t < len(s) and standing[t]
+        if start >= 0 and (not ok or abs(s[t] - total / count) > rule.level_tol_m):
+            runs.append([start, t])
+            start = -1
+        if ok and start < 0:
+            start, total, count = t, 0.0, 0
+        if ok:
+            total, count = total + s[t], count + 1
+    merged: list[list[int]] = []
+    for r in runs:
+        if r[1] - r[0] < rule.min_stance_s * fps:
+            continue
+        if merged and r[0] - merged[-1][1] < fps and abs(np.median(s[r[0]:r[1]]) - np.median(s[merged[-1][0]:merged[-1][1]])) \
+                < rule.level_tol_m:
+            merged[-1][1] = r[1]
+        else:
+            merged.append(r)
+    out = []
+    for a, b in merged:
+        level = float(np.median(s[a:b]))
+        at = planted[a:b] & (np.abs(toe_z[a:b] - level) < rule.level_tol_m)  # (n, 2) feet planted at the level
+        if at.all(1).mean() < rule.min_double_support_frac:
+            continue
+        out.append(Stance(a, b, level, float(np.median(ankle_z[a:b][at]))))
+    return out
+
+
+def find_climbs(joints: np.ndarray, fps: float = FPS, rule: SegmentRule = SegmentRule()) -> tuple[list[ClimbEvent], list[dict[str, Any]]]:
+    """Climb-ups of SMPL-24 ``joints (T, 24, 3)`` (already scaled; module docstring, step 2): the events kept and one
+    row per rejected rise ``{"low_level_m", "high_level_m", "frames", "transition_s", "reason"}``."""
+    toe_z, ankle_z, planted = foot_signals(joints, fps, rule.planted_speed)
+    stances = find_stances(joints, fps, rule)
+    events: list[ClimbEvent] = []
+    rejected: list[dict[str, Any]] = []
+    for a, b in zip(stances[:-1], stances[1:]):
+        if b.level_m - a.level_m < rule.min_step_m:
+            continue
+        mid = 0.5 * (a.level_m + b.level_m)
+        low = toe_z < a.level_m + rule.level_tol_m  # (T, 2)
+        both_low = np.flatnonzero(low[a.start:b.start].all(1))
+        lift = a.start + int(both_low[-1]) if both_low.size else a.stop - 1
+        gap = (b.start - lift) / fps
+        if gap > rule.max_transition_s:
+            rejected.append({"low_level_m": a.level_m, "high_level_m": b.level_m, "frames": [lift, b.start],
+                             "transition_s": gap, "reason": f"transition {gap:.1f} s > max_transition_s {rule.max_transition_s}"})
+            continue
+        any_low = np.flatnonzero((low & planted)[lift:b.start + 1].any(1))
+        blend0 = lift + int(any_low[-1]) if any_low.size else lift
+        high = (toe_z > mid) & (np.abs(toe_z - b.level_m) < rule.level_tol_m)
+        both_high = np.flatnonzero(high[blend0:b.stop].all(1))
+        blend1 = blend0 + int(both_high[0]) if both_high.size else b.start
+        blend1 = max(blend1, blend0 + 1)
+        start = max(a.start, lift - int(round(rule.lead_s * fps)))
+        stop = min(b.stop, max(b.start, blend1) + int(round(rule.hold_s * fps)))
+        events.append(ClimbEvent(start, stop, lift, blend0, blend1, b.start, a, b))
+    return events, rejected
+
+
+def choose_platform(objects: Sequence[SceneObject], step_m: float) -> SceneObject:
+    """The object whose ``top_height()`` is closest to ``step_m`` (first of equals)."""
+    return min(objects, key=lambda o: abs(o.top_height() - step_m))
+
+
+def _smoothstep(t: np.ndarray, t0: float, t1: float) -> np.ndarray:
+    u = np.clip((t - t0) / max(t1 - t0, 1e-9), 0.0, 1.0)
+    return u * u * (3 - 2 * u)
+
+
+# --------------------------------------------------------------------------- segments
+@dataclass
+class ClimbSegment:
+    """One climb-up segment in its clip frame (platform centre at the xy origin, yaw 0, climb direction +X):
+    ``qpos (T, 7+A)``; ``obj_pos (3,)`` platform centre; ``planted (T, 2)`` [right, left] mocap feet planted;
+    ``top_frames (T,)`` both humanoid feet resting on the top; ``ik_error_m (T, 15)``; ``limit_excess (T,)``;
+    ``at_limit (T,)``; ``meta`` the figures of the manifest."""
+
+    name: str
+    source: str
+    object_id: str
+    qpos: np.ndarray
+    fps: float
+    obj_pos: np.ndarray
+    planted: np.ndarray
+    top_frames: np.ndarray
+    ik_error_m: np.ndarray
+    limit_excess: np.ndarray
+    at_limit: np.ndarray
+    meta: dict[str, Any] = field(default_factory=dict)
+
+
+def _heading_rotation(joints: np.ndarray, ev: ClimbEvent) -> float:
+    """Yaw (rad) of the climb direction: mean ankle xy at ``ev.top`` minus at ``ev.lift``."""
+    ank = list(_FOOT_SMPL["ankle"])
+    d = joints[ev.top, ank, :2].mean(0) - joints[ev.lift, ank, :2].mean(0)
+    return float(np.arctan2(d[1], d[0]))
+
+
+def build_segment(joints: np.ndarray, ev: ClimbEvent, platform: SceneObject, ik: HumanoidIK, name: str, source: str,
+                  rule: SegmentRule = SegmentRule(), iters: int = 6) -> ClimbSegment:
+    """IK + platform placement of climb ``ev`` of scaled SMPL-24 ``joints (T, 24, 3)`` onto ``platform`` (module
+    docstring, steps 4-5)."""
+    seg = np.asarray(joints[ev.start:ev.stop], float).copy()
+    n = len(seg)
+    yaw = _heading_rotation(joints, ev)
+    q = np.broadcast_to(yaw_quat(np.array(-yaw)), seg.shape[:-1] + (4,))
+    seg = quat_rotate(q, seg)
+    top = platform.top_height()
+    t = np.arange(ev.start, ev.stop, dtype=float)
+    w = _smoothstep(t, ev.blend0, ev.blend1)
+    dz = (1 - w) * (HUMANOID_ANKLE_HEIGHT - ev.low.ankle_m) + w * (top + HUMANOID_ANKLE_HEIGHT - ev.high.ankle_m)
+    seg[..., 2] += dz[:, None]
+    res = ik.solve(ik.targets(seg), iters=iters, joints0=seg[0])
+    qpos = res.qpos
+    _, corners = ik.forward(qpos)  # (T, 2, 8, 3)
+    # platform near edge x: between the front of foot boxes below the top and the back of feet resting on top
+    below = corners[..., 2] < top - 0.01
+    resting = (np.abs(corners[..., 2].min(-1) - top) < 0.03)  # (T, 2) sole at the top surface
+    x_lo = float(corners[..., 0][below].max()) if below.any() else -np.inf
+    rest_x = corners[..., 0].min(-1)[resting]
+    x_hi = float(rest_x.min()) if rest_x.size else x_lo + 0.1
+    if not np.isfinite(x_lo):
+        x_lo = x_hi - 0.1
+    edge = 0.5 * (x_lo + x_hi)
+    ext = platform.extents
+    top_feet_y = corners[..., 1].mean(-1)[resting]
+    cy = float(top_feet_y.mean()) if top_feet_y.size else float(qpos[-1, 1])
+    cx = edge + ext[0] / 2
+    qpos[:, 0] -= cx
+    qpos[:, 1] -= cy
+    corners[..., 0] -= cx
+    corners[..., 1] -= cy
+    inside = (np.abs(corners[..., 0]) <= ext[0] / 2) & (np.abs(corners[..., 1]) <= ext[1] / 2)
+    top_frames = (resting & inside.all(-1)).all(1)
+    outside = np.maximum(np.abs(corners[..., :2]) - ext[:2] / 2, 0.0).max(-1).max(-1)  # (T, 2) m beyond the footprint
+    _, _, planted = foot_signals(joints[ev.start:ev.stop], FPS, rule.planted_speed)
+    meta = {"source_clip": source, "frames": [int(ev.start), int(ev.stop)], "lift_frame": int(ev.lift),
+            "top_frame": int(ev.top), "blend_frames": [int(ev.blend0), int(ev.blend1)],
+            "step_height_m": float(ev.step_m), "low_level_m": ev.low.level_m, "high_level_m": ev.high.level_m,
+            "transition_s": float(ev.transition_s), "platform_id": platform.object_id, "platform_top_m": float(top),
+            "height_mismatch_m": float(top - ev.step_m), "climb_yaw_rad": yaw,
+            "edge_clearance_m": float(x_hi - x_lo), "top_feet_outside_m": float(outside[resting].max()) if resting.any() else 0.0,
+            "top_standing_frames": int(top_frames.sum()),
+            "ik_mean_error_m": float(res.body_error.mean()), "ik_max_error_m": float(res.body_error.max()),
+            "ik_leg_mean_error_m": float(res.body_error[:, [0, 9, 10, 11, 12, 13, 14]].mean()),
+            "ik_iters": iters}
+    return ClimbSegment(name, source, platform.object_id, qpos, FPS, np.array([0.0, 0.0, ext[2] / 2]), planted, top_frames,
+                        res.body_error, res.limit_excess, res.at_limit, meta)
+
+
+def _platform_scene(platform: SceneObject, pos: np.ndarray, sim: SimConfig) -> Scene:
+    scene = Scene(sim, platform, fixed=True, sensors=False)
+    lay = EpisodeLayout(humanoid_xy=np.zeros(2), humanoid_yaw=0.0, object_pos=np.asarray(pos, float), object_yaw=0.0,
+                        goal=np.zeros(3), mass_kg=platform.mass_kg, friction=platform.friction)
+    scene.reset(lay)
+    return scene
+
+
+def check_segment(seg: ClimbSegment, platform: SceneObject, sim: SimConfig | None = None) -> dict[str, float]:
+    """Kinematic playback check of ``seg`` in ``platform``'s scene (module docstring): ``max_object_penetration_m``,
+    ``max_floor_penetration_m``, ``max_joint_limit_excess_rad``, ``joint_limit_active_frac``, ``max_foot_skate_m``."""
+    sim = sim or SimConfig()
+    scene = _platform_scene(platform, seg.obj_pos, sim)
+    m, d = scene.model, scene.data
+    body_geoms = np.flatnonzero(~np.isin(scene.geom_class, (GC_OBJECT, GC_FLOOR)))
+    obj_geoms = np.flatnonzero(scene.geom_class == GC_OBJECT)
+    floor = np.flatnonzero(scene.geom_class == GC_FLOOR)
+    feet = scene.body_ids[[HUMANOID_BODY_INDEX["right_foot"], HUMANOID_BODY_INDEX["left_foot"]]]
+    pen_obj = pen_floor = 0.0
+    foot_xy = np.zeros((len(seg.qpos), 2, 2))
+    for t, q in enumerate(seg.qpos):
+        d.qpos[:7] = q[:7]
+        d.qpos[scene.joint_qpos_adr] = q[7:]
+        mujoco.mj_forward(m, d)
+        g = d.contact.geom[:d.ncon]
+        dist = d.contact.dist[:d.ncon]
+        body = np.isin(g, body_geoms).any(1)
+        on_obj = body & np.isin(g, obj_geoms).any(1)
+        on_floor = body & np.isin(g, floor).any(1)
+        if on_obj.any():
+            pen_obj = max(pen_obj, float(-dist[on_obj].min()))
+        if on_floor.any():
+            pen_floor = max(pen_floor, float(-dist[on_floor].min()))
+        foot_xy[t] = d.xpos[feet, :2]
+    skate = 0.0
+    for f in range(2):
+        p = np.concatenate([[False], seg.planted[:, f], [False]])
+        starts, stops = np.flatnonzero(~p[:-1] & p[1:]), np.flatnonzero(p[:-1] & ~p[1:])
+        for a, b in zip(starts, stops):
+            skate = max(skate, float(np.linalg.norm(foot_xy[a:b, f] - foot_xy[a, f], axis=-1).max()))
+    return {"num_frames": float(len(seg.qpos)), "max_object_penetration_m": max(pen_obj, 0.0),
+            "max_floor_penetration_m": max(pen_floor, 0.0), "max_joint_limit_excess_rad": float(seg.limit_excess.max()),
+            "joint_limit_active_frac": float(seg.at_limit.mean()), "max_foot_skate_m": skate}
+
+
+# --------------------------------------------------------------------------- reference set
+def load_climb_records(clips: Sequence[Any] | None = None) -> list:
+    """``MotionRecord``s of ``clips``: records pass through, names (``climb_demo/<clip>`` or ``<clip>``) load from the
+    installed ``climb_demo`` source; None: every installed clip."""
+    from padhoi.motion.configuration_motion import MotionSourceConfig
+    from padhoi.motion.loaders import load_source
+
+    if clips is not None and all(not isinstance(c, str) for c in clips):
+        return list(clips)
+    names = None if clips is None else [str(c).removeprefix("climb_demo/").removeprefix("climb_demo:") for c in clips
+                                        if isinstance(c, str)]
+    recs = load_source(MotionSourceConfig(name="climb_demo", kind="climb_demo", clips=tuple(names) if names else None))
+    return recs + ([c for c in clips if not isinstance(c, str)] if clips is not None else [])
+
+
+class ClimbMocapReference:
+    """Climb-up segments of joints-only climbing mocap as humanoid qpos on the platforms in ``objects`` (module
+    docstring), as an RSI source (``sample_state`` -> :class:`InteractionState` naming the platform, with a tracking
+    reference) and AMP reference (``amp_transitions``); same interface as ``padhoi.sim.authored.AuthoredReference``.
+
+    ``clips``: ``MotionRecord``s (skeleton smpl22 with ``joints``) or ``climb_demo`` clip names; None: all installed.
+    ``segments[i]`` / ``checks[i]`` / ``tracking[i]`` / ``motion.clips[i]`` describe segment i; ``skipped`` lists the
+    climbs found but not kept (too long a transition, or no platform within ``max_height_mismatch_m``)."""
+
+    def __init__(self, objects: Sequence[SceneObject], sim: SimConfig | None = None, clips: Sequence[Any] | None = None,
+                 rule: SegmentRule = SegmentRule(), max_height_mismatch_m: float = 0.1, ik_iters: int = 6) -> None:
+        platforms = [o for o in objects if o.family in CLIMB_FAMILIES]
+        if not platforms:
+            raise ValueError(f"climb reference needs climb objects (family {list(CLIMB_FAMILIES)}) among the objects; none were given")
+        self.sim = sim or SimConfig()
+        self.rule = rule
+        self.platforms = {o.object_id: o for o in platforms}
+        self.ik = HumanoidIK(self.sim)
+        self.segments: list[ClimbSegment] = []
+        self.skipped: list[dict[str, Any]] = []
+        self.scales: dict[str, float] = {}
+        for rec in load_climb_records(clips):
+            if rec.joints is None or np.asarray(rec.joints).shape[1:] != (24, 3):
+                raise ValueError(f"climb clip {rec.name!r}: needs SMPL-24 joints (T, 24, 3), got "
+                                 f"{None if rec.joints is None else np.asarray(rec.joints).shape}")
+            if abs(rec.fps - FPS) > 1e-6:
+                rec = rec.resample(FPS)
+            joints = np.asarray(rec.joints, float)
+            s = leg_scale(joints)
+            self.scales[rec.name] = s
+            joints = joints * s
+            events, rejected = find_climbs(joints, FPS, rule)
+            self.skipped += [{"source_clip": rec.name, **r} for r in rejected]
+            for k, ev in enumerate(events):
+                plat = choose_platform(platforms, ev.step_m)
+                row = {"source_clip": rec.name, "name": f"{rec.name}#{k}", "frames": [ev.start, ev.stop],
+                       "step_height_m": ev.step_m, "transition_s": ev.transition_s}
+                if abs(plat.top_height() - ev.step_m) > max_height_mismatch_m:
+                    self.skipped.append({**row, "reason": f"no platform within {max_height_mismatch_m} m of the step "
+                                                          f"(closest {plat.object_id} top {plat.top_height():.3f} m)"})
+                    continue
+                seg = build_segment(joints, ev, plat, self.ik, f"{rec.name}#{k}", rec.name, rule, ik_iters)
+                seg.meta["leg_scale"] = s
+                self.segments.append(seg)
+        if not self.segments:
+            raise ValueError(f"climb reference: no climb-up segment kept (skipped: {self.skipped})")
+        self.checks = [check_segment(c, self.platforms[c.object_id], self.sim) for c in self.segments]
+        self.motion = ReferenceMotion.from_qpos([(c.name, c.qpos, c.fps) for c in self.segments], self.sim)
+        self.tracking = [TrackingClip(pb.name, pb.qpos[:, 7:].copy(), pb.qvel[:, 6:].copy(), pb.body_pos,
+                                      np.broadcast_to(c.obj_pos, (len(pb.qpos), 3)).copy())
+                         for c, pb in zip(self.segments, self.motion.clips)]
+
+    def amp_transitions(self) -> np.ndarray:
+        """(M, 2, amp_dim) consecutive AMP feature pairs of every segment."""
+        return self.motion.amp_transitions()
+
+    def sample_state(self, rng: np.random.Generator, **_: Any) -> InteractionState:
+        """A random frame of a random segment: humanoid root xy moved to 0, the platform where the segment has it."""
+        c = int(rng.integers(len(self.segments)))
+        return self.state_at(c, int(rng.integers(len(self.motion.clips[c].qpos))))
+
+    def state_at(self, clip: int, frame: int) -> InteractionState:
+        """Segment ``clip``'s frame ``frame`` as an RSI start: ``qpos``/``qvel`` with the root xy at 0, ``obj_pos`` the
+        platform centre relative to it (m, clip frame), identity ``obj_quat`` (platform yaw = clip-frame yaw)."""
+        pb, seg = self.motion.clips[clip], self.segments[clip]
+        q = pb.qpos[frame].copy()
+        xy = q[:2].copy()
+        q[:2] = 0.0
+        obj = seg.obj_pos.copy()
+        obj[:2] -= xy
+        return InteractionState(q, pb.qvel[frame].copy(), seg.object_id, obj, np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3),
+                                np.zeros(3), pb.name, frame, reference=self.tracking[clip])
+
+    def manifest(self) -> dict[str, Any]:
+        """Reference-set manifest: per segment its source clip, frames, step height, platform, IK error and playback
+        check (``source: mocap_ik``), the worst figures, the skipped climbs and per source clip IK error."""
+        rows = [{"clip": c.name, "object_id": c.object_id, "source": "mocap_ik", "fps": c.fps, **c.meta, **chk}
+                for c, chk in zip(self.segments, self.checks)]
+        keys = ("max_object_penetration_m", "max_floor_penetration_m", "max_joint_limit_excess_rad", "max_foot_skate_m",
+                "ik_max_error_m", "ik_mean_error_m")
+        worst = {k: float(np.nanmax([r[k] for r in rows])) for k in keys}
+        per_source: dict[str, dict[str, float]] = {}
+        for c in self.segments:
+            e = per_source.setdefault(c.source, {"segments": 0, "frames": 0, "_sum": 0.0, "ik_max_error_m": 0.0})
+            e["segments"] += 1
+            e["frames"] += c.ik_error_m.shape[0]
+            e["_sum"] += float(c.ik_error_m.sum())
+            e["ik_max_error_m"] = max(e["ik_max_error_m"], float(c.ik_error_m.max()))
+        for e in per_source.values():
+            e["ik_mean_error_m"] = e.pop("_sum") / (e["frames"] * 15)
+        return {"kind": "climb_mocap", "clips": rows, "worst": worst, "skipped": self.skipped, "per_source": per_source,
+                "leg_scale": self.scales,
+                "how": "padhoi.sim.climb_reference: joints-only climb mocap, scaled by leg length, segmented into "
+                       "climb-ups, placed on the closest-height platform, DLS position IK on the humanoid MJCF"}
+
+
+__all__ = ["CLIMB_FAMILIES", "ClimbEvent", "ClimbMocapReference", "ClimbSegment", "HumanoidIK", "IKResult", "IK_TARGETS",
+           "SegmentRule", "Stance", "build_segment", "check_segment", "choose_platform", "find_climbs", "find_stances",
+           "foot_signals", "leg_scale", "load_climb_records", "support_height"]
