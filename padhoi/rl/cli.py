@@ -41,7 +41,7 @@ def _evaluate_folder(folder: Path, task: str, episodes: int, seed: int, n_envs: 
     first strict success (else success, else the longest episode without a fall) is rendered there, with an 8-frame
     strip ``<video>_strip.png`` beside it."""
     from padhoi.rl.amp import load_discriminator
-    from padhoi.rl.evaluate import run_expert
+    from padhoi.rl.evaluate import posture_figures, run_expert
     from padhoi.rl.policy import ExpertPolicy
     from padhoi.rl.train import export_checkpoint
     from padhoi.sim.configuration_sim import SimConfig, default_task_config
@@ -63,8 +63,9 @@ def _evaluate_folder(folder: Path, task: str, episodes: int, seed: int, n_envs: 
         overrides = {"rsi_prob": 1.0, "terminate_on_drop": True, **overrides}
     tc = default_task_config(task, **overrides)
     res = run_expert(policy, task, episodes, n_envs=n_envs, task_config=tc, objects=objects or None, seed=seed,
-                     style_fn=style, progress=True, reset_state_fn=reset_fn, record=bool(video))
+                     style_fn=style, progress=True, reset_state_fn=reset_fn, record=True)
     fig = res.figures()
+    fig["posture"] = posture_figures(task, res.records)
     if video:
         from padhoi.viz.mujoco_render import render_episode, render_frame_strip
         from padhoi.viz.video import write_video
@@ -108,6 +109,35 @@ def evaluate(
     fig = _evaluate_folder(f, task, episodes, seed, n_envs, objects, scene, held_starts, video)
     typer.echo(json.dumps({"task": task, "folder": str(f), "objects": objects or "fallback", "scene": scene or "paper ranges",
                            "held_starts": held_starts or None, **fig}, indent=1))
+
+
+@app.command()
+def references(
+    task: str = typer.Option(..., help="carry | sit | climb"),
+    config_json: str = typer.Option("", help="TaskTrainConfig JSON whose reference_clips / rsi_clips make the set "
+                                             "(e.g. \"$(cat configs/experts/sit_authored.json)\"); default: the defaults"),
+    folder: str = typer.Option("", help="or: an expert folder (manifest.json) or checkpoint (state.json) to read them from"),
+    objects: str = typer.Option("", help="objects artifact folder (authored clips and mocap objects come from it)"),
+    out: str = typer.Option("reference_set.json", help="where to write the reference-set manifest (JSON)"),
+) -> None:
+    """Play back every clip of a task's reference set and write its playback checks (penetration, joint limits, foot
+    skate, posture; source deepmimic / omomo_demo / authored) to ``--out``."""
+    from padhoi.rl.configuration_rl import TaskTrainConfig
+    from padhoi.sim.reference_set import reference_set_manifest
+
+    if folder:
+        f = Path(folder)
+        meta = f / "manifest.json" if (f / "manifest.json").exists() else f / "state.json"
+        if not meta.exists():
+            raise typer.BadParameter(f"--folder {folder}: no manifest.json or state.json there")
+        cfg = TaskTrainConfig.model_validate((json.loads(meta.read_text()) or {}).get("config") or {})
+    else:
+        cfg = TaskTrainConfig.model_validate_json(config_json) if config_json else TaskTrainConfig()
+    man = reference_set_manifest(cfg.reference_clips, cfg.rsi_clips, objects or None, task)
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    Path(out).write_text(json.dumps(man, indent=1))
+    typer.echo(json.dumps({"out": out, "clips": len(man["clips"]), "passed": man["passed"], "failed": man["failed_clips"],
+                           "sources": man["sources"], "seated_reference": man["seated_reference"]}))
 
 
 FIXED_EVAL_MIN_EPISODES = 50  # a ship decision is made on at least this many episodes
@@ -177,6 +207,10 @@ def ship(
 
         ref = load_reference(SimConfig(), (state.get("config") or {}).get("reference_clips"), objects=objects or None, task=t)
         ref_style = float(load_discriminator(src / "disc.pt").style_reward(ref.transitions).mean())
+        from padhoi.sim.reference_set import reference_set_manifest
+
+        conf = state.get("config") or {}
+        ref_set = reference_set_manifest(conf.get("reference_clips"), conf.get("rsi_clips") or (), objects or None, t)
         man = write_manifest(src, root / t, t, cmd, extra={
             "style_score_reference": ref_style,
             **{k: fig[k] for k in ("strict_success_rate", "success_rate", "success_at_end_rate", "clean_success_rate",
@@ -185,9 +219,13 @@ def ship(
             "eval_scenes": f"paper ranges (default_task_config), objects {objects or 'fallback'}, full-length episodes, "
                            "deterministic",
             "ship_decision": decision,
+            "posture": fig["posture"], "posture_reference": ref_set["seated_reference"],
+            "reference_set": {"file": "reference_set.json", "clips": len(ref_set["clips"]), "passed": ref_set["passed"],
+                              "failed": ref_set["failed_clips"], "sources": ref_set["sources"]},
             "training_eval": state.get("eval"),
             **({"held_start_eval": held_fig} if held_fig else {}),
         })
+        (root / t / "reference_set.json").write_text(json.dumps(ref_set, indent=1))
         typer.echo(json.dumps({"shipped": True, **{k: man[k] for k in ("task", "samples_seen", "strict_success_rate",
                                                                         "success_rate", "fall_rate", "style_score")}}))
 

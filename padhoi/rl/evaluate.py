@@ -76,6 +76,32 @@ class EvalResult:
         }
 
 
+def posture_figures(task: str, records: Sequence[EpisodeRecord]) -> dict[str, float]:
+    """Naturalness figures of recorded episodes (``padhoi.metrics.posture``): mean foot skate (m/s) over episodes and,
+    for sit, the mean hip / knee angle, torso tilt (degrees) and pelvis height above the seat (m) over the frames where
+    the pelvis is within the success radius of the seat target (``seated_frames`` of them), to compare with the
+    reference set's ``seated_reference``."""
+    from padhoi.metrics.posture import foot_skate, posture_summary
+    from padhoi.sim.scene import SEAT_PELVIS_CLEARANCE
+    from padhoi.sim.tasks.sit import SIT_SUCCESS_RADIUS
+
+    if not records:
+        return {}
+    skate = [foot_skate(r.body_pos, r.fps) for r in records]
+    out = {"foot_skate_m_s": float(np.nanmean(skate)) if not np.isnan(skate).all() else float("nan")}
+    if task == "sit":
+        rows = []
+        for r in records:
+            near = np.linalg.norm(r.body_pos[:, 0] - r.goal, axis=-1) < SIT_SUCCESS_RADIUS
+            if near.any():
+                rows.append(posture_summary(r.body_pos, r.body_quat, r.fps, near, r.goal[2] - SEAT_PELVIS_CLEARANCE))
+        n = sum(x["frames"] for x in rows)
+        out["seated_frames"] = float(n)
+        for k in ("hip_deg", "knee_deg", "torso_tilt_deg", "pelvis_above_m"):
+            out[f"seated_{k}"] = float(sum(x[k] * x["frames"] for x in rows) / n) if n else float("nan")
+    return out
+
+
 def run_expert(policy: ExpertPolicy | Callable[[np.ndarray], np.ndarray], task: str, n_episodes: int, *,
                n_envs: int = 8, sim: SimConfig | None = None, task_config: TaskConfig | None = None,
                objects: Sequence[Any] | str | None = None, seed: int = 0, deterministic: bool = True,

@@ -7,20 +7,24 @@ Pipeline per source clip (``MotionRecord`` with ``joints (T, 24, 3)`` SMPL-24 wo
    (the mocap neck sits ~0.11 m higher above the pelvis than the humanoid's head body origin: a fixed IK residual).
 2. **Segment** (:func:`find_climbs`): *support height* S(t) = lowest toe height among the planted feet (foot speed
    < ``planted_speed``; held over frames with no planted foot); *standing* = pelvis ≥ ``standing_pelvis_m`` above S;
-   *stances* = runs of standing frames at one support level (± ``level_tol_m``, ≥ ``min_stance_s``; same-level runs
-   less than 1 s apart merged). A climb-up is a stance followed by one ≥ ``min_step_m`` higher, reached within
-   ``max_transition_s``; its segment runs from ``lead_s`` before the lead foot leaves the lower level (approach) to
-   ``hold_s`` after the humanoid stands on the upper level. Step height = difference of the two stances' median
-   planted-ankle heights (m, scaled).
+   *stances* = runs of standing frames at one support level (± ``level_tol_m``, ≥ ``min_stance_s``, both feet planted
+   at the level on ≥ ``min_double_support_frac`` of the frames; same-level runs less than 1 s apart merged). A
+   climb-up is a stance followed by one ≥ ``min_step_m`` higher, reached within ``max_transition_s`` of the lead foot
+   leaving the lower level; its segment runs from ``lead_s`` before that (approach) to ``hold_s`` after both feet are
+   planted on the upper level. Step height = difference of the two stances' median planted-ankle heights (m, scaled).
 3. **Platform** (:func:`choose_platform`): among the climb objects (family ``platform`` / ``table``), the one whose
    ``top_height()`` is closest to the step height (segments with no platform within ``max_height_mismatch_m`` are
    skipped and listed in the manifest).
-4. **Clip frame**: rotated about z so the climb direction (mean feet xy before -> after) is +X; heights shifted so the
-   floor-standing ankles sit at ``HUMANOID_ANKLE_HEIGHT`` and the top-standing ankles at platform top + that, the
-   shift blended (smoothstep) from the trailing foot's lift-off to its landing on top (a step/platform mismatch
-   shows there); after IK, translated so the platform centre is at the xy origin: its near edge (x) midway between
-   the front of the humanoid foot boxes below the top surface and the back of those resting on top, its y at the
-   top-standing feet. Platform frame = clip frame (yaw 0), centre ``(0, 0, extents_z / 2)``.
+4. **Clip frame**: rotated about z so the climb direction (mean ankle xy before -> after) is +X; heights shifted so
+   the floor-standing ankles sit at ``HUMANOID_ANKLE_HEIGHT`` and the top-standing ankles at platform top + that, the
+   shift blended (smoothstep) from the trailing foot's last planted frame below to its first planted frame on top.
+   Where the platform top differs from the step, feet (and hands planted on the top) get their own level's shift
+   while the body shift blends (ankle, toe, wrist targets; knee, elbow by half; a foot between the levels blended by
+   its toe height; planted wrists kept ``HAND_CLEARANCE_M`` above the top), so floor and top contacts both touch.
+   After IK the clip is translated so the platform centre is at the xy origin: its near edge (x) where the humanoid
+   overlaps the platform least, plus the heel overhang of feet resting on top (searched around the rearmost
+   top-resting foot, :func:`build_segment`), its y at the top-resting feet. Platform frame = clip frame (yaw 0),
+   centre ``(0, 0, extents_z / 2)``.
 5. **IK** (:class:`HumanoidIK`): per frame, damped least squares on this MJCF's Jacobians (``mj_jac``) of the 15 body
    origins (targets: SMPL joints ``HUMANOID_TO_SMPL``), plus a toe point on each foot (SMPL ``l_foot``/``r_foot``,
    sets the foot pitch/yaw) and a head point (SMPL ``head``, sets the head pitch/roll); warm-started from the previous
@@ -40,6 +44,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from itertools import pairwise
 from typing import Any
 
 import mujoco
@@ -57,7 +62,14 @@ from padhoi.geometry.rotations import quat_rotate, yaw_quat
 from padhoi.sim.configuration_sim import SimConfig
 from padhoi.sim.humanoid import humanoid_mjcf, humanoid_spec
 from padhoi.sim.reference import InteractionState, ReferenceMotion
-from padhoi.sim.scene import BOX_CORNER_SIGNS, GC_FLOOR, GC_OBJECT, EpisodeLayout, Scene, SceneObject
+from padhoi.sim.scene import (
+    BOX_CORNER_SIGNS,
+    GC_FLOOR,
+    GC_OBJECT,
+    EpisodeLayout,
+    Scene,
+    SceneObject,
+)
 from padhoi.sim.tracking import TrackingClip
 
 CLIMB_FAMILIES: tuple[str, ...] = ("platform", "table")
@@ -67,7 +79,7 @@ HUMANOID_LEG_M = float(-HUMANOID_OFFSETS[HUMANOID_BODY_INDEX["right_shin"]][2]
 # IK target points: (humanoid body, point in the body frame (m), SMPL-24 joint, weight)
 TOE_POINT = (0.145, 0.0, -0.058)  # foot frame: SMPL toe joint of a flat foot (mocap ankle->toe ≈ 0.159 m, 0.06 down)
 HEAD_POINT = (0.0, 0.0, 0.15)  # head frame: SMPL head joint (mocap neck->head ≈ 0.15 m, upward)
-_BODY_WEIGHTS = {"pelvis": 3.0, "torso": 1.0, "head": 0.3, "right_thigh": 1.0, "left_thigh": 1.0,
+_BODY_WEIGHTS = {"pelvis": 3.0, "torso": 0.3, "head": 0.3, "right_thigh": 1.0, "left_thigh": 1.0,
                  "right_shin": 1.5, "left_shin": 1.5, "right_foot": 3.0, "left_foot": 3.0}
 _UPPER_LIMB_WEIGHT = 0.5  # shoulders, elbows, wrists (their bone lengths differ most from the mocap)
 IK_TARGETS: tuple[tuple[str, tuple[float, float, float], int, float], ...] = tuple(
@@ -75,7 +87,11 @@ IK_TARGETS: tuple[tuple[str, tuple[float, float, float], int, float], ...] = tup
      for i, b in enumerate(HUMANOID_BODY_NAMES)]
     + [("right_foot", TOE_POINT, SMPL_JOINT_INDEX["r_foot"], 1.5), ("left_foot", TOE_POINT, SMPL_JOINT_INDEX["l_foot"], 1.5),
        ("head", HEAD_POINT, SMPL_JOINT_INDEX["head"], 0.3)])
+HAND_CLEARANCE_M = 0.11  # planted wrist target at least this far above the platform top (humanoid hand box length)
 _PRIOR_JOINTS = ("right_shin_x", "right_shin_z", "left_shin_x", "left_shin_z", "right_foot_x", "left_foot_x", "head_z")
+_LEG_SMPL = tuple((SMPL_JOINT_INDEX[f"{s}_ankle"], SMPL_JOINT_INDEX[f"{s}_foot"], SMPL_JOINT_INDEX[f"{s}_knee"])
+                  for s in ("r", "l"))  # (ankle, toe, knee) [right, left]
+_ARM_SMPL = np.array([(SMPL_JOINT_INDEX[f"{s}_wrist"], SMPL_JOINT_INDEX[f"{s}_elbow"]) for s in ("r", "l")])  # [right, left]
 _FOOT_SMPL = {"ankle": (SMPL_JOINT_INDEX["r_ankle"], SMPL_JOINT_INDEX["l_ankle"]),
               "toe": (SMPL_JOINT_INDEX["r_foot"], SMPL_JOINT_INDEX["l_foot"])}  # [right, left], humanoid foot order
 
@@ -119,6 +135,7 @@ class HumanoidIK:
         self.reg, self.prior_w = reg, prior_w
         self._jac = np.zeros((3 * len(IK_TARGETS), m.nv))
         self._dq = np.zeros(m.nv)
+        self._diag = np.diag_indices(m.nv)
 
     def targets(self, joints: np.ndarray) -> np.ndarray:
         """``(T, 24, 3)`` SMPL-24 joints -> ``(T, K, 3)`` IK target positions (:data:`IK_TARGETS` order)."""
@@ -152,7 +169,7 @@ class HumanoidIK:
         e = (target - pts).reshape(-1) * self.sqrt_w
         jw = jac * self.sqrt_w[:, None]
         h = jw.T @ jw
-        h[np.diag_indices_from(h)] += self.reg + self.prior_w
+        h[self._diag] += self.reg + self.prior_w
         g = jw.T @ e
         g[6:] -= self.prior_w[6:] * q[7:]
         self._dq[:] = np.linalg.solve(h, g)
@@ -225,8 +242,9 @@ class Stance:
 class ClimbEvent:
     """One climb-up in a source clip (frame indices of that clip): segment ``[start, stop)``; ``lift`` = last frame with
     both feet at the lower level before the step up (the lead foot leaves after it); ``blend0``/``blend1`` = trailing
-    foot's last frame on the lower level / first frame with both feet on the upper one; ``top`` = first frame of the
-    upper stance. ``low``/``high`` are the two stances; ``step_m`` = difference of their ankle heights."""
+    foot's last planted frame on the lower level / first frame with both feet planted on the upper one; ``top`` =
+    first frame of the upper stance. ``low``/``high`` are the two stances; ``step_m`` = difference of their ankle heights; ``reason``
+    non-empty: not to be used (why)."""
 
     start: int
     stop: int
@@ -236,6 +254,7 @@ class ClimbEvent:
     top: int
     low: Stance
     high: Stance
+    reason: str = ""
 
     @property
     def step_m(self) -> float:
@@ -309,8 +328,8 @@ def find_stances(joints: np.ndarray, fps: float = FPS, rule: SegmentRule = Segme
     for r in runs:
         if r[1] - r[0] < rule.min_stance_s * fps:
             continue
-        if merged and r[0] - merged[-1][1] < fps and abs(np.median(s[r[0]:r[1]]) - np.median(s[merged[-1][0]:merged[-1][1]])) \
-                < rule.level_tol_m:
+        prev = merged[-1] if merged else None
+        if prev and r[0] - prev[1] < fps and abs(np.median(s[r[0]:r[1]]) - np.median(s[prev[0]:prev[1]])) < rule.level_tol_m:
             merged[-1][1] = r[1]
         else:
             merged.append(r)
@@ -324,35 +343,33 @@ def find_stances(joints: np.ndarray, fps: float = FPS, rule: SegmentRule = Segme
     return out
 
 
-def find_climbs(joints: np.ndarray, fps: float = FPS, rule: SegmentRule = SegmentRule()) -> tuple[list[ClimbEvent], list[dict[str, Any]]]:
-    """Climb-ups of SMPL-24 ``joints (T, 24, 3)`` (already scaled; module docstring, step 2): the events kept and one
-    row per rejected rise ``{"low_level_m", "high_level_m", "frames", "transition_s", "reason"}``."""
-    toe_z, ankle_z, planted = foot_signals(joints, fps, rule.planted_speed)
+def find_climbs(joints: np.ndarray, fps: float = FPS, rule: SegmentRule = SegmentRule()) -> list[ClimbEvent]:
+    """Every rise of the support level by ``rule.min_step_m`` or more between consecutive stances of SMPL-24
+    ``joints (T, 24, 3)`` (already scaled; module docstring, step 2), in time order; ``reason`` is non-empty for those
+    to skip (transition longer than ``rule.max_transition_s``)."""
+    toe_z, _, planted = foot_signals(joints, fps, rule.planted_speed)
     stances = find_stances(joints, fps, rule)
     events: list[ClimbEvent] = []
-    rejected: list[dict[str, Any]] = []
-    for a, b in zip(stances[:-1], stances[1:]):
+    for a, b in pairwise(stances):
         if b.level_m - a.level_m < rule.min_step_m:
             continue
         mid = 0.5 * (a.level_m + b.level_m)
         low = toe_z < a.level_m + rule.level_tol_m  # (T, 2)
         both_low = np.flatnonzero(low[a.start:b.start].all(1))
         lift = a.start + int(both_low[-1]) if both_low.size else a.stop - 1
-        gap = (b.start - lift) / fps
-        if gap > rule.max_transition_s:
-            rejected.append({"low_level_m": a.level_m, "high_level_m": b.level_m, "frames": [lift, b.start],
-                             "transition_s": gap, "reason": f"transition {gap:.1f} s > max_transition_s {rule.max_transition_s}"})
-            continue
         any_low = np.flatnonzero((low & planted)[lift:b.start + 1].any(1))
         blend0 = lift + int(any_low[-1]) if any_low.size else lift
-        high = (toe_z > mid) & (np.abs(toe_z - b.level_m) < rule.level_tol_m)
-        both_high = np.flatnonzero(high[blend0:b.stop].all(1))
-        blend1 = blend0 + int(both_high[0]) if both_high.size else b.start
-        blend1 = max(blend1, blend0 + 1)
-        start = max(a.start, lift - int(round(rule.lead_s * fps)))
-        stop = min(b.stop, max(b.start, blend1) + int(round(rule.hold_s * fps)))
-        events.append(ClimbEvent(start, stop, lift, blend0, blend1, b.start, a, b))
-    return events, rejected
+        high = planted & (toe_z > mid) & (np.abs(toe_z - b.level_m) < rule.level_tol_m)
+        both_high = np.flatnonzero(high[blend0:b.stop].all(1))  # both feet planted on the upper level
+        blend1 = max(blend0 + int(both_high[0]) if both_high.size else b.start, blend0 + 1)
+        stand = max(b.start, blend1)
+        start = max(a.start, lift - round(rule.lead_s * fps))
+        stop = min(b.stop, stand + round(rule.hold_s * fps))
+        gap = (b.start - lift) / fps
+        reason = f"transition {gap:.1f} s > max_transition_s {rule.max_transition_s} s" if gap > rule.max_transition_s \
+            else ""
+        events.append(ClimbEvent(start, stop, lift, blend0, blend1, b.start, a, b, reason))
+    return events
 
 
 def choose_platform(objects: Sequence[SceneObject], step_m: float) -> SceneObject:
@@ -371,7 +388,7 @@ class ClimbSegment:
     """One climb-up segment in its clip frame (platform centre at the xy origin, yaw 0, climb direction +X):
     ``qpos (T, 7+A)``; ``obj_pos (3,)`` platform centre; ``planted (T, 2)`` [right, left] mocap feet planted;
     ``top_frames (T,)`` both humanoid feet resting on the top; ``ik_error_m (T, 15)``; ``limit_excess (T,)``;
-    ``at_limit (T,)``; ``meta`` the figures of the manifest."""
+    ``at_limit (T,)``; ``mocap_ankle_xy (T, 2, 2)`` the mocap ankles in the clip frame; ``meta`` the manifest figures."""
 
     name: str
     source: str
@@ -384,6 +401,7 @@ class ClimbSegment:
     ik_error_m: np.ndarray
     limit_excess: np.ndarray
     at_limit: np.ndarray
+    mocap_ankle_xy: np.ndarray
     meta: dict[str, Any] = field(default_factory=dict)
 
 
@@ -395,11 +413,11 @@ def _heading_rotation(joints: np.ndarray, ev: ClimbEvent) -> float:
 
 
 def build_segment(joints: np.ndarray, ev: ClimbEvent, platform: SceneObject, ik: HumanoidIK, name: str, source: str,
-                  rule: SegmentRule = SegmentRule(), iters: int = 6) -> ClimbSegment:
+                  rule: SegmentRule = SegmentRule(), iters: int = 4, edge_search_m: float = 0.3) -> ClimbSegment:
     """IK + platform placement of climb ``ev`` of scaled SMPL-24 ``joints (T, 24, 3)`` onto ``platform`` (module
-    docstring, steps 4-5)."""
+    docstring, steps 4-5; the near edge is searched from ``edge_search_m`` behind to 0.1 m in front of the rearmost
+    top-resting foot in 2 cm steps)."""
     seg = np.asarray(joints[ev.start:ev.stop], float).copy()
-    n = len(seg)
     yaw = _heading_rotation(joints, ev)
     q = np.broadcast_to(yaw_quat(np.array(-yaw)), seg.shape[:-1] + (4,))
     seg = quat_rotate(q, seg)
@@ -408,21 +426,51 @@ def build_segment(joints: np.ndarray, ev: ClimbEvent, platform: SceneObject, ik:
     w = _smoothstep(t, ev.blend0, ev.blend1)
     dz = (1 - w) * (HUMANOID_ANKLE_HEIGHT - ev.low.ankle_m) + w * (top + HUMANOID_ANKLE_HEIGHT - ev.high.ankle_m)
     seg[..., 2] += dz[:, None]
+    # per-limb height correction where the platform top differs from the step: a foot gets the lower level's shift at
+    # the lower level, the upper level's at the upper one, blended by its toe height between them (knee by half); a
+    # hand planted on the upper level (wrist at most 0.15 m above it, slow) gets the upper level's shift (elbow by
+    # half), faded in and out over 0.3 s.
+    src = np.asarray(joints[ev.start:ev.stop], float)
+    toe_z, _, planted = foot_signals(src, FPS, rule.planted_speed)
+    dz_low = HUMANOID_ANKLE_HEIGHT - ev.low.ankle_m
+    dz_high = top + HUMANOID_ANKLE_HEIGHT - ev.high.ankle_m
+    lam = _smoothstep(toe_z, ev.low.level_m, ev.high.level_m)  # (T, 2)
+    corr = (1 - lam) * dz_low + lam * dz_high - dz[:, None]
+    for f, (ank, toe, knee) in enumerate(_LEG_SMPL):
+        seg[:, [ank, toe], 2] += corr[:, f:f + 1]
+        seg[:, knee, 2] += 0.5 * corr[:, f]
+    wrist = src[:, list(_ARM_SMPL[:, 0])]  # (T, 2, 3)
+    hand_speed = np.linalg.norm(np.gradient(wrist, axis=0), axis=-1) * FPS
+    on_top = ((wrist[..., 2] > ev.high.level_m - 0.05) & (wrist[..., 2] < ev.high.level_m + 0.15)
+              & (hand_speed < 2 * rule.planted_speed))
+    k = max(round(0.3 * FPS), 1)
+    hand_w = np.stack([np.convolve(np.pad(on_top[:, h].astype(float), (k // 2, k - 1 - k // 2), mode="edge"),
+                                   np.ones(k) / k, "valid") for h in range(2)], 1)
+    hand_corr = hand_w * (dz_high - dz)[:, None]
+    for h, (wr, el) in enumerate(_ARM_SMPL):
+        # the humanoid's hand box reaches ~0.1 m below the wrist: keep a planted wrist that far above the top
+        lifted = np.maximum(seg[:, wr, 2] + hand_corr[:, h], top + HAND_CLEARANCE_M) - seg[:, wr, 2]
+        hand_corr[:, h] = np.where(hand_w[:, h] > 0, hand_w[:, h] * lifted, 0.0)
+        seg[:, wr, 2] += hand_corr[:, h]
+        seg[:, el, 2] += 0.5 * hand_corr[:, h]
     res = ik.solve(ik.targets(seg), iters=iters, joints0=seg[0])
     qpos = res.qpos
     _, corners = ik.forward(qpos)  # (T, 2, 8, 3)
-    # platform near edge x: between the front of foot boxes below the top and the back of feet resting on top
-    below = corners[..., 2] < top - 0.01
-    resting = (np.abs(corners[..., 2].min(-1) - top) < 0.03)  # (T, 2) sole at the top surface
-    x_lo = float(corners[..., 0][below].max()) if below.any() else -np.inf
-    rest_x = corners[..., 0].min(-1)[resting]
-    x_hi = float(rest_x.min()) if rest_x.size else x_lo + 0.1
-    if not np.isfinite(x_lo):
-        x_lo = x_hi - 0.1
-    edge = 0.5 * (x_lo + x_hi)
+    resting = planted & (np.abs(corners[..., 2].min(-1) - top) < 0.03)  # (T, 2) planted, sole at the top surface
     ext = platform.extents
-    top_feet_y = corners[..., 1].mean(-1)[resting]
-    cy = float(top_feet_y.mean()) if top_feet_y.size else float(qpos[-1, 1])
+    rest_x = corners[..., 0].min(-1)[resting]
+    x_hi = float(rest_x.min()) if rest_x.size else float(qpos[-1, 0])
+    cy = float(corners[..., 1].mean(-1)[resting].mean()) if rest_x.size else float(qpos[-1, 1])
+    # near edge: the candidate from ``edge_search_m`` behind to 0.1 m in front of the top-resting feet's rearmost point
+    # with the least (deepest humanoid-platform overlap + largest heel overhang of a top-resting foot) over the segment
+    # (the middle one of those within 2 mm of the least)
+    scene = _platform_scene(platform, np.array([x_hi + ext[0] / 2, cy, ext[2] / 2]), ik.sim)
+    cands = x_hi + np.arange(-edge_search_m, 0.1 + 1e-9, 0.02)
+    overhang = np.array([max(float((e - rest_x).max()), 0.0) if rest_x.size else 0.0 for e in cands])
+    pen = np.array([_penetrations(scene, qpos, np.array([e + ext[0] / 2, cy, ext[2] / 2]))[0].max() for e in cands])
+    cost = pen + overhang
+    good = np.flatnonzero(cost <= cost.min() + 0.002)
+    edge = float(cands[good[len(good) // 2]])
     cx = edge + ext[0] / 2
     qpos[:, 0] -= cx
     qpos[:, 1] -= cy
@@ -431,19 +479,22 @@ def build_segment(joints: np.ndarray, ev: ClimbEvent, platform: SceneObject, ik:
     inside = (np.abs(corners[..., 0]) <= ext[0] / 2) & (np.abs(corners[..., 1]) <= ext[1] / 2)
     top_frames = (resting & inside.all(-1)).all(1)
     outside = np.maximum(np.abs(corners[..., :2]) - ext[:2] / 2, 0.0).max(-1).max(-1)  # (T, 2) m beyond the footprint
-    _, _, planted = foot_signals(joints[ev.start:ev.stop], FPS, rule.planted_speed)
     meta = {"source_clip": source, "frames": [int(ev.start), int(ev.stop)], "lift_frame": int(ev.lift),
             "top_frame": int(ev.top), "blend_frames": [int(ev.blend0), int(ev.blend1)],
             "step_height_m": float(ev.step_m), "low_level_m": ev.low.level_m, "high_level_m": ev.high.level_m,
             "transition_s": float(ev.transition_s), "platform_id": platform.object_id, "platform_top_m": float(top),
-            "height_mismatch_m": float(top - ev.step_m), "climb_yaw_rad": yaw,
-            "edge_clearance_m": float(x_hi - x_lo), "top_feet_outside_m": float(outside[resting].max()) if resting.any() else 0.0,
+            "height_mismatch_m": float(top - ev.step_m), "max_foot_height_correction_m": float(np.abs(corr).max()),
+            "max_hand_height_correction_m": float(np.abs(hand_corr).max()),
+            "climb_yaw_rad": yaw,
+            "edge_behind_top_feet_m": float(x_hi - edge), "top_feet_heel_overhang_m": float(max(edge - x_hi, 0.0)),
+            "top_feet_outside_m": float(outside[resting].max()) if resting.any() else 0.0,
             "top_standing_frames": int(top_frames.sum()),
             "ik_mean_error_m": float(res.body_error.mean()), "ik_max_error_m": float(res.body_error.max()),
             "ik_leg_mean_error_m": float(res.body_error[:, [0, 9, 10, 11, 12, 13, 14]].mean()),
             "ik_iters": iters}
+    mocap_xy = seg[:, [_FOOT_SMPL["ankle"][0], _FOOT_SMPL["ankle"][1]], :2] - np.array([cx, cy])
     return ClimbSegment(name, source, platform.object_id, qpos, FPS, np.array([0.0, 0.0, ext[2] / 2]), planted, top_frames,
-                        res.body_error, res.limit_excess, res.at_limit, meta)
+                        res.body_error, res.limit_excess, res.at_limit, mocap_xy, meta)
 
 
 def _platform_scene(platform: SceneObject, pos: np.ndarray, sim: SimConfig) -> Scene:
@@ -454,41 +505,57 @@ def _platform_scene(platform: SceneObject, pos: np.ndarray, sim: SimConfig) -> S
     return scene
 
 
-def check_segment(seg: ClimbSegment, platform: SceneObject, sim: SimConfig | None = None) -> dict[str, float]:
-    """Kinematic playback check of ``seg`` in ``platform``'s scene (module docstring): ``max_object_penetration_m``,
-    ``max_floor_penetration_m``, ``max_joint_limit_excess_rad``, ``joint_limit_active_frac``, ``max_foot_skate_m``."""
-    sim = sim or SimConfig()
-    scene = _platform_scene(platform, seg.obj_pos, sim)
+def _penetrations(scene: Scene, qpos: np.ndarray, obj_pos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Kinematic playback of ``qpos (T, 7+A)`` in ``scene`` with its fixed object centred at ``obj_pos (3,)``: per frame
+    the deepest humanoid–object and humanoid–floor overlap ``(T,)`` each (m, ≥ 0) and the foot bodies' xy ``(T, 2, 2)``
+    [right, left]."""
     m, d = scene.model, scene.data
-    body_geoms = np.flatnonzero(~np.isin(scene.geom_class, (GC_OBJECT, GC_FLOOR)))
-    obj_geoms = np.flatnonzero(scene.geom_class == GC_OBJECT)
-    floor = np.flatnonzero(scene.geom_class == GC_FLOOR)
+    m.body_pos[scene.obj_body] = obj_pos
+    body_geoms = np.isin(scene.geom_class, (GC_OBJECT, GC_FLOOR), invert=True)
+    is_obj = scene.geom_class == GC_OBJECT
+    is_floor = scene.geom_class == GC_FLOOR
     feet = scene.body_ids[[HUMANOID_BODY_INDEX["right_foot"], HUMANOID_BODY_INDEX["left_foot"]]]
-    pen_obj = pen_floor = 0.0
-    foot_xy = np.zeros((len(seg.qpos), 2, 2))
-    for t, q in enumerate(seg.qpos):
+    n = len(qpos)
+    pen_obj, pen_floor, foot_xy = np.zeros(n), np.zeros(n), np.zeros((n, 2, 2))
+    for t, q in enumerate(qpos):
         d.qpos[:7] = q[:7]
         d.qpos[scene.joint_qpos_adr] = q[7:]
-        mujoco.mj_forward(m, d)
-        g = d.contact.geom[:d.ncon]
-        dist = d.contact.dist[:d.ncon]
-        body = np.isin(g, body_geoms).any(1)
-        on_obj = body & np.isin(g, obj_geoms).any(1)
-        on_floor = body & np.isin(g, floor).any(1)
-        if on_obj.any():
-            pen_obj = max(pen_obj, float(-dist[on_obj].min()))
-        if on_floor.any():
-            pen_floor = max(pen_floor, float(-dist[on_floor].min()))
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_collision(m, d)
         foot_xy[t] = d.xpos[feet, :2]
+        if not d.ncon:
+            continue
+        g = d.contact.geom[:d.ncon]
+        dist = -d.contact.dist[:d.ncon]
+        body = body_geoms[g].any(1)
+        on_obj = body & is_obj[g].any(1)
+        on_floor = body & is_floor[g].any(1)
+        pen_obj[t] = max(float(dist[on_obj].max()), 0.0) if on_obj.any() else 0.0
+        pen_floor[t] = max(float(dist[on_floor].max()), 0.0) if on_floor.any() else 0.0
+    return pen_obj, pen_floor, foot_xy
+
+
+def _planted_skate(xy: np.ndarray, planted: np.ndarray) -> float:
+    """Largest xy excursion (m) of ``xy (T, 2, 2)`` from its first position within each planted run of ``planted (T, 2)``."""
     skate = 0.0
     for f in range(2):
-        p = np.concatenate([[False], seg.planted[:, f], [False]])
-        starts, stops = np.flatnonzero(~p[:-1] & p[1:]), np.flatnonzero(p[:-1] & ~p[1:])
-        for a, b in zip(starts, stops):
-            skate = max(skate, float(np.linalg.norm(foot_xy[a:b, f] - foot_xy[a, f], axis=-1).max()))
-    return {"num_frames": float(len(seg.qpos)), "max_object_penetration_m": max(pen_obj, 0.0),
-            "max_floor_penetration_m": max(pen_floor, 0.0), "max_joint_limit_excess_rad": float(seg.limit_excess.max()),
-            "joint_limit_active_frac": float(seg.at_limit.mean()), "max_foot_skate_m": skate}
+        p = np.concatenate([[False], planted[:, f], [False]])
+        for a, b in zip(np.flatnonzero(~p[:-1] & p[1:]), np.flatnonzero(p[:-1] & ~p[1:])):
+            skate = max(skate, float(np.linalg.norm(xy[a:b, f] - xy[a, f], axis=-1).max()))
+    return skate
+
+
+def check_segment(seg: ClimbSegment, platform: SceneObject, sim: SimConfig | None = None) -> dict[str, float]:
+    """Kinematic playback check of ``seg`` in ``platform``'s scene (module docstring): ``max_object_penetration_m``,
+    ``max_floor_penetration_m``, ``max_joint_limit_excess_rad``, ``joint_limit_active_frac``, ``max_foot_skate_m``
+    (humanoid feet) and ``mocap_foot_skate_m`` (the same measure on the mocap ankles, for comparison)."""
+    sim = sim or SimConfig()
+    scene = _platform_scene(platform, seg.obj_pos, sim)
+    pen_obj, pen_floor, foot_xy = _penetrations(scene, seg.qpos, seg.obj_pos)
+    return {"num_frames": float(len(seg.qpos)), "max_object_penetration_m": float(pen_obj.max()),
+            "max_floor_penetration_m": float(pen_floor.max()), "max_joint_limit_excess_rad": float(seg.limit_excess.max()),
+            "joint_limit_active_frac": float(seg.at_limit.mean()), "max_foot_skate_m": _planted_skate(foot_xy, seg.planted),
+            "mocap_foot_skate_m": _planted_skate(seg.mocap_ankle_xy, seg.planted)}
 
 
 # --------------------------------------------------------------------------- reference set
@@ -516,10 +583,11 @@ class ClimbMocapReference:
     climbs found but not kept (too long a transition, or no platform within ``max_height_mismatch_m``)."""
 
     def __init__(self, objects: Sequence[SceneObject], sim: SimConfig | None = None, clips: Sequence[Any] | None = None,
-                 rule: SegmentRule = SegmentRule(), max_height_mismatch_m: float = 0.1, ik_iters: int = 6) -> None:
+                 rule: SegmentRule = SegmentRule(), max_height_mismatch_m: float = 0.1, ik_iters: int = 4) -> None:
         platforms = [o for o in objects if o.family in CLIMB_FAMILIES]
         if not platforms:
-            raise ValueError(f"climb reference needs climb objects (family {list(CLIMB_FAMILIES)}) among the objects; none were given")
+            raise ValueError(f"climb reference needs climb objects (family {list(CLIMB_FAMILIES)}) among the objects; "
+                             "none were given")
         self.sim = sim or SimConfig()
         self.rule = rule
         self.platforms = {o.object_id: o for o in platforms}
@@ -537,12 +605,14 @@ class ClimbMocapReference:
             s = leg_scale(joints)
             self.scales[rec.name] = s
             joints = joints * s
-            events, rejected = find_climbs(joints, FPS, rule)
-            self.skipped += [{"source_clip": rec.name, **r} for r in rejected]
-            for k, ev in enumerate(events):
+            for k, ev in enumerate(find_climbs(joints, FPS, rule)):
                 plat = choose_platform(platforms, ev.step_m)
                 row = {"source_clip": rec.name, "name": f"{rec.name}#{k}", "frames": [ev.start, ev.stop],
-                       "step_height_m": ev.step_m, "transition_s": ev.transition_s}
+                       "step_height_m": ev.step_m, "low_level_m": ev.low.level_m, "high_level_m": ev.high.level_m,
+                       "transition_s": ev.transition_s}
+                if ev.reason:
+                    self.skipped.append({**row, "reason": ev.reason})
+                    continue
                 if abs(plat.top_height() - ev.step_m) > max_height_mismatch_m:
                     self.skipped.append({**row, "reason": f"no platform within {max_height_mismatch_m} m of the step "
                                                           f"(closest {plat.object_id} top {plat.top_height():.3f} m)"})
@@ -602,6 +672,23 @@ class ClimbMocapReference:
                        "climb-ups, placed on the closest-height platform, DLS position IK on the humanoid MJCF"}
 
 
-__all__ = ["CLIMB_FAMILIES", "ClimbEvent", "ClimbMocapReference", "ClimbSegment", "HumanoidIK", "IKResult", "IK_TARGETS",
-           "SegmentRule", "Stance", "build_segment", "check_segment", "choose_platform", "find_climbs", "find_stances",
-           "foot_signals", "leg_scale", "load_climb_records", "support_height"]
+__all__ = [
+    "CLIMB_FAMILIES",
+    "IK_TARGETS",
+    "ClimbEvent",
+    "ClimbMocapReference",
+    "ClimbSegment",
+    "HumanoidIK",
+    "IKResult",
+    "SegmentRule",
+    "Stance",
+    "build_segment",
+    "check_segment",
+    "choose_platform",
+    "find_climbs",
+    "find_stances",
+    "foot_signals",
+    "leg_scale",
+    "load_climb_records",
+    "support_height",
+]

@@ -1,7 +1,8 @@
 """Reference motion in the simulator: humanoid15 clips → this MJCF's qpos, played back kinematically.
 
 Conversion (``record_to_qpos``): root position/quaternion copied; every 3-DoF joint's local
-quaternion becomes the three hinge angles of ``BALL_HINGE_ORDER`` (intrinsic Euler "YXZ");
+quaternion becomes the three hinge angles of ``BALL_HINGE_ORDER`` (intrinsic Euler "YXZ", of the two equivalent
+solutions the one inside the joint's limits, :func:`ball_hinge_angles`);
 1-DoF joints (elbows, and knees when ``knee_dof=1``) take the angle about local +Y. Playback runs
 ``mj_kinematics``/``mj_comPos``/``mj_comVel`` with finite-difference ``qvel`` (``mj_differentiatePos``),
 so positions/velocities and AMP features are computed exactly like the simulator's own.
@@ -50,6 +51,25 @@ def finite_difference_qvel(model: mujoco.MjModel, qpos: np.ndarray, fps: float) 
     return qvel
 
 
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def ball_hinge_angles(quat: np.ndarray, ranges: np.ndarray) -> np.ndarray:
+    """(T, 3) hinge angles (``BALL_HINGE_ORDER``: y, x, z; rad) of local rotations ``quat (T, 4)`` wxyz, choosing per
+    frame between the two equivalent Euler solutions ``(y, x, z)`` and ``(y + π, π − x, z + π)`` the one that leaves
+    the joint's ``ranges (3, 2)`` (rad) least (e.g. an arm raised above the head: scipy's branch puts the shoulder at
+    y ≈ 174° against a 60° limit, the other at y ≈ −6°)."""
+    a = Rotation.from_quat(np.asarray(quat, float)[:, [1, 2, 3, 0]]).as_euler(BALL_HINGE_ORDER.upper())
+    b = _wrap(a + np.array([np.pi, 0.0, np.pi]))
+    b[:, 1] = _wrap(np.pi - a[:, 1])
+
+    def excess(e: np.ndarray) -> np.ndarray:
+        return np.maximum(np.maximum(ranges[:, 0] - e, e - ranges[:, 1]), 0.0).sum(-1)
+
+    return np.where((excess(b) < excess(a) - 1e-9)[:, None], b, a)
+
+
 def record_to_qpos(record, sim: SimConfig | None = None) -> np.ndarray:
     """(T, 7+A) qpos of this humanoid MJCF from a ``MotionRecord`` with ``skeleton='humanoid15'``."""
     if getattr(record, "skeleton", None) != "humanoid15":
@@ -72,8 +92,7 @@ def record_to_qpos(record, sim: SimConfig | None = None) -> np.ndarray:
             out[:, col] = 2.0 * np.arctan2(q[:, 2], q[:, 0])  # angle about +Y (pure-Y quaternion)
             out[:, col] = (out[:, col] + np.pi) % (2 * np.pi) - np.pi
         else:
-            eul = Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_euler(BALL_HINGE_ORDER.upper())
-            out[:, col:col + 3] = eul
+            out[:, col:col + 3] = ball_hinge_angles(q, spec.joint_range[col - 7:col - 4])
         col += nj
     if col != out.shape[1]:
         raise RuntimeError(f"joint layout mismatch: filled {col} of {out.shape[1]} qpos entries")

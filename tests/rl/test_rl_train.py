@@ -290,3 +290,18 @@ def test_train_figures_report_the_training_episodes_success(tmp_path, reference)
     tr.close()
     assert fig["train_success_rate"] == pytest.approx(1 / 3)
     assert fig["train_rsi_object_frac"] == pytest.approx(1 / 3) and fig["train_rsi_episode_length"] == 30
+
+
+def test_references_command_writes_the_reference_set_manifest(tmp_path):
+    from typer.testing import CliRunner
+
+    from padhoi.rl.cli import app
+
+    out = tmp_path / "refs.json"
+    cfg = json.dumps({"reference_clips": ["walk", "authored:sit_down"], "rsi_clips": ["authored:sit_down"]})
+    res = CliRunner().invoke(app, ["references", "--task", "sit", "--config-json", cfg, "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    man = json.loads(out.read_text())
+    assert man["sources"] == ["authored", "deepmimic"] and man["passed"] == len(man["clips"]) == 9  # walk + 8 chairs
+    bad = CliRunner().invoke(app, ["references", "--task", "sit", "--folder", str(tmp_path / "nothing")])
+    assert bad.exit_code != 0 and "--folder" in bad.output
