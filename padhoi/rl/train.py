@@ -66,26 +66,36 @@ class Reference:
 def load_reference(sim: SimConfig, clips: Sequence[str] | None = None, rsi_clips: Sequence[str] = (),
                    rsi_clip_frac: float = 1.0, objects: Any = None, task: str = "carry",
                    rsi_held_frac: float = 0.0, rsi_put_down_frac: float = 0.0) -> Reference:
-    """Clips played back in the simulator (``padhoi.sim.reference``): DeepMimic names and
-    ``omomo_demo:<clip>`` real mocap for AMP; ``rsi_clips`` (human-object mocap) add object-aware RSI
+    """Clips played back in the simulator (``padhoi.sim.reference``): DeepMimic names,
+    ``omomo_demo:<clip>`` real mocap, ``authored:<clip>`` (``padhoi.sim.authored``, made from the objects' chairs) and
+    ``climb_demo:<clip>|all`` (climbing mocap by IK onto the objects' platforms, ``padhoi.sim.climb_reference``) for
+    AMP; ``rsi_clips`` (any but DeepMimic names) add object-aware RSI
     states (fraction ``rsi_clip_frac`` of RSI resets; of those, ``rsi_held_frac`` from held-and-lifted
     frames only and ``rsi_put_down_frac`` from the lowering phase before the clip's put-down). ``objects`` as for
     ``make_vec_env``."""
     from padhoi.sim.authored import AUTHORED_PREFIX, AuthoredReference
     from padhoi.sim.reference import InteractionReference, ReferenceMotion, load_interaction_records
 
+    CLIMB_PREFIX, OMOMO_PREFIX = "climb_demo:", "omomo_demo:"  # noqa: N806 - local constants
+
     names = list(clips) if clips else []
     authored = [c.removeprefix(AUTHORED_PREFIX) for c in names if c.startswith(AUTHORED_PREFIX)]
     authored_rsi = [c.removeprefix(AUTHORED_PREFIX) for c in rsi_clips if c.startswith(AUTHORED_PREFIX)]
-    mocap = [c for c in names if ":" in c and not c.startswith(AUTHORED_PREFIX)]
-    mocap_rsi = [c for c in rsi_clips if not c.startswith(AUTHORED_PREFIX)]
+    climb = [c for c in names if c.startswith(CLIMB_PREFIX)]
+    climb_rsi = [c for c in rsi_clips if c.startswith(CLIMB_PREFIX)]
+    mocap = [c for c in names if c.startswith(OMOMO_PREFIX)]
+    mocap_rsi = [c for c in rsi_clips if c.startswith(OMOMO_PREFIX)]
     deepmimic = [c for c in names if ":" not in c]
+    unknown = [c for c in [*names, *rsi_clips] if ":" in c and not c.startswith((AUTHORED_PREFIX, CLIMB_PREFIX, OMOMO_PREFIX))]
+    if unknown:
+        raise ValueError(f"reference clips {unknown}: use a DeepMimic name, '{OMOMO_PREFIX}<clip>', '{AUTHORED_PREFIX}<clip>' "
+                         f"or '{CLIMB_PREFIX}<clip>|all'")
     # clips None: every DeepMimic clip; only mocap/authored names: no DeepMimic clip (and no humanoid-only RSI)
     ref = ReferenceMotion.from_deepmimic(tuple(deepmimic) or None, sim=sim) if deepmimic or not names else None
     parts = [ref.amp_transitions()] if ref is not None else []
     inter = None
     objs = None
-    if mocap or rsi_clips or authored:
+    if mocap or rsi_clips or authored or climb:
         from padhoi.sim.tasks import get_task
         from padhoi.sim.vec_env import _as_scene_objects
 
@@ -100,11 +110,20 @@ def load_reference(sim: SimConfig, clips: Sequence[str] | None = None, rsi_clips
         made = AuthoredReference(objs, tuple(dict.fromkeys([*authored, *authored_rsi])), sim, rsi_clips=authored_rsi)
         parts += [np.stack([a[:-1], a[1:]], 1) for a, c in zip(made.motion._amp, made.motion.clips)
                   if c.name.removeprefix(AUTHORED_PREFIX).split("/")[0] in authored]
+    climbs = None
+    if climb or climb_rsi:  # joints-only climbing mocap turned into humanoid motion by IK (padhoi.sim.climb_reference)
+        from padhoi.sim.climb_reference import ClimbMocapReference
+
+        wanted = [c.removeprefix(CLIMB_PREFIX) for c in dict.fromkeys([*climb, *climb_rsi])]
+        climbs = ClimbMocapReference(objs, sim, clips=None if "all" in wanted else wanted)
+        if climb:
+            parts.append(climbs.amp_transitions())
     if not parts:
         raise ValueError("reference: no AMP clips (reference_clips is empty)")
     pairs = np.asarray(np.concatenate(parts, 0), np.float32)
     sample = ref.sample_state if ref is not None else None
-    sources = [x for x in ((inter if mocap_rsi else None), (made if authored_rsi else None)) if x is not None]
+    sources = [x for x in ((inter if mocap_rsi else None), (made if authored_rsi else None),
+                           (climbs if climb_rsi else None)) if x is not None]
     if sources:
         base = sample
 
@@ -119,7 +138,7 @@ def load_reference(sim: SimConfig, clips: Sequence[str] | None = None, rsi_clips
     held = (lambda rng: inter.sample_state(rng, held_only=True)) if inter is not None and mocap_rsi else None
     return Reference(pairs.reshape(len(pairs), -1), sample,
                      source=f"padhoi.sim.reference DeepMimic {deepmimic or ('all clips' if not names else [])} + mocap "
-                            f"{mocap}" + (f" + authored {authored}" if authored else "")
+                            f"{mocap}" + (f" + authored {authored}" if authored else "") + (f" + climb IK {climb}" if climb else "")
                             + f" (AMP), object-aware RSI {list(rsi_clips)} (frac {rsi_clip_frac}, held {rsi_held_frac}"
                             + (f", lowering {rsi_put_down_frac}" if rsi_put_down_frac else "") + ")",
                      sample_held_state=held)

@@ -78,12 +78,13 @@ def reference_set_manifest(reference_clips: Sequence[str] | None, rsi_clips: Seq
     deepmimic = [c for c in names if ":" not in c]
     authored = list(dict.fromkeys(c.removeprefix(AUTHORED_PREFIX) for c in [*names, *rsi_clips]
                                   if c.startswith(AUTHORED_PREFIX)))
-    mocap = list(dict.fromkeys(c for c in [*names, *rsi_clips] if ":" in c and not c.startswith(AUTHORED_PREFIX)))
+    climb = list(dict.fromkeys(c.removeprefix("climb_demo:") for c in [*names, *rsi_clips] if c.startswith("climb_demo:")))
+    mocap = list(dict.fromkeys(c for c in [*names, *rsi_clips] if c.startswith("omomo_demo:")))
     rows: list[dict[str, Any]] = []
     if deepmimic or reference_clips is None:
         ref = ReferenceMotion.from_deepmimic(tuple(deepmimic) or None, sim=sim)
         rows += [_row(pb.name, "deepmimic", pb, sim, use="amp+rsi") for pb in ref.clips]
-    objs = _as_scene_objects(objects, get_task(task)) if (mocap or authored) else None
+    objs = _as_scene_objects(objects, get_task(task)) if (mocap or authored or climb) else None
     if mocap:
         inter = InteractionReference(load_interaction_records(mocap), objs, sim)
         for c, pb in zip(inter.clips, inter.motion.clips):
@@ -91,6 +92,18 @@ def reference_set_manifest(reference_clips: Sequence[str] | None, rsi_clips: Seq
                              max_object_penetration_m=float(np.max(c.check["penetration_m"])),
                              use=("amp " if f"omomo_demo:{c.name.split('/')[-1]}" in names else "")
                              + ("rsi" if f"omomo_demo:{c.name.split('/')[-1]}" in rsi_clips else "")))
+    if climb:
+        from padhoi.sim.climb_reference import ClimbMocapReference
+
+        climbs = ClimbMocapReference(objs, sim, clips=None if "all" in climb else climb)
+        for seg, chk, pb in zip(climbs.segments, climbs.checks, climbs.motion.clips):
+            src = seg.source.split("/")[-1]
+            use = " ".join(u for u, lst in (("amp", names), ("rsi", rsi_clips))
+                           if f"climb_demo:{src}" in lst or "climb_demo:all" in lst)
+            rows.append(_row(pb.name, "mocap_ik", pb, sim, object_id=seg.object_id, use=use,
+                             **{k: v for k, v in chk.items() if k != "max_joint_limit_excess_rad"},
+                             ik_mean_error_m=float(seg.ik_error_m.mean()), ik_max_error_m=float(seg.ik_error_m.max()),
+                             step_height_m=float(seg.meta.get("step_height_m", np.nan))))
     seated = None
     if authored:
         made = AuthoredReference(objs, tuple(authored), sim)

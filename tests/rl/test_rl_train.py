@@ -305,3 +305,25 @@ def test_references_command_writes_the_reference_set_manifest(tmp_path):
     assert man["sources"] == ["authored", "deepmimic"] and man["passed"] == len(man["clips"]) == 9  # walk + 8 chairs
     bad = CliRunner().invoke(app, ["references", "--task", "sit", "--folder", str(tmp_path / "nothing")])
     assert bad.exit_code != 0 and "--folder" in bad.output
+
+
+@pytest.mark.parametrize("task,clip", [("sit", "authored:sit_down"), ("climb", "climb_demo:mocap_climb_seq_3")])
+def test_training_with_task_motion_references(tmp_path, task, clip):
+    """Authored sit clips and IK'd climbing mocap as AMP reference + object-aware RSI on fixed objects, with tracking:
+    the reference holds their transitions, resets start from their frames at their objects, and PPO+AMP steps run."""
+    from padhoi.rl.train import load_reference
+    from padhoi.sim.configuration_sim import SimConfig
+    from padhoi.sim.reference import InteractionState
+
+    sim = SimConfig(num_threads=1)
+    walk_only = load_reference(sim, ("walk",), (), 1.0, None, task)
+    ref = load_reference(sim, ("walk", clip), (clip,), 1.0, None, task)
+    assert len(ref.transitions) > len(walk_only.transitions)
+    st = ref.sample_state(np.random.default_rng(0))
+    assert isinstance(st, InteractionState) and st.reference is not None
+    cfg = _tiny_cfg(rsi_clips=(clip,), reference_clips=("walk", clip)).model_copy(update={"curriculum": (
+        CurriculumStage(name="track", until_samples=10**9, rsi_prob=1.0, tracking_weight=0.5, terminate_on_success=False),)})
+    tr = ExpertTrainer(task, cfg, tmp_path, sim=sim, reference=ref)
+    tr.train(64)
+    assert tr.samples >= 64 and tr.raw_env.sim.rsi_object.all() and tr.raw_env.sim.tracking.tracked.all()
+    tr.close()

@@ -109,3 +109,22 @@ def test_env_counts_a_strict_success_only_when_held_for_a_second(monkeypatch):
 def test_env_strict_carry_must_hold_to_the_end(monkeypatch):
     assert _env_with_condition("carry", 40, lambda t: t >= 20, monkeypatch)["strict_success"]  # released for the last 21
     assert not _env_with_condition("carry", 40, lambda t: 5 <= t < 35, monkeypatch)["strict_success"]  # picked up again
+
+
+def test_sit_facing_term_pays_turning_the_back_to_the_chair_near_it():
+    chair = fallback_objects("sit")[0]
+    centre = np.array([0.0, 0.0, chair.extents[2] / 2])
+    ctx = TaskContext(np.array([centre + chair.seat_point() + [0, 0, 0.08]]), chair.extents[None], chair.corners()[None],
+                      np.array([chair.top_height()]), seat_box=chair.seat_aabb()[None])
+    task = get_task("sit")
+    feet = [[0.4, -0.08, HUMANOID_ANKLE_HEIGHT], [0.4, 0.08, HUMANOID_ANKLE_HEIGHT]]
+    turn = np.array([0.0, 0.0, 0.0, 1.0])  # 180° about z: the pelvis faces -X (towards the chair)
+
+    def facing(pelvis, pelvis_quat=(1.0, 0, 0, 0)):
+        st = _state(pelvis, feet, centre)
+        st.body_quat[0, 0] = pelvis_quat
+        return float(task.reward_terms(st, ctx)["facing"][0])
+
+    assert facing([0.4, 0, 0.89]) == 1.0  # in front of the seat, back to the chair (looking along the chair's +X)
+    assert facing([0.4, 0, 0.89], turn) == 0.0  # facing the chair
+    assert facing([2.0, 0, 0.89]) == 0.0  # too far away to count

@@ -33,12 +33,13 @@ SIT_SUCCESS_RADIUS = 0.25  # m, pelvis to seat target (3D)
 SEAT_MARGIN_M = 0.05  # m: the pelvis may be this far outside the seat's footprint (its sphere still rests on the seat)
 SEAT_PELVIS_MAX_M = 0.25  # m: pelvis origin at most this far above the seat surface (and not below it)
 UPRIGHT_ZERO_COS = float(np.cos(np.deg2rad(60.0)))  # the seated term's upright factor is 0 from 60° of tilt
+FACING_RADIUS_M = 0.8  # m (xy, pelvis to seat target): the facing term is active this close
 
 
 class SitTask(StaticObjectTask):
     name = "sit"
     text = "A person approaches and sits on a chair."
-    reward_weights = {"pos": 0.7, "vel": 0.3, "seated": 0.0}
+    reward_weights = {"pos": 0.7, "vel": 0.3, "seated": 0.0, "facing": 0.0}
 
     def reward_terms(self, state: BatchState, ctx: TaskContext) -> dict[str, np.ndarray]:
         root = state.body_pos[:, 0]
@@ -47,7 +48,15 @@ class SitTask(StaticObjectTask):
         vel = approach_speed_reward(root[:, :2], state.body_linvel[:, 0, :2], ctx.goal[:, :2])
         upright = np.clip((torso_tilt_cos(state) - UPRIGHT_ZERO_COS) / (MAX_TORSO_TILT_COS - UPRIGHT_ZERO_COS), 0.0, 1.0)
         feet = np.clip(1.0 - (feet_height(state) - ANKLE_HEIGHT) / 0.1, 0.0, 1.0).mean(-1)
-        return {"pos": pos, "vel": vel, "seated": pos * upright * feet}
+        # facing: within FACING_RADIUS_M of the seat the pelvis heading agrees with the chair's (its +X: a seated person
+        # looks along it), i.e. the person has turned its back to the chair, as the authored sit_down clip starts
+        chair_fwd = state.obj_rotmat[:, :2, 0]
+        heading = state.body_rotmat[:, 0, :2, 0]
+        norms = np.linalg.norm(chair_fwd, axis=-1) * np.linalg.norm(heading, axis=-1)
+        cos = (chair_fwd * heading).sum(-1) / np.maximum(norms, 1e-9)
+        near = ((ctx.goal[:, :2] - root[:, :2]) ** 2).sum(-1) < FACING_RADIUS_M ** 2
+        facing = np.where(near, np.clip(cos, 0.0, 1.0), 0.0)
+        return {"pos": pos, "vel": vel, "seated": pos * upright * feet, "facing": facing}
 
     def success(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
         return ((ctx.goal - state.body_pos[:, 0]) ** 2).sum(-1) < SIT_SUCCESS_RADIUS ** 2
