@@ -327,3 +327,16 @@ def test_training_with_task_motion_references(tmp_path, task, clip):
     tr.train(64)
     assert tr.samples >= 64 and tr.raw_env.sim.rsi_object.all() and tr.raw_env.sim.tracking.tracked.all()
     tr.close()
+
+
+def test_every_shipped_training_config_validates():
+    """configs/experts/<task>_*.json: a TaskTrainConfig whose stages give valid TaskConfigs for that task."""
+    from pathlib import Path
+
+    files = sorted((Path(__file__).resolve().parents[2] / "configs" / "experts").glob("*.json"))
+    assert files
+    for f in files:
+        task = f.stem.split("_")[0]
+        cfg = TaskTrainConfig.model_validate_json(f.read_text())
+        for st in cfg.stages(task):
+            stage_task_config(task, st)  # reward_weights / scene fields checked against the task
