@@ -34,7 +34,7 @@ from padhoi.body.constants import (
 )
 from padhoi.sim.configuration_sim import SimConfig
 from padhoi.sim.humanoid import humanoid_spec
-from padhoi.sim.reference import InteractionState, ReferenceMotion
+from padhoi.sim.reference import InteractionState, ReferenceMotion, object_clip_start
 from padhoi.sim.scene import GC_FLOOR, GC_OBJECT, EpisodeLayout, Scene, SceneObject
 from padhoi.sim.tracking import TrackingClip
 
@@ -328,14 +328,9 @@ class AuthoredReference:
         return self.state_at(c, int(rng.integers(len(self.motion.clips[c].qpos))))
 
     def state_at(self, clip: int, frame: int) -> InteractionState:
-        pb, ac = self.motion.clips[clip], self.authored[clip]
-        q = pb.qpos[frame].copy()
-        xy = q[:2].copy()
-        q[:2] = 0.0
-        obj = ac.obj_pos.copy()
-        obj[:2] -= xy
-        return InteractionState(q, pb.qvel[frame].copy(), ac.object_id, obj, np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3),
-                                np.zeros(3), pb.name, frame, reference=self.tracking[clip])
+        """Clip ``clip``'s frame ``frame`` as an RSI start (``padhoi.sim.reference.object_clip_start``)."""
+        ac = self.authored[clip]
+        return object_clip_start(self.motion.clips[clip], frame, ac.object_id, ac.obj_pos, self.tracking[clip])
 
     def manifest(self) -> dict[str, Any]:
         """Reference-set manifest: per clip its object, frames, playback-check figures and ``source: authored``."""

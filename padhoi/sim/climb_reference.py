@@ -61,7 +61,7 @@ from padhoi.body.constants import (
 from padhoi.geometry.rotations import quat_rotate, yaw_quat
 from padhoi.sim.configuration_sim import SimConfig
 from padhoi.sim.humanoid import humanoid_mjcf, humanoid_spec
-from padhoi.sim.reference import InteractionState, ReferenceMotion
+from padhoi.sim.reference import InteractionState, ReferenceMotion, object_clip_start
 from padhoi.sim.scene import (
     BOX_CORNER_SIGNS,
     GC_FLOOR,
@@ -640,14 +640,8 @@ class ClimbMocapReference:
     def state_at(self, clip: int, frame: int) -> InteractionState:
         """Segment ``clip``'s frame ``frame`` as an RSI start: ``qpos``/``qvel`` with the root xy at 0, ``obj_pos`` the
         platform centre relative to it (m, clip frame), identity ``obj_quat`` (platform yaw = clip-frame yaw)."""
-        pb, seg = self.motion.clips[clip], self.segments[clip]
-        q = pb.qpos[frame].copy()
-        xy = q[:2].copy()
-        q[:2] = 0.0
-        obj = seg.obj_pos.copy()
-        obj[:2] -= xy
-        return InteractionState(q, pb.qvel[frame].copy(), seg.object_id, obj, np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3),
-                                np.zeros(3), pb.name, frame, reference=self.tracking[clip])
+        seg = self.segments[clip]
+        return object_clip_start(self.motion.clips[clip], frame, seg.object_id, seg.obj_pos, self.tracking[clip])
 
     def manifest(self) -> dict[str, Any]:
         """Reference-set manifest: per segment its source clip, frames, step height, platform, IK error and playback

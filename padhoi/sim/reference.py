@@ -513,6 +513,20 @@ class InteractionReference:
                                 c.contacts[frame].copy(), bool(c.lifted[frame]), goal, self.tracking[clip])
 
 
+def object_clip_start(pb: PlaybackFrames, frame: int, object_id: str, obj_pos: np.ndarray,
+                      reference: TrackingClip | None = None) -> InteractionState:
+    """Frame ``frame`` of a played-back clip whose (fixed) object sits at ``obj_pos (3,)`` (centre, clip frame, yaw 0)
+    as an RSI start: the humanoid root xy moved to 0 and the object with it, identity object quaternion (object yaw =
+    clip-frame yaw), zero object velocity (authored sit clips, IK'd climbing mocap)."""
+    q = pb.qpos[frame].copy()
+    xy = q[:2].copy()
+    q[:2] = 0.0
+    obj = np.asarray(obj_pos, float).copy()
+    obj[:2] -= xy
+    return InteractionState(q, pb.qvel[frame].copy(), object_id, obj, np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3),
+                            np.zeros(3), pb.name, frame, reference=reference)
+
+
 def load_interaction_records(clips: Sequence[str]) -> list:
     """``"omomo_demo:<clip>"`` names -> MotionRecords (held-out clips refused)."""
     from padhoi.motion.configuration_motion import MotionSourceConfig
@@ -532,6 +546,19 @@ def load_interaction_records(clips: Sequence[str]) -> list:
     return out
 
 
-__all__ = ["ReferenceMotion", "PlaybackFrames", "record_to_qpos", "finite_difference_qvel", "smpl22_to_humanoid15", "InteractionReference",
-           "InteractionState", "InteractionClip", "load_interaction_records", "HELD_OUT_CLIPS", "LIFTED_CLEARANCE_M",
-           "PUT_DOWN_LEAD_FRAMES"]
+__all__ = [
+    "HELD_OUT_CLIPS",
+    "InteractionClip",
+    "InteractionReference",
+    "InteractionState",
+    "LIFTED_CLEARANCE_M",
+    "PUT_DOWN_LEAD_FRAMES",
+    "PlaybackFrames",
+    "ReferenceMotion",
+    "ball_hinge_angles",
+    "finite_difference_qvel",
+    "load_interaction_records",
+    "object_clip_start",
+    "record_to_qpos",
+    "smpl22_to_humanoid15",
+]

@@ -23,21 +23,29 @@ def write_video(frames, path: str | os.PathLike, fps: float = 30.0) -> Path:
     suffix = p.suffix.lower()
     if suffix not in (".mp4", ".gif"):
         raise ValueError(f"write_video: {p} must end in .mp4 or .gif")
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp_", suffix=suffix, dir=p.parent)
-    os.close(fd)
-    try:
-        import imageio.v2 as imageio
+    import imageio.v2 as imageio
 
+    def write(tmp: str) -> None:
         if suffix == ".mp4":
             h, w = arr.shape[1:3]
-            arr = np.pad(arr, ((0, 0), (0, h % 2), (0, w % 2), (0, 0)), mode="edge")
+            padded = np.pad(arr, ((0, 0), (0, h % 2), (0, w % 2), (0, 0)), mode="edge")
             with imageio.get_writer(tmp, format="FFMPEG", mode="I", fps=fps, codec="libx264",
                                     pixelformat="yuv420p", macro_block_size=1) as wr:
-                for f in arr:
+                for f in padded:
                     wr.append_data(f)
         else:
             imageio.mimsave(tmp, list(arr), format="GIF", duration=1.0 / fps, loop=0)
+
+    return _publish(p, write)
+
+
+def _publish(p: Path, write) -> Path:
+    """Run ``write(tmp_path)`` on a temporary file beside ``p`` (same suffix), then rename it to ``p``."""
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp_", suffix=p.suffix, dir=p.parent)
+    os.close(fd)
+    try:
+        write(tmp)
         os.chmod(tmp, 0o644)
         os.replace(tmp, p)
     finally:
@@ -56,17 +64,7 @@ def write_strip(frames, path: str | os.PathLike) -> Path:
         raise ValueError(f"write_strip: {p} must end in .png")
     import imageio.v2 as imageio
 
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp_", suffix=".png", dir=p.parent)
-    os.close(fd)
-    try:
-        imageio.imwrite(tmp, np.concatenate(list(arr), axis=1))
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, p)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return p
+    return _publish(p, lambda tmp: imageio.imwrite(tmp, np.concatenate(list(arr), axis=1)))
 
 
 __all__ = ["write_strip", "write_video"]
