@@ -34,12 +34,15 @@ def train(
 
 
 def _evaluate_folder(folder: Path, task: str, episodes: int, seed: int, n_envs: int, objects: str = "",
-                     scene: str = "", held_starts: str = "", video: str = "") -> dict:
+                     scene: str = "", held_starts: str = "", video: str = "", naturalness: bool = False) -> dict:
     """Deterministic figures of the expert in ``folder``: paper ranges, or ``scene`` (TaskConfig overrides as JSON);
     ``objects`` = an objects artifact folder (default: the fallback set); ``held_starts`` = an ``omomo_demo:<clip>``
     whose held-and-lifted frames start every episode (carry), which then ends at a drop; ``video`` = an .mp4 path: the
     first strict success (else success, else the longest episode without a fall) is rendered there, with an 8-frame
-    strip ``<video>_strip.png`` beside it."""
+    strip ``<video>_strip.png`` beside it; ``naturalness``: add the held-out-reference discriminator's score
+    (``padhoi.rl.naturalness``) of the episodes' transitions."""
+    import numpy as np
+
     from padhoi.rl.amp import load_discriminator
     from padhoi.rl.evaluate import posture_figures, run_expert
     from padhoi.rl.policy import ExpertPolicy
@@ -62,10 +65,22 @@ def _evaluate_folder(folder: Path, task: str, episodes: int, seed: int, n_envs: 
         reset_fn = held_start_sampler(SimConfig(), held_starts, objects or None, task)
         overrides = {"rsi_prob": 1.0, "terminate_on_drop": True, **overrides}
     tc = default_task_config(task, **overrides)
+    seen: list = []
+
+    def style_and_keep(x):
+        seen.append(np.asarray(x, np.float32))
+        return style(x) if style is not None else np.full(len(x), np.nan)
+
     res = run_expert(policy, task, episodes, n_envs=n_envs, task_config=tc, objects=objects or None, seed=seed,
-                     style_fn=style, progress=True, reset_state_fn=reset_fn, record=True)
+                     style_fn=style_and_keep, progress=True, reset_state_fn=reset_fn, record=True)
     fig = res.figures()
     fig["posture"] = posture_figures(task, res.records)
+    if naturalness:
+        from padhoi.rl.naturalness import judge_for
+
+        judge, what = judge_for(task)
+        fig["naturalness"] = {"score": judge.score(np.concatenate(seen, 0)), "held_out_score": judge.score(judge.held_out_pairs),
+                              "held_out": what, "method": "padhoi.rl.naturalness (held-out clips vs their corruptions)"}
     if video:
         from padhoi.viz.mujoco_render import render_episode, render_frame_strip
         from padhoi.viz.video import write_video
@@ -98,6 +113,8 @@ def evaluate(
                                              "(omomo_demo:<clip>; the objects must hold its box); a drop ends it"),
     video: str = typer.Option("", help="render the best episode (strict success first) to this .mp4, with an 8-frame "
                                        "PNG strip <video>_strip.png beside it"),
+    naturalness: bool = typer.Option(False, help="add the naturalness score: a discriminator trained on the task's "
+                                                 "held-out reference clips (not the expert's own) scores the episodes"),
 ) -> None:
     """Strict success, success, falls, return and style score of an expert (deterministic; paper ranges by default)."""
     import torch
@@ -106,7 +123,7 @@ def evaluate(
     if video and not video.endswith(".mp4"):
         raise typer.BadParameter(f"--video {video!r}: give a path ending in .mp4")
     f = Path(folder) if folder else Path(checkpoint_dir) / task / "best"
-    fig = _evaluate_folder(f, task, episodes, seed, n_envs, objects, scene, held_starts, video)
+    fig = _evaluate_folder(f, task, episodes, seed, n_envs, objects, scene, held_starts, video, naturalness)
     typer.echo(json.dumps({"task": task, "folder": str(f), "objects": objects or "fallback", "scene": scene or "paper ranges",
                            "held_starts": held_starts or None, **fig}, indent=1))
 
@@ -160,6 +177,8 @@ def ship(
                                              "needs --objects) and record it in the manifest"),
     force: bool = typer.Option(False, help="ship even when the candidate's strict success does not beat the shipped "
                                            "expert's on the same evaluation (recorded in the manifest)"),
+    naturalness: bool = typer.Option(True, help="score both experts with the held-out-reference discriminator "
+                                                "(padhoi.rl.naturalness, ~30 s to fit once)"),
 ) -> None:
     """Measure the checkpoint and the shipped expert on the same fixed evaluation (paper ranges, ``--seed``,
     ``--episodes``, ``--objects``); ship (copy policy.pt/disc.pt + a manifest whose every figure this command wrote)
@@ -178,17 +197,21 @@ def ship(
     for t in task:
         src = Path(checkpoint_dir) / t / which
         n_envs = min(10, episodes)
-        fig = _evaluate_folder(src, t, episodes, seed, n_envs, objects)
+        fig = _evaluate_folder(src, t, episodes, seed, n_envs, objects, naturalness=naturalness)
         shipped = root / t
-        before = _evaluate_folder(shipped, t, episodes, seed, n_envs, objects) if (shipped / "policy.pt").exists() else None
+        before = _evaluate_folder(shipped, t, episodes, seed, n_envs, objects, naturalness=naturalness) \
+            if (shipped / "policy.pt").exists() else None
         beats = before is None or fig["strict_success_rate"] > before["strict_success_rate"]
         cmd = (f"padhoi experts ship --task {t} --checkpoint-dir {shlex.quote(checkpoint_dir)} "
                f"--which {which} --episodes {episodes} --seed {seed}" + (f" --dest {shlex.quote(dest)}" if dest else "")
                + (f" --objects {shlex.quote(objects)}" if objects else "")
-               + (f" --held-starts {shlex.quote(held_starts)}" if held_starts else "") + (" --force" if force else ""))
-        decision = {"candidate": {k: fig[k] for k in ("strict_success_rate", "success_rate", "fall_rate", "style_score")},
-                    "shipped_before": None if before is None else
-                    {k: before[k] for k in ("strict_success_rate", "success_rate", "fall_rate", "style_score")},
+               + (f" --held-starts {shlex.quote(held_starts)}" if held_starts else "") + (" --force" if force else "")
+               + ("" if naturalness else " --no-naturalness"))
+        keys = ("strict_success_rate", "success_rate", "fall_rate", "style_score")
+        def brief(f: dict) -> dict:
+            return {**{k: f[k] for k in keys}, "naturalness": (f.get("naturalness") or {}).get("score")}
+
+        decision = {"candidate": brief(fig), "shipped_before": None if before is None else brief(before),
                     "beats_shipped": beats, "forced": bool(force and not beats)}
         if not beats and not force:
             typer.echo(json.dumps({"task": t, "shipped": False, "reason": "strict_success_rate does not beat the shipped "
@@ -219,7 +242,7 @@ def ship(
             "eval_scenes": f"paper ranges (default_task_config), objects {objects or 'fallback'}, full-length episodes, "
                            "deterministic",
             "ship_decision": decision,
-            "posture": fig["posture"], "posture_reference": ref_set["seated_reference"],
+            "posture": fig["posture"], "posture_reference": ref_set["seated_reference"], "naturalness": fig.get("naturalness"),
             "reference_set": {"file": "reference_set.json", "clips": len(ref_set["clips"]), "passed": ref_set["passed"],
                               "failed": ref_set["failed_clips"], "sources": ref_set["sources"]},
             "training_eval": state.get("eval"),

@@ -189,7 +189,7 @@ def test_ship_command_writes_manifest(tmp_path, reference):
     tr = ExpertTrainer("climb", _tiny_cfg(), tmp_path / "ckpt", reference=reference)
     tr.train(64)
     tr.close()
-    ship = ["ship", "--task", "climb", "--checkpoint-dir", str(tmp_path / "ckpt")]
+    ship = ["ship", "--task", "climb", "--checkpoint-dir", str(tmp_path / "ckpt"), "--no-naturalness"]
     few = CliRunner().invoke(app, [*ship, "--dest", str(tmp_path / "assets"), "--episodes", "2"])
     assert few.exit_code != 0 and "50" in few.output and not (tmp_path / "assets").exists()  # too few for a decision
     res = CliRunner().invoke(app, [*ship, "--dest", str(tmp_path / "assets"), "--episodes", "2", "--force"])
