@@ -35,7 +35,7 @@ from padhoi.body.constants import (
 from padhoi.sim.configuration_sim import SimConfig
 from padhoi.sim.humanoid import humanoid_spec
 from padhoi.sim.reference import InteractionState, ReferenceMotion, object_clip_start
-from padhoi.sim.scene import GC_FLOOR, GC_OBJECT, EpisodeLayout, Scene, SceneObject
+from padhoi.sim.scene import GC_FLOOR, GC_OBJECT, Scene, SceneObject, fixed_object_scene
 from padhoi.sim.tracking import TrackingClip
 
 AUTHORED_PREFIX = "authored:"
@@ -224,11 +224,7 @@ AUTHORS = {"sit_down": author_sit_down, "stand_up": author_stand_up}
 
 def chair_scene(chair: SceneObject, sim: SimConfig) -> Scene:
     """A sensor-less scene with ``chair`` fixed at the authoring pose (centre (0, 0, extents_z / 2), yaw 0)."""
-    scene = Scene(sim, chair, fixed=True, sensors=False)
-    lay = EpisodeLayout(humanoid_xy=np.zeros(2), humanoid_yaw=0.0, object_pos=np.array([0.0, 0.0, chair.extents[2] / 2]),
-                        object_yaw=0.0, goal=np.zeros(3), mass_kg=chair.mass_kg, friction=chair.friction)
-    scene.reset(lay)
-    return scene
+    return fixed_object_scene(chair, sim)
 
 
 def check_clip(clip: AuthoredClip, chair: SceneObject, sim: SimConfig | None = None, hold_steps: int = 30) -> dict[str, float]:

@@ -66,9 +66,9 @@ from padhoi.sim.scene import (
     BOX_CORNER_SIGNS,
     GC_FLOOR,
     GC_OBJECT,
-    EpisodeLayout,
     Scene,
     SceneObject,
+    fixed_object_scene,
 )
 from padhoi.sim.tracking import TrackingClip
 
@@ -464,7 +464,7 @@ def build_segment(joints: np.ndarray, ev: ClimbEvent, platform: SceneObject, ik:
     # near edge: the candidate from ``edge_search_m`` behind to 0.1 m in front of the top-resting feet's rearmost point
     # with the least (deepest humanoid-platform overlap + largest heel overhang of a top-resting foot) over the segment
     # (the middle one of those within 2 mm of the least)
-    scene = _platform_scene(platform, np.array([x_hi + ext[0] / 2, cy, ext[2] / 2]), ik.sim)
+    scene = fixed_object_scene(platform, ik.sim, np.array([x_hi + ext[0] / 2, cy, ext[2] / 2]))
     cands = x_hi + np.arange(-edge_search_m, 0.1 + 1e-9, 0.02)
     overhang = np.array([max(float((e - rest_x).max()), 0.0) if rest_x.size else 0.0 for e in cands])
     pen = np.array([_penetrations(scene, qpos, np.array([e + ext[0] / 2, cy, ext[2] / 2]))[0].max() for e in cands])
@@ -495,14 +495,6 @@ def build_segment(joints: np.ndarray, ev: ClimbEvent, platform: SceneObject, ik:
     mocap_xy = seg[:, [_FOOT_SMPL["ankle"][0], _FOOT_SMPL["ankle"][1]], :2] - np.array([cx, cy])
     return ClimbSegment(name, source, platform.object_id, qpos, FPS, np.array([0.0, 0.0, ext[2] / 2]), planted, top_frames,
                         res.body_error, res.limit_excess, res.at_limit, mocap_xy, meta)
-
-
-def _platform_scene(platform: SceneObject, pos: np.ndarray, sim: SimConfig) -> Scene:
-    scene = Scene(sim, platform, fixed=True, sensors=False)
-    lay = EpisodeLayout(humanoid_xy=np.zeros(2), humanoid_yaw=0.0, object_pos=np.asarray(pos, float), object_yaw=0.0,
-                        goal=np.zeros(3), mass_kg=platform.mass_kg, friction=platform.friction)
-    scene.reset(lay)
-    return scene
 
 
 def _penetrations(scene: Scene, qpos: np.ndarray, obj_pos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -550,7 +542,7 @@ def check_segment(seg: ClimbSegment, platform: SceneObject, sim: SimConfig | Non
     ``max_floor_penetration_m``, ``max_joint_limit_excess_rad``, ``joint_limit_active_frac``, ``max_foot_skate_m``
     (humanoid feet) and ``mocap_foot_skate_m`` (the same measure on the mocap ankles, for comparison)."""
     sim = sim or SimConfig()
-    scene = _platform_scene(platform, seg.obj_pos, sim)
+    scene = fixed_object_scene(platform, sim, seg.obj_pos)
     pen_obj, pen_floor, foot_xy = _penetrations(scene, seg.qpos, seg.obj_pos)
     return {"num_frames": float(len(seg.qpos)), "max_object_penetration_m": float(pen_obj.max()),
             "max_floor_penetration_m": float(pen_floor.max()), "max_joint_limit_excess_rad": float(seg.limit_excess.max()),

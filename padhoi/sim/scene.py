@@ -20,7 +20,12 @@ from padhoi.body.constants import HUMANOID_BODY_NAMES, HUMANOID_STANDING_PELVIS_
 from padhoi.geometry.rotations import heading_angle, quat_mul, quat_rotate, quat_to_matrix, yaw_quat
 from padhoi.sim.configuration_sim import SimConfig, TaskConfig
 from padhoi.sim.humanoid import (
-    HumanoidSpec, floor_xml, humanoid_actuator_xml, humanoid_body_xml, humanoid_spec, mjcf_header,
+    HumanoidSpec,
+    floor_xml,
+    humanoid_actuator_xml,
+    humanoid_body_xml,
+    humanoid_spec,
+    mjcf_header,
 )
 
 NUM_BODIES = len(HUMANOID_BODY_NAMES)
@@ -457,6 +462,16 @@ class Scene:
     def hand_object_contacts(self) -> np.ndarray:
         """(2,) bool [left, right]: a hand geom touches an object geom in the current contact list."""
         return self.contact_flags()[:2]
+
+
+def fixed_object_scene(obj: SceneObject, sim: SimConfig, pos: np.ndarray | None = None) -> Scene:
+    """A sensor-less scene (playback checks, rendering) with ``obj`` fixed at yaw 0 with its centre at ``pos (3,)``
+    (default: resting on the floor at the origin, ``(0, 0, extents_z / 2)``), the humanoid at its default pose."""
+    scene = Scene(sim, obj, fixed=True, sensors=False)
+    centre = np.array([0.0, 0.0, obj.extents[2] / 2]) if pos is None else np.asarray(pos, float)
+    scene.reset(EpisodeLayout(humanoid_xy=np.zeros(2), humanoid_yaw=0.0, object_pos=centre, object_yaw=0.0,
+                              goal=np.zeros(3), mass_kg=obj.mass_kg, friction=obj.friction))
+    return scene
 
 
 def contact_flags(data: mujoco.MjData, geom_class: np.ndarray) -> np.ndarray:

@@ -25,8 +25,8 @@ def _object_half_extents(obj_id: str | None) -> np.ndarray | None:
 
 @app.command("motion")
 def motion(
-    spec: str = typer.Argument(..., help="'<kind>:<clip>', kind in deepmimic|omomo_demo|climb_demo|amass|omomo|authored, "
-                                         "e.g. deepmimic:walk or authored:sit_down"),
+    spec: str = typer.Argument(..., help="'<kind>:<clip>', kind in deepmimic|omomo_demo|climb_demo|amass|omomo|authored|"
+                                         "climb_ik, e.g. deepmimic:walk, authored:sit_down, climb_ik:mocap_climb_seq_3#0"),
     out: Path = typer.Option(Path("motion.mp4"), help="Output .mp4 or .gif"),
     path: str = typer.Option(None, help="Data file/folder (default: the installed demo data for the kind)"),
     max_frames: int = typer.Option(150, help="Render at most this many frames (after stride)"),
@@ -43,6 +43,9 @@ def motion(
 
     if spec.startswith("authored:"):
         _authored_motion(spec.split(":", 1)[1], out, objects, object_id, size, still)
+        return
+    if spec.startswith("climb_ik:"):
+        _climb_ik_motion(spec.split(":", 1)[1], out, objects, size, still)
         return
 
     from padhoi.motion.configuration_motion import MotionSourceConfig
@@ -67,14 +70,11 @@ def motion(
 
 
 def _authored_motion(clip: str, out: Path, objects: str, object_id: str, size: int, still: list[int]) -> None:
-    import imageio.v2 as imageio
-
     from padhoi.sim.authored import AUTHORED_CLIPS, AuthoredReference, chair_scene
     from padhoi.sim.configuration_sim import SimConfig
     from padhoi.sim.tasks import get_task
     from padhoi.sim.vec_env import _as_scene_objects
     from padhoi.viz.mujoco_render import render_qpos
-    from padhoi.viz.video import write_strip, write_video
 
     if clip not in AUTHORED_CLIPS:
         raise typer.BadParameter(f"authored:{clip}: choose one of {[f'authored:{c}' for c in AUTHORED_CLIPS]}")
@@ -89,16 +89,51 @@ def _authored_motion(clip: str, out: Path, objects: str, object_id: str, size: i
     scene = chair_scene(chairs[0], SimConfig())
     frames, _ = render_qpos(scene.model, ref.motion.clips[0].qpos, width=size, height=size, distance=2.8, azimuth=90.0,
                             elevation=-10.0)
-    write_video(frames, out, fps=ref.motion.clips[0].fps)
-    strip = write_strip([frames[i] for i in np.linspace(0, len(frames) - 1, 8).round().astype(int)],
-                        out.with_name(f"{out.stem}_strip.png"))
-    for k in still:
-        if 0 <= k < len(frames):
-            imageio.imwrite(out.with_name(f"{out.stem}_f{k:04d}.png"), frames[k])
+    strip = _write_clip(frames, out, ref.motion.clips[0].fps, still)
     chk = ref.checks[0]
     typer.echo(f"wrote {out} and {strip} ({len(frames)} frames, authored:{clip} on {chairs[0].object_id}; playback check: "
                f"penetration {chk['max_object_penetration_m'] * 100:.1f} cm, foot skate {chk['max_foot_skate_m'] * 100:.1f} cm, "
                f"joint-limit excess {chk['max_joint_limit_excess_rad']:.3f} rad)")
+
+
+def _write_clip(frames: list, out: Path, fps: float, still: list[int]) -> Path:
+    """The clip's video at ``out``, an 8-frame strip ``<out>_strip.png`` beside it and the requested stills."""
+    import imageio.v2 as imageio
+
+    from padhoi.viz.video import write_strip, write_video
+
+    write_video(frames, out, fps=fps)
+    for k in still:
+        if 0 <= k < len(frames):
+            imageio.imwrite(out.with_name(f"{out.stem}_f{k:04d}.png"), frames[k])
+    return write_strip([frames[i] for i in np.linspace(0, len(frames) - 1, 8).round().astype(int)],
+                       out.with_name(f"{out.stem}_strip.png"))
+
+
+def _climb_ik_motion(segment: str, out: Path, objects: str, size: int, still: list[int]) -> None:
+    from padhoi.sim.climb_reference import ClimbMocapReference
+    from padhoi.sim.scene import fixed_object_scene
+    from padhoi.sim.tasks import get_task
+    from padhoi.sim.vec_env import _as_scene_objects
+    from padhoi.viz.mujoco_render import render_qpos
+
+    clip = segment.split("#")[0]
+    try:
+        ref = ClimbMocapReference(_as_scene_objects(objects or None, get_task("climb")), clips=[clip])
+    except Exception as exc:  # unknown clip, no platforms, no climb found: say which
+        raise typer.BadParameter(f"climb_ik:{segment}: {exc}") from exc
+    names = [s.name.split("/")[-1] for s in ref.segments]
+    if "#" in segment and segment not in names:
+        raise typer.BadParameter(f"climb_ik:{segment}: segments of {clip} are {names}")
+    i = names.index(segment) if "#" in segment else 0
+    seg, pb = ref.segments[i], ref.motion.clips[i]
+    scene = fixed_object_scene(ref.platforms[seg.object_id], ref.sim, seg.obj_pos)
+    frames, _ = render_qpos(scene.model, pb.qpos, width=size, height=size, distance=3.2, azimuth=90.0, elevation=-10.0)
+    strip = _write_clip(frames, out, pb.fps, still)
+    chk = ref.checks[i]
+    typer.echo(f"wrote {out} and {strip} ({len(frames)} frames, {seg.name} on {seg.object_id}; IK error mean "
+               f"{seg.ik_error_m.mean() * 100:.1f} cm; playback check: platform penetration "
+               f"{chk['max_object_penetration_m'] * 100:.1f} cm, foot skate {chk['max_foot_skate_m'] * 100:.1f} cm)")
 
 
 @app.command("episode")

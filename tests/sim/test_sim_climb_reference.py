@@ -190,3 +190,19 @@ def test_one_installed_climb_clip_if_present():
     assert 0.4 < row["step_height_m"] < 0.5 and row["ik_mean_error_m"] < 0.05
     assert row["max_object_penetration_m"] < 0.03 and row["top_standing_frames"] > 0
     assert [s["name"] for s in man["skipped"]] == ["climb_demo/mocap_climb_seq_0#1"]  # the 21 s kneeling climb
+
+
+def test_viz_motion_renders_an_ik_climb_segment_on_its_platform(tmp_path):
+    from typer.testing import CliRunner
+
+    from padhoi.viz.cli import app
+    from padhoi.viz.mujoco_render import gl_backend
+
+    if gl_backend() == "matplotlib":
+        pytest.skip("no GL backend (EGL/OSMesa) on this machine")
+    out = tmp_path / "climb.mp4"
+    res = CliRunner().invoke(app, ["motion", "climb_ik:mocap_climb_seq_3#0", "--out", str(out), "--size", "64"])
+    assert res.exit_code == 0, res.output
+    assert out.stat().st_size > 0 and (tmp_path / "climb_strip.png").exists() and "IK error" in res.output
+    bad = CliRunner().invoke(app, ["motion", "climb_ik:mocap_climb_seq_3#9", "--out", str(out)])
+    assert bad.exit_code != 0 and "mocap_climb_seq_3#0" in bad.output
