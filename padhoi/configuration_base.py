@@ -6,23 +6,53 @@ Each component keeps its config in ``configuration_<component>.py`` beside its m
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, Field
+from pydantic.fields import FieldInfo
 
-# Mark a field whose value cannot change a stage's output (a cache location, a thread count):
+# Mark a field whose value cannot change a stage's output (a thread count):
 # ``Field(..., json_schema_extra=NOT_HASHED)``. It is left out of artifact keys.
 NOT_HASHED: dict[str, Any] = {"hashed": False}
+# Mark a field that says *where* files go or come from (a checkpoint, cache or shipped-weights folder),
+# not what is computed: ``location_field(...)``. It is left out of artifact keys (what matters of a
+# folder's content joins the key by ``StageSpec.external_inputs`` fingerprints).
+LOCATION: dict[str, Any] = {"location": True}
 
 
-def _key_value(value: Any) -> Any:
-    if isinstance(value, StrictConfig):
-        return value.key_dump()
-    if isinstance(value, (list, tuple)):
-        return [_key_value(v) for v in value]
+def location_field(*args: Any, **kwargs: Any) -> Any:
+    """``pydantic.Field`` (same arguments) marked ``LOCATION``."""
+    return Field(*args, json_schema_extra=dict(LOCATION), **kwargs)
+
+
+def is_unkeyed(info: FieldInfo) -> bool:
+    """True for a field marked ``NOT_HASHED`` or ``LOCATION``."""
+    extra = info.json_schema_extra
+    return isinstance(extra, dict) and (extra.get("hashed") is False or extra.get("location") is True)
+
+
+def _key_value(value: Any, dumped: Any) -> Any:
+    """The key form of a field value, given its ``model_dump(mode="json")`` form."""
     if isinstance(value, BaseModel):
-        return value.model_dump(mode="json")
-    return value
+        return key_dump(value)
+    if isinstance(value, (list, tuple)) and isinstance(dumped, list) and len(value) == len(dumped):
+        return [_key_value(v, d) for v, d in zip(value, dumped, strict=True)]
+    if isinstance(value, Mapping) and isinstance(dumped, dict) and len(value) == len(dumped):
+        return {k: _key_value(v, d) for (_, v), (k, d) in zip(value.items(), dumped.items(), strict=True)}
+    return dumped
+
+
+def key_dump(model: BaseModel) -> dict[str, Any]:
+    """JSON-able dump of any pydantic model for artifact keys: unkeyed fields (``NOT_HASHED``,
+    ``LOCATION``) are left out, at every nesting level."""
+    data = model.model_dump(mode="json")
+    fields = type(model).model_fields
+    out = {k: v for k, v in data.items() if k not in fields}  # computed fields, if any
+    for name, info in fields.items():
+        if name in data and not is_unkeyed(info):
+            out[name] = _key_value(getattr(model, name), data[name])
+    return out
 
 
 class StrictConfig(BaseModel):
@@ -31,12 +61,5 @@ class StrictConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
 
     def key_dump(self) -> dict[str, Any]:
-        """JSON-able dump for artifact keys: every field except those marked ``NOT_HASHED``."""
-        data = self.model_dump(mode="json")
-        for name, info in type(self).model_fields.items():
-            extra = info.json_schema_extra
-            if isinstance(extra, dict) and extra.get("hashed") is False:
-                data.pop(name, None)
-            elif isinstance(getattr(self, name), (StrictConfig, list, tuple)):
-                data[name] = _key_value(getattr(self, name))
-        return data
+        """JSON-able dump for artifact keys: every field except those marked ``NOT_HASHED``/``LOCATION``."""
+        return key_dump(self)

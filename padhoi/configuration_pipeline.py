@@ -6,12 +6,12 @@ from typing import Literal
 
 from pydantic import Field, field_validator
 
-from padhoi.configuration_base import StrictConfig
+from padhoi.configuration_base import StrictConfig, location_field
 
 
 class StoreConfig(StrictConfig):
-    root: str = Field(".padhoi/artifacts", description="Artifact store root: a local folder or any fsspec URL (s3://bucket/prefix).")
-    state_dir: str = Field(".padhoi/state", description="Local folder for Prefect result/key storage and run logs (never the store root).")
+    root: str = location_field(".padhoi/artifacts", description="Artifact store root: a local folder or any fsspec URL (s3://bucket/prefix).")
+    state_dir: str = location_field(".padhoi/state", description="Local folder for Prefect result/key storage and run logs (never the store root).")
     verify_deep: bool = Field(True, description="Re-hash every file (sha256) when checking a cached artifact; False checks sizes only.")
 
 

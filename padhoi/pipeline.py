@@ -21,7 +21,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, Field, ValidationError
 
 from padhoi.body.configuration_body import BodyConfig
-from padhoi.configuration_base import StrictConfig
+from padhoi.configuration_base import StrictConfig, key_dump
 from padhoi.configuration_pipeline import RunnerConfig, ScheduleConfig, StoreConfig
 from padhoi.dataset.configuration_dataset import ShardsConfig
 from padhoi.diffusion.configuration_diffusion import DiffusionConfig, EvaluateConfig
@@ -37,8 +37,8 @@ from padhoi.retarget.configuration_retarget import (
 )
 from padhoi.rl.configuration_rl import ExpertsConfig, RolloutsConfig
 from padhoi.sim.configuration_sim import SimConfig
-from padhoi.stage import StageContext, StageSpec
-from storage import ArtifactRef, ArtifactStore, artifact_key, code_version
+from padhoi.stage import StageContext, StageSpec, stage_code_version
+from storage import ArtifactRef, ArtifactStore, artifact_key
 from storage.hashing import file_fingerprint
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
@@ -225,8 +225,8 @@ def stage_order(stages: Mapping[str, StageSpec], targets: Iterable[str] | None =
 
 # --------------------------------------------------------------------------- runner
 def _key_dump(section: BaseModel) -> dict[str, Any]:
-    """What of a config section enters artifact keys (fields marked NOT_HASHED stay out)."""
-    return section.key_dump() if isinstance(section, StrictConfig) else section.model_dump(mode="json")
+    """What of a config section enters artifact keys (fields marked NOT_HASHED or LOCATION stay out)."""
+    return key_dump(section)
 
 
 @dataclass
@@ -278,7 +278,7 @@ class Pipeline:
         if spec.external_inputs is not None:
             # by content (file name + fingerprint), not location: the same files installed elsewhere give the same key
             cfg_json["external"] = sorted(f"{Path(p).name}:{file_fingerprint(p)}" for p in spec.external_inputs(section))
-        cv = code_version(spec.code_modules)
+        cv = stage_code_version(spec)  # import closure of the stage's code (padhoi.stage.stage_code_closure)
         ups = {u: upstream[u] for u in spec.upstream}
         key = artifact_key(name, spec.schema_version, cfg_json, {u: r.key for u, r in ups.items()}, cv)
         return StagePlan(spec, key, cfg_json, cv, ups)

@@ -7,12 +7,15 @@ artifacts (read-only) and an empty output folder, and publishes what the stage w
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import inspect
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from pydantic import BaseModel
+
+from storage.hashing import ModuleSource, closure_version, import_closure, package_modules
 
 
 def _no_progress(fraction: float, message: str = "") -> None:
@@ -42,22 +45,27 @@ ExternalInputsFn = Callable[[BaseModel], list[Path]]
 class StageSpec:
     """Static description of a stage.
 
-    ``code_modules`` are dotted module or package names whose source files form the stage's code
-    version (a package covers every ``.py`` below it), so editing a helper invalidates the cache.
-    A stage may be *partitioned* (see ``num_parts``/``run_part``) so the flow can fan it out.
-    ``shared_sections`` names root-config sections other than its own that the stage reads (e.g.
-    the ``body`` model choice or the ``sim`` physics settings); they are part of the key and arrive
-    in ``StageContext.shared``. ``run`` returns JSON-serialisable figures (counts, quality) that go
-    into the manifest.
+    The stage's *code version* (part of its key) is the import closure of the modules that define
+    ``run`` (and ``run_part``/``num_parts``/``external_inputs``): every ``padhoi``/``storage`` module
+    they import, at top level or inside functions, with parent packages and ``__init__`` re-exports,
+    minus ``FRONT_END_MODULES`` (see ``stage_code_closure``). Editing any helper the stage really
+    reaches recomputes it; editing a CLI does not. ``code_modules`` is an optional *extra*: dotted
+    modules or packages (a package = every module below it) the imports cannot show, e.g. code loaded
+    from a computed name; their own imports are followed too. Files outside Python go through
+    ``external_inputs`` instead. A stage may be *partitioned* (see ``num_parts``/``run_part``) so the
+    flow can fan it out. ``shared_sections`` names root-config sections other than its own that the
+    stage reads (e.g. the ``body`` model choice or the ``sim`` physics settings); they are part of the
+    key and arrive in ``StageContext.shared``. ``run`` returns JSON-serialisable figures (counts,
+    quality) that go into the manifest.
     """
 
     name: str
     schema_version: int
     config_section: str
     upstream: tuple[str, ...]
-    code_modules: tuple[str, ...]
     run: StageFn
     description: str = ""
+    code_modules: tuple[str, ...] = ()  # extra code the import closure cannot see (dynamic imports)
     shared_sections: tuple[str, ...] = ()  # other root-config sections this stage reads (hashed into its key)
     # Partitioned stages (fan-out): ``num_parts(ctx)`` independent parts, each written by exactly one
     # ``run_part(ctx, i)`` call into its own files under ``ctx.out_dir`` (one writer per shard); the
@@ -68,3 +76,49 @@ class StageSpec:
     # Files the stage reads from outside the store (user meshes, mocap files, installed package data):
     # their content fingerprints join the key, so replacing a file recomputes the stage.
     external_inputs: ExternalInputsFn | None = None
+
+
+# --------------------------------------------------------------------------- code versions
+# Top-level packages whose modules make up a stage's code (``flows`` is orchestration: no results).
+CODE_PACKAGES: tuple[str, ...] = ("padhoi", "storage")
+# Front-end modules that cannot change a stage's results, left out of every code version and not
+# followed (fnmatch patterns on dotted names): command-line wiring (any ``cli`` module) and the
+# visual checks of ``padhoi.viz``. Caveat: rollouts/retarget_eval write preview videos through
+# ``padhoi.viz``; no stage reads them, and a renderer edit does not re-render cached previews.
+FRONT_END_MODULES: tuple[str, ...] = ("*.cli", "*.cli.*", "padhoi.viz", "padhoi.viz.*")
+
+
+def _defining_files(spec: StageSpec) -> dict[str, Path | None]:
+    """Module name -> source file (None if unknown) of each function the stage declares."""
+    out: dict[str, Path | None] = {}
+    for fn in (spec.run, spec.run_part, spec.num_parts, spec.external_inputs):
+        if fn is None:
+            continue
+        fn = inspect.unwrap(getattr(fn, "func", fn))  # functools.partial, decorators
+        module = getattr(fn, "__module__", None)
+        try:
+            file = inspect.getsourcefile(fn)
+        except TypeError:  # a builtin or a callable instance
+            file = None
+        if module:
+            out.setdefault(module, Path(file) if file else None)
+    return out
+
+
+def stage_root_modules(spec: StageSpec) -> tuple[str, ...]:
+    """Modules the closure starts from: those defining the stage's functions, plus ``code_modules``."""
+    extra = {m for name in spec.code_modules for m in package_modules(name)}
+    return tuple(sorted(set(_defining_files(spec)) | extra))
+
+
+def stage_code_closure(spec: StageSpec, source_overrides: Mapping[str, str | bytes] | None = None
+                       ) -> dict[str, ModuleSource]:
+    """The modules whose source forms ``spec``'s code version (``source_overrides``: module -> source
+    standing in for its file, to see what an edit would do)."""
+    files = {m: f for m, f in _defining_files(spec).items() if f is not None}
+    return import_closure(stage_root_modules(spec), CODE_PACKAGES, FRONT_END_MODULES, source_overrides, files)
+
+
+def stage_code_version(spec: StageSpec, source_overrides: Mapping[str, str | bytes] | None = None) -> str:
+    """16-hex hash of the stage's import closure (module names + source digests)."""
+    return closure_version(stage_code_closure(spec, source_overrides))

@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from padhoi.configuration_base import NOT_HASHED, StrictConfig
+from padhoi.configuration_base import StrictConfig, location_field
 from padhoi.paths import cache_root
 
 
@@ -53,10 +53,9 @@ class BodyConfig(StrictConfig):
         description="Arm angle below horizontal (degrees) of the rest pose that identity local rotations mean; "
         "0 = SMPL T-pose.",
     )
-    cache_dir: str = Field(
+    cache_dir: str = location_field(
         default_factory=default_anny_cache_dir,
         description="Folder for the anny build cache (~0.8 GB); exported as ANNY_CACHE_DIR before anny builds.",
-        json_schema_extra=NOT_HASHED,
     )
     dtype: Literal["float32", "float64"] = Field("float32", description="Torch dtype of the model buffers.")
 

@@ -74,7 +74,6 @@ SHARDS_STAGE = StageSpec(
     schema_version=1,
     config_section="shards",
     upstream=("motions", "refine", "objects"),
-    code_modules=("padhoi.dataset", "storage.episodic", "storage.tables", "storage.urls", "padhoi.geometry.rotations"),
     run=run_shards,
     description="Zarr v3 episode store + Parquet manifest + splits + normalisation stats (real ∪ sim).",
     shared_sections=("body",),

@@ -10,7 +10,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from padhoi.configuration_base import StrictConfig
+from padhoi.configuration_base import StrictConfig, location_field
 from padhoi.text.configuration_text import TextEncoderConfig
 
 
@@ -55,7 +55,7 @@ class TrainConfig(StrictConfig):
     num_workers: int = Field(0, ge=0, description="DataLoader workers (spawned).")
     checkpoint_every: int = Field(1000, ge=1, description="Optimiser steps between resumable checkpoints.")
     log_every: int = Field(50, ge=1, description="Optimiser steps between loss log points.")
-    checkpoint_dir: str | None = Field(
+    checkpoint_dir: str | None = location_field(
         None, description="Folder for resumable checkpoints (outside the artifact, survives a killed run); None = <out>/checkpoints."
     )
     overlap_condition_prob: float = Field(

@@ -101,15 +101,12 @@ def run_evaluate(ctx: StageContext) -> dict[str, Any]:
 
 DIFFUSION_STAGE = StageSpec(
     name="diffusion", schema_version=1, config_section="diffusion", upstream=("shards",),
-    code_modules=("padhoi.diffusion", "padhoi.text", "padhoi.dataset.features", "padhoi.dataset.loader"),
     run=run_diffusion,
     description="CHOIS-style text+BPS+waypoint conditioned HOI diffusion (EMA weights, normaliser, loss curve).",
 )
 
 EVALUATE_STAGE = StageSpec(
     name="evaluate", schema_version=1, config_section="evaluate", upstream=("diffusion", "shards", "objects"),
-    code_modules=("padhoi.diffusion", "padhoi.metrics", "padhoi.dataset.loader", "padhoi.dataset.features",
-                  "padhoi.objects.library", "padhoi.objects.sdf", "padhoi.body", "padhoi.motion.loaders"),
     run=run_evaluate, shared_sections=("body",),
     description="CHOIS metric table (seen / unseen held-out windows, one fixed-seed sample per window).",
 )

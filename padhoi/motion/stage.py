@@ -90,7 +90,6 @@ MOTIONS_STAGE = StageSpec(
     schema_version=1,
     config_section="motions",
     upstream=(),
-    code_modules=("padhoi.motion", "padhoi.body", "padhoi.geometry.rotations"),
     run=run_motions,
     description="Motion sources (DeepMimic, OMOMO, AMASS, demo clips) -> 30 fps Z-up MotionRecords + index",
     shared_sections=("body",),

@@ -52,7 +52,6 @@ OBJECTS_STAGE = StageSpec(
     schema_version=1,
     config_section="objects",
     upstream=(),
-    code_modules=("padhoi.objects",),
     run=run_objects_stage,
     description="procedural boxes/tables/chairs/platforms + real meshes: meshes, box primitives, SDF, BPS",
     external_inputs=object_input_files,  # type: ignore[arg-type]

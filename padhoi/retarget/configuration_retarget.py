@@ -9,7 +9,7 @@ from typing import Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from padhoi.configuration_base import StrictConfig
+from padhoi.configuration_base import StrictConfig, location_field
 
 
 class BodyShapeConfig(StrictConfig):
@@ -95,7 +95,7 @@ class RetargeterTrainConfig(StrictConfig):
     )
     seed: int = Field(0, description="seed of model init and batch sampling")
     num_threads: int = Field(1, ge=1, description="torch CPU threads")
-    checkpoint_dir: str | None = Field(
+    checkpoint_dir: str | None = location_field(
         None, description="persistent folder for resumable checkpoints (a second run continues); None = <out_dir>/checkpoints only"
     )
     use_shipped: bool = Field(
@@ -106,7 +106,7 @@ class RetargeterTrainConfig(StrictConfig):
             "The shipped files' contents join the artifact key"
         ),
     )
-    shipped_dir: str | None = Field(None, description="folder of the shipped retargeter; None = padhoi/assets/retargeter")
+    shipped_dir: str | None = location_field(None, description="folder of the shipped retargeter; None = padhoi/assets/retargeter")
 
     @field_validator("lr_milestones")
     @classmethod

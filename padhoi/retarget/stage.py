@@ -25,8 +25,6 @@ import torch
 
 from padhoi.stage import StageContext, StageSpec
 
-CODE = ("padhoi.retarget", "padhoi.body", "padhoi.geometry")
-
 
 def _body(ctx: StageContext):
     from padhoi.body.configuration_body import BodyConfig
@@ -266,7 +264,7 @@ def run_retarget_eval(ctx: StageContext) -> dict[str, Any]:
 
 
 def _spec(name, section, upstream, run, shared, description) -> StageSpec:
-    return StageSpec(name=name, schema_version=1, config_section=section, upstream=upstream, code_modules=CODE, run=run,
+    return StageSpec(name=name, schema_version=1, config_section=section, upstream=upstream, run=run,
                      description=description, shared_sections=shared)
 
 

@@ -10,7 +10,7 @@ from typing import Any, Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from padhoi.configuration_base import StrictConfig
+from padhoi.configuration_base import StrictConfig, location_field
 
 Task = Literal["carry", "sit", "climb"]
 TASKS: tuple[str, ...] = ("carry", "sit", "climb")
@@ -208,8 +208,8 @@ class ExpertsConfig(StrictConfig):
     eval_episodes: int = Field(8, ge=1, description="episodes per task for the stage's evaluation figures")
     device: Literal["cpu", "cuda", "auto"] = Field("cpu", description="torch device for policy and discriminator")
     torch_threads: int = Field(1, ge=1, description="torch intra-op threads (2-core machine: 1)")
-    checkpoint_dir: str = Field(".padhoi/training", description="resumable checkpoints, one folder per task")
-    shipped_dir: str | None = Field(None, description="folder of shipped experts; None = padhoi/assets/experts")
+    checkpoint_dir: str = location_field(".padhoi/training", description="resumable checkpoints, one folder per task")
+    shipped_dir: str | None = location_field(None, description="folder of shipped experts; None = padhoi/assets/experts")
     seed: int = Field(0, ge=0, description="training / evaluation seed")
 
     @field_validator("tasks")

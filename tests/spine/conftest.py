@@ -61,10 +61,10 @@ def toy_stages(tmp_path, monkeypatch):
         return {"parts": len(ctx.part_figures), "total": total}
 
     stages = {
-        "a": StageSpec("a", 1, "schedule", (), ("toy_helper",), run_a),
-        "b": StageSpec("b", 1, "store", ("a",), ("toy_helper",), run_b),
-        "c": StageSpec("c", 1, "runner", (), ("toy_helper",), run_c),
-        "p": StageSpec("p", 1, "runner", ("c",), ("toy_helper",), run_p, num_parts=parts_n, run_part=run_part),
+        "a": StageSpec("a", 1, "schedule", (), run_a, code_modules=("toy_helper",)),
+        "b": StageSpec("b", 1, "store", ("a",), run_b, code_modules=("toy_helper",)),
+        "c": StageSpec("c", 1, "runner", (), run_c, code_modules=("toy_helper",)),
+        "p": StageSpec("p", 1, "runner", ("c",), run_p, num_parts=parts_n, run_part=run_part, code_modules=("toy_helper",)),
     }
     monkeypatch.setattr(pl, "_builtin_stages", lambda: stages)
     return {"stages": stages, "calls": calls, "helper_dir": helper_dir}
