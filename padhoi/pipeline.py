@@ -26,8 +26,8 @@ from padhoi.configuration_pipeline import RunnerConfig, ScheduleConfig, StoreCon
 from padhoi.dataset.configuration_dataset import ShardsConfig
 from padhoi.diffusion.configuration_diffusion import DiffusionConfig, EvaluateConfig
 from padhoi.motion.configuration_motion import MotionsConfig
-from padhoi.paths import cache_root
 from padhoi.objects.configuration_objects import ObjectsConfig
+from padhoi.paths import cache_root
 from padhoi.retarget.configuration_retarget import (
     BodyShapeConfig,
     RefineConfig,
