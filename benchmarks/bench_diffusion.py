@@ -29,7 +29,7 @@ from padhoi.diffusion.sampling import HOISampler, Normalizer
 from padhoi.diffusion.schedule import CosineSchedule
 from padhoi.diffusion.train import diffusion_loss
 
-# model sizes and training micro-batch of the profiles (configs/smoke.toml, DESIGN.md §7)
+# model sizes and training micro-batch of the profiles (configs/smoke.toml, docs/paper.md#denoiser)
 SIZES = {
     "smoke": (dict(d_model=64, num_layers=2, num_heads=2, head_dim=32, ff_dim=128, bps_hidden=64, bps_dim=32, dropout=0.0), 8),
     "paper": (dict(), 32),

@@ -1,6 +1,6 @@
 """Config of the ``shards`` stage: store geometry, which episodes go in, splits and real/sim mixing.
 
-Frames are kinematic frames at ``fps`` (30 by default, DESIGN.md §4); lengths are in frames.
+Frames are kinematic frames at ``fps`` (30 by default, docs/conventions.md#frames-and-units); lengths are in frames.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The per-frame HOI diffusion feature (216 + 4) and window canonicalisation (DESIGN.md §7).
+"""The per-frame HOI diffusion feature (216 + 4) and window canonicalisation (docs/paper.md#per-frame-feature).
 
 Layout of one frame (``FEATURE_DIM = 216``, ``FEATURE_DIM_WITH_CONTACTS = 220``)::
 
@@ -193,7 +193,7 @@ def canonicalize_window(features: Array) -> tuple[Array, Array]:
 
 def condition_mask(window: int, length: int, dim: int = FEATURE_DIM,
                    waypoint_frames: tuple[int, ...] = WAYPOINT_FRAMES) -> np.ndarray:
-    """Which feature entries are given as conditions, ``(window, dim)`` bool (DESIGN.md §7).
+    """Which feature entries are given as conditions, ``(window, dim)`` bool (docs/paper.md#conditioning).
 
     Frame 0: the full object state and human pose (dims 0:216; contacts are never given).
     Last valid frame ``length - 1``: object xyz. ``waypoint_frames`` earlier than the last valid

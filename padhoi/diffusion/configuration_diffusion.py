@@ -1,6 +1,6 @@
 """Configs of the HOI diffusion component: denoiser sizes, schedule, training, sampling, evaluation.
 
-Defaults are the paper/CHOIS values (DESIGN.md §7); the ``smoke`` profile shrinks the model and the
+Defaults are the paper/CHOIS values (docs/paper.md#diffusion); the ``smoke`` profile shrinks the model and the
 step counts. Recommended overrides are listed in ``PROFILE_RECOMMENDATIONS``.
 """
 

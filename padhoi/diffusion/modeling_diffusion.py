@@ -1,4 +1,4 @@
-"""CHOIS-style geometry-aware HOI denoiser (DESIGN.md §7).
+"""CHOIS-style geometry-aware HOI denoiser (docs/paper.md#denoiser).
 
 Per frame the input token is ``[x_t (D), condition values (D, zero where unknown), condition mask
 (D), BPS feature (bps_dim)]`` → Linear → ``d_model``, plus a sinusoidal frame position. One extra

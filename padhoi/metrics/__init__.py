@@ -1,4 +1,4 @@
-"""CHOIS metric suite (DESIGN.md §8): contact, penetration, motion accuracy, condition matching.
+"""CHOIS metric suite (docs/paper.md#metrics): contact, penetration, motion accuracy, condition matching.
 
 Units: distances in centimetres (inputs in metres, world frame), ratios in [0, 1], O_obj unitless.
 """

@@ -1,4 +1,4 @@
-"""Contact metrics (CHOIS definitions, DESIGN.md §8).
+"""Contact metrics (CHOIS definitions, docs/paper.md#contact-metrics).
 
 A hand is *in contact* when its hand joint (SMPL indices 22/23) lies within ``threshold`` (0.05 m)
 of the object surface, i.e. its signed distance φ < threshold — points inside the object

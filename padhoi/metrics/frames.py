@@ -2,7 +2,8 @@
 
 The object pose ``(t, R)`` maps object-frame points to world: ``p_world = R @ p_obj + t``.
 Its inverse, used for every SDF query here, is ``p_obj = Rᵀ (p_world − t)`` (CHOIS's released
-code multiplies by R instead of Rᵀ; that is wrong for any non-symmetric rotation, see DESIGN.md §8).
+code multiplies by R instead of Rᵀ; that is wrong for any non-symmetric rotation,
+see docs/paper.md#object-frame-transform).
 """
 
 from __future__ import annotations

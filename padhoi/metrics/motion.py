@@ -1,4 +1,4 @@
-"""Motion-accuracy and condition-matching metrics (CHOIS definitions, DESIGN.md §8).
+"""Motion-accuracy and condition-matching metrics (CHOIS definitions, docs/paper.md#motion-accuracy-and-condition-matching).
 
 All distances are returned in **centimetres**; inputs are world-frame metres. Every function
 validates shapes and names the offending argument.

@@ -1,6 +1,6 @@
 """Penetration metrics: hand–object (P_hand) and body–floor.
 
-P_hand (DESIGN.md §8): mean over hand vertices and frames of ``max(−φ, 0)`` where φ is the object
+P_hand (docs/paper.md#hand-penetration): mean over hand vertices and frames of ``max(−φ, 0)`` where φ is the object
 SDF at the vertex mapped into the object frame with ``Rᵀ (v − t)``. Reported in **centimetres**
 (the paper's 0.19 / 0.02 are cm: a mean over all hand vertices, most of which do not penetrate).
 """

@@ -30,8 +30,8 @@ fingers. Object ``omomo_largebox``; its pose is moved from the mesh origin to th
 spine1<-Spine, spine3<-Spine1, spine2 = their midpoint (approximation), collars<-Left/RightShoulder,
 shoulders<-Left/RightArm, hands 22/23<-Left/RightHandMiddle1.
 
-**OMOMO joblib** (``*_diffusion_manip_seq_joints24.p``, DESIGN.md §6): SMPL-X native-frame axis-
-angles -> canonical via ``smpl_params_to_canonical``; pelvis = ``trans - trans2joint``; object pose
+**OMOMO joblib** (``*_diffusion_manip_seq_joints24.p``, docs/conventions.md#omomo-joblib-format):
+SMPL-X native-frame axis-angles -> canonical via ``smpl_params_to_canonical``; pelvis = ``trans - trans2joint``; object pose
 as given (OMOMO mesh frame, ``meta['obj_frame']='omomo_mesh'``; moved to the AABB centre when
 ``captured_objects/<obj>_cleaned_simplified.obj`` is found next to the file); ``obj_scale`` in meta.
 
@@ -260,7 +260,7 @@ _OMOMO_KEYS = ("seq_name", "trans", "root_orient", "pose_body", "betas", "trans2
 
 
 def omomo_record_from_dict(seq: dict, where: str = "<omomo>", mesh_dir: Path | None = None) -> MotionRecord:
-    """One OMOMO sequence dict (DESIGN.md §6) -> smpl22 record (30 fps, Z-up)."""
+    """One OMOMO sequence dict (docs/conventions.md#omomo-joblib-format) -> smpl22 record (30 fps, Z-up)."""
     from padhoi.body.smplx_backend import smpl_params_to_canonical
 
     missing = [k for k in _OMOMO_KEYS if k not in seq]

@@ -1,4 +1,4 @@
-"""Basis point set (BPS) object features (CHOIS / DESIGN.md section 7).
+"""Basis point set (BPS) object features (CHOIS, docs/paper.md#object-bps).
 
 A fixed basis of points uniform in a ball (seeded); an object's feature is, for every basis point,
 ``nearest surface sample - basis point`` with the object centred on its centroid -> ``(1024, 3)``

@@ -1,4 +1,4 @@
-"""Configs of the retargeting component (DESIGN.md §7): shape fit, coarse retargeter, Mapping+IK,
+"""Configs of the retargeting component (docs/paper.md#retargeting): shape fit, coarse retargeter, Mapping+IK,
 contact-aware refinement and the quality evaluation. Defaults are the paper's numbers; profiles
 (`smoke`, `default`, `paper`) override iteration counts and sizes only.
 """
@@ -25,7 +25,7 @@ class BodyShapeConfig(StrictConfig):
 
 
 class CoarseModelConfig(StrictConfig):
-    """AvatarPoser-style coarse retargeter (DESIGN.md §7): window → Linear → Transformer encoder → 6D heads."""
+    """AvatarPoser-style coarse retargeter (docs/paper.md#coarse-retargeter): window → Linear → Transformer encoder → 6D heads."""
 
     window: int = Field(40, ge=4, description="input window length (frames at 30 fps)")
     input_dim: int = Field(270, description="humanoid features per frame (15 bodies × 18)")
@@ -134,7 +134,7 @@ class IKConfig(StrictConfig):
 
 
 class RefineConfig(StrictConfig):
-    """Contact-aware refinement (DESIGN.md §7). Every default is the paper's; see padhoi.retarget.refine."""
+    """Contact-aware refinement (docs/paper.md#contact-aware-refinement). Every default is the paper's; see padhoi.retarget.refine."""
 
     strict_tau: float = Field(0.02, gt=0, description="strict-contact band (m): E_close pulls the hand until its nearest vertex is within this of the surface")
     close_tau: float = Field(0.12, gt=0, description="close gate (m): contact frames whose initial hand distance exceeds this get no contact terms")
@@ -145,7 +145,8 @@ class RefineConfig(StrictConfig):
         "hand_joint",
         description=(
             "point whose φ E_close pulls into the strict band. 'hand_joint' (default, deviation from a literal reading of "
-            "DESIGN.md §7): the SMPL hand joint 22/23, the point §8's contact rule reads. 'nearest_vertex': the nearest hand "
+            "docs/paper.md#contact-aware-refinement): the SMPL hand joint 22/23, the point the contact rule reads "
+            "(docs/paper.md#contact-metrics). 'nearest_vertex': the nearest hand "
             "vertex; with the anny hand (relaxed fingers curl ~6 cm below the hand joint) a fingertip within 2 cm leaves the "
             "joint outside the 0.05 m contact rule, so refinement could not raise recall (issue 6)"
         ),
@@ -157,7 +158,8 @@ class RefineConfig(StrictConfig):
             "hand-thickness band of E_close with close_point='hand_joint' (m): the joint's target grows with the hand's depth "
             "below it, target = min(strict_tau + φ_joint − φ_nearest, close_joint_max) (depth detached), so the pull stops once "
             "the nearest hand vertex is within strict_tau (fingers not pushed in) but never before the joint is within "
-            "close_joint_max (keep it under §8's 0.05 m contact rule). None = the fixed band strict_tau for the joint"
+            "close_joint_max (keep it under the 0.05 m contact rule, docs/paper.md#contact-metrics). "
+            "None = the fixed band strict_tau for the joint"
         ),
     )
     palm_wrist_only: bool = Field(
@@ -199,7 +201,7 @@ class RefineConfig(StrictConfig):
 
 
 class RetargetEvalConfig(StrictConfig):
-    """Quality table of Mapping+IK / Coarse / Coarse+Refine (DESIGN.md §8). Root section `retarget_eval`."""
+    """Quality table of Mapping+IK / Coarse / Coarse+Refine (docs/paper.md#metrics). Root section `retarget_eval`."""
 
     contact_threshold: float = Field(0.05, gt=0, description="hand joint within this distance of the surface = contact (m)")
     max_episodes: int | None = Field(8, ge=1, description="episodes evaluated (None = all)")

@@ -1,6 +1,6 @@
 """Retargeting quality table (the paper's Table 3): Mapping+IK vs Coarse vs Coarse+Refine.
 
-Metrics (DESIGN.md §8, through ``padhoi.metrics``): C_prec, C_rec, C_F1, C_% (hand joint within
+Metrics (docs/paper.md#metrics, through ``padhoi.metrics``): C_prec, C_rec, C_F1, C_% (hand joint within
 0.05 m of the surface; reference = simulator contact indicators for rollouts, or the same rule on
 the ground-truth joints for held-out real motion), P_hand (cm, mean over hand vertices and frames
 of max(−φ, 0)) and MPJPE (cm, root-relative, 24 joints) against paired ground truth when it exists.

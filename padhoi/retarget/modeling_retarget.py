@@ -1,4 +1,4 @@
-"""Coarse retargeter (AvatarPoser-style, DESIGN.md §7): 15-body humanoid features → SMPL-22 rotations.
+"""Coarse retargeter (AvatarPoser-style, docs/paper.md#coarse-retargeter): 15-body humanoid features → SMPL-22 rotations.
 
 Input: windows ``(B, W=40, 270)`` of humanoid features (normalised with the training mean/std).
 ``Linear 270→256`` (+ learned positional embedding, see ``CoarseModelConfig.positional_encoding``)
@@ -85,7 +85,7 @@ def retarget_loss(
     config: RetargeterTrainConfig,
     target_joints: torch.Tensor | None = None,
 ) -> dict[str, torch.Tensor]:
-    """Weighted L1 loss of DESIGN.md §7.
+    """Weighted L1 loss of docs/paper.md#coarse-retargeter.
 
     ``root6d (B,K,6)``, ``pose6d (B,K,21,6)`` predictions; ``target_root (B,K,3,3)`` world root
     rotations, ``target_local (B,K,21,3,3)``; FK with ``betas (num_betas,)``, pelvis at the origin.

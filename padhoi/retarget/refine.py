@@ -1,4 +1,4 @@
-"""Contact-aware refinement (DESIGN.md §7): arm offsets that put the hands on the object without penetration.
+"""Contact-aware refinement (docs/paper.md#contact-aware-refinement): arm offsets that put the hands on the object without penetration.
 
 The object pose is frozen. The unknowns are axis-angle offsets Δθ ``(T, 8, 3)`` on the L/R collar,
 shoulder, elbow and wrist (SMPL joints 13, 14, 16, 17, 18, 19, 20, 21), applied on the right:
@@ -21,12 +21,12 @@ Terms (each a mean over its active (t, h) entries, 0 when none is active):
   detached): snaps the palm vertices that are already near the surface onto it. [contact]
 * ``E_close`` = relu(φ(p) − τ_strict)²: pulls a hand that is within τ_close but not within τ_strict
   until p is within τ_strict. p = the hand joint 22/23 (``close_point="hand_joint"``, default: the
-  point §8's 0.05 m contact rule reads) or the nearest hand vertex (``"nearest_vertex"``, the
+  point the 0.05 m contact rule of docs/paper.md#contact-metrics reads) or the nearest hand vertex (``"nearest_vertex"``, the
   literal reading; with anny's curled fingers it leaves the hand joint ~6 cm off). [contact]
   With ``close_joint_max`` set (hand-thickness band, ``close_point="hand_joint"``) the joint's band is
   b = min(τ_strict + (φ_joint − φ_nearest)⁻, close_joint_max): the pull stops once the nearest hand vertex is
   within τ_strict, so a hand whose fingers reach below the joint is not pushed into the object, but never
-  before the joint is within close_joint_max (under §8's 0.05 m rule).
+  before the joint is within close_joint_max (under the 0.05 m rule of docs/paper.md#contact-metrics).
 * ``E_slip``  = ‖p_{t+1} − p_t‖² of the hand joint (22/23) in the object frame, for pairs with
   contact at t and t+1: no sliding over the surface during a grasp.
 * ``E_palm``  = 1 − ⟨n_palm, −∇φ̂⟩: n_palm = palm-vertex centroid minus hand-vertex centroid with

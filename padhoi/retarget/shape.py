@@ -1,4 +1,4 @@
-"""Shape alignment (DESIGN.md §7): fit body shape β so the kinematic body has the physics humanoid's
+"""Shape alignment (docs/paper.md#shape-alignment): fit body shape β so the kinematic body has the physics humanoid's
 bone lengths (upper/lower arms, thighs, shins; left and right) and pelvis height.
 
 Bones are measured between the SMPL joints that ``HUMANOID_TO_SMPL`` pairs with each humanoid body

@@ -9,7 +9,7 @@ BCE loss + ``grad_penalty/2 · E_ref‖∇_x logit‖²`` + a small L2 on the ou
 The style reward is the paper's ``r_S = -log(1 - D) = softplus(logit)``, clipped to
 ``[0, style_reward_clip]`` (unbounded otherwise when D is confident). ``objective="lsgan"`` is AMP's
 least-squares form (targets ±1, ``r_S = max(0, 1 - 0.25 (d - 1)^2)``, bounded in [0, 1]) for
-comparison. We default to BCE because PAD-HOI and DESIGN.md §7 state r_S = −log(1 − D); with the
+comparison. We default to BCE because PAD-HOI (docs/paper.md#expert-reward) states r_S = −log(1 − D); with the
 gradient penalty and the clip it trained as stably as LSGAN in our short runs.
 
 Integration with SB3 (no fork): :class:`AMPRewardCallback`, a ``BaseCallback``. It records per-step

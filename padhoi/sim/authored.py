@@ -2,7 +2,7 @@
 
 No installable mocap shows a person sitting down, so the sit reference is *authored* (and labelled so in every
 manifest): keyframes in the chair's object frame (origin = AABB centre on the floor at ``z = extents_z / 2``,
-yaw 0, the chair faces +X, DESIGN/ARCHITECTURE conventions), interpolated, with both feet planted by planar
+yaw 0, the chair faces +X, docs/conventions.md#frames-and-units), interpolated, with both feet planted by planar
 two-link leg IK at every frame.
 
 ``sit_down``: standing 0.40 m in front of the seat, facing +X (back to the chair) -> hips back and down, trunk

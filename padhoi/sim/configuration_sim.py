@@ -79,7 +79,7 @@ class SimConfig(StrictConfig):
 
 
 class TaskConfig(StrictConfig):
-    """Scene randomisation and episode rules of one task (defaults: the paper, DESIGN.md §7).
+    """Scene randomisation and episode rules of one task (defaults: the paper, docs/paper.md#randomisation).
 
     Use :func:`default_task_config` for each task's paper values.
     """

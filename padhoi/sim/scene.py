@@ -502,7 +502,7 @@ def clear_of_footprint(xy: np.ndarray, half_xy: np.ndarray, yaw: float, clearanc
 
 
 def sample_layout(task: TaskConfig, obj: SceneObject, rng: np.random.Generator) -> EpisodeLayout:
-    """Paper randomisation (DESIGN.md §7): humanoid ``start_distance`` from the object centre (at least
+    """Paper randomisation (docs/paper.md#randomisation): humanoid ``start_distance`` from the object centre (at least
     ``start_clearance`` outside its footprint), carry goal ``goal_distance`` around the box's start;
     mass × U(mass_scale), friction ~ U(friction_range)."""
     obj_yaw = float(rng.uniform(-np.pi, np.pi))

@@ -1,6 +1,6 @@
 """DeepMimic-style tracking reward against the human-object clip an episode started from (object-aware RSI).
 
-A convergence lever for small sample budgets (DESIGN.md §7): mixed into the goal reward as a curriculum,
+A convergence lever for small sample budgets (docs/paper.md#convergence-levers): mixed into the goal reward as a curriculum,
 ``r_G = (1 − w) r_task + w r_track`` (``TaskConfig.tracking_weight``), for episodes whose start state came from an
 ``InteractionClip`` frame k. At control frame t of the episode the reference is clip frame ``min(k + t, T − 1)``
 (clip fps = control rate; after the clip's end its last frame is held), moved rigidly like the start state was:

@@ -1,7 +1,7 @@
 """Issue 6: refinement must put hands on the surface on contact frames (raising contact recall), not push them off.
 
 Pins the two causes found on the held-out OMOMO clip: (1) E_close measured at the nearest hand vertex lets
-curled fingers satisfy the strict band while the hand joint (what §8's 0.05 m rule reads) stays off;
+curled fingers satisfy the strict band while the hand joint (what the 0.05 m rule of docs/paper.md#contact-metrics reads) stays off;
 (2) E_palm, O(1) against O(cm²) distance terms, swung whole arms to turn the palm.
 """
 
@@ -46,7 +46,7 @@ def test_hand_5cm_off_box_lands_on_surface_without_penetrating(tiny_body):
     assert np.all(phi_joint < 0.02 + 0.01), phi_joint
     assert np.all(phi_hand.min(1) > -0.01), phi_hand.min(1)  # no penetration beyond 1 cm
     assert float(np.maximum(-phi_hand, 0).mean()) < 1e-3
-    assert np.all(phi_joint < 0.05)  # counted as contact by the §8 rule on every frame
+    assert np.all(phi_joint < 0.05)  # counted as contact by the 0.05 m rule on every frame
 
 
 def test_close_reads_the_hand_joint(tiny_body):

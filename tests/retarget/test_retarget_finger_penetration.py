@@ -1,6 +1,6 @@
 """Issue 6 follow-up: a hand whose fingers reach below the hand joint must not be pushed into the object.
 
-E_close with ``close_point="hand_joint"`` pulls the joint (what §8's 0.05 m rule reads) into the strict band;
+E_close with ``close_point="hand_joint"`` pulls the joint (what the 0.05 m rule of docs/paper.md#contact-metrics reads) into the strict band;
 with fingers curled 3.5 cm below the joint that drives them ~1.5 cm into the box. The hand-thickness band
 (``close_joint_max``) stops the pull once the nearest hand vertex touches, but not before the joint is in band.
 """
@@ -53,7 +53,7 @@ def test_scene_fingers_are_the_nearest_points(curled_body):
 
 def test_thickness_band_keeps_fingers_out_and_joint_in_contact(curled_body):
     phi_joint, phi_hand = _refine(curled_body, close_joint_max=0.045)
-    assert np.all(phi_joint < 0.05), phi_joint  # the §8 rule counts every frame as contact
+    assert np.all(phi_joint < 0.05), phi_joint  # the 0.05 m rule counts every frame as contact
     assert np.all(phi_hand.min(1) > -0.005), phi_hand.min(1)  # no vertex deeper than 5 mm
 
 

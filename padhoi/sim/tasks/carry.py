@@ -1,6 +1,6 @@
 """carry: walk to the box, grip it by two opposite side faces, lift it, carry it to the goal, put it down.
 
-TokenHSI-style staged reward (DESIGN.md §7), every term in [0, 1], weights sum to 1. A stage's terms
+TokenHSI-style staged reward (docs/paper.md#task-rewards), every term in [0, 1], weights sum to 1. A stage's terms
 saturate at 1 once a later stage is reached, so progress never lowers the reward:
 
 * walk (pelvis → box): ``exp(-0.5 d²)`` and the approach-speed term; 1 within 0.5 m or once lifted.
