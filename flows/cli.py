@@ -35,10 +35,12 @@ SUBCOMMANDS: tuple[tuple[str, str], ...] = (
     ("padhoi.objects.cli", "objects"),
     ("padhoi.viz.cli", "viz"),
     ("padhoi.dataset.cli", "dataset"),
-    ("padhoi.retarget.cli", "eval"),
+    ("padhoi.retarget.cli", "retarget"),
     ("padhoi.rl.cli", "experts"),
     ("padhoi.diffusion.cli", "+"),
 )
+# Former mount names, still accepted (hidden from the help) with a one-line deprecation note: old name -> mount name.
+DEPRECATED_MOUNTS: dict[str, str] = {"eval": "retarget"}
 
 
 def _fail(msg: str, code: int = 2) -> None:
@@ -270,6 +272,13 @@ def show_config(config: ConfigOpt = "smoke", set_: SetOpt = None) -> None:
     console.print_json(cfg.model_dump_json())
 
 
+def _deprecation_note(old: str, new: str):
+    def note() -> None:
+        typer.echo(f"note: 'padhoi {old}' is deprecated; use 'padhoi {new}'", err=True)
+
+    return note
+
+
 def _mount_subcommands() -> None:
     for module, mount in SUBCOMMANDS:
         sub = importlib.import_module(module).app
@@ -278,6 +287,9 @@ def _mount_subcommands() -> None:
                 app.registered_commands.append(cmd)
         else:
             app.add_typer(sub, name=mount)
+            for old in (o for o, new in DEPRECATED_MOUNTS.items() if new == mount):
+                app.add_typer(sub, name=old, hidden=True, callback=_deprecation_note(old, mount),
+                              help=f"Deprecated alias of 'padhoi {mount}'.")
 
 
 _mount_subcommands()

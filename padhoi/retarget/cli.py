@@ -1,4 +1,5 @@
-"""CLI of the retargeting component (mounted by the lead as ``padhoi eval retarget``).
+"""CLI of the retargeting component (mounted by the lead as ``padhoi retarget``: ``padhoi retarget retarget|ship``;
+the former mount ``padhoi eval`` is a deprecated alias).
 
 ``python -m typer padhoi.retarget.cli run retarget --motions DIR --retargeter DIR --body-shape DIR --objects DIR --out DIR``
 """

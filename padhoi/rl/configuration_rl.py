@@ -11,9 +11,24 @@ from typing import Any, Literal
 from pydantic import Field, field_validator, model_validator
 
 from padhoi.configuration_base import StrictConfig, location_field
+from padhoi.motion.clip_ref import DEEPMIMIC, OMOMO_DEMO, ClipRef
 
 Task = Literal["carry", "sit", "climb"]
 TASKS: tuple[str, ...] = ("carry", "sit", "climb")
+
+
+def _clip_ref(text: str) -> ClipRef | None:
+    """``text`` parsed as a clip reference, None when it is not one (``load_reference`` refuses it at training time)."""
+    try:
+        return ClipRef.parse(text)
+    except ValueError:
+        return None
+
+
+def _held_out(text: str, held_out: tuple[str, ...]) -> bool:
+    """Whether the clip reference ``text`` names an evaluation clip (``padhoi.sim.reference.HELD_OUT_CLIPS``)."""
+    ref = _clip_ref(text)
+    return ref is not None and ref.kind != DEEPMIMIC and ref.clip in held_out
 
 
 class CurriculumStage(StrictConfig):
@@ -186,7 +201,7 @@ class TaskTrainConfig(StrictConfig):
     def _no_held_out(cls, v: tuple[str, ...] | None) -> tuple[str, ...] | None:
         from padhoi.sim.reference import HELD_OUT_CLIPS
 
-        bad = [c for c in v or () if c.partition(":")[2] in HELD_OUT_CLIPS]
+        bad = [c for c in v or () if _held_out(c, HELD_OUT_CLIPS)]
         if bad:
             raise ValueError(f"clips {bad} are held out for evaluation; do not train on them")
         return v
@@ -258,11 +273,12 @@ class RolloutsConfig(StrictConfig):
         for task, clip in self.held_starts.items():
             if task != "carry":
                 raise ValueError(f"rollouts.held_starts.{task}: only carry moves its object; remove it")
-            if not clip.startswith("omomo_demo:") or clip == "omomo_demo:":
+            ref = _clip_ref(clip)
+            if ref is None or ref.kind != OMOMO_DEMO:
                 raise ValueError(f"rollouts.held_starts.carry = {clip!r}: use 'omomo_demo:<clip>'")
             from padhoi.sim.reference import HELD_OUT_CLIPS
 
-            if clip.partition(":")[2] in HELD_OUT_CLIPS:  # D_phys trains the diffusion model: keep evaluation clips out
+            if _held_out(clip, HELD_OUT_CLIPS):  # D_phys trains the diffusion model: keep evaluation clips out
                 raise ValueError(f"rollouts.held_starts.carry = {clip!r} is held out for evaluation; pick a training clip")
         for task in self.scenes:
             try:

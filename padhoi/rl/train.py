@@ -73,23 +73,19 @@ def load_reference(sim: SimConfig, clips: Sequence[str] | None = None, rsi_clips
     states (fraction ``rsi_clip_frac`` of RSI resets; of those, ``rsi_held_frac`` from held-and-lifted
     frames only and ``rsi_put_down_frac`` from the lowering phase before the clip's put-down). ``objects`` as for
     ``make_vec_env``."""
-    from padhoi.sim.authored import AUTHORED_PREFIX, AuthoredReference
+    from padhoi.motion.clip_ref import AUTHORED, CLIMB_DEMO, DEEPMIMIC, OMOMO_DEMO, ClipRef
+    from padhoi.sim.authored import AuthoredReference
     from padhoi.sim.reference import InteractionReference, ReferenceMotion, load_interaction_records
 
-    CLIMB_PREFIX, OMOMO_PREFIX = "climb_demo:", "omomo_demo:"  # noqa: N806 - local constants
-
-    names = list(clips) if clips else []
-    authored = [c.removeprefix(AUTHORED_PREFIX) for c in names if c.startswith(AUTHORED_PREFIX)]
-    authored_rsi = [c.removeprefix(AUTHORED_PREFIX) for c in rsi_clips if c.startswith(AUTHORED_PREFIX)]
-    climb = [c for c in names if c.startswith(CLIMB_PREFIX)]
-    climb_rsi = [c for c in rsi_clips if c.startswith(CLIMB_PREFIX)]
-    mocap = [c for c in names if c.startswith(OMOMO_PREFIX)]
-    mocap_rsi = [c for c in rsi_clips if c.startswith(OMOMO_PREFIX)]
-    deepmimic = [c for c in names if ":" not in c]
-    unknown = [c for c in [*names, *rsi_clips] if ":" in c and not c.startswith((AUTHORED_PREFIX, CLIMB_PREFIX, OMOMO_PREFIX))]
-    if unknown:
-        raise ValueError(f"reference clips {unknown}: use a DeepMimic name, '{OMOMO_PREFIX}<clip>', '{AUTHORED_PREFIX}<clip>' "
-                         f"or '{CLIMB_PREFIX}<clip>|all'")
+    names = [ClipRef.parse(c) for c in clips] if clips else []  # a ValueError names a malformed or unknown-kind clip
+    rsi = [ClipRef.parse(c) for c in rsi_clips]
+    authored = [r.clip for r in names if r.kind == AUTHORED]
+    authored_rsi = [r.clip for r in rsi if r.kind == AUTHORED]
+    climb = [r for r in names if r.kind == CLIMB_DEMO]
+    climb_rsi = [r for r in rsi if r.kind == CLIMB_DEMO]
+    mocap = [r for r in names if r.kind == OMOMO_DEMO]
+    mocap_rsi = [r for r in rsi if r.kind == OMOMO_DEMO]
+    deepmimic = [r.clip for r in names if r.kind == DEEPMIMIC]
     # clips None: every DeepMimic clip; only mocap/authored names: no DeepMimic clip (and no humanoid-only RSI)
     ref = ReferenceMotion.from_deepmimic(tuple(deepmimic) or None, sim=sim) if deepmimic or not names else None
     parts = [ref.amp_transitions()] if ref is not None else []
@@ -101,21 +97,21 @@ def load_reference(sim: SimConfig, clips: Sequence[str] | None = None, rsi_clips
 
         objs = _as_scene_objects(objects, get_task(task))
     if mocap or mocap_rsi:
-        recs = {r.name: r for r in load_interaction_records(list(dict.fromkeys([*mocap, *mocap_rsi])))}
+        recs = {r.name: r for r in load_interaction_records([str(r) for r in dict.fromkeys([*mocap, *mocap_rsi])])}
         inter = InteractionReference(list(recs.values()), objs, sim)
-        amp_names = {f"omomo_demo/{c.partition(':')[2]}" for c in mocap}
-        parts += [np.stack([a[:-1], a[1:]], 1) for a, c in zip(inter.motion._amp, inter.motion.clips) if c.name in amp_names]
+        parts += [np.stack([a[:-1], a[1:]], 1) for a, c in zip(inter.motion._amp, inter.motion.clips)
+                  if ClipRef.from_record(c.name) in mocap]
     made = None
     if authored or authored_rsi:  # task motion authored from the objects' geometry (padhoi.sim.authored)
         made = AuthoredReference(objs, tuple(dict.fromkeys([*authored, *authored_rsi])), sim, rsi_clips=authored_rsi)
         parts += [np.stack([a[:-1], a[1:]], 1) for a, c in zip(made.motion._amp, made.motion.clips)
-                  if c.name.removeprefix(AUTHORED_PREFIX).split("/")[0] in authored]
+                  if ClipRef.from_record(c.name).clip in authored]
     climbs = None
     if climb or climb_rsi:  # joints-only climbing mocap turned into humanoid motion by IK (padhoi.sim.climb_reference)
         from padhoi.sim.climb_reference import ClimbMocapReference
 
-        wanted = [c.removeprefix(CLIMB_PREFIX) for c in dict.fromkeys([*climb, *climb_rsi])]
-        climbs = ClimbMocapReference(objs, sim, clips=None if "all" in wanted else wanted)
+        wanted = list(dict.fromkeys([*climb, *climb_rsi]))
+        climbs = ClimbMocapReference(objs, sim, clips=None if any(r.is_all for r in wanted) else [r.clip for r in wanted])
         if climb:
             parts.append(climbs.amp_transitions())
     if not parts:
@@ -138,7 +134,8 @@ def load_reference(sim: SimConfig, clips: Sequence[str] | None = None, rsi_clips
     held = (lambda rng: inter.sample_state(rng, held_only=True)) if inter is not None and mocap_rsi else None
     return Reference(pairs.reshape(len(pairs), -1), sample,
                      source=f"padhoi.sim.reference DeepMimic {deepmimic or ('all clips' if not names else [])} + mocap "
-                            f"{mocap}" + (f" + authored {authored}" if authored else "") + (f" + climb IK {climb}" if climb else "")
+                            f"{[str(r) for r in mocap]}" + (f" + authored {authored}" if authored else "")
+                            + (f" + climb IK {[str(r) for r in climb]}" if climb else "")
                             + f" (AMP), object-aware RSI {list(rsi_clips)} (frac {rsi_clip_frac}, held {rsi_held_frac}"
                             + (f", lowering {rsi_put_down_frac}" if rsi_put_down_frac else "") + ")",
                      sample_held_state=held)

@@ -32,13 +32,14 @@ from padhoi.body.constants import (
     HUMANOID_OFFSETS,
     HUMANOID_STANDING_PELVIS_HEIGHT,
 )
+from padhoi.motion.clip_ref import AUTHORED, ClipRef
 from padhoi.sim.configuration_sim import SimConfig
-from padhoi.sim.humanoid import humanoid_spec
+from padhoi.sim.mjcf import humanoid_spec
 from padhoi.sim.reference import InteractionState, ReferenceMotion, object_clip_start
 from padhoi.sim.scene import GC_FLOOR, GC_OBJECT, Scene, SceneObject, fixed_object_scene
 from padhoi.sim.tracking import TrackingClip
 
-AUTHORED_PREFIX = "authored:"
+AUTHORED_PREFIX = f"{AUTHORED}:"  # clip references 'authored:<clip>' (padhoi.motion.clip_ref)
 AUTHORED_CLIPS: tuple[str, ...] = ("sit_down", "stand_up")
 THIGH_M = float(-HUMANOID_OFFSETS[HUMANOID_BODY_INDEX["right_shin"]][2])  # hip -> knee, m
 SHIN_M = float(-HUMANOID_OFFSETS[HUMANOID_BODY_INDEX["right_foot"]][2])  # knee -> ankle, m
@@ -305,7 +306,7 @@ class AuthoredReference:
         self.authored: list[AuthoredClip] = [AUTHORS[c](o, self.sim) for o in chairs for c in clips]
         self.checks = [check_clip(c, next(o for o in chairs if o.object_id == c.object_id), self.sim) for c in self.authored]
         self.motion = ReferenceMotion.from_qpos(
-            [(f"{AUTHORED_PREFIX}{c.name}/{c.object_id}", c.qpos, c.fps) for c in self.authored], self.sim)
+            [(f"{ClipRef(AUTHORED, c.name)}/{c.object_id}", c.qpos, c.fps) for c in self.authored], self.sim)
         frames = self.motion.clips
         self.tracking = [TrackingClip(pb.name, pb.qpos[:, 7:].copy(), pb.qvel[:, 6:].copy(), pb.body_pos,
                                       np.broadcast_to(c.obj_pos, (len(pb.qpos), 3)).copy())

@@ -59,8 +59,9 @@ from padhoi.body.constants import (
     SMPL_JOINT_INDEX,
 )
 from padhoi.geometry.rotations import quat_rotate, yaw_quat
+from padhoi.motion.clip_ref import CLIMB_DEMO, clip_of_kind
 from padhoi.sim.configuration_sim import SimConfig
-from padhoi.sim.humanoid import humanoid_mjcf, humanoid_spec
+from padhoi.sim.mjcf import humanoid_mjcf, humanoid_spec
 from padhoi.sim.reference import InteractionState, ReferenceMotion, object_clip_start
 from padhoi.sim.scene import (
     BOX_CORNER_SIGNS,
@@ -552,15 +553,15 @@ def check_segment(seg: ClimbSegment, platform: SceneObject, sim: SimConfig | Non
 
 # --------------------------------------------------------------------------- reference set
 def load_climb_records(clips: Sequence[Any] | None = None) -> list:
-    """``MotionRecord``s of ``clips``: records pass through, names (``climb_demo/<clip>`` or ``<clip>``) load from the
-    installed ``climb_demo`` source; None: every installed clip."""
+    """``MotionRecord``s of ``clips``: records pass through, names (``climb_demo:<clip>``, ``climb_demo/<clip>`` or
+    ``<clip>``, ``padhoi.motion.clip_ref.clip_of_kind``) load from the installed ``climb_demo`` source; None: every
+    installed clip."""
     from padhoi.motion.configuration_motion import MotionSourceConfig
     from padhoi.motion.loaders import load_source
 
     if clips is not None and all(not isinstance(c, str) for c in clips):
         return list(clips)
-    names = None if clips is None else [str(c).removeprefix("climb_demo/").removeprefix("climb_demo:") for c in clips
-                                        if isinstance(c, str)]
+    names = None if clips is None else [clip_of_kind(c, CLIMB_DEMO) for c in clips if isinstance(c, str)]
     recs = load_source(MotionSourceConfig(name="climb_demo", kind="climb_demo", clips=tuple(names) if names else None))
     return recs + ([c for c in clips if not isinstance(c, str)] if clips is not None else [])
 

@@ -18,8 +18,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from padhoi.body.constants import HUMANOID_BODY_NAMES
+from padhoi.motion.clip_ref import OMOMO_DEMO, ClipRef, clip_stem
 from padhoi.sim.configuration_sim import SimConfig
-from padhoi.sim.humanoid import BALL_HINGE_ORDER, humanoid_mjcf, humanoid_spec
+from padhoi.sim.mjcf import BALL_HINGE_ORDER, humanoid_mjcf, humanoid_spec
 from padhoi.sim.observations import amp_features
 from padhoi.sim.tracking import TrackingClip
 
@@ -325,7 +326,7 @@ class InteractionReference:
         self.motion = ReferenceMotion([smpl22_to_humanoid15(r) if r.skeleton == "smpl22" else r for r in records], self.sim)
         self.clips: list[InteractionClip] = []
         for rec, pb in zip(records, self.motion.clips):
-            if rec.name.split(":")[-1].split("/")[-1] in HELD_OUT_CLIPS:
+            if clip_stem(rec.name) in HELD_OUT_CLIPS:
                 raise ValueError(f"clip {rec.name!r} is held out for evaluation; do not train on it")
             if rec.obj_id not in by_id or rec.obj_trans is None or rec.obj_rot is None:
                 raise ValueError(f"clip {rec.name!r}: object {rec.obj_id!r} is not among the given objects {sorted(by_id)}")
@@ -534,12 +535,15 @@ def load_interaction_records(clips: Sequence[str]) -> list:
 
     by_kind: dict[str, list[str]] = {}
     for name in clips:
-        kind, _, clip = name.partition(":")
-        if kind != "omomo_demo" or not clip:
+        try:
+            ref = ClipRef.parse(name)
+        except ValueError:
+            ref = None
+        if ref is None or ref.kind != OMOMO_DEMO:
             raise ValueError(f"interaction clip {name!r}: use 'omomo_demo:<clip>'")
-        if clip in HELD_OUT_CLIPS:
+        if ref.clip in HELD_OUT_CLIPS:
             raise ValueError(f"interaction clip {name!r} is held out for evaluation; do not train on it")
-        by_kind.setdefault(kind, []).append(clip)
+        by_kind.setdefault(ref.kind, []).append(ref.clip)
     out = []
     for kind, names in by_kind.items():
         out += load_source(MotionSourceConfig(name=kind, kind=kind, clips=tuple(names)))

@@ -48,7 +48,7 @@ def _floor_penetration(pb: PlaybackFrames, sim: SimConfig) -> float:
 
 
 def _limit_excess(qpos: np.ndarray, sim: SimConfig) -> float:
-    from padhoi.sim.humanoid import humanoid_spec
+    from padhoi.sim.mjcf import humanoid_spec
 
     r = humanoid_spec(sim).joint_range
     return float(np.maximum(np.maximum(r[:, 0] - qpos[:, 7:], qpos[:, 7:] - r[:, 1]), 0.0).max())
@@ -68,18 +68,20 @@ def reference_set_manifest(reference_clips: Sequence[str] | None, rsi_clips: Seq
     """Rows of every clip of a ``TaskTrainConfig``'s ``reference_clips`` (None = all DeepMimic clips) and ``rsi_clips``
     (module docstring), ``objects`` as for ``make_vec_env``; plus ``seated_reference`` (sit: the authored clips'
     seated-hold posture, averaged) when authored sit clips are in the set."""
-    from padhoi.sim.authored import AUTHORED_PREFIX, AuthoredReference
+    from padhoi.motion.clip_ref import AUTHORED, CLIMB_DEMO, DEEPMIMIC, OMOMO_DEMO, ClipRef
+    from padhoi.sim.authored import AuthoredReference
     from padhoi.sim.reference import InteractionReference, ReferenceMotion, load_interaction_records
     from padhoi.sim.tasks import get_task
     from padhoi.sim.vec_env import _as_scene_objects
 
     sim = sim or SimConfig()
     names = list(reference_clips) if reference_clips is not None else []
-    deepmimic = [c for c in names if ":" not in c]
-    authored = list(dict.fromkeys(c.removeprefix(AUTHORED_PREFIX) for c in [*names, *rsi_clips]
-                                  if c.startswith(AUTHORED_PREFIX)))
-    climb = list(dict.fromkeys(c.removeprefix("climb_demo:") for c in [*names, *rsi_clips] if c.startswith("climb_demo:")))
-    mocap = list(dict.fromkeys(c for c in [*names, *rsi_clips] if c.startswith("omomo_demo:")))
+    amp, rsi = {ClipRef.parse(c) for c in names}, {ClipRef.parse(c) for c in rsi_clips}
+    every = list(dict.fromkeys(ClipRef.parse(c) for c in [*names, *rsi_clips]))
+    deepmimic = [r.clip for r in map(ClipRef.parse, names) if r.kind == DEEPMIMIC]
+    authored = [r.clip for r in every if r.kind == AUTHORED]
+    climb = [r for r in every if r.kind == CLIMB_DEMO]
+    mocap = [str(r) for r in every if r.kind == OMOMO_DEMO]
     rows: list[dict[str, Any]] = []
     if deepmimic or reference_clips is None:
         ref = ReferenceMotion.from_deepmimic(tuple(deepmimic) or None, sim=sim)
@@ -90,16 +92,16 @@ def reference_set_manifest(reference_clips: Sequence[str] | None, rsi_clips: Seq
         for c, pb in zip(inter.clips, inter.motion.clips):
             rows.append(_row(pb.name, "omomo_demo", pb, sim, object_id=c.object_id, valid_frac=float(c.valid.mean()),
                              max_object_penetration_m=float(np.max(c.check["penetration_m"])),
-                             use=("amp " if f"omomo_demo:{c.name.split('/')[-1]}" in names else "")
-                             + ("rsi" if f"omomo_demo:{c.name.split('/')[-1]}" in rsi_clips else "")))
+                             use=("amp " if ClipRef.from_record(c.name) in amp else "")
+                             + ("rsi" if ClipRef.from_record(c.name) in rsi else "")))
     if climb:
         from padhoi.sim.climb_reference import ClimbMocapReference
 
-        climbs = ClimbMocapReference(objs, sim, clips=None if "all" in climb else climb)
+        climbs = ClimbMocapReference(objs, sim, clips=None if any(r.is_all for r in climb) else [r.clip for r in climb])
         for seg, chk, pb in zip(climbs.segments, climbs.checks, climbs.motion.clips):
-            src = seg.source.split("/")[-1]
-            use = " ".join(u for u, lst in (("amp", names), ("rsi", rsi_clips))
-                           if f"climb_demo:{src}" in lst or "climb_demo:all" in lst)
+            src = ClipRef.from_record(seg.source)
+            use = " ".join(u for u, refs in (("amp", amp), ("rsi", rsi))
+                           if src in refs or any(r.is_all for r in refs))
             rows.append(_row(pb.name, "mocap_ik", pb, sim, object_id=seg.object_id, use=use,
                              **{k: v for k, v in chk.items() if k != "max_joint_limit_excess_rad"},
                              ik_mean_error_m=float(seg.ik_error_m.mean()), ik_max_error_m=float(seg.ik_error_m.max()),
@@ -109,7 +111,7 @@ def reference_set_manifest(reference_clips: Sequence[str] | None, rsi_clips: Seq
         made = AuthoredReference(objs, tuple(authored), sim)
         seat_rows = []
         for c, chk, pb in zip(made.authored, made.checks, made.motion.clips):
-            use = " ".join(u for u, lst in (("amp", names), ("rsi", rsi_clips)) if f"{AUTHORED_PREFIX}{c.name}" in lst)
+            use = " ".join(u for u, refs in (("amp", amp), ("rsi", rsi)) if ClipRef(AUTHORED, c.name) in refs)
             row = _row(pb.name, "authored", pb, sim, object_id=c.object_id, use=use, **chk)
             if c.seated_from >= 0:
                 row["seated_posture"] = posture_summary(pb.body_pos, pb.body_quat, pb.fps,

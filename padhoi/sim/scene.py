@@ -19,7 +19,7 @@ import numpy as np
 from padhoi.body.constants import HUMANOID_BODY_NAMES, HUMANOID_STANDING_PELVIS_HEIGHT
 from padhoi.geometry.rotations import heading_angle, quat_mul, quat_rotate, quat_to_matrix, yaw_quat
 from padhoi.sim.configuration_sim import SimConfig, TaskConfig
-from padhoi.sim.humanoid import (
+from padhoi.sim.mjcf import (
     HumanoidSpec,
     floor_xml,
     humanoid_actuator_xml,

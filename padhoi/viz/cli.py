@@ -111,6 +111,7 @@ def _write_clip(frames: list, out: Path, fps: float, still: list[int]) -> Path:
 
 
 def _climb_ik_motion(segment: str, out: Path, objects: str, size: int, still: list[int]) -> None:
+    from padhoi.motion.clip_ref import split_record_name
     from padhoi.sim.climb_reference import ClimbMocapReference
     from padhoi.sim.scene import fixed_object_scene
     from padhoi.sim.tasks import get_task
@@ -122,7 +123,7 @@ def _climb_ik_motion(segment: str, out: Path, objects: str, size: int, still: li
         ref = ClimbMocapReference(_as_scene_objects(objects or None, get_task("climb")), clips=[clip])
     except Exception as exc:  # unknown clip, no platforms, no climb found: say which
         raise typer.BadParameter(f"climb_ik:{segment}: {exc}") from exc
-    names = [s.name.split("/")[-1] for s in ref.segments]
+    names = [ref_.clip + rest for ref_, rest in (split_record_name(s.name) for s in ref.segments)]  # '<clip>#<k>'
     if "#" in segment and segment not in names:
         raise typer.BadParameter(f"climb_ik:{segment}: segments of {clip} are {names}")
     i = names.index(segment) if "#" in segment else 0

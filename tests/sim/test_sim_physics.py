@@ -5,7 +5,7 @@ from sim_fixtures import hold_pose
 from scipy.optimize import brentq
 
 from padhoi.sim.configuration_sim import SimConfig
-from padhoi.sim.humanoid import humanoid_mjcf, humanoid_spec
+from padhoi.sim.mjcf import humanoid_mjcf, humanoid_spec
 from padhoi.sim.scene import EpisodeLayout, Scene, box_object
 
 

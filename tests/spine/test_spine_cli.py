@@ -49,3 +49,13 @@ def test_serve_dry_run_builds_cron_deployment():
 def test_doctor_runs():
     res = runner.invoke(app, ["doctor"])
     assert res.exit_code == 0 and "mujoco" in res.output
+
+
+def test_retarget_mount_and_deprecated_eval_alias():
+    top = runner.invoke(app, ["--help"])
+    assert top.exit_code == 0 and "retarget" in top.output and " eval " not in top.output  # the alias is hidden
+    res = runner.invoke(app, ["retarget", "retarget", "--help"])
+    assert res.exit_code == 0 and "--retargeter" in res.output and "deprecated" not in res.output
+    old = runner.invoke(app, ["eval", "retarget", "--help"])  # the former mount still works, with a one-line note
+    assert old.exit_code == 0 and "--retargeter" in old.output
+    assert "'padhoi eval' is deprecated; use 'padhoi retarget'" in old.output

@@ -146,7 +146,7 @@ def test_key_dump_honours_markers_at_every_level():
 def test_experts_closure_follows_imports():
     specs = pl.default_stages()
     closure = stage_code_closure(specs["experts"])
-    assert {"padhoi.body.constants", "padhoi.geometry.rotations", "padhoi.sim.humanoid", "padhoi.rl.stage"} <= set(closure)
+    assert {"padhoi.body.constants", "padhoi.geometry.rotations", "padhoi.sim.mjcf", "padhoi.rl.stage"} <= set(closure)
     # re-exported by padhoi/sim/tasks/__init__.py only
     assert {"padhoi.sim.tasks", "padhoi.sim.tasks.carry", "padhoi.sim.tasks.sit", "padhoi.sim.tasks.climb"} <= set(closure)
     assert "padhoi.objects.library" in closure  # a lazy export of padhoi/objects/__init__.py
