@@ -157,6 +157,21 @@ def references(
                            "sources": man["sources"], "seated_reference": man["seated_reference"]}))
 
 
+@app.command("save-checkpoint")
+def save_checkpoint(
+    src: str = typer.Option(..., "--from", help="training checkpoint folder, e.g. .padhoi/training_sit_authored/sit/latest"),
+    dst: str = typer.Option(..., "--to", help="where to write the compact copy, e.g. checkpoints/sit_authored/sit/latest"),
+) -> None:
+    """Keep a resumable checkpoint in the repository: everything but the AMP replay slice (≈ 1.5 MB). Resume it with
+    ``cp -r checkpoints/<run> .padhoi/training_<run>`` and ``padhoi experts train --checkpoint-dir .padhoi/training_<run>``."""
+    from padhoi.rl.train import compact_checkpoint
+
+    out = compact_checkpoint(src, dst)
+    size = sum(f.stat().st_size for f in out.iterdir())
+    state = json.loads((out / "state.json").read_text())
+    typer.echo(json.dumps({"to": str(out), "bytes": size, "task": state.get("task"), "samples": state.get("samples")}))
+
+
 FIXED_EVAL_MIN_EPISODES = 50  # a ship decision is made on at least this many episodes
 
 

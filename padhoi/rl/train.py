@@ -164,6 +164,33 @@ def export_checkpoint(folder: str | Path) -> Path:
     return folder
 
 
+CHECKPOINT_FILES = ("ppo.zip", "vecnormalize.pkl", "amp.pt", "state.json")
+
+
+def compact_checkpoint(src: str | Path, dst: str | Path) -> Path:
+    """Copy the resumable training checkpoint ``src`` (``<dir>/<task>/latest``) to ``dst`` without the AMP policy-replay
+    slice (≈ 55 MB; the discriminator, its optimiser and everything else kept), ≈ 1.5 MB in all, small enough to keep in
+    the repository so training accumulates across machines. Resuming from it refills the replay in the first rollouts.
+    Written to ``<dst>.tmp`` and renamed; returns ``dst``."""
+    src, dst = Path(src), Path(dst)
+    missing = [f for f in CHECKPOINT_FILES if not (src / f).exists()]
+    if missing:
+        raise FileNotFoundError(f"{src}: not a training checkpoint (missing {missing}); give <checkpoint_dir>/<task>/latest")
+    tmp = dst.with_name(dst.name + ".tmp")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    for f in ("ppo.zip", "vecnormalize.pkl", "state.json"):
+        shutil.copy2(src / f, tmp / f)
+    amp = torch.load(src / "amp.pt", map_location="cpu", weights_only=False)
+    amp["replay"] = np.zeros((0, int(amp["dim"])), np.float32)
+    torch.save(amp, tmp / "amp.pt")
+    if dst.exists():
+        shutil.rmtree(dst)
+    tmp.rename(dst)
+    return dst
+
+
 def held_start_sampler(sim: SimConfig, clip: str, objects: Any, task: str = "carry") -> Any:
     """``fn(rng) -> InteractionState`` at a held-and-lifted frame of ``clip`` (``omomo_demo:<clip>``; ``objects``
     must hold the clip's object): every episode then starts with the object in both hands."""

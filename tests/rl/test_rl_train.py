@@ -340,3 +340,23 @@ def test_every_shipped_training_config_validates():
         cfg = TaskTrainConfig.model_validate_json(f.read_text())
         for st in cfg.stages(task):
             stage_task_config(task, st)  # reward_weights / scene fields checked against the task
+
+
+def test_compact_checkpoint_resumes_without_the_replay(tmp_path, reference):
+    from padhoi.rl.train import compact_checkpoint
+
+    tr = ExpertTrainer("sit", _tiny_cfg(), tmp_path / "run", reference=reference)
+    tr.train(64)
+    tr.close()
+    out = compact_checkpoint(tmp_path / "run" / "sit" / "latest", tmp_path / "repo" / "sit" / "latest")
+    import torch
+
+    amp = torch.load(out / "amp.pt", map_location="cpu", weights_only=False)
+    assert len(amp["replay"]) == 0 and (out / "ppo.zip").exists()
+    tr2 = ExpertTrainer("sit", _tiny_cfg(), tmp_path / "repo", reference=reference)
+    assert tr2.resumed and tr2.samples == 64
+    tr2.train(128)
+    assert tr2.samples >= 128
+    tr2.close()
+    with pytest.raises(FileNotFoundError, match="not a training checkpoint"):
+        compact_checkpoint(tmp_path / "nothing", tmp_path / "x")
