@@ -31,7 +31,19 @@ from padhoi.diffusion.train import diffusion_loss
 
 # model sizes and training micro-batch of the profiles (configs/smoke.toml, docs/paper.md#denoiser)
 SIZES = {
-    "smoke": (dict(d_model=64, num_layers=2, num_heads=2, head_dim=32, ff_dim=128, bps_hidden=64, bps_dim=32, dropout=0.0), 8),
+    "smoke": (
+        dict(
+            d_model=64,
+            num_layers=2,
+            num_heads=2,
+            head_dim=32,
+            ff_dim=128,
+            bps_hidden=64,
+            bps_dim=32,
+            dropout=0.0,
+        ),
+        8,
+    ),
     "paper": (dict(), 32),
 }
 
@@ -41,7 +53,9 @@ def _sync(device: torch.device) -> None:
         torch.cuda.synchronize()
 
 
-def bench_train(cfg: DenoiserConfig, batch: int, device: torch.device, dtype: torch.dtype | None, steps: int) -> float:
+def bench_train(
+    cfg: DenoiserConfig, batch: int, device: torch.device, dtype: torch.dtype | None, steps: int
+) -> float:
     """Optimiser steps/s of one micro-batch (120-frame windows, 216-d) with Adam."""
     model = HOIDenoiser(cfg).to(device)
     opt = torch.optim.Adam(model.parameters(), 2e-4)
@@ -68,9 +82,13 @@ def bench_train(cfg: DenoiserConfig, batch: int, device: torch.device, dtype: to
     return steps / (time.perf_counter() - t0)
 
 
-def bench_sampling(cfg: DenoiserConfig, device: torch.device, runs: list[tuple[str, str, int, int]]) -> dict[str, float]:
+def bench_sampling(
+    cfg: DenoiserConfig, device: torch.device, runs: list[tuple[str, str, int, int]]
+) -> dict[str, float]:
     """Seconds per 120-frame sample for (label, method, steps, batch) runs with a 1,000-step schedule."""
-    sampler = HOISampler(HOIDenoiser(cfg), Normalizer(np.zeros(216), np.ones(216)), ScheduleConfig(num_steps=1000), device)
+    sampler = HOISampler(
+        HOIDenoiser(cfg), Normalizer(np.zeros(216), np.ones(216)), ScheduleConfig(num_steps=1000), device
+    )
     out = {}
     for label, method, steps, batch in runs:
         known = np.zeros((batch, 120, 216), np.float32)
@@ -93,8 +111,17 @@ def bench_metrics(windows: int = 32, hand_vertices: bool = False) -> dict[str, f
     from padhoi.diffusion.long_horizon import features_to_smpl_params
     from padhoi.objects import ObjectsConfig, build_library
 
-    lib = build_library(ObjectsConfig.model_validate({"boxes": {"count": 1}, "tables": {"count": 0}, "chairs": {"count": 0},
-                                                      "platforms": {"count": 0}, "bps_surface_samples": 2000}))
+    lib = build_library(
+        ObjectsConfig.model_validate(
+            {
+                "boxes": {"count": 1},
+                "tables": {"count": 0},
+                "chairs": {"count": 0},
+                "platforms": {"count": 0},
+                "bps_surface_samples": 2000,
+            }
+        )
+    )
     sdf = lambda oid, p: np.asarray(lib[oid].sdf(p), np.float64)  # noqa: E731
     rng = np.random.default_rng(0)
     from padhoi.geometry.rotations import matrix_to_rot6d
@@ -109,7 +136,10 @@ def bench_metrics(windows: int = 32, hand_vertices: bool = False) -> dict[str, f
 
     mask = condition_mask(120, 120, 216)
     out = {}
-    for oid, label in ((lib.ids[0], "procedural box (box-union SDF)"), ("omomo_largebox", "OMOMO large box (grid SDF)")):
+    for oid, label in (
+        (lib.ids[0], "procedural box (box-union SDF)"),
+        ("omomo_largebox", "OMOMO large box (grid SDF)"),
+    ):
         pairs = [(window(), window()) for _ in range(windows)]
         t0 = time.perf_counter()
         for p, g in pairs:
@@ -126,14 +156,26 @@ def bench_metrics(windows: int = 32, hand_vertices: bool = False) -> dict[str, f
         t0 = time.perf_counter()
         for p, g in pairs:
             score_window(p, g, mask, 120, "omomo_largebox", sdf, hand_vertices=verts)
-        out["score_window, OMOMO large box, P_hand on skinned hand vertices"] = (time.perf_counter() - t0) / len(pairs)
+        out["score_window, OMOMO large box, P_hand on skinned hand vertices"] = (
+            time.perf_counter() - t0
+        ) / len(pairs)
         features_to_smpl_params(pairs[0][0])
     return out
 
 
-def bench_long_horizon(model_dir: str, objects_dir: str, object_id: str, frames: int, waypoints: str, text: str,
-                       blends: list[int], steps: int, seed: int, condition_window_end: str | None = None,
-                       boundaries: str | None = None) -> list[dict]:
+def bench_long_horizon(
+    model_dir: str,
+    objects_dir: str,
+    object_id: str,
+    frames: int,
+    waypoints: str,
+    text: str,
+    blends: list[int],
+    steps: int,
+    seed: int,
+    condition_window_end: str | None = None,
+    boundaries: str | None = None,
+) -> list[dict]:
     """Seam figures of ``padhoi generate`` (same plan construction) for each seam-blend setting."""
     from pathlib import Path
 
@@ -149,64 +191,117 @@ def bench_long_horizon(model_dir: str, objects_dir: str, object_id: str, frames:
     same = bool(trained.start_object_id) and trained.start_object_id == asset.object_id
     start = start_state(trained.start_frame, wps[0], asset.resting_height, keep_object_pose=same)
     k = len(wps)
-    plan = LongHorizonPlan(frames=frames, start_frame=start,
-                           waypoint_frames=np.round(np.linspace(0, frames - 1, k)).astype(int)[1:-1],
-                           waypoint_xy=wps[1:-1], final_object_xyz=np.array([*wps[-1], start[2]], np.float32),
-                           texts=[text], bps=asset.bps)
+    plan = LongHorizonPlan(
+        frames=frames,
+        start_frame=start,
+        waypoint_frames=np.round(np.linspace(0, frames - 1, k)).astype(int)[1:-1],
+        waypoint_xy=wps[1:-1],
+        final_object_xyz=np.array([*wps[-1], start[2]], np.float32),
+        texts=[text],
+        bps=asset.bps,
+    )
     losses = [v for _, v in json.loads((Path(model_dir) / "losses.json").read_text())["losses"]]
-    train_steps = int(torch.load(Path(model_dir) / "model.pt", map_location="cpu", weights_only=False)["step"])
+    train_steps = int(
+        torch.load(Path(model_dir) / "model.pt", map_location="cpu", weights_only=False)["step"]
+    )
     fps = 30.0
     rows = []
     for blend in blends:
         t0 = time.perf_counter()
-        res = generate_long_horizon(trained.sampler, trained.text.encode, plan, overlap=trained.config.sampling.overlap,
-                                    steps=steps, seed=seed, blend_frames=blend,
-                                    condition_window_end=condition_window_end, boundaries=boundaries)
+        res = generate_long_horizon(
+            trained.sampler,
+            trained.text.encode,
+            plan,
+            overlap=trained.config.sampling.overlap,
+            steps=steps,
+            seed=seed,
+            blend_frames=blend,
+            condition_window_end=condition_window_end,
+            boundaries=boundaries,
+        )
         fig = res.seam_figures()
-        rows.append({"train_steps": train_steps,
-                     "loss_last5": float(np.mean(losses[-5:])) if losses else float("nan"),
-                     "windows": len(res.starts), "window_end": condition_window_end, "boundaries": boundaries,
-                     "start_object_pose": "template" if same else "upright", **fig,
-                     "max_joint_speed_at_seams_mps": fig["max_joint_jump_at_seams_m"] * fps,
-                     "max_joint_speed_within_windows_mps": fig["max_joint_jump_within_windows_m"] * fps,
-                     "seconds": time.perf_counter() - t0})
+        rows.append(
+            {
+                "train_steps": train_steps,
+                "loss_last5": float(np.mean(losses[-5:])) if losses else float("nan"),
+                "windows": len(res.starts),
+                "window_end": condition_window_end,
+                "boundaries": boundaries,
+                "start_object_pose": "template" if same else "upright",
+                **fig,
+                "max_joint_speed_at_seams_mps": fig["max_joint_jump_at_seams_m"] * fps,
+                "max_joint_speed_within_windows_mps": fig["max_joint_jump_within_windows_m"] * fps,
+                "seconds": time.perf_counter() - t0,
+            }
+        )
     return rows
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--long-horizon", metavar="MODEL_DIR", help="measure long-horizon seams of this diffusion artifact")
+    ap.add_argument(
+        "--long-horizon", metavar="MODEL_DIR", help="measure long-horizon seams of this diffusion artifact"
+    )
     ap.add_argument("--objects", help="objects artifact folder (with --long-horizon)")
     ap.add_argument("--object", default="omomo_largebox")
     ap.add_argument("--frames", type=int, default=330)
     ap.add_argument("--waypoints", default="0.5,0;1.5,0;2.5,0.5;3.5,0.5")
-    ap.add_argument("--text", default="A person approaches a box, picks it up, and places it in the designated location.")
+    ap.add_argument(
+        "--text", default="A person approaches a box, picks it up, and places it in the designated location."
+    )
     ap.add_argument("--blend", default="0,10", help="comma list of seam-blend frames")
     ap.add_argument("--steps", type=int, default=50, help="DDIM steps")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--condition-window-end", default=None, choices=["all", "final_only"],
-                    help="long horizon: condition each window's last frame ('all') or only the sequence's ('final_only'); default: the model's sampling config")
-    ap.add_argument("--boundaries", default=None, choices=["fixed", "avoid_conditions"],
-                    help="long horizon: fixed stride or windows shifted so no overlap frame is a conditioned one; "
-                         "default: the model's sampling config")
+    ap.add_argument(
+        "--condition-window-end",
+        default=None,
+        choices=["all", "final_only"],
+        help="long horizon: condition each window's last frame ('all') or only the sequence's ('final_only'); default: the model's sampling config",
+    )
+    ap.add_argument(
+        "--boundaries",
+        default=None,
+        choices=["fixed", "avoid_conditions"],
+        help="long horizon: fixed stride or windows shifted so no overlap frame is a conditioned one; "
+        "default: the model's sampling config",
+    )
     ap.add_argument("--sizes", default="smoke,paper", help="comma list of " + ",".join(SIZES))
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--device", default="cpu")
-    ap.add_argument("--paper-samples", type=int, default=1, help="DDPM-1000 samples at the paper size (each ~minutes on CPU)")
+    ap.add_argument(
+        "--paper-samples",
+        type=int,
+        default=1,
+        help="DDPM-1000 samples at the paper size (each ~minutes on CPU)",
+    )
     ap.add_argument("--hand-vertices", action="store_true", help="also time P_hand on anny hand vertices")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     if args.long_horizon:
-        rows = bench_long_horizon(args.long_horizon, args.objects, args.object, args.frames, args.waypoints, args.text,
-                                  [int(b) for b in args.blend.split(",")], args.steps, args.seed,
-                                  args.condition_window_end, args.boundaries)
+        rows = bench_long_horizon(
+            args.long_horizon,
+            args.objects,
+            args.object,
+            args.frames,
+            args.waypoints,
+            args.text,
+            [int(b) for b in args.blend.split(",")],
+            args.steps,
+            args.seed,
+            args.condition_window_end,
+            args.boundaries,
+        )
         keys = list(rows[0])
         print("| " + " | ".join(keys) + " |\n|" + "---|" * len(keys))
         for r in rows:
-            print("| " + " | ".join(f"{v:.3f}" if isinstance(v, float) else str(v) for v in r.values()) + " |")
+            print(
+                "| " + " | ".join(f"{v:.3f}" if isinstance(v, float) else str(v) for v in r.values()) + " |"
+            )
         return
     device = torch.device(args.device)
-    print(f"device={device} threads={args.threads} torch={torch.__version__} cpu_capability={torch.backends.cpu.get_cpu_capability()}")
+    print(
+        f"device={device} threads={args.threads} torch={torch.__version__} cpu_capability={torch.backends.cpu.get_cpu_capability()}"
+    )
     print("| size | measurement | value |\n|---|---|---:|")
     for size in args.sizes.split(","):
         kw, batch = SIZES[size]
@@ -215,9 +310,12 @@ def main() -> None:
         steps = 20 if size == "smoke" else 4
         for label, dtype in (("fp32", None), ("bf16 autocast", torch.bfloat16)):
             sps = bench_train(cfg, batch, device, dtype, steps)
-            print(f"| {size} ({n / 1e6:.2f}M params) | train steps/s, {label}, micro-batch {batch} | {sps:.2f} |", flush=True)
+            print(
+                f"| {size} ({n / 1e6:.2f}M params) | train steps/s, {label}, micro-batch {batch} | {sps:.2f} |",
+                flush=True,
+            )
         nb = 1 if size == "smoke" else args.paper_samples
-        runs = [("DDPM-1000, batch %d" % nb, "ddpm", 1000, nb), ("DDIM-50, batch %d" % nb, "ddim", 50, nb)]
+        runs = [(f"DDPM-1000, batch {nb}", "ddpm", 1000, nb), (f"DDIM-50, batch {nb}", "ddim", 50, nb)]
         if size == "smoke":
             runs.append(("DDIM-50, batch 16", "ddim", 50, 16))
         for label, sec in bench_sampling(cfg, device, runs).items():

@@ -51,10 +51,12 @@ def main() -> None:
         e.reset()
     scenes = envs["serial"].sim.scenes
     # raw scenes: the env's scenes (same object set) without sensors / with sensors, in the standing state
-    raw = [(m := compile_scene_model(sc.cfg, sc.obj, sc.fixed, sensors=False), mujoco.MjData(m)) for sc in scenes]
+    raw = [
+        (m := compile_scene_model(sc.cfg, sc.obj, sc.fixed, sensors=False), mujoco.MjData(m)) for sc in scenes
+    ]
     withsens = [(sc.model, mujoco.MjData(sc.model)) for sc in scenes]
     for pairs in (raw, withsens):
-        for (m, d), sc in zip(pairs, scenes):
+        for (_m, d), sc in zip(pairs, scenes, strict=False):
             d.qpos[:] = sc.data.qpos
             d.ctrl[:] = sc.spec.default_pose
     pool = ThreadPoolExecutor(th)
@@ -76,7 +78,14 @@ def main() -> None:
     ro_state = np.zeros((n, sub, state0.shape[1]))
     ro_sens = np.zeros((n, sub, models[0].nsensordata))
     acts = np.zeros((n, envs["serial"].action_space.shape[0]), np.float32)
-    names = ("raw serial", "raw threads", "raw +sensors serial", "rollout threads", "env serial", "env threads")
+    names = (
+        "raw serial",
+        "raw threads",
+        "raw +sensors serial",
+        "rollout threads",
+        "env serial",
+        "env threads",
+    )
     res: dict[str, list[float]] = {k: [] for k in names}
     cpu: dict[str, list[float]] = {k: [] for k in ("raw serial", "raw +sensors serial", "env serial")}
     loads = []
@@ -97,7 +106,9 @@ def main() -> None:
             st = state0.copy()
             t = time.perf_counter()
             for _ in range(T):
-                ro.rollout(models, datas, st, ctrl, nstep=sub, state=ro_state, sensordata=ro_sens, skip_checks=True)
+                ro.rollout(
+                    models, datas, st, ctrl, nstep=sub, state=ro_state, sensordata=ro_sens, skip_checks=True
+                )
                 st = ro_state[:, -1].copy()
             res["rollout threads"].append(n * T * sub / (time.perf_counter() - t))
             for k, e in envs.items():
@@ -108,24 +119,34 @@ def main() -> None:
                 if k == "serial":
                     cpu["env serial"].append(n * T * sub / (time.thread_time() - c))
     med = {k: statistics.median(v) for k, v in res.items()}
-    print(f"envs={n} control_steps/round={T} substeps={sub} threads={th} rounds={a.rounds} "
-          f"load avg (1 min) {min(loads):.2f}-{max(loads):.2f}")
+    print(
+        f"envs={n} control_steps/round={T} substeps={sub} threads={th} rounds={a.rounds} "
+        f"load avg (1 min) {min(loads):.2f}-{max(loads):.2f}"
+    )
     print(f"{'pipeline':<20}{'physics steps/s':>16}{'samples/s':>12}")
     for k, v in med.items():
         print(f"{k:<20}{v:>16,.0f}{v / sub:>12,.0f}")
     mc = {k: statistics.median(v) for k, v in cpu.items()}
-    print(f"cpu-time rows (main thread): raw serial {mc['raw serial']:,.0f}, raw +sensors serial "
-          f"{mc['raw +sensors serial']:,.0f}, env serial {mc['env serial']:,.0f} physics steps/s")
-    print(f"eta serial, cpu time = {mc['env serial'] / mc['raw serial']:.2f} "
-          f"(raw with/without sensors {mc['raw +sensors serial'] / mc['raw serial']:.2f})")
+    print(
+        f"cpu-time rows (main thread): raw serial {mc['raw serial']:,.0f}, raw +sensors serial "
+        f"{mc['raw +sensors serial']:,.0f}, env serial {mc['env serial']:,.0f} physics steps/s"
+    )
+    print(
+        f"eta serial, cpu time = {mc['env serial'] / mc['raw serial']:.2f} "
+        f"(raw with/without sensors {mc['raw +sensors serial'] / mc['raw serial']:.2f})"
+    )
     s_raw, s_env = med["raw threads"] / med["raw serial"], med["env threads"] / med["env serial"]
-    print(f"eta serial  (env/raw, 1 thread)  = {med['env serial'] / med['raw serial']:.2f} "
-          f"(vs raw with sensors every step {med['env serial'] / med['raw +sensors serial']:.2f})")
+    print(
+        f"eta serial  (env/raw, 1 thread)  = {med['env serial'] / med['raw serial']:.2f} "
+        f"(vs raw with sensors every step {med['env serial'] / med['raw +sensors serial']:.2f})"
+    )
     print(f"eta threads (env/raw, {th} threads) = {med['env threads'] / med['raw threads']:.2f}")
     print(f"eta threads vs 1-core raw ceiling x{th} = {med['env threads'] / (th * med['raw serial']):.2f}")
-    print(f"thread scaling raw = {s_raw:.2f}x, env = {s_env:.2f}x (env/raw scaling {s_env / s_raw:.2f}), "
-          f"rollout/raw-threads = {med['rollout threads'] / med['raw threads']:.2f}, "
-          f"raw with/without sensors = {med['raw +sensors serial'] / med['raw serial']:.2f}")
+    print(
+        f"thread scaling raw = {s_raw:.2f}x, env = {s_env:.2f}x (env/raw scaling {s_env / s_raw:.2f}), "
+        f"rollout/raw-threads = {med['rollout threads'] / med['raw threads']:.2f}, "
+        f"raw with/without sensors = {med['raw +sensors serial'] / med['raw serial']:.2f}"
+    )
     pool.shutdown()
     for e in envs.values():
         e.close()

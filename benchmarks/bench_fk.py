@@ -31,11 +31,19 @@ def synthetic_smplh(path: Path, num_verts: int = 6890, num_betas: int = 10) -> N
     w /= w.sum(1, keepdims=True)
     jreg = rng.random((52, num_verts))
     jreg /= jreg.sum(1, keepdims=True)
-    data = {"v_template": rng.normal(size=(num_verts, 3)), "shapedirs": rng.normal(size=(num_verts, 3, num_betas)) * 0.01,
-            "posedirs": rng.normal(size=(num_verts, 3, 459)) * 1e-3, "J_regressor": jreg, "weights": w,
-            "kintree_table": np.stack([np.array([4294967295] + parents[1:]), np.arange(52)]),
-            "f": rng.integers(0, num_verts, size=(13776, 3)), "hands_componentsl": np.eye(45), "hands_componentsr": np.eye(45),
-            "hands_meanl": np.zeros(45), "hands_meanr": np.zeros(45)}
+    data = {
+        "v_template": rng.normal(size=(num_verts, 3)),
+        "shapedirs": rng.normal(size=(num_verts, 3, num_betas)) * 0.01,
+        "posedirs": rng.normal(size=(num_verts, 3, 459)) * 1e-3,
+        "J_regressor": jreg,
+        "weights": w,
+        "kintree_table": np.stack([np.array([4294967295] + parents[1:]), np.arange(52)]),
+        "f": rng.integers(0, num_verts, size=(13776, 3)),
+        "hands_componentsl": np.eye(45),
+        "hands_componentsr": np.eye(45),
+        "hands_meanl": np.zeros(45),
+        "hands_meanr": np.zeros(45),
+    }
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "wb") as fh:
         pickle.dump(data, fh)
@@ -61,8 +69,10 @@ def main() -> None:
 
     tmp = Path(tempfile.mkdtemp())
     synthetic_smplh(tmp / "smplh" / "SMPLH_NEUTRAL.pkl")
-    bodies = {"anny": load_body_model(BodyConfig()),
-              "smplx": load_body_model(BodyConfig(backend="smplx", smplx_model_path=str(tmp), smplx_num_betas=10))}
+    bodies = {
+        "anny": load_body_model(BodyConfig()),
+        "smplx": load_body_model(BodyConfig(backend="smplx", smplx_model_path=str(tmp), smplx_num_betas=10)),
+    }
     b, t = 32, 120
     g = torch.Generator().manual_seed(0)
     trans = torch.randn(b, t, 3, generator=g)
@@ -73,9 +83,9 @@ def main() -> None:
     for name, body in bodies.items():
         betas = torch.zeros(b, 1, body.num_betas)
         rows = [
-            ("fk (mean shape)", lambda: body.forward(trans, root, local), b * t),
-            ("fk (per-sequence betas)", lambda: body.forward(trans, root, local, betas), b * t),
-            ("skin 1x120 (mean shape)", lambda: body.skin(trans[0], root[0], local[0]), t),
+            ("fk (mean shape)", lambda: body.forward(trans, root, local), b * t),  # noqa: B023
+            ("fk (per-sequence betas)", lambda: body.forward(trans, root, local, betas), b * t),  # noqa: B023
+            ("skin 1x120 (mean shape)", lambda: body.skin(trans[0], root[0], local[0]), t),  # noqa: B023
         ]
         for op, fn, n in rows:
             with torch.no_grad():

@@ -41,20 +41,33 @@ def synthetic_records(n: int, frames: int, objects: list[str], seed: int = 0) ->
         t = np.arange(frames) / 30.0
         root = np.stack([rng.normal() + 0.5 * t, rng.normal() + 0.2 * t, 0.9 + 0.02 * np.sin(t)], -1)
         yaw = rng.uniform(-np.pi, np.pi) + 0.3 * np.sin(t)
-        out.append({
-            "name": f"ep{i:05d}", "fps": 30.0, "skeleton": "smpl22", "root_trans": root, "root_rot": yaw_quat(yaw),
-            "local_rot": axis_angle_to_quat(0.2 * rng.normal(size=(frames, 21, 3))),
-            "joints": root[:, None] + 0.3 * rng.normal(size=(frames, 24, 3)), "obj_id": objects[i % len(objects)],
-            "obj_trans": root + [0.4, 0.0, -0.3], "obj_rot": yaw_quat(0.5 * yaw), "contacts": rng.random((frames, 2)) > 0.5,
-            "text": ["A person picks up a box.", "A person sits on a chair."][i % 2], "task": ["carry", "sit"][i % 2],
-            "source": "sim" if i % 3 else "real", "meta": {},
-        })
+        out.append(
+            {
+                "name": f"ep{i:05d}",
+                "fps": 30.0,
+                "skeleton": "smpl22",
+                "root_trans": root,
+                "root_rot": yaw_quat(yaw),
+                "local_rot": axis_angle_to_quat(0.2 * rng.normal(size=(frames, 21, 3))),
+                "joints": root[:, None] + 0.3 * rng.normal(size=(frames, 24, 3)),
+                "obj_id": objects[i % len(objects)],
+                "obj_trans": root + [0.4, 0.0, -0.3],
+                "obj_rot": yaw_quat(0.5 * yaw),
+                "contacts": rng.random((frames, 2)) > 0.5,
+                "text": ["A person picks up a box.", "A person sits on a chair."][i % 2],
+                "task": ["carry", "sit"][i % 2],
+                "source": "sim" if i % 3 else "real",
+                "meta": {},
+            }
+        )
     return out
 
 
 def write_objects(d: Path, ids: list[str]) -> None:
     d.mkdir(parents=True)
-    (d / "catalog.json").write_text(json.dumps([{"object_id": o, "family": "box", "split": "seen"} for o in ids]))
+    (d / "catalog.json").write_text(
+        json.dumps([{"object_id": o, "family": "box", "split": "seen"} for o in ids])
+    )
     np.save(d / "bps.npy", np.random.default_rng(0).normal(size=(len(ids), 1024, 3)).astype(np.float32))
 
 
@@ -65,7 +78,9 @@ def rate(fn, n: int) -> float:
     return n / (time.perf_counter() - t)
 
 
-def train_step_rate(d: int, layers: int, ff: int, dim: int = 216, batch: int = 32, window: int = 120, steps: int = 3) -> float:
+def train_step_rate(
+    d: int, layers: int, ff: int, dim: int = 216, batch: int = 32, window: int = 120, steps: int = 3
+) -> float:
     """Optimiser steps/s of a denoiser-shaped transformer (input proj, encoder, output proj; fp32)."""
     enc = torch.nn.TransformerEncoder(torch.nn.TransformerEncoderLayer(d, 4, ff, batch_first=True), layers)
     model = torch.nn.Sequential(torch.nn.Linear(dim * 2 + 256, d), enc, torch.nn.Linear(d, dim))
@@ -122,39 +137,62 @@ def main() -> None:
         batch_rate = got / (time.perf_counter() - t)
         frames = ds._frames
         bases = np.asarray([ds._offsets[int(e)] + int(s) for e, s in ds.index[order]])
-        raw_rate = rate(lambda i: frames[bases[i]: bases[i] + 120].copy(), n)
+        raw_rate = rate(lambda i: frames[bases[i] : bases[i] + 120].copy(), n)
 
         reader = store.reader
         import zarr
 
-        arrays = {k: zarr.open_array(zarr.storage.LocalStore(tmp / "ds" / "store.zarr"), path=f"data/{k}", mode="r")
-                  for k in reader.array_names}
+        arrays = {
+            k: zarr.open_array(zarr.storage.LocalStore(tmp / "ds" / "store.zarr"), path=f"data/{k}", mode="r")
+            for k in reader.array_names
+        }
         m = min(200, n)
-        zarr_rate = rate(lambda i: [a[bases[i]: bases[i] + 120] for a in arrays.values()], m)
-        cached_rate = rate(lambda i: [reader.read_frames(k, bases[i], bases[i] + 120) for k in reader.array_names], n)
+        zarr_rate = rate(lambda i: [a[bases[i] : bases[i] + 120] for a in arrays.values()], m)
+        cached_rate = rate(
+            lambda i: [reader.read_frames(k, bases[i], bases[i] + 120) for k in reader.array_names], n
+        )
 
         smoke_steps = train_step_rate(128, 2, 256)
         paper_steps = None if args.skip_paper_model else train_step_rate(512, 4, 1024, steps=2)
 
         rows = [
-            ("dataset", f"{fig['episodes']} episodes, {fig['frames']} frames, {len(ds)} train windows (120, stride 30)"),
+            (
+                "dataset",
+                f"{fig['episodes']} episodes, {fig['frames']} frames, {len(ds)} train windows (120, stride 30)",
+            ),
             ("build_dataset (records → store + manifest + stats)", f"{build_s:.2f} s"),
             ("loader: first access (whole-block load + features)", f"{load_s:.2f} s"),
             ("loader item (cut+canon+pad+mask+bps)", f"{item_rate:,.0f} windows/s"),
             ("DataLoader batch 32, 0 workers", f"{batch_rate:,.0f} windows/s"),
             ("raw numpy slice of the same features", f"{raw_rate:,.0f} windows/s"),
-            ("ratio loader item / raw slice", f"{item_rate / raw_rate:.4f}  (raw is {raw_rate / item_rate:.0f}x faster)"),
+            (
+                "ratio loader item / raw slice",
+                f"{item_rate / raw_rate:.4f}  (raw is {raw_rate / item_rate:.0f}x faster)",
+            ),
             ("per-window zarr slicing (6 arrays)", f"{zarr_rate:,.0f} windows/s"),
-            ("block-cached read_frames (6 arrays)", f"{cached_rate:,.0f} windows/s ({cached_rate / zarr_rate:.0f}x zarr)"),
-            (f"train step smoke model (d128 L2) batch 32, {args.threads} thr", f"{smoke_steps:.2f} steps/s = {32 * smoke_steps:,.0f} windows/s"),
+            (
+                "block-cached read_frames (6 arrays)",
+                f"{cached_rate:,.0f} windows/s ({cached_rate / zarr_rate:.0f}x zarr)",
+            ),
+            (
+                f"train step smoke model (d128 L2) batch 32, {args.threads} thr",
+                f"{smoke_steps:.2f} steps/s = {32 * smoke_steps:,.0f} windows/s",
+            ),
         ]
         if paper_steps is not None:
-            rows.append((f"train step paper model (d512 L4) batch 32, {args.threads} thr",
-                         f"{paper_steps:.2f} steps/s = {32 * paper_steps:,.0f} windows/s"))
+            rows.append(
+                (
+                    f"train step paper model (d512 L4) batch 32, {args.threads} thr",
+                    f"{paper_steps:.2f} steps/s = {32 * paper_steps:,.0f} windows/s",
+                )
+            )
         rows += [
             ("loader headroom vs smoke model", f"{batch_rate / (32 * smoke_steps):.1f}x"),
-            ("store size per 1,000 frames", f"{store_bytes / fig['frames'] * 1000 / 1e3:.1f} kB "
-                                            f"(raw {raw_bytes / fig['frames'] * 1000 / 1e3:.1f} kB, zstd-3)"),
+            (
+                "store size per 1,000 frames",
+                f"{store_bytes / fig['frames'] * 1000 / 1e3:.1f} kB "
+                f"(raw {raw_bytes / fig['frames'] * 1000 / 1e3:.1f} kB, zstd-3)",
+            ),
         ]
         w = max(len(r[0]) for r in rows)
         print(f"{'measure':<{w}}  value")

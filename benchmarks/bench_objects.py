@@ -14,10 +14,10 @@ import time
 import numpy as np
 import torch
 
+from padhoi.objects.bps import make_bps_basis
 from padhoi.objects.configuration_objects import ObjectsConfig
 from padhoi.objects.families import sample_procedural
 from padhoi.objects.library import asset_from_mesh, build_library, load_mesh, omomo_largebox_path
-from padhoi.objects.bps import make_bps_basis
 from padhoi.objects.primitives import primitive_arrays
 from padhoi.objects.sdf import BoxUnionSDF, GridSDF
 
@@ -34,7 +34,9 @@ SMOKE = {
 def reference_grid_query(grid: GridSDF, points: torch.Tensor) -> torch.Tensor:
     """The former torch path of ``GridSDF.__call__``: 8 gathers + trilinear weights, outside the grid
     ``distance to the grid box + value at the clamped point``. points (..., 3) m -> (...) m."""
-    values, origin, spacing = (torch.as_tensor(a, dtype=points.dtype) for a in (grid.values, grid.origin, grid.spacing))
+    values, origin, spacing = (
+        torch.as_tensor(a, dtype=points.dtype) for a in (grid.values, grid.origin, grid.spacing)
+    )
     shape = grid.shape
     top = torch.as_tensor(np.asarray(shape, dtype=np.float64) - 1.0, dtype=points.dtype)
     g = (points - origin) / spacing
@@ -44,7 +46,9 @@ def reference_grid_query(grid: GridSDF, points: torch.Tensor) -> torch.Tensor:
     d = (g - gc) * spacing
     sq = (d * d).sum(-1)
     positive = sq > 0
-    outside = torch.where(positive, torch.sqrt(torch.where(positive, sq, torch.ones_like(sq))), torch.zeros_like(sq))
+    outside = torch.where(
+        positive, torch.sqrt(torch.where(positive, sq, torch.ones_like(sq))), torch.zeros_like(sq)
+    )
     flat = values.reshape(-1)
     sy, sz = shape[1] * shape[2], shape[2]
     base = i0[..., 0] * sy + i0[..., 1] * sz + i0[..., 2]
@@ -104,16 +108,22 @@ def main() -> None:
             v = query(p)
             v.sum().backward()
             out.append((v.detach(), p.grad))
-        diffs[dtype] = (float((out[0][0] - out[1][0]).abs().max()), float((out[0][1] - out[1][1]).abs().max()))
+        diffs[dtype] = (
+            float((out[0][0] - out[1][0]).abs().max()),
+            float((out[0][1] - out[1][1]).abs().max()),
+        )
 
     rows = []
     reference = lambda p: reference_grid_query(grid, p)  # noqa: E731
-    for name, sdf in ((f"box union ({len(chair.primitives)} boxes)", union), ("grid 64^3 (OMOMO largebox)", grid),
-                      ("grid 64^3, former gather path", reference)):
+    for name, sdf in (
+        (f"box union ({len(chair.primitives)} boxes)", union),
+        ("grid 64^3 (OMOMO largebox)", grid),
+        ("grid 64^3, former gather path", reference),
+    ):
         for mode, fn in (
-            *((("numpy f64", lambda: sdf(points)),) if sdf is not reference else ()),
-            ("torch f32", lambda: sdf(points_t)),
-            ("torch f32 + backward", lambda: backward(sdf)),
+            *((("numpy f64", lambda: sdf(points)),) if sdf is not reference else ()),  # noqa: B023
+            ("torch f32", lambda: sdf(points_t)),  # noqa: B023
+            ("torch f32 + backward", lambda: backward(sdf)),  # noqa: B023
         ):
             fn()  # warm-up (torch constant caches)
             rows.append((name, mode, args.points / _best(fn, args.repeats)))
@@ -129,9 +139,11 @@ def main() -> None:
     print(f"{'sdf':32s} {'mode':22s} {'queries/s':>12s}")
     for name, mode, qps in rows:
         print(f"{name:32s} {mode:22s} {qps:12.3g}")
-    print(f"grid_sample vs former gather path ({args.points} points in/outside the grid): max |phi diff| "
-          f"f32 {diffs[torch.float32][0]:.1e} m, f64 {diffs[torch.float64][0]:.1e} m; max |grad diff| "
-          f"f64 {diffs[torch.float64][1]:.1e} (f32 {diffs[torch.float32][1]:.1e}: cell-face rounding)")
+    print(
+        f"grid_sample vs former gather path ({args.points} points in/outside the grid): max |phi diff| "
+        f"f32 {diffs[torch.float32][0]:.1e} m, f64 {diffs[torch.float64][0]:.1e} m; max |grad diff| "
+        f"f64 {diffs[torch.float64][1]:.1e} (f32 {diffs[torch.float32][1]:.1e}: cell-face rounding)"
+    )
     print()
     print(f"{'build':48s} {'seconds':>8s}")
     print(f"{'grid SDF 32^3, OMOMO largebox (27k faces)':48s} {grid32_s:8.2f}")

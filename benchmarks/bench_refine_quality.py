@@ -50,12 +50,16 @@ def parse_variant(spec: str) -> tuple[str, dict[str, Any]]:
     return name, {k.strip(): _parse_value(v.strip()) for k, v in items}
 
 
-def finger_figures(body, pose: PoseSolution, betas: torch.Tensor, ep, contact: torch.Tensor) -> dict[str, float]:
+def finger_figures(
+    body, pose: PoseSolution, betas: torch.Tensor, ep, contact: torch.Tensor
+) -> dict[str, float]:
     """Penetration figures on the refined contact-mask entries ``contact (T,2)``: nearest hand-vertex φ (cm),
     share of entries with a vertex deeper than 5 mm, hand-joint φ (cm), mean depth of penetrating vertices (cm)."""
     ids = hand_vertex_ids(body)
     with torch.no_grad():
-        _, _, verts = forward_at_pelvis(body, pose.pelvis, pose.root_rot, pose.local_rot, betas, vertices=True)
+        _, _, verts = forward_at_pelvis(
+            body, pose.pelvis, pose.root_rot, pose.local_rot, betas, vertices=True
+        )
     c = contact.numpy()
     out: dict[str, float] = {}
     mins, joints_phi, deep = [], [], []
@@ -84,7 +88,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--profile", default="smoke")
     ap.add_argument("--set", action="append", default=[], help="config override (as padhoi --set)")
-    ap.add_argument("--variant", action="append", required=True, help="name:key=value,... (RefineConfig keys)")
+    ap.add_argument(
+        "--variant", action="append", required=True, help="name:key=value,... (RefineConfig keys)"
+    )
     ap.add_argument("--ik-iters", type=int, default=300)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--json", default=None)
@@ -106,14 +112,23 @@ def main() -> None:
     for ep in episodes:
         ik = mapping_ik(body, betas, offset, ep.body_pos, ep.body_quat, ik_cfg)
         coarse = coarse_retarget(model, body, betas, offset, ep.body_pos, ep.body_quat, ep.fps)
-        contacts = hand_contact(hand_signed_distance(ep.gt_joints, ep.obj_trans, ep.obj_rot, ep.sdf), ev_cfg.contact_threshold)
+        contacts = hand_contact(
+            hand_signed_distance(ep.gt_joints, ep.obj_trans, ep.obj_rot, ep.sdf), ev_cfg.contact_threshold
+        )
         base[ep.name] = (ik, coarse, contacts)
     results: dict[str, Any] = {"episodes": [e.name for e in episodes], "rows": {}}
 
     def row(pose_list):
-        per = [variant_metrics(body, p, b, e, ev_cfg.contact_threshold) for p, e in zip(pose_list, episodes)]
+        per = [
+            variant_metrics(body, p, b, e, ev_cfg.contact_threshold)
+            for p, e in zip(pose_list, episodes, strict=False)
+        ]
         c = average_contact_scores([r[0] for r in per])
-        return {**c, "P_hand": float(np.mean([r[1] for r in per])), "MPJPE": float(np.mean([r[2] for r in per]))}
+        return {
+            **c,
+            "P_hand": float(np.mean([r[1] for r in per])),
+            "MPJPE": float(np.mean([r[2] for r in per])),
+        }
 
     results["rows"][VARIANTS[0]] = row([base[e.name][0] for e in episodes])
     results["rows"][VARIANTS[1]] = row([base[e.name][1] for e in episodes])
@@ -124,17 +139,30 @@ def main() -> None:
         for ep in episodes:
             _, coarse, contacts = base[ep.name]
             t0, c0 = time.perf_counter(), time.process_time()
-            rr = refine_motion(body, coarse.pelvis, coarse.root_rot, coarse.local_rot, b,
-                               torch.as_tensor(ep.obj_trans, dtype=torch.float32), torch.as_tensor(ep.obj_rot, dtype=torch.float32),
-                               ep.sdf, contacts, rcfg)
+            rr = refine_motion(
+                body,
+                coarse.pelvis,
+                coarse.root_rot,
+                coarse.local_rot,
+                b,
+                torch.as_tensor(ep.obj_trans, dtype=torch.float32),
+                torch.as_tensor(ep.obj_rot, dtype=torch.float32),
+                ep.sdf,
+                contacts,
+                rcfg,
+            )
             secs.append(time.perf_counter() - t0)
             cpu.append(time.process_time() - c0)
             pose = PoseSolution(coarse.pelvis, coarse.root_rot, rr.local_rot, rr.joints)
             poses.append(pose)
             figs.append(finger_figures(body, pose, b, ep, rr.masks["contact"]))
             if name == args.variant[0].partition(":")[0]:
-                results.setdefault("coarse_fingers", []).append(finger_figures(body, coarse, b, ep, rr.masks["contact"]))
-                results.setdefault("ik_fingers", []).append(finger_figures(body, base[ep.name][0], b, ep, rr.masks["contact"]))
+                results.setdefault("coarse_fingers", []).append(
+                    finger_figures(body, coarse, b, ep, rr.masks["contact"])
+                )
+                results.setdefault("ik_fingers", []).append(
+                    finger_figures(body, base[ep.name][0], b, ep, rr.masks["contact"])
+                )
         r = row(poses)
         r["seconds_per_episode"] = float(np.mean(secs))
         r["cpu_seconds_per_episode"] = float(np.mean(cpu))
@@ -142,12 +170,19 @@ def main() -> None:
         results["rows"][f"Coarse+Refine {name}"] = r
         print(name, json.dumps(r), flush=True)
     cols = ("C_prec", "C_rec", "C_F1", "C_%", "P_hand", "MPJPE")
-    print("| variant | " + " | ".join(cols) + " | s/episode | median nearest-vertex φ (cm) | share > 5 mm deep | median joint φ (cm) |")
+    print(
+        "| variant | "
+        + " | ".join(cols)
+        + " | s/episode | median nearest-vertex φ (cm) | share > 5 mm deep | median joint φ (cm) |"
+    )
     for k, r in results["rows"].items():
         f = (r.get("fingers") or [{}])[0]
-        print(f"| {k} | " + " | ".join(f"{r[c]:.3f}" if c != "MPJPE" else f"{r[c]:.2f}" for c in cols)
-              + f" | {r.get('seconds_per_episode', float('nan')):.1f} | {f.get('median_nearest_vertex_phi_cm', float('nan')):.2f}"
-              + f" | {f.get('share_deeper_5mm', float('nan')):.2f} | {f.get('median_hand_joint_phi_cm', float('nan')):.2f} |")
+        print(
+            f"| {k} | "
+            + " | ".join(f"{r[c]:.3f}" if c != "MPJPE" else f"{r[c]:.2f}" for c in cols)
+            + f" | {r.get('seconds_per_episode', float('nan')):.1f} | {f.get('median_nearest_vertex_phi_cm', float('nan')):.2f}"
+            + f" | {f.get('share_deeper_5mm', float('nan')):.2f} | {f.get('median_hand_joint_phi_cm', float('nan')):.2f} |"
+        )
     if "coarse_fingers" in results:
         print("coarse fingers on the same contact entries:", results["coarse_fingers"])
         print("Mapping+IK (≈ ground truth) fingers on the same contact entries:", results["ik_fingers"])

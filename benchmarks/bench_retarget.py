@@ -47,10 +47,18 @@ def reference_terms(body, pelvis, root, local, betas, delta, obj_t, obj_r, sdf, 
     lh, rh, lp, rp = (verts[:, ids[k]] for k in ("left_hand", "right_hand", "left_palm", "right_palm"))
     pl, pr, ppl, ppr = phi(lh), phi(rh), phi(lp), phi(rp)
     v, c = masks["valid"], masks["contact"]
-    hand = 0.5 * (R.e_hand_pen(pl[:, None], v[:, :1], cfg.hand_pen_clamp) + R.e_hand_pen(pr[:, None], v[:, 1:], cfg.hand_pen_clamp))
+    hand = 0.5 * (
+        R.e_hand_pen(pl[:, None], v[:, :1], cfg.hand_pen_clamp)
+        + R.e_hand_pen(pr[:, None], v[:, 1:], cfg.hand_pen_clamp)
+    )
     body_pts = torch.gather(verts, 1, body_ids[..., None].expand(-1, -1, 3))
-    surf = 0.5 * (R.e_surf(ppl[:, None], c[:, :1], cfg.weight_scale) + R.e_surf(ppr[:, None], c[:, 1:], cfg.weight_scale))
-    close = 0.5 * (R.e_close(pl[:, None], c[:, :1], cfg.strict_tau) + R.e_close(pr[:, None], c[:, 1:], cfg.strict_tau))
+    surf = 0.5 * (
+        R.e_surf(ppl[:, None], c[:, :1], cfg.weight_scale)
+        + R.e_surf(ppr[:, None], c[:, 1:], cfg.weight_scale)
+    )
+    close = 0.5 * (
+        R.e_close(pl[:, None], c[:, :1], cfg.strict_tau) + R.e_close(pr[:, None], c[:, 1:], cfg.strict_tau)
+    )
     plane = 0.5 * (R.e_plane(ppl[:, None], c[:, :1]) + R.e_plane(ppr[:, None], c[:, 1:]))
     return {"hand": hand, "body": R.e_body_pen(phi(body_pts)), "surf": surf, "close": close, "plane": plane}
 
@@ -72,8 +80,12 @@ def reference_mapping_ik(body, betas, pelvis_offset, body_pos, body_quat, config
     offset = pelvis_rest_offset(body, b)
     opt = torch.optim.Adam([root6, local6], lr=config.lr)
     for _ in range(config.iterations):
-        joints, _, _ = forward_at_pelvis(body, pelvis, rot6d_to_matrix(root6), rot6d_to_matrix(local6), b, offset)
-        loss = ((joints[:, idx] - targets) ** 2).sum(-1).mean() + config.pose_reg * ((local6 - eye6) ** 2).mean()
+        joints, _, _ = forward_at_pelvis(
+            body, pelvis, rot6d_to_matrix(root6), rot6d_to_matrix(local6), b, offset
+        )
+        loss = ((joints[:, idx] - targets) ** 2).sum(-1).mean() + config.pose_reg * (
+            (local6 - eye6) ** 2
+        ).mean()
         if config.smooth_reg > 0 and t > 2:
             loss = loss + config.smooth_reg * ((local6[2:] - 2 * local6[1:-1] + local6[:-2]) ** 2).mean()
         opt.zero_grad(set_to_none=True)
@@ -124,19 +136,32 @@ def main() -> None:
         for _ in range(reps):
             pose = coarse_retarget(model, body, betas, np.zeros(3), pos, quat, 30.0, batch)
         dt = (time.perf_counter() - t0) / reps
-        rows.append((f"coarse inference (batch {batch}, incl. features+FK)", f"{args.frames / dt:,.0f} frames/s"))
+        rows.append(
+            (f"coarse inference (batch {batch}, incl. features+FK)", f"{args.frames / dt:,.0f} frames/s")
+        )
     ik_cfg = IKConfig(iterations=args.ik_iters)
     ik_times, ik_joints = {"former": float("inf"), "new": float("inf")}, {}
     for _ in range(2):  # alternating, best of 2 each
-        for name, fn in (("former", lambda: reference_mapping_ik(body, betas, np.zeros(3), pos, quat, ik_cfg)),
-                         ("new", lambda: mapping_ik(body, betas, np.zeros(3), pos, quat, ik_cfg).joints)):
+        for name, fn in (
+            ("former", lambda: reference_mapping_ik(body, betas, np.zeros(3), pos, quat, ik_cfg)),
+            ("new", lambda: mapping_ik(body, betas, np.zeros(3), pos, quat, ik_cfg).joints),
+        ):
             t0 = time.perf_counter()
             ik_joints[name] = fn()
             ik_times[name] = min(ik_times[name], time.perf_counter() - t0)
     ik_diff = float((ik_joints["former"] - ik_joints["new"]).abs().max())
-    rows.append((f"mapping+IK, former loop ({args.ik_iters} iters, {args.frames} frames, best of 2)", f"{ik_times['former']:.2f} s"))
-    rows.append(("mapping+IK, rest joints once per call (mapping_ik)",
-                 f"{ik_times['new']:.2f} s  ({ik_times['former'] / ik_times['new']:.2f}x, max |joint diff| {ik_diff:.1e} m)"))
+    rows.append(
+        (
+            f"mapping+IK, former loop ({args.ik_iters} iters, {args.frames} frames, best of 2)",
+            f"{ik_times['former']:.2f} s",
+        )
+    )
+    rows.append(
+        (
+            "mapping+IK, rest joints once per call (mapping_ik)",
+            f"{ik_times['new']:.2f} s  ({ik_times['former'] / ik_times['new']:.2f}x, max |joint diff| {ik_diff:.1e} m)",
+        )
+    )
     sdf = BoxUnionSDF(np.zeros((1, 3)), np.array([[0.2, 0.2, 0.2]]), np.eye(3)[None])
     obj_t = torch.as_tensor(joints[:, 22] + np.array([0.0, 0.0, -0.18]), dtype=torch.float32)
     contacts = np.zeros((args.frames, 2), bool)
@@ -146,7 +171,9 @@ def main() -> None:
     obj_r = torch.eye(3).expand(args.frames, 3, 3)
     ev = R._Evaluator(body, pose.pelvis, pose.root_rot, pose.local_rot, b, obj_t, obj_r, sdf, cfg)
     with torch.no_grad():
-        masks = R.contact_masks(ev(torch.zeros(args.frames, 8, 3), None, False)["hand_min_sdf"], contacts, cfg)
+        masks = R.contact_masks(
+            ev(torch.zeros(args.frames, 8, 3), None, False)["hand_min_sdf"], contacts, cfg
+        )
     delta = (0.02 * torch.randn(args.frames, 8, 3)).requires_grad_(True)
     ev(delta, masks, True, cull=True)
     body_ids = ev.body_subset.ids  # moving part of the body term (the reference skins these like the rest)
@@ -155,7 +182,20 @@ def main() -> None:
         ev(delta, masks, True, cull=True)["total"].backward()
 
     def reference() -> None:
-        t = reference_terms(body, pose.pelvis, pose.root_rot, pose.local_rot, b, delta, obj_t, obj_r, sdf, masks, cfg, body_ids)
+        t = reference_terms(
+            body,
+            pose.pelvis,
+            pose.root_rot,
+            pose.local_rot,
+            b,
+            delta,
+            obj_t,
+            obj_r,
+            sdf,
+            masks,
+            cfg,
+            body_ids,
+        )
         (t["hand"] + t["body"] + t["surf"] + t["close"] + t["plane"]).backward()
 
     per_iter = {}
@@ -165,14 +205,38 @@ def main() -> None:
         for _ in range(3):
             fn()
         per_iter[name] = (time.perf_counter() - t0) / 3
-    rows.append(("one iteration, definitions (full FK + skin + φ of all points)", f"{1000 * per_iter['reference']:.0f} ms"))
-    rows.append(("one iteration, fast path (refine_motion)", f"{1000 * per_iter['fast']:.0f} ms  "
-                 f"({per_iter['reference'] / per_iter['fast']:.1f}x)"))
+    rows.append(
+        (
+            "one iteration, definitions (full FK + skin + φ of all points)",
+            f"{1000 * per_iter['reference']:.0f} ms",
+        )
+    )
+    rows.append(
+        (
+            "one iteration, fast path (refine_motion)",
+            f"{1000 * per_iter['fast']:.0f} ms  ({per_iter['reference'] / per_iter['fast']:.1f}x)",
+        )
+    )
     t0 = time.perf_counter()
-    res = refine_motion(body, pose.pelvis, pose.root_rot, pose.local_rot, torch.as_tensor(betas), obj_t,
-                        torch.eye(3).expand(args.frames, 3, 3), sdf, contacts, cfg)
+    res = refine_motion(
+        body,
+        pose.pelvis,
+        pose.root_rot,
+        pose.local_rot,
+        torch.as_tensor(betas),
+        obj_t,
+        torch.eye(3).expand(args.frames, 3, 3),
+        sdf,
+        contacts,
+        cfg,
+    )
     dt = time.perf_counter() - t0
-    rows.append((f"refinement ({args.iters} iters, {args.frames} frames, V={body.num_vertices})", f"{dt:.1f} s/episode"))
+    rows.append(
+        (
+            f"refinement ({args.iters} iters, {args.frames} frames, V={body.num_vertices})",
+            f"{dt:.1f} s/episode",
+        )
+    )
     rows.append(("refinement per iteration", f"{1000 * dt / args.iters:.1f} ms"))
     print(f"threads={args.threads}")
     w = max(len(r[0]) for r in rows)

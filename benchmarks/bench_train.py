@@ -27,10 +27,18 @@ from padhoi.rl.train import ExpertTrainer, Reference
 from padhoi.sim.configuration_sim import SimConfig
 from padhoi.sim.vec_env import make_vec_env
 
+
 def _config(hidden: tuple[int, int], n_envs: int, n_steps: int, batch_size: int, n_epochs: int) -> dict:
     """One benchmarked setting: the same MLP sizes for policy, value and discriminator."""
-    return {"policy_hidden": hidden, "value_hidden": hidden, "disc_hidden": hidden, "n_envs": n_envs,
-            "n_steps": n_steps, "batch_size": batch_size, "n_epochs": n_epochs}
+    return {
+        "policy_hidden": hidden,
+        "value_hidden": hidden,
+        "disc_hidden": hidden,
+        "n_envs": n_envs,
+        "n_steps": n_steps,
+        "batch_size": batch_size,
+        "n_epochs": n_epochs,
+    }
 
 
 # name -> (hidden, n_envs, n_steps, batch_size, n_epochs)
@@ -45,9 +53,7 @@ CONFIGS: dict[str, dict] = {
 }
 
 
-def raw_steps_per_s(
-    task: str, n_envs: int, control_steps: int, sim: SimConfig
-) -> float:
+def raw_steps_per_s(task: str, n_envs: int, control_steps: int, sim: SimConfig) -> float:
     """mj_step/s of the env's own compiled scenes on the env's thread pool."""
     venv = make_vec_env(task, n_envs, sim=sim, seed=0)
     venv.reset()
@@ -79,9 +85,7 @@ def raw_steps_per_s(
 
 
 def train_samples_per_s(task: str, overrides: dict, samples: int, device: str, steady: bool = True) -> float:
-    cfg = TaskTrainConfig(
-        **overrides, eval_every_samples=10**12, checkpoint_every_samples=10**12
-    )
+    cfg = TaskTrainConfig(**overrides, eval_every_samples=10**12, checkpoint_every_samples=10**12)
     ref = Reference(
         np.random.default_rng(0).standard_normal((4096, 184)).astype(np.float32),
         None,
@@ -89,7 +93,9 @@ def train_samples_per_s(task: str, overrides: dict, samples: int, device: str, s
     )
     with tempfile.TemporaryDirectory() as d:
         tr = ExpertTrainer(task, cfg, d, device=device, reference=ref)
-        if steady:  # every (env, object) scene compiled up front, as a long run has them after its first minutes
+        if (
+            steady
+        ):  # every (env, object) scene compiled up front, as a long run has them after its first minutes
             tr.raw_env.sim.precompile_scenes()
         rollout = cfg.n_envs * cfg.n_steps
         tr.train(rollout)  # warm-up rollout (allocations, first torch calls)
@@ -112,8 +118,12 @@ def main() -> None:
     ap.add_argument("--task", default="carry")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--configs", default=",".join(CONFIGS))
-    ap.add_argument("--cold", action="store_true", help="compile scenes at first draw inside the timed window "
-                    "(the first minutes of a run) instead of up front (steady state, default)")
+    ap.add_argument(
+        "--cold",
+        action="store_true",
+        help="compile scenes at first draw inside the timed window "
+        "(the first minutes of a run) instead of up front (steady state, default)",
+    )
     args = ap.parse_args()
     torch.set_num_threads(1)
     sim = SimConfig()
@@ -137,12 +147,10 @@ def main() -> None:
         f"physics_threads={sim.num_threads or 'all'} scenes={'cold' if args.cold else 'precompiled'}; raw mj_step/s (median) = {raw_med:.0f} "
         f"(= {raw_med / sim.substeps:.0f} control steps/s)"
     )
-    print(
-        f"{'config':28s} {'samples/s':>10s} {'eta(medians)':>12s} {'eta(median of rounds)':>22s}"
-    )
+    print(f"{'config':28s} {'samples/s':>10s} {'eta(medians)':>12s} {'eta(median of rounds)':>22s}")
     for n in names:
         s = statistics.median(res[n])
-        per_round = statistics.median(x * sim.substeps / r for x, r in zip(res[n], raw))
+        per_round = statistics.median(x * sim.substeps / r for x, r in zip(res[n], raw, strict=False))
         print(f"{n:28s} {s:10.0f} {s * sim.substeps / raw_med:12.3f} {per_round:22.3f}")
 
 

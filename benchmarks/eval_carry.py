@@ -49,14 +49,20 @@ def main() -> None:
     from padhoi.sim.tasks import get_task
     from padhoi.sim.vec_env import _as_scene_objects
 
-    inter = InteractionReference(load_interaction_records([args.clip]), _as_scene_objects(args.objects, get_task("carry")),
-                                 SimConfig())
+    inter = InteractionReference(
+        load_interaction_records([args.clip]), _as_scene_objects(args.objects, get_task("carry")), SimConfig()
+    )
     held = default_task_config("carry", rsi_prob=1.0, terminate_on_drop=True)
     columns = {
-        "held, clip goal": (held.model_copy(update={"rsi_clip_goal": True}), lambda r: inter.sample_state(r, held_only=True)),
+        "held, clip goal": (
+            held.model_copy(update={"rsi_clip_goal": True}),
+            lambda r: inter.sample_state(r, held_only=True),
+        ),
         "held, paper goals": (held, lambda r: inter.sample_state(r, held_only=True)),
-        "lowering, clip goal": (held.model_copy(update={"rsi_clip_goal": True}),
-                                lambda r: inter.sample_state(r, lowering_only=True)),
+        "lowering, clip goal": (
+            held.model_copy(update={"rsi_clip_goal": True}),
+            lambda r: inter.sample_state(r, lowering_only=True),
+        ),
         "paper ranges": (default_task_config("carry"), None),
     }
     rows = {}
@@ -65,14 +71,32 @@ def main() -> None:
             pol = _policy(folder, Path(tmp))
             row = {}
             for name, (tc, fn) in columns.items():
-                res = run_expert(pol, "carry", args.episodes, n_envs=args.n_envs, task_config=tc, objects=args.objects,
-                                 seed=args.seed, reset_state_fn=fn)
+                res = run_expert(
+                    pol,
+                    "carry",
+                    args.episodes,
+                    n_envs=args.n_envs,
+                    task_config=tc,
+                    objects=args.objects,
+                    seed=args.seed,
+                    reset_state_fn=fn,
+                )
                 fig = res.figures()
-                row[name] = {"success": fig["success_rate"], "clean_success": fig["clean_success_rate"],
-                             "falls": fig["fall_rate"]}
+                row[name] = {
+                    "success": fig["success_rate"],
+                    "clean_success": fig["clean_success_rate"],
+                    "falls": fig["fall_rate"],
+                }
             rows[str(folder)] = row
-            print(f"| {folder} | " + " | ".join(f"{v['success']:.1%} ({v['clean_success']:.1%} clean) / {v['falls']:.0%}"
-                                              for v in row.values()) + " |", flush=True)
+            print(
+                f"| {folder} | "
+                + " | ".join(
+                    f"{v['success']:.1%} ({v['clean_success']:.1%} clean) / {v['falls']:.0%}"
+                    for v in row.values()
+                )
+                + " |",
+                flush=True,
+            )
     print(json.dumps(rows, indent=1))
 
 

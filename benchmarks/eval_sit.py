@@ -51,11 +51,17 @@ def main() -> None:
     torch.set_num_threads(1)
     ref = load_reference(SimConfig(), ("walk",), ("authored:sit_down",), 1.0, a.objects, "sit")
     judge, what = judge_for("sit")
-    sets = {"clip": (default_task_config("sit", rsi_prob=1.0), ref.sample_state),
-            "near": (default_task_config("sit", start_distance=(0.4, 1.5)), None),
-            "paper": (default_task_config("sit"), None)}
+    sets = {
+        "clip": (default_task_config("sit", rsi_prob=1.0), ref.sample_state),
+        "near": (default_task_config("sit", start_distance=(0.4, 1.5)), None),
+        "paper": (default_task_config("sit"), None),
+    }
     print(f"sit, {a.episodes} episodes per cell, seed {a.seed}; naturalness judge: {what}")
-    print("| expert | " + " | ".join(f"{k}: strict / any / falls" for k in sets) + " | paper: hip / knee / tilt | naturalness |")
+    print(
+        "| expert | "
+        + " | ".join(f"{k}: strict / any / falls" for k in sets)
+        + " | paper: hip / knee / tilt | naturalness |"
+    )
     print("|---" * (len(sets) + 3) + "|")
     for folder in a.folders:
         pol = _policy(folder)
@@ -64,18 +70,30 @@ def main() -> None:
             seen: list[np.ndarray] = []
 
             def keep(x: np.ndarray) -> np.ndarray:
-                seen.append(np.asarray(x, np.float32))
+                seen.append(np.asarray(x, np.float32))  # noqa: B023 -- used within this iteration
                 return np.zeros(len(x))
 
-            res = run_expert(pol, "sit", a.episodes, n_envs=min(16, a.episodes), task_config=tc, objects=a.objects,
-                             seed=a.seed, reset_state_fn=reset, record=True, style_fn=keep)
+            res = run_expert(
+                pol,
+                "sit",
+                a.episodes,
+                n_envs=min(16, a.episodes),
+                task_config=tc,
+                objects=a.objects,
+                seed=a.seed,
+                reset_state_fn=reset,
+                record=True,
+                style_fn=keep,
+            )
             f = res.figures()
             cells.append(f"{f['strict_success_rate']:.0%} / {f['success_rate']:.0%} / {f['fall_rate']:.0%}")
             if name == "paper":
                 post = posture_figures("sit", res.records)
                 nat = judge.score(np.concatenate(seen, 0))
-        pose = " / ".join(f"{post.get(k, float('nan')):.0f}" for k in ("seated_hip_deg", "seated_knee_deg",
-                                                                         "seated_torso_tilt_deg"))
+        pose = " / ".join(
+            f"{post.get(k, float('nan')):.0f}"
+            for k in ("seated_hip_deg", "seated_knee_deg", "seated_torso_tilt_deg")
+        )
         print(f"| {folder} | " + " | ".join(cells) + f" | {pose} | {nat:.3f} |", flush=True)
 
 

@@ -14,8 +14,11 @@ def build_deployments(config: PadhoiConfig, profile: str, overrides: list[str]) 
     """Runner deployments (``flow.to_deployment``) to hand to ``prefect.serve``."""
     params = {"profile": profile, "overrides": overrides}
     return [
-        padhoi_flow.to_deployment(name="padhoi-full", parameters={"flow_name": "full", **params},
-                                  description="Whole padhoi DAG with per-stage artifact caching."),
+        padhoi_flow.to_deployment(
+            name="padhoi-full",
+            parameters={"flow_name": "full", **params},
+            description="Whole padhoi DAG with per-stage artifact caching.",
+        ),
         dataset_regeneration_flow.to_deployment(
             name="dataset-regeneration",
             cron=config.schedule.dataset_cron,

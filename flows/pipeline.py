@@ -52,7 +52,7 @@ def execute(config: PadhoiConfig, targets: list[str] | None) -> list[dict[str, A
     cfg_json = config.model_dump(mode="json")
     opts = configure_task_storage(config.store.state_dir)
     stage = stage_task.with_options(**opts)
-    started_utc = _dt.datetime.now(_dt.timezone.utc)
+    started_utc = _dt.datetime.now(_dt.UTC)
     refs: dict[str, ArtifactRef] = {}
     states: dict[str, str] = {}
     rows: list[dict[str, Any]] = []
@@ -85,30 +85,46 @@ def execute(config: PadhoiConfig, targets: list[str] | None) -> list[dict[str, A
         man = pipe.store.manifest(name, ref.key)
         status = _status(state_name, man.created, started_utc)
         states[name] = status
-        rows.append({
-            "stage": name, "key": ref.key[:12], "status": status,
-            "duration_s": round(time.perf_counter() - t0, 2) if status != "computed" else man.duration_s,
-            "figures": _figure_summary(man.figures),
-        })
+        rows.append(
+            {
+                "stage": name,
+                "key": ref.key[:12],
+                "status": status,
+                "duration_s": round(time.perf_counter() - t0, 2) if status != "computed" else man.duration_s,
+                "figures": _figure_summary(man.figures),
+            }
+        )
         logger.info("stage %-12s %-8s %s %s", name, status, ref.key[:12], rows[-1]["figures"])
         if status == "computed":
             try:
                 publish_stage_reports(name, pipe.store.open_local(ref, verify=False))
             except Exception as exc:  # UI niceties never fail a run
                 logger.warning("stage %s: could not publish reports: %s", name, exc)
-    pipe.store.record_run(f"{config.profile}-{started_utc.strftime('%Y%m%dT%H%M%S%f')}", refs,
-                          {"profile": config.profile, "statuses": states})
+    pipe.store.record_run(
+        f"{config.profile}-{started_utc.strftime('%Y%m%dT%H%M%S%f')}",
+        refs,
+        {"profile": config.profile, "statuses": states},
+    )
     try:
-        create_table_artifact(table=rows, key="padhoi-stages", description=f"padhoi stages ({config.profile})")
-        md = "\n".join(f"- **{r['stage']}** `{r['key']}` {r['status']} ({r['duration_s']} s) {r['figures']}" for r in rows)
-        create_markdown_artifact(markdown=f"# padhoi run ({config.profile})\n\n{md}\n", key="padhoi-run-summary")
+        create_table_artifact(
+            table=rows, key="padhoi-stages", description=f"padhoi stages ({config.profile})"
+        )
+        md = "\n".join(
+            f"- **{r['stage']}** `{r['key']}` {r['status']} ({r['duration_s']} s) {r['figures']}"
+            for r in rows
+        )
+        create_markdown_artifact(
+            markdown=f"# padhoi run ({config.profile})\n\n{md}\n", key="padhoi-run-summary"
+        )
     except Exception as exc:  # artifacts are a UI nicety; the run itself succeeded
         logger.warning("could not create Prefect artifacts: %s", exc)
     return rows
 
 
 @flow(name="padhoi", log_prints=True)
-def padhoi_flow(flow_name: str = "full", profile: str = "smoke", overrides: list[str] | None = None) -> list[dict[str, Any]]:
+def padhoi_flow(
+    flow_name: str = "full", profile: str = "smoke", overrides: list[str] | None = None
+) -> list[dict[str, Any]]:
     """Run a named padhoi flow (``full``, ``objects``, ``dataset``, …) on a profile."""
     if flow_name not in FLOW_TARGETS:
         raise ValueError(f"unknown flow {flow_name!r}; known: {sorted(FLOW_TARGETS)}")
@@ -118,7 +134,9 @@ def padhoi_flow(flow_name: str = "full", profile: str = "smoke", overrides: list
 
 
 @flow(name="padhoi-dataset-regeneration", log_prints=True)
-def dataset_regeneration_flow(profile: str = "default", overrides: list[str] | None = None) -> list[dict[str, Any]]:
+def dataset_regeneration_flow(
+    profile: str = "default", overrides: list[str] | None = None
+) -> list[dict[str, Any]]:
     """Scheduled regeneration of the hybrid dataset (objects → … → shards)."""
     config = load_config(profile, overrides or [])
     return execute(config, list(FLOW_TARGETS["dataset"] or ()))
@@ -128,4 +146,6 @@ def run_flow(flow_name: str, profile: str, overrides: list[str]) -> list[dict[st
     """Validate the config (before any work), then run the flow on the task runner it names."""
     config = load_config(profile, overrides)
     runner = make_task_runner(config.runner)
-    return padhoi_flow.with_options(task_runner=runner)(flow_name=flow_name, profile=profile, overrides=overrides)
+    return padhoi_flow.with_options(task_runner=runner)(
+        flow_name=flow_name, profile=profile, overrides=overrides
+    )

@@ -29,7 +29,7 @@ def _as_rows(data: Any) -> list[dict[str, Any]] | None:
         lengths = {len(v) for v in data.values()}
         if len(lengths) != 1 or not lengths.pop():
             return None
-        rows = [dict(zip(data, vals)) for vals in zip(*data.values())]
+        rows = [dict(zip(data, vals, strict=False)) for vals in zip(*data.values(), strict=False)]
     else:
         return None
     flat = [{k: v for k, v in r.items() if isinstance(v, (int, float, str, bool)) or v is None} for r in rows]

@@ -34,8 +34,10 @@ class MissingExtraError(RuntimeError):
 
 def _missing_extra(kind: str, exc: ImportError) -> MissingExtraError:
     extra, package = EXTRAS[kind]
-    return MissingExtraError(f"runner.kind='{kind}' needs the '{extra}' extra ({package}): "
-                        f"pip install -e '.[{extra}]' (or pip install '{package}'); import failed: {exc}")
+    return MissingExtraError(
+        f"runner.kind='{kind}' needs the '{extra}' extra ({package}): "
+        f"pip install -e '.[{extra}]' (or pip install '{package}'); import failed: {exc}"
+    )
 
 
 def ray_local_init_kwargs(num_cpus: int) -> dict[str, Any]:
@@ -56,7 +58,9 @@ def make_task_runner(cfg: RunnerConfig) -> Any:
             raise _missing_extra("dask", exc) from exc
         if cfg.address:
             return DaskTaskRunner(address=cfg.address)
-        return DaskTaskRunner(cluster_kwargs={"n_workers": cfg.max_workers, "threads_per_worker": 1, "processes": True})
+        return DaskTaskRunner(
+            cluster_kwargs={"n_workers": cfg.max_workers, "threads_per_worker": 1, "processes": True}
+        )
     if cfg.kind == "ray":
         try:
             from prefect_ray import RayTaskRunner

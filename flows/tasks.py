@@ -28,7 +28,9 @@ def pipeline_from(config_json: dict[str, Any]) -> Pipeline:
 
 
 def resolve_refs(upstream: dict[str, Any]) -> dict[str, ArtifactRef]:
-    return {k: v if isinstance(v, ArtifactRef) else ArtifactRef.model_validate(v) for k, v in upstream.items()}
+    return {
+        k: v if isinstance(v, ArtifactRef) else ArtifactRef.model_validate(v) for k, v in upstream.items()
+    }
 
 
 @dataclass
@@ -39,8 +41,9 @@ class ArtifactCachePolicy(CachePolicy):
 
     result_dir: Path | None = None
 
-    def compute_key(self, task_ctx: TaskRunContext, inputs: dict[str, Any],
-                    flow_parameters: dict[str, Any], **kwargs: Any) -> str | None:
+    def compute_key(
+        self, task_ctx: TaskRunContext, inputs: dict[str, Any], flow_parameters: dict[str, Any], **kwargs: Any
+    ) -> str | None:
         try:
             pipe = pipeline_from(inputs["config_json"])
             plan = pipe.plan(inputs["stage"], resolve_refs(inputs["upstream"]))
@@ -73,10 +76,14 @@ class _ProgressSink:
         try:
             if self.artifact_id is None:
                 self.artifact_id = create_progress_artifact(
-                    progress=pct, key=f"progress-{self.stage.replace('_', '-')}", description=f"{self.stage}: {message}"
+                    progress=pct,
+                    key=f"progress-{self.stage.replace('_', '-')}",
+                    description=f"{self.stage}: {message}",
                 )
             else:
-                update_progress_artifact(self.artifact_id, progress=pct, description=f"{self.stage}: {message}")
+                update_progress_artifact(
+                    self.artifact_id, progress=pct, description=f"{self.stage}: {message}"
+                )
         except Exception:  # progress is best-effort; never fail a stage over it
             pass
 
@@ -90,8 +97,9 @@ def stage_task(stage: str, config_json: dict[str, Any], upstream: dict[str, Arti
 
 
 @task(name="stage-part", task_run_name="{stage}[{index}]")
-def stage_part_task(stage: str, config_json: dict[str, Any], upstream: dict[str, ArtifactRef],
-                    staging: str, index: int) -> dict[str, Any]:
+def stage_part_task(
+    stage: str, config_json: dict[str, Any], upstream: dict[str, ArtifactRef], staging: str, index: int
+) -> dict[str, Any]:
     """Run part ``index`` of a partitioned stage into the shared staging folder (one writer per part)."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     pipe = pipeline_from(config_json)
@@ -101,8 +109,14 @@ def stage_part_task(stage: str, config_json: dict[str, Any], upstream: dict[str,
 
 
 @task(name="stage-finalize", task_run_name="{stage}-finalize")
-def stage_finalize_task(stage: str, config_json: dict[str, Any], upstream: dict[str, ArtifactRef],
-                        staging: str, part_figures: list[dict[str, Any]], started: float) -> ArtifactRef:
+def stage_finalize_task(
+    stage: str,
+    config_json: dict[str, Any],
+    upstream: dict[str, ArtifactRef],
+    staging: str,
+    part_figures: list[dict[str, Any]],
+    started: float,
+) -> ArtifactRef:
     """Finalise a partitioned stage from its parts and publish the artifact atomically."""
     pipe = pipeline_from(config_json)
     plan = pipe.plan(stage, resolve_refs(upstream))

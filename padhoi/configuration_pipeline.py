@@ -10,27 +10,46 @@ from padhoi.configuration_base import StrictConfig, location_field
 
 
 class StoreConfig(StrictConfig):
-    root: str = location_field(".padhoi/artifacts", description="Artifact store root: a local folder or any fsspec URL (s3://bucket/prefix).")
-    state_dir: str = location_field(".padhoi/state", description="Local folder for Prefect result/key storage and run logs (never the store root).")
-    verify_deep: bool = Field(True, description="Re-hash every file (sha256) when checking a cached artifact; False checks sizes only.")
+    root: str = location_field(
+        ".padhoi/artifacts",
+        description="Artifact store root: a local folder or any fsspec URL (s3://bucket/prefix).",
+    )
+    state_dir: str = location_field(
+        ".padhoi/state",
+        description="Local folder for Prefect result/key storage and run logs (never the store root).",
+    )
+    verify_deep: bool = Field(
+        True,
+        description="Re-hash every file (sha256) when checking a cached artifact; False checks sizes only.",
+    )
 
 
 class RunnerConfig(StrictConfig):
     kind: Literal["threads", "processes", "dask", "ray"] = Field(
-        "threads", description="Prefect task runner for fanned-out stage parts. dask/ray need the optional extras."
+        "threads",
+        description="Prefect task runner for fanned-out stage parts. dask/ray need the optional extras.",
     )
-    max_workers: int = Field(2, ge=1, description="Workers for threads/processes/dask-local runners; CPUs of a local Ray instance.")
-    address: str | None = Field(None, description="Existing Dask scheduler (tcp://host:8786) or Ray cluster "
-                                "(ray://host:10001, host:6379, auto) address (None = start a local one).")
+    max_workers: int = Field(
+        2, ge=1, description="Workers for threads/processes/dask-local runners; CPUs of a local Ray instance."
+    )
+    address: str | None = Field(
+        None,
+        description="Existing Dask scheduler (tcp://host:8786) or Ray cluster "
+        "(ray://host:10001, host:6379, auto) address (None = start a local one).",
+    )
 
 
 class ScheduleConfig(StrictConfig):
-    dataset_cron: str = Field("0 3 * * 0", description="Cron for the scheduled dataset regeneration deployment (UTC).")
+    dataset_cron: str = Field(
+        "0 3 * * 0", description="Cron for the scheduled dataset regeneration deployment (UTC)."
+    )
     deployment_profile: str = Field("default", description="Profile the scheduled deployment runs.")
 
     @field_validator("dataset_cron")
     @classmethod
     def _five_fields(cls, v: str) -> str:
         if len(v.split()) != 5:
-            raise ValueError(f"dataset_cron must have 5 space-separated fields (min hour dom month dow), got {v!r}")
+            raise ValueError(
+                f"dataset_cron must have 5 space-separated fields (min hour dom month dow), got {v!r}"
+            )
         return v

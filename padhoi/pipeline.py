@@ -253,8 +253,12 @@ class StagePlan:
 class Pipeline:
     """Binds a config, a store and a stage registry."""
 
-    def __init__(self, config: PadhoiConfig, store: ArtifactStore | None = None,
-                 stages: Mapping[str, StageSpec] | None = None) -> None:
+    def __init__(
+        self,
+        config: PadhoiConfig,
+        store: ArtifactStore | None = None,
+        stages: Mapping[str, StageSpec] | None = None,
+    ) -> None:
         self.config = config
         self.store = store or ArtifactStore(config.store.root, cache_dir=cache_root() / "artifacts")
         self.stages = dict(stages) if stages is not None else default_stages()
@@ -277,7 +281,9 @@ class Pipeline:
         }
         if spec.external_inputs is not None:
             # by content (file name + fingerprint), not location: the same files installed elsewhere give the same key
-            cfg_json["external"] = sorted(f"{Path(p).name}:{file_fingerprint(p)}" for p in spec.external_inputs(section))
+            cfg_json["external"] = sorted(
+                f"{Path(p).name}:{file_fingerprint(p)}" for p in spec.external_inputs(section)
+            )
         cv = stage_code_version(spec)  # import closure of the stage's code (padhoi.stage.stage_code_closure)
         ups = {u: upstream[u] for u in spec.upstream}
         key = artifact_key(name, spec.schema_version, cfg_json, {u: r.key for u, r in ups.items()}, cv)
@@ -286,8 +292,9 @@ class Pipeline:
     def is_cached(self, plan: StagePlan) -> bool:
         return self.store.is_valid(plan.spec.name, plan.key, deep=self.config.store.verify_deep)
 
-    def context(self, plan: StagePlan, out_dir: Path,
-                progress: Callable[[float, str], None] | None = None) -> StageContext:
+    def context(
+        self, plan: StagePlan, out_dir: Path, progress: Callable[[float, str], None] | None = None
+    ) -> StageContext:
         spec = plan.spec
         ctx = StageContext(
             config=self.section(spec.config_section),
@@ -300,17 +307,29 @@ class Pipeline:
             ctx.progress = progress
         return ctx
 
-    def publish(self, plan: StagePlan, staging: Path, figures: dict[str, Any], duration: float) -> ArtifactRef:
+    def publish(
+        self, plan: StagePlan, staging: Path, figures: dict[str, Any], duration: float
+    ) -> ArtifactRef:
         return self.store.publish(
-            staging, stage=plan.spec.name, key=plan.key, schema_version=plan.spec.schema_version,
-            config=plan.config_json, upstream={u: r.key for u, r in plan.upstream.items()},
-            code_version=plan.code_ver, figures=figures, duration_s=duration,
+            staging,
+            stage=plan.spec.name,
+            key=plan.key,
+            schema_version=plan.spec.schema_version,
+            config=plan.config_json,
+            upstream={u: r.key for u, r in plan.upstream.items()},
+            code_version=plan.code_ver,
+            figures=figures,
+            duration_s=duration,
         )
 
-    def run_stage(self, name: str, upstream: Mapping[str, ArtifactRef], force: bool = False,
-                  progress: Callable[[float, str], None] | None = None,
-                  part_map: Callable[[Callable[[int], dict[str, Any]], int], list[dict[str, Any]]] | None = None,
-                  ) -> StageRun:
+    def run_stage(
+        self,
+        name: str,
+        upstream: Mapping[str, ArtifactRef],
+        force: bool = False,
+        progress: Callable[[float, str], None] | None = None,
+        part_map: Callable[[Callable[[int], dict[str, Any]], int], list[dict[str, Any]]] | None = None,
+    ) -> StageRun:
         """Reuse the stage's verified artifact or compute and publish it.
 
         ``part_map(fn, n)`` runs a partitioned stage's parts (default: sequentially here); the

@@ -31,7 +31,9 @@ class StageContext:
     out_dir: Path  # empty folder; everything written here becomes the artifact
     upstream_keys: dict[str, str] = field(default_factory=dict)  # upstream stage name -> artifact key
     shared: dict[str, BaseModel] = field(default_factory=dict)  # declared shared sections, e.g. "body", "sim"
-    part_figures: list[dict[str, Any]] = field(default_factory=list)  # partitioned stages: what each part returned
+    part_figures: list[dict[str, Any]] = field(
+        default_factory=list
+    )  # partitioned stages: what each part returned
     progress: Callable[[float, str], None] = _no_progress
 
 
@@ -111,8 +113,9 @@ def stage_root_modules(spec: StageSpec) -> tuple[str, ...]:
     return tuple(sorted(set(_defining_files(spec)) | extra))
 
 
-def stage_code_closure(spec: StageSpec, source_overrides: Mapping[str, str | bytes] | None = None
-                       ) -> dict[str, ModuleSource]:
+def stage_code_closure(
+    spec: StageSpec, source_overrides: Mapping[str, str | bytes] | None = None
+) -> dict[str, ModuleSource]:
     """The modules whose source forms ``spec``'s code version (``source_overrides``: module -> source
     standing in for its file, to see what an edit would do)."""
     files = {m: f for m, f in _defining_files(spec).items() if f is not None}

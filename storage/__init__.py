@@ -4,6 +4,13 @@ from storage.hashing import artifact_key, canonical_json, code_version, sha256_f
 from storage.store import ArtifactCorruptError, ArtifactNotFoundError, ArtifactRef, ArtifactStore, Manifest
 
 __all__ = [
-    "ArtifactCorruptError", "ArtifactNotFoundError", "ArtifactRef", "ArtifactStore", "Manifest",
-    "artifact_key", "canonical_json", "code_version", "sha256_file",
+    "ArtifactCorruptError",
+    "ArtifactNotFoundError",
+    "ArtifactRef",
+    "ArtifactStore",
+    "Manifest",
+    "artifact_key",
+    "canonical_json",
+    "code_version",
+    "sha256_file",
 ]

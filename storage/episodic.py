@@ -86,7 +86,9 @@ class ChecksumMismatchError(StoreIntegrityError):
 def _zarr_store(url: str | os.PathLike, read_only: bool, storage_options: dict | None = None):
     if is_local(url):
         return zarr.storage.LocalStore(local_path(url), read_only=read_only)
-    return zarr.storage.FsspecStore.from_url(str(url), storage_options=storage_options or {}, read_only=read_only)
+    return zarr.storage.FsspecStore.from_url(
+        str(url), storage_options=storage_options or {}, read_only=read_only
+    )
 
 
 def _join(url: str, *parts: str) -> str:
@@ -151,10 +153,21 @@ class EpisodeStoreWriter:
 
     # ---- creation / attachment
     @classmethod
-    def create(cls, url: str | os.PathLike, specs: Mapping[str, ArraySpec], episode_lengths: Sequence[int], *,
-               schema: str, schema_version: int, chunk_frames: int = 256, shard_frames: int = 4096,
-               attrs: Mapping[str, Any] | None = None, overwrite: bool = False, compression_level: int = 3,
-               storage_options: dict | None = None) -> EpisodeStoreWriter:
+    def create(
+        cls,
+        url: str | os.PathLike,
+        specs: Mapping[str, ArraySpec],
+        episode_lengths: Sequence[int],
+        *,
+        schema: str,
+        schema_version: int,
+        chunk_frames: int = 256,
+        shard_frames: int = 4096,
+        attrs: Mapping[str, Any] | None = None,
+        overwrite: bool = False,
+        compression_level: int = 3,
+        storage_options: dict | None = None,
+    ) -> EpisodeStoreWriter:
         """Create the staging store with every array at its final shape ``(sum(episode_lengths), *tail)``.
 
         ``chunk_frames`` frames per compressed chunk; ``shard_frames`` (a multiple of it) frames per
@@ -169,10 +182,14 @@ class EpisodeStoreWriter:
         lengths = [int(n) for n in episode_lengths]
         if any(n <= 0 for n in lengths):
             bad = [i for i, n in enumerate(lengths) if n <= 0][:5]
-            raise ValueError(f"EpisodeStoreWriter.create: episode_lengths must be > 0; episodes {bad} are empty")
+            raise ValueError(
+                f"EpisodeStoreWriter.create: episode_lengths must be > 0; episodes {bad} are empty"
+            )
         if chunk_frames <= 0 or shard_frames <= 0 or shard_frames % chunk_frames:
-            raise ValueError(f"EpisodeStoreWriter.create: shard_frames={shard_frames} must be a positive multiple "
-                             f"of chunk_frames={chunk_frames}")
+            raise ValueError(
+                f"EpisodeStoreWriter.create: shard_frames={shard_frames} must be a positive multiple "
+                f"of chunk_frames={chunk_frames}"
+            )
         fs, final_path = filesystem(url, storage_options)
         if fs.exists(final_path) and not overwrite:
             raise FileExistsError(f"episode store {url} already exists; pass overwrite=True to replace it")
@@ -186,18 +203,36 @@ class EpisodeStoreWriter:
             staging = url  # remote: in place; the commit flag makes it visible
         n_frames = int(sum(lengths))
         info = {
-            "format_version": FORMAT_VERSION, "schema": str(schema), "schema_version": int(schema_version),
-            "committed": False, "n_frames": n_frames, "n_episodes": len(lengths),
-            "chunk_frames": int(chunk_frames), "shard_frames": int(shard_frames),
-            "arrays": {k: {"dtype": np.dtype(s.dtype).name, "tail_shape": list(s.tail_shape)} for k, s in specs.items()},
-            "episode_lengths": lengths, "final_url": url,
+            "format_version": FORMAT_VERSION,
+            "schema": str(schema),
+            "schema_version": int(schema_version),
+            "committed": False,
+            "n_frames": n_frames,
+            "n_episodes": len(lengths),
+            "chunk_frames": int(chunk_frames),
+            "shard_frames": int(shard_frames),
+            "arrays": {
+                k: {"dtype": np.dtype(s.dtype).name, "tail_shape": list(s.tail_shape)}
+                for k, s in specs.items()
+            },
+            "episode_lengths": lengths,
+            "final_url": url,
         }
-        group = zarr.open_group(_zarr_store(staging, False, storage_options), mode="w",
-                                attributes={_ATTR: info, "user": dict(attrs or {})})
+        group = zarr.open_group(
+            _zarr_store(staging, False, storage_options),
+            mode="w",
+            attributes={_ATTR: info, "user": dict(attrs or {})},
+        )
         for name, spec in specs.items():
-            group.create_array(f"data/{name}", shape=(n_frames, *spec.tail_shape), dtype=spec.dtype,
-                               chunks=(chunk_frames, *spec.tail_shape), shards=(shard_frames, *spec.tail_shape),
-                               compressors=ZstdCodec(level=compression_level), fill_value=0)
+            group.create_array(
+                f"data/{name}",
+                shape=(n_frames, *spec.tail_shape),
+                dtype=spec.dtype,
+                chunks=(chunk_frames, *spec.tail_shape),
+                shards=(shard_frames, *spec.tail_shape),
+                compressors=ZstdCodec(level=compression_level),
+                fill_value=0,
+            )
         return cls(staging, url, info, storage_options)
 
     @classmethod
@@ -244,14 +279,18 @@ class EpisodeStoreWriter:
         missing = set(self.array_names) - set(blocks)
         extra = set(blocks) - set(self.array_names)
         if missing or extra:
-            raise ValueError(f"write_shard({index}): arrays missing {sorted(missing)}, unknown {sorted(extra)}")
+            raise ValueError(
+                f"write_shard({index}): arrays missing {sorted(missing)}, unknown {sorted(extra)}"
+            )
         sums = {}
         for name in self.array_names:
             spec = self._info["arrays"][name]
             block = np.asarray(blocks[name])
             want = (stop - start, *spec["tail_shape"])
             if block.shape != tuple(want):
-                raise ValueError(f"write_shard({index}): array {name!r} block has shape {block.shape}; expected {want}")
+                raise ValueError(
+                    f"write_shard({index}): array {name!r} block has shape {block.shape}; expected {want}"
+                )
             block = np.ascontiguousarray(block, dtype=spec["dtype"])
             # all-fill-value chunks must still be written: every shard file exists and is checksummed
             with zarr.config.set({"array.write_empty_chunks": True}):
@@ -265,7 +304,9 @@ class EpisodeStoreWriter:
         self._written.add(index)
         return receipt
 
-    def write_episodes(self, episodes: Iterable[Mapping[str, np.ndarray]], progress: bool = False) -> list[ShardReceipt]:
+    def write_episodes(
+        self, episodes: Iterable[Mapping[str, np.ndarray]], progress: bool = False
+    ) -> list[ShardReceipt]:
         """Serial convenience: stream episodes (in order, lengths as declared) into whole shards."""
         from tqdm import tqdm
 
@@ -285,7 +326,9 @@ class EpisodeStoreWriter:
                 buf[name].append(np.asarray(ep[name]))
             buffered += n
             count += 1
-            while shard < self.n_shards and buffered >= self.shard_range(shard)[1] - self.shard_range(shard)[0]:
+            while (
+                shard < self.n_shards and buffered >= self.shard_range(shard)[1] - self.shard_range(shard)[0]
+            ):
                 size = self.shard_range(shard)[1] - self.shard_range(shard)[0]
                 cat = {name: np.concatenate(buf[name], 0) for name in self.array_names}
                 receipts.append(self.write_shard(shard, {k: v[:size] for k, v in cat.items()}))
@@ -311,18 +354,26 @@ class EpisodeStoreWriter:
                 receipts[int(r["index"])] = r
         missing = [k for k in range(self.n_shards) if k not in receipts]
         if missing:
-            raise IncompleteStoreError(f"commit: shards {missing[:10]} of {self.n_shards} were never written; "
-                                       f"write them (write_shard) before committing {self.final_url}")
+            raise IncompleteStoreError(
+                f"commit: shards {missing[:10]} of {self.n_shards} were never written; "
+                f"write them (write_shard) before committing {self.final_url}"
+            )
         info = dict(self._info)
         arrays = {}
         for name, spec in info["arrays"].items():
             arr = self._group[f"data/{name}"]
-            sizes = [int(fs.size(_join(root, "data", name, _shard_key(arr, k)))) for k in range(self.n_shards)]
-            arrays[name] = {**spec, "sha256": [receipts[k]["sha256"][name] for k in range(self.n_shards)],
-                            "nbytes": sizes}
+            sizes = [
+                int(fs.size(_join(root, "data", name, _shard_key(arr, k)))) for k in range(self.n_shards)
+            ]
+            arrays[name] = {
+                **spec,
+                "sha256": [receipts[k]["sha256"][name] for k in range(self.n_shards)],
+                "nbytes": sizes,
+            }
         ends = self.episode_ends
-        self._group.create_array("meta/episode_ends", shape=ends.shape, dtype="int64",
-                                 chunks=(max(len(ends), 1),), fill_value=0)
+        self._group.create_array(
+            "meta/episode_ends", shape=ends.shape, dtype="int64", chunks=(max(len(ends), 1),), fill_value=0
+        )
         if len(ends):
             self._group["meta/episode_ends"][:] = ends
         info.update(arrays=arrays, episode_ends_sha256=_sha256(ends), committed=True)
@@ -381,33 +432,53 @@ class EpisodeStoreReader:
     ``read_frames`` keeps (LRU; at least one block is always kept).
     """
 
-    def __init__(self, url: str | os.PathLike, *, schema: str | None = None, schema_version: int | None = None,
-                 storage_options: dict | None = None, cache_bytes: int = 512 * 2**20):
+    def __init__(
+        self,
+        url: str | os.PathLike,
+        *,
+        schema: str | None = None,
+        schema_version: int | None = None,
+        storage_options: dict | None = None,
+        cache_bytes: int = 512 * 2**20,
+    ):
         self.url = str(url)
         self._storage_options = storage_options
         fs, root = filesystem(self.url, storage_options)
         if not fs.exists(_join(root, "zarr.json")):
-            raise IncompleteStoreError(f"{self.url}: no episode store here (zarr.json missing); an interrupted "
-                                       "write leaves only a hidden '.<name>.staging-*' folder — rebuild the store")
+            raise IncompleteStoreError(
+                f"{self.url}: no episode store here (zarr.json missing); an interrupted "
+                "write leaves only a hidden '.<name>.staging-*' folder — rebuild the store"
+            )
         self._group = zarr.open_group(_zarr_store(self.url, True, storage_options), mode="r")
         info = self._group.attrs.get(_ATTR)
         if not info:
-            raise IncompleteStoreError(f"{self.url}: a Zarr group but not an episode store (attrs['{_ATTR}'] missing)")
+            raise IncompleteStoreError(
+                f"{self.url}: a Zarr group but not an episode store (attrs['{_ATTR}'] missing)"
+            )
         if not info.get("committed"):
-            raise IncompleteStoreError(f"{self.url}: the store was never committed (interrupted write); rebuild it")
+            raise IncompleteStoreError(
+                f"{self.url}: the store was never committed (interrupted write); rebuild it"
+            )
         if info.get("format_version") != FORMAT_VERSION:
-            raise SchemaMismatchError(f"{self.url}: episodic format_version {info.get('format_version')}, this code "
-                                      f"reads {FORMAT_VERSION}; rebuild the store with this version")
+            raise SchemaMismatchError(
+                f"{self.url}: episodic format_version {info.get('format_version')}, this code "
+                f"reads {FORMAT_VERSION}; rebuild the store with this version"
+            )
         if schema is not None and info["schema"] != schema:
             raise SchemaMismatchError(f"{self.url}: schema {info['schema']!r}, expected {schema!r}")
         if schema_version is not None and int(info["schema_version"]) != int(schema_version):
-            raise SchemaMismatchError(f"{self.url}: schema {info['schema']!r} version {info['schema_version']}, "
-                                      f"this code expects version {schema_version}; rebuild the store")
+            raise SchemaMismatchError(
+                f"{self.url}: schema {info['schema']!r} version {info['schema_version']}, "
+                f"this code expects version {schema_version}; rebuild the store"
+            )
         self.info = info
         self.attrs: dict[str, Any] = dict(self._group.attrs.get("user", {}))
         self.episode_ends = np.asarray(self._group["meta/episode_ends"][:], dtype=np.int64)
-        self.episode_starts = np.concatenate([[0], self.episode_ends[:-1]]).astype(np.int64) \
-            if len(self.episode_ends) else np.zeros(0, np.int64)
+        self.episode_starts = (
+            np.concatenate([[0], self.episode_ends[:-1]]).astype(np.int64)
+            if len(self.episode_ends)
+            else np.zeros(0, np.int64)
+        )
         self._cache: OrderedDict[tuple[str, int], np.ndarray] = OrderedDict()
         self._cache_bytes = int(cache_bytes)
         self._cached = 0
@@ -475,7 +546,7 @@ class EpisodeStoreReader:
         if not 0 <= index < self.n_shards:
             raise IndexError(f"shard {index} out of range [0, {self.n_shards})")
         s = index * self.shard_frames
-        return np.asarray(self._group[f"data/{name}"][s: min(s + self.shard_frames, self.n_frames)])
+        return np.asarray(self._group[f"data/{name}"][s : min(s + self.shard_frames, self.n_frames)])
 
     def read_frames(self, name: str, start: int, stop: int) -> np.ndarray:
         """Frames ``[start, stop)`` of ``name``, assembled from cached whole shard blocks."""
@@ -496,7 +567,7 @@ class EpisodeStoreReader:
                     self._cached -= self._cache.popitem(last=False)[1].nbytes
             base = k * self.shard_frames
             blk = self._cache[key]
-            out.append(blk[max(start - base, 0): min(stop - base, len(blk))])
+            out.append(blk[max(start - base, 0) : min(stop - base, len(blk))])
         return out[0] if len(out) == 1 else np.concatenate(out, 0)
 
     def read_episode(self, episode: int, names: Sequence[str] | None = None) -> dict[str, np.ndarray]:
@@ -511,49 +582,79 @@ class EpisodeStoreReader:
         fs, root = filesystem(self.url, self._storage_options)
         ends = self.episode_ends
         if len(ends) != self.n_episodes or (len(ends) and int(ends[-1]) != self.n_frames):
-            raise TruncatedArrayError(f"{self.url}: episode_ends has {len(ends)} entries ending at "
-                                      f"{int(ends[-1]) if len(ends) else 0}; recorded {self.n_episodes} episodes, "
-                                      f"{self.n_frames} frames")
+            raise TruncatedArrayError(
+                f"{self.url}: episode_ends has {len(ends)} entries ending at "
+                f"{int(ends[-1]) if len(ends) else 0}; recorded {self.n_episodes} episodes, "
+                f"{self.n_frames} frames"
+            )
         if len(ends) and (np.any(np.diff(ends) <= 0) or ends[0] <= 0):
             raise StoreIntegrityError(f"{self.url}: episode_ends is not strictly increasing")
         if _sha256(ends) != self.info.get("episode_ends_sha256"):
-            raise ChecksumMismatchError(f"{self.url}: episode_ends checksum differs from the one recorded at commit")
+            raise ChecksumMismatchError(
+                f"{self.url}: episode_ends checksum differs from the one recorded at commit"
+            )
         for name in self.array_names:
             a = self._array_info(name)
             try:
                 arr = self._group[f"data/{name}"]
             except KeyError as exc:
-                raise MissingShardError(f"{self.url}: array {name!r} is gone (data/{name}); rebuild the store") from exc
+                raise MissingShardError(
+                    f"{self.url}: array {name!r} is gone (data/{name}); rebuild the store"
+                ) from exc
             want = (self.n_frames, *a["tail_shape"])
             if tuple(arr.shape) != tuple(want):
-                raise TruncatedArrayError(f"{self.url}: array {name!r} has shape {tuple(arr.shape)}; recorded {want}")
+                raise TruncatedArrayError(
+                    f"{self.url}: array {name!r} has shape {tuple(arr.shape)}; recorded {want}"
+                )
             if str(arr.dtype) != a["dtype"]:
-                raise SchemaMismatchError(f"{self.url}: array {name!r} has dtype {arr.dtype}; recorded {a['dtype']}")
+                raise SchemaMismatchError(
+                    f"{self.url}: array {name!r} has dtype {arr.dtype}; recorded {a['dtype']}"
+                )
             if len(a.get("sha256", [])) != self.n_shards:
-                raise StoreIntegrityError(f"{self.url}: array {name!r} records {len(a.get('sha256', []))} shard "
-                                          f"checksums for {self.n_shards} shards")
+                raise StoreIntegrityError(
+                    f"{self.url}: array {name!r} records {len(a.get('sha256', []))} shard "
+                    f"checksums for {self.n_shards} shards"
+                )
             for k in range(self.n_shards):
                 path = _join(root, "data", name, _shard_key(arr, k))
                 if not fs.exists(path):
-                    raise MissingShardError(f"{self.url}: array {name!r} shard {k} (frames "
-                                            f"{k * self.shard_frames}..) is missing: {path}; rebuild the store")
+                    raise MissingShardError(
+                        f"{self.url}: array {name!r} shard {k} (frames "
+                        f"{k * self.shard_frames}..) is missing: {path}; rebuild the store"
+                    )
                 size = int(fs.size(path))
                 if size != int(a["nbytes"][k]):
-                    raise TruncatedArrayError(f"{self.url}: array {name!r} shard {k} file is {size} bytes; "
-                                              f"{a['nbytes'][k]} were written: {path}")
+                    raise TruncatedArrayError(
+                        f"{self.url}: array {name!r} shard {k} file is {size} bytes; "
+                        f"{a['nbytes'][k]} were written: {path}"
+                    )
                 if checksums:
                     try:
                         block = self.read_shard(name, k)
                     except Exception as exc:  # a corrupt shard fails to decode
-                        raise StoreIntegrityError(f"{self.url}: array {name!r} shard {k} fails to decode: {exc}") from exc
+                        raise StoreIntegrityError(
+                            f"{self.url}: array {name!r} shard {k} fails to decode: {exc}"
+                        ) from exc
                     if _sha256(np.ascontiguousarray(block, dtype=a["dtype"])) != a["sha256"][k]:
-                        raise ChecksumMismatchError(f"{self.url}: array {name!r} shard {k} content differs from "
-                                                    "the checksum recorded at write time")
+                        raise ChecksumMismatchError(
+                            f"{self.url}: array {name!r} shard {k} content differs from "
+                            "the checksum recorded at write time"
+                        )
         return VerifyReport(self.n_frames, self.n_episodes, self.n_shards, self.array_names, checksums)
 
 
 __all__ = [
-    "FORMAT_VERSION", "ArraySpec", "ShardReceipt", "EpisodeStoreWriter", "EpisodeStoreReader", "VerifyReport",
-    "EpisodeStoreError", "IncompleteStoreError", "SchemaMismatchError", "StoreIntegrityError", "MissingShardError",
-    "TruncatedArrayError", "ChecksumMismatchError",
+    "FORMAT_VERSION",
+    "ArraySpec",
+    "ShardReceipt",
+    "EpisodeStoreWriter",
+    "EpisodeStoreReader",
+    "VerifyReport",
+    "EpisodeStoreError",
+    "IncompleteStoreError",
+    "SchemaMismatchError",
+    "StoreIntegrityError",
+    "MissingShardError",
+    "TruncatedArrayError",
+    "ChecksumMismatchError",
 ]

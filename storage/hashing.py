@@ -120,8 +120,9 @@ def _is_type_checking(test: ast.expr) -> bool:
 _BODIES = ("body", "orelse", "finalbody", "handlers", "cases")  # statement lists (and except/case bodies)
 
 
-def _import_candidates(source: bytes, module: str, is_package: bool, filename: str,
-                       tops: frozenset[str]) -> tuple[str, ...]:
+def _import_candidates(
+    source: bytes, module: str, is_package: bool, filename: str, tops: frozenset[str]
+) -> tuple[str, ...]:
     """Dotted names under ``tops`` that a module may import: ``import``/``from ... import`` anywhere
     (inside functions too; ``if TYPE_CHECKING:`` bodies excluded), relative ones made absolute, plus
     string constants that are such dotted names (``importlib.import_module("a.b")``, lazy-export
@@ -155,7 +156,11 @@ def _import_candidates(source: bytes, module: str, is_package: bool, filename: s
     quoted = re.compile(rb"[\"'](?:" + b"|".join(re.escape(t.encode()) for t in sorted(tops)) + rb")\.")
     if quoted.search(source):  # only then walk every expression for string constants
         for node in ast.walk(tree):
-            if isinstance(node, ast.Constant) and isinstance(node.value, str) and _DOTTED.fullmatch(node.value):
+            if (
+                isinstance(node, ast.Constant)
+                and isinstance(node.value, str)
+                and _DOTTED.fullmatch(node.value)
+            ):
                 out.update(_prefixes(node.value))
     return tuple(sorted(n for n in out if n.split(".")[0] in tops))
 
@@ -164,8 +169,9 @@ def _import_candidates(source: bytes, module: str, is_package: bool, filename: s
 _CANDIDATES: dict[tuple[str, bool, str, frozenset[str]], tuple[str, ...]] = {}
 
 
-def _cached_candidates(source: bytes, digest: str, module: str, is_package: bool, filename: str,
-                       tops: frozenset[str]) -> tuple[str, ...]:
+def _cached_candidates(
+    source: bytes, digest: str, module: str, is_package: bool, filename: str, tops: frozenset[str]
+) -> tuple[str, ...]:
     key = (module, is_package, digest, tops)
     if key not in _CANDIDATES:
         _CANDIDATES[key] = _import_candidates(source, module, is_package, filename, tops)

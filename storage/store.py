@@ -81,7 +81,9 @@ class ArtifactStore:
     def __init__(self, root: str | Path, cache_dir: str | Path | None = None) -> None:
         root = str(root)
         self.fs, path = fsspec.core.url_to_fs(root)
-        self.is_local = "file" in (self.fs.protocol if isinstance(self.fs.protocol, tuple) else (self.fs.protocol,))
+        self.is_local = "file" in (
+            self.fs.protocol if isinstance(self.fs.protocol, tuple) else (self.fs.protocol,)
+        )
         if self.is_local:
             path = str(Path(path).resolve())
             Path(path).mkdir(parents=True, exist_ok=True)
@@ -144,10 +146,15 @@ class ArtifactStore:
     def list(self, stage: str | None = None) -> list[Manifest]:
         """Manifests of all published artifacts (optionally of one stage), newest first."""
         out: list[Manifest] = []
-        stages = [stage] if stage else [
-            Path(p).name for p in self.fs.ls(self.root, detail=False)
-            if Path(p).name not in (STAGING, RUNS) and self.fs.isdir(p)
-        ]
+        stages = (
+            [stage]
+            if stage
+            else [
+                Path(p).name
+                for p in self.fs.ls(self.root, detail=False)
+                if Path(p).name not in (STAGING, RUNS) and self.fs.isdir(p)
+            ]
+        )
         for st in stages:
             sdir = self._join(st)
             if not self.fs.exists(sdir):
@@ -170,7 +177,9 @@ class ArtifactStore:
         if not hits:
             raise ArtifactNotFoundError(f"no artifact key starts with {key_prefix!r} under {self.url}")
         if len(hits) > 1:
-            raise ValueError(f"key prefix {key_prefix!r} is ambiguous: {[m.stage + '/' + m.key[:12] for m in hits]}")
+            raise ValueError(
+                f"key prefix {key_prefix!r} is ambiguous: {[m.stage + '/' + m.key[:12] for m in hits]}"
+            )
         return hits[0]
 
     def lineage(self, stage: str, key: str) -> dict[str, Any]:
@@ -181,8 +190,10 @@ class ArtifactStore:
             "key": key,
             "created": man.created,
             "figures": man.figures,
-            "upstream": [self.lineage(s, k) if self.exists(s, k) else {"stage": s, "key": k, "missing": True}
-                         for s, k in sorted(man.upstream.items())],
+            "upstream": [
+                self.lineage(s, k) if self.exists(s, k) else {"stage": s, "key": k, "missing": True}
+                for s, k in sorted(man.upstream.items())
+            ],
         }
 
     # ------------------------------------------------------------------ writing
@@ -214,12 +225,20 @@ class ArtifactStore:
             raise ValueError(f"stage {stage!r} wrote a file named {MANIFEST}; that name is reserved")
         files = {
             p.relative_to(staging).as_posix(): FileEntry(size=p.stat().st_size, sha256=sha256_file(p))
-            for p in sorted(staging.rglob("*")) if p.is_file()
+            for p in sorted(staging.rglob("*"))
+            if p.is_file()
         }
         man = Manifest(
-            key=key, stage=stage, schema_version=schema_version, config=config, upstream=dict(upstream),
-            code_version=code_version, created=_dt.datetime.now(_dt.timezone.utc).isoformat(),
-            duration_s=round(duration_s, 3), files=files, figures=json.loads(canonical_json(figures or {})),
+            key=key,
+            stage=stage,
+            schema_version=schema_version,
+            config=config,
+            upstream=dict(upstream),
+            code_version=code_version,
+            created=_dt.datetime.now(_dt.UTC).isoformat(),
+            duration_s=round(duration_s, 3),
+            files=files,
+            figures=json.loads(canonical_json(figures or {})),
         )
         (staging / MANIFEST).write_text(json.dumps(man.model_dump(mode="json"), indent=2, sort_keys=True))
         target = self.artifact_path(stage, key)
@@ -248,7 +267,9 @@ class ArtifactStore:
         if verify:
             problems = self.verify(ref.stage, ref.key)
             if problems:
-                raise ArtifactCorruptError(f"artifact {ref.short} failed verification: " + "; ".join(problems))
+                raise ArtifactCorruptError(
+                    f"artifact {ref.short} failed verification: " + "; ".join(problems)
+                )
         if self.is_local:
             return Path(self.artifact_path(ref.stage, ref.key))
         local = self.cache_dir / ref.stage / ref.key
@@ -266,7 +287,7 @@ class ArtifactStore:
         """Pin a run's final artifacts (gc keeps everything reachable from run records)."""
         rec = {
             "name": name,
-            "created": _dt.datetime.now(_dt.timezone.utc).isoformat(),
+            "created": _dt.datetime.now(_dt.UTC).isoformat(),
             "artifacts": {s: r.key for s, r in refs.items()},
             "info": info or {},
         }

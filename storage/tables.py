@@ -13,9 +13,14 @@ import pyarrow.parquet as pq
 from storage.urls import filesystem, is_local, local_path
 
 
-def write_parquet(url: str | os.PathLike, table: pa.Table | Mapping[str, Sequence] | Sequence[Mapping[str, Any]], *,
-                  schema: pa.Schema | None = None, metadata: Mapping[str, str] | None = None,
-                  storage_options: dict | None = None) -> str:
+def write_parquet(
+    url: str | os.PathLike,
+    table: pa.Table | Mapping[str, Sequence] | Sequence[Mapping[str, Any]],
+    *,
+    schema: pa.Schema | None = None,
+    metadata: Mapping[str, str] | None = None,
+    storage_options: dict | None = None,
+) -> str:
     """Write a Parquet table from a ``pa.Table``, a column dict or a list of row dicts.
 
     ``schema`` fixes column types (recommended, so an empty table keeps its columns); ``metadata``
@@ -29,7 +34,9 @@ def write_parquet(url: str | os.PathLike, table: pa.Table | Mapping[str, Sequenc
         rows = list(table)
         t = pa.Table.from_pylist(rows, schema=schema) if rows or schema is not None else pa.table({})
     if metadata:
-        t = t.replace_schema_metadata({**(t.schema.metadata or {}), **{str(k): str(v) for k, v in metadata.items()}})
+        t = t.replace_schema_metadata(
+            {**(t.schema.metadata or {}), **{str(k): str(v) for k, v in metadata.items()}}
+        )
     if is_local(url):
         path = local_path(url)
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -43,8 +50,12 @@ def write_parquet(url: str | os.PathLike, table: pa.Table | Mapping[str, Sequenc
     return str(url)
 
 
-def read_parquet(url: str | os.PathLike, columns: Sequence[str] | None = None, filters: Any = None,
-                 storage_options: dict | None = None) -> pa.Table:
+def read_parquet(
+    url: str | os.PathLike,
+    columns: Sequence[str] | None = None,
+    filters: Any = None,
+    storage_options: dict | None = None,
+) -> pa.Table:
     """Read a Parquet table (``filters`` in pyarrow DNF form, e.g. ``[("source", "=", "sim")]``)."""
     fs, p = filesystem(url, storage_options)
     if not fs.exists(p):

@@ -17,7 +17,7 @@ def is_local(url: str | os.PathLike) -> bool:
 
 def local_path(url: str | os.PathLike) -> Path:
     s = str(url)
-    return Path(s[len("file://"):] if s.startswith("file://") else s)
+    return Path(s[len("file://") :] if s.startswith("file://") else s)
 
 
 def filesystem(url: str | os.PathLike, storage_options: dict | None = None) -> tuple[Any, str]:

@@ -34,6 +34,15 @@ def omomo_largebox():
     from padhoi.objects.library import asset_from_mesh, omomo_largebox_path
     from padhoi.sim.scene import SceneObject
 
-    asset = asset_from_mesh(omomo_largebox_path(), make_bps_basis(64, 1.0, 0), object_id="omomo_largebox", family="box",
-                            split="seen", density_kg_m3=100.0, friction=0.9, grid_resolution=16, bps_samples=500)
+    asset = asset_from_mesh(
+        omomo_largebox_path(),
+        make_bps_basis(64, 1.0, 0),
+        object_id="omomo_largebox",
+        family="box",
+        split="seen",
+        density_kg_m3=100.0,
+        friction=0.9,
+        grid_resolution=16,
+        bps_samples=500,
+    )
     return SceneObject.from_asset(asset)

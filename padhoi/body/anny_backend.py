@@ -44,9 +44,30 @@ from padhoi.body.kinematic import BodyModel, forward_kinematics, linear_blend_sk
 
 ANNY_FROM_CANONICAL = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 SMPL_TO_ANNY_BONE: tuple[str, ...] = (
-    "pelvis", "thigh_l", "thigh_r", "spine_01", "calf_l", "calf_r", "spine_02", "foot_l", "foot_r",
-    "spine_03", "ball_l", "ball_r", "neck_01", "clavicle_l", "clavicle_r", "head", "upperarm_l",
-    "upperarm_r", "lowerarm_l", "lowerarm_r", "hand_l", "hand_r", "middle_01_l", "middle_01_r",
+    "pelvis",
+    "thigh_l",
+    "thigh_r",
+    "spine_01",
+    "calf_l",
+    "calf_r",
+    "spine_02",
+    "foot_l",
+    "foot_r",
+    "spine_03",
+    "ball_l",
+    "ball_r",
+    "neck_01",
+    "clavicle_l",
+    "clavicle_r",
+    "head",
+    "upperarm_l",
+    "upperarm_r",
+    "lowerarm_l",
+    "lowerarm_r",
+    "hand_l",
+    "hand_r",
+    "middle_01_l",
+    "middle_01_r",
 )
 # (shoulder, elbow, wrist, hand joint, lateral sign) per side
 _ARM_CHAINS = ((16, 18, 20, 22, 1.0), (17, 19, 21, 23, -1.0))
@@ -89,8 +110,13 @@ class AnnyBody(BodyModel):
 
     backend_name = "anny"
 
-    def __init__(self, anny_model, phenotype_names: tuple[str, ...], arm_drop_deg: float = 0.0,
-                 dtype: torch.dtype = torch.float32) -> None:
+    def __init__(
+        self,
+        anny_model,
+        phenotype_names: tuple[str, ...],
+        arm_drop_deg: float = 0.0,
+        dtype: torch.dtype = torch.float32,
+    ) -> None:
         self.dtype = dtype
         self._anny = anny_model
         labels = list(anny_model.bone_labels)
@@ -131,7 +157,7 @@ class AnnyBody(BodyModel):
         self._vertex_sets = None
 
     @classmethod
-    def from_config(cls, cfg: BodyConfig) -> "AnnyBody":
+    def from_config(cls, cfg: BodyConfig) -> AnnyBody:
         model = build_anny_model(cfg)
         dtype = torch.float64 if cfg.dtype == "float64" else torch.float32
         return cls(model, cfg.anny_phenotypes, cfg.anny_tpose_arm_drop_deg, dtype)
@@ -171,11 +197,15 @@ class AnnyBody(BodyModel):
             if with_vertices:
                 if self._mean_cache is None:
                     with torch.no_grad():
-                        self._mean_cache = self._shaped_from(torch.zeros(self.num_betas, dtype=self.dtype), True)
+                        self._mean_cache = self._shaped_from(
+                            torch.zeros(self.num_betas, dtype=self.dtype), True
+                        )
                 return self._mean_cache
             if self._mean_joint_cache is None:
                 with torch.no_grad():
-                    self._mean_joint_cache = self._shaped_from(torch.zeros(self.num_betas, dtype=self.dtype), False)[1]
+                    self._mean_joint_cache = self._shaped_from(
+                        torch.zeros(self.num_betas, dtype=self.dtype), False
+                    )[1]
             return None, self._mean_joint_cache
         return self._shaped_from(betas, with_vertices)
 

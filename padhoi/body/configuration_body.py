@@ -34,12 +34,15 @@ class BodyConfig(StrictConfig):
     smplx_model_type: Literal["smplh", "smplx"] = Field("smplh", description="Official model family.")
     smplx_gender: Literal["neutral", "male", "female"] = Field("neutral", description="Model gender file.")
     smplx_num_betas: int = Field(
-        16, ge=1, le=300,
+        16,
+        ge=1,
+        le=300,
         description="Shape coefficients (betas) used; smplx caps it at 10 when the file has fewer than 300 shape directions.",
     )
     # --- anny backend
     anny_rig: Literal["game_engine"] = Field(
-        "game_engine", description="anny rig; only 'game_engine' holds all 22 SMPL joints without non-commercial files."
+        "game_engine",
+        description="anny rig; only 'game_engine' holds all 22 SMPL joints without non-commercial files.",
     )
     anny_phenotypes: tuple[str, ...] = Field(
         ("gender", "age", "muscle", "weight", "height", "proportions"),
@@ -62,8 +65,19 @@ class BodyConfig(StrictConfig):
     @field_validator("anny_phenotypes")
     @classmethod
     def _check_phenotypes(cls, value: tuple[str, ...]) -> tuple[str, ...]:
-        allowed = {"gender", "age", "muscle", "weight", "height", "proportions", "cupsize", "firmness",
-                   "african", "asian", "caucasian"}
+        allowed = {
+            "gender",
+            "age",
+            "muscle",
+            "weight",
+            "height",
+            "proportions",
+            "cupsize",
+            "firmness",
+            "african",
+            "asian",
+            "caucasian",
+        }
         bad = [v for v in value if v not in allowed]
         if bad or len(set(value)) != len(value) or not value:
             raise ValueError(
@@ -72,7 +86,7 @@ class BodyConfig(StrictConfig):
         return value
 
     @model_validator(mode="after")
-    def _check_smplx_path(self) -> "BodyConfig":
+    def _check_smplx_path(self) -> BodyConfig:
         if self.backend == "smplx" and not self.smplx_model_path:
             raise ValueError(
                 "body.smplx_model_path is required when body.backend='smplx': point it at the folder with the "

@@ -29,7 +29,12 @@ from padhoi.geometry import rotations as rot
 
 NUM_HUMANOID_BODIES = 15
 HUMANOID_FEATURE_DIM = 18 * NUM_HUMANOID_BODIES  # 270
-FEATURE_SLICES = {"local_rot6d": slice(0, 6), "global_rot6d": slice(6, 12), "lin_vel": slice(12, 15), "ang_vel": slice(15, 18)}
+FEATURE_SLICES = {
+    "local_rot6d": slice(0, 6),
+    "global_rot6d": slice(6, 12),
+    "lin_vel": slice(12, 15),
+    "ang_vel": slice(15, 18),
+}
 
 
 def _offsets_like(x):
@@ -49,7 +54,9 @@ def humanoid_fk(root_pos, root_quat, local_quat, offsets=None):
     if local_quat.shape[-2:] != (14, 4):
         raise ValueError(f"local_quat: expected shape (..., 14, 4), got {tuple(local_quat.shape)}")
     if root_quat.shape[-1] != 4 or root_pos.shape[-1] != 3:
-        raise ValueError(f"root_pos/root_quat: expected (..., 3)/(..., 4), got {tuple(root_pos.shape)}/{tuple(root_quat.shape)}")
+        raise ValueError(
+            f"root_pos/root_quat: expected (..., 3)/(..., 4), got {tuple(root_pos.shape)}/{tuple(root_quat.shape)}"
+        )
     off = _offsets_like(root_pos) if offsets is None else offsets
     quats = [root_quat]
     pos = [root_pos]
@@ -63,24 +70,34 @@ def humanoid_fk(root_pos, root_quat, local_quat, offsets=None):
     if xp is torch:
         shape_q = torch.broadcast_shapes(*[q.shape for q in quats])
         shape_p = torch.broadcast_shapes(*[q.shape for q in pos])
-        return torch.stack([q.expand(shape_p) for q in pos], -2), torch.stack([q.expand(shape_q) for q in quats], -2)
+        return torch.stack([q.expand(shape_p) for q in pos], -2), torch.stack(
+            [q.expand(shape_q) for q in quats], -2
+        )
     shape_q = np.broadcast_shapes(*[q.shape for q in quats])
     shape_p = np.broadcast_shapes(*[q.shape for q in pos])
-    return (np.stack([np.broadcast_to(q, shape_p) for q in pos], -2),
-            np.stack([np.broadcast_to(q, shape_q) for q in quats], -2))
+    return (
+        np.stack([np.broadcast_to(q, shape_p) for q in pos], -2),
+        np.stack([np.broadcast_to(q, shape_q) for q in quats], -2),
+    )
 
 
 def humanoid_local_quats(body_quat):
     """World ``body_quat (..., 15, 4)`` -> local ``(..., 14, 4)`` relative to the parent (inverse of FK)."""
     parents = list(HUMANOID_PARENTS[1:])
-    return rot.quat_normalize(rot.quat_mul(rot.quat_conjugate(body_quat[..., parents, :]), body_quat[..., 1:, :]))
+    return rot.quat_normalize(
+        rot.quat_mul(rot.quat_conjugate(body_quat[..., parents, :]), body_quat[..., 1:, :])
+    )
 
 
 def humanoid_features(body_pos, body_quat, fps: float):
     """``body_pos (T, 15, 3)``, ``body_quat (T, 15, 4)`` world, fps -> ``(T, 270)`` (see module docstring).
 
     numpy or torch (differentiable). T >= 2 for meaningful velocities (T = 1 gives zeros)."""
-    if body_pos.ndim != 3 or tuple(body_pos.shape[1:]) != (15, 3) or tuple(body_quat.shape) != (body_pos.shape[0], 15, 4):
+    if (
+        body_pos.ndim != 3
+        or tuple(body_pos.shape[1:]) != (15, 3)
+        or tuple(body_quat.shape) != (body_pos.shape[0], 15, 4)
+    ):
         raise ValueError(
             f"humanoid_features: expected body_pos (T, 15, 3) and body_quat (T, 15, 4), got "
             f"{tuple(body_pos.shape)} and {tuple(body_quat.shape)}"
@@ -110,16 +127,20 @@ def humanoid_features(body_pos, body_quat, fps: float):
 # Rest-pose difference at the arms: SMPL's T-pose arms point along ±Y (palms down), the humanoid's hang
 # along -Z (palms inward). A humanoid arm body's world rotation is R_smpl · C with C = Rx(±90°), which takes
 # the humanoid's rest arm onto the SMPL one (left +90°, right -90°; upper arm, lower arm and hand alike).
-_S = 0.5 ** 0.5
+_S = 0.5**0.5
 ARM_REST_CORRECTION: dict[str, tuple[float, float, float, float]] = {
     **{n: (_S, _S, 0.0, 0.0) for n in ("left_upper_arm", "left_lower_arm", "left_hand")},
     **{n: (_S, -_S, 0.0, 0.0) for n in ("right_upper_arm", "right_lower_arm", "right_hand")},
 }
-_REST_CORRECTION = np.tile([1.0, 0.0, 0.0, 0.0], (len(HUMANOID_BODY_NAMES), 1))  # (15, 4) wxyz, identity off the arms
+_REST_CORRECTION = np.tile(
+    [1.0, 0.0, 0.0, 0.0], (len(HUMANOID_BODY_NAMES), 1)
+)  # (15, 4) wxyz, identity off the arms
 for _name, _q in ARM_REST_CORRECTION.items():
     _REST_CORRECTION[HUMANOID_BODY_NAMES.index(_name)] = _q
 del _name, _q
-HUMANOID_FEATURE_VERSION = 2  # 2: arm rest correction in smpl_to_humanoid_bodies (1 treated both rests as equal)
+HUMANOID_FEATURE_VERSION = (
+    2  # 2: arm rest correction in smpl_to_humanoid_bodies (1 treated both rests as equal)
+)
 
 
 def smpl_to_humanoid_bodies(joints, global_rot):
@@ -134,7 +155,9 @@ def smpl_to_humanoid_bodies(joints, global_rot):
     """
     idx = list(HUMANOID_TO_SMPL)
     if joints.shape[-2:] != (24, 3) or global_rot.shape[-3:] != (22, 3, 3):
-        raise ValueError(f"smpl_to_humanoid_bodies: expected (...,24,3) and (...,22,3,3), got {tuple(joints.shape)}, {tuple(global_rot.shape)}")
+        raise ValueError(
+            f"smpl_to_humanoid_bodies: expected (...,24,3) and (...,22,3,3), got {tuple(joints.shape)}, {tuple(global_rot.shape)}"
+        )
     quat = rot.matrix_to_quat(global_rot[..., idx, :, :])
     if isinstance(quat, torch.Tensor):
         c = torch.as_tensor(_REST_CORRECTION, dtype=quat.dtype, device=quat.device).expand(quat.shape)
@@ -144,7 +167,13 @@ def smpl_to_humanoid_bodies(joints, global_rot):
 
 
 __all__ = [
-    "humanoid_fk", "humanoid_local_quats", "humanoid_features", "smpl_to_humanoid_bodies", "ARM_REST_CORRECTION",
+    "humanoid_fk",
+    "humanoid_local_quats",
+    "humanoid_features",
+    "smpl_to_humanoid_bodies",
+    "ARM_REST_CORRECTION",
     "HUMANOID_FEATURE_VERSION",
-    "HUMANOID_FEATURE_DIM", "FEATURE_SLICES", "NUM_HUMANOID_BODIES",
+    "HUMANOID_FEATURE_DIM",
+    "FEATURE_SLICES",
+    "NUM_HUMANOID_BODIES",
 ]

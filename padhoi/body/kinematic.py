@@ -109,7 +109,9 @@ class BodyModel(ABC):
 
     # ------------------------------------------------------------------ backend hooks
     @abstractmethod
-    def _shaped(self, betas: torch.Tensor | None, with_vertices: bool) -> tuple[torch.Tensor | None, torch.Tensor]:
+    def _shaped(
+        self, betas: torch.Tensor | None, with_vertices: bool
+    ) -> tuple[torch.Tensor | None, torch.Tensor]:
         """T-pose ``(verts (..., V, 3) | None, joints (..., 24, 3))`` of ``betas (..., num_betas)`` (None = mean)."""
 
     def _pose_correctives(self, local_rot: torch.Tensor) -> torch.Tensor | None:
@@ -148,11 +150,17 @@ class BodyModel(ABC):
         def t(x, name, tail):
             if not isinstance(x, torch.Tensor):
                 x = torch.as_tensor(np.asarray(x), dtype=self.dtype)
-            if tuple(x.shape[x.ndim - len(tail):]) != tail or x.ndim < len(tail):
-                raise ValueError(f"{name}: expected shape (..., {', '.join(map(str, tail))}), got {tuple(x.shape)}")
+            if tuple(x.shape[x.ndim - len(tail) :]) != tail or x.ndim < len(tail):
+                raise ValueError(
+                    f"{name}: expected shape (..., {', '.join(map(str, tail))}), got {tuple(x.shape)}"
+                )
             return x.to(self.dtype)
 
-        return t(root_trans, "root_trans", (3,)), t(root_rot, "root_rot", (3, 3)), t(local_rot, "local_rot", (21, 3, 3))
+        return (
+            t(root_trans, "root_trans", (3,)),
+            t(root_rot, "root_rot", (3, 3)),
+            t(local_rot, "local_rot", (21, 3, 3)),
+        )
 
     def forward(
         self,
@@ -204,12 +212,16 @@ class BodyModel(ABC):
             verts = verts + corr
         return linear_blend_skinning(verts, rest, weights, joints, global_rot)
 
-    def pose_correctives(self, local_rot: torch.Tensor, vertex_ids: torch.Tensor | None = None) -> torch.Tensor | None:
+    def pose_correctives(
+        self, local_rot: torch.Tensor, vertex_ids: torch.Tensor | None = None
+    ) -> torch.Tensor | None:
         """Pose-dependent corrective offsets in the canonical (rest) frame, added to the shaped rest mesh
         before LBS: ``(..., V, 3)``, or of ``vertex_ids`` (``(S,)`` -> ``(..., S, 3)``, per-frame ``(..., K)``
         -> ``(..., K, 3)``); None when the backend has none (see ``has_pose_correctives``).
         ``local_rot (..., 21, 3, 3)`` as in ``forward``."""
-        local_rot = self._check_pose(torch.zeros(3, dtype=self.dtype), torch.eye(3, dtype=self.dtype), local_rot)[2]
+        local_rot = self._check_pose(
+            torch.zeros(3, dtype=self.dtype), torch.eye(3, dtype=self.dtype), local_rot
+        )[2]
         if vertex_ids is None:
             return self._pose_correctives(local_rot)
         return self._corrective_subset(local_rot, self._check_vertex_ids(vertex_ids, local_rot.shape[:-3]))
@@ -231,14 +243,18 @@ class BodyModel(ABC):
     def _check_vertex_ids(self, vertex_ids, pose_lead: tuple[int, ...]) -> torch.Tensor:
         ids = torch.as_tensor(vertex_ids)
         if ids.dtype not in (torch.int64, torch.int32) or ids.ndim == 0:
-            raise ValueError(f"vertex_ids: expected an integer tensor (S,) or (..., K), got dtype {ids.dtype}, shape {tuple(ids.shape)}")
+            raise ValueError(
+                f"vertex_ids: expected an integer tensor (S,) or (..., K), got dtype {ids.dtype}, shape {tuple(ids.shape)}"
+            )
         if ids.ndim > 1 and tuple(ids.shape[:-1]) != tuple(pose_lead):
             raise ValueError(
                 f"vertex_ids: per-frame ids need the pose's leading dims {tuple(pose_lead)} + (K,), got {tuple(ids.shape)}; "
                 "pass (S,) for the same vertices in every frame"
             )
         if ids.numel() and (int(ids.min()) < 0 or int(ids.max()) >= self.num_vertices):
-            raise ValueError(f"vertex_ids: indices must lie in [0, {self.num_vertices}), got [{int(ids.min())}, {int(ids.max())}]")
+            raise ValueError(
+                f"vertex_ids: indices must lie in [0, {self.num_vertices}), got [{int(ids.min())}, {int(ids.max())}]"
+            )
         return ids.long()
 
     # ------------------------------------------------------------------ vertex sets
@@ -297,4 +313,11 @@ def load_body_model(cfg: BodyConfig) -> BodyModel:
         return model
 
 
-__all__ = ["BodyModel", "BodyOutput", "load_body_model", "forward_kinematics", "linear_blend_skinning", "VERTEX_SET_NAMES"]
+__all__ = [
+    "BodyModel",
+    "BodyOutput",
+    "load_body_model",
+    "forward_kinematics",
+    "linear_blend_skinning",
+    "VERTEX_SET_NAMES",
+]

@@ -108,21 +108,33 @@ class SmplxBody(BodyModel):
         self._vertex_sets = None
 
     @classmethod
-    def from_config(cls, cfg: BodyConfig) -> "SmplxBody":
+    def from_config(cls, cfg: BodyConfig) -> SmplxBody:
         try:
             import smplx
         except ImportError as exc:  # pragma: no cover
-            raise ImportError("body.backend='smplx' needs the smplx package: pip install --no-deps smplx") from exc
+            raise ImportError(
+                "body.backend='smplx' needs the smplx package: pip install --no-deps smplx"
+            ) from exc
         assert cfg.smplx_model_path is not None
-        model_file = _resolve_model_file(Path(cfg.smplx_model_path).expanduser(), cfg.smplx_model_type, cfg.smplx_gender)
-        kwargs = dict(model_type=cfg.smplx_model_type, gender=cfg.smplx_gender, num_betas=cfg.smplx_num_betas,
-                      use_pca=False, flat_hand_mean=True, ext=model_file.suffix[1:])
+        model_file = _resolve_model_file(
+            Path(cfg.smplx_model_path).expanduser(), cfg.smplx_model_type, cfg.smplx_gender
+        )
+        kwargs = dict(
+            model_type=cfg.smplx_model_type,
+            gender=cfg.smplx_gender,
+            num_betas=cfg.smplx_num_betas,
+            use_pca=False,
+            flat_hand_mean=True,
+            ext=model_file.suffix[1:],
+        )
         if cfg.smplx_model_type == "smplx":
             kwargs.update(use_face_contour=False)
         try:
             model = smplx.create(str(model_file), **kwargs)
         except Exception as exc:
-            raise ValueError(f"body.smplx_model_path: could not load {model_file} as {cfg.smplx_model_type}: {exc}") from exc
+            raise ValueError(
+                f"body.smplx_model_path: could not load {model_file} as {cfg.smplx_model_type}: {exc}"
+            ) from exc
         dtype = torch.float64 if cfg.dtype == "float64" else torch.float32
         return cls(model, cfg.smplx_model_type, dtype)
 
@@ -132,7 +144,11 @@ class SmplxBody(BodyModel):
             verts = self._v_template if with_vertices else None
             return verts, joints
         joints = self._j_template + torch.einsum("...b,jcb->...jc", betas, self._j_dirs)
-        verts = self._v_template + torch.einsum("...b,vcb->...vc", betas, self._shapedirs) if with_vertices else None
+        verts = (
+            self._v_template + torch.einsum("...b,vcb->...vc", betas, self._shapedirs)
+            if with_vertices
+            else None
+        )
         return verts, joints
 
     def _pose_correctives(self, local_rot):

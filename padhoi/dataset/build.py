@@ -45,33 +45,65 @@ from tqdm import tqdm
 
 from padhoi.dataset.configuration_dataset import ShardsConfig
 from padhoi.dataset.features import (
-    FEATURE_DIM_WITH_CONTACTS, canonicalize_window, global_rotations, sequence_to_features,
+    FEATURE_DIM_WITH_CONTACTS,
+    canonicalize_window,
+    global_rotations,
+    sequence_to_features,
 )
 from padhoi.dataset.splits import make_splits
 from padhoi.dataset.store import (
-    EPISODES_FILE, HOI_SCHEMA, HOI_SCHEMA_VERSION, OBJECTS_FILE, SPLITS_FILE, STATS_FILE, STORE_DIR, TEXTS_FILE,
+    EPISODES_FILE,
+    HOI_SCHEMA,
+    HOI_SCHEMA_VERSION,
+    OBJECTS_FILE,
+    SPLITS_FILE,
+    STATS_FILE,
+    STORE_DIR,
+    TEXTS_FILE,
     window_starts,
 )
 from padhoi.geometry.rotations import matrix_to_rot6d, quat_to_matrix
 from storage.episodic import ArraySpec, EpisodeStoreWriter
 from storage.tables import write_parquet
 
-EPISODE_SCHEMA = pa.schema([
-    ("episode", pa.int64()), ("episode_id", pa.string()), ("name", pa.string()), ("source", pa.string()),
-    ("task", pa.string()), ("object_id", pa.string()), ("object_family", pa.string()),
-    ("object_split", pa.string()), ("split", pa.string()), ("text", pa.string()), ("text_id", pa.int32()),
-    ("length", pa.int64()), ("start_frame", pa.int64()), ("fps", pa.float64()), ("piece", pa.int32()),
-    ("upstream_stage", pa.string()), ("upstream_key", pa.string()), ("penetration_m", pa.float64()),
-    ("contact_ratio", pa.float64()), ("success", pa.bool_()),
-])
+EPISODE_SCHEMA = pa.schema(
+    [
+        ("episode", pa.int64()),
+        ("episode_id", pa.string()),
+        ("name", pa.string()),
+        ("source", pa.string()),
+        ("task", pa.string()),
+        ("object_id", pa.string()),
+        ("object_family", pa.string()),
+        ("object_split", pa.string()),
+        ("split", pa.string()),
+        ("text", pa.string()),
+        ("text_id", pa.int32()),
+        ("length", pa.int64()),
+        ("start_frame", pa.int64()),
+        ("fps", pa.float64()),
+        ("piece", pa.int32()),
+        ("upstream_stage", pa.string()),
+        ("upstream_key", pa.string()),
+        ("penetration_m", pa.float64()),
+        ("contact_ratio", pa.float64()),
+        ("success", pa.bool_()),
+    ]
+)
 EPISODE_COLUMNS = tuple(EPISODE_SCHEMA.names)
 
 ARRAY_SPECS: dict[str, ArraySpec] = {
-    "obj_trans": ArraySpec((3,)), "obj_rot": ArraySpec((3, 3)), "joints": ArraySpec((24, 3)),
-    "rot6d": ArraySpec((22, 6)), "root_trans": ArraySpec((3,)), "contacts": ArraySpec((4,), "uint8"),
+    "obj_trans": ArraySpec((3,)),
+    "obj_rot": ArraySpec((3, 3)),
+    "joints": ArraySpec((24, 3)),
+    "rot6d": ArraySpec((22, 6)),
+    "root_trans": ArraySpec((3,)),
+    "contacts": ArraySpec((4,), "uint8"),
 }
 
-SdfFn = Callable[[str, np.ndarray], np.ndarray]  # (object_id, points (..., 3) object frame) -> (...) signed distance
+SdfFn = Callable[
+    [str, np.ndarray], np.ndarray
+]  # (object_id, points (..., 3) object frame) -> (...) signed distance
 
 
 # --------------------------------------------------------------------------- objects
@@ -99,10 +131,16 @@ def load_object_table(objects_dir: str | Path) -> ObjectTable:
     entries = catalog["objects"] if isinstance(catalog, dict) else catalog
     bps = np.load(bps_path).astype(np.float32)
     if bps.ndim != 3 or bps.shape[0] != len(entries) or bps.shape[2] != 3:
-        raise ValueError(f"objects artifact {d}: bps.npy has shape {bps.shape}; expected ({len(entries)}, 1024, 3) "
-                         "in catalog order")
-    return ObjectTable([str(e["object_id"]) for e in entries], [str(e.get("family", "")) for e in entries],
-                       [str(e.get("split", "seen")) for e in entries], bps)
+        raise ValueError(
+            f"objects artifact {d}: bps.npy has shape {bps.shape}; expected ({len(entries)}, 1024, 3) "
+            "in catalog order"
+        )
+    return ObjectTable(
+        [str(e["object_id"]) for e in entries],
+        [str(e.get("family", "")) for e in entries],
+        [str(e.get("split", "seen")) for e in entries],
+        bps,
+    )
 
 
 def library_sdf(objects_dir: str | Path) -> SdfFn | None:
@@ -132,8 +170,16 @@ def _get(rec: Any, name: str, default: Any = None) -> Any:
     return getattr(rec, name, default) if not isinstance(rec, Mapping) else rec.get(name, default)
 
 
-def record_to_episodes(rec: Any, upstream_stage: str, upstream_key: str, objects: ObjectTable, config: ShardsConfig,
-                       sdf: SdfFn | None, fk: Callable[[Any], np.ndarray] | None, counts: Counter) -> list[EpisodeData]:
+def record_to_episodes(
+    rec: Any,
+    upstream_stage: str,
+    upstream_key: str,
+    objects: ObjectTable,
+    config: ShardsConfig,
+    sdf: SdfFn | None,
+    fk: Callable[[Any], np.ndarray] | None,
+    counts: Counter,
+) -> list[EpisodeData]:
     """Turn one ``MotionRecord`` into store episodes (several when cut by ``max_length``); a record
     that cannot be used returns ``[]`` and increments ``counts["skipped_<reason>"]``."""
     if _get(rec, "skeleton", "smpl22") != "smpl22":
@@ -167,15 +213,20 @@ def record_to_episodes(rec: Any, upstream_stage: str, upstream_key: str, objects
     joints = _get(rec, "joints")
     if joints is None:
         if fk is None:
-            raise ValueError(f"record {_get(rec, 'name')!r} has no joints and no body model was given "
-                             "(declare the shared 'body' section)")
+            raise ValueError(
+                f"record {_get(rec, 'name')!r} has no joints and no body model was given "
+                "(declare the shared 'body' section)"
+            )
         joints = fk(rec)
         counts["fk_computed"] += 1
     joints = np.asarray(joints, dtype=np.float64)
     obj_trans = np.asarray(_get(rec, "obj_trans"), dtype=np.float64).reshape(t, 3)
     obj_rot = quat_to_matrix(np.asarray(_get(rec, "obj_rot"), dtype=np.float64))
-    for name, arr, shape in (("joints", joints, (t, 24, 3)), ("obj_rot", obj_rot, (t, 3, 3)),
-                             ("local_rot", local_m, (t, 21, 3, 3))):
+    for name, arr, shape in (
+        ("joints", joints, (t, 24, 3)),
+        ("obj_rot", obj_rot, (t, 3, 3)),
+        ("local_rot", local_m, (t, 21, 3, 3)),
+    ):
         if arr.shape != shape:
             raise ValueError(f"record {_get(rec, 'name')!r}: {name} has shape {arr.shape}; expected {shape}")
 
@@ -207,9 +258,12 @@ def record_to_episodes(rec: Any, upstream_stage: str, upstream_key: str, objects
     if source not in ("real", "sim"):
         raise ValueError(f"record {_get(rec, 'name')!r}: source {source!r} must be 'real' or 'sim'")
     arrays_full = {
-        "obj_trans": obj_trans.astype(np.float32), "obj_rot": obj_rot.astype(np.float32),
-        "joints": joints.astype(np.float32), "rot6d": matrix_to_rot6d(grot).astype(np.float32),
-        "root_trans": root_trans.astype(np.float32), "contacts": contact4,
+        "obj_trans": obj_trans.astype(np.float32),
+        "obj_rot": obj_rot.astype(np.float32),
+        "joints": joints.astype(np.float32),
+        "rot6d": matrix_to_rot6d(grot).astype(np.float32),
+        "root_trans": root_trans.astype(np.float32),
+        "contacts": contact4,
     }
     fam = objects.families[objects.index(obj_id)]
     osplit = objects.splits[objects.index(obj_id)]
@@ -223,11 +277,19 @@ def record_to_episodes(rec: Any, upstream_stage: str, upstream_key: str, objects
         arrays = {k: v[s:e] for k, v in arrays_full.items()}
         name = str(_get(rec, "name", ""))
         row = {
-            "episode_id": f"{source}:{name}" + (f"#{piece}" if step < t else ""), "name": name, "source": source,
-            "task": str(_get(rec, "task", "") or ""), "object_id": str(obj_id), "object_family": fam,
-            "object_split": osplit, "text": str(_get(rec, "text", "") or ""), "length": e - s,
-            "fps": float(_get(rec, "fps", config.fps)), "piece": piece if step < t else 0,
-            "upstream_stage": upstream_stage, "upstream_key": upstream_key,
+            "episode_id": f"{source}:{name}" + (f"#{piece}" if step < t else ""),
+            "name": name,
+            "source": source,
+            "task": str(_get(rec, "task", "") or ""),
+            "object_id": str(obj_id),
+            "object_family": fam,
+            "object_split": osplit,
+            "text": str(_get(rec, "text", "") or ""),
+            "length": e - s,
+            "fps": float(_get(rec, "fps", config.fps)),
+            "piece": piece if step < t else 0,
+            "upstream_stage": upstream_stage,
+            "upstream_key": upstream_key,
             "penetration_m": None if pen is None else float(pen),
             "contact_ratio": float(hand_c[s:e].any(-1).mean()),
             "success": None if success is None else bool(success),
@@ -237,8 +299,13 @@ def record_to_episodes(rec: Any, upstream_stage: str, upstream_key: str, objects
 
 
 # --------------------------------------------------------------------------- stats
-def training_stats(features_of: Callable[[int], np.ndarray], episodes: Sequence[int], window: int, stride: int,
-                   std_floor: float) -> tuple[np.ndarray, np.ndarray, int]:
+def training_stats(
+    features_of: Callable[[int], np.ndarray],
+    episodes: Sequence[int],
+    window: int,
+    stride: int,
+    std_floor: float,
+) -> tuple[np.ndarray, np.ndarray, int]:
     """Mean/std ``(220,)`` over the valid frames of canonicalised windows of ``episodes``
     (``features_of(i)`` → world ``(T, 220)``); returns ``(mean, std, frames counted)``."""
     d = FEATURE_DIM_WITH_CONTACTS
@@ -246,7 +313,7 @@ def training_stats(features_of: Callable[[int], np.ndarray], episodes: Sequence[
     for i in episodes:
         f = features_of(i)
         for s in window_starts(len(f), window, stride):
-            w, _ = canonicalize_window(f[s: s + window].astype(np.float64))
+            w, _ = canonicalize_window(f[s : s + window].astype(np.float64))
             s1 += w.sum(0)
             s2 += (w * w).sum(0)
             n += len(w)
@@ -263,25 +330,46 @@ def _write_shard_worker(staging_url: str, index: int, blocks: dict[str, np.ndarr
     return index
 
 
-def _shard_blocks(writer: EpisodeStoreWriter, episodes: Sequence[EpisodeData], k: int) -> dict[str, np.ndarray]:
+def _shard_blocks(
+    writer: EpisodeStoreWriter, episodes: Sequence[EpisodeData], k: int
+) -> dict[str, np.ndarray]:
     pieces = writer.shard_pieces(k)
     return {n: np.concatenate([episodes[e].arrays[n][a:b] for e, a, b in pieces], 0) for n in ARRAY_SPECS}
 
 
-def write_store(url: str | Path, episodes: Sequence[EpisodeData], config: ShardsConfig, attrs: Mapping[str, Any],
-                progress: bool = False) -> str:
+def write_store(
+    url: str | Path,
+    episodes: Sequence[EpisodeData],
+    config: ShardsConfig,
+    attrs: Mapping[str, Any],
+    progress: bool = False,
+) -> str:
     """Write the episodes' arrays into a committed episode store (``config.writers`` spawn processes,
     each owning whole shards)."""
-    writer = EpisodeStoreWriter.create(url, ARRAY_SPECS, [len(e.arrays["joints"]) for e in episodes],
-                                       schema=HOI_SCHEMA, schema_version=HOI_SCHEMA_VERSION,
-                                       chunk_frames=config.chunk_frames, shard_frames=config.shard_frames,
-                                       attrs=dict(attrs), overwrite=True, compression_level=config.compression_level)
+    writer = EpisodeStoreWriter.create(
+        url,
+        ARRAY_SPECS,
+        [len(e.arrays["joints"]) for e in episodes],
+        schema=HOI_SCHEMA,
+        schema_version=HOI_SCHEMA_VERSION,
+        chunk_frames=config.chunk_frames,
+        shard_frames=config.shard_frames,
+        attrs=dict(attrs),
+        overwrite=True,
+        compression_level=config.compression_level,
+    )
     try:
         if config.writers > 1 and writer.n_shards > 1:
             ctx = mp.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=min(config.writers, writer.n_shards), mp_context=ctx) as pool:
-                futs = [pool.submit(_write_shard_worker, writer.staging_url, k, _shard_blocks(writer, episodes, k))
-                        for k in range(writer.n_shards)]
+            with ProcessPoolExecutor(
+                max_workers=min(config.writers, writer.n_shards), mp_context=ctx
+            ) as pool:
+                futs = [
+                    pool.submit(
+                        _write_shard_worker, writer.staging_url, k, _shard_blocks(writer, episodes, k)
+                    )
+                    for k in range(writer.n_shards)
+                ]
                 for f in tqdm(futs, disable=not progress, desc="shards"):
                     f.result()
         else:
@@ -293,9 +381,15 @@ def write_store(url: str | Path, episodes: Sequence[EpisodeData], config: Shards
         raise
 
 
-def build_dataset(sources: Sequence[tuple[str, str, Sequence[Any]]], objects_dir: str | Path, out_dir: str | Path,
-                  config: ShardsConfig, fk: Callable[[Any], np.ndarray] | None = None,
-                  progress: Callable[[float, str], None] | None = None, sdf: SdfFn | None | str = "library") -> dict[str, Any]:
+def build_dataset(
+    sources: Sequence[tuple[str, str, Sequence[Any]]],
+    objects_dir: str | Path,
+    out_dir: str | Path,
+    config: ShardsConfig,
+    fk: Callable[[Any], np.ndarray] | None = None,
+    progress: Callable[[float, str], None] | None = None,
+    sdf: SdfFn | None | str = "library",
+) -> dict[str, Any]:
     """Write a dataset folder (layout: ``padhoi.dataset.store``) and return its figures.
 
     ``sources``: ``(upstream_stage, upstream_key, records)`` triples, e.g. ``("motions", key, real)``
@@ -330,8 +424,12 @@ def build_dataset(sources: Sequence[tuple[str, str, Sequence[Any]]], objects_dir
             ep.row["episode_id"] = f"{base}~{seen_ids[base]}"
         seen_ids[base] += 1
 
-    split_res = make_splits([e.row["object_id"] for e in episodes], [e.row["source"] for e in episodes],
-                            dict(zip(objects.ids, objects.splits)), config.split)
+    split_res = make_splits(
+        [e.row["object_id"] for e in episodes],
+        [e.row["source"] for e in episodes],
+        dict(zip(objects.ids, objects.splits, strict=False)),
+        config.split,
+    )
     split_of = split_res.split_of(len(episodes))
     texts = sorted({e.row["text"] for e in episodes})
     text_index = {t: i for i, t in enumerate(texts)}
@@ -341,24 +439,38 @@ def build_dataset(sources: Sequence[tuple[str, str, Sequence[Any]]], objects_dir
         start += ep.row["length"]
 
     report(0.55, "writing store")
-    attrs = {"fps": config.fps, "feature_dim": FEATURE_DIM_WITH_CONTACTS,
-             "contacts": ["l_hand", "r_hand", "l_foot", "r_foot"]}
+    attrs = {
+        "fps": config.fps,
+        "feature_dim": FEATURE_DIM_WITH_CONTACTS,
+        "contacts": ["l_hand", "r_hand", "l_foot", "r_foot"],
+    }
     write_store(out / STORE_DIR, episodes, config, attrs)
     report(0.8, "manifest + stats")
-    write_parquet(out / EPISODES_FILE, [{c: e.row.get(c) for c in EPISODE_COLUMNS} for e in episodes],
-                  schema=EPISODE_SCHEMA, metadata={"schema": HOI_SCHEMA, "schema_version": str(HOI_SCHEMA_VERSION)})
-    np.savez(out / OBJECTS_FILE, object_ids=np.asarray(objects.ids, dtype=str),
-             families=np.asarray(objects.families, dtype=str), splits=np.asarray(objects.splits, dtype=str),
-             bps=objects.bps)
+    write_parquet(
+        out / EPISODES_FILE,
+        [{c: e.row.get(c) for c in EPISODE_COLUMNS} for e in episodes],
+        schema=EPISODE_SCHEMA,
+        metadata={"schema": HOI_SCHEMA, "schema_version": str(HOI_SCHEMA_VERSION)},
+    )
+    np.savez(
+        out / OBJECTS_FILE,
+        object_ids=np.asarray(objects.ids, dtype=str),
+        families=np.asarray(objects.families, dtype=str),
+        splits=np.asarray(objects.splits, dtype=str),
+        bps=objects.bps,
+    )
     (out / TEXTS_FILE).write_text(json.dumps(texts, indent=1))
     (out / SPLITS_FILE).write_text(json.dumps(split_res.splits))
 
     def feats(i: int) -> np.ndarray:
         a = episodes[i].arrays
-        return sequence_to_features(a["joints"], a["rot6d"], a["obj_trans"], a["obj_rot"], a["contacts"].astype(np.float32))
+        return sequence_to_features(
+            a["joints"], a["rot6d"], a["obj_trans"], a["obj_rot"], a["contacts"].astype(np.float32)
+        )
 
-    mean, std, n_stat = training_stats(feats, split_res.splits["train"], config.stats_window, config.stats_stride,
-                                       config.std_floor)
+    mean, std, n_stat = training_stats(
+        feats, split_res.splits["train"], config.stats_window, config.stats_stride, config.std_floor
+    )
     np.savez(out / STATS_FILE, mean=mean, std=std, n_frames=np.int64(n_stat))
     report(1.0, "done")
 
@@ -366,14 +478,19 @@ def build_dataset(sources: Sequence[tuple[str, str, Sequence[Any]]], objects_dir
     pen = [r["penetration_m"] for r in rows if r["penetration_m"] is not None]
     succ = [r["success"] for r in rows if r["success"] is not None]
     figures: dict[str, Any] = {
-        "episodes": len(rows), "frames": int(start),
-        "episodes_real": sum(r["source"] == "real" for r in rows), "episodes_sim": sum(r["source"] == "sim" for r in rows),
-        "tasks": dict(Counter(r["task"] for r in rows)), "objects_used": len({r["object_id"] for r in rows}),
-        "texts": len(texts), "stats_frames": n_stat,
+        "episodes": len(rows),
+        "frames": int(start),
+        "episodes_real": sum(r["source"] == "real" for r in rows),
+        "episodes_sim": sum(r["source"] == "sim" for r in rows),
+        "tasks": dict(Counter(r["task"] for r in rows)),
+        "objects_used": len({r["object_id"] for r in rows}),
+        "texts": len(texts),
+        "stats_frames": n_stat,
         "mean_contact_ratio": float(np.mean([r["contact_ratio"] for r in rows])) if rows else 0.0,
         "mean_penetration_m": float(np.mean(pen)) if pen else None,
         "sim_success_rate": float(np.mean(succ)) if succ else None,
-        **{k: int(v) for k, v in sorted(counts.items())}, **split_res.figures,
+        **{k: int(v) for k, v in sorted(counts.items())},
+        **split_res.figures,
     }
     if not math.isfinite(float(figures["mean_contact_ratio"])):
         figures["mean_contact_ratio"] = 0.0

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from collections import Counter
-from typing import TYPE_CHECKING
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import typer
@@ -16,14 +16,19 @@ from storage.episodic import EpisodeStoreError
 if TYPE_CHECKING:
     from padhoi.dataset.store import HOIDataStore
 
-app = typer.Typer(help="Inspect the hybrid HOI dataset (Zarr store + Parquet manifest).", no_args_is_help=True)
+app = typer.Typer(
+    help="Inspect the hybrid HOI dataset (Zarr store + Parquet manifest).", no_args_is_help=True
+)
 console = Console()
 
-StoreOpt = typer.Option(..., "--store", help="Dataset folder (the shards artifact: store.zarr, episodes.parquet, ...).")
+StoreOpt = typer.Option(
+    ..., "--store", help="Dataset folder (the shards artifact: store.zarr, episodes.parquet, ...)."
+)
 
 
 def _open(store: Path) -> HOIDataStore:
     from padhoi.dataset.store import DatasetError, HOIDataStore  # heavy: torch, zarr
+
     try:
         return HOIDataStore(store)
     except (DatasetError, EpisodeStoreError) as exc:
@@ -60,8 +65,10 @@ def plot_histograms(ds: HOIDataStore, out: Path) -> Path:
 
 
 @app.command()
-def info(store: Path = StoreOpt,
-         plot: Path | None = typer.Option(None, "--plot", help="Write a PNG of length and task histograms here.")) -> None:
+def info(
+    store: Path = StoreOpt,
+    plot: Path | None = typer.Option(None, "--plot", help="Write a PNG of length and task histograms here."),
+) -> None:
     """Summary table: episodes, frames, sources, tasks, splits, objects, size."""
     ds = _open(store)
     df = ds.episodes_frame()
@@ -73,13 +80,20 @@ def info(store: Path = StoreOpt,
     t.add_row("schema", f"{r.schema} v{r.schema_version}")
     t.add_row("episodes / frames", f"{r.n_episodes} / {r.n_frames}")
     t.add_row("shards (frames each)", f"{r.n_shards} ({r.shard_frames})")
-    t.add_row("size", f"{size / 1e6:.2f} MB ({size / max(r.n_frames, 1) * 1000 / 1e6:.3f} MB per 1,000 frames)")
+    t.add_row(
+        "size", f"{size / 1e6:.2f} MB ({size / max(r.n_frames, 1) * 1000 / 1e6:.3f} MB per 1,000 frames)"
+    )
     for col in ("source", "task", "split", "object_family"):
-        t.add_row(f"by {col}", ", ".join(f"{k or '(none)'}: {v}" for k, v in sorted(Counter(df[col]).items())))
+        t.add_row(
+            f"by {col}", ", ".join(f"{k or '(none)'}: {v}" for k, v in sorted(Counter(df[col]).items()))
+        )
     t.add_row("objects used / in table", f"{df['object_id'].nunique()} / {len(ds.object_index)}")
     t.add_row("texts", str(len(ds.texts)))
     if len(df):
-        t.add_row("length min/median/max", f"{df['length'].min()} / {int(df['length'].median())} / {df['length'].max()}")
+        t.add_row(
+            "length min/median/max",
+            f"{df['length'].min()} / {int(df['length'].median())} / {df['length'].max()}",
+        )
         t.add_row("mean contact ratio", f"{df['contact_ratio'].mean():.3f}")
         pen = df["penetration_m"].dropna()
         t.add_row("mean penetration (m)", f"{pen.mean():.4f}" if len(pen) else "n/a")
@@ -91,28 +105,54 @@ def info(store: Path = StoreOpt,
 
 
 @app.command("ls")
-def ls_(store: Path = StoreOpt,
-        split: str | None = typer.Option(None, help="Only this split (train/val/test_unseen/unused)."),
-        source: str | None = typer.Option(None, help="Only this source (real/sim)."),
-        task: str | None = typer.Option(None, help="Only this task."),
-        limit: int = typer.Option(50, min=1, help="Rows to show at most.")) -> None:
+def ls_(
+    store: Path = StoreOpt,
+    split: str | None = typer.Option(None, help="Only this split (train/val/test_unseen/unused)."),
+    source: str | None = typer.Option(None, help="Only this source (real/sim)."),
+    task: str | None = typer.Option(None, help="Only this task."),
+    limit: int = typer.Option(50, min=1, help="Rows to show at most."),
+) -> None:
     """List episodes (id, source, task, object, split, length, quality)."""
     df = _open(store).episodes_frame()
     for col, val in (("split", split), ("source", source), ("task", task)):
         if val is not None:
             df = df[df[col] == val]
     t = Table(title=f"{len(df)} episodes")
-    for c in ("episode", "episode_id", "source", "task", "object_id", "split", "length", "contact_ratio", "success"):
+    for c in (
+        "episode",
+        "episode_id",
+        "source",
+        "task",
+        "object_id",
+        "split",
+        "length",
+        "contact_ratio",
+        "success",
+    ):
         t.add_column(c)
     for _, row in df.head(limit).iterrows():
-        t.add_row(str(row["episode"]), row["episode_id"], row["source"], row["task"], row["object_id"], row["split"],
-                  str(row["length"]), f"{row['contact_ratio']:.2f}", "" if row["success"] is None else str(row["success"]))
+        t.add_row(
+            str(row["episode"]),
+            row["episode_id"],
+            row["source"],
+            row["task"],
+            row["object_id"],
+            row["split"],
+            str(row["length"]),
+            f"{row['contact_ratio']:.2f}",
+            "" if row["success"] is None else str(row["success"]),
+        )
     console.print(t)
 
 
 @app.command()
-def show(episode: str = typer.Argument(..., help="Episode index or episode_id."), store: Path = StoreOpt,
-         plot: Path | None = typer.Option(None, "--plot", help="Write a PNG of the root and object xy paths here.")) -> None:
+def show(
+    episode: str = typer.Argument(..., help="Episode index or episode_id."),
+    store: Path = StoreOpt,
+    plot: Path | None = typer.Option(
+        None, "--plot", help="Write a PNG of the root and object xy paths here."
+    ),
+) -> None:
     """One episode: manifest row, text, motion extents, contact timeline summary."""
     ds = _open(store)
     try:
@@ -153,8 +193,10 @@ def show(episode: str = typer.Argument(..., help="Episode index or episode_id.")
 
 
 @app.command()
-def verify(store: Path = StoreOpt,
-           checksums: bool = typer.Option(True, help="Recompute per-shard sha256 (slower, reads everything).")) -> None:
+def verify(
+    store: Path = StoreOpt,
+    checksums: bool = typer.Option(True, help="Recompute per-shard sha256 (slower, reads everything)."),
+) -> None:
     """Check the store against what was recorded at write time and the manifest against the store."""
     ds = _open(store)
     try:
@@ -162,4 +204,6 @@ def verify(store: Path = StoreOpt,
     except EpisodeStoreError as exc:
         console.print(f"[red]corrupt:[/red] {exc}")
         raise typer.Exit(2) from exc
-    console.print(f"[green]ok[/green] {rep['episodes']} episodes, {rep['frames']} frames, {rep['shards']} shards")
+    console.print(
+        f"[green]ok[/green] {rep['episodes']} episodes, {rep['frames']} frames, {rep['shards']} shards"
+    )

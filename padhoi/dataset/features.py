@@ -47,7 +47,11 @@ FEATURE_DIM_WITH_CONTACTS = 220
 WAYPOINT_FRAMES: tuple[int, ...] = (29, 59, 89)  # object-xy waypoints inside a 120-frame window
 
 FEATURE_SLICES: dict[str, slice] = {
-    "obj_trans": OBJ_TRANS, "obj_rot": OBJ_ROT, "joints": JOINTS, "rot6d": ROT6D, "contacts": CONTACTS,
+    "obj_trans": OBJ_TRANS,
+    "obj_rot": OBJ_ROT,
+    "joints": JOINTS,
+    "rot6d": ROT6D,
+    "contacts": CONTACTS,
 }
 
 
@@ -66,15 +70,18 @@ def _xp(x: Array):
 def _check_dim(features: Array, name: str = "features") -> int:
     d = features.shape[-1]
     if d not in (FEATURE_DIM, FEATURE_DIM_WITH_CONTACTS):
-        raise ValueError(f"{name}: last dim is {d}; expected {FEATURE_DIM} or {FEATURE_DIM_WITH_CONTACTS} "
-                         "(build it with padhoi.dataset.features.sequence_to_features)")
+        raise ValueError(
+            f"{name}: last dim is {d}; expected {FEATURE_DIM} or {FEATURE_DIM_WITH_CONTACTS} "
+            "(build it with padhoi.dataset.features.sequence_to_features)"
+        )
     if features.ndim < 2:
         raise ValueError(f"{name}: shape {tuple(features.shape)} needs at least (T, D)")
     return d
 
 
-def sequence_to_features(joints: Array, global_rot6d: Array, obj_trans: Array, obj_rot: Array,
-                         contacts: Array | None = None) -> Array:
+def sequence_to_features(
+    joints: Array, global_rot6d: Array, obj_trans: Array, obj_rot: Array, contacts: Array | None = None
+) -> Array:
     """Stack one sequence into diffusion features.
 
     joints ``(..., T, 24, 3)`` world positions (m); global_rot6d ``(..., T, 22, 6)`` world joint
@@ -83,19 +90,31 @@ def sequence_to_features(joints: Array, global_rot6d: Array, obj_trans: Array, o
     Returns ``(..., T, 216)`` without contacts, ``(..., T, 220)`` with.
     """
     lead = joints.shape[:-2]
-    checks = {"joints": (joints, (NUM_JOINTS, 3)), "global_rot6d": (global_rot6d, (NUM_ROT_JOINTS, 6)),
-              "obj_trans": (obj_trans, (3,)), "obj_rot": (obj_rot, (3, 3))}
+    checks = {
+        "joints": (joints, (NUM_JOINTS, 3)),
+        "global_rot6d": (global_rot6d, (NUM_ROT_JOINTS, 6)),
+        "obj_trans": (obj_trans, (3,)),
+        "obj_rot": (obj_rot, (3, 3)),
+    }
     for name, (arr, tail) in checks.items():
-        if tuple(arr.shape[-len(tail):]) != tail or tuple(arr.shape[: arr.ndim - len(tail)]) != tuple(lead):
-            raise ValueError(f"sequence_to_features: {name} has shape {tuple(arr.shape)}; expected "
-                             f"{tuple(lead) + tail} (leading dims (..., T) = {tuple(lead)})")
+        if tuple(arr.shape[-len(tail) :]) != tail or tuple(arr.shape[: arr.ndim - len(tail)]) != tuple(lead):
+            raise ValueError(
+                f"sequence_to_features: {name} has shape {tuple(arr.shape)}; expected "
+                f"{tuple(lead) + tail} (leading dims (..., T) = {tuple(lead)})"
+            )
     xp = _xp(joints)
-    parts = [obj_trans, obj_rot.reshape(*lead, 9), joints.reshape(*lead, 3 * NUM_JOINTS),
-             global_rot6d.reshape(*lead, 6 * NUM_ROT_JOINTS)]
+    parts = [
+        obj_trans,
+        obj_rot.reshape(*lead, 9),
+        joints.reshape(*lead, 3 * NUM_JOINTS),
+        global_rot6d.reshape(*lead, 6 * NUM_ROT_JOINTS),
+    ]
     if contacts is not None:
         if tuple(contacts.shape[:-1]) != tuple(lead) or contacts.shape[-1] not in (2, 4):
-            raise ValueError(f"sequence_to_features: contacts has shape {tuple(contacts.shape)}; expected "
-                             f"{tuple(lead) + (4,)} [l_hand, r_hand, l_foot, r_foot] or {tuple(lead) + (2,)}")
+            raise ValueError(
+                f"sequence_to_features: contacts has shape {tuple(contacts.shape)}; expected "
+                f"{tuple(lead) + (4,)} [l_hand, r_hand, l_foot, r_foot] or {tuple(lead) + (2,)}"
+            )
         c = contacts.astype(joints.dtype) if not _is_torch(contacts) else contacts.to(joints.dtype)
         if c.shape[-1] == 2:
             c = xp.concatenate([c, xp.zeros_like(c)], -1)
@@ -140,9 +159,9 @@ def canonical_transform(features: Array) -> Array:
     yaw = heading of the pelvis global rotation, (x, y) = pelvis joint position."""
     _check_dim(features)
     f0 = features[..., 0, :]
-    pelvis_rot = rot6d_to_matrix(f0[..., ROT6D.start: ROT6D.start + 6])
+    pelvis_rot = rot6d_to_matrix(f0[..., ROT6D.start : ROT6D.start + 6])
     yaw = heading_angle(pelvis_rot)
-    xy = f0[..., JOINTS.start: JOINTS.start + 2]
+    xy = f0[..., JOINTS.start : JOINTS.start + 2]
     return _xp(features).concatenate([yaw[..., None], xy], -1)
 
 
@@ -156,8 +175,9 @@ def _rigid_yaw(features: Array, yaw: Array, shift_xy: Array, translate_first: bo
     zero = xp.zeros_like(shift_xy[..., :1])
     shift = xp.concatenate([shift_xy, zero], -1)[..., None, None, :]  # (..., 1, 1, 3)
 
-    points = xp.concatenate([features[..., OBJ_TRANS][..., None, :],
-                             features[..., JOINTS].reshape(*lead, NUM_JOINTS, 3)], -2)  # (..., T, 25, 3)
+    points = xp.concatenate(
+        [features[..., OBJ_TRANS][..., None, :], features[..., JOINTS].reshape(*lead, NUM_JOINTS, 3)], -2
+    )  # (..., T, 25, 3)
     rz_t = rz.swapaxes(-1, -2)[..., None, :, :]  # (..., 1, 3, 3); row vectors: v' = v @ Rzᵀ
     if translate_first:
         points = (points + shift) @ rz_t
@@ -165,8 +185,12 @@ def _rigid_yaw(features: Array, yaw: Array, shift_xy: Array, translate_first: bo
         points = points @ rz_t + shift
     obj_rot = rz[..., None, :, :] @ features[..., OBJ_ROT].reshape(*lead, 3, 3)
     cols = features[..., ROT6D].reshape(*lead, 2 * NUM_ROT_JOINTS, 3) @ rz_t
-    parts = [points[..., 0, :], obj_rot.reshape(*lead, 9), points[..., 1:, :].reshape(*lead, 3 * NUM_JOINTS),
-             cols.reshape(*lead, 6 * NUM_ROT_JOINTS)]
+    parts = [
+        points[..., 0, :],
+        obj_rot.reshape(*lead, 9),
+        points[..., 1:, :].reshape(*lead, 3 * NUM_JOINTS),
+        cols.reshape(*lead, 6 * NUM_ROT_JOINTS),
+    ]
     if d == FEATURE_DIM_WITH_CONTACTS:
         parts.append(features[..., CONTACTS])
     return xp.concatenate(parts, -1)
@@ -191,8 +215,9 @@ def canonicalize_window(features: Array) -> tuple[Array, Array]:
     return to_canonical(features, canon), canon
 
 
-def condition_mask(window: int, length: int, dim: int = FEATURE_DIM,
-                   waypoint_frames: tuple[int, ...] = WAYPOINT_FRAMES) -> np.ndarray:
+def condition_mask(
+    window: int, length: int, dim: int = FEATURE_DIM, waypoint_frames: tuple[int, ...] = WAYPOINT_FRAMES
+) -> np.ndarray:
     """Which feature entries are given as conditions, ``(window, dim)`` bool (docs/paper.md#conditioning).
 
     Frame 0: the full object state and human pose (dims 0:216; contacts are never given).
@@ -220,8 +245,10 @@ def global_rotations(root_rot: np.ndarray, local_rot: np.ndarray) -> np.ndarray:
 
     t = root_rot.shape[0]
     if root_rot.shape != (t, 3, 3) or local_rot.shape != (t, NUM_ROT_JOINTS - 1, 3, 3):
-        raise ValueError(f"global_rotations: root_rot {root_rot.shape} / local_rot {local_rot.shape}; "
-                         f"expected (T, 3, 3) / (T, 21, 3, 3)")
+        raise ValueError(
+            f"global_rotations: root_rot {root_rot.shape} / local_rot {local_rot.shape}; "
+            f"expected (T, 3, 3) / (T, 21, 3, 3)"
+        )
     out = np.empty((t, NUM_ROT_JOINTS, 3, 3), dtype=np.float64)
     out[:, 0] = root_rot
     for j in range(1, NUM_ROT_JOINTS):
@@ -230,9 +257,29 @@ def global_rotations(root_rot: np.ndarray, local_rot: np.ndarray) -> np.ndarray:
 
 
 __all__ = [
-    "NUM_JOINTS", "NUM_ROT_JOINTS", "NUM_CONTACTS", "OBJ_TRANS", "OBJ_ROT", "JOINTS", "ROT6D", "CONTACTS",
-    "OBJECT", "HUMAN", "OBJ_XY", "OBJ_XYZ", "FEATURE_DIM", "FEATURE_DIM_WITH_CONTACTS", "WAYPOINT_FRAMES",
-    "FEATURE_SLICES", "sequence_to_features", "features_to_sequence", "project_to_rotation",
-    "canonical_transform", "to_canonical", "decanonicalize", "canonicalize_window", "condition_mask",
+    "NUM_JOINTS",
+    "NUM_ROT_JOINTS",
+    "NUM_CONTACTS",
+    "OBJ_TRANS",
+    "OBJ_ROT",
+    "JOINTS",
+    "ROT6D",
+    "CONTACTS",
+    "OBJECT",
+    "HUMAN",
+    "OBJ_XY",
+    "OBJ_XYZ",
+    "FEATURE_DIM",
+    "FEATURE_DIM_WITH_CONTACTS",
+    "WAYPOINT_FRAMES",
+    "FEATURE_SLICES",
+    "sequence_to_features",
+    "features_to_sequence",
+    "project_to_rotation",
+    "canonical_transform",
+    "to_canonical",
+    "decanonicalize",
+    "canonicalize_window",
+    "condition_mask",
     "global_rotations",
 ]

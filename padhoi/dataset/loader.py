@@ -29,10 +29,14 @@ import torch
 from torch.utils.data import Dataset
 
 from padhoi.dataset.features import (
-    FEATURE_DIM, FEATURE_DIM_WITH_CONTACTS, WAYPOINT_FRAMES, canonicalize_window, condition_mask,
+    FEATURE_DIM,
+    FEATURE_DIM_WITH_CONTACTS,
+    WAYPOINT_FRAMES,
+    canonicalize_window,
+    condition_mask,
 )
-from padhoi.dataset.store import PER_FRAME_ARRAYS, HOIDataStore, frames_to_features, window_starts
 from padhoi.dataset.splits import SPLIT_NAMES
+from padhoi.dataset.store import PER_FRAME_ARRAYS, HOIDataStore, frames_to_features, window_starts
 
 
 class HOIWindowDataset(Dataset):
@@ -45,9 +49,19 @@ class HOIWindowDataset(Dataset):
     ``waypoint_frames`` give the object-xy condition frames of the mask.
     """
 
-    def __init__(self, store_path: str | Path, split: str = "train", window: int = 120, stride: int | None = None,
-                 *, min_length: int = 1, with_contacts: bool = True, normalize: bool = False,
-                 waypoint_frames: Sequence[int] = WAYPOINT_FRAMES, episodes: Sequence[int] | None = None):
+    def __init__(
+        self,
+        store_path: str | Path,
+        split: str = "train",
+        window: int = 120,
+        stride: int | None = None,
+        *,
+        min_length: int = 1,
+        with_contacts: bool = True,
+        normalize: bool = False,
+        waypoint_frames: Sequence[int] = WAYPOINT_FRAMES,
+        episodes: Sequence[int] | None = None,
+    ):
         if split not in (*SPLIT_NAMES, "all"):
             raise ValueError(f"HOIWindowDataset: split={split!r}; use one of {(*SPLIT_NAMES, 'all')}")
         if window < 2:
@@ -78,9 +92,14 @@ class HOIWindowDataset(Dataset):
         self._mean, self._std = mean[: self.dim], std[: self.dim]
         self._bps_table = store.objects["bps"]
         self._obj_index = store.object_index
-        self.index = np.asarray([(e, s) for e in self.episodes
-                                 for s in window_starts(self._lengths[e], self.window, self.stride)],
-                                dtype=np.int64).reshape(-1, 2)
+        self.index = np.asarray(
+            [
+                (e, s)
+                for e in self.episodes
+                for s in window_starts(self._lengths[e], self.window, self.stride)
+            ],
+            dtype=np.int64,
+        ).reshape(-1, 2)
         self._frames: np.ndarray | None = None  # loaded lazily, once per process
         self._offsets: dict[int, int] = {}
 
@@ -101,7 +120,9 @@ class HOIWindowDataset(Dataset):
             feats.append(frames_to_features({k: v[s:t] for k, v in arrays.items()}))
             self._offsets[e] = off
             off += t - s
-        self._frames = np.concatenate(feats, 0) if feats else np.zeros((0, FEATURE_DIM_WITH_CONTACTS), np.float32)
+        self._frames = (
+            np.concatenate(feats, 0) if feats else np.zeros((0, FEATURE_DIM_WITH_CONTACTS), np.float32)
+        )
 
     def __len__(self) -> int:
         return len(self.index)
@@ -113,7 +134,7 @@ class HOIWindowDataset(Dataset):
         e, s = (int(v) for v in self.index[i])
         n = min(self.window, self._lengths[e] - s)
         base = self._offsets[e] + s
-        w = self._frames[base: base + n, : self.dim]
+        w = self._frames[base : base + n, : self.dim]
         if n < self.window:
             w = np.concatenate([w, np.repeat(w[-1:], self.window - n, 0)], 0)
         canon_w, canon = canonicalize_window(w)
@@ -135,7 +156,9 @@ class HOIWindowDataset(Dataset):
             "valid": torch.from_numpy(valid),
             "length": n,
             "cond_mask": torch.from_numpy(condition_mask(self.window, n, self.dim, self.waypoint_frames)),
-            "bps": torch.from_numpy(np.ascontiguousarray(self._bps_table[self._obj_index[obj]], dtype=np.float32)),
+            "bps": torch.from_numpy(
+                np.ascontiguousarray(self._bps_table[self._obj_index[obj]], dtype=np.float32)
+            ),
             "text": self.texts[self._text_id[e]],
             "text_id": int(self._text_id[e]),
             "object_id": obj,
@@ -153,12 +176,25 @@ class HOIWindowDataset(Dataset):
         return motion * std + mean
 
 
-def make_loader(dataset: HOIWindowDataset, batch_size: int = 32, shuffle: bool = True, num_workers: int = 0,
-                seed: int = 0, drop_last: bool = False) -> torch.utils.data.DataLoader:
+def make_loader(
+    dataset: HOIWindowDataset,
+    batch_size: int = 32,
+    shuffle: bool = True,
+    num_workers: int = 0,
+    seed: int = 0,
+    drop_last: bool = False,
+) -> torch.utils.data.DataLoader:
     """A DataLoader with spawn workers (never fork) and a seeded shuffle."""
     gen = torch.Generator().manual_seed(seed)
     kwargs: dict[str, Any] = {}
     if num_workers > 0:
         kwargs.update(multiprocessing_context="spawn", persistent_workers=True)
-    return torch.utils.data.DataLoader(dataset, batch_size=batch_size, shuffle=shuffle, num_workers=num_workers,
-                                       generator=gen, drop_last=drop_last, **kwargs)
+    return torch.utils.data.DataLoader(
+        dataset,
+        batch_size=batch_size,
+        shuffle=shuffle,
+        num_workers=num_workers,
+        generator=gen,
+        drop_last=drop_last,
+        **kwargs,
+    )

@@ -46,8 +46,9 @@ def _rng(seed: int, *salt: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, *salt]))
 
 
-def make_splits(object_ids: Sequence[str], sources: Sequence[str], object_splits: Mapping[str, str],
-                config: SplitConfig) -> SplitResult:
+def make_splits(
+    object_ids: Sequence[str], sources: Sequence[str], object_splits: Mapping[str, str], config: SplitConfig
+) -> SplitResult:
     """Assign every episode (``object_ids[i]``, ``sources[i]`` in {"real", "sim"}) to a split.
 
     ``object_splits`` maps object id → "seen" | "unseen" (the objects library). Objects missing
@@ -61,7 +62,10 @@ def make_splits(object_ids: Sequence[str], sources: Sequence[str], object_splits
     unseen = {o for o, s in object_splits.items() if s == "unseen"} | set(config.unseen_objects)
     n = len(object_ids)
     test = [i for i in range(n) if object_ids[i] in unseen]
-    seen = {src: [i for i in range(n) if object_ids[i] not in unseen and sources[i] == src] for src in ("real", "sim")}
+    seen = {
+        src: [i for i in range(n) if object_ids[i] not in unseen and sources[i] == src]
+        for src in ("real", "sim")
+    }
 
     val: list[int] = []
     pool: dict[str, list[int]] = {}
@@ -86,20 +90,34 @@ def make_splits(object_ids: Sequence[str], sources: Sequence[str], object_splits
         want_real = budget - want_sim
         short = {s: w - len(pool[s]) for s, w in (("sim", want_sim), ("real", want_real)) if w > len(pool[s])}
         if short and mix.on_shortage == "error":
-            raise ValueError(f"shards.split.mix: budget {budget} at sim_fraction {mix.sim_fraction} needs {want_sim} sim and "
-                             f"{want_real} real training episodes; short by {short}. Lower the budget or set on_shortage='cap'")
+            raise ValueError(
+                f"shards.split.mix: budget {budget} at sim_fraction {mix.sim_fraction} needs {want_sim} sim and "
+                f"{want_real} real training episodes; short by {short}. Lower the budget or set on_shortage='cap'"
+            )
         take_sim, take_real = min(want_sim, len(pool["sim"])), min(want_real, len(pool["real"]))
         train = pool["real"][:take_real] + pool["sim"][:take_sim]
         unused = pool["real"][take_real:] + pool["sim"][take_sim:]
-        figures.update(mix_budget=budget, mix_requested_sim=want_sim, mix_requested_real=want_real,
-                       mix_shortfall=int(sum(short.values())))
+        figures.update(
+            mix_budget=budget,
+            mix_requested_sim=want_sim,
+            mix_requested_real=want_real,
+            mix_shortfall=int(sum(short.values())),
+        )
     n_sim_train = sum(1 for i in train if sources[i] == "sim")
-    figures.update(train_episodes=len(train), train_sim=n_sim_train, train_real=len(train) - n_sim_train,
-                   train_sim_fraction=(n_sim_train / len(train)) if train else 0.0,
-                   val_episodes=len(val), test_unseen_episodes=len(test), unused_episodes=len(unused),
-                   unseen_objects=len({object_ids[i] for i in test}))
-    result = SplitResult({"train": sorted(train), "val": sorted(val), "test_unseen": sorted(test),
-                          "unused": sorted(unused)}, figures)
+    figures.update(
+        train_episodes=len(train),
+        train_sim=n_sim_train,
+        train_real=len(train) - n_sim_train,
+        train_sim_fraction=(n_sim_train / len(train)) if train else 0.0,
+        val_episodes=len(val),
+        test_unseen_episodes=len(test),
+        unused_episodes=len(unused),
+        unseen_objects=len({object_ids[i] for i in test}),
+    )
+    result = SplitResult(
+        {"train": sorted(train), "val": sorted(val), "test_unseen": sorted(test), "unused": sorted(unused)},
+        figures,
+    )
     check_no_leak(result, object_ids, unseen)
     return result
 

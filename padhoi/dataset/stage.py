@@ -42,10 +42,12 @@ def _make_fk(body_config: Any):
                 raise ValueError("shards: a record lacks joints and no shared 'body' section was given")
             model = load_body_model(body_config)
         betas = getattr(rec, "betas", None)
-        out = model.forward(torch.as_tensor(np.asarray(rec.root_trans, np.float64)),
-                            torch.as_tensor(quat_to_matrix(np.asarray(rec.root_rot, np.float64))),
-                            torch.as_tensor(quat_to_matrix(np.asarray(rec.local_rot, np.float64))),
-                            None if betas is None else torch.as_tensor(np.asarray(betas, np.float64)))
+        out = model.forward(
+            torch.as_tensor(np.asarray(rec.root_trans, np.float64)),
+            torch.as_tensor(quat_to_matrix(np.asarray(rec.root_rot, np.float64))),
+            torch.as_tensor(quat_to_matrix(np.asarray(rec.local_rot, np.float64))),
+            None if betas is None else torch.as_tensor(np.asarray(betas, np.float64)),
+        )
         return out.joints.detach().cpu().numpy().astype(np.float64)
 
     return fk
@@ -64,8 +66,14 @@ def run_shards(ctx: StageContext) -> dict[str, Any]:
         if folder is None:
             continue
         sources.append((name, ctx.upstream_keys.get(name, ""), _read_records(Path(folder))))
-    figures = build_dataset(sources, ctx.inputs["objects"], ctx.out_dir, cfg, fk=_make_fk(ctx.shared.get("body")),
-                            progress=ctx.progress)
+    figures = build_dataset(
+        sources,
+        ctx.inputs["objects"],
+        ctx.out_dir,
+        cfg,
+        fk=_make_fk(ctx.shared.get("body")),
+        progress=ctx.progress,
+    )
     return figures
 
 

@@ -57,9 +57,13 @@ def window_starts(length: int, window: int, stride: int) -> list[int]:
 
 def frames_to_features(arrays: dict[str, np.ndarray]) -> np.ndarray:
     """Store arrays of some frames → world-frame features ``(n, 220)`` float32."""
-    return sequence_to_features(arrays["joints"].astype(np.float32), arrays["rot6d"].astype(np.float32),
-                                arrays["obj_trans"].astype(np.float32), arrays["obj_rot"].astype(np.float32),
-                                arrays["contacts"].astype(np.float32)).astype(np.float32)
+    return sequence_to_features(
+        arrays["joints"].astype(np.float32),
+        arrays["rot6d"].astype(np.float32),
+        arrays["obj_trans"].astype(np.float32),
+        arrays["obj_rot"].astype(np.float32),
+        arrays["contacts"].astype(np.float32),
+    ).astype(np.float32)
 
 
 class HOIDataStore:
@@ -68,12 +72,16 @@ class HOIDataStore:
     def __init__(self, path: str | Path):
         self.path = Path(path)
         if not self.path.is_dir():
-            raise DatasetError(f"dataset folder {self.path} does not exist; run the shards stage "
-                               "(`padhoi run shards`) or pass the artifact folder")
+            raise DatasetError(
+                f"dataset folder {self.path} does not exist; run the shards stage "
+                "(`padhoi run shards`) or pass the artifact folder"
+            )
         for f in (STORE_DIR, EPISODES_FILE, OBJECTS_FILE, TEXTS_FILE, STATS_FILE, SPLITS_FILE):
             if not (self.path / f).exists():
                 raise DatasetError(f"{self.path}: {f} is missing; the dataset is incomplete — rebuild it")
-        self.reader = EpisodeStoreReader(self.path / STORE_DIR, schema=HOI_SCHEMA, schema_version=HOI_SCHEMA_VERSION)
+        self.reader = EpisodeStoreReader(
+            self.path / STORE_DIR, schema=HOI_SCHEMA, schema_version=HOI_SCHEMA_VERSION
+        )
 
     # ---- tables
     @cached_property
@@ -140,22 +148,33 @@ class HOIDataStore:
         rep = self.reader.verify(checksums=checksums)
         t = self.episodes
         if t.num_rows != rep.n_episodes:
-            raise StoreIntegrityError(f"{self.path}: {EPISODES_FILE} has {t.num_rows} rows; the store has "
-                                      f"{rep.n_episodes} episodes")
+            raise StoreIntegrityError(
+                f"{self.path}: {EPISODES_FILE} has {t.num_rows} rows; the store has {rep.n_episodes} episodes"
+            )
         lengths = np.asarray(t.column("length").to_pylist(), dtype=np.int64)
         if not np.array_equal(lengths, self.reader.episode_lengths):
             bad = np.flatnonzero(lengths != self.reader.episode_lengths)[:5].tolist()
-            raise StoreIntegrityError(f"{self.path}: manifest lengths differ from episode_ends at episodes {bad}")
+            raise StoreIntegrityError(
+                f"{self.path}: manifest lengths differ from episode_ends at episodes {bad}"
+            )
         unknown = sorted(set(t.column("object_id").to_pylist()) - set(self.object_index))
         if unknown:
-            raise StoreIntegrityError(f"{self.path}: episodes use objects {unknown} missing from {OBJECTS_FILE}")
+            raise StoreIntegrityError(
+                f"{self.path}: episodes use objects {unknown} missing from {OBJECTS_FILE}"
+            )
         tid = np.asarray(t.column("text_id").to_pylist(), dtype=np.int64)
         if len(tid) and (tid.min() < 0 or tid.max() >= len(self.texts)):
-            raise StoreIntegrityError(f"{self.path}: text_id outside [0, {len(self.texts)}) in {EPISODES_FILE}")
+            raise StoreIntegrityError(
+                f"{self.path}: text_id outside [0, {len(self.texts)}) in {EPISODES_FILE}"
+            )
         covered = sorted(i for v in self.splits.values() for i in v)
         if covered != list(range(rep.n_episodes)):
-            raise StoreIntegrityError(f"{self.path}: {SPLITS_FILE} does not assign every episode exactly once")
+            raise StoreIntegrityError(
+                f"{self.path}: {SPLITS_FILE} does not assign every episode exactly once"
+            )
         mean, std = self.stats
         if mean.shape != (FEATURE_DIM_WITH_CONTACTS,) or std.shape != mean.shape or not np.all(std > 0):
-            raise StoreIntegrityError(f"{self.path}: {STATS_FILE} must hold mean/std of shape (220,) with std > 0")
+            raise StoreIntegrityError(
+                f"{self.path}: {STATS_FILE} must hold mean/std of shape (220,) with std > 0"
+            )
         return {"episodes": rep.n_episodes, "frames": rep.n_frames, "shards": rep.n_shards}

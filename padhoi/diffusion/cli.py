@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -29,7 +28,9 @@ if TYPE_CHECKING:
 app = typer.Typer(help="HOI diffusion: generation.", no_args_is_help=True)
 
 MESH_SUFFIXES = (".obj", ".ply", ".stl", ".glb", ".off")
-MESH_SDF_RESOLUTION = 32  # grid SDF of a new mesh: generation reads only its BPS and extents, so keep it cheap
+MESH_SDF_RESOLUTION = (
+    32  # grid SDF of a new mesh: generation reads only its BPS and extents, so keep it cheap
+)
 
 
 def parse_waypoints(text: str) -> np.ndarray:
@@ -64,15 +65,25 @@ def resolve_object(obj: str, objects_dir: Path | None) -> ObjectAsset:
             return library.new_asset(path, grid_resolution=MESH_SDF_RESOLUTION)
         return asset_from_mesh(path, default_bps_basis(), grid_resolution=MESH_SDF_RESOLUTION)
     if library is None:
-        raise typer.BadParameter(f"--object {obj!r} is an id: pass --objects <objects artifact dir> (or a mesh path "
-                                 f"ending in one of {', '.join(MESH_SUFFIXES)})")
+        raise typer.BadParameter(
+            f"--object {obj!r} is an id: pass --objects <objects artifact dir> (or a mesh path "
+            f"ending in one of {', '.join(MESH_SUFFIXES)})"
+        )
     if obj not in library:
-        raise typer.BadParameter(f"--object {obj!r} not in {objects_dir}/catalog.json; known: {library.ids[:10]}...")
+        raise typer.BadParameter(
+            f"--object {obj!r} not in {objects_dir}/catalog.json; known: {library.ids[:10]}..."
+        )
     return library[obj]
 
 
-def render_generation_video(params: dict[str, np.ndarray], asset: ObjectAsset, path: Path, title: str = "",
-                            stride: int = 1, size_px: int = 400) -> Path:
+def render_generation_video(
+    params: dict[str, np.ndarray],
+    asset: ObjectAsset,
+    path: Path,
+    title: str = "",
+    stride: int = 1,
+    size_px: int = 400,
+) -> Path:
     """Stick-figure video (``padhoi.viz``, camera following the pelvis) of generated SMPL params with the
     object as its oriented box (object-frame AABB = ``asset.extents``); every ``stride``-th frame at ``fps / stride``."""
     from padhoi.viz.skeleton import render_skeleton_frames
@@ -80,14 +91,23 @@ def render_generation_video(params: dict[str, np.ndarray], asset: ObjectAsset, p
 
     sl = slice(None, None, max(1, stride))
     contacts = params["contacts"][sl, :2] > 0.5 if "contacts" in params else None
-    frames = render_skeleton_frames(params["joints"][sl], "smpl22", obj_trans=params["obj_trans"][sl],
-                                    obj_rot=params["obj_rot"][sl], obj_half_extents=np.asarray(asset.extents) / 2,
-                                    contacts=contacts, title=title, size_px=size_px, follow=True)
+    frames = render_skeleton_frames(
+        params["joints"][sl],
+        "smpl22",
+        obj_trans=params["obj_trans"][sl],
+        obj_rot=params["obj_rot"][sl],
+        obj_half_extents=np.asarray(asset.extents) / 2,
+        contacts=contacts,
+        title=title,
+        size_px=size_px,
+        follow=True,
+    )
     return write_video(frames, path, fps=float(params["fps"]) / max(1, stride))
 
 
-def start_state(template: np.ndarray, object_xy: np.ndarray, rest_height: float,
-                keep_object_pose: bool = False) -> np.ndarray:
+def start_state(
+    template: np.ndarray, object_xy: np.ndarray, rest_height: float, keep_object_pose: bool = False
+) -> np.ndarray:
     """World frame-0 features ``(216,)``: the training template's human pose (canonical: pelvis at the
     origin facing +X) moved rigidly so that the object sits at ``object_xy`` with the template's
     human-to-object offset. The object is upright (identity rotation) at ``rest_height``, unless
@@ -107,23 +127,36 @@ def start_state(template: np.ndarray, object_xy: np.ndarray, rest_height: float,
 
 @app.command()
 def generate(
-    object: str = typer.Option(..., "--object", help="Object id (from --objects) or a mesh path (.obj/.ply/.stl/.glb/.off)."),
-    text: str = typer.Option(..., "--text", help="Prompt; several segments separated by '|' are spread over the frames."),
-    waypoints: str = typer.Option(..., "--waypoints", help="Object xy waypoints 'x,y;x,y;...' (m, world); first = start."),
+    object: str = typer.Option(
+        ..., "--object", help="Object id (from --objects) or a mesh path (.obj/.ply/.stl/.glb/.off)."
+    ),
+    text: str = typer.Option(
+        ..., "--text", help="Prompt; several segments separated by '|' are spread over the frames."
+    ),
+    waypoints: str = typer.Option(
+        ..., "--waypoints", help="Object xy waypoints 'x,y;x,y;...' (m, world); first = start."
+    ),
     frames: int = typer.Option(300, "--frames", min=2, help="Total frames (30 fps)."),
     out: Path = typer.Option(..., "--out", help="Output folder."),
     model: Path = typer.Option(..., "--model", help="Diffusion artifact folder (the 'diffusion' stage)."),
-    objects: Path | None = typer.Option(None, "--objects", help="Objects artifact folder (ids; BPS basis for meshes)."),
+    objects: Path | None = typer.Option(
+        None, "--objects", help="Objects artifact folder (ids; BPS basis for meshes)."
+    ),
     method: str = typer.Option("ddim", "--method", help="'ddim' or 'ddpm'."),
     steps: int = typer.Option(50, "--steps", min=1, help="DDIM steps."),
     seed: int = typer.Option(0, "--seed"),
     blend_frames: int | None = typer.Option(
-        None, "--blend-frames", min=0,
+        None,
+        "--blend-frames",
+        min=0,
         help="Frames after each window seam over which the model's jump is faded out (0 = off; default: the model's "
-        "sampling.seam_blend)."),
+        "sampling.seam_blend).",
+    ),
     device: str = typer.Option("auto", "--device"),
     video: bool = typer.Option(True, "--video/--no-video"),
-    video_stride: int = typer.Option(2, "--video-stride", min=1, help="Render every n-th frame (video at 30/n fps)."),
+    video_stride: int = typer.Option(
+        2, "--video-stride", min=1, help="Render every n-th frame (video at 30/n fps)."
+    ),
 ) -> None:
     """Generate a long-horizon interaction window by window and stitch it in the world frame."""
     import torch
@@ -138,33 +171,68 @@ def generate(
     asset = resolve_object(object, objects)
     want = trained.config.model.bps_points
     if asset.bps.shape != (want, 3):
-        raise typer.BadParameter(f"--object {object}: BPS has shape {asset.bps.shape} but the model expects ({want}, 3); "
-                                 "pass --objects with the objects artifact the model's dataset was built from")
+        raise typer.BadParameter(
+            f"--object {object}: BPS has shape {asset.bps.shape} but the model expects ({want}, 3); "
+            "pass --objects with the objects artifact the model's dataset was built from"
+        )
     wps = parse_waypoints(waypoints)
     same_object = bool(trained.start_object_id) and trained.start_object_id == asset.object_id
     start = start_state(trained.start_frame, wps[0], asset.resting_height, keep_object_pose=same_object)
     rest_z = float(start[2])  # the object ends resting as it started
     k = len(wps)
     wp_frames = np.round(np.linspace(0, frames - 1, k)).astype(int)[1:-1] if k > 2 else np.zeros(0, int)
-    plan = LongHorizonPlan(frames=frames, start_frame=start, waypoint_frames=wp_frames,
-                           waypoint_xy=wps[1:-1] if k > 2 else np.zeros((0, 2)),
-                           final_object_xyz=np.array([wps[-1, 0], wps[-1, 1], rest_z], np.float32),
-                           texts=[t.strip() for t in text.split("|") if t.strip()], bps=asset.bps)
+    plan = LongHorizonPlan(
+        frames=frames,
+        start_frame=start,
+        waypoint_frames=wp_frames,
+        waypoint_xy=wps[1:-1] if k > 2 else np.zeros((0, 2)),
+        final_object_xyz=np.array([wps[-1, 0], wps[-1, 1], rest_z], np.float32),
+        texts=[t.strip() for t in text.split("|") if t.strip()],
+        bps=asset.bps,
+    )
     blend = trained.config.sampling.seam_blend if blend_frames is None else blend_frames
-    res = generate_long_horizon(trained.sampler, trained.text.encode, plan, overlap=trained.config.sampling.overlap,
-                                method=method, steps=steps, seed=seed, progress=True, blend_frames=blend,
-                                condition_window_end=trained.config.sampling.condition_window_end,
-                                boundaries=trained.config.sampling.window_boundaries)
+    res = generate_long_horizon(
+        trained.sampler,
+        trained.text.encode,
+        plan,
+        overlap=trained.config.sampling.overlap,
+        method=method,
+        steps=steps,
+        seed=seed,
+        progress=True,
+        blend_frames=blend,
+        condition_window_end=trained.config.sampling.condition_window_end,
+        boundaries=trained.config.sampling.window_boundaries,
+    )
     out.mkdir(parents=True, exist_ok=True)
     params = features_to_smpl_params(res.features)
-    np.savez(out / "sequence.npz", **params, features=res.features, window_starts=np.array(res.starts),
-             boundary_jump=res.boundary_jump, within_max=res.within_max, within_median=res.within_median,
-             raw_boundary_jump=res.raw_boundary_jump, per_frame_jump=res.per_frame_jump, object=np.array(asset.object_id),
-             texts=np.array(res.texts))
-    summary = {"frames": frames, "windows": len(res.starts), "window_starts": res.starts, "overlap": res.overlap,
-               "object": asset.object_id, "object_source": asset.source,
-               "start_object_pose": "training template" if same_object else "upright", "object_extents_m": [float(v) for v in asset.extents],
-               **res.seam_figures(), "method": method, "steps": steps, "seed": seed}
+    np.savez(
+        out / "sequence.npz",
+        **params,
+        features=res.features,
+        window_starts=np.array(res.starts),
+        boundary_jump=res.boundary_jump,
+        within_max=res.within_max,
+        within_median=res.within_median,
+        raw_boundary_jump=res.raw_boundary_jump,
+        per_frame_jump=res.per_frame_jump,
+        object=np.array(asset.object_id),
+        texts=np.array(res.texts),
+    )
+    summary = {
+        "frames": frames,
+        "windows": len(res.starts),
+        "window_starts": res.starts,
+        "overlap": res.overlap,
+        "object": asset.object_id,
+        "object_source": asset.source,
+        "start_object_pose": "training template" if same_object else "upright",
+        "object_extents_m": [float(v) for v in asset.extents],
+        **res.seam_figures(),
+        "method": method,
+        "steps": steps,
+        "seed": seed,
+    }
     if video:
         title = f"{asset.object_id}, every {video_stride} frames"
         summary["video"] = str(render_generation_video(params, asset, out / "video.mp4", title, video_stride))

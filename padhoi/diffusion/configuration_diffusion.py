@@ -18,17 +18,23 @@ class DenoiserConfig(StrictConfig):
     """Transformer denoiser sizes (paper: d=512, 4 layers, 4 heads, d_k=d_v=256, BPS MLP 3072→512→256)."""
 
     window: int = Field(120, ge=8, description="Frames per window (paper 120 at 30 fps).")
-    use_contacts: bool = Field(False, description="Model the 4 contact channels too (220-d frames instead of 216).")
+    use_contacts: bool = Field(
+        False, description="Model the 4 contact channels too (220-d frames instead of 216)."
+    )
     d_model: int = Field(512, ge=8, description="Transformer width (tokens).")
     num_layers: int = Field(4, ge=1, description="Transformer encoder layers (full self-attention).")
     num_heads: int = Field(4, ge=1, description="Attention heads.")
-    head_dim: int = Field(256, ge=4, description="Per-head key/value size d_k = d_v (paper 256; H·d_k need not equal d_model).")
+    head_dim: int = Field(
+        256, ge=4, description="Per-head key/value size d_k = d_v (paper 256; H·d_k need not equal d_model)."
+    )
     ff_dim: int = Field(1024, ge=8, description="Feed-forward hidden size per layer.")
     dropout: float = Field(0.1, ge=0.0, lt=1.0, description="Dropout probability in the transformer.")
     bps_points: int = Field(1024, ge=1, description="BPS basis points per object (input 3·N deltas, metres).")
     bps_hidden: int = Field(512, ge=1, description="BPS MLP hidden width (paper 512).")
     bps_dim: int = Field(256, ge=1, description="BPS feature size concatenated to every frame (paper 256).")
-    text_dim: int = Field(384, ge=1, description="Text embedding size fed to the model (MiniLM 384, CLIP 512).")
+    text_dim: int = Field(
+        384, ge=1, description="Text embedding size fed to the model (MiniLM 384, CLIP 512)."
+    )
 
     @property
     def feature_dim(self) -> int:
@@ -47,52 +53,77 @@ class TrainConfig(StrictConfig):
     grad_accum: int = Field(2, ge=1, description="Micro-batches accumulated per optimiser step.")
     lr: float = Field(2e-4, gt=0.0, description="Adam learning rate.")
     ema_decay: float = Field(0.995, ge=0.0, lt=1.0, description="EMA decay per optimiser step.")
-    ema_start: int = Field(0, ge=0, description="Optimiser step after which EMA averaging starts (copy before).")
-    precision: Literal["auto", "fp32", "bf16"] = Field(
-        "auto", description="Autocast dtype: 'auto' = bf16 on CUDA with bf16 support and on CPUs with AMX/avx512_bf16, else fp32."
+    ema_start: int = Field(
+        0, ge=0, description="Optimiser step after which EMA averaging starts (copy before)."
     )
-    device: str = Field("auto", description="'auto' (cuda if available else cpu), 'cpu', 'cuda', 'cuda:1', ...")
+    precision: Literal["auto", "fp32", "bf16"] = Field(
+        "auto",
+        description="Autocast dtype: 'auto' = bf16 on CUDA with bf16 support and on CPUs with AMX/avx512_bf16, else fp32.",
+    )
+    device: str = Field(
+        "auto", description="'auto' (cuda if available else cpu), 'cpu', 'cuda', 'cuda:1', ..."
+    )
     num_workers: int = Field(0, ge=0, description="DataLoader workers (spawned).")
     checkpoint_every: int = Field(1000, ge=1, description="Optimiser steps between resumable checkpoints.")
     log_every: int = Field(50, ge=1, description="Optimiser steps between loss log points.")
     checkpoint_dir: str | None = location_field(
-        None, description="Folder for resumable checkpoints (outside the artifact, survives a killed run); None = <out>/checkpoints."
+        None,
+        description="Folder for resumable checkpoints (outside the artifact, survives a killed run); None = <out>/checkpoints.",
     )
     overlap_condition_prob: float = Field(
-        0.25, ge=0.0, le=1.0,
+        0.25,
+        ge=0.0,
+        le=1.0,
         description="Probability that a training window also gets its first `overlap` frames as full-state conditions "
         "(teaches the long-horizon overlap constraint).",
     )
     overlap: int = Field(10, ge=1, description="Overlap frames used by overlap_condition_prob (CHOIS 10).")
     last_xy_only_prob: float = Field(
-        0.5, ge=0.0, le=1.0,
+        0.5,
+        ge=0.0,
+        le=1.0,
         description="Probability that a training window's last-frame object condition is xy only instead of xyz, as "
-        "in every long-horizon window but the last (padhoi.diffusion.train.training_conditions).")
+        "in every long-horizon window but the last (padhoi.diffusion.train.training_conditions).",
+    )
     last_free_prob: float = Field(
-        0.5, ge=0.0, le=1.0,
+        0.5,
+        ge=0.0,
+        le=1.0,
         description="Of the windows drawn xy-only at the last frame, the probability that the last frame carries no "
         "object condition at all — the long-horizon sampler's default for every window but the last "
-        "(sampling.condition_window_end = 'final_only').")
+        "(sampling.condition_window_end = 'final_only').",
+    )
     short_window_prob: float = Field(
-        0.2, ge=0.0, le=1.0,
+        0.2,
+        ge=0.0,
+        le=1.0,
         description="Probability that a training window is cut to a random shorter valid length (its conditions "
-        "rebuilt for that length), as the padded last long-horizon window is.")
+        "rebuilt for that length), as the padded last long-horizon window is.",
+    )
     window_stride: int | None = Field(
-        None, ge=1, description="Frames between the starts of training windows cut from an episode; None = the loader's "
-        "default (window // 4). Smaller = more (overlapping) windows from few clips.")
+        None,
+        ge=1,
+        description="Frames between the starts of training windows cut from an episode; None = the loader's "
+        "default (window // 4). Smaller = more (overlapping) windows from few clips.",
+    )
     max_norm_windows: int = Field(20_000, ge=1, description="Windows sampled to fit the feature normaliser.")
     seed: int = Field(0, description="Training seed.")
 
 
 class SamplingConfig(StrictConfig):
-    method: Literal["ddpm", "ddim"] = Field("ddim", description="'ddpm' (all T steps) or 'ddim' (ddim_steps).")
+    method: Literal["ddpm", "ddim"] = Field(
+        "ddim", description="'ddpm' (all T steps) or 'ddim' (ddim_steps)."
+    )
     ddim_steps: int = Field(50, ge=1, description="DDIM steps (≤ schedule.num_steps).")
-    ddim_eta: float = Field(0.0, ge=0.0, le=1.0, description="DDIM η: 0 deterministic, 1 = DDPM posterior noise.")
+    ddim_eta: float = Field(
+        0.0, ge=0.0, le=1.0, description="DDIM η: 0 deterministic, 1 = DDPM posterior noise."
+    )
     seed: int = Field(0, description="Sampling seed.")
     batch_size: int = Field(32, ge=1, description="Windows sampled together.")
     overlap: int = Field(10, ge=1, description="Long horizon: overlap frames between windows (CHOIS 10).")
     seam_blend: int = Field(
-        10, ge=0,
+        10,
+        ge=0,
         description="Long horizon: frames after each seam over which the model's jump away from the injected overlap "
         "is faded out (cosine, padhoi.diffusion.long_horizon.blend_seam); 0 = plain hard-constraint stitching.",
     )
@@ -123,20 +154,26 @@ class DiffusionConfig(StrictConfig):
     train_split: str = Field("train", description="Dataset split the model trains on.")
 
     @model_validator(mode="after")
-    def _consistent(self) -> "DiffusionConfig":
+    def _consistent(self) -> DiffusionConfig:
         if self.sampling.ddim_steps > self.schedule.num_steps:
             raise ValueError(
                 f"sampling.ddim_steps ({self.sampling.ddim_steps}) must be <= schedule.num_steps ({self.schedule.num_steps})"
             )
         want = 384 if self.text.kind == "minilm" else 512
         if self.model.text_dim != want:
-            raise ValueError(f"model.text_dim={self.model.text_dim} but text.kind={self.text.kind!r} gives {want}-d embeddings; "
-                             f"set model.text_dim={want}")
+            raise ValueError(
+                f"model.text_dim={self.model.text_dim} but text.kind={self.text.kind!r} gives {want}-d embeddings; "
+                f"set model.text_dim={want}"
+            )
         if self.sampling.overlap >= self.model.window:
-            raise ValueError(f"sampling.overlap ({self.sampling.overlap}) must be < model.window ({self.model.window})")
+            raise ValueError(
+                f"sampling.overlap ({self.sampling.overlap}) must be < model.window ({self.model.window})"
+            )
         if self.train.overlap_condition_prob > 0 and self.train.overlap != self.sampling.overlap:
-            raise ValueError(f"train.overlap ({self.train.overlap}) must equal sampling.overlap ({self.sampling.overlap}): "
-                             "the model is taught the overlap the long-horizon sampler injects")
+            raise ValueError(
+                f"train.overlap ({self.train.overlap}) must equal sampling.overlap ({self.sampling.overlap}): "
+                "the model is taught the overlap the long-horizon sampler injects"
+            )
         return self
 
 
@@ -144,16 +181,25 @@ class EvaluateConfig(StrictConfig):
     """The ``evaluate`` stage section."""
 
     seen_split: str = Field("val", description="Held-out split of seen objects (dataset split name).")
-    unseen_split: str = Field("test_unseen", description="Held-out split of unseen objects (dataset split name).")
+    unseen_split: str = Field(
+        "test_unseen", description="Held-out split of unseen objects (dataset split name)."
+    )
     method: Literal["ddpm", "ddim"] = Field("ddim", description="Sampler used for evaluation.")
     ddim_steps: int = Field(50, ge=1, description="DDIM steps when method='ddim'.")
     seed: int = Field(0, description="Fixed sampling seed.")
     batch_size: int = Field(32, ge=1, description="Windows sampled together.")
-    max_windows: int | None = Field(None, ge=1, description="Cap on evaluated windows per object group (None = all).")
-    contact_threshold: float = Field(0.05, gt=0.0, description="Hand-object contact distance (m), CHOIS 0.05.")
-    zero_division: Literal["zero", "one", "skip"] = Field("zero", description="Contact precision/recall with 0/0 (see padhoi.metrics.contact).")
+    max_windows: int | None = Field(
+        None, ge=1, description="Cap on evaluated windows per object group (None = all)."
+    )
+    contact_threshold: float = Field(
+        0.05, gt=0.0, description="Hand-object contact distance (m), CHOIS 0.05."
+    )
+    zero_division: Literal["zero", "one", "skip"] = Field(
+        "zero", description="Contact precision/recall with 0/0 (see padhoi.metrics.contact)."
+    )
     hand_vertices: bool = Field(
-        True, description="Skin the body (shared 'body' section) for P_hand on hand vertices; False uses the 2 hand joints."
+        True,
+        description="Skin the body (shared 'body' section) for P_hand on hand vertices; False uses the 2 hand joints.",
     )
     device: str = Field("auto", description="'auto', 'cpu' or 'cuda'.")
 
@@ -163,11 +209,24 @@ PROFILE_RECOMMENDATIONS: dict[str, dict] = {
     # size) + < 1 s `evaluate` (2 windows, joints) / ~7 s with hand vertices (16 windows) on the 2 real clips.
     "smoke": {
         "diffusion": {
-            "model": {"d_model": 64, "num_layers": 2, "num_heads": 2, "head_dim": 32, "ff_dim": 128,
-                      "bps_hidden": 64, "bps_dim": 32},
+            "model": {
+                "d_model": 64,
+                "num_layers": 2,
+                "num_heads": 2,
+                "head_dim": 32,
+                "ff_dim": 128,
+                "bps_hidden": 64,
+                "bps_dim": 32,
+            },
             "schedule": {"num_steps": 100},
-            "train": {"steps": 300, "batch_size": 8, "lr": 1e-3, "checkpoint_every": 100, "log_every": 10,
-                      "precision": "fp32"},
+            "train": {
+                "steps": 300,
+                "batch_size": 8,
+                "lr": 1e-3,
+                "checkpoint_every": 100,
+                "log_every": 10,
+                "precision": "fp32",
+            },
             "sampling": {"ddim_steps": 10},
         },
         "evaluate": {"ddim_steps": 10, "max_windows": 16, "hand_vertices": False},

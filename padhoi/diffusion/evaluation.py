@@ -39,9 +39,20 @@ HandVertices = Callable[[dict[str, np.ndarray]], np.ndarray]  # smpl params of o
 # Paper (CHOIS) table layout: group -> [(column, key, format)]
 TABLE_LAYOUT: list[tuple[str, list[tuple[str, str]]]] = [
     ("Condition matching", [("T_s↓", "T_s"), ("T_e↓", "T_e"), ("T_xy↓", "T_xy")]),
-    ("Human motion", [("Hand JPE↓", "hand_JPE"), ("MPJPE↓", "MPJPE"), ("T_root↓", "T_root"), ("FS↓", "FS"),
-                      ("Floor pen.↓", "floor_pen")]),
-    ("Interaction", [("C_prec↑", "C_prec"), ("C_rec↑", "C_rec"), ("F1↑", "C_F1"), ("C_%↑", "C_%"), ("P_hand↓", "P_hand")]),
+    (
+        "Human motion",
+        [
+            ("Hand JPE↓", "hand_JPE"),
+            ("MPJPE↓", "MPJPE"),
+            ("T_root↓", "T_root"),
+            ("FS↓", "FS"),
+            ("Floor pen.↓", "floor_pen"),
+        ],
+    ),
+    (
+        "Interaction",
+        [("C_prec↑", "C_prec"), ("C_rec↑", "C_rec"), ("F1↑", "C_F1"), ("C_%↑", "C_%"), ("P_hand↓", "P_hand")],
+    ),
     ("GT difference", [("T_obj↓", "T_obj"), ("O_obj↓", "O_obj")]),
 ]
 
@@ -53,9 +64,17 @@ class WindowScores:
     contact: object  # ContactScores
 
 
-def score_window(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray, length: int, object_id: str, sdf: ObjectSDF,
-                 hand_vertices: HandVertices | None = None, contact_threshold: float = 0.05,
-                 zero_division: str = "zero") -> WindowScores:
+def score_window(
+    pred: np.ndarray,
+    gt: np.ndarray,
+    mask: np.ndarray,
+    length: int,
+    object_id: str,
+    sdf: ObjectSDF,
+    hand_vertices: HandVertices | None = None,
+    contact_threshold: float = 0.05,
+    zero_division: str = "zero",
+) -> WindowScores:
     """All metrics of one window; ``pred``/``gt`` ``(W, D)`` raw features, ``mask (W, D)`` its conditions."""
     p = features_to_sequence(pred[:length].astype(np.float64))
     g = features_to_sequence(gt[:length].astype(np.float64))
@@ -64,15 +83,21 @@ def score_window(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray, length: int
     obj_sdf = lambda pts: sdf(object_id, pts)  # noqa: E731
     t_s, t_e = start_end_object_error(p["obj_trans"], g["obj_trans"][0], g["obj_trans"][-1])
     wp = [f for f in range(1, length - 1) if mask[f, OBJ_XY].all()]
-    vals = {"T_s": t_s, "T_e": t_e,
-            "T_xy": waypoint_xy_error(p["obj_trans"], wp, g["obj_trans"][wp, :2]) if wp else float("nan"),
-            "hand_JPE": hand_jpe(p["joints"], g["joints"]), "MPJPE": mpjpe(p["joints"], g["joints"]),
-            "T_root": root_translation_error(p["joints"], g["joints"]),
-            "FS": foot_sliding(p["joints"]) if length >= 2 else float("nan"),
-            "floor_pen": floor_penetration(p["joints"]),
-            "T_obj": object_translation_error(p["obj_trans"], g["obj_trans"]),
-            "O_obj": object_orientation_error(p_rot, g_rot)}
-    pred_c = hand_contact(hand_signed_distance(p["joints"], p["obj_trans"], p_rot, obj_sdf), contact_threshold)
+    vals = {
+        "T_s": t_s,
+        "T_e": t_e,
+        "T_xy": waypoint_xy_error(p["obj_trans"], wp, g["obj_trans"][wp, :2]) if wp else float("nan"),
+        "hand_JPE": hand_jpe(p["joints"], g["joints"]),
+        "MPJPE": mpjpe(p["joints"], g["joints"]),
+        "T_root": root_translation_error(p["joints"], g["joints"]),
+        "FS": foot_sliding(p["joints"]) if length >= 2 else float("nan"),
+        "floor_pen": floor_penetration(p["joints"]),
+        "T_obj": object_translation_error(p["obj_trans"], g["obj_trans"]),
+        "O_obj": object_orientation_error(p_rot, g_rot),
+    }
+    pred_c = hand_contact(
+        hand_signed_distance(p["joints"], p["obj_trans"], p_rot, obj_sdf), contact_threshold
+    )
     gt_c = hand_contact(hand_signed_distance(g["joints"], g["obj_trans"], g_rot, obj_sdf), contact_threshold)
     cs = contact_scores(pred_c, gt_c, zero_division)  # type: ignore[arg-type]
     if hand_vertices is not None:
@@ -97,10 +122,19 @@ def aggregate(scores: Sequence[WindowScores]) -> dict[str, float]:
     return out
 
 
-def evaluate_dataset(trained: TrainedDiffusion, dataset, sdf: ObjectSDF, method: str = "ddim", steps: int = 50,
-                     seed: int = 0, batch_size: int = 32, max_windows: int | None = None,
-                     hand_vertices: HandVertices | None = None, contact_threshold: float = 0.05,
-                     zero_division: str = "zero") -> list[WindowScores]:
+def evaluate_dataset(
+    trained: TrainedDiffusion,
+    dataset,
+    sdf: ObjectSDF,
+    method: str = "ddim",
+    steps: int = 50,
+    seed: int = 0,
+    batch_size: int = 32,
+    max_windows: int | None = None,
+    hand_vertices: HandVertices | None = None,
+    contact_threshold: float = 0.05,
+    zero_division: str = "zero",
+) -> list[WindowScores]:
     """Sample one window per dataset item (batched, seeded by ``seed`` + batch index) and score it."""
     dim = trained.sampler.cfg.feature_dim
     n = len(dataset) if max_windows is None else min(len(dataset), max_windows)
@@ -112,11 +146,23 @@ def evaluate_dataset(trained: TrainedDiffusion, dataset, sdf: ObjectSDF, method:
         mask = batch["cond_mask"].numpy()[..., :dim]
         emb = trained.text.encode(batch["text"])
         lengths = batch["length"].numpy()
-        pred = trained.sampler.sample(gt, mask, batch["bps"].numpy(), emb, lengths, method=method, steps=steps,
-                                      seed=seed + b0)
+        pred = trained.sampler.sample(
+            gt, mask, batch["bps"].numpy(), emb, lengths, method=method, steps=steps, seed=seed + b0
+        )
         for j, item in enumerate(items):
-            scores.append(score_window(pred[j], gt[j], mask[j], int(lengths[j]), str(item["object_id"]), sdf,
-                                       hand_vertices, contact_threshold, zero_division))
+            scores.append(
+                score_window(
+                    pred[j],
+                    gt[j],
+                    mask[j],
+                    int(lengths[j]),
+                    str(item["object_id"]),
+                    sdf,
+                    hand_vertices,
+                    contact_threshold,
+                    zero_division,
+                )
+            )
     return scores
 
 
@@ -130,9 +176,16 @@ def results_markdown(results: dict[str, dict[str, float]]) -> str:
     """Markdown table in the paper's layout; ``results`` = {row name (e.g. 'seen'): aggregate dict}."""
     cols = [(g, c, k) for g, items in TABLE_LAYOUT for c, k in items]
     groups = " | ".join(f"{g} ({len(items)})" for g, items in TABLE_LAYOUT)
-    lines = [f"Groups: {groups}. Distances in cm; C_* in [0, 1]; P_hand in cm; O_obj unitless.", "",
-             "| Objects | windows | " + " | ".join(c for _, c, _ in cols) + " |",
-             "|---|---:|" + "---:|" * len(cols)]
+    lines = [
+        f"Groups: {groups}. Distances in cm; C_* in [0, 1]; P_hand in cm; O_obj unitless.",
+        "",
+        "| Objects | windows | " + " | ".join(c for _, c, _ in cols) + " |",
+        "|---|---:|" + "---:|" * len(cols),
+    ]
     for name, agg in results.items():
-        lines.append(f"| {name} | {int(agg.get('windows', 0))} | " + " | ".join(_fmt(agg.get(k)) for _, _, k in cols) + " |")
+        lines.append(
+            f"| {name} | {int(agg.get('windows', 0))} | "
+            + " | ".join(_fmt(agg.get(k)) for _, _, k in cols)
+            + " |"
+        )
     return "\n".join(lines) + "\n"

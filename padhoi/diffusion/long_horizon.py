@@ -57,20 +57,33 @@ class LongHorizonPlan:
         if self.frames < 2:
             raise ValueError(f"plan.frames must be >= 2; got {self.frames}")
         if self.start_frame.ndim != 1 or self.start_frame.shape[0] < FEATURE_DIM:
-            raise ValueError(f"plan.start_frame must be (216,) or (220,) features; got {self.start_frame.shape}")
+            raise ValueError(
+                f"plan.start_frame must be (216,) or (220,) features; got {self.start_frame.shape}"
+            )
         wf = np.asarray(self.waypoint_frames)
         if wf.ndim != 1 or np.any(np.diff(wf) <= 0) or (wf.size and (wf[0] < 0 or wf[-1] >= self.frames)):
-            raise ValueError(f"plan.waypoint_frames must be increasing frame indices in [0, {self.frames - 1}]; got {wf}")
+            raise ValueError(
+                f"plan.waypoint_frames must be increasing frame indices in [0, {self.frames - 1}]; got {wf}"
+            )
         if np.asarray(self.waypoint_xy).shape != (wf.size, 2):
-            raise ValueError(f"plan.waypoint_xy must be ({wf.size}, 2); got {np.asarray(self.waypoint_xy).shape}")
+            raise ValueError(
+                f"plan.waypoint_xy must be ({wf.size}, 2); got {np.asarray(self.waypoint_xy).shape}"
+            )
         if not self.texts:
             raise ValueError("plan.texts needs at least one prompt")
 
     def object_xy_path(self) -> np.ndarray:
         """Dense ``(N, 2)`` object xy path: piecewise linear through start, waypoints and the final xyz."""
         frames = [0, *[int(f) for f in self.waypoint_frames if 0 < f < self.frames - 1], self.frames - 1]
-        pts = [self.start_frame[OBJ_XY], *[xy for f, xy in zip(self.waypoint_frames, self.waypoint_xy)
-                                           if 0 < f < self.frames - 1], self.final_object_xyz[:2]]
+        pts = [
+            self.start_frame[OBJ_XY],
+            *[
+                xy
+                for f, xy in zip(self.waypoint_frames, self.waypoint_xy, strict=False)
+                if 0 < f < self.frames - 1
+            ],
+            self.final_object_xyz[:2],
+        ]
         pts = np.asarray(pts, np.float64)
         t = np.arange(self.frames)
         return np.stack([np.interp(t, frames, pts[:, 0]), np.interp(t, frames, pts[:, 1])], -1)
@@ -91,8 +104,16 @@ def window_starts(frames: int, window: int, overlap: int) -> list[int]:
     return starts
 
 
-def window_conditions(plan: LongHorizonPlan, path: np.ndarray, start: int, length: int, given: np.ndarray | None,
-                      window: int, dim: int, condition_window_end: str = "all") -> tuple[np.ndarray, np.ndarray]:
+def window_conditions(
+    plan: LongHorizonPlan,
+    path: np.ndarray,
+    start: int,
+    length: int,
+    given: np.ndarray | None,
+    window: int,
+    dim: int,
+    condition_window_end: str = "all",
+) -> tuple[np.ndarray, np.ndarray]:
     """World-frame ``known (window, dim)`` and ``mask (window, dim)`` bool of the window starting at ``start``.
 
     ``given``: the injected first frames ``(g, dim)`` (the start state for the first window, the previous window's
@@ -113,7 +134,9 @@ def window_conditions(plan: LongHorizonPlan, path: np.ndarray, start: int, lengt
         if g <= f < length - 1:
             known[f, OBJ_XY] = path[start + f]
             mask[f, OBJ_XY] = True
-    for f, xy in zip(plan.waypoint_frames, plan.waypoint_xy):  # user waypoints are hard constraints too
+    for f, xy in zip(
+        plan.waypoint_frames, plan.waypoint_xy, strict=False
+    ):  # user waypoints are hard constraints too
         if g <= f - start < length:
             known[f - start, OBJ_XY] = xy
             mask[f - start, OBJ_XY] = True
@@ -127,7 +150,9 @@ def window_conditions(plan: LongHorizonPlan, path: np.ndarray, start: int, lengt
     return known, mask
 
 
-def conditioned_frames(plan: LongHorizonPlan, start: int, length: int, given: int, condition_window_end: str = "all") -> list[int]:
+def conditioned_frames(
+    plan: LongHorizonPlan, start: int, length: int, given: int, condition_window_end: str = "all"
+) -> list[int]:
     """Absolute frames (after the ``given`` injected ones) that ``window_conditions`` constrains in a window."""
     out = [start + f for f in WAYPOINT_FRAMES if given <= f < length - 1]
     out += [int(f) for f in plan.waypoint_frames if given <= f - start < length]
@@ -136,8 +161,13 @@ def conditioned_frames(plan: LongHorizonPlan, start: int, length: int, given: in
     return sorted(set(out))
 
 
-def plan_window_starts(plan: LongHorizonPlan, window: int, overlap: int, boundaries: str = "fixed",
-                       condition_window_end: str = "all") -> list[int]:
+def plan_window_starts(
+    plan: LongHorizonPlan,
+    window: int,
+    overlap: int,
+    boundaries: str = "fixed",
+    condition_window_end: str = "all",
+) -> list[int]:
     """Window start frames: ``"fixed"`` = ``window_starts`` (stride ``window − overlap``); ``"avoid_conditions"`` =
     each next window starts early enough that none of its ``overlap`` frames is a frame the previous window
     conditions (``conditioned_frames``), so no spiked, conditioned frame is handed on as overlap (may add a window);
@@ -163,8 +193,11 @@ def plan_window_starts(plan: LongHorizonPlan, window: int, overlap: int, boundar
         if nxt <= s + g - 1:  # cannot avoid: keep the fixed stride
             nxt = s + stride
         if nxt + window >= n:  # the final window: start it as early as allowed so it is not a stub
-            free = [c for c in range(max(s + g, n - window), nxt + 1)
-                    if not any(c <= f < c + overlap for f in cond)]
+            free = [
+                c
+                for c in range(max(s + g, n - window), nxt + 1)
+                if not any(c <= f < c + overlap for f in cond)
+            ]
             nxt = free[0] if free else nxt
         starts.append(nxt)
     return starts
@@ -180,16 +213,24 @@ class LongHorizonResult:
     within_max: float = 0.0  # max joint displacement [m] between consecutive frames elsewhere
     per_frame_jump: np.ndarray = field(default_factory=lambda: np.zeros(0))
     within_median: float = 0.0  # median joint displacement [m] between consecutive frames away from seams
-    raw_boundary_jump: float = 0.0  # boundary_jump before the seam blend (= boundary_jump when blend_frames = 0)
+    raw_boundary_jump: float = (
+        0.0  # boundary_jump before the seam blend (= boundary_jump when blend_frames = 0)
+    )
     blend_frames: int = 0
-    blend_zone_max: float = 0.0  # max joint displacement [m] over each seam and the blend_frames − 1 transitions after it
+    blend_zone_max: float = (
+        0.0  # max joint displacement [m] over each seam and the blend_frames − 1 transitions after it
+    )
 
     def seam_figures(self) -> dict[str, float | int]:
         """The issue-8 seam statistics (metres per frame at 30 fps; 'jump' = max over the 24 joints)."""
-        return {"max_joint_jump_at_seams_m": self.boundary_jump, "max_joint_jump_within_windows_m": self.within_max,
-                "median_joint_jump_within_windows_m": self.within_median,
-                "max_joint_jump_at_seams_before_blend_m": self.raw_boundary_jump, "seam_blend_frames": self.blend_frames,
-                "max_joint_jump_in_seam_blend_zones_m": self.blend_zone_max}
+        return {
+            "max_joint_jump_at_seams_m": self.boundary_jump,
+            "max_joint_jump_within_windows_m": self.within_max,
+            "median_joint_jump_within_windows_m": self.within_median,
+            "max_joint_jump_at_seams_before_blend_m": self.raw_boundary_jump,
+            "seam_blend_frames": self.blend_frames,
+            "max_joint_jump_in_seam_blend_zones_m": self.blend_zone_max,
+        }
 
 
 def joint_jumps(features: np.ndarray) -> np.ndarray:
@@ -204,7 +245,9 @@ def seam_transitions(starts: list[int], overlap: int, frames: int) -> list[int]:
     return [s + overlap - 1 for s in starts[1:] if s + overlap < frames]
 
 
-def seam_statistics(features: np.ndarray, starts: list[int], overlap: int, zone: int = 0) -> dict[str, object]:
+def seam_statistics(
+    features: np.ndarray, starts: list[int], overlap: int, zone: int = 0
+) -> dict[str, object]:
     """Joint-jump figures [m per frame] of stitched ``features (N, D)``: ``seam_max`` (the seam transitions),
     ``within_max`` / ``within_median`` (every other transition), ``zone_max`` (the seam transition and the
     ``zone − 1`` after it, where a seam blend spreads the jump), ``jumps (N−1,)``."""
@@ -214,12 +257,15 @@ def seam_statistics(features: np.ndarray, starts: list[int], overlap: int, zone:
     seam[seams] = True
     in_zone = np.zeros(len(jumps), bool)
     for t in seams:
-        in_zone[t: t + max(int(zone), 1)] = True
+        in_zone[t : t + max(int(zone), 1)] = True
     rest = jumps[~seam]
-    return {"seam_max": float(jumps[seam].max()) if seam.any() else 0.0,
-            "within_max": float(rest.max()) if rest.size else 0.0,
-            "within_median": float(np.median(rest)) if rest.size else 0.0,
-            "zone_max": float(jumps[in_zone].max()) if in_zone.any() else 0.0, "jumps": jumps}
+    return {
+        "seam_max": float(jumps[seam].max()) if seam.any() else 0.0,
+        "within_max": float(rest.max()) if rest.size else 0.0,
+        "within_median": float(np.median(rest)) if rest.size else 0.0,
+        "zone_max": float(jumps[in_zone].max()) if in_zone.any() else 0.0,
+        "jumps": jumps,
+    }
 
 
 def blend_seam(window: np.ndarray, given: int, frames: int) -> np.ndarray:
@@ -244,14 +290,24 @@ def blend_seam(window: np.ndarray, given: int, frames: int) -> np.ndarray:
         v = np.zeros_like(x[0])
     r = x[given] - (x[given - 1] + v)
     c = 0.5 * (1.0 + np.cos(np.pi * np.arange(k) / max(int(frames), 1)))
-    x[given: given + k] -= c[:, None] * r[None]
+    x[given : given + k] -= c[:, None] * r[None]
     return x.astype(window.dtype)
 
 
-def generate_long_horizon(sampler: HOISampler, text_embed, plan: LongHorizonPlan, overlap: int = 10,
-                          method: str = "ddim", steps: int = 50, eta: float = 0.0, seed: int = 0,
-                          progress: bool = False, blend_frames: int = 0, condition_window_end: str = "final_only",
-                          boundaries: str = "fixed") -> LongHorizonResult:
+def generate_long_horizon(
+    sampler: HOISampler,
+    text_embed,
+    plan: LongHorizonPlan,
+    overlap: int = 10,
+    method: str = "ddim",
+    steps: int = 50,
+    eta: float = 0.0,
+    seed: int = 0,
+    progress: bool = False,
+    blend_frames: int = 0,
+    condition_window_end: str = "final_only",
+    boundaries: str = "fixed",
+) -> LongHorizonResult:
     """Generate ``plan.frames`` frames window by window (see module docstring).
 
     ``text_embed(list[str]) -> (B, text_dim)`` (e.g. ``CachedTextEncoder.encode``). ``blend_frames``: frames
@@ -274,29 +330,51 @@ def generate_long_horizon(sampler: HOISampler, text_embed, plan: LongHorizonPlan
     used_texts = []
     for k, s in enumerate(starts):
         length = min(w, n - s)
-        given = out[s: s + overlap] if k > 0 else start[None]
+        given = out[s : s + overlap] if k > 0 else start[None]
         known, mask = window_conditions(plan, path, s, length, given, w, d, condition_window_end)
         canon = canonical_transform(known[:1].astype(np.float64)).astype(np.float32)
         known_c = to_canonical(known, canon)
         text = plan.text_at(s + length // 2)
         used_texts.append(text)
-        sample = sampler.sample(known_c[None], mask[None], plan.bps[None], text_embed([text]), np.array([length]),
-                                method=method, steps=steps, eta=eta, seed=seed + k, progress=progress)[0]
+        sample = sampler.sample(
+            known_c[None],
+            mask[None],
+            plan.bps[None],
+            text_embed([text]),
+            np.array([length]),
+            method=method,
+            steps=steps,
+            eta=eta,
+            seed=seed + k,
+            progress=progress,
+        )[0]
         world = decanonicalize(sample, canon).astype(np.float32)
         if k > 0:  # the injected overlap frames are the previous window's frames: keep them bit-exact
-            world[:overlap] = out[s: s + overlap]
+            world[:overlap] = out[s : s + overlap]
         if blend_frames and k > 0:
             if raw_out is None:
                 raw_out = out.copy()
-            raw_out[s + overlap: s + length] = world[overlap:length]
+            raw_out[s + overlap : s + length] = world[overlap:length]
             blended = blend_seam(world[:length], overlap, blend_frames)
             world[:length] = np.where(mask[:length], known[:length], blended)  # constraints stay exact
-        out[s: s + length] = world[:length]
+        out[s : s + length] = world[:length]
     st = seam_statistics(out, starts, overlap, blend_frames)
-    raw_boundary = seam_statistics(raw_out, starts, overlap)["seam_max"] if raw_out is not None else st["seam_max"]
-    return LongHorizonResult(out, starts, overlap, used_texts, boundary_jump=st["seam_max"], within_max=st["within_max"],
-                             per_frame_jump=st["jumps"], within_median=st["within_median"], raw_boundary_jump=raw_boundary,
-                             blend_frames=int(blend_frames), blend_zone_max=st["zone_max"])
+    raw_boundary = (
+        seam_statistics(raw_out, starts, overlap)["seam_max"] if raw_out is not None else st["seam_max"]
+    )
+    return LongHorizonResult(
+        out,
+        starts,
+        overlap,
+        used_texts,
+        boundary_jump=st["seam_max"],
+        within_max=st["within_max"],
+        per_frame_jump=st["jumps"],
+        within_median=st["within_median"],
+        raw_boundary_jump=raw_boundary,
+        blend_frames=int(blend_frames),
+        blend_zone_max=st["zone_max"],
+    )
 
 
 def features_to_smpl_params(features: np.ndarray, fps: float = 30.0) -> dict[str, np.ndarray]:

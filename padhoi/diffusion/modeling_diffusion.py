@@ -22,7 +22,9 @@ from padhoi.diffusion.configuration_diffusion import DenoiserConfig
 def sinusoidal_embedding(positions: torch.Tensor, dim: int, max_period: float = 10_000.0) -> torch.Tensor:
     """Sinusoidal embedding of integer/float positions ``(...)`` → ``(..., dim)``."""
     half = dim // 2
-    freqs = torch.exp(-math.log(max_period) * torch.arange(half, device=positions.device, dtype=torch.float32) / half)
+    freqs = torch.exp(
+        -math.log(max_period) * torch.arange(half, device=positions.device, dtype=torch.float32) / half
+    )
     args = positions.float()[..., None] * freqs
     emb = torch.cat([torch.cos(args), torch.sin(args)], -1)
     if dim % 2:
@@ -60,8 +62,9 @@ class MultiHeadSelfAttention(nn.Module):
         attn_mask = None
         if key_padding is not None:  # True = padded → not attended
             attn_mask = (~key_padding)[:, None, None, :]
-        y = F.scaled_dot_product_attention(q, k, v, attn_mask=attn_mask,
-                                           dropout_p=self.dropout if self.training else 0.0)
+        y = F.scaled_dot_product_attention(
+            q, k, v, attn_mask=attn_mask, dropout_p=self.dropout if self.training else 0.0
+        )
         return self.out(y.transpose(1, 2).reshape(b, n, self.num_heads * self.head_dim))
 
 
@@ -73,8 +76,12 @@ class EncoderLayer(nn.Module):
         self.norm1 = nn.LayerNorm(cfg.d_model)
         self.attn = MultiHeadSelfAttention(cfg.d_model, cfg.num_heads, cfg.head_dim, cfg.dropout)
         self.norm2 = nn.LayerNorm(cfg.d_model)
-        self.ff = nn.Sequential(nn.Linear(cfg.d_model, cfg.ff_dim), nn.GELU(), nn.Dropout(cfg.dropout),
-                                nn.Linear(cfg.ff_dim, cfg.d_model))
+        self.ff = nn.Sequential(
+            nn.Linear(cfg.d_model, cfg.ff_dim),
+            nn.GELU(),
+            nn.Dropout(cfg.dropout),
+            nn.Linear(cfg.ff_dim, cfg.d_model),
+        )
         self.drop = nn.Dropout(cfg.dropout)
 
     def forward(self, x: torch.Tensor, key_padding: torch.Tensor | None) -> torch.Tensor:
@@ -101,20 +108,36 @@ class HOIDenoiser(nn.Module):
         self.layers = nn.ModuleList([EncoderLayer(cfg) for _ in range(cfg.num_layers)])
         self.norm = nn.LayerNorm(d)
         self.head = nn.Linear(d, feat)
-        self.register_buffer("frame_pos", sinusoidal_embedding(torch.arange(cfg.window + 1), d), persistent=False)
+        self.register_buffer(
+            "frame_pos", sinusoidal_embedding(torch.arange(cfg.window + 1), d), persistent=False
+        )
 
-    def forward(self, x_t: torch.Tensor, t: torch.Tensor, cond: torch.Tensor, mask: torch.Tensor,
-                bps: torch.Tensor, text: torch.Tensor, lengths: torch.Tensor | None = None) -> torch.Tensor:
+    def forward(
+        self,
+        x_t: torch.Tensor,
+        t: torch.Tensor,
+        cond: torch.Tensor,
+        mask: torch.Tensor,
+        bps: torch.Tensor,
+        text: torch.Tensor,
+        lengths: torch.Tensor | None = None,
+    ) -> torch.Tensor:
         b, w, feat = x_t.shape
         if feat != self.cfg.feature_dim or w > self.cfg.window:
-            raise ValueError(f"x_t must be (B, <= {self.cfg.window}, {self.cfg.feature_dim}); got {tuple(x_t.shape)}")
+            raise ValueError(
+                f"x_t must be (B, <= {self.cfg.window}, {self.cfg.feature_dim}); got {tuple(x_t.shape)}"
+            )
         if text.shape != (b, self.cfg.text_dim):
-            raise ValueError(f"text must be (B, {self.cfg.text_dim}) embeddings; got {tuple(text.shape)} — "
-                             "check model.text_dim against the text encoder")
+            raise ValueError(
+                f"text must be (B, {self.cfg.text_dim}) embeddings; got {tuple(text.shape)} — "
+                "check model.text_dim against the text encoder"
+            )
         m = mask.to(x_t.dtype)
         obj = self.bps(bps.to(x_t.dtype))[:, None, :].expand(b, w, -1)
-        frames = self.input(torch.cat([x_t, cond * m, m, obj], -1)) + self.frame_pos[1: w + 1]
-        step = self.time_mlp(sinusoidal_embedding(t, self.cfg.d_model).to(x_t.dtype)) + self.text_proj(text.to(x_t.dtype))
+        frames = self.input(torch.cat([x_t, cond * m, m, obj], -1)) + self.frame_pos[1 : w + 1]
+        step = self.time_mlp(sinusoidal_embedding(t, self.cfg.d_model).to(x_t.dtype)) + self.text_proj(
+            text.to(x_t.dtype)
+        )
         tokens = torch.cat([(step + self.frame_pos[0])[:, None, :], frames], 1)
         key_padding = None
         if lengths is not None:

@@ -26,10 +26,12 @@ class Normalizer:
         self.mean = np.asarray(mean, np.float32)
         self.std = np.maximum(np.asarray(std, np.float32), STD_FLOOR)
         if self.mean.shape != self.std.shape or self.mean.ndim != 1:
-            raise ValueError(f"Normalizer mean/std must both be (D,); got {self.mean.shape} / {self.std.shape}")
+            raise ValueError(
+                f"Normalizer mean/std must both be (D,); got {self.mean.shape} / {self.std.shape}"
+            )
 
     @classmethod
-    def fit(cls, windows: list[np.ndarray]) -> "Normalizer":
+    def fit(cls, windows: list[np.ndarray]) -> Normalizer:
         """Fit on a list of ``(T_i, D)`` arrays of valid frames."""
         if not windows:
             raise ValueError("Normalizer.fit needs at least one window of frames")
@@ -46,8 +48,10 @@ class Normalizer:
 
     def _like(self, x):
         if isinstance(x, torch.Tensor):
-            return (torch.as_tensor(self.mean, device=x.device, dtype=x.dtype),
-                    torch.as_tensor(self.std, device=x.device, dtype=x.dtype))
+            return (
+                torch.as_tensor(self.mean, device=x.device, dtype=x.dtype),
+                torch.as_tensor(self.std, device=x.device, dtype=x.dtype),
+            )
         return self.mean, self.std
 
     def state_dict(self) -> dict[str, np.ndarray]:
@@ -57,7 +61,7 @@ class Normalizer:
         np.savez(path, **self.state_dict())
 
     @classmethod
-    def load(cls, path: str | Path) -> "Normalizer":
+    def load(cls, path: str | Path) -> Normalizer:
         with np.load(path) as d:
             return cls(d["mean"], d["std"])
 
@@ -65,8 +69,13 @@ class Normalizer:
 class HOISampler:
     """Conditioned generation of canonical-frame windows with a trained denoiser."""
 
-    def __init__(self, model: HOIDenoiser, normalizer: Normalizer, schedule_cfg: ScheduleConfig,
-                 device: str | torch.device = "cpu") -> None:
+    def __init__(
+        self,
+        model: HOIDenoiser,
+        normalizer: Normalizer,
+        schedule_cfg: ScheduleConfig,
+        device: str | torch.device = "cpu",
+    ) -> None:
         self.model = model.eval().to(device)
         self.normalizer = normalizer
         self.schedule = CosineSchedule(schedule_cfg)
@@ -78,9 +87,19 @@ class HOISampler:
         return self.model.cfg
 
     @torch.no_grad()
-    def sample(self, known: np.ndarray, mask: np.ndarray, bps: np.ndarray, text: np.ndarray,
-               lengths: np.ndarray | None = None, method: str = "ddim", steps: int = 50, eta: float = 0.0,
-               seed: int = 0, progress: bool = False) -> np.ndarray:
+    def sample(
+        self,
+        known: np.ndarray,
+        mask: np.ndarray,
+        bps: np.ndarray,
+        text: np.ndarray,
+        lengths: np.ndarray | None = None,
+        method: str = "ddim",
+        steps: int = 50,
+        eta: float = 0.0,
+        seed: int = 0,
+        progress: bool = False,
+    ) -> np.ndarray:
         """Generate raw windows ``(B, W, D)``.
 
         ``known`` ``(B, W, D)`` raw canonical features (only entries under ``mask`` are read);
@@ -93,13 +112,17 @@ class HOISampler:
         if mask.shape != known.shape:
             raise ValueError(f"mask must match known {known.shape}; got {mask.shape}")
         if d != self.cfg.feature_dim:
-            raise ValueError(f"features are {d}-d but the model expects {self.cfg.feature_dim} (model.use_contacts)")
+            raise ValueError(
+                f"features are {d}-d but the model expects {self.cfg.feature_dim} (model.use_contacts)"
+            )
         dev, dt = self.device, self.dtype
         known_n = torch.as_tensor(np.where(mask, self.normalizer.normalize(known), 0.0), device=dev, dtype=dt)
         mask_t = torch.as_tensor(mask, device=dev)
         bps_t = torch.as_tensor(np.asarray(bps, np.float32), device=dev, dtype=dt)
         text_t = torch.as_tensor(np.asarray(text, np.float32), device=dev, dtype=dt)
-        len_t = None if lengths is None else torch.as_tensor(np.asarray(lengths), device=dev, dtype=torch.long)
+        len_t = (
+            None if lengths is None else torch.as_tensor(np.asarray(lengths), device=dev, dtype=torch.long)
+        )
 
         def x0_model(x_t: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
             return self.model(x_t, t, known_n, mask_t, bps_t, text_t, len_t)
@@ -108,7 +131,9 @@ class HOISampler:
         if method == "ddpm":
             out = ddpm_sample(x0_model, self.schedule, (b, w, d), known_n, mask_t, gen, dev, progress)
         elif method == "ddim":
-            out = ddim_sample(x0_model, self.schedule, (b, w, d), steps, eta, known_n, mask_t, gen, dev, progress)
+            out = ddim_sample(
+                x0_model, self.schedule, (b, w, d), steps, eta, known_n, mask_t, gen, dev, progress
+            )
         else:
             raise ValueError(f"sampling method must be 'ddpm' or 'ddim'; got {method!r}")
         raw = self.normalizer.denormalize(out.float().cpu().numpy())

@@ -35,7 +35,9 @@ class CosineSchedule:
         self.alphas_cumprod_prev = torch.cat([torch.ones(1, dtype=torch.float64), self.alphas_cumprod[:-1]])
         self.posterior_variance = betas * (1 - self.alphas_cumprod_prev) / (1 - self.alphas_cumprod)
         self.posterior_coef_x0 = betas * self.alphas_cumprod_prev.sqrt() / (1 - self.alphas_cumprod)
-        self.posterior_coef_xt = (1 - self.alphas_cumprod_prev) * self.alphas.sqrt() / (1 - self.alphas_cumprod)
+        self.posterior_coef_xt = (
+            (1 - self.alphas_cumprod_prev) * self.alphas.sqrt() / (1 - self.alphas_cumprod)
+        )
 
     @staticmethod
     def _at(values: torch.Tensor, t: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
@@ -54,22 +56,36 @@ def _inpaint(x: torch.Tensor, known: torch.Tensor | None, mask: torch.Tensor | N
 
 
 def _noise(shape: torch.Size, generator: torch.Generator | None, device: torch.device) -> torch.Tensor:
-    return torch.randn(shape, generator=generator, device=generator.device if generator is not None else device).to(device)
+    return torch.randn(
+        shape, generator=generator, device=generator.device if generator is not None else device
+    ).to(device)
 
 
 @torch.no_grad()
-def ddpm_sample(model: X0Model, schedule: CosineSchedule, shape: tuple[int, ...], known: torch.Tensor | None = None,
-                mask: torch.Tensor | None = None, generator: torch.Generator | None = None,
-                device: torch.device | str = "cpu", progress: bool = False) -> torch.Tensor:
+def ddpm_sample(
+    model: X0Model,
+    schedule: CosineSchedule,
+    shape: tuple[int, ...],
+    known: torch.Tensor | None = None,
+    mask: torch.Tensor | None = None,
+    generator: torch.Generator | None = None,
+    device: torch.device | str = "cpu",
+    progress: bool = False,
+) -> torch.Tensor:
     """Ancestral DDPM sampling over all T steps (posterior variance β̃_t). Returns ``(B, W, D)``."""
     device = torch.device(device)
     x = _noise(torch.Size(shape), generator, device)
     for i in tqdm(range(schedule.num_steps - 1, -1, -1), disable=not progress, desc="ddpm", leave=False):
         t = torch.full((shape[0],), i, device=device, dtype=torch.long)
         x0 = _inpaint(model(x, t), known, mask)
-        mean = schedule._at(schedule.posterior_coef_x0, t, x) * x0 + schedule._at(schedule.posterior_coef_xt, t, x) * x
+        mean = (
+            schedule._at(schedule.posterior_coef_x0, t, x) * x0
+            + schedule._at(schedule.posterior_coef_xt, t, x) * x
+        )
         if i > 0:
-            x = mean + schedule._at(schedule.posterior_variance, t, x).sqrt() * _noise(x.shape, generator, device)
+            x = mean + schedule._at(schedule.posterior_variance, t, x).sqrt() * _noise(
+                x.shape, generator, device
+            )
         else:
             x = mean
     return _inpaint(x, known, mask)
@@ -84,10 +100,18 @@ def ddim_timesteps(num_steps: int, ddim_steps: int) -> list[int]:
 
 
 @torch.no_grad()
-def ddim_sample(model: X0Model, schedule: CosineSchedule, shape: tuple[int, ...], steps: int = 50, eta: float = 0.0,
-                known: torch.Tensor | None = None, mask: torch.Tensor | None = None,
-                generator: torch.Generator | None = None, device: torch.device | str = "cpu",
-                progress: bool = False) -> torch.Tensor:
+def ddim_sample(
+    model: X0Model,
+    schedule: CosineSchedule,
+    shape: tuple[int, ...],
+    steps: int = 50,
+    eta: float = 0.0,
+    known: torch.Tensor | None = None,
+    mask: torch.Tensor | None = None,
+    generator: torch.Generator | None = None,
+    device: torch.device | str = "cpu",
+    progress: bool = False,
+) -> torch.Tensor:
     """DDIM sampling over ``steps`` steps; η = 0 is deterministic given x_T, η = 1 with all T steps
     reproduces DDPM's posterior exactly. Returns ``(B, W, D)``."""
     device = torch.device(device)

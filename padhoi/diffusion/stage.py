@@ -25,21 +25,39 @@ def run_diffusion(ctx: StageContext) -> dict[str, Any]:
     from padhoi.text import CachedTextEncoder
 
     cfg: DiffusionConfig = ctx.config  # type: ignore[assignment]
-    data = HOIWindowDataset(ctx.inputs["shards"], cfg.train_split, window=cfg.model.window, stride=cfg.train.window_stride,
-                            with_contacts=cfg.model.use_contacts, normalize=False)
+    data = HOIWindowDataset(
+        ctx.inputs["shards"],
+        cfg.train_split,
+        window=cfg.model.window,
+        stride=cfg.train.window_stride,
+        with_contacts=cfg.model.use_contacts,
+        normalize=False,
+    )
     if len(data) == 0:
-        raise ValueError(f"diffusion: the shards artifact has no windows in split {cfg.train_split!r}; "
-                         "check shards.split or diffusion.train_split")
+        raise ValueError(
+            f"diffusion: the shards artifact has no windows in split {cfg.train_split!r}; "
+            "check shards.split or diffusion.train_split"
+        )
     data.key = ctx.upstream_keys.get("shards", "")
     text = CachedTextEncoder(cfg.text, cache_root() / "text" / f"{cfg.text.kind}.npz")
-    ckpt = Path(cfg.train.checkpoint_dir) if cfg.train.checkpoint_dir else (
-        cache_root() / "diffusion_checkpoints" / checkpoint_tag(cfg, data.key))
+    ckpt = (
+        Path(cfg.train.checkpoint_dir)
+        if cfg.train.checkpoint_dir
+        else (cache_root() / "diffusion_checkpoints" / checkpoint_tag(cfg, data.key))
+    )
     result = train_diffusion(cfg, data, ctx.out_dir, text, checkpoint_dir=ckpt, progress=ctx.progress)
     text.save()  # warm the shared cache too
-    return {"train_windows": len(data), "steps": result.steps, "resumed_from": result.resumed_from,
-            "final_loss": result.final_loss, "steps_per_second": result.steps_per_second,
-            "parameters": result.parameters, "precision": result.precision, "device": result.device,
-            "prompts_cached": len(text.cache)}
+    return {
+        "train_windows": len(data),
+        "steps": result.steps,
+        "resumed_from": result.resumed_from,
+        "final_loss": result.final_loss,
+        "steps_per_second": result.steps_per_second,
+        "parameters": result.parameters,
+        "precision": result.precision,
+        "device": result.device,
+        "prompts_cached": len(text.cache),
+    }
 
 
 def object_sdf_from_artifact(objects_dir: Path):
@@ -48,7 +66,9 @@ def object_sdf_from_artifact(objects_dir: Path):
 
     sdf = library_sdf(objects_dir)
     if sdf is None:
-        raise RuntimeError("evaluate: padhoi.objects is not importable; the object SDF comes from the objects library")
+        raise RuntimeError(
+            "evaluate: padhoi.objects is not importable; the object SDF comes from the objects library"
+        )
     return sdf
 
 
@@ -63,8 +83,11 @@ def _hand_vertex_fn(body_cfg):
 
     def fn(params: dict[str, np.ndarray]) -> np.ndarray:
         with torch.no_grad():
-            verts = body.skin(torch.as_tensor(params["root_trans"]), quat_to_matrix(torch.as_tensor(params["root_rot"])),
-                              quat_to_matrix(torch.as_tensor(params["local_rot"])))
+            verts = body.skin(
+                torch.as_tensor(params["root_trans"]),
+                quat_to_matrix(torch.as_tensor(params["root_rot"])),
+                quat_to_matrix(torch.as_tensor(params["local_rot"])),
+            )
         return verts[:, ids].double().numpy()
 
     return fn
@@ -82,31 +105,65 @@ def run_evaluate(ctx: StageContext) -> dict[str, Any]:
     mcfg = trained.config.model
     results, per_window = {}, {}
     for group, split in (("seen", cfg.seen_split), ("unseen", cfg.unseen_split)):
-        data = HOIWindowDataset(ctx.inputs["shards"], split, window=mcfg.window, stride=mcfg.window,
-                                with_contacts=mcfg.use_contacts, normalize=False)
-        scores = evaluate_dataset(trained, data, sdf, cfg.method, cfg.ddim_steps, cfg.seed, cfg.batch_size,
-                                  cfg.max_windows, verts_fn, cfg.contact_threshold, cfg.zero_division)
+        data = HOIWindowDataset(
+            ctx.inputs["shards"],
+            split,
+            window=mcfg.window,
+            stride=mcfg.window,
+            with_contacts=mcfg.use_contacts,
+            normalize=False,
+        )
+        scores = evaluate_dataset(
+            trained,
+            data,
+            sdf,
+            cfg.method,
+            cfg.ddim_steps,
+            cfg.seed,
+            cfg.batch_size,
+            cfg.max_windows,
+            verts_fn,
+            cfg.contact_threshold,
+            cfg.zero_division,
+        )
         results[group] = aggregate(scores)
         results[group]["split"] = split  # type: ignore[assignment]
         per_window[group] = [{"object_id": s.object_id, **s.values, **s.contact.as_dict()} for s in scores]  # type: ignore[attr-defined]
-    results["_setup"] = {"method": cfg.method, "ddim_steps": cfg.ddim_steps, "seed": cfg.seed,  # type: ignore[assignment]
-                         "p_hand_on": "hand vertices" if verts_fn else "hand joints"}
+    results["_setup"] = {
+        "method": cfg.method,
+        "ddim_steps": cfg.ddim_steps,
+        "seed": cfg.seed,  # type: ignore[assignment]
+        "p_hand_on": "hand vertices" if verts_fn else "hand joints",
+    }
     (ctx.out_dir / "results.json").write_text(json.dumps(results, indent=2, default=float))
-    (ctx.out_dir / "results.md").write_text(results_markdown({k: v for k, v in results.items() if not k.startswith("_")}))
+    (ctx.out_dir / "results.md").write_text(
+        results_markdown({k: v for k, v in results.items() if not k.startswith("_")})
+    )
     (ctx.out_dir / "per_window.json").write_text(json.dumps(per_window, default=float))
-    figures = {f"{g}_{k}": v for g in ("seen", "unseen") for k, v in results[g].items()
-               if k in ("windows", "C_F1", "MPJPE", "P_hand", "T_xy")}
+    figures = {
+        f"{g}_{k}": v
+        for g in ("seen", "unseen")
+        for k, v in results[g].items()
+        if k in ("windows", "C_F1", "MPJPE", "P_hand", "T_xy")
+    }
     return figures
 
 
 DIFFUSION_STAGE = StageSpec(
-    name="diffusion", schema_version=1, config_section="diffusion", upstream=("shards",),
+    name="diffusion",
+    schema_version=1,
+    config_section="diffusion",
+    upstream=("shards",),
     run=run_diffusion,
     description="CHOIS-style text+BPS+waypoint conditioned HOI diffusion (EMA weights, normaliser, loss curve).",
 )
 
 EVALUATE_STAGE = StageSpec(
-    name="evaluate", schema_version=1, config_section="evaluate", upstream=("diffusion", "shards", "objects"),
-    run=run_evaluate, shared_sections=("body",),
+    name="evaluate",
+    schema_version=1,
+    config_section="evaluate",
+    upstream=("diffusion", "shards", "objects"),
+    run=run_evaluate,
+    shared_sections=("body",),
     description="CHOIS metric table (seen / unseen held-out windows, one fixed-seed sample per window).",
 )

@@ -22,7 +22,12 @@ from torch.utils.data import DataLoader, Dataset
 from tqdm.auto import tqdm
 
 from padhoi.dataset.features import FEATURE_DIM, OBJ_XYZ, condition_mask
-from padhoi.diffusion.configuration_diffusion import DenoiserConfig, DiffusionConfig, ScheduleConfig, TrainConfig
+from padhoi.diffusion.configuration_diffusion import (
+    DenoiserConfig,
+    DiffusionConfig,
+    ScheduleConfig,
+    TrainConfig,
+)
 from padhoi.diffusion.modeling_diffusion import HOIDenoiser, count_parameters
 from padhoi.diffusion.sampling import HOISampler, Normalizer
 from padhoi.diffusion.schedule import CosineSchedule
@@ -61,7 +66,11 @@ def resolve_precision(precision: str, device: torch.device) -> torch.dtype | Non
         flags = Path("/proc/cpuinfo").read_text()
     except OSError:
         flags = ""
-    return torch.bfloat16 if ("amx_bf16" in flags or "avx512_bf16" in flags) and cap.startswith(("AVX512", "AMX")) else None
+    return (
+        torch.bfloat16
+        if ("amx_bf16" in flags or "avx512_bf16" in flags) and cap.startswith(("AVX512", "AMX"))
+        else None
+    )
 
 
 def collate_windows(items: list[dict[str, Any]]) -> dict[str, Any]:
@@ -80,8 +89,10 @@ def _select_dims(x: torch.Tensor | np.ndarray, dim: int, name: str):
         return x
     if x.shape[-1] == 220 and dim == 216:
         return x[..., :216]
-    raise ValueError(f"{name} has {x.shape[-1]} channels but model.use_contacts needs {dim}; "
-                     "build the shards with contacts or set diffusion.model.use_contacts=false")
+    raise ValueError(
+        f"{name} has {x.shape[-1]} channels but model.use_contacts needs {dim}; "
+        "build the shards with contacts or set diffusion.model.use_contacts=false"
+    )
 
 
 def fit_normalizer(dataset: Dataset, dim: int, max_windows: int, seed: int = 0) -> Normalizer:
@@ -93,24 +104,40 @@ def fit_normalizer(dataset: Dataset, dim: int, max_windows: int, seed: int = 0) 
     frames = []
     for i in idx:
         item = dataset[int(i)]
-        frames.append(_select_dims(np.asarray(item["motion"], np.float32), dim, "motion")[: int(item["length"])])
+        frames.append(
+            _select_dims(np.asarray(item["motion"], np.float32), dim, "motion")[: int(item["length"])]
+        )
     return Normalizer.fit(frames)
 
 
 def checkpoint_tag(cfg: DiffusionConfig, data_key: str = "") -> str:
     """Identity of a training run for resuming: everything but the step budget and logging cadence."""
-    train = cfg.train.model_dump(exclude={"steps", "checkpoint_every", "log_every", "checkpoint_dir", "device", "num_workers"})
-    blob = json.dumps({"model": cfg.model.model_dump(), "schedule": cfg.schedule.model_dump(), "train": train,
-                       "text": cfg.text.model_dump(), "data": data_key}, sort_keys=True)
+    train = cfg.train.model_dump(
+        exclude={"steps", "checkpoint_every", "log_every", "checkpoint_dir", "device", "num_workers"}
+    )
+    blob = json.dumps(
+        {
+            "model": cfg.model.model_dump(),
+            "schedule": cfg.schedule.model_dump(),
+            "train": train,
+            "text": cfg.text.model_dump(),
+            "data": data_key,
+        },
+        sort_keys=True,
+    )
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
 def start_template(dataset: Dataset) -> dict[str, Any]:
     """Canonical frame 0 ``(D,)`` + prompt + object id of the first window that opens an episode (item
     ``start == 0``; item 0 when the items carry no ``start``): the start pose ``padhoi generate`` begins from."""
+
     def pick(item: dict[str, Any]) -> dict[str, Any]:
-        return {"frame0": np.asarray(item["motion"], np.float32)[0], "text": str(item["text"]),
-                "object_id": str(item.get("object_id", ""))}
+        return {
+            "frame0": np.asarray(item["motion"], np.float32)[0],
+            "text": str(item["text"]),
+            "object_id": str(item.get("object_id", "")),
+        }
 
     for i in range(len(dataset)):
         item = dataset[i]
@@ -119,8 +146,9 @@ def start_template(dataset: Dataset) -> dict[str, Any]:
     return pick(dataset[0])
 
 
-def training_conditions(mask: torch.Tensor, lengths: torch.Tensor, tc: TrainConfig,
-                        generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+def training_conditions(
+    mask: torch.Tensor, lengths: torch.Tensor, tc: TrainConfig, generator: torch.Generator | None = None
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Randomise the loader's CHOIS condition mask ``(B, W, D)`` bool and valid ``lengths (B,)`` so that training
     covers every condition pattern ``generate_long_horizon`` gives the model (the train/sample match, issue 8):
 
@@ -148,20 +176,30 @@ def training_conditions(mask: torch.Tensor, lengths: torch.Tensor, tc: TrainConf
     rows = torch.nonzero(xy_only).flatten()
     mask[rows, lengths[rows] - 1, OBJ_XYZ.stop - 1] = False  # object z of the last valid frame
     free = torch.nonzero(xy_only & (u[:, 4] < tc.last_free_prob)).flatten()
-    mask[free, lengths[free] - 1, OBJ_XYZ.start:OBJ_XYZ.stop - 1] = False  # and its object xy
-    overlap = (u[:, 2] < tc.overlap_condition_prob)[:, None, None] & (torch.arange(w, device=dev) < tc.overlap)[None, :, None]
+    mask[free, lengths[free] - 1, OBJ_XYZ.start : OBJ_XYZ.stop - 1] = False  # and its object xy
+    overlap = (u[:, 2] < tc.overlap_condition_prob)[:, None, None] & (
+        torch.arange(w, device=dev) < tc.overlap
+    )[None, :, None]
     overlap = overlap & (torch.arange(d, device=dev) < FEATURE_DIM)[None, None, :]
     return mask | overlap, lengths
 
 
 @torch.no_grad()
 def ema_update(ema: torch.nn.Module, model: torch.nn.Module, decay: float) -> None:
-    for pe, pm in zip(ema.parameters(), model.parameters()):
+    for pe, pm in zip(ema.parameters(), model.parameters(), strict=False):
         pe.lerp_(pm.detach(), 1.0 - decay)
 
 
-def diffusion_loss(model: HOIDenoiser, schedule: CosineSchedule, x0: torch.Tensor, mask: torch.Tensor, bps: torch.Tensor,
-                   text: torch.Tensor, lengths: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+def diffusion_loss(
+    model: HOIDenoiser,
+    schedule: CosineSchedule,
+    x0: torch.Tensor,
+    mask: torch.Tensor,
+    bps: torch.Tensor,
+    text: torch.Tensor,
+    lengths: torch.Tensor,
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
     """L1 between predicted and true normalised x0 over valid frames (all channels, incl. contacts when modelled)."""
     b, w, _ = x0.shape
     t = torch.randint(0, schedule.num_steps, (b,), device=x0.device)
@@ -192,7 +230,7 @@ def _plot_losses(losses: list[tuple[int, float]], path: Path) -> None:
 
     fig, ax = plt.subplots(figsize=(5, 3))
     if losses:
-        s, v = zip(*losses)
+        s, v = zip(*losses, strict=False)
         ax.plot(s, v)
     ax.set_xlabel("optimiser step")
     ax.set_ylabel("L1 loss (normalised x0)")
@@ -203,9 +241,14 @@ def _plot_losses(losses: list[tuple[int, float]], path: Path) -> None:
     plt.close(fig)
 
 
-def train_diffusion(cfg: DiffusionConfig, dataset: Dataset, out_dir: str | Path, text: CachedTextEncoder,
-                    checkpoint_dir: str | Path | None = None,
-                    progress: Callable[[float, str], None] | None = None) -> TrainResult:
+def train_diffusion(
+    cfg: DiffusionConfig,
+    dataset: Dataset,
+    out_dir: str | Path,
+    text: CachedTextEncoder,
+    checkpoint_dir: str | Path | None = None,
+    progress: Callable[[float, str], None] | None = None,
+) -> TrainResult:
     """Train (or resume) the denoiser and write the model folder ``out_dir``:
     ``model.pt`` (EMA weights), ``config.json``, ``normalizer.npz``, ``losses.json``, ``loss_curve.png``,
     ``text_cache.npz``, ``start_template.npz``. Checkpoints go to ``checkpoint_dir`` (default
@@ -232,8 +275,10 @@ def train_diffusion(cfg: DiffusionConfig, dataset: Dataset, out_dir: str | Path,
     if ckpt_path.exists():
         state = torch.load(ckpt_path, map_location=device, weights_only=False)
         if state.get("tag") != checkpoint_tag(cfg, state.get("data_key", "")):
-            raise RuntimeError(f"checkpoint {ckpt_path} was written by a different configuration; "
-                               "delete it or point train.checkpoint_dir elsewhere")
+            raise RuntimeError(
+                f"checkpoint {ckpt_path} was written by a different configuration; "
+                "delete it or point train.checkpoint_dir elsewhere"
+            )
         model.load_state_dict(state["model"])
         ema.load_state_dict(state["ema"])
         opt.load_state_dict(state["opt"])
@@ -247,10 +292,16 @@ def train_diffusion(cfg: DiffusionConfig, dataset: Dataset, out_dir: str | Path,
         normalizer = fit_normalizer(dataset, dim, tc.max_norm_windows, tc.seed)
     data_key = getattr(dataset, "key", "")
 
-    loader = DataLoader(dataset, batch_size=tc.batch_size, shuffle=True, drop_last=len(dataset) >= tc.batch_size,
-                        collate_fn=collate_windows, num_workers=tc.num_workers,
-                        multiprocessing_context="spawn" if tc.num_workers > 0 else None,
-                        generator=torch.Generator().manual_seed(tc.seed + start))
+    loader = DataLoader(
+        dataset,
+        batch_size=tc.batch_size,
+        shuffle=True,
+        drop_last=len(dataset) >= tc.batch_size,
+        collate_fn=collate_windows,
+        num_workers=tc.num_workers,
+        multiprocessing_context="spawn" if tc.num_workers > 0 else None,
+        generator=torch.Generator().manual_seed(tc.seed + start),
+    )
 
     def batches():
         while True:
@@ -260,9 +311,21 @@ def train_diffusion(cfg: DiffusionConfig, dataset: Dataset, out_dir: str | Path,
 
     def save_checkpoint(step: int) -> None:
         tmp = ckpt_path.with_suffix(".tmp")
-        torch.save({"tag": checkpoint_tag(cfg, data_key), "data_key": data_key, "step": step, "model": model.state_dict(),
-                    "ema": ema.state_dict(), "opt": opt.state_dict(), "losses": losses, "rng": torch.get_rng_state(),
-                    "norm_mean": normalizer.mean, "norm_std": normalizer.std}, tmp)
+        torch.save(
+            {
+                "tag": checkpoint_tag(cfg, data_key),
+                "data_key": data_key,
+                "step": step,
+                "model": model.state_dict(),
+                "ema": ema.state_dict(),
+                "opt": opt.state_dict(),
+                "losses": losses,
+                "rng": torch.get_rng_state(),
+                "norm_mean": normalizer.mean,
+                "norm_std": normalizer.std,
+            },
+            tmp,
+        )
         tmp.replace(ckpt_path)
 
     model.train()
@@ -307,13 +370,21 @@ def train_diffusion(cfg: DiffusionConfig, dataset: Dataset, out_dir: str | Path,
     (out_dir / LOSS_FILE).write_text(json.dumps({"losses": losses}, indent=1))
     _plot_losses(losses, out_dir / LOSS_PLOT)
     text.save(out_dir / TEXT_CACHE_FILE)
-    np.savez(out_dir / TEMPLATE_FILE, frame0=template["frame0"], text=np.array(template["text"]),
-             object_id=np.array(template["object_id"]))
-    return TrainResult(steps=max(start, tc.steps), resumed_from=start,
-                       final_loss=float(losses[-1][1]) if losses else float("nan"),
-                       steps_per_second=trained / elapsed if trained and elapsed > 0 else None,
-                       parameters=count_parameters(model), precision=str(amp_dtype or "fp32").replace("torch.", ""),
-                       device=str(device))
+    np.savez(
+        out_dir / TEMPLATE_FILE,
+        frame0=template["frame0"],
+        text=np.array(template["text"]),
+        object_id=np.array(template["object_id"]),
+    )
+    return TrainResult(
+        steps=max(start, tc.steps),
+        resumed_from=start,
+        final_loss=float(losses[-1][1]) if losses else float("nan"),
+        steps_per_second=trained / elapsed if trained and elapsed > 0 else None,
+        parameters=count_parameters(model),
+        precision=str(amp_dtype or "fp32").replace("torch.", ""),
+        device=str(device),
+    )
 
 
 @dataclass
@@ -333,14 +404,18 @@ def load_trained(model_dir: str | Path, device: str = "auto") -> TrainedDiffusio
     model_dir = Path(model_dir)
     missing = [f for f in (MODEL_FILE, CONFIG_FILE, NORMALIZER_FILE) if not (model_dir / f).exists()]
     if missing:
-        raise FileNotFoundError(f"{model_dir} is not a diffusion artifact (missing {missing}); "
-                                "pass the folder written by the 'diffusion' stage")
+        raise FileNotFoundError(
+            f"{model_dir} is not a diffusion artifact (missing {missing}); "
+            "pass the folder written by the 'diffusion' stage"
+        )
     cfg = DiffusionConfig.model_validate_json((model_dir / CONFIG_FILE).read_text())
     dev = resolve_device(device)
     model = HOIDenoiser(cfg.model)
     model.load_state_dict(torch.load(model_dir / MODEL_FILE, map_location="cpu", weights_only=False)["ema"])
     sampler = HOISampler(model, Normalizer.load(model_dir / NORMALIZER_FILE), cfg.schedule, dev)
-    text = CachedTextEncoder(cfg.text, model_dir / TEXT_CACHE_FILE if (model_dir / TEXT_CACHE_FILE).exists() else None)
+    text = CachedTextEncoder(
+        cfg.text, model_dir / TEXT_CACHE_FILE if (model_dir / TEXT_CACHE_FILE).exists() else None
+    )
     text.cache_path = None  # never write into a (read-only) artifact
     with np.load(model_dir / TEMPLATE_FILE) as t:
         start = t["frame0"].astype(np.float32)
@@ -348,5 +423,16 @@ def load_trained(model_dir: str | Path, device: str = "auto") -> TrainedDiffusio
     return TrainedDiffusion(sampler, cfg, text, start, model_dir, start_object)
 
 
-__all__ = ["DenoiserConfig", "ScheduleConfig", "TrainResult", "TrainedDiffusion", "diffusion_loss", "fit_normalizer",
-           "load_trained", "resolve_device", "resolve_precision", "train_diffusion", "training_conditions"]
+__all__ = [
+    "DenoiserConfig",
+    "ScheduleConfig",
+    "TrainResult",
+    "TrainedDiffusion",
+    "diffusion_loss",
+    "fit_normalizer",
+    "load_trained",
+    "resolve_device",
+    "resolve_precision",
+    "train_diffusion",
+    "training_conditions",
+]

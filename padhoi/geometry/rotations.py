@@ -105,9 +105,15 @@ def quat_to_matrix(q: Array) -> Array:
     q = q / (_norm(q) + _EPS)
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     rows = [
-        1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-        2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-        2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
+        1 - 2 * (y * y + z * z),
+        2 * (x * y - w * z),
+        2 * (x * z + w * y),
+        2 * (x * y + w * z),
+        1 - 2 * (x * x + z * z),
+        2 * (y * z - w * x),
+        2 * (x * z - w * y),
+        2 * (y * z + w * x),
+        1 - 2 * (x * x + y * y),
     ]
     m = _stack(rows, -1)
     return m.reshape(*q.shape[:-1], 3, 3)
@@ -119,10 +125,42 @@ def matrix_to_quat(m: Array) -> Array:
     # four candidate (un-normalised) quaternions, pick the best-conditioned one per element
     cands = _stack(
         [
-            _stack([1 + m00 + m11 + m22, m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]], -1),
-            _stack([m[..., 2, 1] - m[..., 1, 2], 1 + m00 - m11 - m22, m[..., 0, 1] + m[..., 1, 0], m[..., 0, 2] + m[..., 2, 0]], -1),
-            _stack([m[..., 0, 2] - m[..., 2, 0], m[..., 0, 1] + m[..., 1, 0], 1 - m00 + m11 - m22, m[..., 1, 2] + m[..., 2, 1]], -1),
-            _stack([m[..., 1, 0] - m[..., 0, 1], m[..., 0, 2] + m[..., 2, 0], m[..., 1, 2] + m[..., 2, 1], 1 - m00 - m11 + m22], -1),
+            _stack(
+                [
+                    1 + m00 + m11 + m22,
+                    m[..., 2, 1] - m[..., 1, 2],
+                    m[..., 0, 2] - m[..., 2, 0],
+                    m[..., 1, 0] - m[..., 0, 1],
+                ],
+                -1,
+            ),
+            _stack(
+                [
+                    m[..., 2, 1] - m[..., 1, 2],
+                    1 + m00 - m11 - m22,
+                    m[..., 0, 1] + m[..., 1, 0],
+                    m[..., 0, 2] + m[..., 2, 0],
+                ],
+                -1,
+            ),
+            _stack(
+                [
+                    m[..., 0, 2] - m[..., 2, 0],
+                    m[..., 0, 1] + m[..., 1, 0],
+                    1 - m00 + m11 - m22,
+                    m[..., 1, 2] + m[..., 2, 1],
+                ],
+                -1,
+            ),
+            _stack(
+                [
+                    m[..., 1, 0] - m[..., 0, 1],
+                    m[..., 0, 2] + m[..., 2, 0],
+                    m[..., 1, 2] + m[..., 2, 1],
+                    1 - m00 - m11 + m22,
+                ],
+                -1,
+            ),
         ],
         -2,
     )  # (..., 4 candidates, 4)
@@ -233,7 +271,11 @@ def angular_velocity(rotmat: Array, fps: float) -> Array:
     """
     if rotmat.shape[0] < 2:
         return rotmat[..., 0] * 0.0
-    rel = rotmat[1:] @ rotmat[:-1].transpose(-1, -2) if _is_torch(rotmat) else rotmat[1:] @ np.swapaxes(rotmat[:-1], -1, -2)
+    rel = (
+        rotmat[1:] @ rotmat[:-1].transpose(-1, -2)
+        if _is_torch(rotmat)
+        else rotmat[1:] @ np.swapaxes(rotmat[:-1], -1, -2)
+    )
     w = matrix_to_axis_angle(rel) * fps
     cat = torch.cat if _is_torch(w) else np.concatenate
     return cat([w, w[-1:]], 0)
@@ -256,8 +298,24 @@ def slerp(q0: Array, q1: Array, t: Array) -> Array:
 
 
 __all__ = [
-    "quat_normalize", "quat_mul", "quat_conjugate", "quat_rotate", "quat_to_matrix", "matrix_to_quat",
-    "axis_angle_to_quat", "quat_to_axis_angle", "axis_angle_to_matrix", "matrix_to_axis_angle",
-    "matrix_to_rot6d", "rot6d_to_matrix", "as_matrix", "heading_angle", "yaw_matrix", "yaw_quat",
-    "heading_inverse_matrix", "linear_velocity", "angular_velocity", "slerp",
+    "quat_normalize",
+    "quat_mul",
+    "quat_conjugate",
+    "quat_rotate",
+    "quat_to_matrix",
+    "matrix_to_quat",
+    "axis_angle_to_quat",
+    "quat_to_axis_angle",
+    "axis_angle_to_matrix",
+    "matrix_to_axis_angle",
+    "matrix_to_rot6d",
+    "rot6d_to_matrix",
+    "as_matrix",
+    "heading_angle",
+    "yaw_matrix",
+    "yaw_quat",
+    "heading_inverse_matrix",
+    "linear_velocity",
+    "angular_velocity",
+    "slerp",
 ]

@@ -40,7 +40,9 @@ def hand_signed_distance(
     if hand_points.ndim == 3 and hand_points.shape[1] == 24:
         hand_points = hand_points[:, [L_HAND, R_HAND]]
     if hand_points.ndim != 3 or hand_points.shape[1:] != (2, 3):
-        raise ValueError(f"hand_points must be (T, 2, 3) [left, right] or joints (T, 24, 3); got {hand_points.shape}")
+        raise ValueError(
+            f"hand_points must be (T, 2, 3) [left, right] or joints (T, 24, 3); got {hand_points.shape}"
+        )
     return signed_distance_world(hand_points, obj_trans, obj_rot, sdf)
 
 
@@ -57,7 +59,9 @@ def _frame_contact(flags: np.ndarray, name: str) -> np.ndarray:
         return flags.any(axis=1)
     if flags.ndim == 1:
         return flags
-    raise ValueError(f"{name} must be per-frame (T,) or per-hand (T, 2) contact flags; got shape {flags.shape}")
+    raise ValueError(
+        f"{name} must be per-frame (T,) or per-hand (T, 2) contact flags; got shape {flags.shape}"
+    )
 
 
 @dataclass(frozen=True)
@@ -96,7 +100,9 @@ def contact_scores(
     pred = _frame_contact(pred_contact, "pred_contact")
     gt = _frame_contact(gt_contact, "gt_contact")
     if pred.shape != gt.shape:
-        raise ValueError(f"pred_contact and gt_contact need the same number of frames; got {pred.shape} vs {gt.shape}")
+        raise ValueError(
+            f"pred_contact and gt_contact need the same number of frames; got {pred.shape} vs {gt.shape}"
+        )
     if pred.size == 0:
         raise ValueError("contact_scores needs at least one frame")
     tp = int(np.sum(pred & gt))
@@ -135,7 +141,9 @@ def sequence_contact_scores(
     pred = hand_contact(hand_signed_distance(pred_joints, obj_trans, obj_rot, sdf), threshold)
     if gt_contact is None:
         if gt_joints is None:
-            raise ValueError("sequence_contact_scores needs gt_contact (flags) or gt_joints (reference joints)")
+            raise ValueError(
+                "sequence_contact_scores needs gt_contact (flags) or gt_joints (reference joints)"
+            )
         gt_t = obj_trans if gt_obj_trans is None else gt_obj_trans
         gt_r = obj_rot if gt_obj_rot is None else gt_obj_rot
         gt_contact = hand_contact(hand_signed_distance(gt_joints, gt_t, gt_r, sdf), threshold)

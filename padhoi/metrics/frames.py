@@ -23,19 +23,25 @@ def _as_numpy(x: Any) -> np.ndarray:
     return np.asarray(x, dtype=np.float64)
 
 
-def check_pose(obj_trans: np.ndarray, obj_rot: np.ndarray, frames: int, name: str = "obj") -> tuple[np.ndarray, np.ndarray]:
+def check_pose(
+    obj_trans: np.ndarray, obj_rot: np.ndarray, frames: int, name: str = "obj"
+) -> tuple[np.ndarray, np.ndarray]:
     """Validate an object trajectory: translation ``(T, 3)`` [m] and rotation matrices ``(T, 3, 3)``."""
     obj_trans = _as_numpy(obj_trans)
     obj_rot = _as_numpy(obj_rot)
     if obj_trans.shape != (frames, 3):
-        raise ValueError(f"{name}_trans must have shape ({frames}, 3) (T, xyz in metres); got {obj_trans.shape}")
+        raise ValueError(
+            f"{name}_trans must have shape ({frames}, 3) (T, xyz in metres); got {obj_trans.shape}"
+        )
     if obj_rot.shape == (frames, 4):
         raise ValueError(
             f"{name}_rot must be rotation matrices (T, 3, 3); got quaternions (T, 4) — convert with "
             "padhoi.geometry.rotations.quat_to_matrix"
         )
     if obj_rot.shape != (frames, 3, 3):
-        raise ValueError(f"{name}_rot must have shape ({frames}, 3, 3) (rotation matrices); got {obj_rot.shape}")
+        raise ValueError(
+            f"{name}_rot must have shape ({frames}, 3, 3) (rotation matrices); got {obj_rot.shape}"
+        )
     return obj_trans, obj_rot
 
 
@@ -56,5 +62,7 @@ def signed_distance_world(
     local = world_to_object(points, obj_trans, obj_rot)
     phi = _as_numpy(sdf(local))
     if phi.shape != local.shape[:-1]:
-        raise ValueError(f"sdf(points (..., 3)) must return shape (...); got {phi.shape} for input {local.shape}")
+        raise ValueError(
+            f"sdf(points (..., 3)) must return shape (...); got {phi.shape} for input {local.shape}"
+        )
     return phi

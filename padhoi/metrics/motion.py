@@ -17,13 +17,17 @@ FOOT_JOINTS = (7, 8, 10, 11)  # l_ankle, r_ankle, l_foot, r_foot (SMPL order)
 FOOT_HEIGHT_THRESHOLDS_M = (0.08, 0.08, 0.04, 0.04)  # HuMoR/CHOIS: ankles 8 cm, toes 4 cm
 
 
-def _pair(pred: np.ndarray, gt: np.ndarray, shape_tail: tuple[int, ...], what: str) -> tuple[np.ndarray, np.ndarray]:
+def _pair(
+    pred: np.ndarray, gt: np.ndarray, shape_tail: tuple[int, ...], what: str
+) -> tuple[np.ndarray, np.ndarray]:
     pred = np.asarray(pred, dtype=np.float64)
     gt = np.asarray(gt, dtype=np.float64)
     if pred.shape != gt.shape:
         raise ValueError(f"{what}: pred and gt must have the same shape; got {pred.shape} vs {gt.shape}")
     if pred.shape[1:] != shape_tail or pred.shape[0] == 0:
-        raise ValueError(f"{what}: expected shape (T, {', '.join(map(str, shape_tail))}) with T >= 1; got {pred.shape}")
+        raise ValueError(
+            f"{what}: expected shape (T, {', '.join(map(str, shape_tail))}) with T >= 1; got {pred.shape}"
+        )
     return pred, gt
 
 
@@ -57,7 +61,9 @@ def root_translation_error(pred_root: np.ndarray, gt_root: np.ndarray) -> float:
     return float(np.linalg.norm(pred - gt, axis=-1).mean() * M_TO_CM)
 
 
-def object_centroids(obj_trans: np.ndarray, obj_rot: np.ndarray, centroid_offset: np.ndarray | None = None) -> np.ndarray:
+def object_centroids(
+    obj_trans: np.ndarray, obj_rot: np.ndarray, centroid_offset: np.ndarray | None = None
+) -> np.ndarray:
     """Object centroid in world [m] ``(T, 3)``: ``t + R c`` with ``c`` the centroid in the object frame (default 0)."""
     obj_trans, obj_rot = check_pose(obj_trans, obj_rot, np.asarray(obj_trans).shape[0])
     if centroid_offset is None:
@@ -74,7 +80,9 @@ def object_translation_error(pred_centroid: np.ndarray, gt_centroid: np.ndarray)
     return float(np.linalg.norm(pred - gt, axis=-1).mean() * M_TO_CM)
 
 
-def start_end_object_error(pred_obj_pos: np.ndarray, target_start: np.ndarray, target_end: np.ndarray) -> tuple[float, float]:
+def start_end_object_error(
+    pred_obj_pos: np.ndarray, target_start: np.ndarray, target_end: np.ndarray
+) -> tuple[float, float]:
     """(T_s, T_e) [cm]: object position error at the first and the last frame against the conditions.
 
     ``pred_obj_pos (T, 3)`` world [m]; ``target_start``/``target_end`` ``(3,)`` [m] (the given
@@ -88,7 +96,9 @@ def start_end_object_error(pred_obj_pos: np.ndarray, target_start: np.ndarray, t
     return float(np.linalg.norm(pred[0] - s) * M_TO_CM), float(np.linalg.norm(pred[-1] - e) * M_TO_CM)
 
 
-def waypoint_xy_error(pred_obj_pos: np.ndarray, waypoint_frames: Sequence[int], waypoint_xy: np.ndarray) -> float:
+def waypoint_xy_error(
+    pred_obj_pos: np.ndarray, waypoint_frames: Sequence[int], waypoint_xy: np.ndarray
+) -> float:
     """T_xy [cm]: mean over waypoint frames of the object's horizontal (xy) distance to the waypoint.
 
     ``pred_obj_pos (T, 3)`` world [m]; ``waypoint_frames`` frame indices (K,); ``waypoint_xy (K, 2)`` [m].
@@ -99,7 +109,9 @@ def waypoint_xy_error(pred_obj_pos: np.ndarray, waypoint_frames: Sequence[int], 
     if frames.size == 0:
         raise ValueError("waypoint_frames must name at least one frame")
     if xy.shape != (frames.size, 2):
-        raise ValueError(f"waypoint_xy must be ({frames.size}, 2) metres, one row per waypoint frame; got {xy.shape}")
+        raise ValueError(
+            f"waypoint_xy must be ({frames.size}, 2) metres, one row per waypoint frame; got {xy.shape}"
+        )
     if frames.min() < 0 or frames.max() >= pred.shape[0]:
         raise ValueError(f"waypoint_frames must lie in [0, {pred.shape[0] - 1}]; got {frames.tolist()}")
     return float(np.linalg.norm(pred[frames, :2] - xy, axis=-1).mean() * M_TO_CM)
@@ -128,7 +140,7 @@ def foot_sliding(joints: np.ndarray, floor_height: float = 0.0) -> float:
     if joints.ndim != 3 or joints.shape[1] < 12 or joints.shape[2] != 3 or joints.shape[0] < 2:
         raise ValueError(f"joints must be (T >= 2, 22 or 24, 3) world metres; got {joints.shape}")
     per_joint = []
-    for j, h_max in zip(FOOT_JOINTS, FOOT_HEIGHT_THRESHOLDS_M):
+    for j, h_max in zip(FOOT_JOINTS, FOOT_HEIGHT_THRESHOLDS_M, strict=False):
         pos = joints[:, j]
         disp = np.linalg.norm(pos[1:, :2] - pos[:-1, :2], axis=-1)
         h = pos[:-1, 2] - floor_height

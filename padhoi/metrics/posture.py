@@ -53,8 +53,13 @@ def foot_skate(body_pos: np.ndarray, fps: float) -> float:
     return float(np.concatenate(speeds).mean()) if speeds else float("nan")
 
 
-def posture_summary(body_pos: np.ndarray, body_quat: np.ndarray, fps: float, frames: np.ndarray | None = None,
-                    surface_z: float | np.ndarray | None = None) -> dict[str, float]:
+def posture_summary(
+    body_pos: np.ndarray,
+    body_quat: np.ndarray,
+    fps: float,
+    frames: np.ndarray | None = None,
+    surface_z: float | np.ndarray | None = None,
+) -> dict[str, float]:
     """Means over ``frames`` (bool (T,) or indices; None = all) of the joint angles, the pelvis height above
     ``surface_z`` (m, scalar or (T,); omitted when None) and the foot skate over the whole clip."""
     ang = joint_angles(body_pos, body_quat)

@@ -6,5 +6,9 @@ Names resolve lazily so importing the config class does not import torch.
 from padhoi._lazy import lazy_exports
 
 __getattr__, __all__ = lazy_exports(
-    __name__, {name: "padhoi.motion.record" for name in ("MotionRecord", "MotionRecordError", "read_records", "write_records")}
+    __name__,
+    {
+        name: "padhoi.motion.record"
+        for name in ("MotionRecord", "MotionRecordError", "read_records", "write_records")
+    },
 )

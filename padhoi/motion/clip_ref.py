@@ -20,8 +20,10 @@ from dataclasses import dataclass
 
 DEEPMIMIC, OMOMO_DEMO, AUTHORED, CLIMB_DEMO = "deepmimic", "omomo_demo", "authored", "climb_demo"
 CLIP_KINDS: tuple[str, ...] = (DEEPMIMIC, OMOMO_DEMO, AUTHORED, CLIMB_DEMO)
-ACCEPTED_FORMS = ("a DeepMimic name (e.g. 'walk'), 'omomo_demo:<clip>', 'authored:<clip>', "
-                  "'climb_demo:<clip>' or 'climb_demo:all'")
+ACCEPTED_FORMS = (
+    "a DeepMimic name (e.g. 'walk'), 'omomo_demo:<clip>', 'authored:<clip>', "
+    "'climb_demo:<clip>' or 'climb_demo:all'"
+)
 _CLIP = re.compile(r"[^\s:/#]+")  # clip names are file stems: no separators of references or record names
 
 
@@ -36,8 +38,10 @@ class ClipRef:
         if self.kind not in CLIP_KINDS:
             raise ValueError(f"clip reference kind {self.kind!r}: use one of {list(CLIP_KINDS)}")
         if not _CLIP.fullmatch(self.clip):
-            raise ValueError(f"clip reference {self.kind}:{self.clip!r}: the clip must be a non-empty name without "
-                             "':', '/', '#' or whitespace")
+            raise ValueError(
+                f"clip reference {self.kind}:{self.clip!r}: the clip must be a non-empty name without "
+                "':', '/', '#' or whitespace"
+            )
 
     @classmethod
     def parse(cls, text: str, default_kind: str = DEEPMIMIC) -> ClipRef:
@@ -71,12 +75,14 @@ def split_record_name(name: str) -> tuple[ClipRef, str]:
     ``'#<k>'`` of a climb segment, else ``''``); a ``ValueError`` when the name's source is not a clip kind."""
     text = str(name)
     if text.startswith(f"{AUTHORED}:"):
-        clip, sep, obj = text[len(AUTHORED) + 1:].partition("/")
+        clip, sep, obj = text[len(AUTHORED) + 1 :].partition("/")
         return ClipRef(AUTHORED, clip), sep + obj
     source, sep, rest = text.partition("/")
     if not sep or source not in CLIP_KINDS:
-        raise ValueError(f"record name {text!r}: expected '<kind>/<clip>' or 'authored:<clip>/<object id>' with a kind "
-                         f"in {list(CLIP_KINDS)}")
+        raise ValueError(
+            f"record name {text!r}: expected '<kind>/<clip>' or 'authored:<clip>/<object id>' with a kind "
+            f"in {list(CLIP_KINDS)}"
+        )
     clip, hash_, k = rest.partition("#")
     return ClipRef(source, clip), hash_ + k
 
@@ -89,8 +95,10 @@ def clip_of_kind(text: str, kind: str) -> str:
     except ValueError:
         ref = ClipRef.parse(text, default_kind=kind)
     if ref.kind != kind:
-        raise ValueError(f"clip {text!r} is a {ref.kind} clip: use '{kind}:<clip>', '{kind}/<clip>' or a bare {kind} "
-                         "clip name")
+        raise ValueError(
+            f"clip {text!r} is a {ref.kind} clip: use '{kind}:<clip>', '{kind}/<clip>' or a bare {kind} "
+            "clip name"
+        )
     return ref.clip
 
 
@@ -101,9 +109,19 @@ def clip_stem(name: str) -> str:
     ``sub3_largebox_003``; ``climb_demo/mocap_climb_seq_0#1`` -> ``mocap_climb_seq_0``)."""
     text = str(name)
     if text.startswith(f"{AUTHORED}:"):
-        return text[len(AUTHORED) + 1:].partition("/")[0]
+        return text[len(AUTHORED) + 1 :].partition("/")[0]
     return text.rpartition(":")[2].rpartition("/")[2].partition("#")[0]
 
 
-__all__ = ["ACCEPTED_FORMS", "AUTHORED", "CLIMB_DEMO", "CLIP_KINDS", "DEEPMIMIC", "OMOMO_DEMO", "ClipRef", "clip_of_kind",
-           "clip_stem", "split_record_name"]
+__all__ = [
+    "ACCEPTED_FORMS",
+    "AUTHORED",
+    "CLIMB_DEMO",
+    "CLIP_KINDS",
+    "DEEPMIMIC",
+    "OMOMO_DEMO",
+    "ClipRef",
+    "clip_of_kind",
+    "clip_stem",
+    "split_record_name",
+]

@@ -18,16 +18,26 @@ class MotionSourceConfig(StrictConfig):
 
     name: str = Field(..., min_length=1, description="Source name (prefix of record names: '<name>/<clip>').")
     kind: SourceKind = Field(..., description="Loader: deepmimic | omomo | omomo_demo | climb_demo | amass.")
-    path: str | None = Field(None, description="File or folder of the data; None = the installed default (if any).")
-    clips: tuple[str, ...] | None = Field(None, description="Clip names to load (None = all, or those matching glob).")
+    path: str | None = Field(
+        None, description="File or folder of the data; None = the installed default (if any)."
+    )
+    clips: tuple[str, ...] | None = Field(
+        None, description="Clip names to load (None = all, or those matching glob)."
+    )
     glob: str | None = Field(None, description="fnmatch pattern on clip names, e.g. 'walk*'.")
-    text: str | None = Field(None, description="Text description for every record (None = the loader's default).")
+    text: str | None = Field(
+        None, description="Text description for every record (None = the loader's default)."
+    )
     task: str = Field("", description="Task label for the records ('carry', 'sit', 'climb' or '').")
-    max_frames: int | None = Field(None, ge=2, description="Truncate each clip to at most this many frames (30 fps).")
-    fps: float = Field(30.0, gt=0, description="Output frame rate (frames/s); every record is resampled to it.")
+    max_frames: int | None = Field(
+        None, ge=2, description="Truncate each clip to at most this many frames (30 fps)."
+    )
+    fps: float = Field(
+        30.0, gt=0, description="Output frame rate (frames/s); every record is resampled to it."
+    )
 
     @model_validator(mode="after")
-    def _check(self) -> "MotionSourceConfig":
+    def _check(self) -> MotionSourceConfig:
         if self.kind in ("omomo", "amass") and not self.path:
             raise ValueError(
                 f"motions.sources[{self.name}].path is required for kind={self.kind!r} (the user's downloaded data); "
@@ -64,5 +74,7 @@ class MotionsConfig(StrictConfig):
         if dup:
             raise ValueError(f"motions.sources: duplicate source names {dup}; give each source a unique name")
         if not v:
-            raise ValueError("motions.sources: empty; add at least one source (e.g. {name='deepmimic', kind='deepmimic'})")
+            raise ValueError(
+                "motions.sources: empty; add at least one source (e.g. {name='deepmimic', kind='deepmimic'})"
+            )
         return v

@@ -57,7 +57,9 @@ from padhoi.motion.record import Y_UP_TO_Z_UP, MotionRecord, MotionRecordError
 
 TARGET_FPS = 30.0
 CLIMB_FPS = 30.0
-SMPLH_MEAN_PELVIS = np.array([-0.0018, -0.2233, 0.0282])  # native-frame rest pelvis of the mean SMPL-H body (m)
+SMPLH_MEAN_PELVIS = np.array(
+    [-0.0018, -0.2233, 0.0282]
+)  # native-frame rest pelvis of the mean SMPL-H body (m)
 
 # --------------------------------------------------------------------------- installed data locations
 
@@ -65,7 +67,9 @@ SMPLH_MEAN_PELVIS = np.array([-0.0018, -0.2233, 0.0282])  # native-frame rest pe
 def _package_dir(name: str) -> Path:
     spec = importlib.util.find_spec(name)
     if spec is None or not spec.submodule_search_locations:
-        raise MotionRecordError(f"package {name!r} is not installed; install it (see README) or set the source path")
+        raise MotionRecordError(
+            f"package {name!r} is not installed; install it (see README) or set the source path"
+        )
     return Path(list(spec.submodule_search_locations)[0])
 
 
@@ -85,9 +89,18 @@ def holosoma_largebox_mesh() -> Path:
 _C_QUAT = rot.matrix_to_quat(Y_UP_TO_Z_UP)
 # (humanoid body index, number of floats) in file order after the root
 DEEPMIMIC_LAYOUT: tuple[tuple[int, int], ...] = (
-    (1, 4), (2, 4),  # chest -> torso, neck -> head
-    (9, 4), (10, 1), (11, 4), (3, 4), (4, 1),  # right hip/knee/ankle -> thigh/shin/foot, right shoulder/elbow
-    (12, 4), (13, 1), (14, 4), (6, 4), (7, 1),  # left
+    (1, 4),
+    (2, 4),  # chest -> torso, neck -> head
+    (9, 4),
+    (10, 1),
+    (11, 4),
+    (3, 4),
+    (4, 1),  # right hip/knee/ankle -> thigh/shin/foot, right shoulder/elbow
+    (12, 4),
+    (13, 1),
+    (14, 4),
+    (6, 4),
+    (7, 1),  # left
 )
 
 
@@ -103,9 +116,13 @@ def load_deepmimic_file(path: str | Path, fps: float = TARGET_FPS, name: str | N
         data = json.loads(p.read_text())
         frames = np.asarray(data["Frames"], dtype=np.float64)
     except (OSError, json.JSONDecodeError, KeyError, ValueError, TypeError) as exc:
-        raise MotionRecordError(f"{p}: not a DeepMimic motion file (JSON with 'Frames': [[44 floats], ...]): {exc}") from exc
+        raise MotionRecordError(
+            f"{p}: not a DeepMimic motion file (JSON with 'Frames': [[44 floats], ...]): {exc}"
+        ) from exc
     if frames.ndim != 2 or frames.shape[1] != 44 or frames.shape[0] < 2:
-        raise MotionRecordError(f"{p}: 'Frames' must be (T>=2, 44) (dt, root pos 3, root quat 4, 8 joint quats, 4 angles), got {frames.shape}")
+        raise MotionRecordError(
+            f"{p}: 'Frames' must be (T>=2, 44) (dt, root pos 3, root quat 4, 8 joint quats, 4 angles), got {frames.shape}"
+        )
     dt = frames[:-1, 0]
     if np.any(dt <= 0):
         raise MotionRecordError(f"{p}: frame durations (column 0) must be > 0 except the last frame's")
@@ -117,7 +134,7 @@ def load_deepmimic_file(path: str | Path, fps: float = TARGET_FPS, name: str | N
     col = 8
     for body, n in DEEPMIMIC_LAYOUT:
         if n == 4:
-            local[:, body - 1] = _yup_quat_to_zup(frames[:, col:col + 4])
+            local[:, body - 1] = _yup_quat_to_zup(frames[:, col : col + 4])
         else:
             theta = frames[:, col]
             aa = np.stack([np.zeros(t), -theta, np.zeros(t)], -1)
@@ -129,9 +146,16 @@ def load_deepmimic_file(path: str | Path, fps: float = TARGET_FPS, name: str | N
     body_pos, _ = humanoid_fk(root_pos, root_q, local)
     clip = name or p.stem.replace("humanoid3d_", "")
     rec = MotionRecord(
-        name=clip, fps=1.0 / float(np.median(dt)), skeleton="humanoid15", root_trans=root_pos, root_rot=root_q,
-        local_rot=local, joints=body_pos, text=f"A person performs a {clip.replace('_', ' ')} motion.",
-        source="real", meta={"format": "deepmimic", "file": p.name, "loop": data.get("Loop", "none")},
+        name=clip,
+        fps=1.0 / float(np.median(dt)),
+        skeleton="humanoid15",
+        root_trans=root_pos,
+        root_rot=root_q,
+        local_rot=local,
+        joints=body_pos,
+        text=f"A person performs a {clip.replace('_', ' ')} motion.",
+        source="real",
+        meta={"format": "deepmimic", "file": p.name, "loop": data.get("Loop", "none")},
     )
     times = np.concatenate([[0.0], np.cumsum(dt)])
     new_t = np.arange(int(np.floor(times[-1] * fps + 1e-6)) + 1) / fps
@@ -141,20 +165,93 @@ def load_deepmimic_file(path: str | Path, fps: float = TARGET_FPS, name: str | N
 
 # --------------------------------------------------------------------------- OMOMO demo (InterMimic layout)
 OMOMO_DEMO_JOINTS: tuple[str, ...] = (
-    "Pelvis", "L_Hip", "L_Knee", "L_Ankle", "L_Toe", "R_Hip", "R_Knee", "R_Ankle", "R_Toe", "Torso", "Spine",
-    "Chest", "Neck", "Head", "L_Thorax", "L_Shoulder", "L_Elbow", "L_Wrist", "L_Index1", "L_Index2", "L_Index3",
-    "L_Middle1", "L_Middle2", "L_Middle3", "L_Pinky1", "L_Pinky2", "L_Pinky3", "L_Ring1", "L_Ring2", "L_Ring3",
-    "L_Thumb1", "L_Thumb2", "L_Thumb3", "R_Thorax", "R_Shoulder", "R_Elbow", "R_Wrist", "R_Index1", "R_Index2",
-    "R_Index3", "R_Middle1", "R_Middle2", "R_Middle3", "R_Pinky1", "R_Pinky2", "R_Pinky3", "R_Ring1", "R_Ring2",
-    "R_Ring3", "R_Thumb1", "R_Thumb2", "R_Thumb3",
+    "Pelvis",
+    "L_Hip",
+    "L_Knee",
+    "L_Ankle",
+    "L_Toe",
+    "R_Hip",
+    "R_Knee",
+    "R_Ankle",
+    "R_Toe",
+    "Torso",
+    "Spine",
+    "Chest",
+    "Neck",
+    "Head",
+    "L_Thorax",
+    "L_Shoulder",
+    "L_Elbow",
+    "L_Wrist",
+    "L_Index1",
+    "L_Index2",
+    "L_Index3",
+    "L_Middle1",
+    "L_Middle2",
+    "L_Middle3",
+    "L_Pinky1",
+    "L_Pinky2",
+    "L_Pinky3",
+    "L_Ring1",
+    "L_Ring2",
+    "L_Ring3",
+    "L_Thumb1",
+    "L_Thumb2",
+    "L_Thumb3",
+    "R_Thorax",
+    "R_Shoulder",
+    "R_Elbow",
+    "R_Wrist",
+    "R_Index1",
+    "R_Index2",
+    "R_Index3",
+    "R_Middle1",
+    "R_Middle2",
+    "R_Middle3",
+    "R_Pinky1",
+    "R_Pinky2",
+    "R_Pinky3",
+    "R_Ring1",
+    "R_Ring2",
+    "R_Ring3",
+    "R_Thumb1",
+    "R_Thumb2",
+    "R_Thumb3",
 )
 # SMPL-24 joint j <- OMOMO demo body DEMO_TO_SMPL24[j]
-DEMO_TO_SMPL24: tuple[int, ...] = tuple(OMOMO_DEMO_JOINTS.index(n) for n in (
-    "Pelvis", "L_Hip", "R_Hip", "Torso", "L_Knee", "R_Knee", "Spine", "L_Ankle", "R_Ankle", "Chest", "L_Toe",
-    "R_Toe", "Neck", "L_Thorax", "R_Thorax", "Head", "L_Shoulder", "R_Shoulder", "L_Elbow", "R_Elbow", "L_Wrist",
-    "R_Wrist", "L_Middle1", "R_Middle1",
-))
-OMOMO_DEMO_HAND_BODIES = (tuple(range(17, 33)), tuple(range(36, 52)))  # wrist + 15 finger bodies, [left, right]
+DEMO_TO_SMPL24: tuple[int, ...] = tuple(
+    OMOMO_DEMO_JOINTS.index(n)
+    for n in (
+        "Pelvis",
+        "L_Hip",
+        "R_Hip",
+        "Torso",
+        "L_Knee",
+        "R_Knee",
+        "Spine",
+        "L_Ankle",
+        "R_Ankle",
+        "Chest",
+        "L_Toe",
+        "R_Toe",
+        "Neck",
+        "L_Thorax",
+        "R_Thorax",
+        "Head",
+        "L_Shoulder",
+        "R_Shoulder",
+        "L_Elbow",
+        "R_Elbow",
+        "L_Wrist",
+        "R_Wrist",
+        "L_Middle1",
+        "R_Middle1",
+    )
+)
+OMOMO_DEMO_HAND_BODIES = (
+    tuple(range(17, 33)),
+    tuple(range(36, 52)),
+)  # wrist + 15 finger bodies, [left, right]
 OMOMO_DEMO_WIDTH = 591
 
 
@@ -177,11 +274,17 @@ def load_omomo_demo_file(path: str | Path, name: str | None = None) -> MotionRec
     p = Path(path)
     try:
         arr = torch.load(p, map_location="cpu", weights_only=True)
-        arr = arr.detach().cpu().numpy().astype(np.float64) if isinstance(arr, torch.Tensor) else np.asarray(arr, dtype=np.float64)
+        arr = (
+            arr.detach().cpu().numpy().astype(np.float64)
+            if isinstance(arr, torch.Tensor)
+            else np.asarray(arr, dtype=np.float64)
+        )
     except Exception as exc:
         raise MotionRecordError(f"{p}: cannot read an InterMimic/OMOMO tensor [T, 591]: {exc}") from exc
     if arr.ndim != 2 or arr.shape[1] != OMOMO_DEMO_WIDTH or arr.shape[0] < 2:
-        raise MotionRecordError(f"{p}: expected a [T>=2, 591] tensor (InterMimic layout), got {list(arr.shape)}")
+        raise MotionRecordError(
+            f"{p}: expected a [T>=2, 591] tensor (InterMimic layout), got {list(arr.shape)}"
+        )
     body_q = _xyzw_to_wxyz(arr[:, 383:591].reshape(-1, 52, 4))
     if np.any(np.abs(np.linalg.norm(body_q, axis=-1) - 1) > 1e-2):
         raise MotionRecordError(f"{p}: columns 383:591 are not unit body quaternions (xyzw); wrong layout?")
@@ -195,11 +298,21 @@ def load_omomo_demo_file(path: str | Path, name: str | None = None) -> MotionRec
     obj_t = obj_t + rot.quat_rotate(obj_q, np.broadcast_to(centre, obj_t.shape))
     clip = name or p.stem
     return MotionRecord(
-        name=clip, fps=TARGET_FPS, skeleton="smpl22", root_trans=arr[:, 0:3], root_rot=g[:, 0],
-        local_rot=smpl24_local_from_global(g), joints=joints, obj_id="omomo_largebox", obj_trans=obj_t,
-        obj_rot=obj_q, contacts=contacts, task="carry",
+        name=clip,
+        fps=TARGET_FPS,
+        skeleton="smpl22",
+        root_trans=arr[:, 0:3],
+        root_rot=g[:, 0],
+        local_rot=smpl24_local_from_global(g),
+        joints=joints,
+        obj_id="omomo_largebox",
+        obj_trans=obj_t,
+        obj_rot=obj_q,
+        contacts=contacts,
+        task="carry",
         text="A person approaches a box, picks it up, and places it in the designated location.",
-        source="real", meta={"format": "omomo_demo", "file": p.name, "subject": clip.split("_")[0]},
+        source="real",
+        meta={"format": "omomo_demo", "file": p.name, "subject": clip.split("_")[0]},
     )
 
 
@@ -216,19 +329,85 @@ def _largebox_centre() -> np.ndarray:
 
 # --------------------------------------------------------------------------- climb demo (joints only)
 CLIMB_JOINTS: tuple[str, ...] = (
-    "Hips", "Spine", "Spine1", "Neck", "Head", "LeftShoulder", "LeftArm", "LeftForeArm", "LeftHand",
-    "LeftHandThumb1", "LeftHandThumb2", "LeftHandThumb3", "LeftHandIndex1", "LeftHandIndex2", "LeftHandIndex3",
-    "LeftHandMiddle1", "LeftHandMiddle2", "LeftHandMiddle3", "LeftHandRing1", "LeftHandRing2", "LeftHandRing3",
-    "LeftHandPinky1", "LeftHandPinky2", "LeftHandPinky3", "RightShoulder", "RightArm", "RightForeArm", "RightHand",
-    "RightHandThumb1", "RightHandThumb2", "RightHandThumb3", "RightHandIndex1", "RightHandIndex2", "RightHandIndex3",
-    "RightHandMiddle1", "RightHandMiddle2", "RightHandMiddle3", "RightHandRing1", "RightHandRing2", "RightHandRing3",
-    "RightHandPinky1", "RightHandPinky2", "RightHandPinky3", "LeftUpLeg", "LeftLeg", "LeftFoot", "LeftToeBase",
-    "RightUpLeg", "RightLeg", "RightFoot", "RightToeBase", "LeftFootMod", "RightFootMod",
+    "Hips",
+    "Spine",
+    "Spine1",
+    "Neck",
+    "Head",
+    "LeftShoulder",
+    "LeftArm",
+    "LeftForeArm",
+    "LeftHand",
+    "LeftHandThumb1",
+    "LeftHandThumb2",
+    "LeftHandThumb3",
+    "LeftHandIndex1",
+    "LeftHandIndex2",
+    "LeftHandIndex3",
+    "LeftHandMiddle1",
+    "LeftHandMiddle2",
+    "LeftHandMiddle3",
+    "LeftHandRing1",
+    "LeftHandRing2",
+    "LeftHandRing3",
+    "LeftHandPinky1",
+    "LeftHandPinky2",
+    "LeftHandPinky3",
+    "RightShoulder",
+    "RightArm",
+    "RightForeArm",
+    "RightHand",
+    "RightHandThumb1",
+    "RightHandThumb2",
+    "RightHandThumb3",
+    "RightHandIndex1",
+    "RightHandIndex2",
+    "RightHandIndex3",
+    "RightHandMiddle1",
+    "RightHandMiddle2",
+    "RightHandMiddle3",
+    "RightHandRing1",
+    "RightHandRing2",
+    "RightHandRing3",
+    "RightHandPinky1",
+    "RightHandPinky2",
+    "RightHandPinky3",
+    "LeftUpLeg",
+    "LeftLeg",
+    "LeftFoot",
+    "LeftToeBase",
+    "RightUpLeg",
+    "RightLeg",
+    "RightFoot",
+    "RightToeBase",
+    "LeftFootMod",
+    "RightFootMod",
 )
 _CLIMB_TO_SMPL24 = (
-    "Hips", "LeftUpLeg", "RightUpLeg", "Spine", "LeftLeg", "RightLeg", None, "LeftFoot", "RightFoot", "Spine1",
-    "LeftToeBase", "RightToeBase", "Neck", "LeftShoulder", "RightShoulder", "Head", "LeftArm", "RightArm",
-    "LeftForeArm", "RightForeArm", "LeftHand", "RightHand", "LeftHandMiddle1", "RightHandMiddle1",
+    "Hips",
+    "LeftUpLeg",
+    "RightUpLeg",
+    "Spine",
+    "LeftLeg",
+    "RightLeg",
+    None,
+    "LeftFoot",
+    "RightFoot",
+    "Spine1",
+    "LeftToeBase",
+    "RightToeBase",
+    "Neck",
+    "LeftShoulder",
+    "RightShoulder",
+    "Head",
+    "LeftArm",
+    "RightArm",
+    "LeftForeArm",
+    "RightForeArm",
+    "LeftHand",
+    "RightHand",
+    "LeftHandMiddle1",
+    "RightHandMiddle1",
 )
 
 
@@ -240,7 +419,9 @@ def load_climb_file(path: str | Path, name: str | None = None) -> MotionRecord:
     except Exception as exc:
         raise MotionRecordError(f"{p}: cannot read joint positions .npy: {exc}") from exc
     if a.ndim != 3 or a.shape[1:] != (len(CLIMB_JOINTS), 3) or a.shape[0] < 2:
-        raise MotionRecordError(f"{p}: expected (T>=2, {len(CLIMB_JOINTS)}, 3) joint positions, got {a.shape}")
+        raise MotionRecordError(
+            f"{p}: expected (T>=2, {len(CLIMB_JOINTS)}, 3) joint positions, got {a.shape}"
+        )
     idx = {n: i for i, n in enumerate(CLIMB_JOINTS)}
     joints = np.zeros((a.shape[0], 24, 3))
     for j, n in enumerate(_CLIMB_TO_SMPL24):
@@ -249,14 +430,29 @@ def load_climb_file(path: str | Path, name: str | None = None) -> MotionRecord:
     joints[:, 6] = 0.5 * (a[:, idx["Spine"]] + a[:, idx["Spine1"]])
     clip = name or p.parent.name
     return MotionRecord(
-        name=clip, fps=CLIMB_FPS, skeleton="smpl22", root_trans=joints[:, 0], joints=joints, task="climb",
-        text="A person climbs onto a platform.", source="real",
+        name=clip,
+        fps=CLIMB_FPS,
+        skeleton="smpl22",
+        root_trans=joints[:, 0],
+        joints=joints,
+        task="climb",
+        text="A person climbs onto a platform.",
+        source="real",
         meta={"format": "climb_demo", "file": p.name, "joints_only": True},
     )
 
 
 # --------------------------------------------------------------------------- OMOMO joblib
-_OMOMO_KEYS = ("seq_name", "trans", "root_orient", "pose_body", "betas", "trans2joint", "obj_trans", "obj_rot")
+_OMOMO_KEYS = (
+    "seq_name",
+    "trans",
+    "root_orient",
+    "pose_body",
+    "betas",
+    "trans2joint",
+    "obj_trans",
+    "obj_rot",
+)
 
 
 def omomo_record_from_dict(seq: dict, where: str = "<omomo>", mesh_dir: Path | None = None) -> MotionRecord:
@@ -272,16 +468,25 @@ def omomo_record_from_dict(seq: dict, where: str = "<omomo>", mesh_dir: Path | N
     shapes = {"trans": (t, 3), "root_orient": (t, 3), "pose_body": (t, 63), "obj_rot": (t, 3, 3)}
     for k, s in shapes.items():
         if np.asarray(seq[k]).shape != s:
-            raise MotionRecordError(f"{where} [{name}]: {k} has shape {np.asarray(seq[k]).shape}, expected {s}")
+            raise MotionRecordError(
+                f"{where} [{name}]: {k} has shape {np.asarray(seq[k]).shape}, expected {s}"
+            )
     obj_trans = np.asarray(seq["obj_trans"], dtype=np.float64).reshape(t, 3)
-    root_rot, local_rot = smpl_params_to_canonical(np.asarray(seq["root_orient"], np.float64), np.asarray(seq["pose_body"], np.float64))
+    root_rot, local_rot = smpl_params_to_canonical(
+        np.asarray(seq["root_orient"], np.float64), np.asarray(seq["pose_body"], np.float64)
+    )
     pelvis = trans - np.asarray(seq["trans2joint"], np.float64).reshape(1, 3)
     obj_rot = np.asarray(seq["obj_rot"], np.float64)
     obj_q = rot.matrix_to_quat(obj_rot)
     parts = name.split("_")
     obj_name = parts[1] if len(parts) >= 3 else "unknown"
-    meta = {"format": "omomo", "subject": parts[0], "gender": str(seq.get("gender", "neutral")), "obj_frame": "omomo_mesh",
-            "betas_model": "smplx"}
+    meta = {
+        "format": "omomo",
+        "subject": parts[0],
+        "gender": str(seq.get("gender", "neutral")),
+        "obj_frame": "omomo_mesh",
+        "betas_model": "smplx",
+    }
     if "obj_scale" in seq:
         scale = np.asarray(seq["obj_scale"], np.float64).reshape(-1)
         meta["obj_scale"] = float(np.median(scale))
@@ -289,14 +494,26 @@ def omomo_record_from_dict(seq: dict, where: str = "<omomo>", mesh_dir: Path | N
     if mesh is not None and mesh.exists():
         import trimesh
 
-        centre = np.asarray(trimesh.load(mesh, force="mesh", process=False).bounds).mean(0) * meta.get("obj_scale", 1.0)
+        centre = np.asarray(trimesh.load(mesh, force="mesh", process=False).bounds).mean(0) * meta.get(
+            "obj_scale", 1.0
+        )
         obj_trans = obj_trans + (obj_rot @ centre[:, None])[..., 0]
         meta["obj_frame"] = "aabb_centre"
     return MotionRecord(
-        name=name, fps=TARGET_FPS, skeleton="smpl22", root_trans=pelvis, root_rot=rot.matrix_to_quat(root_rot),
-        local_rot=rot.matrix_to_quat(local_rot), betas=np.asarray(seq["betas"], np.float64).reshape(-1),
-        obj_id=f"omomo_{obj_name}", obj_trans=obj_trans, obj_rot=obj_q, task="carry",
-        text=f"A person interacts with a {obj_name}.", source="real", meta=meta,
+        name=name,
+        fps=TARGET_FPS,
+        skeleton="smpl22",
+        root_trans=pelvis,
+        root_rot=rot.matrix_to_quat(root_rot),
+        local_rot=rot.matrix_to_quat(local_rot),
+        betas=np.asarray(seq["betas"], np.float64).reshape(-1),
+        obj_id=f"omomo_{obj_name}",
+        obj_trans=obj_trans,
+        obj_rot=obj_q,
+        task="carry",
+        text=f"A person interacts with a {obj_name}.",
+        source="real",
+        meta=meta,
     )
 
 
@@ -329,17 +546,32 @@ def load_amass_npz(path: str | Path, body=None, name: str | None = None) -> Moti
         raise MotionRecordError(f"{p}: cannot read .npz: {exc}") from exc
     for k in ("poses", "trans"):
         if k not in d:
-            raise MotionRecordError(f"{p}: AMASS npz lacks {k!r} (needs poses (T, 156|165), trans (T, 3), mocap_framerate)")
-    fps_key = "mocap_framerate" if "mocap_framerate" in d else "mocap_frame_rate" if "mocap_frame_rate" in d else None
+            raise MotionRecordError(
+                f"{p}: AMASS npz lacks {k!r} (needs poses (T, 156|165), trans (T, 3), mocap_framerate)"
+            )
+    fps_key = (
+        "mocap_framerate"
+        if "mocap_framerate" in d
+        else "mocap_frame_rate"
+        if "mocap_frame_rate" in d
+        else None
+    )
     if fps_key is None:
         raise MotionRecordError(f"{p}: AMASS npz lacks 'mocap_framerate'")
     poses = np.asarray(d["poses"], np.float64)
     trans = np.asarray(d["trans"], np.float64)
     if poses.ndim != 2 or poses.shape[1] < 66 or trans.shape != (poses.shape[0], 3):
-        raise MotionRecordError(f"{p}: poses must be (T, >=66) and trans (T, 3), got {poses.shape} and {trans.shape}")
+        raise MotionRecordError(
+            f"{p}: poses must be (T, >=66) and trans (T, 3), got {poses.shape} and {trans.shape}"
+        )
     betas = np.asarray(d["betas"], np.float64).reshape(-1) if "betas" in d else None
     root_rot, local_rot = smpl_params_to_canonical(poses[:, :3], poses[:, 3:66])
-    meta = {"format": "amass", "file": p.name, "gender": str(d.get("gender", "neutral")), "betas_model": "smplh"}
+    meta = {
+        "format": "amass",
+        "file": p.name,
+        "gender": str(d.get("gender", "neutral")),
+        "betas_model": "smplh",
+    }
     pelvis_native = SMPLH_MEAN_PELVIS
     meta["pelvis_offset"] = "mean"
     if body is not None and getattr(body, "backend_name", "") == "smplx" and betas is not None:
@@ -351,9 +583,16 @@ def load_amass_npz(path: str | Path, body=None, name: str | None = None) -> Moti
             pelvis_native = NATIVE_FROM_CANONICAL @ j0
             meta["pelvis_offset"] = "body_model"
     return MotionRecord(
-        name=name or p.stem, fps=float(np.asarray(d[fps_key])), skeleton="smpl22", root_trans=trans + pelvis_native,
-        root_rot=rot.matrix_to_quat(root_rot), local_rot=rot.matrix_to_quat(local_rot), betas=betas,
-        text="", source="real", meta=meta,
+        name=name or p.stem,
+        fps=float(np.asarray(d[fps_key])),
+        skeleton="smpl22",
+        root_trans=trans + pelvis_native,
+        root_rot=rot.matrix_to_quat(root_rot),
+        local_rot=rot.matrix_to_quat(local_rot),
+        betas=betas,
+        text="",
+        source="real",
+        meta=meta,
     )
 
 
@@ -369,7 +608,9 @@ def _select(names: list[str], src: MotionSourceConfig) -> list[str]:
     if src.glob is not None:
         sel = [n for n in names if fnmatch.fnmatch(n, src.glob)]
         if not sel:
-            raise MotionRecordError(f"motions.sources[{src.name}].glob={src.glob!r} matches no clip; available: {names[:40]}")
+            raise MotionRecordError(
+                f"motions.sources[{src.name}].glob={src.glob!r} matches no clip; available: {names[:40]}"
+            )
         return sel
     return names
 
@@ -407,7 +648,9 @@ def list_clips(src: MotionSourceConfig) -> list[str]:
         return [r.name for r in load_omomo_joblib(src.path)]  # type: ignore[arg-type]
     files = _clip_files(src)
     if not files or not all(f.exists() for f in files.values()):
-        raise MotionRecordError(f"motions.sources[{src.name}]: no {src.kind} clip files at {src.path or 'the installed default'}")
+        raise MotionRecordError(
+            f"motions.sources[{src.name}]: no {src.kind} clip files at {src.path or 'the installed default'}"
+        )
     return sorted(files)
 
 
@@ -451,12 +694,27 @@ LOADERS: dict[str, Callable[[MotionSourceConfig, object], list[MotionRecord]]] =
 def load_source(src: MotionSourceConfig, body=None) -> list[MotionRecord]:
     """Load, resample (to ``src.fps``), truncate and name (``'<source>/<clip>'``) every selected clip."""
     if src.kind not in LOADERS:
-        raise MotionRecordError(f"motions.sources[{src.name}].kind={src.kind!r}: unknown; use one of {sorted(LOADERS)}")
+        raise MotionRecordError(
+            f"motions.sources[{src.name}].kind={src.kind!r}: unknown; use one of {sorted(LOADERS)}"
+        )
     return [_finish(r, src) for r in LOADERS[src.kind](src, body)]
 
 
 __all__ = [
-    "LOADERS", "load_source", "list_clips", "load_deepmimic_file", "load_omomo_demo_file", "load_climb_file",
-    "load_omomo_joblib", "omomo_record_from_dict", "load_amass_npz", "deepmimic_default_dir", "holosoma_demo_dir",
-    "holosoma_largebox_mesh", "OMOMO_DEMO_JOINTS", "DEMO_TO_SMPL24", "CLIMB_JOINTS", "DEEPMIMIC_LAYOUT",
+    "LOADERS",
+    "load_source",
+    "list_clips",
+    "load_deepmimic_file",
+    "load_omomo_demo_file",
+    "load_climb_file",
+    "load_omomo_joblib",
+    "omomo_record_from_dict",
+    "load_amass_npz",
+    "deepmimic_default_dir",
+    "holosoma_demo_dir",
+    "holosoma_largebox_mesh",
+    "OMOMO_DEMO_JOINTS",
+    "DEMO_TO_SMPL24",
+    "CLIMB_JOINTS",
+    "DEEPMIMIC_LAYOUT",
 ]

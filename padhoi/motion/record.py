@@ -101,14 +101,22 @@ class MotionRecord:
         if self.root_trans.ndim != 2 or self.root_trans.shape[1] != 3 or t < 1:
             raise self._err(f"root_trans must be (T, 3) with T >= 1, got {self.root_trans.shape}")
         nl, nj = SKELETON_NUM_LOCAL[self.skeleton], SKELETON_NUM_JOINTS[self.skeleton]
-        expect = {"root_rot": (t, 4), "local_rot": (t, nl, 4), "joints": (t, nj, 3), "obj_trans": (t, 3),
-                  "obj_rot": (t, 4), "contacts": (t, 2)}
+        expect = {
+            "root_rot": (t, 4),
+            "local_rot": (t, nl, 4),
+            "joints": (t, nj, 3),
+            "obj_trans": (t, 3),
+            "obj_rot": (t, 4),
+            "contacts": (t, 2),
+        }
         for f, shape in expect.items():
             v = getattr(self, f)
             if v is not None and v.shape != shape:
                 raise self._err(f"{f} has shape {v.shape}; expected {shape} ({self.skeleton}, T={t})")
         if (self.root_rot is None) != (self.local_rot is None):
-            raise self._err("root_rot and local_rot must be given together (or both None for a joints-only record)")
+            raise self._err(
+                "root_rot and local_rot must be given together (or both None for a joints-only record)"
+            )
         if self.root_rot is None and self.joints is None:
             raise self._err("needs rotations (root_rot + local_rot) or joints; got neither")
         for f in ("root_rot", "local_rot", "obj_rot"):
@@ -116,7 +124,9 @@ class MotionRecord:
             if v is not None:
                 n = np.linalg.norm(v, axis=-1)
                 if np.any(np.abs(n - 1.0) > 1e-2):
-                    raise self._err(f"{f} holds non-unit quaternions (|q| in [{n.min():.3f}, {n.max():.3f}]); normalise them (wxyz)")
+                    raise self._err(
+                        f"{f} holds non-unit quaternions (|q| in [{n.min():.3f}, {n.max():.3f}]); normalise them (wxyz)"
+                    )
                 setattr(self, f, (v / n[..., None]).astype(np.float32))
         if (self.obj_trans is None) != (self.obj_rot is None):
             raise self._err("obj_trans and obj_rot must be given together")
@@ -143,12 +153,12 @@ class MotionRecord:
     def has_object(self) -> bool:
         return self.obj_trans is not None
 
-    def replace(self, **changes: Any) -> "MotionRecord":
+    def replace(self, **changes: Any) -> MotionRecord:
         """Copy with fields replaced (validated)."""
         return dataclasses.replace(self, **changes)
 
     # ------------------------------------------------------------------ time operations
-    def trim(self, start: int = 0, end: int | None = None) -> "MotionRecord":
+    def trim(self, start: int = 0, end: int | None = None) -> MotionRecord:
         """Frames ``[start, end)`` (python slice semantics, at least one frame must remain)."""
         sl = slice(start, end)
         idx = range(self.num_frames)[sl]
@@ -159,7 +169,7 @@ class MotionRecord:
         meta["frame_offset"] = int(meta.get("frame_offset", 0)) + idx.start
         return self.replace(meta=meta, **changes)
 
-    def windows(self, length: int, stride: int) -> list["MotionRecord"]:
+    def windows(self, length: int, stride: int) -> list[MotionRecord]:
         """Windows of exactly ``length`` frames every ``stride`` frames; a shorter tail is dropped."""
         if length < 1 or stride < 1:
             raise self._err(f"windows(length={length}, stride={stride}): both must be >= 1")
@@ -170,7 +180,7 @@ class MotionRecord:
             out.append(w)
         return out
 
-    def resample(self, fps: float) -> "MotionRecord":
+    def resample(self, fps: float) -> MotionRecord:
         """Resample to ``fps`` over the same duration: linear for positions, slerp for rotations,
         nearest frame for contacts. The last new frame is at or before the last old frame."""
         if fps <= 0:
@@ -180,7 +190,7 @@ class MotionRecord:
         n_new = int(np.floor(self.duration * fps + 1e-6)) + 1
         return self.sample_at(np.arange(n_new) / fps * self.fps, fps)
 
-    def sample_at(self, frame_index: np.ndarray, fps: float) -> "MotionRecord":
+    def sample_at(self, frame_index: np.ndarray, fps: float) -> MotionRecord:
         """New record sampled at fractional source frame indices ``frame_index (N,)`` (clipped to
         [0, T-1]) and labelled ``fps``: lerp positions, slerp rotations, nearest contacts."""
         t_old = np.clip(np.asarray(frame_index, dtype=np.float64), 0.0, self.num_frames - 1)
@@ -208,7 +218,7 @@ class MotionRecord:
         return self.replace(**changes)
 
     # ------------------------------------------------------------------ space operations
-    def transform_world(self, rotation: np.ndarray, translation: np.ndarray | None = None) -> "MotionRecord":
+    def transform_world(self, rotation: np.ndarray, translation: np.ndarray | None = None) -> MotionRecord:
         """Apply a rigid world change ``x' = rotation @ x + translation`` (body-local rotations unchanged)."""
         r = np.asarray(rotation, dtype=np.float64)
         tr = np.zeros(3) if translation is None else np.asarray(translation, dtype=np.float64)
@@ -218,12 +228,16 @@ class MotionRecord:
             changes["joints"] = self.joints @ r.T + tr
         if self.obj_trans is not None:
             changes["obj_trans"] = self.obj_trans @ r.T + tr
-            changes["obj_rot"] = rot.quat_normalize(rot.quat_mul(np.broadcast_to(q, self.obj_rot.shape), self.obj_rot))
+            changes["obj_rot"] = rot.quat_normalize(
+                rot.quat_mul(np.broadcast_to(q, self.obj_rot.shape), self.obj_rot)
+            )
         if self.root_rot is not None:
-            changes["root_rot"] = rot.quat_normalize(rot.quat_mul(np.broadcast_to(q, self.root_rot.shape), self.root_rot))
+            changes["root_rot"] = rot.quat_normalize(
+                rot.quat_mul(np.broadcast_to(q, self.root_rot.shape), self.root_rot)
+            )
         return self.replace(**changes)
 
-    def to_z_up(self, up_axis: str = "y") -> "MotionRecord":
+    def to_z_up(self, up_axis: str = "y") -> MotionRecord:
         """Re-express a world whose up axis is ``up_axis`` ("y" or "z") as Z-up: for "y" a point
         (x, y, z) -> (x, -z, y), i.e. the world is rotated +90° about X. Body-local rotations unchanged
         (the body frames must already follow the canonical convention)."""
@@ -233,7 +247,7 @@ class MotionRecord:
             raise self._err(f"to_z_up(up_axis={up_axis!r}): use 'y' or 'z'")
         return self.transform_world(Y_UP_TO_Z_UP)
 
-    def mirror(self) -> "MotionRecord":
+    def mirror(self) -> MotionRecord:
         """Left/right mirror (augmentation): reflect the world in the XZ plane (y -> -y) and swap
         left/right joints and hand contacts. Objects are reflected too (exact for symmetric ones)."""
         m = np.diag([1.0, -1.0, 1.0]).astype(np.float32)
@@ -269,8 +283,11 @@ class MotionRecord:
         if self.skeleton == "humanoid15":
             from padhoi.body.humanoid import humanoid_fk
 
-            pos, _ = humanoid_fk(self.root_trans.astype(np.float64), self.root_rot.astype(np.float64),
-                                 self.local_rot.astype(np.float64))
+            pos, _ = humanoid_fk(
+                self.root_trans.astype(np.float64),
+                self.root_rot.astype(np.float64),
+                self.local_rot.astype(np.float64),
+            )
             return pos.astype(np.float32)
         if body_model is None:
             raise self._err("fk_joints for smpl22 needs a body_model (padhoi.body.kinematic.load_body_model)")
@@ -299,8 +316,17 @@ def _safe(name: str) -> str:
 
 def record_to_arrays(rec: MotionRecord) -> dict[str, np.ndarray]:
     """Flatten a record to npz-able arrays (scalars in a JSON string under ``header``)."""
-    header = {"name": rec.name, "fps": rec.fps, "skeleton": rec.skeleton, "obj_id": rec.obj_id, "text": rec.text,
-              "task": rec.task, "source": rec.source, "meta": rec.meta, "format": "padhoi.motion_record/1"}
+    header = {
+        "name": rec.name,
+        "fps": rec.fps,
+        "skeleton": rec.skeleton,
+        "obj_id": rec.obj_id,
+        "text": rec.text,
+        "task": rec.task,
+        "source": rec.source,
+        "meta": rec.meta,
+        "format": "padhoi.motion_record/1",
+    }
     arrays = {f: getattr(rec, f) for f in _ARRAY_FIELDS if getattr(rec, f) is not None}
     arrays["header"] = np.array(json.dumps(header, default=_json_default))
     return arrays
@@ -370,4 +396,11 @@ def read_records(directory: str | os.PathLike, names: list[str] | None = None) -
     return out
 
 
-__all__ = ["MotionRecord", "MotionRecordError", "write_records", "read_records", "Y_UP_TO_Z_UP", "HUMANOID_MIRROR"]
+__all__ = [
+    "MotionRecord",
+    "MotionRecordError",
+    "write_records",
+    "read_records",
+    "Y_UP_TO_Z_UP",
+    "HUMANOID_MIRROR",
+]

@@ -39,21 +39,37 @@ def resolve_motions(cfg: MotionsConfig, body_cfg=None, progress=None) -> list[Mo
                 from padhoi.body.kinematic import load_body_model
 
                 body = body or load_body_model(body_cfg)
-                betas_fit = rec.betas is not None and rec.betas.shape[0] == body.num_betas and \
-                    rec.meta.get("betas_model") in (None, getattr(body, "model_type", None))
-                rec = rec.replace(joints=rec.fk_joints(body, betas=rec.betas if betas_fit else None),
-                                  meta={**rec.meta, "joints_from": f"fk:{body.backend_name}"})
+                betas_fit = (
+                    rec.betas is not None
+                    and rec.betas.shape[0] == body.num_betas
+                    and rec.meta.get("betas_model") in (None, getattr(body, "model_type", None))
+                )
+                rec = rec.replace(
+                    joints=rec.fk_joints(body, betas=rec.betas if betas_fit else None),
+                    meta={**rec.meta, "joints_from": f"fk:{body.backend_name}"},
+                )
             records.append(rec)
     return records
 
 
 def index_rows(records: list[MotionRecord], files) -> list[dict[str, Any]]:
     return [
-        {"file": f"records/{p.name}", "name": r.name, "skeleton": r.skeleton, "num_frames": r.num_frames, "fps": r.fps,
-         "duration_s": round(r.duration, 4), "has_rotations": r.has_rotations, "has_object": r.has_object,
-         "obj_id": r.obj_id, "task": r.task, "text": r.text, "source": r.source,
-         "source_name": r.meta.get("source_name", "")}
-        for r, p in zip(records, files)
+        {
+            "file": f"records/{p.name}",
+            "name": r.name,
+            "skeleton": r.skeleton,
+            "num_frames": r.num_frames,
+            "fps": r.fps,
+            "duration_s": round(r.duration, 4),
+            "has_rotations": r.has_rotations,
+            "has_object": r.has_object,
+            "obj_id": r.obj_id,
+            "task": r.task,
+            "text": r.text,
+            "source": r.source,
+            "source_name": r.meta.get("source_name", ""),
+        }
+        for r, p in zip(records, files, strict=False)
     ]
 
 

@@ -1,8 +1,8 @@
 """`objects` CLI: build a library folder, list one, compute BPS features for a new mesh.
 
-    python -m typer padhoi.objects.cli run build OUT_DIR [--config objects.toml] [--seed 3]
-    python -m typer padhoi.objects.cli run show LIBRARY_DIR
-    python -m typer padhoi.objects.cli run bps MESH --library LIBRARY_DIR --out feats.npy
+python -m typer padhoi.objects.cli run build OUT_DIR [--config objects.toml] [--seed 3]
+python -m typer padhoi.objects.cli run show LIBRARY_DIR
+python -m typer padhoi.objects.cli run bps MESH --library LIBRARY_DIR --out feats.npy
 """
 
 from __future__ import annotations
@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import tomllib
 from pathlib import Path
-from typing import Optional
 
 import numpy as np
 import typer
@@ -40,8 +39,10 @@ def _read_config(path: Path | None, seed: int | None) -> ObjectsConfig:
 @app.command()
 def build(
     out_dir: Path = typer.Argument(..., help="empty or new folder for the library files"),
-    config: Optional[Path] = typer.Option(None, "--config", help="TOML/JSON with an [objects] section (or the section alone)"),
-    seed: Optional[int] = typer.Option(None, "--seed", help="override objects.seed"),
+    config: Path | None = typer.Option(
+        None, "--config", help="TOML/JSON with an [objects] section (or the section alone)"
+    ),
+    seed: int | None = typer.Option(None, "--seed", help="override objects.seed"),
 ) -> None:
     """Build the object library into OUT_DIR (same files as the `objects` stage)."""
     cfg = _read_config(config, seed)
@@ -67,8 +68,14 @@ def show(library_dir: Path = typer.Argument(..., help="objects artifact folder")
         table.add_column(col)
     for a in library:
         table.add_row(
-            a.object_id, a.family, a.split, a.sdf_kind, " ".join(f"{v:.2f}" for v in a.extents),
-            f"{a.mass_kg:.1f}", str(len(a.primitives)), str(a.watertight),
+            a.object_id,
+            a.family,
+            a.split,
+            a.sdf_kind,
+            " ".join(f"{v:.2f}" for v in a.extents),
+            f"{a.mass_kg:.1f}",
+            str(len(a.primitives)),
+            str(a.watertight),
         )
     console.print(table)
 

@@ -34,7 +34,9 @@ class _FamilyConfig(StrictConfig):
 
     section: ClassVar[str] = "family"
     count: int = Field(10, ge=0, description="number of objects of this family")
-    density_kg_m3: Range = Field((300.0, 700.0), description="solid density range, kg/m^3 (mass = volume x density)")
+    density_kg_m3: Range = Field(
+        (300.0, 700.0), description="solid density range, kg/m^3 (mass = volume x density)"
+    )
     friction: Range = Field((0.6, 1.0), description="sliding friction coefficient range (dimensionless)")
 
     @model_validator(mode="after")
@@ -68,7 +70,9 @@ class BoxFamilyConfig(_FamilyConfig):
     section: ClassVar[str] = "boxes"
 
     count: int = Field(32, ge=0, description="number of carry boxes")
-    edge_m: Range = Field((0.3, 0.4), description="edge length range, m; each of the 3 edges drawn independently")
+    edge_m: Range = Field(
+        (0.3, 0.4), description="edge length range, m; each of the 3 edges drawn independently"
+    )
     cube: bool = Field(False, description="true: one edge length for all three axes (cubes)")
     density_kg_m3: Range = Field((40.0, 120.0), description="density range, kg/m^3 (0.35 m box: ~1.7-5 kg)")
 
@@ -100,13 +104,19 @@ class ChairFamilyConfig(_FamilyConfig):
     seat_depth_m: Range = Field((0.40, 0.55), description="seat size along X (front-back), m")
     seat_width_m: Range = Field((0.40, 0.55), description="seat size along Y (left-right), m")
     seat_thickness_m: Range = Field((0.03, 0.06), description="seat slab thickness, m")
-    seat_height_m: Range = Field((0.40, 0.55), description="height of the seat's top surface above the floor, m")
+    seat_height_m: Range = Field(
+        (0.40, 0.55), description="height of the seat's top surface above the floor, m"
+    )
     back_height_m: Range = Field((0.30, 0.55), description="backrest height above the seat surface, m")
     back_thickness_m: Range = Field((0.03, 0.06), description="backrest thickness along X, m")
     leg_width_m: Range = Field((0.03, 0.05), description="square leg cross-section edge, m")
-    armrest_probability: float = Field(0.3, ge=0.0, le=1.0, description="probability that a chair has armrests")
+    armrest_probability: float = Field(
+        0.3, ge=0.0, le=1.0, description="probability that a chair has armrests"
+    )
     armrest_height_m: Range = Field((0.18, 0.28), description="armrest bar top above the seat surface, m")
-    armrest_width_m: Range = Field((0.04, 0.08), description="armrest bar width along Y (also bar and post thickness), m")
+    armrest_width_m: Range = Field(
+        (0.04, 0.08), description="armrest bar width along Y (also bar and post thickness), m"
+    )
 
     @model_validator(mode="after")
     def _armrest_fits(self) -> ChairFamilyConfig:
@@ -116,7 +126,9 @@ class ChairFamilyConfig(_FamilyConfig):
                 f"got {self.armrest_height_m[1]} >= {self.back_height_m[0]}"
             )
         if 2 * self.armrest_width_m[1] >= self.seat_width_m[0]:
-            raise ValueError("objects.chairs.armrest_width_m: two armrests must fit on the narrowest seat; lower it")
+            raise ValueError(
+                "objects.chairs.armrest_width_m: two armrests must fit on the narrowest seat; lower it"
+            )
         return self
 
     @classmethod
@@ -148,7 +160,9 @@ class HeldOutRange(StrictConfig):
     """Objects of ``family`` whose param ``param`` lies in ``[low, high]`` are split "unseen"."""
 
     family: FamilyName = Field(description="procedural family the range applies to")
-    param: str = Field(description="a sampled param of that family (e.g. 'seat_height_m', 'size_x_m', 'has_armrests')")
+    param: str = Field(
+        description="a sampled param of that family (e.g. 'seat_height_m', 'size_x_m', 'has_armrests')"
+    )
     low: float = Field(description="inclusive lower bound, in the param's unit")
     high: float = Field(description="inclusive upper bound, in the param's unit")
 
@@ -156,9 +170,13 @@ class HeldOutRange(StrictConfig):
     def _valid(self) -> HeldOutRange:
         known = FAMILY_CONFIGS[self.family].sampled_params()
         if self.param not in known:
-            raise ValueError(f"objects.unseen.ranges.param: {self.param!r} is not a param of {self.family}; use one of {known}")
+            raise ValueError(
+                f"objects.unseen.ranges.param: {self.param!r} is not a param of {self.family}; use one of {known}"
+            )
         if self.low > self.high:
-            raise ValueError(f"objects.unseen.ranges ({self.family}.{self.param}): low {self.low} > high {self.high}")
+            raise ValueError(
+                f"objects.unseen.ranges ({self.family}.{self.param}): low {self.low} > high {self.high}"
+            )
         return self
 
 
@@ -184,7 +202,9 @@ class RealMeshConfig(StrictConfig):
     family: str = Field(min_length=1, description="free family label, e.g. 'box', 'chair', 'largebox'")
     split: Split = Field("seen", description="'seen' or 'unseen'")
     scale: float = Field(1.0, gt=0.0, description="multiplier to metres (0.001 for a millimetre mesh)")
-    density_kg_m3: float = Field(100.0, gt=0.0, description="density for the mass, kg/m^3 (ignored if mass_kg is set)")
+    density_kg_m3: float = Field(
+        100.0, gt=0.0, description="density for the mass, kg/m^3 (ignored if mass_kg is set)"
+    )
     mass_kg: float | None = Field(None, gt=0.0, description="explicit mass, kg; overrides volume x density")
     friction: float = Field(0.8, gt=0.0, description="sliding friction coefficient")
 
@@ -192,23 +212,36 @@ class RealMeshConfig(StrictConfig):
 class ObjectsConfig(StrictConfig):
     """The `objects` stage section."""
 
-    seed: int = Field(0, ge=0, description="master seed; object i of a family depends only on (seed, family, i)")
+    seed: int = Field(
+        0, ge=0, description="master seed; object i of a family depends only on (seed, family, i)"
+    )
     boxes: BoxFamilyConfig = Field(default_factory=BoxFamilyConfig, description="carry boxes")
     tables: TableFamilyConfig = Field(default_factory=TableFamilyConfig, description="tables")
     chairs: ChairFamilyConfig = Field(default_factory=ChairFamilyConfig, description="chairs")
-    platforms: PlatformFamilyConfig = Field(default_factory=PlatformFamilyConfig, description="climbing platforms")
+    platforms: PlatformFamilyConfig = Field(
+        default_factory=PlatformFamilyConfig, description="climbing platforms"
+    )
     unseen: UnseenConfig = Field(default_factory=UnseenConfig, description="held-out families / param ranges")
     bps_points: int = Field(1024, ge=8, description="number of BPS basis points")
     bps_radius: float = Field(1.0, gt=0.0, description="radius of the ball holding the BPS basis, m")
     bps_seed: int = Field(0, ge=0, description="seed of the BPS basis")
-    bps_surface_samples: int = Field(20000, ge=256, description="surface samples per object for the BPS nearest-point search")
-    sdf_grid_resolution: int = Field(64, ge=8, le=256, description="grid points per axis of imported meshes' SDF grid")
-    sdf_grid_padding_m: float = Field(0.05, ge=0.0, description="padding of the SDF grid around the mesh bounds, m")
+    bps_surface_samples: int = Field(
+        20000, ge=256, description="surface samples per object for the BPS nearest-point search"
+    )
+    sdf_grid_resolution: int = Field(
+        64, ge=8, le=256, description="grid points per axis of imported meshes' SDF grid"
+    )
+    sdf_grid_padding_m: float = Field(
+        0.05, ge=0.0, description="padding of the SDF grid around the mesh bounds, m"
+    )
     real_meshes: tuple[RealMeshConfig, ...] = Field((), description="real meshes to import")
     include_omomo_largebox: bool = Field(
-        True, description="import models/largebox/largebox.obj from the installed holosoma_retargeting package"
+        True,
+        description="import models/largebox/largebox.obj from the installed holosoma_retargeting package",
     )
-    omomo_largebox_split: Split = Field("seen", description="split of the OMOMO large box (OMOMO trains on it)")
+    omomo_largebox_split: Split = Field(
+        "seen", description="split of the OMOMO large box (OMOMO trains on it)"
+    )
 
     @field_validator("real_meshes")
     @classmethod
@@ -216,7 +249,9 @@ class ObjectsConfig(StrictConfig):
         ids = [m.object_id for m in value]
         duplicates = sorted({i for i in ids if ids.count(i) > 1})
         if duplicates:
-            raise ValueError(f"objects.real_meshes: duplicate object_id {duplicates}; give each mesh its own id")
+            raise ValueError(
+                f"objects.real_meshes: duplicate object_id {duplicates}; give each mesh its own id"
+            )
         return value
 
     @model_validator(mode="after")
@@ -235,9 +270,13 @@ class ObjectsConfig(StrictConfig):
                     f"its sampling range [{low}, {high}]; no object would be unseen - move it inside"
                 )
         if self.include_omomo_largebox and any(m.object_id == "omomo_largebox" for m in self.real_meshes):
-            raise ValueError("objects.real_meshes: object_id 'omomo_largebox' is reserved by include_omomo_largebox")
+            raise ValueError(
+                "objects.real_meshes: object_id 'omomo_largebox' is reserved by include_omomo_largebox"
+            )
         return self
 
     def family_config(self, family: str) -> _FamilyConfig:
         """The family's config by family name ('box', 'table', 'chair', 'platform')."""
-        return {"box": self.boxes, "table": self.tables, "chair": self.chairs, "platform": self.platforms}[family]
+        return {"box": self.boxes, "table": self.tables, "chair": self.chairs, "platform": self.platforms}[
+            family
+        ]

@@ -78,7 +78,9 @@ def _table_params(cfg: TableFamilyConfig, rng: np.random.Generator) -> tuple[dic
         for sy in (-1.0, 1.0):
             x_out, y_out = sx * (length / 2 - inset), sy * (width / 2 - inset)
             x_in, y_in = x_out - sx * leg, y_out - sy * leg
-            boxes.append(_box([min(x_out, x_in), min(y_out, y_in), 0.0], [max(x_out, x_in), max(y_out, y_in), under]))
+            boxes.append(
+                _box([min(x_out, x_in), min(y_out, y_in), 0.0], [max(x_out, x_in), max(y_out, y_in), under])
+            )
     return params, boxes
 
 
@@ -113,13 +115,19 @@ def _chair_params(cfg: ChairFamilyConfig, rng: np.random.Generator) -> tuple[dic
         params["armrest_width_m"] = arm_w
         bar_t = min(arm_w, 0.5 * arm_h)
         for ys in ((y0, y0 + arm_w), (y1 - arm_w, y1)):
-            boxes.append(_box([x0 + back_t, ys[0], seat_h + arm_h - bar_t], [x1, ys[1], seat_h + arm_h]))  # bar
+            boxes.append(
+                _box([x0 + back_t, ys[0], seat_h + arm_h - bar_t], [x1, ys[1], seat_h + arm_h])
+            )  # bar
             boxes.append(_box([x1 - arm_w, ys[0], seat_h], [x1, ys[1], seat_h + arm_h - bar_t]))  # front post
     return params, boxes
 
 
 def _platform_params(cfg: PlatformFamilyConfig, rng: np.random.Generator) -> tuple[dict, list[BoxPrimitive]]:
-    length, width, height = _uniform(rng, cfg.length_m), _uniform(rng, cfg.width_m), _uniform(rng, cfg.height_m)
+    length, width, height = (
+        _uniform(rng, cfg.length_m),
+        _uniform(rng, cfg.width_m),
+        _uniform(rng, cfg.height_m),
+    )
     params = {"length_m": length, "width_m": width, "height_m": height}
     return params, [_box([-length / 2, -width / 2, 0.0], [length / 2, width / 2, height])]
 

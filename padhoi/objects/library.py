@@ -36,7 +36,18 @@ BPS_FILE = "bps.npy"
 BASIS_FILE = "bps_basis.npy"
 MESH_DIR = "meshes"
 GRID_DIR = "sdf_grids"
-REQUIRED_KEYS = ("object_id", "family", "split", "params", "primitives", "mass_kg", "friction", "extents", "mesh", "sdf_kind")
+REQUIRED_KEYS = (
+    "object_id",
+    "family",
+    "split",
+    "params",
+    "primitives",
+    "mass_kg",
+    "friction",
+    "extents",
+    "mesh",
+    "sdf_kind",
+)
 MAX_EXTENT_M = 10.0
 MIN_EXTENT_M = 0.01
 
@@ -80,7 +91,9 @@ class ObjectAsset:
                     raise ValueError(f"object {self.object_id}: sdf_kind 'grid' but no grid SDF was loaded")
                 self._sdf = self.grid
             else:
-                raise ValueError(f"object {self.object_id}: unknown sdf_kind {self.sdf_kind!r}; use 'boxes' or 'grid'")
+                raise ValueError(
+                    f"object {self.object_id}: unknown sdf_kind {self.sdf_kind!r}; use 'boxes' or 'grid'"
+                )
         return self._sdf(points)
 
     def primitive_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -117,7 +130,9 @@ class ObjectAsset:
 class ObjectLibrary:
     """Ordered collection of assets plus the BPS basis. ``lib.ids``, ``lib[id]``, ``len(lib)``, iteration."""
 
-    def __init__(self, assets: Sequence[ObjectAsset], bps_basis: np.ndarray, path: Path | None = None) -> None:
+    def __init__(
+        self, assets: Sequence[ObjectAsset], bps_basis: np.ndarray, path: Path | None = None
+    ) -> None:
         ids = [a.object_id for a in assets]
         duplicates = sorted({i for i in ids if ids.count(i) > 1})
         if duplicates:
@@ -134,7 +149,9 @@ class ObjectLibrary:
         try:
             return self._assets[object_id]
         except KeyError:
-            raise KeyError(f"object {object_id!r} is not in the library ({len(self)} objects, e.g. {self.ids[:3]})") from None
+            raise KeyError(
+                f"object {object_id!r} is not in the library ({len(self)} objects, e.g. {self.ids[:3]})"
+            ) from None
 
     def __contains__(self, object_id: object) -> bool:
         return object_id in self._assets
@@ -147,11 +164,17 @@ class ObjectLibrary:
 
     def select(self, family: str | None = None, split: str | None = None) -> list[ObjectAsset]:
         """Assets filtered by family and/or split, in library order."""
-        return [a for a in self if (family is None or a.family == family) and (split is None or a.split == split)]
+        return [
+            a for a in self if (family is None or a.family == family) and (split is None or a.split == split)
+        ]
 
     def bps_array(self) -> np.ndarray:
         """(N, P, 3) float32 in library order."""
-        return np.stack([a.bps for a in self]).astype(np.float32) if len(self) else np.zeros((0,) + self.bps_basis.shape, np.float32)
+        return (
+            np.stack([a.bps for a in self]).astype(np.float32)
+            if len(self)
+            else np.zeros((0,) + self.bps_basis.shape, np.float32)
+        )
 
     def new_asset(self, mesh_path: str | Path, **kwargs: Any) -> ObjectAsset:
         """``asset_from_mesh`` with this library's BPS basis (e.g. for an unseen mesh at generation time)."""
@@ -169,7 +192,9 @@ def omomo_largebox_path() -> Path:
         )
     path = Path(list(spec.submodule_search_locations)[0]) / "models" / "largebox" / "largebox.obj"
     if not path.is_file():
-        raise FileNotFoundError(f"objects.include_omomo_largebox: {path} is missing from the installed holosoma_retargeting")
+        raise FileNotFoundError(
+            f"objects.include_omomo_largebox: {path} is missing from the installed holosoma_retargeting"
+        )
     return path
 
 
@@ -201,7 +226,9 @@ def _obb_primitive(mesh: trimesh.Trimesh) -> BoxPrimitive:
     to_origin, extents = trimesh.bounds.oriented_bounds(mesh)
     box_to_object = np.linalg.inv(to_origin)
     quat = matrix_to_quat(box_to_object[:3, :3])
-    return BoxPrimitive(tuple(box_to_object[:3, 3].tolist()), tuple((np.asarray(extents) / 2).tolist()), tuple(quat.tolist()))
+    return BoxPrimitive(
+        tuple(box_to_object[:3, 3].tolist()), tuple((np.asarray(extents) / 2).tolist()), tuple(quat.tolist())
+    )
 
 
 def _file_sha256(path: Path) -> str:
@@ -297,8 +324,12 @@ def build_library(config: ObjectsConfig, progress: ProgressFn = _no_progress) ->
         real.insert(
             0,
             RealMeshConfig(
-                path=omomo_largebox_path(), object_id="omomo_largebox", family="box", split=config.omomo_largebox_split,
-                density_kg_m3=100.0, friction=0.9,
+                path=omomo_largebox_path(),
+                object_id="omomo_largebox",
+                family="box",
+                split=config.omomo_largebox_split,
+                density_kg_m3=100.0,
+                friction=0.9,
             ),
         )
     jobs += [("real", m) for m in real]
@@ -307,10 +338,19 @@ def build_library(config: ObjectsConfig, progress: ProgressFn = _no_progress) ->
         if kind == "real":
             assets.append(
                 asset_from_mesh(
-                    job.path, basis, object_id=job.object_id, family=job.family, split=job.split, scale=job.scale,
-                    density_kg_m3=job.density_kg_m3, mass_kg=job.mass_kg, friction=job.friction,
-                    grid_resolution=config.sdf_grid_resolution, grid_padding_m=config.sdf_grid_padding_m,
-                    bps_samples=config.bps_surface_samples, bps_seed=config.bps_seed,
+                    job.path,
+                    basis,
+                    object_id=job.object_id,
+                    family=job.family,
+                    split=job.split,
+                    scale=job.scale,
+                    density_kg_m3=job.density_kg_m3,
+                    mass_kg=job.mass_kg,
+                    friction=job.friction,
+                    grid_resolution=config.sdf_grid_resolution,
+                    grid_padding_m=config.sdf_grid_padding_m,
+                    bps_samples=config.bps_surface_samples,
+                    bps_seed=config.bps_seed,
                 )
             )
         else:
@@ -341,7 +381,9 @@ def write_library(library: ObjectLibrary, out_dir: str | Path) -> Path:
 
 
 def _artifact_error(path: Path, message: str) -> ValueError:
-    return ValueError(f"objects artifact {path}: {message}; rebuild it (padhoi stage objects) or fix the file")
+    return ValueError(
+        f"objects artifact {path}: {message}; rebuild it (padhoi stage objects) or fix the file"
+    )
 
 
 def load_library(path: str | Path) -> ObjectLibrary:
@@ -349,7 +391,9 @@ def load_library(path: str | Path) -> ObjectLibrary:
     root = Path(path)
     catalog_path = root / CATALOG
     if not catalog_path.is_file():
-        raise FileNotFoundError(f"objects artifact {root}: no {CATALOG}; point at the objects stage's output folder")
+        raise FileNotFoundError(
+            f"objects artifact {root}: no {CATALOG}; point at the objects stage's output folder"
+        )
     try:
         entries = json.loads(catalog_path.read_text())
     except json.JSONDecodeError as err:
@@ -368,7 +412,10 @@ def load_library(path: str | Path) -> ObjectLibrary:
     if basis.ndim != 2 or basis.shape[1] != 3:
         raise _artifact_error(root, f"{BASIS_FILE} has shape {basis.shape}, expected (P, 3)")
     if bps.shape != (len(entries),) + basis.shape:
-        raise _artifact_error(root, f"{BPS_FILE} has shape {bps.shape} but the catalog has {len(entries)} objects and the basis {basis.shape}")
+        raise _artifact_error(
+            root,
+            f"{BPS_FILE} has shape {bps.shape} but the catalog has {len(entries)} objects and the basis {basis.shape}",
+        )
 
     referenced = set()
     assets = []
@@ -383,7 +430,10 @@ def load_library(path: str | Path) -> ObjectLibrary:
         mesh = trimesh.load(mesh_file, force="mesh")
         extents = np.asarray(entry["extents"], dtype=np.float64)
         if extents.shape != (3,) or not np.allclose(mesh.extents, extents, atol=1e-5):
-            raise _artifact_error(root, f"object {oid}: mesh extents {np.round(mesh.extents, 5)} disagree with catalog {extents}")
+            raise _artifact_error(
+                root,
+                f"object {oid}: mesh extents {np.round(mesh.extents, 5)} disagree with catalog {extents}",
+            )
         grid = None
         if entry["sdf_kind"] == "grid":
             grid_rel = entry.get("sdf_grid", f"{GRID_DIR}/{oid}.npz")

@@ -55,16 +55,27 @@ class BoxPrimitive:
         return np.asarray(self.center) + (signs * np.asarray(self.half_extents)) @ self.rotation().T
 
     def translated(self, offset: Sequence[float]) -> BoxPrimitive:
-        return BoxPrimitive(tuple((np.asarray(self.center) + np.asarray(offset)).tolist()), self.half_extents, self.quat)
+        return BoxPrimitive(
+            tuple((np.asarray(self.center) + np.asarray(offset)).tolist()), self.half_extents, self.quat
+        )
 
     def to_json(self) -> dict:
-        return {"type": "box", "center": list(self.center), "half_extents": list(self.half_extents), "quat": list(self.quat)}
+        return {
+            "type": "box",
+            "center": list(self.center),
+            "half_extents": list(self.half_extents),
+            "quat": list(self.quat),
+        }
 
     @classmethod
     def from_json(cls, entry: dict) -> BoxPrimitive:
         if entry.get("type") != "box":
             raise ValueError(f"primitive type {entry.get('type')!r} is not supported; only 'box'")
-        return cls(tuple(map(float, entry["center"])), tuple(map(float, entry["half_extents"])), tuple(map(float, entry["quat"])))
+        return cls(
+            tuple(map(float, entry["center"])),
+            tuple(map(float, entry["half_extents"])),
+            tuple(map(float, entry["quat"])),
+        )
 
 
 def primitive_arrays(primitives: Sequence[BoxPrimitive]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -93,6 +104,7 @@ def _axis_aligned_union(primitives: Sequence[BoxPrimitive]) -> trimesh.Trimesh:
     padded = np.pad(filled, 1)
 
     shape = tuple(len(pl) for pl in planes)  # vertex grid
+
     def vid(i: np.ndarray, j: np.ndarray, k: np.ndarray) -> np.ndarray:
         return (i * shape[1] + j) * shape[2] + k
 

@@ -61,7 +61,9 @@ def _safe_norm(x: Array) -> Array:
     if _is_torch(x):
         sq = (x * x).sum(-1)
         positive = sq > 0
-        return torch.where(positive, torch.sqrt(torch.where(positive, sq, torch.ones_like(sq))), torch.zeros_like(sq))
+        return torch.where(
+            positive, torch.sqrt(torch.where(positive, sq, torch.ones_like(sq))), torch.zeros_like(sq)
+        )
     return np.linalg.norm(x, axis=-1)
 
 
@@ -90,7 +92,9 @@ def _rotation_matrix(rotation: Array) -> Array:
     if rotation.shape[-1] == 4:
         return quat_to_matrix(rotation)
     if tuple(rotation.shape[-2:]) != (3, 3):
-        raise ValueError(f"rotation: expected (..., 3, 3) matrix or (..., 4) wxyz quaternion, got {tuple(rotation.shape)}")
+        raise ValueError(
+            f"rotation: expected (..., 3, 3) matrix or (..., 4) wxyz quaternion, got {tuple(rotation.shape)}"
+        )
     return rotation
 
 
@@ -105,7 +109,9 @@ def box_sdf(local_points: Array, half_extents: Array) -> Array:
     return _safe_norm(_clamp_min0(q)) + _clamp_max0(_max_last(q))
 
 
-def oriented_box_sdf(points: Array, center: Array, half_extents: Array, rotation: Array | None = None) -> Array:
+def oriented_box_sdf(
+    points: Array, center: Array, half_extents: Array, rotation: Array | None = None
+) -> Array:
     """Exact SDF of one oriented box (phi > 0 outside, m).
 
     points (..., 3); center (..., 3), half_extents (..., 3) and rotation ((..., 3, 3) box->query frame
@@ -141,14 +147,18 @@ class BoxUnionSDF:
         self.half_extents = np.asarray(self.half_extents, dtype=np.float64).reshape(-1, 3)
         self.rotations = np.asarray(self.rotations, dtype=np.float64).reshape(-1, 3, 3)
         if not (len(self.centers) == len(self.half_extents) == len(self.rotations)) or len(self.centers) == 0:
-            raise ValueError("BoxUnionSDF: centers, half_extents and rotations need the same, non-zero box count")
+            raise ValueError(
+                "BoxUnionSDF: centers, half_extents and rotations need the same, non-zero box count"
+            )
         if np.any(self.half_extents <= 0):
             raise ValueError("BoxUnionSDF: half_extents must be > 0 m")
         self._axis_aligned = bool(np.allclose(self.rotations, np.eye(3), atol=1e-12))
 
     @classmethod
     def from_quats(cls, centers: np.ndarray, half_extents: np.ndarray, quats_wxyz: np.ndarray) -> BoxUnionSDF:
-        return cls(centers, half_extents, quat_to_matrix(np.asarray(quats_wxyz, dtype=np.float64).reshape(-1, 4)))
+        return cls(
+            centers, half_extents, quat_to_matrix(np.asarray(quats_wxyz, dtype=np.float64).reshape(-1, 4))
+        )
 
     def _arrays(self, ref: Array) -> tuple[Array, Array, Array]:
         if not _is_torch(ref):
@@ -156,7 +166,8 @@ class BoxUnionSDF:
         key = (ref.dtype, ref.device)
         if key not in self._torch_cache:
             self._torch_cache[key] = tuple(
-                torch.as_tensor(a, dtype=ref.dtype, device=ref.device) for a in (self.centers, self.half_extents, self.rotations)
+                torch.as_tensor(a, dtype=ref.dtype, device=ref.device)
+                for a in (self.centers, self.half_extents, self.rotations)
             )
         return self._torch_cache[key]
 
@@ -259,7 +270,9 @@ def mesh_closest_points(
             if len(rows):
                 rep = points[idx[rows]]
                 faces_hit = cand[rows, cols]
-                closest = closest_point_on_triangles(rep, tri[faces_hit, 0], tri[faces_hit, 1], tri[faces_hit, 2])
+                closest = closest_point_on_triangles(
+                    rep, tri[faces_hit, 0], tri[faces_hit, 1], tri[faces_hit, 2]
+                )
                 dist = np.full(cdist.shape, np.inf)
                 dist[rows, cols] = np.linalg.norm(rep - closest, axis=-1)
                 closest_all = np.zeros(cdist.shape + (3,))
@@ -302,7 +315,9 @@ class GridSDF:
         self.origin = np.asarray(self.origin, dtype=np.float64).reshape(3)
         self.spacing = np.asarray(self.spacing, dtype=np.float64).reshape(3)
         if self.values.ndim != 3 or min(self.values.shape) < 2:
-            raise ValueError(f"GridSDF.values: expected (Rx, Ry, Rz) with every R >= 2, got {self.values.shape}")
+            raise ValueError(
+                f"GridSDF.values: expected (Rx, Ry, Rz) with every R >= 2, got {self.values.shape}"
+            )
         if np.any(self.spacing <= 0):
             raise ValueError("GridSDF.spacing: must be > 0 m on every axis")
 
@@ -343,7 +358,9 @@ class GridSDF:
         grid = cls(np.zeros((resolution,) * 3, dtype=np.float32), lower, spacing)
         points = grid.grid_points().reshape(-1, 3)
         band_width = 2.0 * float(spacing.max())
-        dist, closest, normals = mesh_closest_points(mesh, points, max_edge=2.0 * float(spacing.min()), max_distance=band_width)
+        dist, closest, normals = mesh_closest_points(
+            mesh, points, max_edge=2.0 * float(spacing.min()), max_distance=band_width
+        )
         near = np.isfinite(dist).reshape(grid.shape)
         if not near.any():
             raise ValueError("GridSDF.from_mesh: no grid point lies near the surface; raise the resolution")
@@ -358,7 +375,14 @@ class GridSDF:
         labels, _ = ndimage.label(~band, structure=ndimage.generate_binary_structure(3, 1))
         border = np.unique(
             np.concatenate(
-                [labels[0].ravel(), labels[-1].ravel(), labels[:, 0].ravel(), labels[:, -1].ravel(), labels[:, :, 0].ravel(), labels[:, :, -1].ravel()]
+                [
+                    labels[0].ravel(),
+                    labels[-1].ravel(),
+                    labels[:, 0].ravel(),
+                    labels[:, -1].ravel(),
+                    labels[:, :, 0].ravel(),
+                    labels[:, :, -1].ravel(),
+                ]
             )
         )
         outside = np.isin(labels, border[border > 0])
@@ -377,7 +401,9 @@ class GridSDF:
             with np.load(path) as data:
                 return cls(data["values"], data["origin"], data["spacing"])
         except KeyError as err:
-            raise ValueError(f"{path}: SDF grid file lacks array {err}; expected values, origin, spacing") from err
+            raise ValueError(
+                f"{path}: SDF grid file lacks array {err}; expected values, origin, spacing"
+            ) from err
 
     def inside_volume(self) -> float:
         """Volume of the negative region, m^3 (grid cells counted by their centre sign)."""
@@ -387,7 +413,9 @@ class GridSDF:
     def _arrays(self, ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return self.values.astype(np.float64), self.origin, self.spacing
 
-    def _torch_arrays(self, ref: "torch.Tensor") -> tuple["torch.Tensor", "torch.Tensor", "torch.Tensor", "torch.Tensor"]:
+    def _torch_arrays(
+        self, ref: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """Cached per (dtype, device): the volume ``(1, 1, Rz, Ry, Rx)`` laid out for ``grid_sample`` (its
         x coordinate indexes the last axis), ``origin (3,)``, ``upper (3,)`` and ``2 / (upper - origin) (3,)``."""
         key = (ref.dtype, ref.device)
@@ -427,7 +455,7 @@ class GridSDF:
                     result = result + wx * wy * wz * flat[base + (dx * sy + dy * sz + dz)]
         return result + outside
 
-    def _query_torch(self, points: "torch.Tensor") -> "torch.Tensor":
+    def _query_torch(self, points: torch.Tensor) -> torch.Tensor:
         """Trilinear lookup as one ``grid_sample`` (5-D input, mode 'bilinear' = trilinear): the point is
         clamped to the grid box, mapped to [-1, 1] with ``align_corners=True`` (-1 / 1 = first / last
         sample, matching ``origin + index * spacing``), and the distance to the box is added."""

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import time
-from pathlib import Path
 from collections import Counter
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -16,7 +16,11 @@ from padhoi.stage import StageContext, StageSpec
 
 def run_objects_stage(ctx: StageContext) -> dict[str, Any]:
     """Build all procedural + real objects of ``ctx.config`` into ``ctx.out_dir``; return figures."""
-    config = ctx.config if isinstance(ctx.config, ObjectsConfig) else ObjectsConfig.model_validate(ctx.config.model_dump())
+    config = (
+        ctx.config
+        if isinstance(ctx.config, ObjectsConfig)
+        else ObjectsConfig.model_validate(ctx.config.model_dump())
+    )
     start = time.perf_counter()
     library = build_library(config, progress=lambda f, m: ctx.progress(0.95 * f, m))
     ctx.progress(0.95, "objects: writing files")

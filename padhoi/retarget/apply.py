@@ -36,7 +36,8 @@ def coarse_retarget(
     pelvis_rot = quat_to_matrix(torch.as_tensor(np.asarray(body_quat)[:, 0], dtype=f))
     root = yaw_matrix(heading_angle(pelvis_rot)) @ root_h  # network root is in the sim pelvis heading frame
     pelvis = sim_pelvis_position(
-        torch.as_tensor(np.asarray(body_pos), dtype=f), torch.as_tensor(np.asarray(body_quat), dtype=f),
+        torch.as_tensor(np.asarray(body_pos), dtype=f),
+        torch.as_tensor(np.asarray(body_quat), dtype=f),
         torch.as_tensor(np.asarray(pelvis_offset), dtype=f),
     )
     with torch.no_grad():

@@ -24,7 +24,15 @@ from dataclasses import dataclass
 
 import torch
 
-from padhoi.body.constants import ARM_JOINTS_LEFT, ARM_JOINTS_RIGHT, L_HAND, L_WRIST, NUM_SMPL_BODY_JOINTS, R_HAND, R_WRIST
+from padhoi.body.constants import (
+    ARM_JOINTS_LEFT,
+    ARM_JOINTS_RIGHT,
+    L_HAND,
+    L_WRIST,
+    NUM_SMPL_BODY_JOINTS,
+    R_HAND,
+    R_WRIST,
+)
 from padhoi.geometry.rotations import axis_angle_to_matrix
 from padhoi.retarget.body_utils import BodyModelLike, pelvis_rest_offset
 
@@ -51,7 +59,7 @@ class VertexSubset:
     Stored coordinate-major (``rest_t (3,S) | (T,3,K)``, ``weights_t (J,S) | (T,J,K)``) so that the
     blend is one matrix product and the transform of the rest positions runs on contiguous rows."""
 
-    def __init__(self, poser: "ArmPoser", ids: torch.Tensor) -> None:
+    def __init__(self, poser: ArmPoser, ids: torch.Tensor) -> None:
         self.ids = ids.long()
         self.per_frame = ids.ndim == 2
         rest = poser.rest_verts[self.ids]  # (S,3) | (T,K,3)
@@ -65,19 +73,32 @@ class VertexSubset:
             # LBS folded into one product: x_i = Σ_{a,j} M[i, a·J+j] · (w_j r_a), r_3 = 1 (see _blend_matrix)
             ones = torch.ones_like(self.rest_t[..., :1, :])
             r_aug = torch.cat([self.rest_t, ones], -2)  # (4,S) | (T,4,K)
-            self.folded = (self.weights_t.unsqueeze(-3) * r_aug.unsqueeze(-2)).flatten(-3, -2)  # (4·8,S) | (T,4·8,K)
+            self.folded = (self.weights_t.unsqueeze(-3) * r_aug.unsqueeze(-2)).flatten(
+                -3, -2
+            )  # (4·8,S) | (T,4·8,K)
             w_static = weights.clone()
             w_static[..., poser.arm_cols] = 0.0
-            self.static_t = _lbs_t(self.rest_t, w_static.transpose(-1, -2), poser.joints0[:, :NUM_SMPL_BODY_JOINTS], poser.grot0,
-                                   poser.rest[:NUM_SMPL_BODY_JOINTS])
+            self.static_t = _lbs_t(
+                self.rest_t,
+                w_static.transpose(-1, -2),
+                poser.joints0[:, :NUM_SMPL_BODY_JOINTS],
+                poser.grot0,
+                poser.rest[:NUM_SMPL_BODY_JOINTS],
+            )
 
 
 class ArmPoser:
     """Poses the body for arm offsets ``delta (T, 8, 3)`` (axis-angle, ``REFINED_JOINTS`` order, applied on
     the right: ``R_j ← R_j · exp(Δθ_j)``) with the pelvis joint at ``pelvis (T,3)`` world."""
 
-    def __init__(self, body: BodyModelLike, pelvis: torch.Tensor, root_rot: torch.Tensor, local_rot: torch.Tensor,
-                 betas: torch.Tensor) -> None:
+    def __init__(
+        self,
+        body: BodyModelLike,
+        pelvis: torch.Tensor,
+        root_rot: torch.Tensor,
+        local_rot: torch.Tensor,
+        betas: torch.Tensor,
+    ) -> None:
         self.body, self.local0 = body, local_rot
         with torch.no_grad():
             self.offset = pelvis_rest_offset(body, betas)
@@ -94,7 +115,9 @@ class ArmPoser:
         self.chain = chain
         self.bones = self.rest[chain] - self.rest[parent]  # (2,4,3)
         self.hand_bones = self.rest[[L_HAND, R_HAND]] - self.rest[[L_WRIST, R_WRIST]]  # (2,3)
-        self.delta_idx = torch.tensor([[REFINED_JOINTS.index(j) for j in side] for side in ARM_CHAINS])  # (2,4)
+        self.delta_idx = torch.tensor(
+            [[REFINED_JOINTS.index(j) for j in side] for side in ARM_CHAINS]
+        )  # (2,4)
         self.refined = torch.tensor(REFINED_JOINTS)
         self.local_refined0 = local_rot[:, self.refined - 1]  # (T,8,3,3)
         # REFINED_JOINTS order of the chain entries, to flatten (2,4) -> (8,)
@@ -134,7 +157,13 @@ class ArmPoser:
         if self.has_correctives:  # = body.skin(..., vertex_ids=subset.ids), reusing this pose's FK
             corr = self.body.pose_correctives(pose.local, subset.ids)  # (T,S,3) | (T,K,3)
             rest_t = subset.rest_t + corr.transpose(-1, -2)
-            out = _lbs_t(rest_t, subset.weights_t, pose.joints[:, :NUM_SMPL_BODY_JOINTS], pose.global_rot, self.rest[:NUM_SMPL_BODY_JOINTS])
+            out = _lbs_t(
+                rest_t,
+                subset.weights_t,
+                pose.joints[:, :NUM_SMPL_BODY_JOINTS],
+                pose.global_rot,
+                self.rest[:NUM_SMPL_BODY_JOINTS],
+            )
             return out.transpose(-1, -2).contiguous()
         m = _blend_matrix(pose.arm_trans, pose.arm_rot, self.rest[self.refined])  # (T,3,4·8)
         out = subset.static_t + m @ subset.folded
@@ -148,14 +177,22 @@ def _blend_matrix(joints: torch.Tensor, grot: torch.Tensor, rest_joints: torch.T
     return torch.cat([grot.permute(0, 2, 3, 1), trans.transpose(1, 2)[:, :, None]], 2).flatten(2)
 
 
-def _lbs_t(rest_t: torch.Tensor, weights_t: torch.Tensor, joints: torch.Tensor, grot: torch.Tensor, rest_joints: torch.Tensor) -> torch.Tensor:
+def _lbs_t(
+    rest_t: torch.Tensor,
+    weights_t: torch.Tensor,
+    joints: torch.Tensor,
+    grot: torch.Tensor,
+    rest_joints: torch.Tensor,
+) -> torch.Tensor:
     """Linear blend skinning over a joint subset, coordinate-major: ``rest_t (3,S) | (T,3,S)``,
     ``weights_t (J,S) | (T,J,S)``, posed ``joints (T,J,3)``, ``grot (T,J,3,3)`` and rest ``rest_joints (J,3)``
     → ``(T,3,S)``. Elementwise on contiguous rows: a bmm of millions of 3×3 @ 3×1 products is several
     times slower on CPU, and ``unbind`` is cheap in backward (strided slices scatter into zeros)."""
     t, j = joints.shape[:2]
     trans = joints - (grot @ rest_joints[:, :, None])[..., 0]
-    m = torch.cat([grot.transpose(-1, -2), trans[..., None, :]], -2).reshape(t, j, 12).transpose(1, 2)  # (T,12,J)
+    m = (
+        torch.cat([grot.transpose(-1, -2), trans[..., None, :]], -2).reshape(t, j, 12).transpose(1, 2)
+    )  # (T,12,J)
     if weights_t.ndim == 2:  # one (T·12, J) @ (J, S) product (a broadcast matmul would run T small ones)
         mv = (m.reshape(t * 12, j) @ weights_t).view(t, 12, -1)
     else:

@@ -19,9 +19,21 @@ class BodyModelLike(Protocol):
 
     num_betas: int
 
-    def forward(self, root_trans: torch.Tensor, root_rot: torch.Tensor, local_rot: torch.Tensor, betas: torch.Tensor | None = None) -> Any: ...
+    def forward(
+        self,
+        root_trans: torch.Tensor,
+        root_rot: torch.Tensor,
+        local_rot: torch.Tensor,
+        betas: torch.Tensor | None = None,
+    ) -> Any: ...
 
-    def skin(self, root_trans: torch.Tensor, root_rot: torch.Tensor, local_rot: torch.Tensor, betas: torch.Tensor | None = None) -> torch.Tensor: ...
+    def skin(
+        self,
+        root_trans: torch.Tensor,
+        root_rot: torch.Tensor,
+        local_rot: torch.Tensor,
+        betas: torch.Tensor | None = None,
+    ) -> torch.Tensor: ...
 
     def vertex_ids(self, name: str) -> Any: ...
 
@@ -38,7 +50,9 @@ def as_betas(betas: Any, body: BodyModelLike) -> torch.Tensor:
     """β as a float32 tensor ``(num_betas,)``; raises naming the field when the size is wrong."""
     b = torch.as_tensor(betas, dtype=torch.float32).reshape(-1)
     if b.numel() != body.num_betas:
-        raise ValueError(f"betas has {b.numel()} entries but the body model expects num_betas={body.num_betas}; refit body_shape")
+        raise ValueError(
+            f"betas has {b.numel()} entries but the body model expects num_betas={body.num_betas}; refit body_shape"
+        )
     return b
 
 
@@ -73,4 +87,7 @@ def forward_at_pelvis(
 
 def hand_vertex_ids(body: BodyModelLike) -> dict[str, torch.Tensor]:
     """Vertex index tensors of ``left_hand``, ``right_hand``, ``left_palm``, ``right_palm``."""
-    return {k: torch.as_tensor(body.vertex_ids(k), dtype=torch.long) for k in ("left_hand", "right_hand", "left_palm", "right_palm")}
+    return {
+        k: torch.as_tensor(body.vertex_ids(k), dtype=torch.long)
+        for k in ("left_hand", "right_hand", "left_palm", "right_palm")
+    }

@@ -22,7 +22,9 @@ def retarget_quality(
     out: Path = typer.Option(Path("retarget_eval"), help="output folder for retarget_quality.md/.json"),
     body_backend: str = typer.Option("anny", help="body backend: anny or smplx"),
     smplx_model_path: str | None = typer.Option(None, help="official model folder when --body-backend smplx"),
-    refine_iters: int | None = typer.Option(None, help="override phase-2 refinement iterations (phase 1 = half)"),
+    refine_iters: int | None = typer.Option(
+        None, help="override phase-2 refinement iterations (phase 1 = half)"
+    ),
     max_episodes: int = typer.Option(8, help="held-out episodes evaluated"),
 ) -> None:
     """Write the Mapping+IK / Coarse / Coarse+Refine quality table (Markdown + JSON) into ``--out``."""
@@ -31,11 +33,16 @@ def retarget_quality(
     from padhoi.retarget.stage import run_retarget_eval
     from padhoi.stage import StageContext
 
-    refine = RefineConfig() if refine_iters is None else RefineConfig(iters_contact=refine_iters, iters_no_contact=refine_iters // 2)
+    refine = (
+        RefineConfig()
+        if refine_iters is None
+        else RefineConfig(iters_contact=refine_iters, iters_no_contact=refine_iters // 2)
+    )
     body = BodyConfig(backend=body_backend, smplx_model_path=smplx_model_path)
     out.mkdir(parents=True, exist_ok=True)
     ctx = StageContext(
-        config=RetargetEvalConfig(max_episodes=max_episodes), out_dir=out,
+        config=RetargetEvalConfig(max_episodes=max_episodes),
+        out_dir=out,
         inputs={"motions": motions, "retargeter": retargeter, "body_shape": body_shape, "objects": objects},
         shared={"body": body, "refine": refine},
     )
@@ -49,9 +56,15 @@ def ship_retargeter(
     motions: Path = typer.Option(..., help="motions artifact folder of the profile"),
     body_shape: Path = typer.Option(..., help="body_shape artifact folder of the profile"),
     config: str = typer.Option("smoke", help="profile whose [retargeter] recipe is trained"),
-    set_: list[str] = typer.Option([], "--set", help="config override, e.g. retargeter.steps=5000 (repeatable)"),
-    out: Path = typer.Option(Path(__file__).resolve().parent.parent / "assets" / "retargeter", help="asset folder to write"),
-    eval_every: int = typer.Option(500, help="steps between held-out MPJPE evaluations (training resumes in blocks)"),
+    set_: list[str] = typer.Option(
+        [], "--set", help="config override, e.g. retargeter.steps=5000 (repeatable)"
+    ),
+    out: Path = typer.Option(
+        Path(__file__).resolve().parent.parent / "assets" / "retargeter", help="asset folder to write"
+    ),
+    eval_every: int = typer.Option(
+        500, help="steps between held-out MPJPE evaluations (training resumes in blocks)"
+    ),
 ) -> None:
     """Train the profile's coarse retargeter recipe and ship it (weights + manifest) for ``use_shipped``."""
     import sys
@@ -59,6 +72,15 @@ def ship_retargeter(
     from padhoi.pipeline import load_config
     from padhoi.retarget.shipped import train_and_ship
 
-    man = train_and_ship(load_config(config, list(set_)), motions, body_shape, out, eval_every, command=" ".join(sys.argv),
-                         progress=lambda r: typer.echo(str(r)))
-    typer.echo(f"shipped {out}: steps {man['steps']}, held-out MPJPE {man['heldout_mpjpe_cm']:.2f} cm, config hash {man['config_hash']}")
+    man = train_and_ship(
+        load_config(config, list(set_)),
+        motions,
+        body_shape,
+        out,
+        eval_every,
+        command=" ".join(sys.argv),
+        progress=lambda r: typer.echo(str(r)),
+    )
+    typer.echo(
+        f"shipped {out}: steps {man['steps']}, held-out MPJPE {man['heldout_mpjpe_cm']:.2f} cm, config hash {man['config_hash']}"
+    )

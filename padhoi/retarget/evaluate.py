@@ -48,17 +48,26 @@ class EvalEpisode:
 def _hand_vertices(body: BodyModelLike, pose: PoseSolution, betas: torch.Tensor) -> np.ndarray:
     ids = hand_vertex_ids(body)
     with torch.no_grad():
-        _, _, verts = forward_at_pelvis(body, pose.pelvis, pose.root_rot, pose.local_rot, betas, vertices=True)
+        _, _, verts = forward_at_pelvis(
+            body, pose.pelvis, pose.root_rot, pose.local_rot, betas, vertices=True
+        )
     return torch.cat([verts[:, ids["left_hand"]], verts[:, ids["right_hand"]]], 1).numpy()
 
 
-def variant_metrics(body: BodyModelLike, pose: PoseSolution, betas: torch.Tensor, ep: EvalEpisode, threshold: float):
+def variant_metrics(
+    body: BodyModelLike, pose: PoseSolution, betas: torch.Tensor, ep: EvalEpisode, threshold: float
+):
     """Contact scores, P_hand (cm) and MPJPE (cm, None without ground truth) of one variant on one episode."""
     joints = pose.joints.numpy()
     reference_contacts = None if ep.contacts is None else np.asarray(ep.contacts, bool)
     scores = sequence_contact_scores(
-        joints, ep.obj_trans, ep.obj_rot, ep.sdf, gt_contact=reference_contacts,
-        gt_joints=None if reference_contacts is not None else ep.gt_joints, threshold=threshold,
+        joints,
+        ep.obj_trans,
+        ep.obj_rot,
+        ep.sdf,
+        gt_contact=reference_contacts,
+        gt_joints=None if reference_contacts is not None else ep.gt_joints,
+        threshold=threshold,
     )
     p_hand = hand_penetration(_hand_vertices(body, pose, betas), ep.obj_trans, ep.obj_rot, ep.sdf)
     err = mpjpe(joints, ep.gt_joints) if ep.gt_joints is not None else None
@@ -78,7 +87,9 @@ def evaluate_variants(
 ) -> tuple[dict[str, dict[str, float | None]], dict[str, list[PoseSolution]]]:
     """Run the three variants on every episode → (table ``{variant: {metric: value}}``, poses per variant)."""
     if not episodes:
-        raise ValueError("evaluate_variants needs at least one episode (no held-out clip with an object was found)")
+        raise ValueError(
+            "evaluate_variants needs at least one episode (no held-out clip with an object was found)"
+        )
     b = torch.as_tensor(betas, dtype=torch.float32)
     per: dict[str, list] = {v: [] for v in VARIANTS}
     poses: dict[str, list[PoseSolution]] = {v: [] for v in VARIANTS}
@@ -91,14 +102,24 @@ def evaluate_variants(
         if sim_contacts is None:  # real playback: the reference contact labels play the simulator's role
             from padhoi.metrics import hand_contact, hand_signed_distance
 
-            sim_contacts = hand_contact(hand_signed_distance(ep.gt_joints, ep.obj_trans, ep.obj_rot, ep.sdf), eval_config.contact_threshold)
+            sim_contacts = hand_contact(
+                hand_signed_distance(ep.gt_joints, ep.obj_trans, ep.obj_rot, ep.sdf),
+                eval_config.contact_threshold,
+            )
         rr = refine_motion(
-            body, coarse.pelvis, coarse.root_rot, coarse.local_rot, b,
-            torch.as_tensor(ep.obj_trans, dtype=torch.float32), torch.as_tensor(ep.obj_rot, dtype=torch.float32),
-            _torch_sdf(ep.sdf), sim_contacts, refine_config,
+            body,
+            coarse.pelvis,
+            coarse.root_rot,
+            coarse.local_rot,
+            b,
+            torch.as_tensor(ep.obj_trans, dtype=torch.float32),
+            torch.as_tensor(ep.obj_rot, dtype=torch.float32),
+            _torch_sdf(ep.sdf),
+            sim_contacts,
+            refine_config,
         )
         refined = PoseSolution(coarse.pelvis, coarse.root_rot, rr.local_rot, rr.joints)
-        for name, pose in zip(VARIANTS, (ik, coarse, refined)):
+        for name, pose in zip(VARIANTS, (ik, coarse, refined), strict=False):
             per[name].append(variant_metrics(body, pose, b, ep, eval_config.contact_threshold))
             poses[name].append(pose)
     table: dict[str, dict[str, float | None]] = {}
@@ -106,8 +127,12 @@ def evaluate_variants(
         rows = per[name]
         c = average_contact_scores([r[0] for r in rows])
         errs = [r[2] for r in rows if r[2] is not None]
-        table[name] = {**c, "P_hand": float(np.mean([r[1] for r in rows])), "MPJPE": float(np.mean(errs)) if errs else None,
-                       "episodes": len(rows)}
+        table[name] = {
+            **c,
+            "P_hand": float(np.mean([r[1] for r in rows])),
+            "MPJPE": float(np.mean(errs)) if errs else None,
+            "episodes": len(rows),
+        }
     return table, poses
 
 
@@ -119,15 +144,23 @@ def _torch_sdf(sdf: Callable[[Any], Any]) -> Callable[[torch.Tensor], torch.Tens
 def table_markdown(table: dict[str, dict[str, float | None]], title: str = "Retargeting quality") -> str:
     """Markdown table with columns C_prec, C_rec, C_F1, C_%, P_hand (cm), MPJPE (cm)."""
     cols = ("C_prec", "C_rec", "C_F1", "C_%", "P_hand", "MPJPE")
-    lines = [f"### {title}", "", "| variant | " + " | ".join(c + (" (cm)" if c in ("P_hand", "MPJPE") else "") for c in cols) + " |",
-             "|---|" + "---:|" * len(cols)]
+    lines = [
+        f"### {title}",
+        "",
+        "| variant | " + " | ".join(c + (" (cm)" if c in ("P_hand", "MPJPE") else "") for c in cols) + " |",
+        "|---|" + "---:|" * len(cols),
+    ]
     for name, row in table.items():
-        vals = ["–" if row.get(c) is None else f"{row[c]:.3f}" if c != "MPJPE" else f"{row[c]:.2f}" for c in cols]
+        vals = [
+            "–" if row.get(c) is None else f"{row[c]:.3f}" if c != "MPJPE" else f"{row[c]:.2f}" for c in cols
+        ]
         lines.append(f"| {name} | " + " | ".join(vals) + " |")
     return "\n".join(lines) + "\n"
 
 
-def write_table(table: dict[str, Any], out_dir: str | Path, meta: dict[str, Any] | None = None) -> tuple[Path, Path]:
+def write_table(
+    table: dict[str, Any], out_dir: str | Path, meta: dict[str, Any] | None = None
+) -> tuple[Path, Path]:
     """Write ``retarget_quality.md`` and ``retarget_quality.json`` into ``out_dir``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -138,7 +171,11 @@ def write_table(table: dict[str, Any], out_dir: str | Path, meta: dict[str, Any]
 
 
 def write_side_by_side_video(
-    poses: dict[str, PoseSolution], episode: EvalEpisode, path: str | Path, frames: int, obj_half_extents: np.ndarray | None = None
+    poses: dict[str, PoseSolution],
+    episode: EvalEpisode,
+    path: str | Path,
+    frames: int,
+    obj_half_extents: np.ndarray | None = None,
 ) -> Path:
     """Side-by-side stick-figure video (``padhoi.viz``) of the three variants, frames concatenated horizontally."""
     from padhoi.geometry.rotations import matrix_to_quat
@@ -148,8 +185,15 @@ def write_side_by_side_video(
     n = min(frames, episode.body_pos.shape[0])
     obj_q = matrix_to_quat(np.asarray(episode.obj_rot[:n], np.float64))
     panels = [
-        render_skeleton_frames(poses[v].joints.numpy()[:n], "smpl22", obj_trans=episode.obj_trans[:n], obj_rot=obj_q,
-                               obj_half_extents=obj_half_extents, title=v, size_px=320)
+        render_skeleton_frames(
+            poses[v].joints.numpy()[:n],
+            "smpl22",
+            obj_trans=episode.obj_trans[:n],
+            obj_rot=obj_q,
+            obj_half_extents=obj_half_extents,
+            title=v,
+            size_px=320,
+        )
         for v in VARIANTS
     ]
-    return write_video([np.concatenate(f, axis=1) for f in zip(*panels)], path, fps=episode.fps)
+    return write_video([np.concatenate(f, axis=1) for f in zip(*panels, strict=False)], path, fps=episode.fps)

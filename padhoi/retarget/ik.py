@@ -36,7 +36,9 @@ class PoseSolution:
     joints: torch.Tensor
 
 
-def sim_pelvis_position(body_pos: torch.Tensor, body_quat: torch.Tensor, pelvis_offset: torch.Tensor) -> torch.Tensor:
+def sim_pelvis_position(
+    body_pos: torch.Tensor, body_quat: torch.Tensor, pelvis_offset: torch.Tensor
+) -> torch.Tensor:
     """SMPL pelvis joint ``(T,3)`` = humanoid pelvis origin + R_pelvis @ fitted offset (pelvis frame, m)."""
     return body_pos[:, 0] + (quat_to_matrix(body_quat[:, 0]) @ pelvis_offset[:, None])[..., 0]
 
@@ -75,7 +77,9 @@ def mapping_ik(
     opt = torch.optim.Adam([root6, local6], lr=config.lr)
     for _ in range(config.iterations):
         joints = fk(rot6d_to_matrix(root6), rot6d_to_matrix(local6))
-        loss = ((joints[:, idx] - targets) ** 2).sum(-1).mean() + config.pose_reg * ((local6 - eye6) ** 2).mean()
+        loss = ((joints[:, idx] - targets) ** 2).sum(-1).mean() + config.pose_reg * (
+            (local6 - eye6) ** 2
+        ).mean()
         if config.smooth_reg > 0 and t > 2:
             loss = loss + config.smooth_reg * ((local6[2:] - 2 * local6[1:-1] + local6[:-2]) ** 2).mean()
         opt.zero_grad(set_to_none=True)

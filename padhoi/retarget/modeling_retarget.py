@@ -26,11 +26,10 @@ from typing import Any
 
 import numpy as np
 import torch
-
-from padhoi.paths import cache_root
 from torch import nn
 
 from padhoi.geometry.rotations import matrix_to_rot6d, rot6d_to_matrix
+from padhoi.paths import cache_root
 from padhoi.retarget.body_utils import BodyModelLike, pelvis_rest_offset
 from padhoi.retarget.configuration_retarget import CoarseModelConfig, RetargeterTrainConfig
 
@@ -47,7 +46,9 @@ class CoarseRetargeter(nn.Module):
         self.register_buffer("feat_mean", torch.zeros(config.input_dim))
         self.register_buffer("feat_std", torch.ones(config.input_dim))
         self.embed = nn.Linear(config.input_dim, d)
-        self.pos_embed = nn.Parameter(torch.zeros(1, config.window, d)) if config.positional_encoding else None
+        self.pos_embed = (
+            nn.Parameter(torch.zeros(1, config.window, d)) if config.positional_encoding else None
+        )
         layer = nn.TransformerEncoderLayer(
             d, config.num_heads, dim_feedforward=config.ff_dim, dropout=config.dropout, batch_first=True
         )
@@ -96,15 +97,24 @@ def retarget_loss(
     l_pose = (pose6d - matrix_to_rot6d(target_local)).abs().mean()
     offset = pelvis_rest_offset(body, betas)
     zero = (-offset).expand(b * k, 3)
-    pred_j = body.forward(zero, rot6d_to_matrix(root6d).reshape(b * k, 3, 3), rot6d_to_matrix(pose6d).reshape(b * k, NUM_LOCAL, 3, 3), betas).joints
+    pred_j = body.forward(
+        zero,
+        rot6d_to_matrix(root6d).reshape(b * k, 3, 3),
+        rot6d_to_matrix(pose6d).reshape(b * k, NUM_LOCAL, 3, 3),
+        betas,
+    ).joints
     pred_j = pred_j.reshape(b, k, -1, 3)
     if target_joints is None:
         with torch.no_grad():
-            target_joints = body.forward(zero, target_root.reshape(b * k, 3, 3), target_local.reshape(b * k, NUM_LOCAL, 3, 3), betas).joints
+            target_joints = body.forward(
+                zero, target_root.reshape(b * k, 3, 3), target_local.reshape(b * k, NUM_LOCAL, 3, 3), betas
+            ).joints
         target_joints = target_joints.reshape(b, k, -1, 3)
     l_jpos = (pred_j - target_joints).abs().mean()
     if k > 1:
-        l_vel = ((pred_j[:, 1:] - pred_j[:, :-1]) - (target_joints[:, 1:] - target_joints[:, :-1])).abs().mean()
+        l_vel = (
+            ((pred_j[:, 1:] - pred_j[:, :-1]) - (target_joints[:, 1:] - target_joints[:, :-1])).abs().mean()
+        )
     else:
         l_vel = pred_j.new_zeros(())
     loss = config.w_root * l_root + config.w_pose * l_pose + config.w_jpos * l_jpos + config.w_vel * l_vel
@@ -134,14 +144,16 @@ class WindowSampler:
 
     def __init__(self, clips: PairedClips, window: int, supervised: int, seed: int = 0) -> None:
         if len(clips) == 0:
-            raise ValueError("WindowSampler needs at least one paired clip; the motions artifact had no usable smpl22 record")
+            raise ValueError(
+                "WindowSampler needs at least one paired clip; the motions artifact had no usable smpl22 record"
+            )
         feats, roots, locs, ends = [], [], [], []
         offset = 0
-        for f, r, l in zip(clips.features, clips.root_rot, clips.local_rot):
+        for f, r, lr in zip(clips.features, clips.root_rot, clips.local_rot, strict=False):
             pad = window - 1
             feats.append(np.concatenate([np.repeat(f[:1], pad, 0), f], 0))
             roots.append(np.concatenate([np.repeat(r[:1], pad, 0), r], 0))
-            locs.append(np.concatenate([np.repeat(l[:1], pad, 0), l], 0))
+            locs.append(np.concatenate([np.repeat(lr[:1], pad, 0), lr], 0))
             t = f.shape[0]
             # window end e (exclusive) covers clip frames; last supervised frames must be real frames
             first_end = offset + pad + supervised
@@ -170,7 +182,9 @@ def sliding_windows(features: torch.Tensor, window: int) -> torch.Tensor:
 
 
 @torch.no_grad()
-def predict_rotations(model: CoarseRetargeter, features: np.ndarray | torch.Tensor, batch_size: int = 1024) -> tuple[torch.Tensor, torch.Tensor]:
+def predict_rotations(
+    model: CoarseRetargeter, features: np.ndarray | torch.Tensor, batch_size: int = 1024
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Whole-episode inference: ``features (T,270)`` → heading-frame root ``(T,3,3)`` and local ``(T,21,3,3)``."""
     model.eval()
     f = torch.as_tensor(np.asarray(features), dtype=torch.float32)
@@ -186,9 +200,19 @@ def predict_rotations(model: CoarseRetargeter, features: np.ndarray | torch.Tens
 # --------------------------------------------------------------------------- training
 def _resume_hash(config: RetargeterTrainConfig, extra: dict[str, Any]) -> str:
     d = config.model_dump(mode="json")
-    for k in ("steps", "checkpoint_every", "log_every", "checkpoint_dir", "num_threads", "use_shipped", "shipped_dir"):
+    for k in (
+        "steps",
+        "checkpoint_every",
+        "log_every",
+        "checkpoint_dir",
+        "num_threads",
+        "use_shipped",
+        "shipped_dir",
+    ):
         d.pop(k, None)
-    return hashlib.sha256(json.dumps({"config": d, **extra}, sort_keys=True, default=str).encode()).hexdigest()[:16]
+    return hashlib.sha256(
+        json.dumps({"config": d, **extra}, sort_keys=True, default=str).encode()
+    ).hexdigest()[:16]
 
 
 def default_checkpoint_root() -> Path:
@@ -235,7 +259,9 @@ def train_retargeter(
     feats = np.concatenate(clips.features)
     model.set_normalisation(torch.from_numpy(feats.mean(0)).float(), torch.from_numpy(feats.std(0)).float())
     opt = torch.optim.Adam(model.parameters(), lr=config.lr)
-    sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=list(config.lr_milestones), gamma=config.lr_gamma)
+    sched = torch.optim.lr_scheduler.MultiStepLR(
+        opt, milestones=list(config.lr_milestones), gamma=config.lr_gamma
+    )
     sampler = WindowSampler(clips, config.model.window, config.model.supervised_frames, config.seed)
     step, curve = 0, []
     if ck_path.exists():
@@ -255,9 +281,14 @@ def train_retargeter(
     def save() -> None:
         _atomic_save(
             {
-                "model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
-                "step": step, "loss_curve": curve, "sampler_seed": int(sampler.rng.integers(2**63)),
-                "torch_rng": torch.get_rng_state(), "resume_key": resume_key,
+                "model": model.state_dict(),
+                "optimizer": opt.state_dict(),
+                "scheduler": sched.state_dict(),
+                "step": step,
+                "loss_curve": curve,
+                "sampler_seed": int(sampler.rng.integers(2**63)),
+                "torch_rng": torch.get_rng_state(),
+                "resume_key": resume_key,
             },
             ck_path,
         )
@@ -275,7 +306,9 @@ def train_retargeter(
             acc[k] = acc.get(k, 0.0) + float(v.detach())
         n_acc += 1
         if step % config.log_every == 0 or step == config.steps:
-            curve.append({"step": step, "lr": opt.param_groups[0]["lr"], **{k: v / n_acc for k, v in acc.items()}})
+            curve.append(
+                {"step": step, "lr": opt.param_groups[0]["lr"], **{k: v / n_acc for k, v in acc.items()}}
+            )
             acc, n_acc = {}, 0
             if progress is not None:
                 progress(step / config.steps, f"retargeter step {step} loss {curve[-1]['loss']:.4f}")
@@ -285,7 +318,9 @@ def train_retargeter(
     return TrainResult(model, curve, step, resumed_from, time.perf_counter() - t0)
 
 
-def save_model(model: CoarseRetargeter, path: str | Path, betas: np.ndarray, pelvis_offset: np.ndarray) -> None:
+def save_model(
+    model: CoarseRetargeter, path: str | Path, betas: np.ndarray, pelvis_offset: np.ndarray
+) -> None:
     """Write the inference bundle (weights, model config, fitted β, pelvis offset) to ``path`` (``model.pt``)."""
     torch.save(
         {
@@ -304,7 +339,9 @@ def load_model(path: str | Path) -> tuple[CoarseRetargeter, np.ndarray, np.ndarr
     if p.is_dir():
         p = p / "model.pt"
     if not p.exists():
-        raise FileNotFoundError(f"{p} missing: expected a retargeter artifact (model.pt); run the retargeter stage")
+        raise FileNotFoundError(
+            f"{p} missing: expected a retargeter artifact (model.pt); run the retargeter stage"
+        )
     state = torch.load(p, weights_only=False)
     model = CoarseRetargeter(CoarseModelConfig(**state["model_config"]))
     model.load_state_dict(state["state_dict"])
@@ -318,6 +355,16 @@ def lr_at(step: int, config: RetargeterTrainConfig) -> float:
 
 
 __all__ = [
-    "CoarseRetargeter", "PairedClips", "TrainResult", "WindowSampler", "default_checkpoint_root", "load_model",
-    "lr_at", "predict_rotations", "retarget_loss", "save_model", "sliding_windows", "train_retargeter",
+    "CoarseRetargeter",
+    "PairedClips",
+    "TrainResult",
+    "WindowSampler",
+    "default_checkpoint_root",
+    "load_model",
+    "lr_at",
+    "predict_rotations",
+    "retarget_loss",
+    "save_model",
+    "sliding_windows",
+    "train_retargeter",
 ]

@@ -55,7 +55,9 @@ class Clip:
 def clip_from_record(record: Any) -> Clip:
     """A ``MotionRecord`` with ``skeleton == "smpl22"`` → :class:`Clip` (root_trans = world pelvis)."""
     if record.skeleton != "smpl22":
-        raise ValueError(f"record {record.name!r}: skeleton {record.skeleton!r}; the retargeter trains on 'smpl22' records only")
+        raise ValueError(
+            f"record {record.name!r}: skeleton {record.skeleton!r}; the retargeter trains on 'smpl22' records only"
+        )
     return Clip(
         name=str(record.name),
         fps=float(record.fps),
@@ -77,10 +79,18 @@ def perturb(clip: Clip, rng: np.random.Generator, max_angle: float, smoothing: i
     noise = rng.normal(size=(t + 2 * smoothing, 21, 3))
     kernel = np.hanning(2 * smoothing + 1)
     kernel /= kernel.sum()
-    sm = np.stack([np.stack([np.convolve(noise[:, j, k], kernel, "valid") for k in range(3)], -1) for j in range(21)], 1)[:t]
+    sm = np.stack(
+        [np.stack([np.convolve(noise[:, j, k], kernel, "valid") for k in range(3)], -1) for j in range(21)], 1
+    )[:t]
     norm = np.linalg.norm(sm, axis=-1, keepdims=True)
     sm = sm / max(float(norm.max()), 1e-9) * max_angle * rng.uniform(0.5, 1.0)
-    return Clip(clip.name + suffix, clip.fps, clip.pelvis.copy(), clip.root_rot.copy(), clip.local_rot @ axis_angle_to_matrix(sm))
+    return Clip(
+        clip.name + suffix,
+        clip.fps,
+        clip.pelvis.copy(),
+        clip.root_rot.copy(),
+        clip.local_rot @ axis_angle_to_matrix(sm),
+    )
 
 
 def time_warp(clip: Clip, speed: float, suffix: str = "") -> Clip:
@@ -116,7 +126,13 @@ def augment(records: list[Any], config: AugmentationConfig) -> list[Clip]:
         for k in range(config.random_yaw_copies):
             out.append(rotate_yaw(c, float(rng.uniform(-np.pi, np.pi)), f"@yaw{k}"))
         for k in range(config.perturbed_copies):
-            out.append(rotate_yaw(perturb(c, rng, config.perturb_max_angle, config.perturb_smoothing_frames), float(rng.uniform(-np.pi, np.pi)), f"@perturb{k}"))
+            out.append(
+                rotate_yaw(
+                    perturb(c, rng, config.perturb_max_angle, config.perturb_smoothing_frames),
+                    float(rng.uniform(-np.pi, np.pi)),
+                    f"@perturb{k}",
+                )
+            )
         for f in config.time_warp_factors:
             if abs(f - 1.0) > 1e-6:
                 out.append(time_warp(c, f, f"@warp{f:g}"))
@@ -127,7 +143,9 @@ def _np(x: Any) -> np.ndarray:
     return x.detach().cpu().numpy() if isinstance(x, torch.Tensor) else np.asarray(x)
 
 
-def humanoid_playback(clip: Clip, body: BodyModelLike, betas: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def humanoid_playback(
+    clip: Clip, body: BodyModelLike, betas: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Play a clip through the fitted body: ``joints (T,24,3)``, ``global_rot (T,22,3,3)``,
     humanoid ``body_pos (T,15,3)`` and ``body_quat (T,15,4)`` (world)."""
     from padhoi.body.humanoid import smpl_to_humanoid_bodies
@@ -163,7 +181,9 @@ def build_pairs(clips: list[Clip], body: BodyModelLike, betas: np.ndarray) -> Pa
         _, _, pos, quat = humanoid_playback(c, body, betas)
         f = _np(humanoid_features(pos, quat, c.fps)).astype(np.float32)
         if f.shape != (c.frames, 270):
-            raise ValueError(f"humanoid_features returned {f.shape} for clip {c.name!r}; expected ({c.frames}, 270)")
+            raise ValueError(
+                f"humanoid_features returned {f.shape} for clip {c.name!r}; expected ({c.frames}, 270)"
+            )
         names.append(c.name)
         feats.append(f)
         roots.append(heading_root(c.root_rot).astype(np.float32))

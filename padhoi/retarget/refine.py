@@ -78,13 +78,17 @@ L_ELBOW, R_ELBOW = 18, 19
 
 
 # --------------------------------------------------------------------------- SDF in world
-def sdf_world(sdf: TorchSDF, points: torch.Tensor, obj_trans: torch.Tensor, obj_rot: torch.Tensor) -> torch.Tensor:
+def sdf_world(
+    sdf: TorchSDF, points: torch.Tensor, obj_trans: torch.Tensor, obj_rot: torch.Tensor
+) -> torch.Tensor:
     """φ ``(T, N)`` of world points ``(T, N, 3)`` for the object posed ``obj_trans (T,3)``, ``obj_rot (T,3,3)``."""
     local = torch.einsum("tni,tij->tnj", points - obj_trans[:, None], obj_rot)  # Rᵀ (p − t)
     return sdf(local)
 
 
-def sdf_gradient_world(sdf: TorchSDF, points: torch.Tensor, obj_trans: torch.Tensor, obj_rot: torch.Tensor, eps: float = 1e-3) -> torch.Tensor:
+def sdf_gradient_world(
+    sdf: TorchSDF, points: torch.Tensor, obj_trans: torch.Tensor, obj_rot: torch.Tensor, eps: float = 1e-3
+) -> torch.Tensor:
     """Normalised ∇φ ``(T, N, 3)`` in world (central differences of step ``eps`` m, no autograd)."""
     with torch.no_grad():
         local = torch.einsum("tni,tij->tnj", points - obj_trans[:, None], obj_rot)
@@ -107,12 +111,16 @@ def dilate_mask(mask: np.ndarray | torch.Tensor, frames: int) -> torch.Tensor:
     return out
 
 
-def contact_masks(initial_hand_sdf: torch.Tensor, sim_contacts: np.ndarray | torch.Tensor, config: RefineConfig) -> dict[str, torch.Tensor]:
+def contact_masks(
+    initial_hand_sdf: torch.Tensor, sim_contacts: np.ndarray | torch.Tensor, config: RefineConfig
+) -> dict[str, torch.Tensor]:
     """Masks ``(T, 2)`` bool ``{"dilated", "valid", "contact", "strict"}`` (definitions in the module docstring)."""
     d0 = torch.as_tensor(initial_hand_sdf)
     c = torch.as_tensor(np.asarray(sim_contacts), dtype=torch.bool)
     if c.shape != d0.shape or c.ndim != 2 or c.shape[1] != 2:
-        raise ValueError(f"sim contacts must be (T, 2) [left, right] like the hand SDF {tuple(d0.shape)}; got {tuple(c.shape)}")
+        raise ValueError(
+            f"sim contacts must be (T, 2) [left, right] like the hand SDF {tuple(d0.shape)}; got {tuple(c.shape)}"
+        )
     dilated = dilate_mask(c, config.dilate_frames)
     valid = d0 >= config.skip_below
     contact = dilated & valid & (d0 <= config.close_tau)
@@ -139,7 +147,13 @@ def e_close(phi_hand: torch.Tensor, mask: torch.Tensor, strict_tau: float) -> to
     return _masked_mean(torch.relu(phi_hand.min(-1).values - strict_tau) ** 2, mask)
 
 
-def e_close_band(phi_joint: torch.Tensor, phi_nearest: torch.Tensor, mask: torch.Tensor, strict_tau: float, joint_max: float) -> torch.Tensor:
+def e_close_band(
+    phi_joint: torch.Tensor,
+    phi_nearest: torch.Tensor,
+    mask: torch.Tensor,
+    strict_tau: float,
+    joint_max: float,
+) -> torch.Tensor:
     """relu(φ_j − b)² over ``mask`` with the hand-thickness band b = min(τ_strict + (φ_j − φ_nearest), joint_max), the
     depth φ_j − φ_nearest detached; ``phi_joint``/``phi_nearest`` ``(T,2)``. Zero once the nearest vertex is within
     τ_strict (b ≥ φ_j) or the joint is within ``joint_max``."""
@@ -157,7 +171,9 @@ def e_slip(hand_in_object: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     return _masked_mean(step, _pair_mask(mask))
 
 
-def palm_directions(palm_vertices: torch.Tensor, hand_vertices: torch.Tensor, wrist: torch.Tensor, hand_joint: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def palm_directions(
+    palm_vertices: torch.Tensor, hand_vertices: torch.Tensor, wrist: torch.Tensor, hand_joint: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Palm normal ``(T,2,3)`` (unit) and palm centroid ``(T,2,3)`` from vertices ``(T,2,P|V,3)`` and joints ``(T,2,3)``."""
     palm_c = palm_vertices.mean(-2)
     v = palm_c - hand_vertices.mean(-2)
@@ -234,7 +250,13 @@ class _Evaluator:
     """
 
     def __init__(self, body, pelvis, root_rot, local_rot, betas, obj_trans, obj_rot, sdf, config):
-        self.body, self.pelvis, self.root_rot, self.local0, self.betas = body, pelvis, root_rot, local_rot, betas
+        self.body, self.pelvis, self.root_rot, self.local0, self.betas = (
+            body,
+            pelvis,
+            root_rot,
+            local_rot,
+            betas,
+        )
         self.obj_trans, self.obj_rot, self.sdf, self.cfg = obj_trans, obj_rot, sdf, config
         self.poser = ArmPoser(body, pelvis, root_rot, local_rot, betas)
         ids = hand_vertex_ids(body)
@@ -245,7 +267,9 @@ class _Evaluator:
         for side in ("left", "right"):
             hand, palm = ids[f"{side}_hand"], ids[f"{side}_palm"]
             if not bool(torch.isin(palm, hand).all()):
-                raise ValueError(f"body vertex set {side}_palm is not inside {side}_hand; the body layer's vertex sets are inconsistent")
+                raise ValueError(
+                    f"body vertex set {side}_palm is not inside {side}_hand; the body layer's vertex sets are inconsistent"
+                )
             order += [palm, hand[~torch.isin(hand, palm)]]
         self.split_sizes = [int(o.numel()) for o in order]
         self.hand_subset = self.poser.subset(torch.cat(order))
@@ -258,7 +282,9 @@ class _Evaluator:
         split them into constant ones (summed once) and arm-driven ones (skinned every iteration)."""
         cfg, T = self.cfg, self.pelvis.shape[0]
         with torch.no_grad():
-            verts = self.body.skin(self.poser.root_trans, self.root_rot, self.local0, self.betas)  # (T,V,3), once
+            verts = self.body.skin(
+                self.poser.root_trans, self.root_rot, self.local0, self.betas
+            )  # (T,V,3), once
             keep = torch.ones(verts.shape[1], dtype=torch.bool)
             keep[torch.cat([self.ids["left_hand"], self.ids["right_hand"]])] = False
             cand = torch.nonzero(keep).squeeze(1)
@@ -274,11 +300,15 @@ class _Evaluator:
             self.body_static = (torch.relu(-near.values[~moving]) ** 2).sum()
             n_mov = moving.sum(1)
             width = max(int(n_mov.max()), 1)
-            order = torch.argsort((~moving).to(torch.int8), dim=1, stable=True)[:, :width]  # moving entries first
+            order = torch.argsort((~moving).to(torch.int8), dim=1, stable=True)[
+                :, :width
+            ]  # moving entries first
             self.body_mask = torch.arange(width)[None] < n_mov[:, None]  # (T, width)
             chosen = torch.gather(body_ids, 1, order)
             self.body_subset = self.poser.subset(chosen)
-            self.body_pts0 = torch.gather(verts, 1, chosen[..., None].expand(-1, -1, 3))  # (T, width, 3) initial positions
+            self.body_pts0 = torch.gather(
+                verts, 1, chosen[..., None].expand(-1, -1, 3)
+            )  # (T, width, 3) initial positions
             self.body_phi0 = torch.gather(near.values, 1, order)  # their initial φ
         self._body_ready = True
 
@@ -313,7 +343,13 @@ class _Evaluator:
         near_phi = sdf_world(self.sdf, side_verts[idx], self.obj_trans[idx], self.obj_rot[idx])
         return phi.index_copy(0, idx, near_phi)
 
-    def __call__(self, delta: torch.Tensor, masks: dict[str, torch.Tensor] | None, contact_terms: bool, cull: bool = False) -> dict[str, torch.Tensor]:
+    def __call__(
+        self,
+        delta: torch.Tensor,
+        masks: dict[str, torch.Tensor] | None,
+        contact_terms: bool,
+        cull: bool = False,
+    ) -> dict[str, torch.Tensor]:
         """Energy terms at ``delta``. ``cull`` (iterations only): skip SDF evaluations of hands far from the
         object (exact for every energy term; ``hand_min_sdf`` is then a lower bound on far frames)."""
         pose = self.poser.pose(delta)
@@ -336,38 +372,68 @@ class _Evaluator:
             return out
         cfg = self.cfg
         valid, contact = masks["valid"], masks["contact"]
-        e_h = 0.5 * (e_hand_pen(phi_lh[:, None], valid[:, :1], cfg.hand_pen_clamp) + e_hand_pen(phi_rh[:, None], valid[:, 1:], cfg.hand_pen_clamp))
+        e_h = 0.5 * (
+            e_hand_pen(phi_lh[:, None], valid[:, :1], cfg.hand_pen_clamp)
+            + e_hand_pen(phi_rh[:, None], valid[:, 1:], cfg.hand_pen_clamp)
+        )
         if not self._body_ready:
             self._prepare_body_term()
         body_pts = self.poser.skin(pose, self.body_subset)
         if cull:  # φ(p) ≥ φ(p0) − L·|p − p0| > 0 ⇒ relu(−φ) = 0: evaluate φ only where it may be ≤ 0 (exact)
             with torch.no_grad():
                 moved = ((body_pts - self.body_pts0) ** 2).sum(-1).sqrt()
-                t_idx, k_idx = torch.nonzero(self.body_mask & (self.body_phi0 - SDF_SLOPE_BOUND * moved <= 0), as_tuple=True)
-            local = torch.einsum("ni,nij->nj", body_pts[t_idx, k_idx] - self.obj_trans[t_idx], self.obj_rot[t_idx])
+                t_idx, k_idx = torch.nonzero(
+                    self.body_mask & (self.body_phi0 - SDF_SLOPE_BOUND * moved <= 0), as_tuple=True
+                )
+            local = torch.einsum(
+                "ni,nij->nj", body_pts[t_idx, k_idx] - self.obj_trans[t_idx], self.obj_rot[t_idx]
+            )
             moving_sum = (torch.relu(-self.sdf(local)) ** 2).sum()
         else:
             phi_body = self.phi(body_pts)
             moving_sum = ((torch.relu(-phi_body) ** 2) * self.body_mask).sum()
-        e_b = (moving_sum + self.body_static) / self.body_count  # = e_body_pen over the (T, k) chosen vertices
+        e_b = (
+            moving_sum + self.body_static
+        ) / self.body_count  # = e_body_pen over the (T, k) chosen vertices
         elbows, wrists = joints[:, [L_ELBOW, R_ELBOW]], joints[:, [L_WRIST, R_WRIST]]
         seg = elbows[:, :, None] + self.seg_s[None, None, :, None] * (wrists - elbows)[:, :, None]
         e_c = e_clearance(self.phi(seg), cfg.clearance)
         out.update(hand=e_h, body=e_b, clear=e_c, smooth=e_smooth(delta), reg=e_reg(delta))
-        total = cfg.w_hand_pen * e_h + cfg.w_body_pen * e_b + cfg.w_clearance * e_c + cfg.w_smooth * out["smooth"] + cfg.w_reg * out["reg"]
+        total = (
+            cfg.w_hand_pen * e_h
+            + cfg.w_body_pen * e_b
+            + cfg.w_clearance * e_c
+            + cfg.w_smooth * out["smooth"]
+            + cfg.w_reg * out["reg"]
+        )
         if contact_terms:
             cl, cr = contact[:, :1], contact[:, 1:]
-            surf = 0.5 * (e_surf(phi_lp[:, None], cl, cfg.weight_scale) + e_surf(phi_rp[:, None], cr, cfg.weight_scale))
+            surf = 0.5 * (
+                e_surf(phi_lp[:, None], cl, cfg.weight_scale) + e_surf(phi_rp[:, None], cr, cfg.weight_scale)
+            )
             if cfg.close_point == "hand_joint":
                 phi_j = self.phi(joints[:, [L_HAND, R_HAND]][:, :, None])  # (T,2,1)
                 if cfg.close_joint_max is None:
-                    close = 0.5 * (e_close(phi_j[:, :1], cl, cfg.strict_tau) + e_close(phi_j[:, 1:], cr, cfg.strict_tau))
+                    close = 0.5 * (
+                        e_close(phi_j[:, :1], cl, cfg.strict_tau) + e_close(phi_j[:, 1:], cr, cfg.strict_tau)
+                    )
                 else:
                     near = torch.stack([phi_lh.min(-1).values, phi_rh.min(-1).values], -1)  # (T,2)
-                    close = 0.5 * sum(e_close_band(phi_j[:, h, 0, None], near[:, h, None], contact[:, h, None], cfg.strict_tau,
-                                                   cfg.close_joint_max) for h in (0, 1))
+                    close = 0.5 * sum(
+                        e_close_band(
+                            phi_j[:, h, 0, None],
+                            near[:, h, None],
+                            contact[:, h, None],
+                            cfg.strict_tau,
+                            cfg.close_joint_max,
+                        )
+                        for h in (0, 1)
+                    )
             else:
-                close = 0.5 * (e_close(phi_lh[:, None], cl, cfg.strict_tau) + e_close(phi_rh[:, None], cr, cfg.strict_tau))
+                close = 0.5 * (
+                    e_close(phi_lh[:, None], cl, cfg.strict_tau)
+                    + e_close(phi_rh[:, None], cr, cfg.strict_tau)
+                )
             plane = 0.5 * (e_plane(phi_lp[:, None], cl) + e_plane(phi_rp[:, None], cr))
             hands = joints[:, [L_HAND, R_HAND]]
             hands_obj = torch.einsum("tni,tij->tnj", hands - self.obj_trans[:, None], self.obj_rot)
@@ -378,13 +444,20 @@ class _Evaluator:
             if cfg.palm_wrist_only:  # same value, gradient only through the wrist's local rotation
                 g_par, g_wr = grot[:, [L_ELBOW, R_ELBOW]].detach(), grot[:, [L_WRIST, R_WRIST]].detach()
                 l_wr = pose.local[:, [L_WRIST - 1, R_WRIST - 1]]
-                n_wrist = (g_wr.transpose(-1, -2) @ normals.detach()[..., None])  # (T,2,3,1) in the wrist frame
+                n_wrist = g_wr.transpose(-1, -2) @ normals.detach()[..., None]  # (T,2,3,1) in the wrist frame
                 normals = (g_par @ l_wr @ n_wrist)[..., 0]
             grad = sdf_gradient_world(self.sdf, centres.detach(), self.obj_trans, self.obj_rot)
             palm = e_palm(normals, grad, contact)
             wrist_obj = self.obj_rot[:, None].transpose(-1, -2) @ grot[:, [L_WRIST, R_WRIST]]
             orient = e_orient(wrist_obj, contact)
-            e_cont = cfg.w_surf * surf + cfg.w_close * close + cfg.w_slip * slip + cfg.w_palm * palm + cfg.w_plane * plane + cfg.w_orient * orient
+            e_cont = (
+                cfg.w_surf * surf
+                + cfg.w_close * close
+                + cfg.w_slip * slip
+                + cfg.w_palm * palm
+                + cfg.w_plane * plane
+                + cfg.w_orient * orient
+            )
             out.update(surf=surf, close=close, slip=slip, palm=palm, plane=plane, orient=orient, cont=e_cont)
             total = total + e_cont
         out["total"] = total
@@ -440,7 +513,9 @@ def refine_motion(
         "contact_frames": int(masks["contact"].any(-1).sum()),
         "skipped_hand_frames": int((~masks["valid"]).sum()),
         "strict_frames_before": int(masks["strict"].any(-1).sum()),
-        "strict_frames_after": int(((final["hand_min_sdf"] <= config.strict_tau) & masks["contact"]).any(-1).sum()),
+        "strict_frames_after": int(
+            ((final["hand_min_sdf"] <= config.strict_tau) & masks["contact"]).any(-1).sum()
+        ),
         "hand_pen_depth_mean_m_before": float(init["pen_depth_mean"]),
         "hand_pen_depth_mean_m_after": float(final["pen_depth_mean"]),
         "energy_before": float(before["total"]),
@@ -448,4 +523,6 @@ def refine_motion(
         "delta_max_rad": float(delta.detach().norm(dim=-1).max()) if delta.numel() else 0.0,
         "seconds": time.perf_counter() - t0,
     }
-    return RefineResult(final["local"].detach(), final["joints"].detach(), delta.detach(), masks, figures, curve)
+    return RefineResult(
+        final["local"].detach(), final["joints"].detach(), delta.detach(), masks, figures, curve
+    )

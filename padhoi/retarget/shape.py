@@ -27,8 +27,14 @@ from padhoi.retarget.configuration_retarget import BodyShapeConfig
 
 # humanoid bodies whose offset to the parent is a limb bone (arms and legs)
 LIMB_BODIES: tuple[str, ...] = (
-    "right_lower_arm", "right_hand", "left_lower_arm", "left_hand",
-    "right_shin", "right_foot", "left_shin", "left_foot",
+    "right_lower_arm",
+    "right_hand",
+    "left_lower_arm",
+    "left_hand",
+    "right_shin",
+    "right_foot",
+    "left_shin",
+    "left_foot",
 )
 
 
@@ -80,7 +86,9 @@ def shape_measurements(body: BodyModelLike, betas: torch.Tensor) -> tuple[torch.
     return lengths, height
 
 
-def fit_body_shape(body: BodyModelLike, config: BodyShapeConfig, beta_bound: float = 3.0, progress=None) -> ShapeFit:
+def fit_body_shape(
+    body: BodyModelLike, config: BodyShapeConfig, beta_bound: float = 3.0, progress=None
+) -> ShapeFit:
     """Optimise β (Adam, |β| ≤ ``beta_bound``) to match the humanoid's limb lengths and pelvis height."""
     targets = humanoid_bone_targets()
     target_len = torch.tensor([targets[n][2] for n in LIMB_BODIES], dtype=torch.float32)
@@ -132,8 +140,12 @@ def pelvis_offset(body: BodyModelLike, betas: torch.Tensor) -> np.ndarray:
     root_rot, local_rot = identity_pose(1, betas.dtype)
     out = body.forward(torch.zeros(1, 3), root_rot, local_rot, betas)
     body_pos, body_quat = smpl_to_humanoid_bodies(out.joints, out.global_rot)
-    body_pos = torch.as_tensor(np.asarray(body_pos.detach() if hasattr(body_pos, "detach") else body_pos), dtype=torch.float32)
-    body_quat = torch.as_tensor(np.asarray(body_quat.detach() if hasattr(body_quat, "detach") else body_quat), dtype=torch.float32)
+    body_pos = torch.as_tensor(
+        np.asarray(body_pos.detach() if hasattr(body_pos, "detach") else body_pos), dtype=torch.float32
+    )
+    body_quat = torch.as_tensor(
+        np.asarray(body_quat.detach() if hasattr(body_quat, "detach") else body_quat), dtype=torch.float32
+    )
     from padhoi.geometry.rotations import quat_to_matrix
 
     r_pelvis = quat_to_matrix(body_quat[0, 0])
@@ -168,5 +180,7 @@ def load_shape(folder) -> tuple[np.ndarray, np.ndarray]:
 
     f = Path(folder)
     if not (f / "betas.npy").exists():
-        raise FileNotFoundError(f"{f}/betas.npy missing: the folder is not a body_shape artifact; run the body_shape stage")
+        raise FileNotFoundError(
+            f"{f}/betas.npy missing: the folder is not a body_shape artifact; run the body_shape stage"
+        )
     return np.load(f / "betas.npy"), np.load(f / "pelvis_offset.npy")

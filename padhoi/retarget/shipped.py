@@ -29,7 +29,14 @@ from padhoi.retarget.configuration_retarget import RetargeterTrainConfig
 ASSET_DIR = Path(__file__).resolve().parent.parent / "assets" / "retargeter"
 SHIPPED_FILES = ("model.pt", "manifest.json", "loss_curve.json")
 BETAS_ATOL = 2e-3  # max |Δβ| between the fitted shape and the shipped model's (shape units)
-_BOOKKEEPING = ("checkpoint_every", "log_every", "checkpoint_dir", "num_threads", "use_shipped", "shipped_dir")
+_BOOKKEEPING = (
+    "checkpoint_every",
+    "log_every",
+    "checkpoint_dir",
+    "num_threads",
+    "use_shipped",
+    "shipped_dir",
+)
 
 
 def shipped_dir(cfg: RetargeterTrainConfig) -> Path:
@@ -79,7 +86,10 @@ def match_shipped(cfg: RetargeterTrainConfig, fingerprint: str, betas: np.ndarra
         return None, f"{root} lacks {missing}"
     man = json.loads((root / "manifest.json").read_text())
     if man.get("config_hash") != config_hash(cfg):
-        return None, f"config hash {config_hash(cfg)} != shipped {man.get('config_hash')} (the retargeter section differs)"
+        return (
+            None,
+            f"config hash {config_hash(cfg)} != shipped {man.get('config_hash')} (the retargeter section differs)",
+        )
     if man.get("data_fingerprint") != fingerprint:
         return None, f"training data fingerprint {fingerprint} != shipped {man.get('data_fingerprint')}"
     shipped_betas = np.asarray(man.get("betas", []), np.float64)
@@ -92,8 +102,15 @@ def match_shipped(cfg: RetargeterTrainConfig, fingerprint: str, betas: np.ndarra
     return root, "match"
 
 
-def write_shipped(model_pt: Path, loss_curve: list[dict[str, float]], dst: Path, cfg: RetargeterTrainConfig, fingerprint: str,
-                  betas: np.ndarray, extra: dict[str, Any]) -> dict[str, Any]:
+def write_shipped(
+    model_pt: Path,
+    loss_curve: list[dict[str, float]],
+    dst: Path,
+    cfg: RetargeterTrainConfig,
+    fingerprint: str,
+    betas: np.ndarray,
+    extra: dict[str, Any],
+) -> dict[str, Any]:
     """Write the asset folder ``dst`` from a ``model.pt`` bundle; returns the manifest."""
     import shutil
 
@@ -101,16 +118,28 @@ def write_shipped(model_pt: Path, loss_curve: list[dict[str, float]], dst: Path,
     shutil.copy2(model_pt, dst / "model.pt")
     (dst / "loss_curve.json").write_text(json.dumps(loss_curve))
     manifest = {
-        "format": "padhoi.retarget.coarse", "config": cfg.model_dump(mode="json"), "config_hash": config_hash(cfg),
+        "format": "padhoi.retarget.coarse",
+        "config": cfg.model_dump(mode="json"),
+        "config_hash": config_hash(cfg),
         "data_fingerprint": fingerprint,
-        "betas": np.asarray(betas, np.float64).reshape(-1).tolist(), "steps": cfg.steps, "date": datetime.now(UTC).isoformat(timespec="seconds"), **extra,
+        "betas": np.asarray(betas, np.float64).reshape(-1).tolist(),
+        "steps": cfg.steps,
+        "date": datetime.now(UTC).isoformat(timespec="seconds"),
+        **extra,
     }
     (dst / "manifest.json").write_text(json.dumps(manifest, indent=1))
     return manifest
 
 
-def train_and_ship(root_config: Any, motions_dir: Path, body_shape_dir: Path, dst: Path, eval_every: int = 500,
-                   command: str = "", progress=print) -> dict[str, Any]:
+def train_and_ship(
+    root_config: Any,
+    motions_dir: Path,
+    body_shape_dir: Path,
+    dst: Path,
+    eval_every: int = 500,
+    command: str = "",
+    progress=print,
+) -> dict[str, Any]:
     """Train the ``root_config.retargeter`` recipe on the motions/body_shape artifacts in ``eval_every``-step
     blocks (each block resumes the previous one's checkpoint; held-out MPJPE after each) and ship the final model."""
     import time
@@ -136,19 +165,39 @@ def train_and_ship(root_config: Any, motions_dir: Path, body_shape_dir: Path, ds
     ck = dst.parent / f".{dst.name}_checkpoints"
     curve_eval, t0, res = [], time.perf_counter(), None
     for s in list(range(eval_every, cfg.steps, eval_every)) + [cfg.steps]:
-        res = train_retargeter(pairs, body, betas, cfg.model_copy(update={"steps": s}), ck, resume_extra={"ship": 1})
+        res = train_retargeter(
+            pairs, body, betas, cfg.model_copy(update={"steps": s}), ck, resume_extra={"ship": 1}
+        )
         errs = []
         for clip, (joints, _, pos, quat) in plays:
             j = coarse_retarget(res.model, body, betas, offset, pos, quat, clip.fps).joints.numpy()
-            errs.append(float(np.linalg.norm((j - j[:, :1]) - (joints - joints[:, :1]), axis=-1).mean() * 100))
-        curve_eval.append({"step": s, "heldout_mpjpe_cm": float(np.mean(errs)) if errs else None, "wall_s": time.perf_counter() - t0})
+            errs.append(
+                float(np.linalg.norm((j - j[:, :1]) - (joints - joints[:, :1]), axis=-1).mean() * 100)
+            )
+        curve_eval.append(
+            {
+                "step": s,
+                "heldout_mpjpe_cm": float(np.mean(errs)) if errs else None,
+                "wall_s": time.perf_counter() - t0,
+            }
+        )
         progress(curve_eval[-1])
     tmp = dst.parent / f".{dst.name}_model.pt"
     save_model(res.model, tmp, betas, offset)
-    extra = {"training_data": {"train_clips": [r.name for r in train], "held_out": [r.name for r in held], "augmented_clips": len(pairs),
-                               "train_frames": pairs.frames},
-             "heldout_mpjpe_cm": curve_eval[-1]["heldout_mpjpe_cm"], "heldout_curve": curve_eval,
-             "train_wall_s": curve_eval[-1]["wall_s"], "command": command}
-    man = write_shipped(tmp, res.loss_curve, dst, cfg, data_fingerprint(train, root_config.body), betas, extra)
+    extra = {
+        "training_data": {
+            "train_clips": [r.name for r in train],
+            "held_out": [r.name for r in held],
+            "augmented_clips": len(pairs),
+            "train_frames": pairs.frames,
+        },
+        "heldout_mpjpe_cm": curve_eval[-1]["heldout_mpjpe_cm"],
+        "heldout_curve": curve_eval,
+        "train_wall_s": curve_eval[-1]["wall_s"],
+        "command": command,
+    }
+    man = write_shipped(
+        tmp, res.loss_curve, dst, cfg, data_fingerprint(train, root_config.body), betas, extra
+    )
     tmp.unlink()
     return man

@@ -72,7 +72,9 @@ def holdout_split(records: list[Any], holdout: tuple[str, ...]) -> tuple[list[An
     (only when at least two exist, so training never starves)."""
     usable = [r for r in records if r.skeleton == "smpl22" and r.has_rotations]
     if not usable:
-        raise ValueError("motions artifact holds no smpl22 record with rotations; the retargeter has nothing to train on")
+        raise ValueError(
+            "motions artifact holds no smpl22 record with rotations; the retargeter has nothing to train on"
+        )
     if holdout:
         held = [r for r in usable if any(r.name == h or r.name.startswith(h) for h in holdout)]
     else:
@@ -83,11 +85,16 @@ def holdout_split(records: list[Any], holdout: tuple[str, ...]) -> tuple[list[An
 
 def run_retargeter(ctx: StageContext) -> dict[str, Any]:
     from padhoi.motion.record import read_records
-    from padhoi.retarget.modeling_retarget import default_checkpoint_root, load_model, save_model, train_retargeter
-    from padhoi.retarget.shipped import config_hash, data_fingerprint, match_shipped
-    from padhoi.retarget.paired import augment, build_pairs, clip_from_record, humanoid_playback
     from padhoi.retarget.apply import coarse_retarget
+    from padhoi.retarget.modeling_retarget import (
+        default_checkpoint_root,
+        load_model,
+        save_model,
+        train_retargeter,
+    )
+    from padhoi.retarget.paired import augment, build_pairs, clip_from_record, humanoid_playback
     from padhoi.retarget.shape import load_shape
+    from padhoi.retarget.shipped import config_hash, data_fingerprint, match_shipped
 
     cfg = ctx.config
     torch.set_num_threads(cfg.num_threads)
@@ -106,8 +113,22 @@ def run_retargeter(ctx: StageContext) -> dict[str, Any]:
         steps, resumed, seconds = int(manifest["steps"]), int(manifest["steps"]), 0.0
     else:
         ck_root = Path(cfg.checkpoint_dir) if cfg.checkpoint_dir else default_checkpoint_root()
-        result = train_retargeter(pairs, body, betas, cfg, ck_root, resume_extra=dict(sorted(ctx.upstream_keys.items())), progress=ctx.progress)
-        model, curve, steps, resumed, seconds = result.model, result.loss_curve, result.steps_done, result.resumed_from, result.seconds
+        result = train_retargeter(
+            pairs,
+            body,
+            betas,
+            cfg,
+            ck_root,
+            resume_extra=dict(sorted(ctx.upstream_keys.items())),
+            progress=ctx.progress,
+        )
+        model, curve, steps, resumed, seconds = (
+            result.model,
+            result.loss_curve,
+            result.steps_done,
+            result.resumed_from,
+            result.seconds,
+        )
     save_model(model, ctx.out_dir / "model.pt", betas, offset)
     (ctx.out_dir / "loss_curve.json").write_text(json.dumps(curve))
     held_err = []
@@ -115,28 +136,42 @@ def run_retargeter(ctx: StageContext) -> dict[str, Any]:
         clip = clip_from_record(r)
         joints, _, pos, quat = humanoid_playback(clip, body, betas)
         pose = coarse_retarget(model, body, betas, offset, pos, quat, clip.fps)
-        held_err.append(float(np.linalg.norm((pose.joints.numpy() - pose.joints.numpy()[:, :1]) - (joints - joints[:, :1]), axis=-1).mean() * 100))
-    (ctx.out_dir / "holdout.json").write_text(json.dumps({"train": [r.name for r in train], "held_out": [r.name for r in held]}))
+        held_err.append(
+            float(
+                np.linalg.norm(
+                    (pose.joints.numpy() - pose.joints.numpy()[:, :1]) - (joints - joints[:, :1]), axis=-1
+                ).mean()
+                * 100
+            )
+        )
+    (ctx.out_dir / "holdout.json").write_text(
+        json.dumps({"train": [r.name for r in train], "held_out": [r.name for r in held]})
+    )
     return {
-        "train_clips": len(train), "augmented_clips": len(pairs), "train_frames": pairs.frames,
-        "steps": steps, "resumed_from_step": resumed, "train_seconds": seconds,
+        "train_clips": len(train),
+        "augmented_clips": len(pairs),
+        "train_frames": pairs.frames,
+        "steps": steps,
+        "resumed_from_step": resumed,
+        "train_seconds": seconds,
         "final_loss": curve[-1]["loss"] if curve else None,
-        "source": "shipped" if shipped is not None else "train", "shipped_reason": why,
-        "config_hash": config_hash(cfg), "data_fingerprint": fingerprint,
+        "source": "shipped" if shipped is not None else "train",
+        "shipped_reason": why,
+        "config_hash": config_hash(cfg),
+        "data_fingerprint": fingerprint,
         "heldout_mpjpe_cm": float(np.mean(held_err)) if held_err else None,
     }
 
 
 # --------------------------------------------------------------------------- retarget (apply)
 def _contact_figures(body, records, episodes, library, poses_key: str = "") -> dict[str, float]:
-    from padhoi.metrics import average_contact_scores, sequence_contact_scores
+    from padhoi.metrics import average_contact_scores, hand_penetration, sequence_contact_scores
     from padhoi.retarget.apply import record_pose
     from padhoi.retarget.evaluate import _hand_vertices
     from padhoi.retarget.ik import PoseSolution
-    from padhoi.metrics import hand_penetration
 
     scores, pens = [], []
-    for rec, ep in zip(records, episodes):
+    for rec, ep in zip(records, episodes, strict=False):
         if rec.obj_id is None or rec.obj_trans is None:
             continue
         sdf = library[rec.obj_id].sdf
@@ -144,7 +179,9 @@ def _contact_figures(body, records, episodes, library, poses_key: str = "") -> d
         scores.append(sequence_contact_scores(rec.joints, rec.obj_trans, rot, sdf, gt_contact=ep.contacts))
         pelvis, root, local = record_pose(rec)
         pose = PoseSolution(pelvis, root, local, torch.as_tensor(rec.joints))
-        pens.append(hand_penetration(_hand_vertices(body, pose, torch.as_tensor(rec.betas)), rec.obj_trans, rot, sdf))
+        pens.append(
+            hand_penetration(_hand_vertices(body, pose, torch.as_tensor(rec.betas)), rec.obj_trans, rot, sdf)
+        )
     if not scores:
         return {}
     return {**average_contact_scores(scores), "P_hand_cm": float(np.mean(pens))}
@@ -167,16 +204,32 @@ def run_retarget(ctx: StageContext) -> dict[str, Any]:
     records, t0, frames = [], time.perf_counter(), 0
     for i, ep in enumerate(episodes):
         pose = coarse_retarget(model, body, betas, offset, ep.body_pos, ep.body_quat, ep.fps, cfg.batch_size)
-        records.append(pose_to_record(
-            pose, f"{i:05d}_{ep.task}_{ep.object_id}", ep.fps, betas, ep.object_id, ep.obj_pos, ep.obj_quat, ep.contacts,
-            text=ep.text, task=ep.task, source="sim", meta={"episode_index": i, "seed": ep.seed, "success": ep.success},
-        ))
+        records.append(
+            pose_to_record(
+                pose,
+                f"{i:05d}_{ep.task}_{ep.object_id}",
+                ep.fps,
+                betas,
+                ep.object_id,
+                ep.obj_pos,
+                ep.obj_quat,
+                ep.contacts,
+                text=ep.text,
+                task=ep.task,
+                source="sim",
+                meta={"episode_index": i, "seed": ep.seed, "success": ep.success},
+            )
+        )
         frames += ep.num_frames
         ctx.progress((i + 1) / max(len(episodes), 1), f"retargeted {i + 1}/{len(episodes)}")
     seconds = time.perf_counter() - t0
     write_records(ctx.out_dir / "records", records)
-    figures = {"episodes": len(records), "frames": frames, "frames_per_second": frames / max(seconds, 1e-9),
-               **_contact_figures(body, records, episodes, library)}
+    figures = {
+        "episodes": len(records),
+        "frames": frames,
+        "frames_per_second": frames / max(seconds, 1e-9),
+        **_contact_figures(body, records, episodes, library),
+    }
     (ctx.out_dir / "figures.json").write_text(json.dumps(figures, indent=2))
     return figures
 
@@ -203,22 +256,44 @@ def run_refine(ctx: StageContext) -> dict[str, Any]:
             continue
         pelvis, root, local = record_pose(rec)
         rr = refine_motion(
-            body, pelvis, root, local, torch.as_tensor(rec.betas), torch.as_tensor(rec.obj_trans),
-            torch.as_tensor(_obj_pose(rec.obj_rot), dtype=torch.float32), library[rec.obj_id].sdf, ep.contacts, cfg,
+            body,
+            pelvis,
+            root,
+            local,
+            torch.as_tensor(rec.betas),
+            torch.as_tensor(rec.obj_trans),
+            torch.as_tensor(_obj_pose(rec.obj_rot), dtype=torch.float32),
+            library[rec.obj_id].sdf,
+            ep.contacts,
+            cfg,
         )
         per_episode.append(rr.figures)
-        out.append(rec.replace(
-            local_rot=matrix_to_quat(rr.local_rot.numpy().astype(np.float64)).astype(np.float32),
-            joints=rr.joints.numpy().astype(np.float32), meta={**rec.meta, "refine": rr.figures},
-        ))
+        out.append(
+            rec.replace(
+                local_rot=matrix_to_quat(rr.local_rot.numpy().astype(np.float64)).astype(np.float32),
+                joints=rr.joints.numpy().astype(np.float32),
+                meta={**rec.meta, "refine": rr.figures},
+            )
+        )
         ctx.progress((i + 1) / max(len(records), 1), f"refined {i + 1}/{len(records)}")
     write_records(ctx.out_dir / "records", out)
-    figures = {"episodes": len(out), **_contact_figures(body, out, [episodes[int(r.meta.get("episode_index", i))] for i, r in enumerate(out)], library)}
+    figures = {
+        "episodes": len(out),
+        **_contact_figures(
+            body, out, [episodes[int(r.meta.get("episode_index", i))] for i, r in enumerate(out)], library
+        ),
+    }
     if per_episode:
         figures["seconds_per_episode"] = float(np.mean([f["seconds"] for f in per_episode]))
-        figures["hand_pen_depth_mean_m_before"] = float(np.mean([f["hand_pen_depth_mean_m_before"] for f in per_episode]))
-        figures["hand_pen_depth_mean_m_after"] = float(np.mean([f["hand_pen_depth_mean_m_after"] for f in per_episode]))
-    (ctx.out_dir / "figures.json").write_text(json.dumps({"summary": figures, "episodes": per_episode}, indent=2))
+        figures["hand_pen_depth_mean_m_before"] = float(
+            np.mean([f["hand_pen_depth_mean_m_before"] for f in per_episode])
+        )
+        figures["hand_pen_depth_mean_m_after"] = float(
+            np.mean([f["hand_pen_depth_mean_m_after"] for f in per_episode])
+        )
+    (ctx.out_dir / "figures.json").write_text(
+        json.dumps({"summary": figures, "episodes": per_episode}, indent=2)
+    )
     return figures
 
 
@@ -234,8 +309,19 @@ def heldout_eval_episodes(records: list[Any], body, betas: np.ndarray, library) 
             continue
         clip = clip_from_record(r)
         joints, _, pos, quat = humanoid_playback(clip, body, betas)
-        out.append(EvalEpisode(r.name, clip.fps, pos, quat, r.obj_trans.astype(np.float64), _obj_pose(r.obj_rot),
-                               library[r.obj_id].sdf, contacts=None, gt_joints=joints))
+        out.append(
+            EvalEpisode(
+                r.name,
+                clip.fps,
+                pos,
+                quat,
+                r.obj_trans.astype(np.float64),
+                _obj_pose(r.obj_rot),
+                library[r.obj_id].sdf,
+                contacts=None,
+                gt_joints=joints,
+            )
+        )
     return out
 
 
@@ -251,24 +337,61 @@ def run_retarget_eval(ctx: StageContext) -> dict[str, Any]:
     model, betas, offset = load_model(ctx.inputs["retargeter"])
     held_names = json.loads((ctx.inputs["retargeter"] / "holdout.json").read_text())["held_out"]
     records = read_records(_records_dir(ctx.inputs["motions"]), names=held_names)
-    episodes = heldout_eval_episodes(records, body, betas, _library(ctx.inputs["objects"]))[: cfg.max_episodes]
+    episodes = heldout_eval_episodes(records, body, betas, _library(ctx.inputs["objects"]))[
+        : cfg.max_episodes
+    ]
     refine_cfg = ctx.shared.get("refine") or RefineConfig()
-    table, poses = evaluate_variants(episodes, body, betas, offset, model, cfg.ik, refine_cfg, cfg, ctx.progress)
-    write_table(table, ctx.out_dir, {"episodes": [e.name for e in episodes], "reference": "held-out real motion (contacts by the 0.05 m rule on ground truth)"})
+    table, poses = evaluate_variants(
+        episodes, body, betas, offset, model, cfg.ik, refine_cfg, cfg, ctx.progress
+    )
+    write_table(
+        table,
+        ctx.out_dir,
+        {
+            "episodes": [e.name for e in episodes],
+            "reference": "held-out real motion (contacts by the 0.05 m rule on ground truth)",
+        },
+    )
     if cfg.video:
         library = _library(ctx.inputs["objects"])
         rec0 = next(r for r in records if r.name == episodes[0].name)
-        half = np.asarray(library[rec0.obj_id].extents, np.float64) / 2 if hasattr(library[rec0.obj_id], "extents") else None
-        write_side_by_side_video({k: v[0] for k, v in poses.items()}, episodes[0], ctx.out_dir / "variants.mp4", cfg.video_frames, half)
+        half = (
+            np.asarray(library[rec0.obj_id].extents, np.float64) / 2
+            if hasattr(library[rec0.obj_id], "extents")
+            else None
+        )
+        write_side_by_side_video(
+            {k: v[0] for k, v in poses.items()},
+            episodes[0],
+            ctx.out_dir / "variants.mp4",
+            cfg.video_frames,
+            half,
+        )
     return {f"{v}/{k}": val for v, row in table.items() for k, val in row.items() if val is not None}
 
 
 def _spec(name, section, upstream, run, shared, description) -> StageSpec:
-    return StageSpec(name=name, schema_version=1, config_section=section, upstream=upstream, run=run,
-                     description=description, shared_sections=shared)
+    return StageSpec(
+        name=name,
+        schema_version=1,
+        config_section=section,
+        upstream=upstream,
+        run=run,
+        description=description,
+        shared_sections=shared,
+    )
 
 
-BODY_SHAPE_STAGE = _spec("body_shape", "body_shape", (), run_body_shape, ("body",), "fit β to the physics humanoid's bones and pelvis height")
+BODY_SHAPE_STAGE = _spec(
+    "body_shape",
+    "body_shape",
+    (),
+    run_body_shape,
+    ("body",),
+    "fit β to the physics humanoid's bones and pelvis height",
+)
+
+
 def _shipped_retargeter_files(cfg):
     from padhoi.retarget.shipped import shipped_files
 
@@ -276,12 +399,38 @@ def _shipped_retargeter_files(cfg):
 
 
 RETARGETER_STAGE = dataclasses.replace(
-    _spec("retargeter", "retargeter", ("motions", "body_shape"), run_retargeter, ("body",),
-          "train the coarse retargeter on paired real motion (or reuse the shipped model when recipe and data match)"),
+    _spec(
+        "retargeter",
+        "retargeter",
+        ("motions", "body_shape"),
+        run_retargeter,
+        ("body",),
+        "train the coarse retargeter on paired real motion (or reuse the shipped model when recipe and data match)",
+    ),
     external_inputs=_shipped_retargeter_files,
 )
-RETARGET_STAGE = _spec("retarget", "retarget", ("rollouts", "retargeter", "body_shape", "objects"), run_retarget, ("body",), "coarse-retarget rollouts to SMPL-22")
-REFINE_STAGE = _spec("refine", "refine", ("retarget", "objects", "rollouts"), run_refine, ("body",), "contact-aware arm refinement")
-RETARGET_EVAL_STAGE = _spec("retarget_eval", "retarget_eval", ("motions", "retargeter", "body_shape", "objects"), run_retarget_eval,
-                            ("body", "refine"), "retargeting quality table on held-out real motion")
+RETARGET_STAGE = _spec(
+    "retarget",
+    "retarget",
+    ("rollouts", "retargeter", "body_shape", "objects"),
+    run_retarget,
+    ("body",),
+    "coarse-retarget rollouts to SMPL-22",
+)
+REFINE_STAGE = _spec(
+    "refine",
+    "refine",
+    ("retarget", "objects", "rollouts"),
+    run_refine,
+    ("body",),
+    "contact-aware arm refinement",
+)
+RETARGET_EVAL_STAGE = _spec(
+    "retarget_eval",
+    "retarget_eval",
+    ("motions", "retargeter", "body_shape", "objects"),
+    run_retarget_eval,
+    ("body", "refine"),
+    "retargeting quality table on held-out real motion",
+)
 STAGES = (BODY_SHAPE_STAGE, RETARGETER_STAGE, RETARGET_STAGE, REFINE_STAGE, RETARGET_EVAL_STAGE)

@@ -35,8 +35,12 @@ import torch.nn.functional as F
 from stable_baselines3.common.callbacks import BaseCallback
 from torch import nn
 
-AMP_INFO_KEY = "amp_obs"  # infos[i][AMP_INFO_KEY] = (F,) AMP features of the frame after the step (or a (2F,) pair)
-TERMINAL_AMP_KEY = "terminal_amp_obs"  # at episode end: the terminal frame's features (amp_obs may be the reset frame)
+AMP_INFO_KEY = (
+    "amp_obs"  # infos[i][AMP_INFO_KEY] = (F,) AMP features of the frame after the step (or a (2F,) pair)
+)
+TERMINAL_AMP_KEY = (
+    "terminal_amp_obs"  # at episode end: the terminal frame's features (amp_obs may be the reset frame)
+)
 LAST_AMP_ATTR = "last_amp_obs"  # VecEnv attribute (N, F): features of the current (post-reset) frames
 TASK_REWARD_KEY = "task_reward"
 POWER_KEY = "power"
@@ -73,15 +77,15 @@ class TransitionReplay:
     def add(self, x: np.ndarray) -> None:
         x = np.asarray(x, np.float32).reshape(-1, self.data.shape[1])
         if len(x) >= self.capacity:
-            self.data[:] = x[-self.capacity:]
+            self.data[:] = x[-self.capacity :]
             self.size, self.pos = self.capacity, 0
             return
         end = self.pos + len(x)
         if end <= self.capacity:
-            self.data[self.pos:end] = x
+            self.data[self.pos : end] = x
         else:
             cut = self.capacity - self.pos
-            self.data[self.pos:] = x[:cut]
+            self.data[self.pos :] = x[:cut]
             self.data[: end - self.capacity] = x[cut:]
         self.pos = end % self.capacity
         self.size = min(self.capacity, self.size + len(x))
@@ -140,11 +144,18 @@ def style_reward_from_logits(logits: torch.Tensor, objective: str, clip: float) 
     raise ValueError(f"objective must be 'bce' or 'lsgan', got {objective!r}")
 
 
-def combined_reward(task_reward: np.ndarray, style_reward: np.ndarray, power: np.ndarray,
-                    w_goal: float, w_style: float, power_coef: float) -> np.ndarray:
+def combined_reward(
+    task_reward: np.ndarray,
+    style_reward: np.ndarray,
+    power: np.ndarray,
+    w_goal: float,
+    w_style: float,
+    power_coef: float,
+) -> np.ndarray:
     """r = w_G r_G + w_S r_S − c·power (all arrays broadcast, e.g. ``(n_steps, n_envs)``)."""
-    return (w_goal * np.asarray(task_reward) + w_style * np.asarray(style_reward)
-            - power_coef * np.asarray(power)).astype(np.float32)
+    return (
+        w_goal * np.asarray(task_reward) + w_style * np.asarray(style_reward) - power_coef * np.asarray(power)
+    ).astype(np.float32)
 
 
 @dataclass
@@ -159,16 +170,32 @@ class DiscriminatorStats:
 class AMPTrainer:
     """Owns D, its optimiser, the reference set and the policy replay; scores and updates."""
 
-    def __init__(self, reference: np.ndarray, hidden: Sequence[int] = (256, 128), objective: str = "bce",
-                 lr: float = 1e-4, grad_penalty: float = 5.0, logit_reg: float = 0.01, reward_clip: float = 5.0,
-                 replay_size: int = 200_000, batch: int = 512, device: str = "cpu", seed: int = 0) -> None:
+    def __init__(
+        self,
+        reference: np.ndarray,
+        hidden: Sequence[int] = (256, 128),
+        objective: str = "bce",
+        lr: float = 1e-4,
+        grad_penalty: float = 5.0,
+        logit_reg: float = 0.01,
+        reward_clip: float = 5.0,
+        replay_size: int = 200_000,
+        batch: int = 512,
+        device: str = "cpu",
+        seed: int = 0,
+    ) -> None:
         reference = np.asarray(reference, np.float32)
         if reference.ndim != 2 or len(reference) < 2:
             raise ValueError(f"AMP reference transitions must be (M >= 2, 2F), got {reference.shape}")
         if objective not in ("bce", "lsgan"):
             raise ValueError(f"objective must be 'bce' or 'lsgan', got {objective!r}")
         self.device = torch.device(device)
-        self.objective, self.grad_penalty, self.logit_reg, self.reward_clip = objective, grad_penalty, logit_reg, reward_clip
+        self.objective, self.grad_penalty, self.logit_reg, self.reward_clip = (
+            objective,
+            grad_penalty,
+            logit_reg,
+            reward_clip,
+        )
         self.batch = int(batch)
         self.reference = torch.as_tensor(reference, device=self.device)
         self.disc = AMPDiscriminator(reference.shape[1], hidden).to(self.device)
@@ -199,18 +226,24 @@ class AMPTrainer:
         ref = ref.clone().requires_grad_(True)
         l_ref, l_pol = self.disc(ref), self.disc(pol)
         if self.objective == "bce":
-            loss = F.binary_cross_entropy_with_logits(l_ref, torch.ones_like(l_ref)) + \
-                F.binary_cross_entropy_with_logits(l_pol, torch.zeros_like(l_pol))
+            loss = F.binary_cross_entropy_with_logits(
+                l_ref, torch.ones_like(l_ref)
+            ) + F.binary_cross_entropy_with_logits(l_pol, torch.zeros_like(l_pol))
             thresh = 0.0
         else:
             loss = 0.5 * (((l_ref - 1) ** 2).mean() + ((l_pol + 1) ** 2).mean())
             thresh = 0.0
         (grad,) = torch.autograd.grad(l_ref.sum(), ref, create_graph=True)
-        gp = (grad ** 2).sum(-1).mean()
-        total = loss + 0.5 * self.grad_penalty * gp + self.logit_reg * (self.disc.head.weight ** 2).sum()
+        gp = (grad**2).sum(-1).mean()
+        total = loss + 0.5 * self.grad_penalty * gp + self.logit_reg * (self.disc.head.weight**2).sum()
         acc = 0.5 * ((l_ref > thresh).float().mean() + (l_pol < thresh).float().mean())
-        return total, DiscriminatorStats(float(loss.detach()), float(gp.detach()), float(l_ref.detach().mean()),
-                                        float(l_pol.detach().mean()), float(acc))
+        return total, DiscriminatorStats(
+            float(loss.detach()),
+            float(gp.detach()),
+            float(l_ref.detach().mean()),
+            float(l_pol.detach().mean()),
+            float(acc),
+        )
 
     def update(self, steps: int) -> DiscriminatorStats:
         """``steps`` Adam steps on minibatches of ``batch/2`` reference + ``batch/2`` replayed policy transitions."""
@@ -229,8 +262,12 @@ class AMPTrainer:
             self.optimizer.step()
             acc.append(s)
             self.updates += 1
-        return DiscriminatorStats(*(float(np.mean([getattr(s, f) for s in acc])) for f in
-                                    ("loss", "grad_penalty", "ref_logit", "policy_logit", "accuracy")))
+        return DiscriminatorStats(
+            *(
+                float(np.mean([getattr(s, f) for s in acc]))
+                for f in ("loss", "grad_penalty", "ref_logit", "policy_logit", "accuracy")
+            )
+        )
 
     @torch.no_grad()
     def accuracy(self, policy: np.ndarray, n_ref: int | None = None) -> float:
@@ -243,23 +280,36 @@ class AMPTrainer:
 
     def save_scorer(self, path: Any) -> None:
         """Write ``disc.pt`` (weights + normaliser + objective) for :func:`load_discriminator`."""
-        torch.save({"disc": {k: v.detach().cpu() for k, v in self.disc.state_dict().items()},
-                    "hidden": list(self.disc.hidden), "objective": self.objective, "dim": self.dim,
-                    "reward_clip": self.reward_clip}, path)
+        torch.save(
+            {
+                "disc": {k: v.detach().cpu() for k, v in self.disc.state_dict().items()},
+                "hidden": list(self.disc.hidden),
+                "objective": self.objective,
+                "dim": self.dim,
+                "reward_clip": self.reward_clip,
+            },
+            path,
+        )
 
     def state_dict(self) -> dict[str, Any]:
         keep = min(self.replay.size, 50_000)  # a recent slice keeps checkpoints small
         order = (np.arange(self.replay.pos - keep, self.replay.pos)) % self.replay.capacity
         return {
-            "disc": self.disc.state_dict(), "optimizer": self.optimizer.state_dict(), "updates": self.updates,
-            "hidden": list(self.disc.hidden), "objective": self.objective, "dim": self.dim,
+            "disc": self.disc.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "updates": self.updates,
+            "hidden": list(self.disc.hidden),
+            "objective": self.objective,
+            "dim": self.dim,
             "replay": self.replay.data[order].copy() if keep else np.zeros((0, self.dim), np.float32),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         if int(state["dim"]) != self.dim:
-            raise ValueError(f"AMP checkpoint has transition dim {state['dim']}, reference has {self.dim}; "
-                             "the simulator's AMP features changed — retrain instead of resuming")
+            raise ValueError(
+                f"AMP checkpoint has transition dim {state['dim']}, reference has {self.dim}; "
+                "the simulator's AMP features changed — retrain instead of resuming"
+            )
         self.disc.load_state_dict(state["disc"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.updates = int(state.get("updates", 0))
@@ -283,7 +333,9 @@ class DiscriminatorScorer:
         x = np.asarray(transitions, np.float32)
         if x.shape[-1] != self.dim:
             raise ValueError(f"discriminator expects transitions of {self.dim} floats, got {x.shape[-1]}")
-        r = style_reward_from_logits(self.disc(torch.as_tensor(x.reshape(-1, self.dim))), self.objective, self.reward_clip)
+        r = style_reward_from_logits(
+            self.disc(torch.as_tensor(x.reshape(-1, self.dim))), self.objective, self.reward_clip
+        )
         return r.numpy().reshape(x.shape[:-1])
 
 
@@ -291,7 +343,9 @@ def load_discriminator(path: str | Any) -> DiscriminatorScorer:
     """Load ``disc.pt`` written by the trainer (``{"disc", "hidden", "objective", "dim", "reward_clip"}``)."""
     d = torch.load(path, map_location="cpu", weights_only=False)
     if not isinstance(d, dict) or "disc" not in d:
-        raise ValueError(f"{path} is not a padhoi discriminator file (expected keys disc, hidden, objective, dim)")
+        raise ValueError(
+            f"{path} is not a padhoi discriminator file (expected keys disc, hidden, objective, dim)"
+        )
     disc = AMPDiscriminator(int(d["dim"]), d["hidden"])
     disc.load_state_dict(d["disc"])
     return DiscriminatorScorer(disc, d["objective"], float(d.get("reward_clip", 5.0)))
@@ -318,8 +372,10 @@ def _info_array(infos: Sequence[dict], key: str, dim: int | None, fallback: np.n
         return np.stack([np.asarray(inf[key], np.float32) for inf in infos])
     if fallback is not None:
         return fallback
-    raise KeyError(f"env infos lack {key!r}: the VecEnv must report AMP transitions per step "
-                   f"(infos[i][{key!r}] = concat(amp(s_t), amp(s_t+1)), {dim} floats)")
+    raise KeyError(
+        f"env infos lack {key!r}: the VecEnv must report AMP transitions per step "
+        f"(infos[i][{key!r}] = concat(amp(s_t), amp(s_t+1)), {dim} floats)"
+    )
 
 
 class AMPRewardCallback(BaseCallback):
@@ -331,7 +387,9 @@ class AMPRewardCallback(BaseCallback):
     (curriculum).
     """
 
-    def __init__(self, amp: AMPTrainer, weights: RewardWeights, disc_updates: int = 8, verbose: int = 0) -> None:
+    def __init__(
+        self, amp: AMPTrainer, weights: RewardWeights, disc_updates: int = 8, verbose: int = 0
+    ) -> None:
         super().__init__(verbose)
         self.amp, self.weights, self.disc_updates = amp, weights, disc_updates
         self.last = RolloutAMPStats()
@@ -354,16 +412,26 @@ class AMPRewardCallback(BaseCallback):
 
     def _transitions(self, infos: Sequence[dict], dones: np.ndarray) -> np.ndarray:
         """(N, 2F) pairs (s_t, s_{t+1}); s_{t+1} is the terminal frame for envs that just ended."""
-        nxt = np.stack([np.asarray(inf[TERMINAL_AMP_KEY] if d and TERMINAL_AMP_KEY in inf else inf[AMP_INFO_KEY], np.float32)
-                        for inf, d in zip(infos, dones)])
+        nxt = np.stack(
+            [
+                np.asarray(
+                    inf[TERMINAL_AMP_KEY] if d and TERMINAL_AMP_KEY in inf else inf[AMP_INFO_KEY], np.float32
+                )
+                for inf, d in zip(infos, dones, strict=False)
+            ]
+        )
         if nxt.shape[1] == self.amp.dim:  # the env already reports pairs
             return nxt
         if 2 * nxt.shape[1] != self.amp.dim:
-            raise ValueError(f"env AMP features have {nxt.shape[1]} floats per frame but the discriminator expects "
-                             f"transitions of {self.amp.dim} = 2F; reference and simulator features disagree")
+            raise ValueError(
+                f"env AMP features have {nxt.shape[1]} floats per frame but the discriminator expects "
+                f"transitions of {self.amp.dim} = 2F; reference and simulator features disagree"
+            )
         if self._prev is None:
-            raise AttributeError(f"pairing per-frame AMP features needs the VecEnv attribute {LAST_AMP_ATTR!r} "
-                                 "(features of the current, post-reset frames)")
+            raise AttributeError(
+                f"pairing per-frame AMP features needs the VecEnv attribute {LAST_AMP_ATTR!r} "
+                "(features of the current, post-reset frames)"
+            )
         pairs = np.concatenate([self._prev, nxt], 1)
         self._prev = self._current_amp()
         return pairs
@@ -380,33 +448,61 @@ class AMPRewardCallback(BaseCallback):
         self._env_rewards.append(env_rew)
         return True
 
-    def relabel(self, buffer: Any, env_rewards: np.ndarray, amp_obs: np.ndarray, task: np.ndarray,
-                power: np.ndarray, last_values: torch.Tensor, dones: np.ndarray) -> RolloutAMPStats:
+    def relabel(
+        self,
+        buffer: Any,
+        env_rewards: np.ndarray,
+        amp_obs: np.ndarray,
+        task: np.ndarray,
+        power: np.ndarray,
+        last_values: torch.Tensor,
+        dones: np.ndarray,
+    ) -> RolloutAMPStats:
         """Write combined rewards into ``buffer.rewards`` (n_steps, n_envs) and recompute GAE."""
         n = buffer.rewards.shape[0]
         if amp_obs.shape[0] != n:
-            raise RuntimeError(f"AMP callback recorded {amp_obs.shape[0]} steps but the rollout buffer holds {n}")
+            raise RuntimeError(
+                f"AMP callback recorded {amp_obs.shape[0]} steps but the rollout buffer holds {n}"
+            )
         bootstrap = buffer.rewards - env_rewards  # SB3's γ·V(terminal) on time-limit truncations
         r_s = self.amp.style_reward(amp_obs)
-        r = combined_reward(task, r_s, power, self.weights.w_goal, self.weights.w_style, self.weights.power_coef)
+        r = combined_reward(
+            task, r_s, power, self.weights.w_goal, self.weights.w_style, self.weights.power_coef
+        )
         buffer.rewards[:] = r + bootstrap
         buffer.compute_returns_and_advantage(last_values=last_values, dones=dones)
-        return RolloutAMPStats(style_reward=float(r_s.mean()), task_reward=float(task.mean()), combined_reward=float(r.mean()))
+        return RolloutAMPStats(
+            style_reward=float(r_s.mean()), task_reward=float(task.mean()), combined_reward=float(r.mean())
+        )
 
     def _on_rollout_end(self) -> None:
         buffer = self.model.rollout_buffer
         amp_obs = np.stack(self._amp)
         env_rewards = np.stack(self._env_rewards)
-        stats = self.relabel(buffer, env_rewards, amp_obs, np.stack(self._task), np.stack(self._power),
-                             self.locals["values"], self.locals["dones"])
+        stats = self.relabel(
+            buffer,
+            env_rewards,
+            amp_obs,
+            np.stack(self._task),
+            np.stack(self._power),
+            self.locals["values"],
+            self.locals["dones"],
+        )
         self.amp.replay.add(amp_obs.reshape(-1, amp_obs.shape[-1]))
         stats.disc = self.amp.update(self.disc_updates)
         self.last = stats
-        for k, v in (("amp/style_reward", stats.style_reward), ("amp/task_reward", stats.task_reward),
-                     ("amp/combined_reward", stats.combined_reward), ("amp/disc_loss", stats.disc.loss),
-                     ("amp/disc_accuracy", stats.disc.accuracy), ("amp/grad_penalty", stats.disc.grad_penalty),
-                     ("amp/ref_logit", stats.disc.ref_logit), ("amp/policy_logit", stats.disc.policy_logit),
-                     ("amp/w_goal", self.weights.w_goal), ("amp/w_style", self.weights.w_style)):
+        for k, v in (
+            ("amp/style_reward", stats.style_reward),
+            ("amp/task_reward", stats.task_reward),
+            ("amp/combined_reward", stats.combined_reward),
+            ("amp/disc_loss", stats.disc.loss),
+            ("amp/disc_accuracy", stats.disc.accuracy),
+            ("amp/grad_penalty", stats.disc.grad_penalty),
+            ("amp/ref_logit", stats.disc.ref_logit),
+            ("amp/policy_logit", stats.disc.policy_logit),
+            ("amp/w_goal", self.weights.w_goal),
+            ("amp/w_style", self.weights.w_style),
+        ):
             self.logger.record(k, v)
 
 

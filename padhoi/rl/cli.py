@@ -9,32 +9,65 @@ from typing import Annotated
 
 import typer
 
-app = typer.Typer(help="RL experts: PPO + adversarial motion prior (train / evaluate / ship).", no_args_is_help=True)
+app = typer.Typer(
+    help="RL experts: PPO + adversarial motion prior (train / evaluate / ship).", no_args_is_help=True
+)
 
 
 @app.command()
 def train(
-    task: Annotated[list[str], typer.Option("--task", help="carry | sit | climb (repeatable; rotated in chunks)")],
+    task: Annotated[
+        list[str], typer.Option("--task", help="carry | sit | climb (repeatable; rotated in chunks)")
+    ],
     samples: int = typer.Option(2_000_000, help="train each task until this many samples in total"),
-    chunk_samples: int = typer.Option(0, help="rotate tasks every this many samples (0 = one task at a time)"),
-    checkpoint_dir: str = typer.Option(".padhoi/training", help="checkpoint root (resumes from <dir>/<task>/latest)"),
+    chunk_samples: int = typer.Option(
+        0, help="rotate tasks every this many samples (0 = one task at a time)"
+    ),
+    checkpoint_dir: str = typer.Option(
+        ".padhoi/training", help="checkpoint root (resumes from <dir>/<task>/latest)"
+    ),
     device: str = typer.Option("cpu", help="cpu | cuda | auto"),
     n_envs: int = typer.Option(0, help="parallel scenes (0 = config)"),
     seed: int = 0,
     threads: int = typer.Option(1, help="torch threads"),
     config_json: str = typer.Option("", help="TaskTrainConfig as JSON (default: the pydantic defaults)"),
     objects: str = typer.Option("", help="objects artifact folder (default: the built-in fallback objects)"),
-    init_from: str = typer.Option("", help="fresh runs only: start from this checkpoint folder of another task "
-                                  "with the same observation layout (e.g. .padhoi/training/sit/latest for climb)"),
+    init_from: str = typer.Option(
+        "",
+        help="fresh runs only: start from this checkpoint folder of another task "
+        "with the same observation layout (e.g. .padhoi/training/sit/latest for climb)",
+    ),
 ) -> None:
     """Train (resuming) each task's expert; GPU: ``--device cuda --n-envs 512``."""
     from padhoi.rl.train import main
 
-    main(task, samples, chunk_samples, checkpoint_dir, device, n_envs, seed, threads, config_json, objects, init_from)
+    main(
+        task,
+        samples,
+        chunk_samples,
+        checkpoint_dir,
+        device,
+        n_envs,
+        seed,
+        threads,
+        config_json,
+        objects,
+        init_from,
+    )
 
 
-def _evaluate_folder(folder: Path, task: str, episodes: int, seed: int, n_envs: int, objects: str = "",
-                     scene: str = "", held_starts: str = "", video: str = "", naturalness: bool = False) -> dict:
+def _evaluate_folder(
+    folder: Path,
+    task: str,
+    episodes: int,
+    seed: int,
+    n_envs: int,
+    objects: str = "",
+    scene: str = "",
+    held_starts: str = "",
+    video: str = "",
+    naturalness: bool = False,
+) -> dict:
     """Deterministic figures of the expert in ``folder``: paper ranges, or ``scene`` (TaskConfig overrides as JSON);
     ``objects`` = an objects artifact folder (default: the fallback set); ``held_starts`` = an ``omomo_demo:<clip>``
     whose held-and-lifted frames start every episode (carry), which then ends at a drop; ``video`` = an .mp4 path: the
@@ -55,7 +88,9 @@ def _evaluate_folder(folder: Path, task: str, episodes: int, seed: int, n_envs: 
     try:
         overrides = json.loads(scene) if scene else {}
     except json.JSONDecodeError as exc:
-        raise typer.BadParameter(f"--scene must be a JSON object of TaskConfig fields, e.g. '{{\"max_top_height\": 0.3}}' ({exc})")
+        raise typer.BadParameter(
+            f"--scene must be a JSON object of TaskConfig fields, e.g. '{{\"max_top_height\": 0.3}}' ({exc})"
+        ) from exc
     if not isinstance(overrides, dict):
         raise typer.BadParameter("--scene must be a JSON object of TaskConfig fields")
     reset_fn = None
@@ -71,50 +106,93 @@ def _evaluate_folder(folder: Path, task: str, episodes: int, seed: int, n_envs: 
         seen.append(np.asarray(x, np.float32))
         return style(x) if style is not None else np.full(len(x), np.nan)
 
-    res = run_expert(policy, task, episodes, n_envs=n_envs, task_config=tc, objects=objects or None, seed=seed,
-                     style_fn=style_and_keep, progress=True, reset_state_fn=reset_fn, record=True)
+    res = run_expert(
+        policy,
+        task,
+        episodes,
+        n_envs=n_envs,
+        task_config=tc,
+        objects=objects or None,
+        seed=seed,
+        style_fn=style_and_keep,
+        progress=True,
+        reset_state_fn=reset_fn,
+        record=True,
+    )
     fig = res.figures()
     fig["posture"] = posture_figures(task, res.records)
     if naturalness:
         from padhoi.rl.naturalness import judge_for
 
         judge, what = judge_for(task)
-        fig["naturalness"] = {"score": judge.score(np.concatenate(seen, 0)), "held_out_score": judge.score(judge.held_out_pairs),
-                              "held_out": what, "method": "padhoi.rl.naturalness (held-out clips vs their corruptions)"}
+        fig["naturalness"] = {
+            "score": judge.score(np.concatenate(seen, 0)),
+            "held_out_score": judge.score(judge.held_out_pairs),
+            "held_out": what,
+            "method": "padhoi.rl.naturalness (held-out clips vs their corruptions)",
+        }
     if video:
         from padhoi.viz.mujoco_render import render_episode, render_frame_strip
         from padhoi.viz.video import write_video
 
-        k = max(range(len(res.records)), key=lambda i: (res.episodes[i].strict_success, res.episodes[i].success,
-                                                        not res.episodes[i].fell, res.episodes[i].length))
+        k = max(
+            range(len(res.records)),
+            key=lambda i: (
+                res.episodes[i].strict_success,
+                res.episodes[i].success,
+                not res.episodes[i].fell,
+                res.episodes[i].length,
+            ),
+        )
         ep = res.records[k]
         frames, backend = render_episode(ep, width=480, height=360)
         out = write_video(frames, video, fps=ep.fps)
         strip, _ = render_frame_strip(ep, out.with_name(f"{out.stem}_strip.png"))
-        fig["video"] = {"file": str(out), "strip": str(strip), "episode": k, "renderer": backend,
-                        "strict_success": res.episodes[k].strict_success, "success": res.episodes[k].success,
-                        "fell": res.episodes[k].fell}
+        fig["video"] = {
+            "file": str(out),
+            "strip": str(strip),
+            "episode": k,
+            "renderer": backend,
+            "strict_success": res.episodes[k].strict_success,
+            "success": res.episodes[k].success,
+            "fell": res.episodes[k].fell,
+        }
     return fig
 
 
 @app.command()
 def evaluate(
     task: str = typer.Option(..., help="carry | sit | climb"),
-    folder: str = typer.Option("", help="folder with policy.pt (+ disc.pt), or a training checkpoint (ppo.zip: exported "
-                                       "into it first); default <checkpoint_dir>/<task>/best"),
+    folder: str = typer.Option(
+        "",
+        help="folder with policy.pt (+ disc.pt), or a training checkpoint (ppo.zip: exported "
+        "into it first); default <checkpoint_dir>/<task>/best",
+    ),
     checkpoint_dir: str = ".padhoi/training",
     episodes: int = 20,
     seed: int = 12345,
     n_envs: int = 10,
     objects: str = typer.Option("", help="objects artifact folder (default: the built-in fallback objects)"),
-    scene: str = typer.Option("", help="TaskConfig overrides as JSON, e.g. '{\"start_distance\": [0.3, 1.0], "
-                                       "\"max_top_height\": 0.26}' (default: the paper's ranges)"),
-    held_starts: str = typer.Option("", help="carry: start every episode from this clip's held-and-lifted frames "
-                                             "(omomo_demo:<clip>; the objects must hold its box); a drop ends it"),
-    video: str = typer.Option("", help="render the best episode (strict success first) to this .mp4, with an 8-frame "
-                                       "PNG strip <video>_strip.png beside it"),
-    naturalness: bool = typer.Option(False, help="add the naturalness score: a discriminator trained on the task's "
-                                                 "held-out reference clips (not the expert's own) scores the episodes"),
+    scene: str = typer.Option(
+        "",
+        help='TaskConfig overrides as JSON, e.g. \'{"start_distance": [0.3, 1.0], '
+        "\"max_top_height\": 0.26}' (default: the paper's ranges)",
+    ),
+    held_starts: str = typer.Option(
+        "",
+        help="carry: start every episode from this clip's held-and-lifted frames "
+        "(omomo_demo:<clip>; the objects must hold its box); a drop ends it",
+    ),
+    video: str = typer.Option(
+        "",
+        help="render the best episode (strict success first) to this .mp4, with an 8-frame "
+        "PNG strip <video>_strip.png beside it",
+    ),
+    naturalness: bool = typer.Option(
+        False,
+        help="add the naturalness score: a discriminator trained on the task's "
+        "held-out reference clips (not the expert's own) scores the episodes",
+    ),
 ) -> None:
     """Strict success, success, falls, return and style score of an expert (deterministic; paper ranges by default)."""
     import torch
@@ -124,17 +202,35 @@ def evaluate(
         raise typer.BadParameter(f"--video {video!r}: give a path ending in .mp4")
     f = Path(folder) if folder else Path(checkpoint_dir) / task / "best"
     fig = _evaluate_folder(f, task, episodes, seed, n_envs, objects, scene, held_starts, video, naturalness)
-    typer.echo(json.dumps({"task": task, "folder": str(f), "objects": objects or "fallback", "scene": scene or "paper ranges",
-                           "held_starts": held_starts or None, **fig}, indent=1))
+    typer.echo(
+        json.dumps(
+            {
+                "task": task,
+                "folder": str(f),
+                "objects": objects or "fallback",
+                "scene": scene or "paper ranges",
+                "held_starts": held_starts or None,
+                **fig,
+            },
+            indent=1,
+        )
+    )
 
 
 @app.command()
 def references(
     task: str = typer.Option(..., help="carry | sit | climb"),
-    config_json: str = typer.Option("", help="TaskTrainConfig JSON whose reference_clips / rsi_clips make the set "
-                                             "(e.g. \"$(cat configs/experts/sit_authored.json)\"); default: the defaults"),
-    folder: str = typer.Option("", help="or: an expert folder (manifest.json) or checkpoint (state.json) to read them from"),
-    objects: str = typer.Option("", help="objects artifact folder (authored clips and mocap objects come from it)"),
+    config_json: str = typer.Option(
+        "",
+        help="TaskTrainConfig JSON whose reference_clips / rsi_clips make the set "
+        '(e.g. "$(cat configs/experts/sit_authored.json)"); default: the defaults',
+    ),
+    folder: str = typer.Option(
+        "", help="or: an expert folder (manifest.json) or checkpoint (state.json) to read them from"
+    ),
+    objects: str = typer.Option(
+        "", help="objects artifact folder (authored clips and mocap objects come from it)"
+    ),
     out: str = typer.Option("reference_set.json", help="where to write the reference-set manifest (JSON)"),
 ) -> None:
     """Play back every clip of a task's reference set and write its playback checks (penetration, joint limits, foot
@@ -153,14 +249,28 @@ def references(
     man = reference_set_manifest(cfg.reference_clips, cfg.rsi_clips, objects or None, task)
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     Path(out).write_text(json.dumps(man, indent=1))
-    typer.echo(json.dumps({"out": out, "clips": len(man["clips"]), "passed": man["passed"], "failed": man["failed_clips"],
-                           "sources": man["sources"], "seated_reference": man["seated_reference"]}))
+    typer.echo(
+        json.dumps(
+            {
+                "out": out,
+                "clips": len(man["clips"]),
+                "passed": man["passed"],
+                "failed": man["failed_clips"],
+                "sources": man["sources"],
+                "seated_reference": man["seated_reference"],
+            }
+        )
+    )
 
 
 @app.command("save-checkpoint")
 def save_checkpoint(
-    src: str = typer.Option(..., "--from", help="training checkpoint folder, e.g. .padhoi/training_sit_authored/sit/latest"),
-    dst: str = typer.Option(..., "--to", help="where to write the compact copy, e.g. checkpoints/sit_authored/sit/latest"),
+    src: str = typer.Option(
+        ..., "--from", help="training checkpoint folder, e.g. .padhoi/training_sit_authored/sit/latest"
+    ),
+    dst: str = typer.Option(
+        ..., "--to", help="where to write the compact copy, e.g. checkpoints/sit_authored/sit/latest"
+    ),
 ) -> None:
     """Keep a resumable checkpoint in the repository: everything but the AMP replay slice (≈ 1.5 MB). Resume it with
     ``cp -r checkpoints/<run> .padhoi/training_<run>`` and ``padhoi experts train --checkpoint-dir .padhoi/training_<run>``."""
@@ -169,7 +279,11 @@ def save_checkpoint(
     out = compact_checkpoint(src, dst)
     size = sum(f.stat().st_size for f in out.iterdir())
     state = json.loads((out / "state.json").read_text())
-    typer.echo(json.dumps({"to": str(out), "bytes": size, "task": state.get("task"), "samples": state.get("samples")}))
+    typer.echo(
+        json.dumps(
+            {"to": str(out), "bytes": size, "task": state.get("task"), "samples": state.get("samples")}
+        )
+    )
 
 
 FIXED_EVAL_MIN_EPISODES = 50  # a ship decision is made on at least this many episodes
@@ -179,21 +293,38 @@ FIXED_EVAL_MIN_EPISODES = 50  # a ship decision is made on at least this many ep
 def ship(
     task: Annotated[list[str], typer.Option("--task", help="tasks to ship")],
     checkpoint_dir: str = ".padhoi/training",
-    which: str = typer.Option("best", help="checkpoint to ship: best | latest (or any <task>/<name> checkpoint copy; "
-                                           "policy.pt/disc.pt are exported into it when missing)"),
+    which: str = typer.Option(
+        "best",
+        help="checkpoint to ship: best | latest (or any <task>/<name> checkpoint copy; "
+        "policy.pt/disc.pt are exported into it when missing)",
+    ),
     dest: str = typer.Option("", help="destination root (default padhoi/assets/experts)"),
-    episodes: int = typer.Option(FIXED_EVAL_MIN_EPISODES, help="fixed-evaluation episodes (>= 50 unless --force)"),
+    episodes: int = typer.Option(
+        FIXED_EVAL_MIN_EPISODES, help="fixed-evaluation episodes (>= 50 unless --force)"
+    ),
     seed: int = typer.Option(12345, help="fixed-evaluation seed (use one the candidate was not selected on)"),
-    objects: str = typer.Option("", help="objects artifact folder: the fixed evaluation runs on its objects (the "
-                                         "default profile's, `padhoi stage objects -c default`) and the reference "
-                                         "clips' objects come from it; default: the built-in fallback objects"),
-    held_starts: str = typer.Option("", help="carry: also evaluate from this 'omomo_demo:<clip>''s held-and-lifted frames "
-                                             "with the clip's own put-down spot as the goal (the smoke rollouts' starts; "
-                                             "needs --objects) and record it in the manifest"),
-    force: bool = typer.Option(False, help="ship even when the candidate's strict success does not beat the shipped "
-                                           "expert's on the same evaluation (recorded in the manifest)"),
-    naturalness: bool = typer.Option(True, help="score both experts with the held-out-reference discriminator "
-                                                "(padhoi.rl.naturalness, ~30 s to fit once)"),
+    objects: str = typer.Option(
+        "",
+        help="objects artifact folder: the fixed evaluation runs on its objects (the "
+        "default profile's, `padhoi stage objects -c default`) and the reference "
+        "clips' objects come from it; default: the built-in fallback objects",
+    ),
+    held_starts: str = typer.Option(
+        "",
+        help="carry: also evaluate from this 'omomo_demo:<clip>''s held-and-lifted frames "
+        "with the clip's own put-down spot as the goal (the smoke rollouts' starts; "
+        "needs --objects) and record it in the manifest",
+    ),
+    force: bool = typer.Option(
+        False,
+        help="ship even when the candidate's strict success does not beat the shipped "
+        "expert's on the same evaluation (recorded in the manifest)",
+    ),
+    naturalness: bool = typer.Option(
+        True,
+        help="score both experts with the held-out-reference discriminator "
+        "(padhoi.rl.naturalness, ~30 s to fit once)",
+    ),
 ) -> None:
     """Measure the checkpoint and the shipped expert on the same fixed evaluation (paper ranges, ``--seed``,
     ``--episodes``, ``--objects``); ship (copy policy.pt/disc.pt + a manifest whose every figure this command wrote)
@@ -204,8 +335,10 @@ def ship(
 
     torch.set_num_threads(1)
     if episodes < FIXED_EVAL_MIN_EPISODES and not force:
-        raise typer.BadParameter(f"--episodes {episodes}: a ship decision needs >= {FIXED_EVAL_MIN_EPISODES} episodes "
-                                 "(or --force for a trial ship)")
+        raise typer.BadParameter(
+            f"--episodes {episodes}: a ship decision needs >= {FIXED_EVAL_MIN_EPISODES} episodes "
+            "(or --force for a trial ship)"
+        )
     if held_starts and not objects:
         raise typer.BadParameter("--held-starts needs --objects (an objects artifact holding the clip's box)")
     root = Path(dest) if dest else ASSET_DIR
@@ -214,58 +347,136 @@ def ship(
         n_envs = min(10, episodes)
         fig = _evaluate_folder(src, t, episodes, seed, n_envs, objects, naturalness=naturalness)
         shipped = root / t
-        before = _evaluate_folder(shipped, t, episodes, seed, n_envs, objects, naturalness=naturalness) \
-            if (shipped / "policy.pt").exists() else None
+        before = (
+            _evaluate_folder(shipped, t, episodes, seed, n_envs, objects, naturalness=naturalness)
+            if (shipped / "policy.pt").exists()
+            else None
+        )
         beats = before is None or fig["strict_success_rate"] > before["strict_success_rate"]
-        cmd = (f"padhoi experts ship --task {t} --checkpoint-dir {shlex.quote(checkpoint_dir)} "
-               f"--which {which} --episodes {episodes} --seed {seed}" + (f" --dest {shlex.quote(dest)}" if dest else "")
-               + (f" --objects {shlex.quote(objects)}" if objects else "")
-               + (f" --held-starts {shlex.quote(held_starts)}" if held_starts else "") + (" --force" if force else "")
-               + ("" if naturalness else " --no-naturalness"))
+        cmd = (
+            f"padhoi experts ship --task {t} --checkpoint-dir {shlex.quote(checkpoint_dir)} "
+            f"--which {which} --episodes {episodes} --seed {seed}"
+            + (f" --dest {shlex.quote(dest)}" if dest else "")
+            + (f" --objects {shlex.quote(objects)}" if objects else "")
+            + (f" --held-starts {shlex.quote(held_starts)}" if held_starts else "")
+            + (" --force" if force else "")
+            + ("" if naturalness else " --no-naturalness")
+        )
         keys = ("strict_success_rate", "success_rate", "fall_rate", "style_score")
-        def brief(f: dict) -> dict:
-            return {**{k: f[k] for k in keys}, "naturalness": (f.get("naturalness") or {}).get("score")}
 
-        decision = {"candidate": brief(fig), "shipped_before": None if before is None else brief(before),
-                    "beats_shipped": beats, "forced": bool(force and not beats)}
+        def brief(f: dict) -> dict:
+            return {**{k: f[k] for k in keys}, "naturalness": (f.get("naturalness") or {}).get("score")}  # noqa: B023
+
+        decision = {
+            "candidate": brief(fig),
+            "shipped_before": None if before is None else brief(before),
+            "beats_shipped": beats,
+            "forced": bool(force and not beats),
+        }
         if not beats and not force:
-            typer.echo(json.dumps({"task": t, "shipped": False, "reason": "strict_success_rate does not beat the shipped "
-                                   "expert's on the same fixed evaluation", **decision}))
+            typer.echo(
+                json.dumps(
+                    {
+                        "task": t,
+                        "shipped": False,
+                        "reason": "strict_success_rate does not beat the shipped "
+                        "expert's on the same fixed evaluation",
+                        **decision,
+                    }
+                )
+            )
             continue
         held_fig = None
         if held_starts:
-            h = _evaluate_folder(src, t, episodes, seed, n_envs, objects, json.dumps({"rsi_clip_goal": True}), held_starts)
-            held_fig = {"starts": f"held-and-lifted frames of {held_starts}, goal = the clip's put-down spot, ends at a drop",
-                        **{k: h[k] for k in ("episodes", "strict_success_rate", "success_rate", "clean_success_rate",
-                                             "fall_rate", "episode_length")}}
+            h = _evaluate_folder(
+                src, t, episodes, seed, n_envs, objects, json.dumps({"rsi_clip_goal": True}), held_starts
+            )
+            held_fig = {
+                "starts": f"held-and-lifted frames of {held_starts}, goal = the clip's put-down spot, ends at a drop",
+                **{
+                    k: h[k]
+                    for k in (
+                        "episodes",
+                        "strict_success_rate",
+                        "success_rate",
+                        "clean_success_rate",
+                        "fall_rate",
+                        "episode_length",
+                    )
+                },
+            }
         state = json.loads((src / "state.json").read_text())
         from padhoi.rl.amp import load_discriminator
         from padhoi.rl.train import load_reference
         from padhoi.sim.configuration_sim import SimConfig
 
-        ref = load_reference(SimConfig(), (state.get("config") or {}).get("reference_clips"), objects=objects or None, task=t)
+        ref = load_reference(
+            SimConfig(), (state.get("config") or {}).get("reference_clips"), objects=objects or None, task=t
+        )
         ref_style = float(load_discriminator(src / "disc.pt").style_reward(ref.transitions).mean())
         from padhoi.sim.reference_set import reference_set_manifest
 
         conf = state.get("config") or {}
-        ref_set = reference_set_manifest(conf.get("reference_clips"), conf.get("rsi_clips") or (), objects or None, t)
-        man = write_manifest(src, root / t, t, cmd, extra={
-            "style_score_reference": ref_style,
-            **{k: fig[k] for k in ("strict_success_rate", "success_rate", "success_at_end_rate", "clean_success_rate",
-                                   "fall_rate", "style_score", "episode_return")},
-            "eval_episodes": fig["episodes"], "eval_seed": seed,
-            "eval_scenes": f"paper ranges (default_task_config), objects {objects or 'fallback'}, full-length episodes, "
-                           "deterministic",
-            "ship_decision": decision,
-            "posture": fig["posture"], "posture_reference": ref_set["seated_reference"], "naturalness": fig.get("naturalness"),
-            "reference_set": {"file": "reference_set.json", "clips": len(ref_set["clips"]), "passed": ref_set["passed"],
-                              "failed": ref_set["failed_clips"], "sources": ref_set["sources"]},
-            "training_eval": state.get("eval"),
-            **({"held_start_eval": held_fig} if held_fig else {}),
-        })
+        ref_set = reference_set_manifest(
+            conf.get("reference_clips"), conf.get("rsi_clips") or (), objects or None, t
+        )
+        man = write_manifest(
+            src,
+            root / t,
+            t,
+            cmd,
+            extra={
+                "style_score_reference": ref_style,
+                **{
+                    k: fig[k]
+                    for k in (
+                        "strict_success_rate",
+                        "success_rate",
+                        "success_at_end_rate",
+                        "clean_success_rate",
+                        "fall_rate",
+                        "style_score",
+                        "episode_return",
+                    )
+                },
+                "eval_episodes": fig["episodes"],
+                "eval_seed": seed,
+                "eval_scenes": f"paper ranges (default_task_config), objects {objects or 'fallback'}, full-length episodes, "
+                "deterministic",
+                "ship_decision": decision,
+                "posture": fig["posture"],
+                "posture_reference": ref_set["seated_reference"],
+                "naturalness": fig.get("naturalness"),
+                "reference_set": {
+                    "file": "reference_set.json",
+                    "clips": len(ref_set["clips"]),
+                    "passed": ref_set["passed"],
+                    "failed": ref_set["failed_clips"],
+                    "sources": ref_set["sources"],
+                },
+                "training_eval": state.get("eval"),
+                **({"held_start_eval": held_fig} if held_fig else {}),
+            },
+        )
         (root / t / "reference_set.json").write_text(json.dumps(ref_set, indent=1))
-        typer.echo(json.dumps({"shipped": True, **{k: man[k] for k in ("task", "samples_seen", "strict_success_rate",
-                                                                        "success_rate", "fall_rate", "style_score")}}))
+        typer.echo(
+            json.dumps(
+                {
+                    "shipped": True,
+                    **{
+                        k: man[k]
+                        for k in (
+                            "task",
+                            "samples_seen",
+                            "strict_success_rate",
+                            "success_rate",
+                            "fall_rate",
+                            "style_score",
+                        )
+                    },
+                }
+            )
+        )
 
 
 if __name__ == "__main__":

@@ -38,45 +38,73 @@ class CurriculumStage(StrictConfig):
     """
 
     name: str = Field(description="stage label, e.g. 'approach', 'lift', 'carry'")
-    until_samples: int = Field(ge=1, description="stage ends once this many samples were seen in total (cumulative)")
+    until_samples: int = Field(
+        ge=1, description="stage ends once this many samples were seen in total (cumulative)"
+    )
     w_goal: float = Field(0.5, ge=0, description="weight of the task reward r_G")
     w_style: float = Field(0.5, ge=0, description="weight of the AMP style reward r_S")
-    rsi_prob: float = Field(0.0, ge=0, le=1, description="probability of reference-state initialisation at reset")
+    rsi_prob: float = Field(
+        0.0, ge=0, le=1, description="probability of reference-state initialisation at reset"
+    )
     start_distance: tuple[float, float] | None = Field(
         None, description="humanoid start distance from the object, metres [min, max]; None = task default"
     )
-    face_object_prob: float | None = Field(None, ge=0, le=1, description="probability to start facing the object")
+    face_object_prob: float | None = Field(
+        None, ge=0, le=1, description="probability to start facing the object"
+    )
     max_top_height: float | None = Field(
-        None, gt=0, description="draw only objects whose top is at most this high, metres (climb: low steps first); None = all"
+        None,
+        gt=0,
+        description="draw only objects whose top is at most this high, metres (climb: low steps first); None = all",
     )
     goal_distance: tuple[float, float] | None = Field(
-        None, description="carry: goal distance from the box's start, metres [min, max] (near goals first); None = task default"
+        None,
+        description="carry: goal distance from the box's start, metres [min, max] (near goals first); None = task default",
     )
     terminate_on_success: bool = Field(True, description="end the episode at success (RL only)")
     terminate_on_drop: bool | None = Field(
-        None, description="carry: end the episode as a failure when a lifted box is back on the floor away from the goal"
+        None,
+        description="carry: end the episode as a failure when a lifted box is back on the floor away from the goal",
     )
     rsi_clip_goal: bool | None = Field(
-        None, description="carry: episodes started from a human-object clip frame get the clip's put-down spot as goal"
+        None,
+        description="carry: episodes started from a human-object clip frame get the clip's put-down spot as goal",
     )
     tracking_weight: float | None = Field(
-        None, ge=0, le=1, description="carry: weight of the DeepMimic-style tracking reward against the RSI clip in the "
-        "goal reward (r_G = (1-w) r_task + w r_track; a curriculum before the adversarial prior takes over); None = 0"
+        None,
+        ge=0,
+        le=1,
+        description="carry: weight of the DeepMimic-style tracking reward against the RSI clip in the "
+        "goal reward (r_G = (1-w) r_task + w r_track; a curriculum before the adversarial prior takes over); None = 0",
     )
     tracking_max_error_m: float | None = Field(
-        None, gt=0, description="carry: end a tracked episode once pelvis or object is this far from the clip, metres"
+        None,
+        gt=0,
+        description="carry: end a tracked episode once pelvis or object is this far from the clip, metres",
     )
     reward_weights: dict[str, float] | None = Field(
-        None, description="task reward term weights to override in this stage (renormalised to sum 1), e.g. carry "
-        "{\"walk_pos\": 0, \"walk_vel\": 0, \"carry_pos\": 0.35, \"put_down\": 0.25}; None = the task's weights"
+        None,
+        description="task reward term weights to override in this stage (renormalised to sum 1), e.g. carry "
+        '{"walk_pos": 0, "walk_vel": 0, "carry_pos": 0.35, "put_down": 0.25}; None = the task\'s weights',
     )
 
     def scene_overrides(self) -> dict[str, Any]:
         """The task-scene fields this stage sets (``TaskConfig`` names; the ones left None keep the task default)."""
-        return {f: getattr(self, f) for f in ("start_distance", "goal_distance", "face_object_prob", "max_top_height",
-                                               "terminate_on_drop", "rsi_clip_goal", "reward_weights", "tracking_weight",
-                                               "tracking_max_error_m")
-                if getattr(self, f) is not None}
+        return {
+            f: getattr(self, f)
+            for f in (
+                "start_distance",
+                "goal_distance",
+                "face_object_prob",
+                "max_top_height",
+                "terminate_on_drop",
+                "rsi_clip_goal",
+                "reward_weights",
+                "tracking_weight",
+                "tracking_max_error_m",
+            )
+            if getattr(self, f) is not None
+        }
 
     @model_validator(mode="after")
     def _weights(self) -> CurriculumStage:
@@ -100,11 +128,24 @@ def _default_curriculum(task: str) -> tuple[CurriculumStage, ...]:
     first = {"carry": "approach_lift", "sit": "approach_sit", "climb": "approach_climb"}[task]
     w_first = {"carry": (0.8, 0.2)}.get(task, (0.7, 0.3))
     return (
-        CurriculumStage(name=first, until_samples=2_000_000, w_goal=w_first[0], w_style=w_first[1],
-                        rsi_prob=0.2 if task == "carry" else 0.5, start_distance=near,
-                        face_object_prob=1.0 if task == "carry" else 0.8),
-        CurriculumStage(name="mid", until_samples=6_000_000, w_goal=0.6, w_style=0.4, rsi_prob=0.3,
-                        start_distance=mid, face_object_prob=0.5),
+        CurriculumStage(
+            name=first,
+            until_samples=2_000_000,
+            w_goal=w_first[0],
+            w_style=w_first[1],
+            rsi_prob=0.2 if task == "carry" else 0.5,
+            start_distance=near,
+            face_object_prob=1.0 if task == "carry" else 0.8,
+        ),
+        CurriculumStage(
+            name="mid",
+            until_samples=6_000_000,
+            w_goal=0.6,
+            w_style=0.4,
+            rsi_prob=0.3,
+            start_distance=mid,
+            face_object_prob=0.5,
+        ),
         CurriculumStage(name="full", until_samples=10**12, w_goal=0.5, w_style=0.5, rsi_prob=0.1),
     )
 
@@ -113,29 +154,44 @@ class TaskTrainConfig(StrictConfig):
     """PPO + AMP hyper-parameters of one task's expert."""
 
     policy_hidden: tuple[int, ...] = Field(
-        (128, 64), description="actor MLP widths (AMP uses 1024,512: eta_train 0.13 on 2 CPU cores; see bench_train.py)"
+        (128, 64),
+        description="actor MLP widths (AMP uses 1024,512: eta_train 0.13 on 2 CPU cores; see bench_train.py)",
     )
     value_hidden: tuple[int, ...] = Field((128, 64), description="critic MLP widths")
     disc_hidden: tuple[int, ...] = Field((128, 64), description="discriminator MLP widths")
     n_envs: int = Field(64, ge=1, description="parallel scenes of the batched env")
-    n_steps: int = Field(32, ge=2, description="control steps per env per PPO rollout (rollout = n_envs*n_steps samples)")
+    n_steps: int = Field(
+        32, ge=2, description="control steps per env per PPO rollout (rollout = n_envs*n_steps samples)"
+    )
     batch_size: int = Field(1024, ge=8, description="PPO minibatch size, samples")
     n_epochs: int = Field(4, ge=1, description="PPO epochs per rollout")
     learning_rate: float = Field(
-        1e-4, gt=0, description="Adam learning rate of the policy/value (3e-4 gave KL ≈ 0.08 per update with std 0.08)"
+        1e-4,
+        gt=0,
+        description="Adam learning rate of the policy/value (3e-4 gave KL ≈ 0.08 per update with std 0.08)",
     )
-    target_kl: float | None = Field(0.03, gt=0, description="stop a rollout's PPO epochs early above 1.5× this KL (None = off)")
-    gamma: float = Field(0.99, gt=0, le=1, description="discount per control step (30 Hz; 0.99 ≈ 3 s horizon, AMP/TokenHSI)")
+    target_kl: float | None = Field(
+        0.03, gt=0, description="stop a rollout's PPO epochs early above 1.5× this KL (None = off)"
+    )
+    gamma: float = Field(
+        0.99, gt=0, le=1, description="discount per control step (30 Hz; 0.99 ≈ 3 s horizon, AMP/TokenHSI)"
+    )
     gae_lambda: float = Field(0.95, ge=0, le=1, description="GAE lambda")
     clip_range: float = Field(0.2, gt=0, description="PPO ratio clip")
     ent_coef: float = Field(0.0, ge=0, description="entropy bonus")
     log_std_init: float = Field(
-        -2.5, description="initial log std of the Gaussian policy (normalised PD offsets; AMP: -2.9; -1 falls in 1 s)"
+        -2.5,
+        description="initial log std of the Gaussian policy (normalised PD offsets; AMP: -2.9; -1 falls in 1 s)",
     )
     max_grad_norm: float = Field(1.0, gt=0, description="gradient clip norm")
-    power_coef: float = Field(1e-5, ge=0, description="reward penalty per watt of actuator power Σ|τ·q̇| (exploration noise ≈ 5-10 kW)")
+    power_coef: float = Field(
+        1e-5,
+        ge=0,
+        description="reward penalty per watt of actuator power Σ|τ·q̇| (exploration noise ≈ 5-10 kW)",
+    )
     disc_objective: Literal["bce", "lsgan"] = Field(
-        "bce", description="bce: r_S = -log(1 - D) clipped (paper formula); lsgan: AMP's max(0, 1 - 0.25 (d - 1)^2)"
+        "bce",
+        description="bce: r_S = -log(1 - D) clipped (paper formula); lsgan: AMP's max(0, 1 - 0.25 (d - 1)^2)",
     )
     disc_lr: float = Field(1e-4, gt=0, description="discriminator Adam learning rate")
     disc_updates: int = Field(8, ge=0, description="discriminator minibatch steps per rollout")
@@ -146,49 +202,74 @@ class TaskTrainConfig(StrictConfig):
     reference_clips: tuple[str, ...] | None = Field(
         ("walk", "run", "jump", "punch", "kick", "dance_a", "dance_b"),
         description="motion-prior and RSI clips: DeepMimic names, or 'omomo_demo:<clip>' for real mocap played back on the "
-                    "humanoid (AMP only); None = all 15 DeepMimic clips, incl. flips and rolls",
+        "humanoid (AMP only); None = all 15 DeepMimic clips, incl. flips and rolls",
     )
     rsi_clips: tuple[str, ...] = Field(
-        (), description="human-object clips for object-aware RSI, 'omomo_demo:<clip>' (the episode uses the clip's object at "
-                        "the clip's pose relative to the humanoid; it must be in the training objects); () = humanoid-only RSI"
+        (),
+        description="human-object clips for object-aware RSI, 'omomo_demo:<clip>' (the episode uses the clip's object at "
+        "the clip's pose relative to the humanoid; it must be in the training objects); () = humanoid-only RSI",
     )
     rsi_clip_frac: float = Field(
-        1.0, ge=0, le=1, description="fraction of RSI resets drawn from rsi_clips (the rest from reference_clips)"
+        1.0,
+        ge=0,
+        le=1,
+        description="fraction of RSI resets drawn from rsi_clips (the rest from reference_clips)",
     )
     rsi_held_frac: float = Field(
-        0.0, ge=0, le=1, description="fraction of object-aware RSI resets drawn from the clips' held-and-lifted frames only "
-                                     "(carry: start with the box in the hands; the rest from any valid frame)"
+        0.0,
+        ge=0,
+        le=1,
+        description="fraction of object-aware RSI resets drawn from the clips' held-and-lifted frames only "
+        "(carry: start with the box in the hands; the rest from any valid frame)",
     )
     rsi_put_down_frac: float = Field(
-        0.0, ge=0, le=1, description="fraction of object-aware RSI resets drawn from the clips' lowering phase (held "
-                                     "frames within 1 s of the clip's put-down: a reverse curriculum for putting down); "
-                                     "disjoint from rsi_held_frac"
+        0.0,
+        ge=0,
+        le=1,
+        description="fraction of object-aware RSI resets drawn from the clips' lowering phase (held "
+        "frames within 1 s of the clip's put-down: a reverse curriculum for putting down); "
+        "disjoint from rsi_held_frac",
     )
     warm_start_log_std: float | None = Field(
-        None, description="after a warm start (init_from), set the policy's action log std to this (e.g. -2.0 for more "
-                          "exploration than the source expert's); None = keep the source's"
+        None,
+        description="after a warm start (init_from), set the policy's action log std to this (e.g. -2.0 for more "
+        "exploration than the source expert's); None = keep the source's",
     )
     critic_warmup_samples: int = Field(
-        0, ge=0, description="after a warm start from a shipped expert folder (actor + normaliser only, no critic): train "
-                             "only the critic for this many samples so that PPO's first updates see fitted values"
+        0,
+        ge=0,
+        description="after a warm start from a shipped expert folder (actor + normaliser only, no critic): train "
+        "only the critic for this many samples so that PPO's first updates see fitted values",
     )
-    replay_size: int = Field(200_000, ge=1, description="policy-transition replay for the discriminator, transitions")
-    total_samples: int = Field(20_000_000, ge=1, description="training budget, samples (resuming counts what was seen)")
+    replay_size: int = Field(
+        200_000, ge=1, description="policy-transition replay for the discriminator, transitions"
+    )
+    total_samples: int = Field(
+        20_000_000, ge=1, description="training budget, samples (resuming counts what was seen)"
+    )
     curriculum: tuple[CurriculumStage, ...] | None = Field(
         None, description="ordered stages; None = the task's default curriculum (approach → mid → full)"
     )
-    eval_every_samples: int = Field(500_000, ge=1, description="evaluate + checkpoint every this many samples")
-    checkpoint_every_samples: int = Field(200_000, ge=1, description="write a resumable checkpoint every this many samples")
+    eval_every_samples: int = Field(
+        500_000, ge=1, description="evaluate + checkpoint every this many samples"
+    )
+    checkpoint_every_samples: int = Field(
+        200_000, ge=1, description="write a resumable checkpoint every this many samples"
+    )
     train_eval_episodes: int = Field(16, ge=1, description="episodes per periodic evaluation during training")
 
     @model_validator(mode="after")
     def _stages_sorted(self) -> TaskTrainConfig:
         st = self.curriculum or ()
         if any(b.until_samples <= a.until_samples for a, b in itertools.pairwise(st)):
-            raise ValueError("experts.<task>.curriculum: until_samples must increase strictly from stage to stage")
+            raise ValueError(
+                "experts.<task>.curriculum: until_samples must increase strictly from stage to stage"
+            )
         if self.rsi_held_frac + self.rsi_put_down_frac > 1.0 + 1e-9:
-            raise ValueError(f"experts.<task>.rsi_held_frac + rsi_put_down_frac = {self.rsi_held_frac + self.rsi_put_down_frac} "
-                             "exceeds 1 (they split the object-aware RSI resets)")
+            raise ValueError(
+                f"experts.<task>.rsi_held_frac + rsi_put_down_frac = {self.rsi_held_frac + self.rsi_put_down_frac} "
+                "exceeds 1 (they split the object-aware RSI resets)"
+            )
         if self.batch_size > self.n_envs * self.n_steps:
             raise ValueError(
                 f"experts.<task>.batch_size={self.batch_size} exceeds the rollout n_envs*n_steps="
@@ -214,24 +295,33 @@ class ExpertsConfig(StrictConfig):
     """The ``experts`` stage section: ship or train one expert per task."""
 
     source: Literal["shipped", "train"] = Field(
-        "shipped", description="shipped: copy padhoi/assets/experts/<task>/ and evaluate; train: PPO+AMP from checkpoints"
+        "shipped",
+        description="shipped: copy padhoi/assets/experts/<task>/ and evaluate; train: PPO+AMP from checkpoints",
     )
     tasks: tuple[Task, ...] = Field(TASKS, description="tasks to provide experts for")
     carry: TaskTrainConfig = Field(default_factory=TaskTrainConfig, description="carry hyper-parameters")
     sit: TaskTrainConfig = Field(default_factory=TaskTrainConfig, description="sit hyper-parameters")
     climb: TaskTrainConfig = Field(default_factory=TaskTrainConfig, description="climb hyper-parameters")
     eval_episodes: int = Field(8, ge=1, description="episodes per task for the stage's evaluation figures")
-    device: Literal["cpu", "cuda", "auto"] = Field("cpu", description="torch device for policy and discriminator")
+    device: Literal["cpu", "cuda", "auto"] = Field(
+        "cpu", description="torch device for policy and discriminator"
+    )
     torch_threads: int = Field(1, ge=1, description="torch intra-op threads (2-core machine: 1)")
-    checkpoint_dir: str = location_field(".padhoi/training", description="resumable checkpoints, one folder per task")
-    shipped_dir: str | None = location_field(None, description="folder of shipped experts; None = padhoi/assets/experts")
+    checkpoint_dir: str = location_field(
+        ".padhoi/training", description="resumable checkpoints, one folder per task"
+    )
+    shipped_dir: str | None = location_field(
+        None, description="folder of shipped experts; None = padhoi/assets/experts"
+    )
     seed: int = Field(0, ge=0, description="training / evaluation seed")
 
     @field_validator("tasks")
     @classmethod
     def _unique(cls, v: tuple[str, ...]) -> tuple[str, ...]:
         if not v or len(set(v)) != len(v):
-            raise ValueError(f"experts.tasks must be a non-empty list of distinct tasks from {TASKS}, got {v}")
+            raise ValueError(
+                f"experts.tasks must be a non-empty list of distinct tasks from {TASKS}, got {v}"
+            )
         return v
 
     def task_config(self, task: str) -> TaskTrainConfig:
@@ -244,17 +334,25 @@ class RolloutsConfig(StrictConfig):
     """The ``rollouts`` stage section: episodes of each expert over randomised scenes (D_phys)."""
 
     tasks: tuple[Task, ...] = Field(TASKS, description="tasks to roll out (each needs an expert)")
-    carry_episodes: int = Field(64, ge=0, description="carry episodes (paper: 400 boxes + 2,048 tables/chairs)")
+    carry_episodes: int = Field(
+        64, ge=0, description="carry episodes (paper: 400 boxes + 2,048 tables/chairs)"
+    )
     sit_episodes: int = Field(64, ge=0, description="sit episodes (paper: 1,024 × 200 frames)")
     climb_episodes: int = Field(64, ge=0, description="climb episodes (paper: 1,024 × 200 frames)")
-    episodes_per_chunk: int = Field(32, ge=1, description="episodes per chunk file = per stage part (one writer each)")
+    episodes_per_chunk: int = Field(
+        32, ge=1, description="episodes per chunk file = per stage part (one writer each)"
+    )
     n_envs: int = Field(16, ge=1, description="parallel scenes while rolling out a chunk")
     deterministic: bool = Field(True, description="use the policy mean (True) or sample actions")
     seed: int = Field(0, ge=0, description="master seed; chunk k of task t depends only on (seed, t, k)")
-    drop_falls: bool = Field(True, description="mark episodes where the humanoid fell as not kept (raw data stays)")
+    drop_falls: bool = Field(
+        True, description="mark episodes where the humanoid fell as not kept (raw data stays)"
+    )
     drop_failures: bool = Field(False, description="mark unsuccessful episodes as not kept (raw data stays)")
     min_frames: int = Field(30, ge=1, description="mark episodes shorter than this (frames) as not kept")
-    video: bool = Field(True, description="render videos/<task>_success.mp4 (or <task>_best_no_success.mp4 if none succeeded)")
+    video: bool = Field(
+        True, description="render videos/<task>_success.mp4 (or <task>_best_no_success.mp4 if none succeeded)"
+    )
     video_size: tuple[int, int] = Field((240, 320), description="video height, width in pixels")
     scenes: dict[Task, dict[str, Any]] = Field(
         default_factory=dict,
@@ -278,8 +376,12 @@ class RolloutsConfig(StrictConfig):
                 raise ValueError(f"rollouts.held_starts.carry = {clip!r}: use 'omomo_demo:<clip>'")
             from padhoi.sim.reference import HELD_OUT_CLIPS
 
-            if _held_out(clip, HELD_OUT_CLIPS):  # D_phys trains the diffusion model: keep evaluation clips out
-                raise ValueError(f"rollouts.held_starts.carry = {clip!r} is held out for evaluation; pick a training clip")
+            if _held_out(
+                clip, HELD_OUT_CLIPS
+            ):  # D_phys trains the diffusion model: keep evaluation clips out
+                raise ValueError(
+                    f"rollouts.held_starts.carry = {clip!r} is held out for evaluation; pick a training clip"
+                )
         for task in self.scenes:
             try:
                 self.task_config(task)

@@ -29,7 +29,9 @@ from padhoi.rl.policy import ExpertPolicy
 from padhoi.sim.configuration_sim import SimConfig, TaskConfig, default_task_config
 from padhoi.sim.episode import EpisodeRecord
 
-LIFT_RATE_RISE = 0.1  # m: an episode "lifted" its object when the centre rose this much above its start height
+LIFT_RATE_RISE = (
+    0.1  # m: an episode "lifted" its object when the centre rose this much above its start height
+)
 HANDS_ON_FRAMES = 10  # frames with both hands in contact for an episode to count in hands_on_rate
 
 
@@ -44,8 +46,12 @@ class EpisodeStats:
     style: float  # mean r_S over the episode's transitions (nan without a discriminator)
     lift: float = float("nan")  # max rise of the object centre above its start height, m (nan: fixed object)
     hands_on_frames: int = 0  # frames with both hands in contact with the object
-    success_at_end: bool = False  # success holds on the episode's last frame (not only a pass through the goal)
-    strict_success: bool = False  # the task's strict success (Task.strict_condition held long enough, no fall)
+    success_at_end: bool = (
+        False  # success holds on the episode's last frame (not only a pass through the goal)
+    )
+    strict_success: bool = (
+        False  # the task's strict success (Task.strict_condition held long enough, no fall)
+    )
 
 
 @dataclass
@@ -59,14 +65,22 @@ class EvalResult:
             return {"episodes": 0}
         style = [x.style for x in e if not math.isnan(x.style)]
         lifts = [x.lift for x in e if not math.isnan(x.lift)]
-        extra = {"lift_rate": float(np.mean([x >= LIFT_RATE_RISE for x in lifts])),
-                 "max_lift_m": float(np.max(lifts))} if lifts else {}
+        extra = (
+            {
+                "lift_rate": float(np.mean([x >= LIFT_RATE_RISE for x in lifts])),
+                "max_lift_m": float(np.max(lifts)),
+            }
+            if lifts
+            else {}
+        )
         return {
             "episodes": len(e),
             "strict_success_rate": float(np.mean([x.strict_success for x in e])),  # the headline figure
             "success_rate": float(np.mean([x.success for x in e])),  # any frame within the task's goal radius
             "success_at_end_rate": float(np.mean([x.success_at_end for x in e])),
-            "clean_success_rate": float(np.mean([x.success and not x.fell for x in e])),  # success, and no fall after it
+            "clean_success_rate": float(
+                np.mean([x.success and not x.fell for x in e])
+            ),  # success, and no fall after it
             "fall_rate": float(np.mean([x.fell for x in e])),
             "episode_return": float(np.mean([x.ret for x in e])),
             "episode_length": float(np.mean([x.length for x in e])),
@@ -94,7 +108,9 @@ def posture_figures(task: str, records: Sequence[EpisodeRecord]) -> dict[str, fl
         for r in records:
             near = np.linalg.norm(r.body_pos[:, 0] - r.goal, axis=-1) < SIT_SUCCESS_RADIUS
             if near.any():
-                rows.append(posture_summary(r.body_pos, r.body_quat, r.fps, near, r.goal[2] - SEAT_PELVIS_CLEARANCE))
+                rows.append(
+                    posture_summary(r.body_pos, r.body_quat, r.fps, near, r.goal[2] - SEAT_PELVIS_CLEARANCE)
+                )
         n = sum(x["frames"] for x in rows)
         out["seated_frames"] = float(n)
         for k in ("hip_deg", "knee_deg", "torso_tilt_deg", "pelvis_above_m"):
@@ -102,11 +118,22 @@ def posture_figures(task: str, records: Sequence[EpisodeRecord]) -> dict[str, fl
     return out
 
 
-def run_expert(policy: ExpertPolicy | Callable[[np.ndarray], np.ndarray], task: str, n_episodes: int, *,
-               n_envs: int = 8, sim: SimConfig | None = None, task_config: TaskConfig | None = None,
-               objects: Sequence[Any] | str | None = None, seed: int = 0, deterministic: bool = True,
-               style_fn: Callable[[np.ndarray], np.ndarray] | None = None, record: bool = False,
-               progress: bool = False, reset_state_fn: Any = None) -> EvalResult:
+def run_expert(
+    policy: ExpertPolicy | Callable[[np.ndarray], np.ndarray],
+    task: str,
+    n_episodes: int,
+    *,
+    n_envs: int = 8,
+    sim: SimConfig | None = None,
+    task_config: TaskConfig | None = None,
+    objects: Sequence[Any] | str | None = None,
+    seed: int = 0,
+    deterministic: bool = True,
+    style_fn: Callable[[np.ndarray], np.ndarray] | None = None,
+    record: bool = False,
+    progress: bool = False,
+    reset_state_fn: Any = None,
+) -> EvalResult:
     """Roll ``policy`` for ``n_episodes`` episodes of ``task`` (fresh batched env, seeded).
 
     ``style_fn``: ``(B, 2F)`` AMP transitions → ``(B,)`` r_S (the discriminator) for the style score.
@@ -119,8 +146,16 @@ def run_expert(policy: ExpertPolicy | Callable[[np.ndarray], np.ndarray], task: 
     n_envs = max(1, min(n_envs, n_episodes))
     quota = math.ceil(n_episodes / n_envs)
     tcfg = task_config or default_task_config(task)
-    venv = make_vec_env(task, n_envs, objects=objects, sim=sim, task_config=tcfg, seed=seed,
-                        reset_state_fn=reset_state_fn, record_episodes=record)
+    venv = make_vec_env(
+        task,
+        n_envs,
+        objects=objects,
+        sim=sim,
+        task_config=tcfg,
+        seed=seed,
+        reset_state_fn=reset_state_fn,
+        record_episodes=record,
+    )
     rng = np.random.default_rng(seed)
     try:
         obs = venv.reset()
@@ -143,7 +178,12 @@ def run_expert(policy: ExpertPolicy | Callable[[np.ndarray], np.ndarray], task: 
                 actions = np.asarray(policy(obs), np.float32)
             obs, _rew, dones, infos = venv.step(actions)
             if style_fn is not None:
-                nxt = np.stack([inf["terminal_amp_obs"] if d else inf["amp_obs"] for inf, d in zip(infos, dones)])
+                nxt = np.stack(
+                    [
+                        inf["terminal_amp_obs"] if d else inf["amp_obs"]
+                        for inf, d in zip(infos, dones, strict=False)
+                    ]
+                )
                 style_sum += style_fn(np.concatenate([prev_amp, nxt], 1))
                 style_n += 1
             prev_amp = np.array(venv.last_amp_obs, copy=True)
@@ -154,7 +194,7 @@ def run_expert(policy: ExpertPolicy | Callable[[np.ndarray], np.ndarray], task: 
             by_env = {}
             if record:  # completed_episodes are appended in env order within a step
                 done_envs = [i for i, d in enumerate(dones) if d]
-                by_env = dict(zip(done_envs, finished))
+                by_env = dict(zip(done_envs, finished, strict=False))
             for i, d in enumerate(dones):
                 if not d:
                     continue
@@ -162,11 +202,18 @@ def run_expert(policy: ExpertPolicy | Callable[[np.ndarray], np.ndarray], task: 
                 if k < quota:
                     ep = infos[i]["episode"]
                     kept[(i, k)] = EpisodeStats(
-                        env=i, index=k, success=bool(ep["success"]), fell=bool(infos[i]["fell"]), ret=float(ep["r"]),
-                        length=int(ep["l"]), style=float(style_sum[i] / max(style_n[i], 1)) if style_fn else float("nan"),
-                        lift=float(max_rise[i]) if free_object else float("nan"), hands_on_frames=int(both_on[i]),
+                        env=i,
+                        index=k,
+                        success=bool(ep["success"]),
+                        fell=bool(infos[i]["fell"]),
+                        ret=float(ep["r"]),
+                        length=int(ep["l"]),
+                        style=float(style_sum[i] / max(style_n[i], 1)) if style_fn else float("nan"),
+                        lift=float(max_rise[i]) if free_object else float("nan"),
+                        hands_on_frames=int(both_on[i]),
                         success_at_end=bool(ep.get("success_at_end", False)),
-                        strict_success=bool(ep.get("strict_success", False)))
+                        strict_success=bool(ep.get("strict_success", False)),
+                    )
                     if record and i in by_env:
                         rec = by_env[i]
                         rec.figures.update({"style_score": kept[(i, k)].style} if style_fn else {})

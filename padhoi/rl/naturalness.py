@@ -43,7 +43,9 @@ def corrupted_transitions(clips: Sequence[np.ndarray], n: int, rng: np.random.Ge
             out.append(np.concatenate([c[t], c[t + lag]]))
         elif kind == 1:
             t = int(rng.integers(len(c) - 1))
-            out.append(np.concatenate([c[t], c[t + 1]]) + 0.5 * np.tile(std, 2) * rng.standard_normal(2 * c.shape[1]))
+            out.append(
+                np.concatenate([c[t], c[t + 1]]) + 0.5 * np.tile(std, 2) * rng.standard_normal(2 * c.shape[1])
+            )
         else:
             d = clips[int(rng.integers(len(clips)))]
             out.append(np.concatenate([c[int(rng.integers(len(c)))], d[int(rng.integers(len(d)))]]))
@@ -57,8 +59,16 @@ class NaturalnessJudge:
         rng = np.random.default_rng(seed)
         torch.manual_seed(seed)
         pairs = np.concatenate([np.concatenate([c[:-1], c[1:]], 1) for c in held_out if len(c) > 1], 0)
-        self.trainer = AMPTrainer(pairs, NATURALNESS_HIDDEN, "bce", lr=1e-3, grad_penalty=0.1, replay_size=len(pairs) * 3,
-                                  batch=512, seed=seed)
+        self.trainer = AMPTrainer(
+            pairs,
+            NATURALNESS_HIDDEN,
+            "bce",
+            lr=1e-3,
+            grad_penalty=0.1,
+            replay_size=len(pairs) * 3,
+            batch=512,
+            seed=seed,
+        )
         self.trainer.replay.add(corrupted_transitions(held_out, len(pairs) * 3, rng))
         self.stats = self.trainer.update(steps)
         self.held_out_pairs = pairs
@@ -88,8 +98,9 @@ def held_out_reference(task: str, sim=None) -> tuple[list[np.ndarray], str]:
     clips = [walk.amp_features(0)]
     if task == "sit":
         ref = AuthoredReference(fallback_objects("sit"), sim=sim)
-        return clips + [ref.motion.amp_features(i) for i in range(len(ref.motion.clips))], \
-            "DeepMimic walk + authored sit_down/stand_up on the 8 fallback chairs"
+        return clips + [
+            ref.motion.amp_features(i) for i in range(len(ref.motion.clips))
+        ], "DeepMimic walk + authored sit_down/stand_up on the 8 fallback chairs"
     if task == "carry":
         from padhoi.body.constants import HUMANOID_ANKLE_HEIGHT, HUMANOID_FOOT_BODIES
         from padhoi.motion.configuration_motion import MotionSourceConfig
@@ -99,19 +110,24 @@ def held_out_reference(task: str, sim=None) -> tuple[list[np.ndarray], str]:
         recs = load_source(MotionSourceConfig(name="omomo_demo", kind="omomo_demo", clips=HELD_OUT_CLIPS))
         raw = ReferenceMotion([smpl22_to_humanoid15(r) for r in recs], sim)
         fixed = []
-        for rec, pb in zip(recs, raw.clips):  # feet on the floor: the lowest foot origin at ankle height
+        for rec, pb in zip(
+            recs, raw.clips, strict=False
+        ):  # feet on the floor: the lowest foot origin at ankle height
             q = record_to_qpos(smpl22_to_humanoid15(rec), sim)
             q[:, 2] -= pb.body_pos[:, list(HUMANOID_FOOT_BODIES), 2].min() - HUMANOID_ANKLE_HEIGHT
             fixed.append((pb.name, q, pb.fps))
         motion = ReferenceMotion.from_qpos(fixed, sim)
-        return clips + [motion.amp_features(i) for i in range(len(motion.clips))], \
-            f"DeepMimic walk + held-out OMOMO clip(s) {list(HELD_OUT_CLIPS)} (humanoid motion only, never trained on)"
+        return (
+            clips + [motion.amp_features(i) for i in range(len(motion.clips))],
+            f"DeepMimic walk + held-out OMOMO clip(s) {list(HELD_OUT_CLIPS)} (humanoid motion only, never trained on)",
+        )
     if task == "climb":
         from padhoi.sim.climb_reference import ClimbMocapReference
 
         ref = ClimbMocapReference(fallback_objects("climb"), sim)
-        return clips + [ref.motion.amp_features(i) for i in range(len(ref.motion.clips))], \
-            "DeepMimic walk + IK'd climbing mocap segments on the fallback platforms"
+        return clips + [
+            ref.motion.amp_features(i) for i in range(len(ref.motion.clips))
+        ], "DeepMimic walk + IK'd climbing mocap segments on the fallback platforms"
     raise ValueError(f"task must be carry, sit or climb, got {task!r}")
 
 
@@ -127,4 +143,10 @@ def judge_for(task: str) -> tuple[NaturalnessJudge, str]:
     return _JUDGES[task]
 
 
-__all__ = ["NATURALNESS_STEPS", "NaturalnessJudge", "corrupted_transitions", "held_out_reference", "judge_for"]
+__all__ = [
+    "NATURALNESS_STEPS",
+    "NaturalnessJudge",
+    "corrupted_transitions",
+    "held_out_reference",
+    "judge_for",
+]

@@ -80,8 +80,10 @@ def experts_run_part(ctx: StageContext, i: int) -> dict[str, Any]:
         src = shipped_dir(cfg) / task
         missing = [f for f in EXPERT_FILES if not (src / f).exists()]
         if missing:
-            raise FileNotFoundError(f"experts.source='shipped' but {src} lacks {missing}; set experts.source='train' "
-                                    "or ship weights with `python -m typer padhoi.rl.cli run ship`")
+            raise FileNotFoundError(
+                f"experts.source='shipped' but {src} lacks {missing}; set experts.source='train' "
+                "or ship weights with `python -m typer padhoi.rl.cli run ship`"
+            )
         for f in EXPERT_FILES:
             shutil.copy2(src / f, out / f)
         manifest = json.loads((out / "manifest.json").read_text())
@@ -91,8 +93,15 @@ def experts_run_part(ctx: StageContext, i: int) -> dict[str, Any]:
         from padhoi.rl.train import ExpertTrainer
 
         torch.set_num_threads(cfg.torch_threads)
-        tr = ExpertTrainer(task, cfg.task_config(task), cfg.checkpoint_dir, sim=sim, objects=_objects(ctx),
-                           device=cfg.device, seed=cfg.seed)
+        tr = ExpertTrainer(
+            task,
+            cfg.task_config(task),
+            cfg.checkpoint_dir,
+            sim=sim,
+            objects=_objects(ctx),
+            device=cfg.device,
+            seed=cfg.seed,
+        )
         try:
             result = tr.train()
             if tr.best is None:
@@ -100,15 +109,30 @@ def experts_run_part(ctx: StageContext, i: int) -> dict[str, Any]:
         finally:
             tr.close()
         best = tr.dir / "best"
-        manifest = write_manifest(best, out, task, f"experts stage (source=train, checkpoint_dir={cfg.checkpoint_dir})")
+        manifest = write_manifest(
+            best, out, task, f"experts stage (source=train, checkpoint_dir={cfg.checkpoint_dir})"
+        )
         manifest["training"] = {k: result[k] for k in ("samples", "stage", "resumed")}
     ctx.progress(0.5, f"{task}: evaluating")
     policy = ExpertPolicy.load(out / "policy.pt")
-    res = run_expert(policy, task, cfg.eval_episodes, n_envs=min(8, cfg.eval_episodes), sim=sim,
-                     task_config=default_task_config(task), objects=_objects(ctx), seed=cfg.seed + 1000 * i + 17,
-                     style_fn=_style_fn(out / "disc.pt"))
-    fig = {"task": task, "source": cfg.source, **res.figures(),
-           "samples_seen": manifest.get("samples_seen"), "manifest_success_rate": manifest.get("success_rate")}
+    res = run_expert(
+        policy,
+        task,
+        cfg.eval_episodes,
+        n_envs=min(8, cfg.eval_episodes),
+        sim=sim,
+        task_config=default_task_config(task),
+        objects=_objects(ctx),
+        seed=cfg.seed + 1000 * i + 17,
+        style_fn=_style_fn(out / "disc.pt"),
+    )
+    fig = {
+        "task": task,
+        "source": cfg.source,
+        **res.figures(),
+        "samples_seen": manifest.get("samples_seen"),
+        "manifest_success_rate": manifest.get("success_rate"),
+    }
     (out / "eval.json").write_text(json.dumps(fig, indent=1))
     return fig
 
@@ -122,7 +146,9 @@ def run_experts(ctx: StageContext) -> dict[str, Any]:
     return {"source": cfg.source, "tasks": table}
 
 
-def write_manifest(src: Path, dst: Path, task: str, command: str, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+def write_manifest(
+    src: Path, dst: Path, task: str, command: str, extra: dict[str, Any] | None = None
+) -> dict[str, Any]:
     """Copy ``policy.pt``/``disc.pt`` of a checkpoint folder ``src`` to ``dst`` with a provenance manifest."""
     state_file = src / "state.json"
     if not state_file.exists():
@@ -135,14 +161,25 @@ def write_manifest(src: Path, dst: Path, task: str, command: str, extra: dict[st
         shutil.copy2(src / f, dst / f)
     ev = state.get("eval") or state.get("best") or {}
     manifest = {
-        "task": task, "format": "padhoi.rl.expert", "samples_seen": state.get("samples"),
+        "task": task,
+        "format": "padhoi.rl.expert",
+        "samples_seen": state.get("samples"),
         "strict_success_rate": ev.get("strict_success_rate"),
-        "success_rate": ev.get("success_rate"), "fall_rate": ev.get("fall_rate"), "style_score": ev.get("style_score"),
-        "episode_return": ev.get("episode_return"), "eval_episodes": ev.get("episodes"),
-        "curriculum_stage": state.get("stage_name"), "config": state.get("config"), "reference": state.get("reference"),
-        "train_wall_s": state.get("wall_s"), "date": datetime.now(UTC).isoformat(timespec="seconds"),
-        "warm_start": state.get("warm_start"),  # {from, task, samples} when the run started from another task's weights
-        "command": command, **(extra or {}),
+        "success_rate": ev.get("success_rate"),
+        "fall_rate": ev.get("fall_rate"),
+        "style_score": ev.get("style_score"),
+        "episode_return": ev.get("episode_return"),
+        "eval_episodes": ev.get("episodes"),
+        "curriculum_stage": state.get("stage_name"),
+        "config": state.get("config"),
+        "reference": state.get("reference"),
+        "train_wall_s": state.get("wall_s"),
+        "date": datetime.now(UTC).isoformat(timespec="seconds"),
+        "warm_start": state.get(
+            "warm_start"
+        ),  # {from, task, samples} when the run started from another task's weights
+        "command": command,
+        **(extra or {}),
     }
     (dst / "manifest.json").write_text(json.dumps(manifest, indent=1))
     return manifest
@@ -189,30 +226,69 @@ def rollouts_run_part(ctx: StageContext, i: int) -> dict[str, Any]:
     policy = ExpertPolicy.load(exp_dir / "policy.pt")
     seed = chunk_seed(cfg.seed, task, k)
     reset_fn = None
-    if task in cfg.held_starts:  # every episode starts at a held-and-lifted frame of the clip (object-aware RSI)
+    if (
+        task in cfg.held_starts
+    ):  # every episode starts at a held-and-lifted frame of the clip (object-aware RSI)
         from padhoi.rl.train import held_start_sampler
 
         reset_fn = held_start_sampler(_sim(ctx), cfg.held_starts[task], _objects(ctx), task)
-    res = run_expert(policy, task, n, n_envs=cfg.n_envs, sim=_sim(ctx), task_config=cfg.task_config(task),
-                     objects=_objects(ctx), seed=seed, deterministic=cfg.deterministic,
-                     style_fn=_style_fn(exp_dir / "disc.pt"), record=True, progress=True, reset_state_fn=reset_fn)
+    res = run_expert(
+        policy,
+        task,
+        n,
+        n_envs=cfg.n_envs,
+        sim=_sim(ctx),
+        task_config=cfg.task_config(task),
+        objects=_objects(ctx),
+        seed=seed,
+        deterministic=cfg.deterministic,
+        style_fn=_style_fn(exp_dir / "disc.pt"),
+        record=True,
+        progress=True,
+        reset_state_fn=reset_fn,
+    )
     rows = []
     prefix = f"{task}_{k:04d}"
-    for j, (rec, st) in enumerate(zip(res.records, res.episodes)):
+    for j, (rec, st) in enumerate(zip(res.records, res.episodes, strict=False)):
         reasons = keep_reasons(cfg, rec.success, rec.fell, rec.num_frames)
-        rec.figures.update({"kept": float(not reasons), "return": st.ret, "hands_on_frames": float(st.hands_on_frames),
-                            **({} if math.isnan(st.lift) else {"max_lift_m": st.lift})})
-        rows.append({"chunk": f"chunk_{prefix}_00000.npz", "position": j, "task": task, "chunk_index": k,
-                     "object_id": rec.object_id, "seed": rec.seed, "success": rec.success, "fell": rec.fell,
-                     "frames": rec.num_frames, "kept": not reasons, "reasons": reasons,
-                     "figures": {kk: float(v) for kk, v in rec.figures.items()}})
+        rec.figures.update(
+            {
+                "kept": float(not reasons),
+                "return": st.ret,
+                "hands_on_frames": float(st.hands_on_frames),
+                **({} if math.isnan(st.lift) else {"max_lift_m": st.lift}),
+            }
+        )
+        rows.append(
+            {
+                "chunk": f"chunk_{prefix}_00000.npz",
+                "position": j,
+                "task": task,
+                "chunk_index": k,
+                "object_id": rec.object_id,
+                "seed": rec.seed,
+                "success": rec.success,
+                "fell": rec.fell,
+                "frames": rec.num_frames,
+                "kept": not reasons,
+                "reasons": reasons,
+                "figures": {kk: float(v) for kk, v in rec.figures.items()},
+            }
+        )
     write_episodes(ctx.out_dir, res.records, episodes_per_chunk=max(1, len(res.records)), prefix=prefix)
     (ctx.out_dir / "parts").mkdir(exist_ok=True)
     (ctx.out_dir / "parts" / f"{prefix}.json").write_text(json.dumps(rows))
     ctx.progress(1.0, f"{task} chunk {k}: {sum(r['success'] for r in rows)}/{len(rows)} successes")
-    return {"task": task, "chunk": k, "episodes": len(rows), "successes": int(sum(r["success"] for r in rows)),
-            "falls": int(sum(r["fell"] for r in rows)), "kept": int(sum(r["kept"] for r in rows)),
-            "frames": int(sum(r["frames"] for r in rows)), "seed": seed}
+    return {
+        "task": task,
+        "chunk": k,
+        "episodes": len(rows),
+        "successes": int(sum(r["success"] for r in rows)),
+        "falls": int(sum(r["fell"] for r in rows)),
+        "kept": int(sum(r["kept"] for r in rows)),
+        "frames": int(sum(r["frames"] for r in rows)),
+        "seed": seed,
+    }
 
 
 def _render_video(ep_dir: Path, row: dict[str, Any], path: Path, size: tuple[int, int]) -> str:
@@ -262,38 +338,68 @@ def run_rollouts(ctx: StageContext) -> dict[str, Any]:
             continue
         per_task[task] = {
             "episodes": len(r),
-            "strict_success_rate": float(np.mean([x["figures"].get("strict_success", 0.0) for x in r])),  # headline
+            "strict_success_rate": float(
+                np.mean([x["figures"].get("strict_success", 0.0) for x in r])
+            ),  # headline
             "success_rate": float(np.mean([x["success"] for x in r])),
             # success on the last frame too (sit still seated, climb still standing on top; not a pass-through)
             "success_at_end_rate": float(np.mean([x["figures"].get("success_at_end", 0.0) for x in r])),
-            "fall_rate": float(np.mean([x["fell"] for x in r])), "kept": int(sum(x["kept"] for x in r)),
+            "fall_rate": float(np.mean([x["fell"] for x in r])),
+            "kept": int(sum(x["kept"] for x in r)),
             "frames": int(sum(x["frames"] for x in r)),
             "style_score": float(np.nanmean([x["figures"].get("style_score", np.nan) for x in r]))
-            if any("style_score" in x["figures"] for x in r) else None,
-            "scenes": "paper ranges" if task not in cfg.scenes and task not in cfg.held_starts
+            if any("style_score" in x["figures"] for x in r)
+            else None,
+            "scenes": "paper ranges"
+            if task not in cfg.scenes and task not in cfg.held_starts
             else cfg.task_config(task).model_dump(mode="json"),
-            "starts": f"held-and-lifted frames of {cfg.held_starts[task]}" if task in cfg.held_starts else "scene layout",
+            "starts": f"held-and-lifted frames of {cfg.held_starts[task]}"
+            if task in cfg.held_starts
+            else "scene layout",
         }
         if cfg.video:
             # a strict success first, then a success that still holds on the last frame, then the first success, else the
             # best episode
-            succ = sorted((x for x in r if x["success"]), key=lambda x: (-x["figures"].get("strict_success", 0.0),
-                                                                          -x["figures"].get("success_at_end", 0.0)))
+            succ = sorted(
+                (x for x in r if x["success"]),
+                key=lambda x: (
+                    -x["figures"].get("strict_success", 0.0),
+                    -x["figures"].get("success_at_end", 0.0),
+                ),
+            )
             pick = succ[0] if succ else max(r, key=lambda x: (not x["fell"], x["figures"].get("return", 0.0)))
             (ctx.out_dir / "videos").mkdir(exist_ok=True)
             name = f"videos/{task}_{'success' if succ else 'best_no_success'}.mp4"  # the name never claims a success
             how = _render_video(ctx.out_dir, pick, ctx.out_dir / name, cfg.video_size)
             held = bool(succ) and bool(pick["figures"].get("success_at_end", 0.0))
-            per_task[task]["video"] = {"file": name, "strip": name.replace(".mp4", "_strip.png"),
-                                       "episode_is_success": bool(succ), "success_at_end": held,
-                                       "strict_success": bool(pick["figures"].get("strict_success", 0.0)),
-                                       "chosen": ("success held to the end" if held else "first success (goal reached, "
-                                                  "not held to the end)") if succ else "best episode (no success)",
-                                       "renderer": how, "chunk": pick["chunk"], "position": pick["position"]}
+            per_task[task]["video"] = {
+                "file": name,
+                "strip": name.replace(".mp4", "_strip.png"),
+                "episode_is_success": bool(succ),
+                "success_at_end": held,
+                "strict_success": bool(pick["figures"].get("strict_success", 0.0)),
+                "chosen": (
+                    "success held to the end" if held else "first success (goal reached, not held to the end)"
+                )
+                if succ
+                else "best episode (no success)",
+                "renderer": how,
+                "chunk": pick["chunk"],
+                "position": pick["position"],
+            }
     ctx.progress(1.0, f"{len(rows)} episodes")
-    return {"episodes": len(rows), "kept": int(sum(x["kept"] for x in rows)), "chunks": len(parts),
-            "frames": int(sum(x["frames"] for x in rows)), "tasks": per_task,
-            "filters": {"drop_falls": cfg.drop_falls, "drop_failures": cfg.drop_failures, "min_frames": cfg.min_frames}}
+    return {
+        "episodes": len(rows),
+        "kept": int(sum(x["kept"] for x in rows)),
+        "chunks": len(parts),
+        "frames": int(sum(x["frames"] for x in rows)),
+        "tasks": per_task,
+        "filters": {
+            "drop_falls": cfg.drop_falls,
+            "drop_failures": cfg.drop_failures,
+            "min_frames": cfg.min_frames,
+        },
+    }
 
 
 def shipped_expert_files(cfg: ExpertsConfig) -> list[Path]:
@@ -329,4 +435,11 @@ ROLLOUTS_STAGE = StageSpec(
     run_part=rollouts_run_part,
 )
 
-__all__ = ["EXPERTS_STAGE", "ROLLOUTS_STAGE", "rollout_parts", "run_experts", "run_rollouts", "write_manifest"]
+__all__ = [
+    "EXPERTS_STAGE",
+    "ROLLOUTS_STAGE",
+    "rollout_parts",
+    "run_experts",
+    "run_rollouts",
+    "write_manifest",
+]

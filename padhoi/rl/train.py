@@ -63,9 +63,16 @@ class Reference:
     sample_held_state: Any = None
 
 
-def load_reference(sim: SimConfig, clips: Sequence[str] | None = None, rsi_clips: Sequence[str] = (),
-                   rsi_clip_frac: float = 1.0, objects: Any = None, task: str = "carry",
-                   rsi_held_frac: float = 0.0, rsi_put_down_frac: float = 0.0) -> Reference:
+def load_reference(
+    sim: SimConfig,
+    clips: Sequence[str] | None = None,
+    rsi_clips: Sequence[str] = (),
+    rsi_clip_frac: float = 1.0,
+    objects: Any = None,
+    task: str = "carry",
+    rsi_held_frac: float = 0.0,
+    rsi_put_down_frac: float = 0.0,
+) -> Reference:
     """Clips played back in the simulator (``padhoi.sim.reference``): DeepMimic names,
     ``omomo_demo:<clip>`` real mocap, ``authored:<clip>`` (``padhoi.sim.authored``, made from the objects' chairs) and
     ``climb_demo:<clip>|all`` (climbing mocap by IK onto the objects' platforms, ``padhoi.sim.climb_reference``) for
@@ -77,7 +84,9 @@ def load_reference(sim: SimConfig, clips: Sequence[str] | None = None, rsi_clips
     from padhoi.sim.authored import AuthoredReference
     from padhoi.sim.reference import InteractionReference, ReferenceMotion, load_interaction_records
 
-    names = [ClipRef.parse(c) for c in clips] if clips else []  # a ValueError names a malformed or unknown-kind clip
+    names = (
+        [ClipRef.parse(c) for c in clips] if clips else []
+    )  # a ValueError names a malformed or unknown-kind clip
     rsi = [ClipRef.parse(c) for c in rsi_clips]
     authored = [r.clip for r in names if r.kind == AUTHORED]
     authored_rsi = [r.clip for r in rsi if r.kind == AUTHORED]
@@ -87,7 +96,9 @@ def load_reference(sim: SimConfig, clips: Sequence[str] | None = None, rsi_clips
     mocap_rsi = [r for r in rsi if r.kind == OMOMO_DEMO]
     deepmimic = [r.clip for r in names if r.kind == DEEPMIMIC]
     # clips None: every DeepMimic clip; only mocap/authored names: no DeepMimic clip (and no humanoid-only RSI)
-    ref = ReferenceMotion.from_deepmimic(tuple(deepmimic) or None, sim=sim) if deepmimic or not names else None
+    ref = (
+        ReferenceMotion.from_deepmimic(tuple(deepmimic) or None, sim=sim) if deepmimic or not names else None
+    )
     parts = [ref.amp_transitions()] if ref is not None else []
     inter = None
     objs = None
@@ -97,29 +108,50 @@ def load_reference(sim: SimConfig, clips: Sequence[str] | None = None, rsi_clips
 
         objs = _as_scene_objects(objects, get_task(task))
     if mocap or mocap_rsi:
-        recs = {r.name: r for r in load_interaction_records([str(r) for r in dict.fromkeys([*mocap, *mocap_rsi])])}
+        recs = {
+            r.name: r for r in load_interaction_records([str(r) for r in dict.fromkeys([*mocap, *mocap_rsi])])
+        }
         inter = InteractionReference(list(recs.values()), objs, sim)
-        parts += [np.stack([a[:-1], a[1:]], 1) for a, c in zip(inter.motion._amp, inter.motion.clips)
-                  if ClipRef.from_record(c.name) in mocap]
+        parts += [
+            np.stack([a[:-1], a[1:]], 1)
+            for a, c in zip(inter.motion._amp, inter.motion.clips, strict=False)
+            if ClipRef.from_record(c.name) in mocap
+        ]
     made = None
     if authored or authored_rsi:  # task motion authored from the objects' geometry (padhoi.sim.authored)
-        made = AuthoredReference(objs, tuple(dict.fromkeys([*authored, *authored_rsi])), sim, rsi_clips=authored_rsi)
-        parts += [np.stack([a[:-1], a[1:]], 1) for a, c in zip(made.motion._amp, made.motion.clips)
-                  if ClipRef.from_record(c.name).clip in authored]
+        made = AuthoredReference(
+            objs, tuple(dict.fromkeys([*authored, *authored_rsi])), sim, rsi_clips=authored_rsi
+        )
+        parts += [
+            np.stack([a[:-1], a[1:]], 1)
+            for a, c in zip(made.motion._amp, made.motion.clips, strict=False)
+            if ClipRef.from_record(c.name).clip in authored
+        ]
     climbs = None
-    if climb or climb_rsi:  # joints-only climbing mocap turned into humanoid motion by IK (padhoi.sim.climb_reference)
+    if (
+        climb or climb_rsi
+    ):  # joints-only climbing mocap turned into humanoid motion by IK (padhoi.sim.climb_reference)
         from padhoi.sim.climb_reference import ClimbMocapReference
 
         wanted = list(dict.fromkeys([*climb, *climb_rsi]))
-        climbs = ClimbMocapReference(objs, sim, clips=None if any(r.is_all for r in wanted) else [r.clip for r in wanted])
+        climbs = ClimbMocapReference(
+            objs, sim, clips=None if any(r.is_all for r in wanted) else [r.clip for r in wanted]
+        )
         if climb:
             parts.append(climbs.amp_transitions())
     if not parts:
         raise ValueError("reference: no AMP clips (reference_clips is empty)")
     pairs = np.asarray(np.concatenate(parts, 0), np.float32)
     sample = ref.sample_state if ref is not None else None
-    sources = [x for x in ((inter if mocap_rsi else None), (made if authored_rsi else None),
-                           (climbs if climb_rsi else None)) if x is not None]
+    sources = [
+        x
+        for x in (
+            (inter if mocap_rsi else None),
+            (made if authored_rsi else None),
+            (climbs if climb_rsi else None),
+        )
+        if x is not None
+    ]
     if sources:
         base = sample
 
@@ -127,18 +159,24 @@ def load_reference(sim: SimConfig, clips: Sequence[str] | None = None, rsi_clips
             if base is None or rng.random() < rsi_clip_frac:
                 src = sources[int(rng.integers(len(sources)))] if len(sources) > 1 else sources[0]
                 u = rng.random() if (rsi_held_frac or rsi_put_down_frac) else 1.0
-                return src.sample_state(rng, held_only=u < rsi_held_frac + rsi_put_down_frac,
-                                        lowering_only=u < rsi_put_down_frac)
+                return src.sample_state(
+                    rng, held_only=u < rsi_held_frac + rsi_put_down_frac, lowering_only=u < rsi_put_down_frac
+                )
             return base(rng)
 
     held = (lambda rng: inter.sample_state(rng, held_only=True)) if inter is not None and mocap_rsi else None
-    return Reference(pairs.reshape(len(pairs), -1), sample,
-                     source=f"padhoi.sim.reference DeepMimic {deepmimic or ('all clips' if not names else [])} + mocap "
-                            f"{[str(r) for r in mocap]}" + (f" + authored {authored}" if authored else "")
-                            + (f" + climb IK {[str(r) for r in climb]}" if climb else "")
-                            + f" (AMP), object-aware RSI {list(rsi_clips)} (frac {rsi_clip_frac}, held {rsi_held_frac}"
-                            + (f", lowering {rsi_put_down_frac}" if rsi_put_down_frac else "") + ")",
-                     sample_held_state=held)
+    return Reference(
+        pairs.reshape(len(pairs), -1),
+        sample,
+        source=f"padhoi.sim.reference DeepMimic {deepmimic or ('all clips' if not names else [])} + mocap "
+        f"{[str(r) for r in mocap]}"
+        + (f" + authored {authored}" if authored else "")
+        + (f" + climb IK {[str(r) for r in climb]}" if climb else "")
+        + f" (AMP), object-aware RSI {list(rsi_clips)} (frac {rsi_clip_frac}, held {rsi_held_frac}"
+        + (f", lowering {rsi_put_down_frac}" if rsi_put_down_frac else "")
+        + ")",
+        sample_held_state=held,
+    )
 
 
 def export_checkpoint(folder: str | Path) -> Path:
@@ -149,8 +187,10 @@ def export_checkpoint(folder: str | Path) -> Path:
     state = json.loads((folder / "state.json").read_text()) if (folder / "state.json").exists() else {}
     if not (folder / "policy.pt").exists():
         if not (folder / "ppo.zip").exists() or not (folder / "vecnormalize.pkl").exists():
-            raise FileNotFoundError(f"{folder}: neither policy.pt nor ppo.zip + vecnormalize.pkl (a training checkpoint "
-                                    "folder <dir>/<task>/latest or best is expected)")
+            raise FileNotFoundError(
+                f"{folder}: neither policy.pt nor ppo.zip + vecnormalize.pkl (a training checkpoint "
+                "folder <dir>/<task>/latest or best is expected)"
+            )
         model = PPO.load(str(folder / "ppo.zip"), device="cpu")
         with open(folder / "vecnormalize.pkl", "rb") as fh:
             norm = pickle.load(fh)  # VecNormalize pickles without its env
@@ -159,8 +199,16 @@ def export_checkpoint(folder: str | Path) -> Path:
     if not (folder / "disc.pt").exists() and (folder / "amp.pt").exists():
         amp = torch.load(folder / "amp.pt", map_location="cpu", weights_only=False)
         cfg = state.get("config") or {}
-        torch.save({"disc": amp["disc"], "hidden": amp["hidden"], "objective": amp["objective"], "dim": amp["dim"],
-                    "reward_clip": float(cfg.get("style_reward_clip", TaskTrainConfig().style_reward_clip))}, folder / "disc.pt")
+        torch.save(
+            {
+                "disc": amp["disc"],
+                "hidden": amp["hidden"],
+                "objective": amp["objective"],
+                "dim": amp["dim"],
+                "reward_clip": float(cfg.get("style_reward_clip", TaskTrainConfig().style_reward_clip)),
+            },
+            folder / "disc.pt",
+        )
     return folder
 
 
@@ -175,7 +223,9 @@ def compact_checkpoint(src: str | Path, dst: str | Path) -> Path:
     src, dst = Path(src), Path(dst)
     missing = [f for f in CHECKPOINT_FILES if not (src / f).exists()]
     if missing:
-        raise FileNotFoundError(f"{src}: not a training checkpoint (missing {missing}); give <checkpoint_dir>/<task>/latest")
+        raise FileNotFoundError(
+            f"{src}: not a training checkpoint (missing {missing}); give <checkpoint_dir>/<task>/latest"
+        )
     tmp = dst.with_name(dst.name + ".tmp")
     if tmp.exists():
         shutil.rmtree(tmp)
@@ -209,8 +259,11 @@ def stage_at(stages: Sequence[CurriculumStage], samples: int) -> int:
 def stage_task_config(task: str, stage: CurriculumStage, base: TaskConfig | None = None) -> TaskConfig:
     """The simulator's ``TaskConfig`` in ``stage`` (validated: e.g. the stage's reward term names against the task)."""
     base = base or default_task_config(task)
-    upd: dict[str, Any] = {"rsi_prob": stage.rsi_prob, "terminate_on_success": stage.terminate_on_success,
-                           **stage.scene_overrides()}
+    upd: dict[str, Any] = {
+        "rsi_prob": stage.rsi_prob,
+        "terminate_on_success": stage.terminate_on_success,
+        **stage.scene_overrides(),
+    }
     try:
         return TaskConfig.model_validate({**base.model_dump(), **upd})
     except ValueError as exc:
@@ -221,14 +274,24 @@ def _best_key(fig: dict[str, Any]) -> tuple[float, ...]:
     """Order of evaluations for ``best/``: strict success (paper scenes, then the curriculum stage's scenes), any-frame
     success, then object progress (carry: lifts, two-hand grips, then success and frames held from held RSI starts),
     falls, return."""
-    return (fig.get("strict_success_rate", 0.0), fig.get("stage_strict_success_rate", 0.0), fig["success_rate"],
-            fig.get("stage_success_rate", 0.0), fig.get("lift_rate", 0.0),
-            fig.get("hands_on_rate", 0.0), fig.get("hold_success_rate", 0.0), fig.get("hold_episode_length", 0.0),
-            -fig["fall_rate"], fig["episode_return"])
+    return (
+        fig.get("strict_success_rate", 0.0),
+        fig.get("stage_strict_success_rate", 0.0),
+        fig["success_rate"],
+        fig.get("stage_success_rate", 0.0),
+        fig.get("lift_rate", 0.0),
+        fig.get("hands_on_rate", 0.0),
+        fig.get("hold_success_rate", 0.0),
+        fig.get("hold_episode_length", 0.0),
+        -fig["fall_rate"],
+        fig["episode_return"],
+    )
 
 
 # --------------------------------------------------------------------------- trainer
-EXPERT_NORMALISER_COUNT = 1e6  # samples the shipped observation normaliser counts for when a warm start resumes it
+EXPERT_NORMALISER_COUNT = (
+    1e6  # samples the shipped observation normaliser counts for when a warm start resumes it
+)
 
 
 class _TrainCallback(BaseCallback):
@@ -267,62 +330,129 @@ class _TrainCallback(BaseCallback):
 class ExpertTrainer:
     """PPO + AMP for one task, resuming from ``<checkpoint_dir>/<task>/latest`` when it exists."""
 
-    def __init__(self, task: str, cfg: TaskTrainConfig, checkpoint_dir: str | Path, sim: SimConfig | None = None,
-                 objects: Any = None, device: str = "cpu", seed: int = 0, reference: Reference | None = None,
-                 n_envs: int | None = None, verbose: int = 0, init_from: str | Path | None = None) -> None:
+    def __init__(
+        self,
+        task: str,
+        cfg: TaskTrainConfig,
+        checkpoint_dir: str | Path,
+        sim: SimConfig | None = None,
+        objects: Any = None,
+        device: str = "cpu",
+        seed: int = 0,
+        reference: Reference | None = None,
+        n_envs: int | None = None,
+        verbose: int = 0,
+        init_from: str | Path | None = None,
+    ) -> None:
         self.task, self.cfg, self.sim = task, cfg, sim or SimConfig()
         self.dir = Path(checkpoint_dir) / task
         self.dir.mkdir(parents=True, exist_ok=True)
-        self.device = "cuda" if device == "auto" and torch.cuda.is_available() else ("cpu" if device == "auto" else device)
+        self.device = (
+            "cuda"
+            if device == "auto" and torch.cuda.is_available()
+            else ("cpu" if device == "auto" else device)
+        )
         self.objects, self.seed = objects, seed
         self.stages = cfg.stages(task)
         for st in self.stages:  # every stage's TaskConfig is valid before any sample is spent
             stage_task_config(task, st)
-        self.reference = reference if reference is not None else load_reference(
-            self.sim, cfg.reference_clips, cfg.rsi_clips, cfg.rsi_clip_frac, objects, task, cfg.rsi_held_frac,
-            cfg.rsi_put_down_frac)
+        self.reference = (
+            reference
+            if reference is not None
+            else load_reference(
+                self.sim,
+                cfg.reference_clips,
+                cfg.rsi_clips,
+                cfg.rsi_clip_frac,
+                objects,
+                task,
+                cfg.rsi_held_frac,
+                cfg.rsi_put_down_frac,
+            )
+        )
         self.n_envs = n_envs or cfg.n_envs
         from padhoi.sim.vec_env import make_vec_env
 
         state = self._read_state()
         samples = int(state.get("samples", 0))
         self.stage_index = stage_at(self.stages, samples)
-        raw = make_vec_env(task, self.n_envs, objects=objects, sim=self.sim,
-                           task_config=stage_task_config(task, self.stages[self.stage_index]),
-                           seed=seed + 7919 * (samples // max(cfg.n_envs * cfg.n_steps, 1) + 1),
-                           reset_state_fn=self.reference.sample_state)
+        raw = make_vec_env(
+            task,
+            self.n_envs,
+            objects=objects,
+            sim=self.sim,
+            task_config=stage_task_config(task, self.stages[self.stage_index]),
+            seed=seed + 7919 * (samples // max(cfg.n_envs * cfg.n_steps, 1) + 1),
+            reset_state_fn=self.reference.sample_state,
+        )
         self.raw_env = raw
         mon = VecMonitor(raw, info_keywords=("success", "rsi_object", "rsi_lift_frac"))
         latest = self.dir / "latest"
         if (latest / "ppo.zip").exists():
             self.venv = VecNormalize.load(str(latest / "vecnormalize.pkl"), mon)
             self.venv.training, self.venv.norm_reward = True, False
-            self.model = PPO.load(str(latest / "ppo.zip"), env=self.venv, device=self.device,
-                                  custom_objects={"n_steps": cfg.n_steps, "batch_size": cfg.batch_size,
-                                                  "n_epochs": cfg.n_epochs, "learning_rate": cfg.learning_rate,
-                                                  "gamma": cfg.gamma, "gae_lambda": cfg.gae_lambda,
-                                                  "clip_range": cfg.clip_range, "ent_coef": cfg.ent_coef,
-                                                  "target_kl": cfg.target_kl})
+            self.model = PPO.load(
+                str(latest / "ppo.zip"),
+                env=self.venv,
+                device=self.device,
+                custom_objects={
+                    "n_steps": cfg.n_steps,
+                    "batch_size": cfg.batch_size,
+                    "n_epochs": cfg.n_epochs,
+                    "learning_rate": cfg.learning_rate,
+                    "gamma": cfg.gamma,
+                    "gae_lambda": cfg.gae_lambda,
+                    "clip_range": cfg.clip_range,
+                    "ent_coef": cfg.ent_coef,
+                    "target_kl": cfg.target_kl,
+                },
+            )
             self.model.tensorboard_log = str(self.dir / "tb")
             self.resumed = True
         else:
             self.venv = VecNormalize(mon, norm_obs=True, norm_reward=False, clip_obs=10.0, gamma=cfg.gamma)
             self.model = PPO(
-                "MlpPolicy", self.venv, learning_rate=cfg.learning_rate, n_steps=cfg.n_steps, batch_size=cfg.batch_size,
-                n_epochs=cfg.n_epochs, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range,
-                ent_coef=cfg.ent_coef, max_grad_norm=cfg.max_grad_norm, target_kl=cfg.target_kl, device=self.device,
-                seed=seed, verbose=verbose,
+                "MlpPolicy",
+                self.venv,
+                learning_rate=cfg.learning_rate,
+                n_steps=cfg.n_steps,
+                batch_size=cfg.batch_size,
+                n_epochs=cfg.n_epochs,
+                gamma=cfg.gamma,
+                gae_lambda=cfg.gae_lambda,
+                clip_range=cfg.clip_range,
+                ent_coef=cfg.ent_coef,
+                max_grad_norm=cfg.max_grad_norm,
+                target_kl=cfg.target_kl,
+                device=self.device,
+                seed=seed,
+                verbose=verbose,
                 tensorboard_log=str(self.dir / "tb"),
-                policy_kwargs={"net_arch": {"pi": list(cfg.policy_hidden), "vf": list(cfg.value_hidden)},
-                               "activation_fn": nn.ReLU, "log_std_init": cfg.log_std_init},
+                policy_kwargs={
+                    "net_arch": {"pi": list(cfg.policy_hidden), "vf": list(cfg.value_hidden)},
+                    "activation_fn": nn.ReLU,
+                    "log_std_init": cfg.log_std_init,
+                },
             )
             self.resumed = False
         self.warm_start: dict[str, Any] | None = state.get("warm_start")
-        self.amp = AMPTrainer(self.reference.transitions, cfg.disc_hidden, cfg.disc_objective, cfg.disc_lr,
-                              cfg.grad_penalty, cfg.logit_reg, cfg.style_reward_clip, cfg.replay_size, cfg.disc_batch,
-                              self.device, seed)
+        self.amp = AMPTrainer(
+            self.reference.transitions,
+            cfg.disc_hidden,
+            cfg.disc_objective,
+            cfg.disc_lr,
+            cfg.grad_penalty,
+            cfg.logit_reg,
+            cfg.style_reward_clip,
+            cfg.replay_size,
+            cfg.disc_batch,
+            self.device,
+            seed,
+        )
         if (latest / "amp.pt").exists():
-            self.amp.load_state_dict(torch.load(latest / "amp.pt", map_location=self.device, weights_only=False))
+            self.amp.load_state_dict(
+                torch.load(latest / "amp.pt", map_location=self.device, weights_only=False)
+            )
         if init_from is not None and not self.resumed:  # a run that has its own checkpoint resumes it instead
             self._warm_start(Path(init_from))
             if cfg.warm_start_log_std is not None:
@@ -362,32 +492,44 @@ class ExpertTrainer:
             self._warm_start_from_expert(src)
             return
         if not (src / "ppo.zip").exists():
-            raise FileNotFoundError(f"init_from={src}: no ppo.zip or policy.pt there (give a checkpoint folder "
-                                    "<dir>/<task>/latest or best, or a shipped expert folder padhoi/assets/experts/<task>)")
+            raise FileNotFoundError(
+                f"init_from={src}: no ppo.zip or policy.pt there (give a checkpoint folder "
+                "<dir>/<task>/latest or best, or a shipped expert folder padhoi/assets/experts/<task>)"
+            )
         other = PPO.load(str(src / "ppo.zip"), device=self.device)
         mine = (self.model.observation_space.shape, self.model.action_space.shape)
         theirs = (other.observation_space.shape, other.action_space.shape)
         if mine != theirs:
-            raise ValueError(f"init_from={src}: observation/action shapes {theirs} differ from {self.task}'s {mine}; "
-                             "warm starts need the same task observation layout (sit <-> climb)")
+            raise ValueError(
+                f"init_from={src}: observation/action shapes {theirs} differ from {self.task}'s {mine}; "
+                "warm starts need the same task observation layout (sit <-> climb)"
+            )
         self.model.policy.load_state_dict(other.policy.state_dict())
         with open(src / "vecnormalize.pkl", "rb") as fh:
             self.venv.obs_rms = pickle.load(fh).obs_rms  # VecNormalize pickles without its env
         if (src / "amp.pt").exists():
             self.amp.load_state_dict(torch.load(src / "amp.pt", map_location=self.device, weights_only=False))
         src_state = json.loads((src / "state.json").read_text()) if (src / "state.json").exists() else {}
-        self.warm_start = {"from": str(src), "task": src_state.get("task"), "samples": src_state.get("samples")}
+        self.warm_start = {
+            "from": str(src),
+            "task": src_state.get("task"),
+            "samples": src_state.get("samples"),
+        }
 
     def _warm_start_from_expert(self, src: Path) -> None:
         """Actor weights, log std and observation normaliser from ``src/policy.pt``; discriminator from ``disc.pt``."""
         expert = ExpertPolicy.load(src / "policy.pt")
         obs_dim, act_dim = int(self.model.observation_space.shape[0]), int(self.model.action_space.shape[0])
         if (expert.obs_dim, expert.act_dim) != (obs_dim, act_dim) or expert.activation != ACTIVATION:
-            raise ValueError(f"init_from={src}: expert ({expert.task}: obs {expert.obs_dim}, act {expert.act_dim}, "
-                             f"{expert.activation}) does not fit {self.task} (obs {obs_dim}, act {act_dim}, {ACTIVATION})")
+            raise ValueError(
+                f"init_from={src}: expert ({expert.task}: obs {expert.obs_dim}, act {expert.act_dim}, "
+                f"{expert.activation}) does not fit {self.task} (obs {obs_dim}, act {act_dim}, {ACTIVATION})"
+            )
         if tuple(expert.hidden) != tuple(self.cfg.policy_hidden):
-            raise ValueError(f"init_from={src}: expert hidden {list(expert.hidden)} differs from policy_hidden "
-                             f"{list(self.cfg.policy_hidden)}; set policy_hidden to the expert's widths")
+            raise ValueError(
+                f"init_from={src}: expert hidden {list(expert.hidden)} differs from policy_hidden "
+                f"{list(self.cfg.policy_hidden)}; set policy_hidden to the expert's widths"
+            )
         pol = self.model.policy
         src_linears = [m for m in expert.actor if isinstance(m, nn.Linear)]
         dst_linears = [m for m in pol.mlp_extractor.policy_net if isinstance(m, nn.Linear)] + [pol.action_net]
@@ -397,17 +539,27 @@ class ExpertTrainer:
                 b.bias.copy_(a.bias)
             pol.log_std.copy_(expert.log_std)
         rms = self.venv.obs_rms
-        rms.mean, rms.var = expert.obs_mean.numpy().astype(np.float64), expert.obs_var.numpy().astype(np.float64)
+        rms.mean, rms.var = (
+            expert.obs_mean.numpy().astype(np.float64),
+            expert.obs_var.numpy().astype(np.float64),
+        )
         rms.count = EXPERT_NORMALISER_COUNT
         self.venv.clip_obs = expert.clip_obs
         if (src / "disc.pt").exists():
             d = torch.load(src / "disc.pt", map_location=self.device, weights_only=False)
             if int(d["dim"]) != self.amp.dim or list(d["hidden"]) != list(self.amp.disc.hidden):
-                raise ValueError(f"init_from={src}: disc.pt (dim {d['dim']}, hidden {d['hidden']}) does not fit "
-                                 f"this run's discriminator (dim {self.amp.dim}, hidden {list(self.amp.disc.hidden)})")
+                raise ValueError(
+                    f"init_from={src}: disc.pt (dim {d['dim']}, hidden {d['hidden']}) does not fit "
+                    f"this run's discriminator (dim {self.amp.dim}, hidden {list(self.amp.disc.hidden)})"
+                )
             self.amp.disc.load_state_dict(d["disc"])
         manifest = json.loads((src / "manifest.json").read_text()) if (src / "manifest.json").exists() else {}
-        self.warm_start = {"from": str(src), "kind": "expert", "task": expert.task, "samples": manifest.get("samples_seen")}
+        self.warm_start = {
+            "from": str(src),
+            "kind": "expert",
+            "task": expert.task,
+            "samples": manifest.get("samples_seen"),
+        }
 
     # ------------------------------------------------------------------ state
     def _read_state(self) -> dict[str, Any]:
@@ -439,11 +591,19 @@ class ExpertTrainer:
         self.venv.save(str(tmp / "vecnormalize.pkl"))
         torch.save(self.amp.state_dict(), tmp / "amp.pt")
         state = {
-            "task": self.task, "samples": self.samples, "stage": self.stage_index,
-            "stage_name": self.stages[self.stage_index].name, "evals": self.evals, "best": self.best,
-            "config": self.cfg.model_dump(mode="json"), "reference": self.reference.source,
-            "disc_updates": self.amp.updates, "device": self.device, "n_envs": self.n_envs,
-            "wall_s": self.wall_s, "saved_at": datetime.now(UTC).isoformat(timespec="seconds"),
+            "task": self.task,
+            "samples": self.samples,
+            "stage": self.stage_index,
+            "stage_name": self.stages[self.stage_index].name,
+            "evals": self.evals,
+            "best": self.best,
+            "config": self.cfg.model_dump(mode="json"),
+            "reference": self.reference.source,
+            "disc_updates": self.amp.updates,
+            "device": self.device,
+            "n_envs": self.n_envs,
+            "wall_s": self.wall_s,
+            "saved_at": datetime.now(UTC).isoformat(timespec="seconds"),
             "warm_start": self.warm_start,
             **(extra or {}),
         }
@@ -472,19 +632,35 @@ class ExpertTrainer:
         buf = list(getattr(self.model, "ep_info_buffer", None) or [])
         rsi = [e for e in buf if e.get("rsi_object", 0.0) > 0.5]
         out = {"train_rsi_object_frac": float(len(rsi) / len(buf)) if buf else 0.0}
-        if buf:  # the training scenes' own success rate (stage scenes, RSI starts included, stochastic actions)
+        if (
+            buf
+        ):  # the training scenes' own success rate (stage scenes, RSI starts included, stochastic actions)
             out["train_success_rate"] = float(np.mean([bool(e.get("success", False)) for e in buf]))
         if rsi:
             out["train_rsi_lift_frac"] = float(np.mean([e["rsi_lift_frac"] for e in rsi]))
             out["train_rsi_episode_length"] = float(np.mean([e["l"] for e in rsi]))
         return out
 
-    def evaluate(self, n_episodes: int, seed: int = 10_000, task_config: TaskConfig | None = None,
-                 reset_state_fn: Any = None) -> dict[str, Any]:
+    def evaluate(
+        self,
+        n_episodes: int,
+        seed: int = 10_000,
+        task_config: TaskConfig | None = None,
+        reset_state_fn: Any = None,
+    ) -> dict[str, Any]:
         """Deterministic expert on the paper's scene ranges (full episodes); figures incl. style score."""
-        res = run_expert(self.expert(), self.task, n_episodes, n_envs=min(16, n_episodes), sim=self.sim,
-                         task_config=task_config or default_task_config(self.task), objects=self.objects, seed=seed,
-                         style_fn=self.amp.style_reward, reset_state_fn=reset_state_fn)
+        res = run_expert(
+            self.expert(),
+            self.task,
+            n_episodes,
+            n_envs=min(16, n_episodes),
+            sim=self.sim,
+            task_config=task_config or default_task_config(self.task),
+            objects=self.objects,
+            seed=seed,
+            style_fn=self.amp.style_reward,
+            reset_state_fn=reset_state_fn,
+        )
         return {"samples": self.samples, "stage": self.stages[self.stage_index].name, **res.figures()}
 
     def evaluate_and_keep_best(self, n_episodes: int) -> dict[str, Any]:
@@ -494,16 +670,26 @@ class ExpertTrainer:
         fig.update(self.train_rsi_figures())
         st = self.stages[self.stage_index]
         if st.scene_overrides():
-            tc = stage_task_config(self.task, st).model_copy(update={"rsi_prob": 0.0, "terminate_on_success": False,
-                                                                          "terminate_on_drop": False,
-                                                                          "tracking_max_error_m": None})
+            tc = stage_task_config(self.task, st).model_copy(
+                update={
+                    "rsi_prob": 0.0,
+                    "terminate_on_success": False,
+                    "terminate_on_drop": False,
+                    "tracking_max_error_m": None,
+                }
+            )
             staged = self.evaluate(n_episodes, task_config=tc)
             fig.update({f"stage_{k}": v for k, v in staged.items() if k not in ("samples", "stage")})
         if self.cfg.rsi_held_frac > 0 and self.reference.sample_held_state is not None:
             # hold: every episode starts with the box held and lifted (clip frame), stage scene, ends at a drop
-            tc = stage_task_config(self.task, st).model_copy(update={"rsi_prob": 1.0, "terminate_on_success": False,
-                                                                          "terminate_on_drop": True,
-                                                                          "tracking_max_error_m": None})
+            tc = stage_task_config(self.task, st).model_copy(
+                update={
+                    "rsi_prob": 1.0,
+                    "terminate_on_success": False,
+                    "terminate_on_drop": True,
+                    "tracking_max_error_m": None,
+                }
+            )
             held = self.evaluate(n_episodes, task_config=tc, reset_state_fn=self.reference.sample_held_state)
             fig.update({f"hold_{k}": held[k] for k in ("success_rate", "fall_rate", "episode_length")})
         self.evals.append(fig)
@@ -527,23 +713,39 @@ class ExpertTrainer:
                 signal.signal(s, _request_stop)
             t0 = time.time()
             try:
-                self.model.learn(total_timesteps=remaining, callback=CallbackList([self.amp_callback, _TrainCallback(self)]),
-                                 reset_num_timesteps=False, tb_log_name="ppo_amp", progress_bar=False)
+                self.model.learn(
+                    total_timesteps=remaining,
+                    callback=CallbackList([self.amp_callback, _TrainCallback(self)]),
+                    reset_num_timesteps=False,
+                    tb_log_name="ppo_amp",
+                    progress_bar=False,
+                )
             finally:
                 self.wall_s += time.time() - t0
                 for s, h in old.items():
                     signal.signal(s, h)
                 self.save("latest")
-        return {"task": self.task, "samples": self.samples, "stage": self.stages[self.stage_index].name,
-                "resumed": self.resumed, "stopped": _STOP["flag"], "last_eval": self.evals[-1] if self.evals else None,
-                "best": self.best}
+        return {
+            "task": self.task,
+            "samples": self.samples,
+            "stage": self.stages[self.stage_index].name,
+            "resumed": self.resumed,
+            "stopped": _STOP["flag"],
+            "last_eval": self.evals[-1] if self.evals else None,
+            "best": self.best,
+        }
 
     def close(self) -> None:
         self.venv.close()
 
 
-def train_expert(task: str, cfg: TaskTrainConfig, checkpoint_dir: str | Path, total_samples: int | None = None,
-                 **kwargs: Any) -> dict[str, Any]:
+def train_expert(
+    task: str,
+    cfg: TaskTrainConfig,
+    checkpoint_dir: str | Path,
+    total_samples: int | None = None,
+    **kwargs: Any,
+) -> dict[str, Any]:
     """Convenience: build an :class:`ExpertTrainer`, train to ``total_samples``, close."""
     tr = ExpertTrainer(task, cfg, checkpoint_dir, **kwargs)
     try:
@@ -577,13 +779,24 @@ def main(
             target = min(samples, goal[t] + step)
             if goal[t] >= samples:
                 continue
-            tr = ExpertTrainer(t, cfg, checkpoint_dir, device=device, seed=seed, n_envs=n_envs or None,
-                               objects=objects or None, init_from=init_from or None)
+            tr = ExpertTrainer(
+                t,
+                cfg,
+                checkpoint_dir,
+                device=device,
+                seed=seed,
+                n_envs=n_envs or None,
+                objects=objects or None,
+                init_from=init_from or None,
+            )
             target = max(target, min(samples, tr.samples + step))
             out = tr.train(target)
             goal[t] = tr.samples
             tr.close()
-            print(json.dumps({k: out[k] for k in ("task", "samples", "stage", "last_eval")}, default=str), flush=True)
+            print(
+                json.dumps({k: out[k] for k in ("task", "samples", "stage", "last_eval")}, default=str),
+                flush=True,
+            )
             progressed = True
             if _STOP["flag"]:
                 break

@@ -44,7 +44,9 @@ AUTHORED_CLIPS: tuple[str, ...] = ("sit_down", "stand_up")
 THIGH_M = float(-HUMANOID_OFFSETS[HUMANOID_BODY_INDEX["right_shin"]][2])  # hip -> knee, m
 SHIN_M = float(-HUMANOID_OFFSETS[HUMANOID_BODY_INDEX["right_foot"]][2])  # knee -> ankle, m
 ANKLE_M = HUMANOID_ANKLE_HEIGHT  # ankle above the floor with the foot flat, m
-SEATED_PELVIS_CLEARANCE_M = 0.06  # pelvis origin above the seat surface when seated (thigh capsule radius 0.055 m)
+SEATED_PELVIS_CLEARANCE_M = (
+    0.06  # pelvis origin above the seat surface when seated (thigh capsule radius 0.055 m)
+)
 SEATED_PELVIS_BACK_M = 0.05  # pelvis origin behind the seat centre when seated, m
 FPS = 30.0
 
@@ -130,8 +132,9 @@ def seated_ankle_x(hip_x: float, hip_z: float) -> float:
     return hip_x + THIGH_M + float(np.sqrt(max(SHIN_M**2 - (hip_z - ANKLE_M) ** 2, 0.0)))
 
 
-def seated_pose(chair: SceneObject, sim: SimConfig | None = None, max_penetration_m: float = 0.01
-                ) -> tuple[float, float, float]:
+def seated_pose(
+    chair: SceneObject, sim: SimConfig | None = None, max_penetration_m: float = 0.01
+) -> tuple[float, float, float]:
     """Seated pelvis ``(x, z)`` and planted ankle ``x`` (m, world = chair frame on the floor) for ``chair``: the
     lowest, then rearmost, pelvis among ``SEATED_PELVIS_BACK_M`` behind the seat centre .. 0.15 m before it and
     ``SEATED_PELVIS_CLEARANCE_M`` .. +0.10 m above the seat whose seated frame penetrates the chair by at most
@@ -147,14 +150,22 @@ def seated_pose(chair: SceneObject, sim: SimConfig | None = None, max_penetratio
         for dx in np.arange(-SEATED_PELVIS_BACK_M, 0.1501, 0.025):
             px, pz = float(seat[0] + dx), float(seat_top + dz)
             ax = seated_ankle_x(px, pz)
-            q = _sit_qpos(np.array([px]), np.array([pz]), np.array([ax]), float(seat[1]),
-                          {k: np.array([v]) for k, v in SEATED_UPPER_BODY.items()}, scene.spec)[0]
+            q = _sit_qpos(
+                np.array([px]),
+                np.array([pz]),
+                np.array([ax]),
+                float(seat[1]),
+                {k: np.array([v]) for k, v in SEATED_UPPER_BODY.items()},
+                scene.spec,
+            )[0]
             d.qpos[:7] = q[:7]
-            d.qpos[scene.joint_qpos_adr] = np.clip(q[7:], scene.spec.joint_range[:, 0], scene.spec.joint_range[:, 1])
+            d.qpos[scene.joint_qpos_adr] = np.clip(
+                q[7:], scene.spec.joint_range[:, 0], scene.spec.joint_range[:, 1]
+            )
             mujoco.mj_forward(m, d)
-            g = d.contact.geom[:d.ncon]
+            g = d.contact.geom[: d.ncon]
             on = np.isin(g, obj).any(1) & ~np.isin(g, obj).all(1)
-            pen = float(-d.contact.dist[:d.ncon][on].min()) if on.any() else 0.0
+            pen = float(-d.contact.dist[: d.ncon][on].min()) if on.any() else 0.0
             if pen <= max_penetration_m:
                 return px, pz, ax
             if best is None or pen < best[0]:
@@ -165,8 +176,9 @@ def seated_pose(chair: SceneObject, sim: SimConfig | None = None, max_penetratio
 SEATED_UPPER_BODY = {"pelvis_pitch": 0.05, "abdomen_pitch": 0.05, "shoulder": -0.45, "elbow": -0.75}
 
 
-def _sit_qpos(hip_x: np.ndarray, hip_z: np.ndarray, ankle_x: np.ndarray, y: float, upper: dict[str, np.ndarray],
-              spec) -> np.ndarray:
+def _sit_qpos(
+    hip_x: np.ndarray, hip_z: np.ndarray, ankle_x: np.ndarray, y: float, upper: dict[str, np.ndarray], spec
+) -> np.ndarray:
     """(T, 7+A) qpos facing +X: pelvis at (hip_x, y, hip_z), both ankles planted at (ankle_x, ANKLE_M) by leg IK
     (feet flat), upper body from ``upper`` (pelvis_pitch, abdomen_pitch, shoulder, elbow; (T,) rad each)."""
     n = len(hip_x)
@@ -206,18 +218,39 @@ def author_sit_down(chair: SceneObject, sim: SimConfig | None = None, hold_s: fl
     _, _, err = leg_ik(hip, np.stack([np.full(n, ankle_x), np.full(n, ANKLE_M)], 1))
     q = _sit_qpos(hip[:, 0], hip[:, 1], np.full(n, ankle_x), py0, k, spec)
     seated = int(np.searchsorted(t, keys[-1].t - 1e-9))
-    return AuthoredClip("sit_down", chair.object_id, q, FPS, np.array([0.0, 0.0, centre_z]),
-                        np.ones((n, 2), bool), err, seated,
-                        {"seat_top_m": float(seat_top), "seated_pelvis_m": [float(px0), py0, float(pz0)],
-                         "feet_ahead_m": float(ankle_x - px0),
-                         "keyframes_s": [kf.t for kf in keys], "hold_s": hold_s})
+    return AuthoredClip(
+        "sit_down",
+        chair.object_id,
+        q,
+        FPS,
+        np.array([0.0, 0.0, centre_z]),
+        np.ones((n, 2), bool),
+        err,
+        seated,
+        {
+            "seat_top_m": float(seat_top),
+            "seated_pelvis_m": [float(px0), py0, float(pz0)],
+            "feet_ahead_m": float(ankle_x - px0),
+            "keyframes_s": [kf.t for kf in keys],
+            "hold_s": hold_s,
+        },
+    )
 
 
 def author_stand_up(chair: SceneObject, sim: SimConfig | None = None) -> AuthoredClip:
     """``sit_down`` reversed from its seated pose (no hold): seated -> standing."""
     down = author_sit_down(chair, sim, hold_s=0.0)
-    return AuthoredClip("stand_up", chair.object_id, down.qpos[::-1].copy(), down.fps, down.obj_pos,
-                        down.planted[::-1].copy(), down.ik_error_m[::-1].copy(), -1, {**down.meta, "reversed": True})
+    return AuthoredClip(
+        "stand_up",
+        chair.object_id,
+        down.qpos[::-1].copy(),
+        down.fps,
+        down.obj_pos,
+        down.planted[::-1].copy(),
+        down.ik_error_m[::-1].copy(),
+        -1,
+        {**down.meta, "reversed": True},
+    )
 
 
 AUTHORS = {"sit_down": author_sit_down, "stand_up": author_stand_up}
@@ -228,7 +261,9 @@ def chair_scene(chair: SceneObject, sim: SimConfig) -> Scene:
     return fixed_object_scene(chair, sim)
 
 
-def check_clip(clip: AuthoredClip, chair: SceneObject, sim: SimConfig | None = None, hold_steps: int = 30) -> dict[str, float]:
+def check_clip(
+    clip: AuthoredClip, chair: SceneObject, sim: SimConfig | None = None, hold_steps: int = 30
+) -> dict[str, float]:
     """Playback check of ``clip`` in ``chair``'s scene (module docstring); every figure in metres / radians:
     ``max_object_penetration_m``, ``max_floor_penetration_m``, ``max_joint_limit_excess_rad``, ``max_foot_skate_m``
     (planted feet's largest xy excursion from their first planted position), ``max_ik_error_m`` and
@@ -248,8 +283,8 @@ def check_clip(clip: AuthoredClip, chair: SceneObject, sim: SimConfig | None = N
         d.qpos[:7] = q[:7]
         d.qpos[scene.joint_qpos_adr] = q[7:]
         mujoco.mj_forward(m, d)
-        g = d.contact.geom[:d.ncon]
-        dist = d.contact.dist[:d.ncon]
+        g = d.contact.geom[: d.ncon]
+        dist = d.contact.dist[: d.ncon]
         body = np.isin(g, body_geoms).any(1)
         on_obj = body & np.isin(g, obj_geoms).any(1)
         on_floor = body & np.isin(g, floor).any(1)
@@ -265,10 +300,16 @@ def check_clip(clip: AuthoredClip, chair: SceneObject, sim: SimConfig | None = N
             skate = max(skate, float(np.linalg.norm(foot_xy[idx, f] - foot_xy[idx[0], f], axis=-1).max()))
     lo, hi = spec.joint_range[:, 0], spec.joint_range[:, 1]
     excess = float(np.maximum(np.maximum(lo - clip.qpos[:, 7:], clip.qpos[:, 7:] - hi), 0.0).max())
-    out = {"frames": float(len(clip.qpos)), "max_object_penetration_m": max(pen_obj, 0.0),
-           "max_floor_penetration_m": max(pen_floor, 0.0), "max_joint_limit_excess_rad": excess,
-           "max_foot_skate_m": skate, "max_ik_error_m": float(clip.ik_error_m.max()),
-           "seated_hold_drift_m": float("nan"), "seated_hold_fell": float("nan")}
+    out = {
+        "frames": float(len(clip.qpos)),
+        "max_object_penetration_m": max(pen_obj, 0.0),
+        "max_floor_penetration_m": max(pen_floor, 0.0),
+        "max_joint_limit_excess_rad": excess,
+        "max_foot_skate_m": skate,
+        "max_ik_error_m": float(clip.ik_error_m.max()),
+        "seated_hold_drift_m": float("nan"),
+        "seated_hold_fell": float("nan"),
+    }
     if clip.seated_from >= 0:
         q = clip.qpos[clip.seated_from].copy()
         q[7:] = np.clip(q[7:], lo, hi)
@@ -294,23 +335,41 @@ class AuthoredReference:
     (``amp_transitions``). Only ``rsi_clips`` are used for starts (default ``sit_down``: ``stand_up`` would teach
     leaving the chair). ``checks[i]`` = :func:`check_clip` figures of clip i (clipped joints in playback)."""
 
-    def __init__(self, objects: Sequence[SceneObject], clips: Sequence[str] = AUTHORED_CLIPS,
-                 sim: SimConfig | None = None, rsi_clips: Sequence[str] = ("sit_down",)) -> None:
+    def __init__(
+        self,
+        objects: Sequence[SceneObject],
+        clips: Sequence[str] = AUTHORED_CLIPS,
+        sim: SimConfig | None = None,
+        rsi_clips: Sequence[str] = ("sit_down",),
+    ) -> None:
         unknown = sorted(set(clips) - set(AUTHORS))
         if unknown:
             raise ValueError(f"authored clips {unknown} are unknown; choose from {list(AUTHORED_CLIPS)}")
         chairs = [o for o in objects if o.family == "chair"]
         if not chairs:
-            raise ValueError("authored sit clips need chairs among the objects (family 'chair'); none were given")
+            raise ValueError(
+                "authored sit clips need chairs among the objects (family 'chair'); none were given"
+            )
         self.sim = sim or SimConfig()
         self.authored: list[AuthoredClip] = [AUTHORS[c](o, self.sim) for o in chairs for c in clips]
-        self.checks = [check_clip(c, next(o for o in chairs if o.object_id == c.object_id), self.sim) for c in self.authored]
+        self.checks = [
+            check_clip(c, next(o for o in chairs if o.object_id == c.object_id), self.sim)
+            for c in self.authored
+        ]
         self.motion = ReferenceMotion.from_qpos(
-            [(f"{ClipRef(AUTHORED, c.name)}/{c.object_id}", c.qpos, c.fps) for c in self.authored], self.sim)
+            [(f"{ClipRef(AUTHORED, c.name)}/{c.object_id}", c.qpos, c.fps) for c in self.authored], self.sim
+        )
         frames = self.motion.clips
-        self.tracking = [TrackingClip(pb.name, pb.qpos[:, 7:].copy(), pb.qvel[:, 6:].copy(), pb.body_pos,
-                                      np.broadcast_to(c.obj_pos, (len(pb.qpos), 3)).copy())
-                         for c, pb in zip(self.authored, frames)]
+        self.tracking = [
+            TrackingClip(
+                pb.name,
+                pb.qpos[:, 7:].copy(),
+                pb.qvel[:, 6:].copy(),
+                pb.body_pos,
+                np.broadcast_to(c.obj_pos, (len(pb.qpos), 3)).copy(),
+            )
+            for c, pb in zip(self.authored, frames, strict=False)
+        ]
         self._rsi = [i for i, c in enumerate(self.authored) if c.name in rsi_clips]
 
     def amp_transitions(self) -> np.ndarray:
@@ -327,18 +386,44 @@ class AuthoredReference:
     def state_at(self, clip: int, frame: int) -> InteractionState:
         """Clip ``clip``'s frame ``frame`` as an RSI start (``padhoi.sim.reference.object_clip_start``)."""
         ac = self.authored[clip]
-        return object_clip_start(self.motion.clips[clip], frame, ac.object_id, ac.obj_pos, self.tracking[clip])
+        return object_clip_start(
+            self.motion.clips[clip], frame, ac.object_id, ac.obj_pos, self.tracking[clip]
+        )
 
     def manifest(self) -> dict[str, Any]:
         """Reference-set manifest: per clip its object, frames, playback-check figures and ``source: authored``."""
-        rows = [{"clip": c.name, "object_id": c.object_id, "source": "authored", "fps": c.fps, **c.meta, **chk}
-                for c, chk in zip(self.authored, self.checks)]
-        worst = {k: float(np.nanmax([r[k] for r in rows])) for k in
-                 ("max_object_penetration_m", "max_floor_penetration_m", "max_joint_limit_excess_rad", "max_foot_skate_m",
-                  "max_ik_error_m", "seated_hold_drift_m")}
-        return {"kind": "authored", "clips": rows, "worst": worst,
-                "how": "padhoi.sim.authored: keyframes in the chair frame + planar leg IK with planted feet (no mocap)"}
+        rows = [
+            {"clip": c.name, "object_id": c.object_id, "source": "authored", "fps": c.fps, **c.meta, **chk}
+            for c, chk in zip(self.authored, self.checks, strict=False)
+        ]
+        worst = {
+            k: float(np.nanmax([r[k] for r in rows]))
+            for k in (
+                "max_object_penetration_m",
+                "max_floor_penetration_m",
+                "max_joint_limit_excess_rad",
+                "max_foot_skate_m",
+                "max_ik_error_m",
+                "seated_hold_drift_m",
+            )
+        }
+        return {
+            "kind": "authored",
+            "clips": rows,
+            "worst": worst,
+            "how": "padhoi.sim.authored: keyframes in the chair frame + planar leg IK with planted feet (no mocap)",
+        }
 
 
-__all__ = ["AUTHORED_CLIPS", "AUTHORED_PREFIX", "AuthoredClip", "AuthoredReference", "SitKeyframe", "author_sit_down",
-           "author_stand_up", "check_clip", "leg_ik", "sit_keyframes"]
+__all__ = [
+    "AUTHORED_CLIPS",
+    "AUTHORED_PREFIX",
+    "AuthoredClip",
+    "AuthoredReference",
+    "SitKeyframe",
+    "author_sit_down",
+    "author_stand_up",
+    "check_clip",
+    "leg_ik",
+    "sit_keyframes",
+]

@@ -75,26 +75,63 @@ from padhoi.sim.tracking import TrackingClip
 
 CLIMB_FAMILIES: tuple[str, ...] = ("platform", "table")
 FPS = 30.0
-HUMANOID_LEG_M = float(-HUMANOID_OFFSETS[HUMANOID_BODY_INDEX["right_shin"]][2]
-                       - HUMANOID_OFFSETS[HUMANOID_BODY_INDEX["right_foot"]][2])  # hip -> ankle, straight leg, m
+HUMANOID_LEG_M = float(
+    -HUMANOID_OFFSETS[HUMANOID_BODY_INDEX["right_shin"]][2]
+    - HUMANOID_OFFSETS[HUMANOID_BODY_INDEX["right_foot"]][2]
+)  # hip -> ankle, straight leg, m
 # IK target points: (humanoid body, point in the body frame (m), SMPL-24 joint, weight)
-TOE_POINT = (0.145, 0.0, -0.058)  # foot frame: SMPL toe joint of a flat foot (mocap ankle->toe ≈ 0.159 m, 0.06 down)
+TOE_POINT = (
+    0.145,
+    0.0,
+    -0.058,
+)  # foot frame: SMPL toe joint of a flat foot (mocap ankle->toe ≈ 0.159 m, 0.06 down)
 HEAD_POINT = (0.0, 0.0, 0.15)  # head frame: SMPL head joint (mocap neck->head ≈ 0.15 m, upward)
-_BODY_WEIGHTS = {"pelvis": 3.0, "torso": 0.3, "head": 0.3, "right_thigh": 1.0, "left_thigh": 1.0,
-                 "right_shin": 1.5, "left_shin": 1.5, "right_foot": 3.0, "left_foot": 3.0}
+_BODY_WEIGHTS = {
+    "pelvis": 3.0,
+    "torso": 0.3,
+    "head": 0.3,
+    "right_thigh": 1.0,
+    "left_thigh": 1.0,
+    "right_shin": 1.5,
+    "left_shin": 1.5,
+    "right_foot": 3.0,
+    "left_foot": 3.0,
+}
 _UPPER_LIMB_WEIGHT = 0.5  # shoulders, elbows, wrists (their bone lengths differ most from the mocap)
 IK_TARGETS: tuple[tuple[str, tuple[float, float, float], int, float], ...] = tuple(
-    [(b, (0.0, 0.0, 0.0), HUMANOID_TO_SMPL[i], _BODY_WEIGHTS.get(b, _UPPER_LIMB_WEIGHT))
-     for i, b in enumerate(HUMANOID_BODY_NAMES)]
-    + [("right_foot", TOE_POINT, SMPL_JOINT_INDEX["r_foot"], 1.5), ("left_foot", TOE_POINT, SMPL_JOINT_INDEX["l_foot"], 1.5),
-       ("head", HEAD_POINT, SMPL_JOINT_INDEX["head"], 0.3)])
-HAND_CLEARANCE_M = 0.11  # planted wrist target at least this far above the platform top (humanoid hand box length)
-_PRIOR_JOINTS = ("right_shin_x", "right_shin_z", "left_shin_x", "left_shin_z", "right_foot_x", "left_foot_x", "head_z")
-_LEG_SMPL = tuple((SMPL_JOINT_INDEX[f"{s}_ankle"], SMPL_JOINT_INDEX[f"{s}_foot"], SMPL_JOINT_INDEX[f"{s}_knee"])
-                  for s in ("r", "l"))  # (ankle, toe, knee) [right, left]
-_ARM_SMPL = np.array([(SMPL_JOINT_INDEX[f"{s}_wrist"], SMPL_JOINT_INDEX[f"{s}_elbow"]) for s in ("r", "l")])  # [right, left]
-_FOOT_SMPL = {"ankle": (SMPL_JOINT_INDEX["r_ankle"], SMPL_JOINT_INDEX["l_ankle"]),
-              "toe": (SMPL_JOINT_INDEX["r_foot"], SMPL_JOINT_INDEX["l_foot"])}  # [right, left], humanoid foot order
+    [
+        (b, (0.0, 0.0, 0.0), HUMANOID_TO_SMPL[i], _BODY_WEIGHTS.get(b, _UPPER_LIMB_WEIGHT))
+        for i, b in enumerate(HUMANOID_BODY_NAMES)
+    ]
+    + [
+        ("right_foot", TOE_POINT, SMPL_JOINT_INDEX["r_foot"], 1.5),
+        ("left_foot", TOE_POINT, SMPL_JOINT_INDEX["l_foot"], 1.5),
+        ("head", HEAD_POINT, SMPL_JOINT_INDEX["head"], 0.3),
+    ]
+)
+HAND_CLEARANCE_M = (
+    0.11  # planted wrist target at least this far above the platform top (humanoid hand box length)
+)
+_PRIOR_JOINTS = (
+    "right_shin_x",
+    "right_shin_z",
+    "left_shin_x",
+    "left_shin_z",
+    "right_foot_x",
+    "left_foot_x",
+    "head_z",
+)
+_LEG_SMPL = tuple(
+    (SMPL_JOINT_INDEX[f"{s}_ankle"], SMPL_JOINT_INDEX[f"{s}_foot"], SMPL_JOINT_INDEX[f"{s}_knee"])
+    for s in ("r", "l")
+)  # (ankle, toe, knee) [right, left]
+_ARM_SMPL = np.array(
+    [(SMPL_JOINT_INDEX[f"{s}_wrist"], SMPL_JOINT_INDEX[f"{s}_elbow"]) for s in ("r", "l")]
+)  # [right, left]
+_FOOT_SMPL = {
+    "ankle": (SMPL_JOINT_INDEX["r_ankle"], SMPL_JOINT_INDEX["l_ankle"]),
+    "toe": (SMPL_JOINT_INDEX["r_foot"], SMPL_JOINT_INDEX["l_foot"]),
+}  # [right, left], humanoid foot order
 
 
 # --------------------------------------------------------------------------- IK
@@ -128,11 +165,11 @@ class HumanoidIK:
         self.smpl = np.array([j for *_, j, _ in IK_TARGETS])
         self.sqrt_w = np.sqrt(np.repeat([w for *_, w in IK_TARGETS], 3))
         self.lo, self.hi = self.spec.joint_range[:, 0], self.spec.joint_range[:, 1]
-        reg = np.full(m.nv, damping ** 2)
+        reg = np.full(m.nv, damping**2)
         prior_w = np.zeros(m.nv)
         for j in _PRIOR_JOINTS:
             if j in self.spec.joint_names:
-                prior_w[6 + self.spec.joint_names.index(j)] = prior ** 2
+                prior_w[6 + self.spec.joint_names.index(j)] = prior**2
         self.reg, self.prior_w = reg, prior_w
         self._jac = np.zeros((3 * len(IK_TARGETS), m.nv))
         self._dq = np.zeros(m.nv)
@@ -166,7 +203,7 @@ class HumanoidIK:
         pts = self.points()
         jac = self._jac
         for k in range(len(self.body)):
-            mujoco.mj_jac(m, d, jac[3 * k:3 * k + 3], None, pts[k], int(self.body[k]))
+            mujoco.mj_jac(m, d, jac[3 * k : 3 * k + 3], None, pts[k], int(self.body[k]))
         e = (target - pts).reshape(-1) * self.sqrt_w
         jw = jac * self.sqrt_w[:, None]
         h = jw.T @ jw
@@ -180,8 +217,14 @@ class HumanoidIK:
         np.clip(jq, self.lo, self.hi, out=jq)
         return excess
 
-    def solve(self, targets: np.ndarray, iters: int = 6, first_iters: int = 80, q0: np.ndarray | None = None,
-              joints0: np.ndarray | None = None) -> IKResult:
+    def solve(
+        self,
+        targets: np.ndarray,
+        iters: int = 6,
+        first_iters: int = 80,
+        q0: np.ndarray | None = None,
+        joints0: np.ndarray | None = None,
+    ) -> IKResult:
         """IK of ``targets (T, K, 3)`` frame by frame (``first_iters`` on frame 0 from ``q0`` or
         :meth:`initial_qpos` of ``joints0 (24, 3)``, then ``iters`` per frame warm-started from the previous one)."""
         t_n = len(targets)
@@ -223,8 +266,11 @@ def leg_scale(joints: np.ndarray) -> float:
     """Humanoid leg length / the clip's mean hip->knee->ankle length over both legs and all frames (``joints`` SMPL-24)."""
     j = np.asarray(joints, float)
     i = SMPL_JOINT_INDEX
-    legs = [np.linalg.norm(j[:, i[f"{s}_hip"]] - j[:, i[f"{s}_knee"]], axis=-1)
-            + np.linalg.norm(j[:, i[f"{s}_knee"]] - j[:, i[f"{s}_ankle"]], axis=-1) for s in ("l", "r")]
+    legs = [
+        np.linalg.norm(j[:, i[f"{s}_hip"]] - j[:, i[f"{s}_knee"]], axis=-1)
+        + np.linalg.norm(j[:, i[f"{s}_knee"]] - j[:, i[f"{s}_ankle"]], axis=-1)
+        for s in ("l", "r")
+    ]
     return HUMANOID_LEG_M / float(np.mean(legs))
 
 
@@ -281,14 +327,21 @@ class SegmentRule:
     hold_s: float = 1.5
 
 
-def foot_signals(joints: np.ndarray, fps: float, planted_speed: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def foot_signals(
+    joints: np.ndarray, fps: float, planted_speed: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Toe heights ``(T, 2)``, ankle heights ``(T, 2)`` and planted flags ``(T, 2)`` [right, left] of SMPL-24 ``joints``
     (planted: toe and ankle speed, 5-frame mean, below ``planted_speed`` m/s)."""
     j = np.asarray(joints, float)
     toe = j[:, list(_FOOT_SMPL["toe"])]
     ankle = j[:, list(_FOOT_SMPL["ankle"])]
-    speed = np.maximum(np.linalg.norm(np.gradient(toe, axis=0), axis=-1),
-                       np.linalg.norm(np.gradient(ankle, axis=0), axis=-1)) * fps
+    speed = (
+        np.maximum(
+            np.linalg.norm(np.gradient(toe, axis=0), axis=-1),
+            np.linalg.norm(np.gradient(ankle, axis=0), axis=-1),
+        )
+        * fps
+    )
     kernel = np.ones(5) / 5
     speed = np.stack([np.convolve(np.pad(speed[:, f], 2, mode="edge"), kernel, "valid") for f in range(2)], 1)
     return toe[..., 2], ankle[..., 2], speed < planted_speed
@@ -330,14 +383,20 @@ def find_stances(joints: np.ndarray, fps: float = FPS, rule: SegmentRule = Segme
         if r[1] - r[0] < rule.min_stance_s * fps:
             continue
         prev = merged[-1] if merged else None
-        if prev and r[0] - prev[1] < fps and abs(np.median(s[r[0]:r[1]]) - np.median(s[prev[0]:prev[1]])) < rule.level_tol_m:
+        if (
+            prev
+            and r[0] - prev[1] < fps
+            and abs(np.median(s[r[0] : r[1]]) - np.median(s[prev[0] : prev[1]])) < rule.level_tol_m
+        ):
             merged[-1][1] = r[1]
         else:
             merged.append(r)
     out = []
     for a, b in merged:
         level = float(np.median(s[a:b]))
-        at = planted[a:b] & (np.abs(toe_z[a:b] - level) < rule.level_tol_m)  # (n, 2) feet planted at the level
+        at = planted[a:b] & (
+            np.abs(toe_z[a:b] - level) < rule.level_tol_m
+        )  # (n, 2) feet planted at the level
         if at.all(1).mean() < rule.min_double_support_frac:
             continue
         out.append(Stance(a, b, level, float(np.median(ankle_z[a:b][at]))))
@@ -356,19 +415,22 @@ def find_climbs(joints: np.ndarray, fps: float = FPS, rule: SegmentRule = Segmen
             continue
         mid = 0.5 * (a.level_m + b.level_m)
         low = toe_z < a.level_m + rule.level_tol_m  # (T, 2)
-        both_low = np.flatnonzero(low[a.start:b.start].all(1))
+        both_low = np.flatnonzero(low[a.start : b.start].all(1))
         lift = a.start + int(both_low[-1]) if both_low.size else a.stop - 1
-        any_low = np.flatnonzero((low & planted)[lift:b.start + 1].any(1))
+        any_low = np.flatnonzero((low & planted)[lift : b.start + 1].any(1))
         blend0 = lift + int(any_low[-1]) if any_low.size else lift
         high = planted & (toe_z > mid) & (np.abs(toe_z - b.level_m) < rule.level_tol_m)
-        both_high = np.flatnonzero(high[blend0:b.stop].all(1))  # both feet planted on the upper level
+        both_high = np.flatnonzero(high[blend0 : b.stop].all(1))  # both feet planted on the upper level
         blend1 = max(blend0 + int(both_high[0]) if both_high.size else b.start, blend0 + 1)
         stand = max(b.start, blend1)
         start = max(a.start, lift - round(rule.lead_s * fps))
         stop = min(b.stop, stand + round(rule.hold_s * fps))
         gap = (b.start - lift) / fps
-        reason = f"transition {gap:.1f} s > max_transition_s {rule.max_transition_s} s" if gap > rule.max_transition_s \
+        reason = (
+            f"transition {gap:.1f} s > max_transition_s {rule.max_transition_s} s"
+            if gap > rule.max_transition_s
             else ""
+        )
         events.append(ClimbEvent(start, stop, lift, blend0, blend1, b.start, a, b, reason))
     return events
 
@@ -413,40 +475,63 @@ def _heading_rotation(joints: np.ndarray, ev: ClimbEvent) -> float:
     return float(np.arctan2(d[1], d[0]))
 
 
-def build_segment(joints: np.ndarray, ev: ClimbEvent, platform: SceneObject, ik: HumanoidIK, name: str, source: str,
-                  rule: SegmentRule = SegmentRule(), iters: int = 4, edge_search_m: float = 0.3) -> ClimbSegment:
+def build_segment(
+    joints: np.ndarray,
+    ev: ClimbEvent,
+    platform: SceneObject,
+    ik: HumanoidIK,
+    name: str,
+    source: str,
+    rule: SegmentRule = SegmentRule(),
+    iters: int = 4,
+    edge_search_m: float = 0.3,
+) -> ClimbSegment:
     """IK + platform placement of climb ``ev`` of scaled SMPL-24 ``joints (T, 24, 3)`` onto ``platform`` (module
     docstring, steps 4-5; the near edge is searched from ``edge_search_m`` behind to 0.1 m in front of the rearmost
     top-resting foot in 2 cm steps)."""
-    seg = np.asarray(joints[ev.start:ev.stop], float).copy()
+    seg = np.asarray(joints[ev.start : ev.stop], float).copy()
     yaw = _heading_rotation(joints, ev)
     q = np.broadcast_to(yaw_quat(np.array(-yaw)), seg.shape[:-1] + (4,))
     seg = quat_rotate(q, seg)
     top = platform.top_height()
     t = np.arange(ev.start, ev.stop, dtype=float)
     w = _smoothstep(t, ev.blend0, ev.blend1)
-    dz = (1 - w) * (HUMANOID_ANKLE_HEIGHT - ev.low.ankle_m) + w * (top + HUMANOID_ANKLE_HEIGHT - ev.high.ankle_m)
+    dz = (1 - w) * (HUMANOID_ANKLE_HEIGHT - ev.low.ankle_m) + w * (
+        top + HUMANOID_ANKLE_HEIGHT - ev.high.ankle_m
+    )
     seg[..., 2] += dz[:, None]
     # per-limb height correction where the platform top differs from the step: a foot gets the lower level's shift at
     # the lower level, the upper level's at the upper one, blended by its toe height between them (knee by half); a
     # hand planted on the upper level (wrist at most 0.15 m above it, slow) gets the upper level's shift (elbow by
     # half), faded in and out over 0.3 s.
-    src = np.asarray(joints[ev.start:ev.stop], float)
+    src = np.asarray(joints[ev.start : ev.stop], float)
     toe_z, _, planted = foot_signals(src, FPS, rule.planted_speed)
     dz_low = HUMANOID_ANKLE_HEIGHT - ev.low.ankle_m
     dz_high = top + HUMANOID_ANKLE_HEIGHT - ev.high.ankle_m
     lam = _smoothstep(toe_z, ev.low.level_m, ev.high.level_m)  # (T, 2)
     corr = (1 - lam) * dz_low + lam * dz_high - dz[:, None]
     for f, (ank, toe, knee) in enumerate(_LEG_SMPL):
-        seg[:, [ank, toe], 2] += corr[:, f:f + 1]
+        seg[:, [ank, toe], 2] += corr[:, f : f + 1]
         seg[:, knee, 2] += 0.5 * corr[:, f]
     wrist = src[:, list(_ARM_SMPL[:, 0])]  # (T, 2, 3)
     hand_speed = np.linalg.norm(np.gradient(wrist, axis=0), axis=-1) * FPS
-    on_top = ((wrist[..., 2] > ev.high.level_m - 0.05) & (wrist[..., 2] < ev.high.level_m + 0.15)
-              & (hand_speed < 2 * rule.planted_speed))
+    on_top = (
+        (wrist[..., 2] > ev.high.level_m - 0.05)
+        & (wrist[..., 2] < ev.high.level_m + 0.15)
+        & (hand_speed < 2 * rule.planted_speed)
+    )
     k = max(round(0.3 * FPS), 1)
-    hand_w = np.stack([np.convolve(np.pad(on_top[:, h].astype(float), (k // 2, k - 1 - k // 2), mode="edge"),
-                                   np.ones(k) / k, "valid") for h in range(2)], 1)
+    hand_w = np.stack(
+        [
+            np.convolve(
+                np.pad(on_top[:, h].astype(float), (k // 2, k - 1 - k // 2), mode="edge"),
+                np.ones(k) / k,
+                "valid",
+            )
+            for h in range(2)
+        ],
+        1,
+    )
     hand_corr = hand_w * (dz_high - dz)[:, None]
     for h, (wr, el) in enumerate(_ARM_SMPL):
         # the humanoid's hand box reaches ~0.1 m below the wrist: keep a planted wrist that far above the top
@@ -457,7 +542,9 @@ def build_segment(joints: np.ndarray, ev: ClimbEvent, platform: SceneObject, ik:
     res = ik.solve(ik.targets(seg), iters=iters, joints0=seg[0])
     qpos = res.qpos
     _, corners = ik.forward(qpos)  # (T, 2, 8, 3)
-    resting = planted & (np.abs(corners[..., 2].min(-1) - top) < 0.03)  # (T, 2) planted, sole at the top surface
+    resting = planted & (
+        np.abs(corners[..., 2].min(-1) - top) < 0.03
+    )  # (T, 2) planted, sole at the top surface
     ext = platform.extents
     rest_x = corners[..., 0].min(-1)[resting]
     x_hi = float(rest_x.min()) if rest_x.size else float(qpos[-1, 0])
@@ -468,7 +555,9 @@ def build_segment(joints: np.ndarray, ev: ClimbEvent, platform: SceneObject, ik:
     scene = fixed_object_scene(platform, ik.sim, np.array([x_hi + ext[0] / 2, cy, ext[2] / 2]))
     cands = x_hi + np.arange(-edge_search_m, 0.1 + 1e-9, 0.02)
     overhang = np.array([max(float((e - rest_x).max()), 0.0) if rest_x.size else 0.0 for e in cands])
-    pen = np.array([_penetrations(scene, qpos, np.array([e + ext[0] / 2, cy, ext[2] / 2]))[0].max() for e in cands])
+    pen = np.array(
+        [_penetrations(scene, qpos, np.array([e + ext[0] / 2, cy, ext[2] / 2]))[0].max() for e in cands]
+    )
     cost = pen + overhang
     good = np.flatnonzero(cost <= cost.min() + 0.002)
     edge = float(cands[good[len(good) // 2]])
@@ -479,26 +568,55 @@ def build_segment(joints: np.ndarray, ev: ClimbEvent, platform: SceneObject, ik:
     corners[..., 1] -= cy
     inside = (np.abs(corners[..., 0]) <= ext[0] / 2) & (np.abs(corners[..., 1]) <= ext[1] / 2)
     top_frames = (resting & inside.all(-1)).all(1)
-    outside = np.maximum(np.abs(corners[..., :2]) - ext[:2] / 2, 0.0).max(-1).max(-1)  # (T, 2) m beyond the footprint
-    meta = {"source_clip": source, "frames": [int(ev.start), int(ev.stop)], "lift_frame": int(ev.lift),
-            "top_frame": int(ev.top), "blend_frames": [int(ev.blend0), int(ev.blend1)],
-            "step_height_m": float(ev.step_m), "low_level_m": ev.low.level_m, "high_level_m": ev.high.level_m,
-            "transition_s": float(ev.transition_s), "platform_id": platform.object_id, "platform_top_m": float(top),
-            "height_mismatch_m": float(top - ev.step_m), "max_foot_height_correction_m": float(np.abs(corr).max()),
-            "max_hand_height_correction_m": float(np.abs(hand_corr).max()),
-            "climb_yaw_rad": yaw,
-            "edge_behind_top_feet_m": float(x_hi - edge), "top_feet_heel_overhang_m": float(max(edge - x_hi, 0.0)),
-            "top_feet_outside_m": float(outside[resting].max()) if resting.any() else 0.0,
-            "top_standing_frames": int(top_frames.sum()),
-            "ik_mean_error_m": float(res.body_error.mean()), "ik_max_error_m": float(res.body_error.max()),
-            "ik_leg_mean_error_m": float(res.body_error[:, [0, 9, 10, 11, 12, 13, 14]].mean()),
-            "ik_iters": iters}
+    outside = (
+        np.maximum(np.abs(corners[..., :2]) - ext[:2] / 2, 0.0).max(-1).max(-1)
+    )  # (T, 2) m beyond the footprint
+    meta = {
+        "source_clip": source,
+        "frames": [int(ev.start), int(ev.stop)],
+        "lift_frame": int(ev.lift),
+        "top_frame": int(ev.top),
+        "blend_frames": [int(ev.blend0), int(ev.blend1)],
+        "step_height_m": float(ev.step_m),
+        "low_level_m": ev.low.level_m,
+        "high_level_m": ev.high.level_m,
+        "transition_s": float(ev.transition_s),
+        "platform_id": platform.object_id,
+        "platform_top_m": float(top),
+        "height_mismatch_m": float(top - ev.step_m),
+        "max_foot_height_correction_m": float(np.abs(corr).max()),
+        "max_hand_height_correction_m": float(np.abs(hand_corr).max()),
+        "climb_yaw_rad": yaw,
+        "edge_behind_top_feet_m": float(x_hi - edge),
+        "top_feet_heel_overhang_m": float(max(edge - x_hi, 0.0)),
+        "top_feet_outside_m": float(outside[resting].max()) if resting.any() else 0.0,
+        "top_standing_frames": int(top_frames.sum()),
+        "ik_mean_error_m": float(res.body_error.mean()),
+        "ik_max_error_m": float(res.body_error.max()),
+        "ik_leg_mean_error_m": float(res.body_error[:, [0, 9, 10, 11, 12, 13, 14]].mean()),
+        "ik_iters": iters,
+    }
     mocap_xy = seg[:, [_FOOT_SMPL["ankle"][0], _FOOT_SMPL["ankle"][1]], :2] - np.array([cx, cy])
-    return ClimbSegment(name, source, platform.object_id, qpos, FPS, np.array([0.0, 0.0, ext[2] / 2]), planted, top_frames,
-                        res.body_error, res.limit_excess, res.at_limit, mocap_xy, meta)
+    return ClimbSegment(
+        name,
+        source,
+        platform.object_id,
+        qpos,
+        FPS,
+        np.array([0.0, 0.0, ext[2] / 2]),
+        planted,
+        top_frames,
+        res.body_error,
+        res.limit_excess,
+        res.at_limit,
+        mocap_xy,
+        meta,
+    )
 
 
-def _penetrations(scene: Scene, qpos: np.ndarray, obj_pos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _penetrations(
+    scene: Scene, qpos: np.ndarray, obj_pos: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Kinematic playback of ``qpos (T, 7+A)`` in ``scene`` with its fixed object centred at ``obj_pos (3,)``: per frame
     the deepest humanoid–object and humanoid–floor overlap ``(T,)`` each (m, ≥ 0) and the foot bodies' xy ``(T, 2, 2)``
     [right, left]."""
@@ -518,8 +636,8 @@ def _penetrations(scene: Scene, qpos: np.ndarray, obj_pos: np.ndarray) -> tuple[
         foot_xy[t] = d.xpos[feet, :2]
         if not d.ncon:
             continue
-        g = d.contact.geom[:d.ncon]
-        dist = -d.contact.dist[:d.ncon]
+        g = d.contact.geom[: d.ncon]
+        dist = -d.contact.dist[: d.ncon]
         body = body_geoms[g].any(1)
         on_obj = body & is_obj[g].any(1)
         on_floor = body & is_floor[g].any(1)
@@ -533,7 +651,7 @@ def _planted_skate(xy: np.ndarray, planted: np.ndarray) -> float:
     skate = 0.0
     for f in range(2):
         p = np.concatenate([[False], planted[:, f], [False]])
-        for a, b in zip(np.flatnonzero(~p[:-1] & p[1:]), np.flatnonzero(p[:-1] & ~p[1:])):
+        for a, b in zip(np.flatnonzero(~p[:-1] & p[1:]), np.flatnonzero(p[:-1] & ~p[1:]), strict=False):
             skate = max(skate, float(np.linalg.norm(xy[a:b, f] - xy[a, f], axis=-1).max()))
     return skate
 
@@ -545,10 +663,15 @@ def check_segment(seg: ClimbSegment, platform: SceneObject, sim: SimConfig | Non
     sim = sim or SimConfig()
     scene = fixed_object_scene(platform, sim, seg.obj_pos)
     pen_obj, pen_floor, foot_xy = _penetrations(scene, seg.qpos, seg.obj_pos)
-    return {"num_frames": float(len(seg.qpos)), "max_object_penetration_m": float(pen_obj.max()),
-            "max_floor_penetration_m": float(pen_floor.max()), "max_joint_limit_excess_rad": float(seg.limit_excess.max()),
-            "joint_limit_active_frac": float(seg.at_limit.mean()), "max_foot_skate_m": _planted_skate(foot_xy, seg.planted),
-            "mocap_foot_skate_m": _planted_skate(seg.mocap_ankle_xy, seg.planted)}
+    return {
+        "num_frames": float(len(seg.qpos)),
+        "max_object_penetration_m": float(pen_obj.max()),
+        "max_floor_penetration_m": float(pen_floor.max()),
+        "max_joint_limit_excess_rad": float(seg.limit_excess.max()),
+        "joint_limit_active_frac": float(seg.at_limit.mean()),
+        "max_foot_skate_m": _planted_skate(foot_xy, seg.planted),
+        "mocap_foot_skate_m": _planted_skate(seg.mocap_ankle_xy, seg.planted),
+    }
 
 
 # --------------------------------------------------------------------------- reference set
@@ -562,7 +685,9 @@ def load_climb_records(clips: Sequence[Any] | None = None) -> list:
     if clips is not None and all(not isinstance(c, str) for c in clips):
         return list(clips)
     names = None if clips is None else [clip_of_kind(c, CLIMB_DEMO) for c in clips if isinstance(c, str)]
-    recs = load_source(MotionSourceConfig(name="climb_demo", kind="climb_demo", clips=tuple(names) if names else None))
+    recs = load_source(
+        MotionSourceConfig(name="climb_demo", kind="climb_demo", clips=tuple(names) if names else None)
+    )
     return recs + ([c for c in clips if not isinstance(c, str)] if clips is not None else [])
 
 
@@ -575,12 +700,21 @@ class ClimbMocapReference:
     ``segments[i]`` / ``checks[i]`` / ``tracking[i]`` / ``motion.clips[i]`` describe segment i; ``skipped`` lists the
     climbs found but not kept (too long a transition, or no platform within ``max_height_mismatch_m``)."""
 
-    def __init__(self, objects: Sequence[SceneObject], sim: SimConfig | None = None, clips: Sequence[Any] | None = None,
-                 rule: SegmentRule = SegmentRule(), max_height_mismatch_m: float = 0.1, ik_iters: int = 4) -> None:
+    def __init__(
+        self,
+        objects: Sequence[SceneObject],
+        sim: SimConfig | None = None,
+        clips: Sequence[Any] | None = None,
+        rule: SegmentRule = SegmentRule(),
+        max_height_mismatch_m: float = 0.1,
+        ik_iters: int = 4,
+    ) -> None:
         platforms = [o for o in objects if o.family in CLIMB_FAMILIES]
         if not platforms:
-            raise ValueError(f"climb reference needs climb objects (family {list(CLIMB_FAMILIES)}) among the objects; "
-                             "none were given")
+            raise ValueError(
+                f"climb reference needs climb objects (family {list(CLIMB_FAMILIES)}) among the objects; "
+                "none were given"
+            )
         self.sim = sim or SimConfig()
         self.rule = rule
         self.platforms = {o.object_id: o for o in platforms}
@@ -590,8 +724,10 @@ class ClimbMocapReference:
         self.scales: dict[str, float] = {}
         for rec in load_climb_records(clips):
             if rec.joints is None or np.asarray(rec.joints).shape[1:] != (24, 3):
-                raise ValueError(f"climb clip {rec.name!r}: needs SMPL-24 joints (T, 24, 3), got "
-                                 f"{None if rec.joints is None else np.asarray(rec.joints).shape}")
+                raise ValueError(
+                    f"climb clip {rec.name!r}: needs SMPL-24 joints (T, 24, 3), got "
+                    f"{None if rec.joints is None else np.asarray(rec.joints).shape}"
+                )
             if abs(rec.fps - FPS) > 1e-6:
                 rec = rec.resample(FPS)
             joints = np.asarray(rec.joints, float)
@@ -600,15 +736,26 @@ class ClimbMocapReference:
             joints = joints * s
             for k, ev in enumerate(find_climbs(joints, FPS, rule)):
                 plat = choose_platform(platforms, ev.step_m)
-                row = {"source_clip": rec.name, "name": f"{rec.name}#{k}", "frames": [ev.start, ev.stop],
-                       "step_height_m": ev.step_m, "low_level_m": ev.low.level_m, "high_level_m": ev.high.level_m,
-                       "transition_s": ev.transition_s}
+                row = {
+                    "source_clip": rec.name,
+                    "name": f"{rec.name}#{k}",
+                    "frames": [ev.start, ev.stop],
+                    "step_height_m": ev.step_m,
+                    "low_level_m": ev.low.level_m,
+                    "high_level_m": ev.high.level_m,
+                    "transition_s": ev.transition_s,
+                }
                 if ev.reason:
                     self.skipped.append({**row, "reason": ev.reason})
                     continue
                 if abs(plat.top_height() - ev.step_m) > max_height_mismatch_m:
-                    self.skipped.append({**row, "reason": f"no platform within {max_height_mismatch_m} m of the step "
-                                                          f"(closest {plat.object_id} top {plat.top_height():.3f} m)"})
+                    self.skipped.append(
+                        {
+                            **row,
+                            "reason": f"no platform within {max_height_mismatch_m} m of the step "
+                            f"(closest {plat.object_id} top {plat.top_height():.3f} m)",
+                        }
+                    )
                     continue
                 seg = build_segment(joints, ev, plat, self.ik, f"{rec.name}#{k}", rec.name, rule, ik_iters)
                 seg.meta["leg_scale"] = s
@@ -617,9 +764,16 @@ class ClimbMocapReference:
             raise ValueError(f"climb reference: no climb-up segment kept (skipped: {self.skipped})")
         self.checks = [check_segment(c, self.platforms[c.object_id], self.sim) for c in self.segments]
         self.motion = ReferenceMotion.from_qpos([(c.name, c.qpos, c.fps) for c in self.segments], self.sim)
-        self.tracking = [TrackingClip(pb.name, pb.qpos[:, 7:].copy(), pb.qvel[:, 6:].copy(), pb.body_pos,
-                                      np.broadcast_to(c.obj_pos, (len(pb.qpos), 3)).copy())
-                         for c, pb in zip(self.segments, self.motion.clips)]
+        self.tracking = [
+            TrackingClip(
+                pb.name,
+                pb.qpos[:, 7:].copy(),
+                pb.qvel[:, 6:].copy(),
+                pb.body_pos,
+                np.broadcast_to(c.obj_pos, (len(pb.qpos), 3)).copy(),
+            )
+            for c, pb in zip(self.segments, self.motion.clips, strict=False)
+        ]
 
     def amp_transitions(self) -> np.ndarray:
         """(M, 2, amp_dim) consecutive AMP feature pairs of every segment."""
@@ -634,29 +788,47 @@ class ClimbMocapReference:
         """Segment ``clip``'s frame ``frame`` as an RSI start: ``qpos``/``qvel`` with the root xy at 0, ``obj_pos`` the
         platform centre relative to it (m, clip frame), identity ``obj_quat`` (platform yaw = clip-frame yaw)."""
         seg = self.segments[clip]
-        return object_clip_start(self.motion.clips[clip], frame, seg.object_id, seg.obj_pos, self.tracking[clip])
+        return object_clip_start(
+            self.motion.clips[clip], frame, seg.object_id, seg.obj_pos, self.tracking[clip]
+        )
 
     def manifest(self) -> dict[str, Any]:
         """Reference-set manifest: per segment its source clip, frames, step height, platform, IK error and playback
         check (``source: mocap_ik``), the worst figures, the skipped climbs and per source clip IK error."""
-        rows = [{"clip": c.name, "object_id": c.object_id, "source": "mocap_ik", "fps": c.fps, **c.meta, **chk}
-                for c, chk in zip(self.segments, self.checks)]
-        keys = ("max_object_penetration_m", "max_floor_penetration_m", "max_joint_limit_excess_rad", "max_foot_skate_m",
-                "ik_max_error_m", "ik_mean_error_m")
+        rows = [
+            {"clip": c.name, "object_id": c.object_id, "source": "mocap_ik", "fps": c.fps, **c.meta, **chk}
+            for c, chk in zip(self.segments, self.checks, strict=False)
+        ]
+        keys = (
+            "max_object_penetration_m",
+            "max_floor_penetration_m",
+            "max_joint_limit_excess_rad",
+            "max_foot_skate_m",
+            "ik_max_error_m",
+            "ik_mean_error_m",
+        )
         worst = {k: float(np.nanmax([r[k] for r in rows])) for k in keys}
         per_source: dict[str, dict[str, float]] = {}
         for c in self.segments:
-            e = per_source.setdefault(c.source, {"segments": 0, "frames": 0, "_sum": 0.0, "ik_max_error_m": 0.0})
+            e = per_source.setdefault(
+                c.source, {"segments": 0, "frames": 0, "_sum": 0.0, "ik_max_error_m": 0.0}
+            )
             e["segments"] += 1
             e["frames"] += c.ik_error_m.shape[0]
             e["_sum"] += float(c.ik_error_m.sum())
             e["ik_max_error_m"] = max(e["ik_max_error_m"], float(c.ik_error_m.max()))
         for e in per_source.values():
             e["ik_mean_error_m"] = e.pop("_sum") / (e["frames"] * 15)
-        return {"kind": "climb_mocap", "clips": rows, "worst": worst, "skipped": self.skipped, "per_source": per_source,
-                "leg_scale": self.scales,
-                "how": "padhoi.sim.climb_reference: joints-only climb mocap, scaled by leg length, segmented into "
-                       "climb-ups, placed on the closest-height platform, DLS position IK on the humanoid MJCF"}
+        return {
+            "kind": "climb_mocap",
+            "clips": rows,
+            "worst": worst,
+            "skipped": self.skipped,
+            "per_source": per_source,
+            "leg_scale": self.scales,
+            "how": "padhoi.sim.climb_reference: joints-only climb mocap, scaled by leg length, segmented into "
+            "climb-ups, placed on the closest-height platform, DLS position IK on the humanoid MJCF",
+        }
 
 
 __all__ = [

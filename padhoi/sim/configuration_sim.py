@@ -14,14 +14,17 @@ JOINT_GROUPS: tuple[str, ...] = ("abdomen", "neck", "shoulder", "elbow", "hip", 
 class JointGains(StrictConfig):
     """Per joint-group PD stiffness (N·m/rad), damping (N·m·s/rad) and torque limit (N·m)."""
 
-    abdomen: tuple[float, float, float] = Field((600.0, 60.0, 250.0), description="kp N·m/rad, kd N·m·s/rad, max torque N·m")
+    abdomen: tuple[float, float, float] = Field(
+        (600.0, 60.0, 250.0), description="kp N·m/rad, kd N·m·s/rad, max torque N·m"
+    )
     neck: tuple[float, float, float] = Field((200.0, 20.0, 60.0), description="kp, kd, max torque")
     shoulder: tuple[float, float, float] = Field((400.0, 40.0, 150.0), description="kp, kd, max torque")
     elbow: tuple[float, float, float] = Field((300.0, 30.0, 120.0), description="kp, kd, max torque")
     hip: tuple[float, float, float] = Field((600.0, 60.0, 300.0), description="kp, kd, max torque")
     knee: tuple[float, float, float] = Field((600.0, 60.0, 300.0), description="kp, kd, max torque")
     ankle: tuple[float, float, float] = Field(
-        (1000.0, 100.0, 300.0), description="kp, kd, max torque; kp must exceed m·g·h ≈ 500 N·m/rad to stand unassisted"
+        (1000.0, 100.0, 300.0),
+        description="kp, kd, max torque; kp must exceed m·g·h ≈ 500 N·m/rad to stand unassisted",
     )
 
     @model_validator(mode="after")
@@ -36,18 +39,25 @@ class JointGains(StrictConfig):
 class SimConfig(StrictConfig):
     """Shared ``sim`` section: physics of the 15-body PD humanoid (read by experts and rollouts)."""
 
-    physics_dt: float = Field(1.0 / 120.0, gt=0, le=0.02, description="physics timestep, seconds (paper: 1/120)")
+    physics_dt: float = Field(
+        1.0 / 120.0, gt=0, le=0.02, description="physics timestep, seconds (paper: 1/120)"
+    )
     control_hz: float = Field(30.0, gt=0, description="policy / PD-target rate, Hz (paper: 30)")
     integrator: Literal["implicitfast", "implicit", "euler", "rk4"] = Field(
-        "implicitfast", description="MuJoCo integrator; implicitfast integrates PD damping implicitly (stable, fast)"
+        "implicitfast",
+        description="MuJoCo integrator; implicitfast integrates PD damping implicitly (stable, fast)",
     )
     knee_dof: Literal[1, 3] = Field(3, description="knee DoF: 3 (32 actions, paper) or 1 (28 actions)")
     gains: JointGains = Field(default_factory=JointGains, description="PD gains per joint group")
     armature: float = Field(0.02, ge=0, description="joint armature, kg·m² (stabilises light distal links)")
     action_scale: float = Field(
-        1.0, gt=0, description="PD-target offset per unit action, as a fraction of the joint's half range (rad)"
+        1.0,
+        gt=0,
+        description="PD-target offset per unit action, as a fraction of the joint's half range (rad)",
     )
-    hand_shape: Literal["box", "sphere"] = Field("box", description="hand geom: palm box (stable grasps) or sphere")
+    hand_shape: Literal["box", "sphere"] = Field(
+        "box", description="hand geom: palm box (stable grasps) or sphere"
+    )
     hand_friction: float = Field(1.5, gt=0, description="sliding friction coefficient of the hand geoms")
     foot_friction: float = Field(1.0, gt=0, description="sliding friction coefficient of the feet")
     floor_friction: float = Field(1.0, gt=0, description="sliding friction coefficient of the floor")
@@ -55,7 +65,8 @@ class SimConfig(StrictConfig):
     solver_iterations: int = Field(20, ge=1, le=200, description="Newton solver iterations per physics step")
     num_threads: int = Field(0, ge=0, description="physics threads for the batched env; 0 = all CPU cores")
     physics_backend: Literal["threads", "serial"] = Field(
-        "threads", description="how the VecEnv steps N scenes: a thread pool over mj_step (GIL released) or serial"
+        "threads",
+        description="how the VecEnv steps N scenes: a thread pool over mj_step (GIL released) or serial",
     )
 
     @property
@@ -85,49 +96,79 @@ class TaskConfig(StrictConfig):
     """
 
     task: Literal["carry", "sit", "climb"] = Field(description="task name")
-    episode_frames: int = Field(300, ge=2, description="episode length in control frames (30 Hz): carry 300, sit/climb 200")
+    episode_frames: int = Field(
+        300, ge=2, description="episode length in control frames (30 Hz): carry 300, sit/climb 200"
+    )
     start_distance: tuple[float, float] = Field(
-        (3.0, 4.0), description="humanoid start distance from the object centre, metres [min, max] (carry: 3–4 m)"
+        (3.0, 4.0),
+        description="humanoid start distance from the object centre, metres [min, max] (carry: 3–4 m)",
     )
     goal_distance: tuple[float, float] = Field(
         (1.5, 3.0), description="carry: goal distance from the box's start, metres [min, max] (1.5–3 m)"
     )
-    mass_scale: tuple[float, float] = Field((0.7, 1.3), description="object mass multiplier range [min, max] (×catalog mass)")
-    friction_range: tuple[float, float] = Field((0.6, 1.2), description="object sliding friction range [min, max]")
+    mass_scale: tuple[float, float] = Field(
+        (0.7, 1.3), description="object mass multiplier range [min, max] (×catalog mass)"
+    )
+    friction_range: tuple[float, float] = Field(
+        (0.6, 1.2), description="object sliding friction range [min, max]"
+    )
     start_clearance: float = Field(
-        0.3, ge=0, description="minimum xy gap between the humanoid start and the object's footprint, metres "
-        "(a start inside or against the object is moved outward along its ray from the object centre)"
+        0.3,
+        ge=0,
+        description="minimum xy gap between the humanoid start and the object's footprint, metres "
+        "(a start inside or against the object is moved outward along its ray from the object centre)",
     )
     max_top_height: float | None = Field(
-        None, gt=0, description="curriculum: draw only objects whose top surface is at most this high, metres (None = all)"
+        None,
+        gt=0,
+        description="curriculum: draw only objects whose top surface is at most this high, metres (None = all)",
     )
     face_object_prob: float = Field(
-        0.0, ge=0, le=1, description="probability that the humanoid starts facing the object (else uniform heading)"
+        0.0,
+        ge=0,
+        le=1,
+        description="probability that the humanoid starts facing the object (else uniform heading)",
     )
-    terminate_on_success: bool = Field(False, description="end the episode early on success (RL); data keeps fixed lengths")
+    terminate_on_success: bool = Field(
+        False, description="end the episode early on success (RL); data keeps fixed lengths"
+    )
     terminate_on_drop: bool = Field(
-        False, description="carry (RL): end the episode as a failure once a lifted box is back on the floor away from the goal"
+        False,
+        description="carry (RL): end the episode as a failure once a lifted box is back on the floor away from the goal",
     )
-    fall_grace_frames: int = Field(5, ge=0, description="frames after reset during which floor contacts do not count as a fall")
+    fall_grace_frames: int = Field(
+        5, ge=0, description="frames after reset during which floor contacts do not count as a fall"
+    )
     fall_height: float = Field(0.35, ge=0, description="fall when the head is below this height, metres")
-    power_coef: float = Field(0.0005, ge=0, description="reward penalty per watt of actuator power Σ|τ·q̇| (TokenHSI)")
-    rsi_prob: float = Field(0.0, ge=0, le=1, description="probability of reference-state initialisation at reset")
+    power_coef: float = Field(
+        0.0005, ge=0, description="reward penalty per watt of actuator power Σ|τ·q̇| (TokenHSI)"
+    )
+    rsi_prob: float = Field(
+        0.0, ge=0, le=1, description="probability of reference-state initialisation at reset"
+    )
     rsi_clip_goal: bool = Field(
-        False, description="carry (RL): an episode started from a human-object clip frame gets the clip's own put-down "
-        "spot as its goal (the demonstrated delivery, 0-2 m away) instead of a goal_distance sample; other starts keep it"
+        False,
+        description="carry (RL): an episode started from a human-object clip frame gets the clip's own put-down "
+        "spot as its goal (the demonstrated delivery, 0-2 m away) instead of a goal_distance sample; other starts keep it",
     )
     tracking_weight: float = Field(
-        0.0, ge=0, le=1, description="RL: weight w of the DeepMimic-style tracking reward (padhoi.sim.tracking) against "
+        0.0,
+        ge=0,
+        le=1,
+        description="RL: weight w of the DeepMimic-style tracking reward (padhoi.sim.tracking) against "
         "the clip an episode started from (object-aware RSI) in the goal reward, r_G = (1-w) r_task + w r_track; "
-        "episodes not started from a clip keep r_task; 0 = off"
+        "episodes not started from a clip keep r_task; 0 = off",
     )
     tracking_max_error_m: float | None = Field(
-        None, gt=0, description="RL: end a tracked episode as a failure once the pelvis or the object is this far from "
-        "the clip's reference, metres (DeepMimic early termination); None = never"
+        None,
+        gt=0,
+        description="RL: end a tracked episode as a failure once the pelvis or the object is this far from "
+        "the clip's reference, metres (DeepMimic early termination); None = never",
     )
     reward_weights: dict[str, float] | None = Field(
-        None, description="override some task reward term weights by name (others keep the task's default; the result "
-        "is renormalised to sum 1), e.g. carry {\"carry_pos\": 0.35, \"put_down\": 0.25}; None = the task's weights"
+        None,
+        description="override some task reward term weights by name (others keep the task's default; the result "
+        'is renormalised to sum 1), e.g. carry {"carry_pos": 0.35, "put_down": 0.25}; None = the task\'s weights',
     )
 
     @model_validator(mode="after")
@@ -142,7 +183,9 @@ class TaskConfig(StrictConfig):
             from padhoi.sim.tasks import TASK_REGISTRY
             from padhoi.sim.tasks.base import resolve_reward_weights
 
-            resolve_reward_weights(TASK_REGISTRY[self.task].reward_weights, self.reward_weights, f"{self.task}.reward_weights")
+            resolve_reward_weights(
+                TASK_REGISTRY[self.task].reward_weights, self.reward_weights, f"{self.task}.reward_weights"
+            )
         return self
 
 

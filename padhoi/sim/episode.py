@@ -36,7 +36,14 @@ NUM_BODIES = len(HUMANOID_BODY_NAMES)
 FORMAT_NAME = "padhoi.sim.episodes"
 FORMAT_VERSION = 1
 FRAME_FIELDS: tuple[str, ...] = (
-    "body_pos", "body_quat", "body_linvel", "body_angvel", "actions", "obj_pos", "obj_quat", "contacts",
+    "body_pos",
+    "body_quat",
+    "body_linvel",
+    "body_angvel",
+    "actions",
+    "obj_pos",
+    "obj_quat",
+    "contacts",
 )
 _FRAME_SHAPES: dict[str, tuple[int | None, ...]] = {
     "body_pos": (NUM_BODIES, 3),
@@ -49,7 +56,16 @@ _FRAME_SHAPES: dict[str, tuple[int | None, ...]] = {
     "contacts": (2,),
 }
 META_FIELDS: tuple[str, ...] = (
-    "task", "object_id", "text", "success", "fell", "seed", "figures", "object_params", "goal", "fps",
+    "task",
+    "object_id",
+    "text",
+    "success",
+    "fell",
+    "seed",
+    "figures",
+    "object_params",
+    "goal",
+    "fps",
 )
 
 
@@ -107,11 +123,15 @@ class EpisodeRecord:
         """Raise ``ValueError`` naming the field when a shape disagrees with the contract."""
         t = self.body_pos.shape[0] if self.body_pos.ndim else -1
         if t < 1:
-            raise ValueError(f"EpisodeRecord.body_pos must be (T,15,3) with T >= 1, got {self.body_pos.shape}")
+            raise ValueError(
+                f"EpisodeRecord.body_pos must be (T,15,3) with T >= 1, got {self.body_pos.shape}"
+            )
         for name, tail in _FRAME_SHAPES.items():
             arr = getattr(self, name)
-            ok = arr.ndim == 1 + len(tail) and arr.shape[0] == t and all(
-                want is None or got == want for got, want in zip(arr.shape[1:], tail)
+            ok = (
+                arr.ndim == 1 + len(tail)
+                and arr.shape[0] == t
+                and all(want is None or got == want for got, want in zip(arr.shape[1:], tail, strict=False))
             )
             if not ok:
                 want = "(T," + ",".join("A" if w is None else str(w) for w in tail) + ")"
@@ -183,7 +203,9 @@ def _rewrite_index(folder: Path) -> dict[str, Any]:
     for f in sorted(folder.glob("chunk_*.npz")):
         with np.load(f) as z:
             ends = z["episode_ends"]
-        chunks.append({"file": f.name, "episodes": int(len(ends)), "frames": int(ends[-1]) if len(ends) else 0})
+        chunks.append(
+            {"file": f.name, "episodes": int(len(ends)), "frames": int(ends[-1]) if len(ends) else 0}
+        )
     index = {
         "format": FORMAT_NAME,
         "version": FORMAT_VERSION,
@@ -261,7 +283,9 @@ def _chunk_files(path: Path) -> list[Path]:
         return [path]
     files = sorted(path.glob("chunk_*.npz"))
     if not files:
-        raise FileNotFoundError(f"no chunk_*.npz episode files in {path}; is this a rollouts artifact folder?")
+        raise FileNotFoundError(
+            f"no chunk_*.npz episode files in {path}; is this a rollouts artifact folder?"
+        )
     return files
 
 
@@ -278,7 +302,7 @@ def iter_episodes(path: str | Path) -> Iterator[EpisodeRecord]:
         if len(metas) != len(ends):
             raise ValueError(f"{file}: {len(metas)} metadata entries but {len(ends)} episode_ends")
         start = 0
-        for end, meta in zip(ends, metas):
+        for end, meta in zip(ends, metas, strict=False):
             sl = slice(start, int(end))
             yield EpisodeRecord(
                 **{k: v[sl] for k, v in arrays.items()},
@@ -318,6 +342,12 @@ def read_episode(path: str | Path, index: int) -> EpisodeRecord:
 
 
 __all__ = [
-    "EpisodeRecord", "EpisodeWriter", "write_episodes", "read_episodes", "iter_episodes", "read_episode",
-    "FRAME_FIELDS", "META_FIELDS",
+    "EpisodeRecord",
+    "EpisodeWriter",
+    "write_episodes",
+    "read_episodes",
+    "iter_episodes",
+    "read_episode",
+    "FRAME_FIELDS",
+    "META_FIELDS",
 ]

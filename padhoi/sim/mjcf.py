@@ -33,12 +33,18 @@ from padhoi.sim.configuration_sim import SimConfig
 
 # joint group (for gains) of the joint connecting each body to its parent
 BODY_JOINT_GROUP: dict[str, str] = {
-    "torso": "abdomen", "head": "neck",
-    "right_upper_arm": "shoulder", "left_upper_arm": "shoulder",
-    "right_lower_arm": "elbow", "left_lower_arm": "elbow",
-    "right_thigh": "hip", "left_thigh": "hip",
-    "right_shin": "knee", "left_shin": "knee",
-    "right_foot": "ankle", "left_foot": "ankle",
+    "torso": "abdomen",
+    "head": "neck",
+    "right_upper_arm": "shoulder",
+    "left_upper_arm": "shoulder",
+    "right_lower_arm": "elbow",
+    "left_lower_arm": "elbow",
+    "right_thigh": "hip",
+    "left_thigh": "hip",
+    "right_shin": "knee",
+    "left_shin": "knee",
+    "right_foot": "ankle",
+    "left_foot": "ankle",
 }
 # joint limits in degrees per axis (x, y, z) for 3-DoF joints, (y,) for hinges (AMP humanoid values)
 JOINT_LIMITS_DEG: dict[str, tuple[tuple[float, float], ...]] = {
@@ -77,19 +83,25 @@ _HAND_BOX_POS = {"left_hand": (0.0, -0.02, -0.045), "right_hand": (0.0, 0.02, -0
 
 def _geoms(body: str, cfg: SimConfig) -> list[str]:
     """MJCF geom elements of one body (AMP humanoid shapes; densities × ``DENSITY_SCALE``, kg/m³)."""
-    return [re.sub(r'density="([0-9.]+)"', lambda m: f'density="{float(m.group(1)) * DENSITY_SCALE:g}"', g)
-            for g in _geoms_amp(body, cfg)]
+    return [
+        re.sub(r'density="([0-9.]+)"', lambda m: f'density="{float(m.group(1)) * DENSITY_SCALE:g}"', g)
+        for g in _geoms_amp(body, cfg)
+    ]
 
 
 def _geoms_amp(body: str, cfg: SimConfig) -> list[str]:
     cap = 'type="capsule"'
     if body == "pelvis":
-        return ['<geom name="pelvis" type="sphere" pos="0 0 0.07" size="0.09" density="2226"/>',
-                '<geom name="upper_waist" type="sphere" pos="0 0 0.205" size="0.07" density="2226"/>']
+        return [
+            '<geom name="pelvis" type="sphere" pos="0 0 0.07" size="0.09" density="2226"/>',
+            '<geom name="upper_waist" type="sphere" pos="0 0 0.205" size="0.07" density="2226"/>',
+        ]
     if body == "torso":
-        return ['<geom name="torso" type="sphere" pos="0 0 0.12" size="0.11" density="1794"/>',
-                f'<geom name="right_clavicle" {cap} fromto="-0.0060125 -0.0457775 0.2287955 -0.016835 -0.128177 0.2376182" size="0.045" density="1100"/>',
-                f'<geom name="left_clavicle" {cap} fromto="-0.0060125 0.0457775 0.2287955 -0.016835 0.128177 0.2376182" size="0.045" density="1100"/>']
+        return [
+            '<geom name="torso" type="sphere" pos="0 0 0.12" size="0.11" density="1794"/>',
+            f'<geom name="right_clavicle" {cap} fromto="-0.0060125 -0.0457775 0.2287955 -0.016835 -0.128177 0.2376182" size="0.045" density="1100"/>',
+            f'<geom name="left_clavicle" {cap} fromto="-0.0060125 0.0457775 0.2287955 -0.016835 0.128177 0.2376182" size="0.045" density="1100"/>',
+        ]
     if body == "head":
         return ['<geom name="head" type="sphere" pos="0 0 0.175" size="0.095" density="1081"/>']
     if body.endswith("upper_arm"):
@@ -101,19 +113,25 @@ def _geoms_amp(body: str, cfg: SimConfig) -> list[str]:
         if cfg.hand_shape == "box":
             hx, hy, hz = _HAND_BOX_HALF
             px, py, pz = _HAND_BOX_POS[body]
-            return [f'<geom name="{body}" type="box" pos="{px} {py} {pz}" size="{hx} {hy} {hz}" density="1100" {fr}/>']
+            return [
+                f'<geom name="{body}" type="box" pos="{px} {py} {pz}" size="{hx} {hy} {hz}" density="1100" {fr}/>'
+            ]
         return [f'<geom name="{body}" type="sphere" size="0.04" density="1865" {fr}/>']
     if body.endswith("thigh"):
         return [f'<geom name="{body}" {cap} fromto="0 0 -0.06 0 0 -0.36" size="0.055" density="1269"/>']
     if body.endswith("shin"):
         return [f'<geom name="{body}" {cap} fromto="0 0 -0.045 0 0 -0.355" size="0.05" density="1014"/>']
     if body.endswith("foot"):
-        return [f'<geom name="{body}" type="box" pos="0.045 0 -0.0225" size="0.0885 0.045 0.0275" density="1141" '
-                f'friction="{cfg.foot_friction} 0.005 0.0001"/>']
+        return [
+            f'<geom name="{body}" type="box" pos="0.045 0 -0.0225" size="0.0885 0.045 0.0275" density="1141" '
+            f'friction="{cfg.foot_friction} 0.005 0.0001"/>'
+        ]
     raise ValueError(f"no geoms defined for body {body!r}")
 
 
-def _joint_spec(body: str, cfg: SimConfig) -> list[tuple[str, tuple[float, float, float], tuple[float, float]]]:
+def _joint_spec(
+    body: str, cfg: SimConfig
+) -> list[tuple[str, tuple[float, float, float], tuple[float, float]]]:
     """(joint name, axis, range in degrees) of the joints connecting ``body`` to its parent."""
     jtype = HUMANOID_JOINT_TYPES[HUMANOID_BODY_NAMES.index(body)]
     if jtype in ("free", "fixed"):
@@ -126,7 +144,7 @@ def _joint_spec(body: str, cfg: SimConfig) -> list[tuple[str, tuple[float, float
     if jtype == "hinge":
         return [(body, (0.0, 1.0, 0.0), limits[0])]
     axes = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
-    lim = dict(zip("xyz", limits))
+    lim = dict(zip("xyz", limits, strict=False))
     return [(f"{body}_{a}", axes[a], lim[a]) for a in BALL_HINGE_ORDER]
 
 
@@ -172,8 +190,13 @@ def humanoid_spec(cfg: SimConfig) -> HumanoidSpec:
             tmax.append(g[2])
     rng = np.asarray(ranges, float)
     return HumanoidSpec(
-        joint_names=names, joint_body=bodies, joint_group=groups, joint_range=rng,
-        kp=np.asarray(kp), kd=np.asarray(kd), torque_limit=np.asarray(tmax),
+        joint_names=names,
+        joint_body=bodies,
+        joint_group=groups,
+        joint_range=rng,
+        kp=np.asarray(kp),
+        kd=np.asarray(kd),
+        torque_limit=np.asarray(tmax),
         default_pose=np.clip(np.zeros(len(names)), rng[:, 0], rng[:, 1]),
     )
 
@@ -250,13 +273,30 @@ def floor_xml(cfg: SimConfig) -> str:
 def humanoid_mjcf(cfg: SimConfig | None = None) -> str:
     """Complete MJCF of the humanoid alone on a floor."""
     cfg = cfg or SimConfig()
-    return "\n".join([
-        mjcf_header(cfg), "  <worldbody>", floor_xml(cfg), humanoid_body_xml(cfg), "  </worldbody>",
-        "  <actuator>", humanoid_actuator_xml(cfg), "  </actuator>", "</mujoco>",
-    ])
+    return "\n".join(
+        [
+            mjcf_header(cfg),
+            "  <worldbody>",
+            floor_xml(cfg),
+            humanoid_body_xml(cfg),
+            "  </worldbody>",
+            "  <actuator>",
+            humanoid_actuator_xml(cfg),
+            "  </actuator>",
+            "</mujoco>",
+        ]
+    )
 
 
 __all__ = [
-    "HumanoidSpec", "humanoid_spec", "humanoid_mjcf", "humanoid_body_xml", "humanoid_actuator_xml",
-    "mjcf_header", "floor_xml", "JOINT_LIMITS_DEG", "BODY_JOINT_GROUP", "BALL_HINGE_ORDER",
+    "HumanoidSpec",
+    "humanoid_spec",
+    "humanoid_mjcf",
+    "humanoid_body_xml",
+    "humanoid_actuator_xml",
+    "mjcf_header",
+    "floor_xml",
+    "JOINT_LIMITS_DEG",
+    "BODY_JOINT_GROUP",
+    "BALL_HINGE_ORDER",
 ]

@@ -83,44 +83,65 @@ def to_heading(h_inv: np.ndarray, vec: np.ndarray) -> np.ndarray:
     return out.reshape(vec.shape)
 
 
-def humanoid_obs(body_pos: np.ndarray, body_quat: np.ndarray, body_linvel: np.ndarray, body_angvel: np.ndarray) -> np.ndarray:
+def humanoid_obs(
+    body_pos: np.ndarray, body_quat: np.ndarray, body_linvel: np.ndarray, body_angvel: np.ndarray
+) -> np.ndarray:
     """(N, 223) proprioception in the heading frame (layout in the module docstring)."""
     n = body_pos.shape[0]
     h_inv = heading_frame(body_quat[:, 0])
     root = body_pos[:, 0]
     local_pos = to_heading(h_inv, body_pos[:, 1:] - root[:, None])
     rot = h_inv[:, None] @ quat_to_matrix(body_quat)
-    return np.concatenate([
-        root[:, 2:3],
-        local_pos.reshape(n, -1),
-        matrix_to_rot6d(rot).reshape(n, -1),
-        to_heading(h_inv, body_linvel).reshape(n, -1),
-        to_heading(h_inv, body_angvel).reshape(n, -1),
-    ], axis=1).astype(np.float32)
+    return np.concatenate(
+        [
+            root[:, 2:3],
+            local_pos.reshape(n, -1),
+            matrix_to_rot6d(rot).reshape(n, -1),
+            to_heading(h_inv, body_linvel).reshape(n, -1),
+            to_heading(h_inv, body_angvel).reshape(n, -1),
+        ],
+        axis=1,
+    ).astype(np.float32)
 
 
-def amp_features(body_pos: np.ndarray, body_quat: np.ndarray, body_linvel: np.ndarray, body_angvel: np.ndarray,
-                 joint_pos: np.ndarray, joint_vel: np.ndarray) -> np.ndarray:
+def amp_features(
+    body_pos: np.ndarray,
+    body_quat: np.ndarray,
+    body_linvel: np.ndarray,
+    body_angvel: np.ndarray,
+    joint_pos: np.ndarray,
+    joint_vel: np.ndarray,
+) -> np.ndarray:
     """(N, 1+6+3+3+2A+15) AMP per-frame features (layout in the module docstring)."""
     n = body_pos.shape[0]
     h_inv = heading_frame(body_quat[:, 0])
     root = body_pos[:, 0]
     root_rot = h_inv @ quat_to_matrix(body_quat[:, 0])
     key = to_heading(h_inv, body_pos[:, list(KEY_BODIES)] - root[:, None])
-    return np.concatenate([
-        root[:, 2:3],
-        matrix_to_rot6d(root_rot),
-        to_heading(h_inv, body_linvel[:, 0]),
-        to_heading(h_inv, body_angvel[:, 0]),
-        joint_pos,
-        joint_vel,
-        key.reshape(n, -1),
-    ], axis=1).astype(np.float32)
+    return np.concatenate(
+        [
+            root[:, 2:3],
+            matrix_to_rot6d(root_rot),
+            to_heading(h_inv, body_linvel[:, 0]),
+            to_heading(h_inv, body_angvel[:, 0]),
+            joint_pos,
+            joint_vel,
+            key.reshape(n, -1),
+        ],
+        axis=1,
+    ).astype(np.float32)
 
 
-def humanoid_obs_and_amp(body_pos: np.ndarray, body_quat: np.ndarray, body_linvel: np.ndarray, body_angvel: np.ndarray,
-                         joint_pos: np.ndarray, joint_vel: np.ndarray, body_rotmat: np.ndarray | None = None,
-                         h_inv: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def humanoid_obs_and_amp(
+    body_pos: np.ndarray,
+    body_quat: np.ndarray,
+    body_linvel: np.ndarray,
+    body_angvel: np.ndarray,
+    joint_pos: np.ndarray,
+    joint_vel: np.ndarray,
+    body_rotmat: np.ndarray | None = None,
+    h_inv: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """``(humanoid_obs(...), amp_features(...))`` in one pass (the batched env's hot path).
 
     The AMP features are rows of the proprioception's heading-frame quantities (pelvis rotation,
@@ -136,11 +157,14 @@ def humanoid_obs_and_amp(body_pos: np.ndarray, body_quat: np.ndarray, body_linve
     lin = to_heading(h_inv, body_linvel)
     ang = to_heading(h_inv, body_angvel)
     height = root[:, 2:3]
-    obs = np.concatenate([height, local_pos.reshape(n, -1), rot6d.reshape(n, -1), lin.reshape(n, -1), ang.reshape(n, -1)],
-                         axis=1).astype(np.float32)
+    obs = np.concatenate(
+        [height, local_pos.reshape(n, -1), rot6d.reshape(n, -1), lin.reshape(n, -1), ang.reshape(n, -1)],
+        axis=1,
+    ).astype(np.float32)
     key = local_pos[:, [k - 1 for k in KEY_BODIES]]  # KEY_BODIES are non-root bodies
-    amp = np.concatenate([height, rot6d[:, 0], lin[:, 0], ang[:, 0], joint_pos, joint_vel, key.reshape(n, -1)],
-                         axis=1).astype(np.float32)
+    amp = np.concatenate(
+        [height, rot6d[:, 0], lin[:, 0], ang[:, 0], joint_pos, joint_vel, key.reshape(n, -1)], axis=1
+    ).astype(np.float32)
     return obs, amp
 
 
@@ -153,6 +177,13 @@ def amp_obs_dim(num_actions: int) -> int:
 
 
 __all__ = [
-    "BatchState", "heading_frame", "to_heading", "humanoid_obs", "amp_features", "humanoid_obs_and_amp", "humanoid_obs_dim",
-    "amp_obs_dim", "KEY_BODIES",
+    "BatchState",
+    "heading_frame",
+    "to_heading",
+    "humanoid_obs",
+    "amp_features",
+    "humanoid_obs_and_amp",
+    "humanoid_obs_dim",
+    "amp_obs_dim",
+    "KEY_BODIES",
 ]

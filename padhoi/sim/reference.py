@@ -74,7 +74,9 @@ def ball_hinge_angles(quat: np.ndarray, ranges: np.ndarray) -> np.ndarray:
 def record_to_qpos(record, sim: SimConfig | None = None) -> np.ndarray:
     """(T, 7+A) qpos of this humanoid MJCF from a ``MotionRecord`` with ``skeleton='humanoid15'``."""
     if getattr(record, "skeleton", None) != "humanoid15":
-        raise ValueError(f"record {getattr(record, 'name', '?')!r}: skeleton must be 'humanoid15', got {getattr(record, 'skeleton', None)!r}")
+        raise ValueError(
+            f"record {getattr(record, 'name', '?')!r}: skeleton must be 'humanoid15', got {getattr(record, 'skeleton', None)!r}"
+        )
     if record.root_rot is None or record.local_rot is None:
         raise ValueError(f"record {record.name!r}: root_rot and local_rot are required for playback")
     spec = humanoid_spec(sim or SimConfig())
@@ -93,7 +95,7 @@ def record_to_qpos(record, sim: SimConfig | None = None) -> np.ndarray:
             out[:, col] = 2.0 * np.arctan2(q[:, 2], q[:, 0])  # angle about +Y (pure-Y quaternion)
             out[:, col] = (out[:, col] + np.pi) % (2 * np.pi) - np.pi
         else:
-            out[:, col:col + 3] = ball_hinge_angles(q, spec.joint_range[col - 7:col - 4])
+            out[:, col : col + 3] = ball_hinge_angles(q, spec.joint_range[col - 7 : col - 4])
         col += nj
     if col != out.shape[1]:
         raise RuntimeError(f"joint layout mismatch: filled {col} of {out.shape[1]} qpos entries")
@@ -117,7 +119,9 @@ class ReferenceMotion:
         self.data = mujoco.MjData(self.model)
 
     @classmethod
-    def from_qpos(cls, clips: Sequence[tuple[str, np.ndarray, float]], sim: SimConfig | None = None) -> ReferenceMotion:
+    def from_qpos(
+        cls, clips: Sequence[tuple[str, np.ndarray, float]], sim: SimConfig | None = None
+    ) -> ReferenceMotion:
         """Clips given directly in this MJCF's joint space: ``(name, qpos (T, 7+A), fps)`` each (joints clipped to
         their ranges; ``qvel`` by finite differences)."""
         if not clips:
@@ -135,7 +139,9 @@ class ReferenceMotion:
         return self
 
     @classmethod
-    def from_deepmimic(cls, clips: Sequence[str] | None = None, sim: SimConfig | None = None) -> ReferenceMotion:
+    def from_deepmimic(
+        cls, clips: Sequence[str] | None = None, sim: SimConfig | None = None
+    ) -> ReferenceMotion:
         """DeepMimic clips shipped with pybullet_data (``clips`` names like "walk"; None = all)."""
         from padhoi.motion.configuration_motion import MotionSourceConfig
         from padhoi.motion.loaders import load_source
@@ -173,7 +179,9 @@ class ReferenceMotion:
     def amp_features(self, clip: int) -> np.ndarray:
         """(T, amp_dim) AMP features of clip ``clip`` (same layout as the env's ``amp_obs``)."""
         c = self.clips[clip]
-        return amp_features(c.body_pos, c.body_quat, c.body_linvel, c.body_angvel, c.qpos[:, 7:], c.qvel[:, 6:])
+        return amp_features(
+            c.body_pos, c.body_quat, c.body_linvel, c.body_angvel, c.qpos[:, 7:], c.qvel[:, 6:]
+        )
 
     def amp_transitions(self) -> np.ndarray:
         """(M, 2, amp_dim) all consecutive (t, t+1) feature pairs over all clips (real transitions)."""
@@ -184,7 +192,9 @@ class ReferenceMotion:
         lengths = np.array([len(a) - 1 for a in self._amp])
         clip = rng.choice(len(self._amp), size=n, p=lengths / lengths.sum())
         frame = (rng.random(n) * lengths[clip]).astype(int)
-        return np.stack([np.stack([self._amp[c][f], self._amp[c][f + 1]]) for c, f in zip(clip, frame)])
+        return np.stack(
+            [np.stack([self._amp[c][f], self._amp[c][f + 1]]) for c, f in zip(clip, frame, strict=False)]
+        )
 
     def sample_state(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """Random clip/frame humanoid state ``(qpos (7+A,), qvel (6+A,))`` for RSI (joints clipped to limits)."""
@@ -217,7 +227,9 @@ def smpl22_to_humanoid15(record):
     from padhoi.geometry import rotations as rot
 
     if record.skeleton != "smpl22" or record.root_rot is None or record.local_rot is None:
-        raise ValueError(f"record {record.name!r}: need an smpl22 record with rotations, got skeleton={record.skeleton!r}")
+        raise ValueError(
+            f"record {record.name!r}: need an smpl22 record with rotations, got skeleton={record.skeleton!r}"
+        )
     local = np.asarray(record.local_rot, float)
     glob = [np.asarray(record.root_rot, float)]
     for j in range(1, 22):
@@ -225,8 +237,13 @@ def smpl22_to_humanoid15(record):
     g = rot.quat_normalize(np.stack(glob, 1))
     joints = np.asarray(record.joints, float) if record.joints is not None else np.zeros((len(g), 24, 3))
     _, body_quat = smpl_to_humanoid_bodies(joints, rot.quat_to_matrix(g))
-    return record.replace(skeleton="humanoid15", root_trans=np.asarray(record.root_trans, float),
-                          root_rot=body_quat[:, 0], local_rot=humanoid_local_quats(body_quat), joints=None)
+    return record.replace(
+        skeleton="humanoid15",
+        root_trans=np.asarray(record.root_trans, float),
+        root_rot=body_quat[:, 0],
+        local_rot=humanoid_local_quats(body_quat),
+        joints=None,
+    )
 
 
 @dataclass
@@ -308,9 +325,17 @@ class InteractionReference:
     keeps slipping-but-held states, measured ~0.15-0.2 m sink over 10 steps).
     """
 
-    def __init__(self, records: Sequence, objects: Sequence, sim: SimConfig | None = None,
-                 check_steps: int = 10, max_penetration_m: float = 0.02, max_limb_penetration_m: float = 0.05,
-                 max_shift_m: float = 0.3, max_drop_m: float = 0.3) -> None:
+    def __init__(
+        self,
+        records: Sequence,
+        objects: Sequence,
+        sim: SimConfig | None = None,
+        check_steps: int = 10,
+        max_penetration_m: float = 0.02,
+        max_limb_penetration_m: float = 0.05,
+        max_shift_m: float = 0.3,
+        max_drop_m: float = 0.3,
+    ) -> None:
         from padhoi.sim.scene import Scene
 
         if not records:
@@ -323,29 +348,52 @@ class InteractionReference:
         self.max_drop_m = max_drop_m
         by_id = {o.object_id: o for o in objects}
         self.objects = by_id
-        self.motion = ReferenceMotion([smpl22_to_humanoid15(r) if r.skeleton == "smpl22" else r for r in records], self.sim)
+        self.motion = ReferenceMotion(
+            [smpl22_to_humanoid15(r) if r.skeleton == "smpl22" else r for r in records], self.sim
+        )
         self.clips: list[InteractionClip] = []
-        for rec, pb in zip(records, self.motion.clips):
+        for rec, pb in zip(records, self.motion.clips, strict=False):
             if clip_stem(rec.name) in HELD_OUT_CLIPS:
                 raise ValueError(f"clip {rec.name!r} is held out for evaluation; do not train on it")
             if rec.obj_id not in by_id or rec.obj_trans is None or rec.obj_rot is None:
-                raise ValueError(f"clip {rec.name!r}: object {rec.obj_id!r} is not among the given objects {sorted(by_id)}")
-            self.clips.append(self._convert(rec, pb, Scene(self.sim, by_id[rec.obj_id], fixed=False), check_steps,
-                                            max_penetration_m))
+                raise ValueError(
+                    f"clip {rec.name!r}: object {rec.obj_id!r} is not among the given objects {sorted(by_id)}"
+                )
+            self.clips.append(
+                self._convert(
+                    rec, pb, Scene(self.sim, by_id[rec.obj_id], fixed=False), check_steps, max_penetration_m
+                )
+            )
         # the ReferenceMotion's playback used the un-shifted root heights: replay with the corrected qpos
-        for pb, c in zip(self.motion.clips, self.clips):
+        for pb, c in zip(self.motion.clips, self.clips, strict=False):
             pb.qpos[:], pb.qvel[:] = c.qpos, c.qvel
         self.motion.clips = [self.motion._replay(pb) for pb in self.motion.clips]
         self.motion._amp = [self.motion.amp_features(i) for i in range(len(self.motion.clips))]
-        self.tracking = [TrackingClip(c.name, np.clip(c.qpos[:, 7:], self.spec.joint_range[:, 0], self.spec.joint_range[:, 1]),
-                                      c.qvel[:, 6:].copy(), pb.body_pos, c.obj_pos)
-                         for c, pb in zip(self.clips, self.motion.clips)]
+        self.tracking = [
+            TrackingClip(
+                c.name,
+                np.clip(c.qpos[:, 7:], self.spec.joint_range[:, 0], self.spec.joint_range[:, 1]),
+                c.qvel[:, 6:].copy(),
+                pb.body_pos,
+                c.obj_pos,
+            )
+            for c, pb in zip(self.clips, self.motion.clips, strict=False)
+        ]
         self._valid = [np.flatnonzero(c.valid) for c in self.clips]
         self._held = [np.flatnonzero(c.valid & c.lifted & c.contacts.all(1)) for c in self.clips]
         # the lowering phase: held frames within PUT_DOWN_LEAD_FRAMES of the clip setting the object down
-        self._lowering = [np.array([k for k in h if c.put_down_frame(int(k)) is not None
-                                    and (~c.lifted[k + 1:k + 1 + PUT_DOWN_LEAD_FRAMES]).any()], int)
-                          for h, c in zip(self._held, self.clips)]
+        self._lowering = [
+            np.array(
+                [
+                    k
+                    for k in h
+                    if c.put_down_frame(int(k)) is not None
+                    and (~c.lifted[k + 1 : k + 1 + PUT_DOWN_LEAD_FRAMES]).any()
+                ],
+                int,
+            )
+            for h, c in zip(self._held, self.clips, strict=False)
+        ]
         if not any(len(v) for v in self._valid):
             raise RuntimeError("InteractionReference: no clip frame passed the physics check")
 
@@ -363,8 +411,15 @@ class InteractionReference:
         contacts = np.asarray(rec.contacts, bool) if rec.contacts is not None else np.zeros((t, 2), bool)
         # floor: the object's lowest primitive corner over the clip rests at z = 0
         prim = obj.primitive_corners().reshape(-1, 3)  # (P*8, 3) object frame
-        low = np.array([(rot.quat_rotate(np.broadcast_to(o_quat[k], prim.shape[:-1] + (4,)), prim)[:, 2]).min()
-                        for k in range(t)]) + o_pos[:, 2]
+        low = (
+            np.array(
+                [
+                    (rot.quat_rotate(np.broadcast_to(o_quat[k], prim.shape[:-1] + (4,)), prim)[:, 2]).min()
+                    for k in range(t)
+                ]
+            )
+            + o_pos[:, 2]
+        )
         floor = float(low.min())
         o_pos[:, 2] -= floor
         qpos[:, 2] -= floor
@@ -405,16 +460,24 @@ class InteractionReference:
         obj_geoms = np.flatnonzero(scene.geom_class == GC_OBJECT)
         gname = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "" for g in range(m.ngeom)]
         limbs = np.array([g for g in range(m.ngeom) if gname[g].endswith(("_arm", "_hand"))])
-        trunk = np.array([g for g in range(m.ngeom) if scene.geom_class[g] not in (GC_OBJECT, GC_FLOOR) and g not in limbs])
+        trunk = np.array(
+            [g for g in range(m.ngeom) if scene.geom_class[g] not in (GC_OBJECT, GC_FLOOR) and g not in limbs]
+        )
         limb_pen = np.zeros(t)
         opened = np.zeros(t)
         arm_x = [self.spec.joint_names.index(f"{side}_upper_arm_x") for side in ("right", "left")]
         for k in range(t):
             q0 = qpos[k].copy()
             q0[7:] = np.clip(q0[7:], self.spec.joint_range[:, 0], self.spec.joint_range[:, 1])
-            lay = EpisodeLayout(humanoid_xy=q0[:2].copy(), humanoid_yaw=float(rot.heading_angle(rot.quat_to_matrix(q0[3:7]))),
-                                object_pos=o_pos[k], object_yaw=0.0, goal=np.zeros(3), mass_kg=obj.mass_kg,
-                                friction=obj.friction)
+            lay = EpisodeLayout(
+                humanoid_xy=q0[:2].copy(),
+                humanoid_yaw=float(rot.heading_angle(rot.quat_to_matrix(q0[3:7]))),
+                object_pos=o_pos[k],
+                object_yaw=0.0,
+                goal=np.zeros(3),
+                mass_kg=obj.mass_kg,
+                friction=obj.friction,
+            )
             scene.reset(lay, q0, qvel[k], (o_pos[k], o_quat[k], o_lin[k], o_ang[k]))
 
             def penetration(geoms: np.ndarray) -> float:
@@ -430,9 +493,9 @@ class InteractionReference:
                 # direction) out of the torso/arms by the smallest shift that clears it
                 fwd = np.array([np.cos(lay.humanoid_yaw), np.sin(lay.humanoid_yaw), 0.0])
                 a = scene.obj_qpos_adr
-                base = d.qpos[a:a + 3].copy()
+                base = d.qpos[a : a + 3].copy()
                 for sh in self.shifts_m:
-                    d.qpos[a:a + 3] = base + sh * fwd
+                    d.qpos[a : a + 3] = base + sh * fwd
                     mujoco.mj_forward(m, d)
                     pen[k] = penetration(trunk)
                     if pen[k] <= max_pen:
@@ -472,17 +535,35 @@ class InteractionReference:
                     break
             drift[k] = float(d.qpos[scene.obj_qpos_adr + 2] - z0)
             ok[k] = fine and not (lifted[k] and held[k] and drift[k] < -self.max_drop_m)
-        return InteractionClip(rec.name, rec.obj_id, qpos, qvel, o_pos, o_quat, o_lin, o_ang, contacts, lifted, ok,
-                               {"penetration_m": pen, "limb_penetration_m": limb_pen, "object_dz_m": drift,
-                                "forward_shift_m": shift, "arm_open_rad": opened})
+        return InteractionClip(
+            rec.name,
+            rec.obj_id,
+            qpos,
+            qvel,
+            o_pos,
+            o_quat,
+            o_lin,
+            o_ang,
+            contacts,
+            lifted,
+            ok,
+            {
+                "penetration_m": pen,
+                "limb_penetration_m": limb_pen,
+                "object_dz_m": drift,
+                "forward_shift_m": shift,
+                "arm_open_rad": opened,
+            },
+        )
 
     # ------------------------------------------------------------------ sampling
     def amp_transitions(self) -> np.ndarray:
         """(M, 2, amp_dim) consecutive AMP feature pairs of the clips' humanoid motion."""
         return self.motion.amp_transitions()
 
-    def sample_state(self, rng: np.random.Generator, held_only: bool = False,
-                     lowering_only: bool = False) -> InteractionState:
+    def sample_state(
+        self, rng: np.random.Generator, held_only: bool = False, lowering_only: bool = False
+    ) -> InteractionState:
         """Random valid clip frame (clips weighted by valid frames), humanoid root xy moved to 0;
         ``held_only``: among the frames where both hands hold the lifted object (all valid frames if none);
         ``lowering_only``: among those held frames within ``PUT_DOWN_LEAD_FRAMES`` of the clip's put-down
@@ -490,7 +571,11 @@ class InteractionReference:
         if lowering_only and any(len(v) for v in self._lowering):
             pools = self._lowering
         else:
-            pools = self._held if (held_only or lowering_only) and any(len(v) for v in self._held) else self._valid
+            pools = (
+                self._held
+                if (held_only or lowering_only) and any(len(v) for v in self._held)
+                else self._valid
+            )
         w = np.array([len(v) for v in pools], float)
         c = int(rng.choice(len(self.clips), p=w / w.sum()))
         k = int(pools[c][int(rng.integers(len(pools[c])))])
@@ -509,13 +594,26 @@ class InteractionReference:
         if down is not None:  # the object's settled centre after the clip's put-down
             goal = c.obj_pos[down].copy()
             goal[:2] -= xy
-        return InteractionState(q, c.qvel[frame].copy(), c.object_id, p, c.obj_quat[frame].copy(),
-                                c.obj_linvel[frame].copy(), c.obj_angvel[frame].copy(), c.name, frame,
-                                c.contacts[frame].copy(), bool(c.lifted[frame]), goal, self.tracking[clip])
+        return InteractionState(
+            q,
+            c.qvel[frame].copy(),
+            c.object_id,
+            p,
+            c.obj_quat[frame].copy(),
+            c.obj_linvel[frame].copy(),
+            c.obj_angvel[frame].copy(),
+            c.name,
+            frame,
+            c.contacts[frame].copy(),
+            bool(c.lifted[frame]),
+            goal,
+            self.tracking[clip],
+        )
 
 
-def object_clip_start(pb: PlaybackFrames, frame: int, object_id: str, obj_pos: np.ndarray,
-                      reference: TrackingClip | None = None) -> InteractionState:
+def object_clip_start(
+    pb: PlaybackFrames, frame: int, object_id: str, obj_pos: np.ndarray, reference: TrackingClip | None = None
+) -> InteractionState:
     """Frame ``frame`` of a played-back clip whose (fixed) object sits at ``obj_pos (3,)`` (centre, clip frame, yaw 0)
     as an RSI start: the humanoid root xy moved to 0 and the object with it, identity object quaternion (object yaw =
     clip-frame yaw), zero object velocity (authored sit clips, IK'd climbing mocap)."""
@@ -524,8 +622,18 @@ def object_clip_start(pb: PlaybackFrames, frame: int, object_id: str, obj_pos: n
     q[:2] = 0.0
     obj = np.asarray(obj_pos, float).copy()
     obj[:2] -= xy
-    return InteractionState(q, pb.qvel[frame].copy(), object_id, obj, np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3),
-                            np.zeros(3), pb.name, frame, reference=reference)
+    return InteractionState(
+        q,
+        pb.qvel[frame].copy(),
+        object_id,
+        obj,
+        np.array([1.0, 0.0, 0.0, 0.0]),
+        np.zeros(3),
+        np.zeros(3),
+        pb.name,
+        frame,
+        reference=reference,
+    )
 
 
 def load_interaction_records(clips: Sequence[str]) -> list:

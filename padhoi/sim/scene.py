@@ -34,8 +34,14 @@ FOOT_GEOMS = ("left_foot", "right_foot")
 SEAT_PELVIS_CLEARANCE = 0.08  # metres: pelvis origin above the seat surface when sitting
 BOX_CORNER_SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
 """(8, 3) ±1 signs of a box's corners (multiply by half extents)."""
-DIVERGENCE_WARNINGS = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
-                                              mujoco.mjtWarning.mjWARN_BADQACC))
+DIVERGENCE_WARNINGS = tuple(
+    int(w)
+    for w in (
+        mujoco.mjtWarning.mjWARN_BADQPOS,
+        mujoco.mjtWarning.mjWARN_BADQVEL,
+        mujoco.mjtWarning.mjWARN_BADQACC,
+    )
+)
 """MuJoCo warnings raised when it resets diverged data (BADQPOS/BADQVEL/BADQACC)."""
 
 
@@ -43,6 +49,7 @@ def diverged(data: mujoco.MjData) -> bool:
     """Has MuJoCo reset this data after a diverged step since the last ``mj_resetData``?"""
     counts = data.warning.number  # one read of all counters (per-item access costs ~1 µs each)
     return bool(sum(counts[w] for w in DIVERGENCE_WARNINGS) > 0)
+
 
 # geom classes for contact classification
 GC_BODY, GC_LHAND, GC_RHAND, GC_FOOT, GC_OBJECT, GC_FLOOR = 0, 1, 2, 3, 4, 5
@@ -71,10 +78,14 @@ class SceneObject:
     def __post_init__(self) -> None:
         self.extents = np.asarray(self.extents, float).reshape(3)
         if not self.primitives:
-            raise ValueError(f"object {self.object_id!r} has no primitives; the simulator needs oriented boxes")
+            raise ValueError(
+                f"object {self.object_id!r} has no primitives; the simulator needs oriented boxes"
+            )
         for i, p in enumerate(self.primitives):
             if p.get("type", "box") != "box":
-                raise ValueError(f"object {self.object_id!r} primitive {i}: only type 'box' is supported, got {p.get('type')!r}")
+                raise ValueError(
+                    f"object {self.object_id!r} primitive {i}: only type 'box' is supported, got {p.get('type')!r}"
+                )
         if self.mass_kg <= 0:
             raise ValueError(f"object {self.object_id!r}: mass_kg must be > 0, got {self.mass_kg}")
 
@@ -83,12 +94,14 @@ class SceneObject:
         """From a ``padhoi.objects`` ``ObjectAsset`` (or a catalog.json entry dict)."""
         prims = []
         for p in _get(asset, "primitives"):
-            prims.append({
-                "type": _get(p, "type", "box"),
-                "center": np.asarray(_get(p, "center"), float).tolist(),
-                "half_extents": np.asarray(_get(p, "half_extents"), float).tolist(),
-                "quat": np.asarray(_get(p, "quat", [1.0, 0.0, 0.0, 0.0]), float).tolist(),
-            })
+            prims.append(
+                {
+                    "type": _get(p, "type", "box"),
+                    "center": np.asarray(_get(p, "center"), float).tolist(),
+                    "half_extents": np.asarray(_get(p, "half_extents"), float).tolist(),
+                    "quat": np.asarray(_get(p, "quat", [1.0, 0.0, 0.0, 0.0]), float).tolist(),
+                }
+            )
         return cls(
             object_id=str(_get(asset, "object_id", _get(asset, "id", "object"))),
             family=str(_get(asset, "family", "box")),
@@ -100,9 +113,16 @@ class SceneObject:
 
     def primitive_corners(self) -> np.ndarray:
         """(P, 8, 3) corners of each box primitive in the object frame."""
-        return np.asarray([quat_rotate(np.broadcast_to(np.asarray(p["quat"], float), (8, 4)),
-                                       BOX_CORNER_SIGNS * np.asarray(p["half_extents"], float)) + np.asarray(p["center"], float)
-                           for p in self.primitives])
+        return np.asarray(
+            [
+                quat_rotate(
+                    np.broadcast_to(np.asarray(p["quat"], float), (8, 4)),
+                    BOX_CORNER_SIGNS * np.asarray(p["half_extents"], float),
+                )
+                + np.asarray(p["center"], float)
+                for p in self.primitives
+            ]
+        )
 
     def primitive_aabbs(self) -> np.ndarray:
         """(P, 2, 3) [min, max] of each primitive's corners in the object frame."""
@@ -135,22 +155,39 @@ class SceneObject:
         return float(sum(8 * np.prod(p["half_extents"]) for p in self.primitives))
 
     def params(self) -> dict[str, Any]:
-        return {"object_id": self.object_id, "family": self.family, "extents": self.extents.tolist(),
-                "mass_kg": self.mass_kg, "friction": self.friction, "primitives": self.primitives}
+        return {
+            "object_id": self.object_id,
+            "family": self.family,
+            "extents": self.extents.tolist(),
+            "mass_kg": self.mass_kg,
+            "friction": self.friction,
+            "primitives": self.primitives,
+        }
 
 
-def box_object(size: tuple[float, float, float], mass_kg: float = 3.0, friction: float = 0.8,
-               object_id: str = "box", family: str = "box") -> SceneObject:
+def box_object(
+    size: tuple[float, float, float],
+    mass_kg: float = 3.0,
+    friction: float = 0.8,
+    object_id: str = "box",
+    family: str = "box",
+) -> SceneObject:
     """A single-box object of full edge lengths ``size`` (m)."""
     half = (np.asarray(size, float) / 2).tolist()
-    return SceneObject(object_id, family, [{"type": "box", "center": [0, 0, 0], "half_extents": half, "quat": [1, 0, 0, 0]}],
-                       np.asarray(size, float), mass_kg, friction)
+    return SceneObject(
+        object_id,
+        family,
+        [{"type": "box", "center": [0, 0, 0], "half_extents": half, "quat": [1, 0, 0, 0]}],
+        np.asarray(size, float),
+        mass_kg,
+        friction,
+    )
 
 
 def object_body_xml(obj: SceneObject, fixed: bool) -> str:
     """``<body name="object">`` with one box geom per primitive (density sets the catalog mass)."""
     density = obj.mass_kg / max(obj.volume(), 1e-9)
-    lines = ['    <body name="object" pos="0 0 {:.6f}">'.format(obj.extents[2] / 2)]
+    lines = [f'    <body name="object" pos="0 0 {obj.extents[2] / 2:.6f}">']
     if not fixed:
         lines.append('      <freejoint name="object_root"/>')
     for i, p in enumerate(obj.primitives):
@@ -160,7 +197,7 @@ def object_body_xml(obj: SceneObject, fixed: bool) -> str:
             f'size="{h[0]:.6f} {h[1]:.6f} {h[2]:.6f}" quat="{q[0]:.6f} {q[1]:.6f} {q[2]:.6f} {q[3]:.6f}" '
             f'density="{density:.6g}" friction="{obj.friction:g} 0.01 0.001" condim="4" rgba="0.8 0.55 0.3 1"/>'
         )
-    lines.append('    </body>')
+    lines.append("    </body>")
     return "\n".join(lines)
 
 
@@ -201,8 +238,13 @@ def state_sensor_xml(cfg: SimConfig, with_object: bool) -> str:
     return "\n".join(lines)
 
 
-def scene_mjcf(cfg: SimConfig, obj: SceneObject | None = None, fixed: bool = False, pin_root: bool = False,
-               sensors: bool = True) -> str:
+def scene_mjcf(
+    cfg: SimConfig,
+    obj: SceneObject | None = None,
+    fixed: bool = False,
+    pin_root: bool = False,
+    sensors: bool = True,
+) -> str:
     """Complete MJCF: floor + humanoid + optional object (free joint unless ``fixed``).
 
     ``pin_root`` welds the pelvis to the world (diagnostics and grasp tests only, never data);
@@ -223,8 +265,9 @@ def scene_mjcf(cfg: SimConfig, obj: SceneObject | None = None, fixed: bool = Fal
 _MODEL_CACHE: dict[tuple[str, str], mujoco.MjModel] = {}
 
 
-def compile_scene_model(cfg: SimConfig, obj: SceneObject | None, fixed: bool, pin_root: bool = False,
-                        sensors: bool = True) -> mujoco.MjModel:
+def compile_scene_model(
+    cfg: SimConfig, obj: SceneObject | None, fixed: bool, pin_root: bool = False, sensors: bool = True
+) -> mujoco.MjModel:
     """Compiled model (cached per MJCF text); callers get a private copy they may edit."""
     xml = scene_mjcf(cfg, obj, fixed, pin_root, sensors)
     key = (obj.object_id if obj else "", xml)
@@ -237,7 +280,9 @@ def _sensor_block(m: mujoco.MjModel, names: list[str], dim: int) -> slice:
     """Column range of consecutive ``dim``-wide sensors ``names`` in ``sensordata``."""
     adr = [int(m.sensor_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, n)]) for n in names]
     if any(a != adr[0] + k * dim for k, a in enumerate(adr)):
-        raise RuntimeError(f"state sensors {names[0]}.. are not contiguous; state_sensor_xml and SensorLayout disagree")
+        raise RuntimeError(
+            f"state sensors {names[0]}.. are not contiguous; state_sensor_xml and SensorLayout disagree"
+        )
     return slice(adr[0], adr[0] + dim * len(names))
 
 
@@ -273,17 +318,30 @@ class SensorLayout:
     def from_model(cls, m: mujoco.MjModel, joint_names: list[str]) -> SensorLayout:
         bodies = list(HUMANOID_BODY_NAMES)
         with_obj = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, "s_framepos_object") >= 0
-        blk = {k: _sensor_block(m, [f"s_{k}_{b}" for b in bodies], 4 if k == "framequat" else 3)
-               for k in ("framepos", "framequat", "framelinvel", "frameangvel")}
+        blk = {
+            k: _sensor_block(m, [f"s_{k}_{b}" for b in bodies], 4 if k == "framequat" else 3)
+            for k in ("framepos", "framequat", "framelinvel", "frameangvel")
+        }
         jb = {k: _sensor_block(m, [f"s_{k}_{j}" for j in joint_names], 1) for k in ("jointpos", "jointvel")}
-        ob = {k: _sensor_block(m, [f"s_{k}_object"], 4 if k == "framequat" else 3) if with_obj else None
-              for k in ("framepos", "framequat", "framelinvel", "frameangvel")}
+        ob = {
+            k: _sensor_block(m, [f"s_{k}_object"], 4 if k == "framequat" else 3) if with_obj else None
+            for k in ("framepos", "framequat", "framelinvel", "frameangvel")
+        }
         return cls(
-            nsensordata=int(m.nsensordata), body_pos=blk["framepos"], body_quat=blk["framequat"],
-            body_linvel=blk["framelinvel"], body_angvel=blk["frameangvel"], joint_pos=jb["jointpos"],
-            joint_vel=jb["jointvel"], obj_pos=ob["framepos"], obj_quat=ob["framequat"],
-            obj_linvel=ob["framelinvel"], obj_angvel=ob["frameangvel"],
-            hand_contact=_contact_adr(m, [f"s_contact_{h}" for h in (LEFT_HAND_GEOM, RIGHT_HAND_GEOM)]) if with_obj else (),
+            nsensordata=int(m.nsensordata),
+            body_pos=blk["framepos"],
+            body_quat=blk["framequat"],
+            body_linvel=blk["framelinvel"],
+            body_angvel=blk["frameangvel"],
+            joint_pos=jb["jointpos"],
+            joint_vel=jb["jointvel"],
+            obj_pos=ob["framepos"],
+            obj_quat=ob["framequat"],
+            obj_linvel=ob["framelinvel"],
+            obj_angvel=ob["frameangvel"],
+            hand_contact=_contact_adr(m, [f"s_contact_{h}" for h in (LEFT_HAND_GEOM, RIGHT_HAND_GEOM)])
+            if with_obj
+            else (),
             floor_contact=_contact_adr(m, [f"s_floor_{b}" for b in FALL_BODIES]),
         )
 
@@ -318,8 +376,14 @@ class EpisodeLayout:
 class Scene:
     """One env's compiled humanoid + object model with index tables for fast state access."""
 
-    def __init__(self, cfg: SimConfig, obj: SceneObject | None, fixed: bool, pin_root: bool = False,
-                 sensors: bool = True) -> None:
+    def __init__(
+        self,
+        cfg: SimConfig,
+        obj: SceneObject | None,
+        fixed: bool,
+        pin_root: bool = False,
+        sensors: bool = True,
+    ) -> None:
         self.cfg = cfg
         self.obj = obj
         self.fixed = fixed
@@ -327,13 +391,19 @@ class Scene:
         self.data = mujoco.MjData(self.model)
         self.spec: HumanoidSpec = humanoid_spec(cfg)
         m = self.model
-        self.body_ids = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in HUMANOID_BODY_NAMES])
+        self.body_ids = np.array(
+            [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in HUMANOID_BODY_NAMES]
+        )
         if (self.body_ids < 0).any():
             raise RuntimeError("scene model lacks humanoid bodies; MJCF generation is broken")
         self.root_body = int(self.body_ids[0])
         self.obj_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "object") if obj is not None else -1
-        self.joint_qpos_adr = np.array([m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in self.spec.joint_names])
-        self.joint_dof_adr = np.array([m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in self.spec.joint_names])
+        self.joint_qpos_adr = np.array(
+            [m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in self.spec.joint_names]
+        )
+        self.joint_dof_adr = np.array(
+            [m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in self.spec.joint_names]
+        )
         if obj is not None and not fixed:
             j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "object_root")
             self.obj_qpos_adr, self.obj_dof_adr = int(m.jnt_qposadr[j]), int(m.jnt_dofadr[j])
@@ -348,7 +418,9 @@ class Scene:
         if self.obj_body >= 0:
             gclass[m.geom_bodyid == self.obj_body] = GC_OBJECT
         self.geom_class = gclass
-        fall_geoms = np.isin(m.geom_bodyid, self.body_ids[[HUMANOID_BODY_NAMES.index(b) for b in FALL_BODIES]])
+        fall_geoms = np.isin(
+            m.geom_bodyid, self.body_ids[[HUMANOID_BODY_NAMES.index(b) for b in FALL_BODIES]]
+        )
         if not np.array_equal(fall_geoms, gclass == GC_BODY):  # the floor contact sensors match whole bodies
             raise RuntimeError("FALL_BODIES do not hold exactly the non-hand, non-foot humanoid geoms")
         self.sensors = SensorLayout.from_model(m, self.spec.joint_names) if m.nsensordata else None
@@ -367,8 +439,13 @@ class Scene:
         m.body_inertia[self.obj_body] = self.base_obj_inertia * (mass_kg / self.base_obj_mass)
         m.geom_friction[self.obj_geoms, 0] = friction
 
-    def reset(self, layout: EpisodeLayout, humanoid_qpos: np.ndarray | None = None,
-              humanoid_qvel: np.ndarray | None = None, object_state: tuple[np.ndarray, ...] | None = None) -> None:
+    def reset(
+        self,
+        layout: EpisodeLayout,
+        humanoid_qpos: np.ndarray | None = None,
+        humanoid_qvel: np.ndarray | None = None,
+        object_state: tuple[np.ndarray, ...] | None = None,
+    ) -> None:
         """Reset physics to ``layout``; optional humanoid state (root 7 + joints, root 6 + joints) for RSI.
 
         A given humanoid state is re-anchored: its root xy moves to ``layout.humanoid_xy`` and its
@@ -380,7 +457,9 @@ class Scene:
         if object_state is not None and (humanoid_qpos is None or self.obj_qpos_adr < 0):
             raise ValueError("object_state needs a humanoid_qpos and a free (non-fixed) object in the scene")
         m, d = self.model, self.data
-        m.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_SENSOR)  # a stepping loop may have left them off
+        m.opt.disableflags &= ~int(
+            mujoco.mjtDisableBit.mjDSBL_SENSOR
+        )  # a stepping loop may have left them off
         mujoco.mj_resetData(m, d)
         self.set_object_params(layout.mass_kg, layout.friction)
         if self.obj_body >= 0:
@@ -389,8 +468,8 @@ class Scene:
                 m.body_pos[self.obj_body] = layout.object_pos
                 m.body_quat[self.obj_body] = q_obj
             else:
-                d.qpos[self.obj_qpos_adr:self.obj_qpos_adr + 3] = layout.object_pos
-                d.qpos[self.obj_qpos_adr + 3:self.obj_qpos_adr + 7] = q_obj
+                d.qpos[self.obj_qpos_adr : self.obj_qpos_adr + 3] = layout.object_pos
+                d.qpos[self.obj_qpos_adr + 3 : self.obj_qpos_adr + 7] = q_obj
         q_yaw = yaw_quat(np.array(layout.humanoid_yaw))
         nj = self.spec.num_actions
         if humanoid_qpos is None:
@@ -401,7 +480,9 @@ class Scene:
         else:
             hq = np.asarray(humanoid_qpos, float)
             if hq.shape != (7 + nj,):
-                raise ValueError(f"humanoid_qpos must be (7+{nj},) = root pos, root quat wxyz, joint angles; got {hq.shape}")
+                raise ValueError(
+                    f"humanoid_qpos must be (7+{nj},) = root pos, root quat wxyz, joint angles; got {hq.shape}"
+                )
             dyaw = layout.humanoid_yaw - float(heading_angle(hq[3:7]))
             rot = yaw_quat(np.array(dyaw))
             d.qpos[0:2] = layout.humanoid_xy
@@ -418,14 +499,21 @@ class Scene:
             if object_state is not None:
                 o_pos, o_quat, o_lin, o_ang = (np.asarray(x, float) for x in object_state)
                 a = self.obj_qpos_adr
-                d.qpos[a:a + 2] = layout.humanoid_xy + quat_rotate(rot, np.append(o_pos[:2] - hq[:2], 0.0))[:2]
+                d.qpos[a : a + 2] = (
+                    layout.humanoid_xy + quat_rotate(rot, np.append(o_pos[:2] - hq[:2], 0.0))[:2]
+                )
                 d.qpos[a + 2] = o_pos[2]
-                d.qpos[a + 3:a + 7] = quat_mul(rot, o_quat)
+                d.qpos[a + 3 : a + 7] = quat_mul(rot, o_quat)
                 v = self.obj_dof_adr
-                d.qvel[v:v + 3] = quat_rotate(rot, o_lin)
-                d.qvel[v + 3:v + 6] = o_ang  # body-frame angular velocity: unchanged by a world yaw
-        d.ctrl[:] = self.spec.default_pose if humanoid_qpos is None else np.clip(
-            d.qpos[self.joint_qpos_adr], self.spec.joint_range[:, 0], self.spec.joint_range[:, 1])
+                d.qvel[v : v + 3] = quat_rotate(rot, o_lin)
+                d.qvel[v + 3 : v + 6] = o_ang  # body-frame angular velocity: unchanged by a world yaw
+        d.ctrl[:] = (
+            self.spec.default_pose
+            if humanoid_qpos is None
+            else np.clip(
+                d.qpos[self.joint_qpos_adr], self.spec.joint_range[:, 0], self.spec.joint_range[:, 1]
+            )
+        )
         mujoco.mj_forward(m, d)
         if humanoid_qpos is not None:  # lift a reference pose that penetrates the floor
             lowest = self.min_humanoid_height()
@@ -469,8 +557,17 @@ def fixed_object_scene(obj: SceneObject, sim: SimConfig, pos: np.ndarray | None 
     (default: resting on the floor at the origin, ``(0, 0, extents_z / 2)``), the humanoid at its default pose."""
     scene = Scene(sim, obj, fixed=True, sensors=False)
     centre = np.array([0.0, 0.0, obj.extents[2] / 2]) if pos is None else np.asarray(pos, float)
-    scene.reset(EpisodeLayout(humanoid_xy=np.zeros(2), humanoid_yaw=0.0, object_pos=centre, object_yaw=0.0,
-                              goal=np.zeros(3), mass_kg=obj.mass_kg, friction=obj.friction))
+    scene.reset(
+        EpisodeLayout(
+            humanoid_xy=np.zeros(2),
+            humanoid_yaw=0.0,
+            object_pos=centre,
+            object_yaw=0.0,
+            goal=np.zeros(3),
+            mass_kg=obj.mass_kg,
+            friction=obj.friction,
+        )
+    )
     return scene
 
 
@@ -497,7 +594,7 @@ def clear_of_footprint(xy: np.ndarray, half_xy: np.ndarray, yaw: float, clearanc
     u = xy / r if r > 1e-9 else np.array([1.0, 0.0])
     c, s = np.cos(yaw), np.sin(yaw)
     local = np.abs([c * u[0] + s * u[1], -s * u[0] + c * u[1]])  # ray direction in the object frame
-    exit_r = min((h + clearance) / a for h, a in zip(half_xy, local) if a > 1e-9)
+    exit_r = min((h + clearance) / a for h, a in zip(half_xy, local, strict=False) if a > 1e-9)
     return u * exit_r if r < exit_r else np.asarray(xy, float)
 
 
@@ -525,16 +622,19 @@ def sample_layout(task: TaskConfig, obj: SceneObject, rng: np.random.Generator) 
     else:  # climb: stand on the top surface
         goal = np.array([0.0, 0.0, obj.top_height() + HUMANOID_STANDING_PELVIS_HEIGHT])
     return EpisodeLayout(
-        humanoid_xy=hxy, humanoid_yaw=hyaw, object_pos=obj_pos, object_yaw=obj_yaw, goal=goal,
-        mass_kg=float(obj.mass_kg * rng.uniform(*task.mass_scale)), friction=float(rng.uniform(*task.friction_range)),
+        humanoid_xy=hxy,
+        humanoid_yaw=hyaw,
+        object_pos=obj_pos,
+        object_yaw=obj_yaw,
+        goal=goal,
+        mass_kg=float(obj.mass_kg * rng.uniform(*task.mass_scale)),
+        friction=float(rng.uniform(*task.friction_range)),
     )
 
 
 def object_world_corners(obj_pos: np.ndarray, obj_quat: np.ndarray, corners: np.ndarray) -> np.ndarray:
     """(N, 8, 3) world corners from (N,3) positions, (N,4) quats and (N,8,3) object-frame corners."""
     return np.einsum("nij,nkj->nki", quat_to_matrix(obj_quat), corners) + obj_pos[:, None, :]
-
-
 
 
 def fallback_objects(task: str, count: int = 8, seed: int = 0) -> list[SceneObject]:
@@ -549,31 +649,78 @@ def fallback_objects(task: str, count: int = 8, seed: int = 0) -> list[SceneObje
     for k in range(count):
         if task == "carry":
             size = rng.uniform(0.3, 0.4, 3)
-            out.append(box_object(tuple(size), mass_kg=float(np.prod(size) * rng.uniform(40, 120)),
-                                  friction=float(rng.uniform(0.6, 1.0)), object_id=f"fallback_box_{k}"))
+            out.append(
+                box_object(
+                    tuple(size),
+                    mass_kg=float(np.prod(size) * rng.uniform(40, 120)),
+                    friction=float(rng.uniform(0.6, 1.0)),
+                    object_id=f"fallback_box_{k}",
+                )
+            )
         elif task == "sit":
             w, dpt = rng.uniform(0.42, 0.5), rng.uniform(0.42, 0.5)
             seat_h, back_h, th, leg = rng.uniform(0.42, 0.5), rng.uniform(0.35, 0.5), 0.05, 0.04
             total_h = seat_h + back_h
             z0 = -total_h / 2  # object frame: origin at the AABB centre
-            prims = [{"type": "box", "center": [0, 0, z0 + seat_h - th / 2], "half_extents": [dpt / 2, w / 2, th / 2], "quat": [1, 0, 0, 0]},
-                     {"type": "box", "center": [-dpt / 2 + leg / 2, 0, z0 + seat_h + back_h / 2], "half_extents": [leg / 2, w / 2, back_h / 2], "quat": [1, 0, 0, 0]}]
+            prims = [
+                {
+                    "type": "box",
+                    "center": [0, 0, z0 + seat_h - th / 2],
+                    "half_extents": [dpt / 2, w / 2, th / 2],
+                    "quat": [1, 0, 0, 0],
+                },
+                {
+                    "type": "box",
+                    "center": [-dpt / 2 + leg / 2, 0, z0 + seat_h + back_h / 2],
+                    "half_extents": [leg / 2, w / 2, back_h / 2],
+                    "quat": [1, 0, 0, 0],
+                },
+            ]
             lh = (seat_h - th) / 2
             for sx in (-1, 1):
                 for sy in (-1, 1):
-                    prims.append({"type": "box", "center": [sx * (dpt / 2 - leg / 2), sy * (w / 2 - leg / 2), z0 + lh],
-                                  "half_extents": [leg / 2, leg / 2, lh], "quat": [1, 0, 0, 0]})
-            out.append(SceneObject(f"fallback_chair_{k}", "chair", prims, np.array([dpt, w, total_h]), 6.0, 0.8))
+                    prims.append(
+                        {
+                            "type": "box",
+                            "center": [sx * (dpt / 2 - leg / 2), sy * (w / 2 - leg / 2), z0 + lh],
+                            "half_extents": [leg / 2, leg / 2, lh],
+                            "quat": [1, 0, 0, 0],
+                        }
+                    )
+            out.append(
+                SceneObject(f"fallback_chair_{k}", "chair", prims, np.array([dpt, w, total_h]), 6.0, 0.8)
+            )
         elif task == "climb":
             h = rng.uniform(0.2, 0.45)
-            out.append(box_object((1.0, 1.0, h), mass_kg=50.0, friction=0.9, object_id=f"fallback_platform_{k}", family="platform"))
+            out.append(
+                box_object(
+                    (1.0, 1.0, h),
+                    mass_kg=50.0,
+                    friction=0.9,
+                    object_id=f"fallback_platform_{k}",
+                    family="platform",
+                )
+            )
         else:
             raise ValueError(f"task must be carry/sit/climb, got {task!r}")
     return out
 
 
 __all__ = [
-    "SceneObject", "box_object", "scene_mjcf", "state_sensor_xml", "SensorLayout", "FALL_BODIES", "compile_scene_model", "Scene", "EpisodeLayout",
-    "sample_layout", "contact_flags", "object_world_corners", "fallback_objects", "BOX_CORNER_SIGNS",
-    "DIVERGENCE_WARNINGS", "diverged",
+    "SceneObject",
+    "box_object",
+    "scene_mjcf",
+    "state_sensor_xml",
+    "SensorLayout",
+    "FALL_BODIES",
+    "compile_scene_model",
+    "Scene",
+    "EpisodeLayout",
+    "sample_layout",
+    "contact_flags",
+    "object_world_corners",
+    "fallback_objects",
+    "BOX_CORNER_SIGNS",
+    "DIVERGENCE_WARNINGS",
+    "diverged",
 ]

@@ -27,9 +27,23 @@ from padhoi.body.constants import HUMANOID_BODY_INDEX
 from padhoi.geometry.rotations import quat_rotate, yaw_quat
 from padhoi.sim.observations import BatchState
 
-TRACKING_WEIGHTS: dict[str, float] = {"pose": 0.4, "velocity": 0.1, "end_effector": 0.15, "root": 0.1, "object": 0.25}
-TRACKING_SCALES: dict[str, float] = {"pose": 0.5, "velocity": 0.05, "end_effector": 10.0, "root": 10.0, "object": 10.0}
-END_EFFECTORS: tuple[int, ...] = tuple(HUMANOID_BODY_INDEX[n] for n in ("left_hand", "right_hand", "left_foot", "right_foot"))
+TRACKING_WEIGHTS: dict[str, float] = {
+    "pose": 0.4,
+    "velocity": 0.1,
+    "end_effector": 0.15,
+    "root": 0.1,
+    "object": 0.25,
+}
+TRACKING_SCALES: dict[str, float] = {
+    "pose": 0.5,
+    "velocity": 0.05,
+    "end_effector": 10.0,
+    "root": 10.0,
+    "object": 10.0,
+}
+END_EFFECTORS: tuple[int, ...] = tuple(
+    HUMANOID_BODY_INDEX[n] for n in ("left_hand", "right_hand", "left_foot", "right_foot")
+)
 
 
 @dataclass(frozen=True)
@@ -47,7 +61,9 @@ class TrackingClip:
         t = len(self.joint_pos)
         for f in ("joint_vel", "body_pos", "obj_pos"):
             if len(getattr(self, f)) != t:
-                raise ValueError(f"TrackingClip {self.name!r}: {f} has {len(getattr(self, f))} frames, joint_pos {t}")
+                raise ValueError(
+                    f"TrackingClip {self.name!r}: {f} has {len(getattr(self, f))} frames, joint_pos {t}"
+                )
 
     @property
     def num_frames(self) -> int:
@@ -65,8 +81,15 @@ class TrackingState:
         self.world_xy = np.zeros((n, 2))  # env humanoid root xy at the start
         self.dz = np.zeros(n)  # height correction applied at the start (floor penetration lift)
 
-    def start(self, i: int, clip: TrackingClip | None, frame: int = 0, yaw: float = 0.0,
-              world_xy: np.ndarray | None = None, dz: float = 0.0) -> None:
+    def start(
+        self,
+        i: int,
+        clip: TrackingClip | None,
+        frame: int = 0,
+        yaw: float = 0.0,
+        world_xy: np.ndarray | None = None,
+        dz: float = 0.0,
+    ) -> None:
         """Env ``i`` tracks ``clip`` from ``frame`` (None: untracked): ``yaw`` rad rotates clip → world about z, the
         clip's root xy at ``frame`` lands on ``world_xy`` and heights shift by ``dz`` m."""
         self.clips[i] = clip
@@ -96,15 +119,26 @@ class TrackingState:
         """World reference of envs ``idx`` (all tracked) ``frames`` control frames after their start:
         ``joint_pos``/``joint_vel (M, A)``, ``body_pos (M, 15, 3)``, ``obj_pos (M, 3)``."""
         rows = []
-        for i, t in zip(idx.tolist(), frames.tolist()):
+        for i, t in zip(idx.tolist(), frames.tolist(), strict=False):
             c = self.clips[i]
             j = min(self.frame0[i] + int(t), c.num_frames - 1)
             rows.append((c.joint_pos[j], c.joint_vel[j], c.body_pos[j], c.obj_pos[j]))
-        jp, jv, bp, op = (np.stack(x) for x in zip(*rows))
-        return {"joint_pos": jp, "joint_vel": jv, "body_pos": self._to_world(idx, bp), "obj_pos": self._to_world(idx, op)}
+        jp, jv, bp, op = (np.stack(x) for x in zip(*rows, strict=False))
+        return {
+            "joint_pos": jp,
+            "joint_vel": jv,
+            "body_pos": self._to_world(idx, bp),
+            "obj_pos": self._to_world(idx, op),
+        }
 
-    def mix(self, state: BatchState, frames: np.ndarray, task_r: np.ndarray, weight: float,
-            max_error_m: float | None) -> np.ndarray:
+    def mix(
+        self,
+        state: BatchState,
+        frames: np.ndarray,
+        task_r: np.ndarray,
+        weight: float,
+        max_error_m: float | None,
+    ) -> np.ndarray:
         """Mix the tracking reward into ``task_r`` (N,) in place for the tracked envs, ``(1 − weight) r + weight r_track``,
         ``frames`` (N,) control frames since each start; returns (N,) bool: tracked envs more than ``max_error_m`` off
         their reference (None: never)."""
@@ -116,22 +150,31 @@ class TrackingState:
             return lost
         ref = self.reference(idx, frames[idx])
         if weight:
-            terms = tracking_terms(state.joint_pos[idx], state.joint_vel[idx], state.body_pos[idx], state.obj_pos[idx], ref)
+            terms = tracking_terms(
+                state.joint_pos[idx], state.joint_vel[idx], state.body_pos[idx], state.obj_pos[idx], ref
+            )
             task_r[idx] = (1.0 - weight) * task_r[idx] + weight * tracking_reward(terms)
         if max_error_m is not None:
             lost[idx] = tracking_errors(state.body_pos[idx], state.obj_pos[idx], ref) > max_error_m
         return lost
 
 
-def tracking_terms(joint_pos: np.ndarray, joint_vel: np.ndarray, body_pos: np.ndarray, obj_pos: np.ndarray,
-                   ref: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+def tracking_terms(
+    joint_pos: np.ndarray,
+    joint_vel: np.ndarray,
+    body_pos: np.ndarray,
+    obj_pos: np.ndarray,
+    ref: dict[str, np.ndarray],
+) -> dict[str, np.ndarray]:
     """(M,) each term in [0, 1] (module docstring) of M envs' state (same shapes as ``ref``)."""
     s = TRACKING_SCALES
     ee = list(END_EFFECTORS)
     return {
         "pose": np.exp(-s["pose"] * ((joint_pos - ref["joint_pos"]) ** 2).sum(-1)),
         "velocity": np.exp(-s["velocity"] * ((joint_vel - ref["joint_vel"]) ** 2).sum(-1)),
-        "end_effector": np.exp(-s["end_effector"] * ((body_pos[:, ee] - ref["body_pos"][:, ee]) ** 2).sum((-1, -2))),
+        "end_effector": np.exp(
+            -s["end_effector"] * ((body_pos[:, ee] - ref["body_pos"][:, ee]) ** 2).sum((-1, -2))
+        ),
         "root": np.exp(-s["root"] * ((body_pos[:, 0] - ref["body_pos"][:, 0]) ** 2).sum(-1)),
         "object": np.exp(-s["object"] * ((obj_pos - ref["obj_pos"]) ** 2).sum(-1)),
     }
@@ -149,5 +192,13 @@ def tracking_errors(body_pos: np.ndarray, obj_pos: np.ndarray, ref: dict[str, np
     return np.maximum(root, obj)
 
 
-__all__ = ["END_EFFECTORS", "TRACKING_SCALES", "TRACKING_WEIGHTS", "TrackingClip", "TrackingState", "tracking_errors",
-           "tracking_reward", "tracking_terms"]
+__all__ = [
+    "END_EFFECTORS",
+    "TRACKING_SCALES",
+    "TRACKING_WEIGHTS",
+    "TrackingClip",
+    "TrackingState",
+    "tracking_errors",
+    "tracking_reward",
+    "tracking_terms",
+]

@@ -36,12 +36,17 @@ import mujoco
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
+from padhoi.geometry.rotations import heading_angle, quat_rotate, yaw_quat
 from padhoi.sim.configuration_sim import SimConfig, TaskConfig, default_task_config
 from padhoi.sim.episode import EpisodeRecord
 from padhoi.sim.observations import (
-    BatchState, amp_features, amp_obs_dim, humanoid_obs, humanoid_obs_and_amp, humanoid_obs_dim,
+    BatchState,
+    amp_features,
+    amp_obs_dim,
+    humanoid_obs,
+    humanoid_obs_and_amp,
+    humanoid_obs_dim,
 )
-from padhoi.geometry.rotations import heading_angle, quat_rotate, yaw_quat
 from padhoi.sim.scene import DIVERGENCE_WARNINGS, Scene, SceneObject, fallback_objects, sample_layout
 from padhoi.sim.tasks import Task, TaskContext, get_task
 from padhoi.sim.tracking import TrackingState
@@ -53,7 +58,9 @@ ResetStateFn = Callable[[np.random.Generator], Any]
 # an object faster than this is a contact blow-up, not motion (measured: a box squeezed between both hands shot from
 # 4 to 316 m/s in two frames, with no MuJoCo divergence warning); such an episode ends as a failure like diverged physics
 MAX_OBJECT_SPEED_MPS = 15.0
-_LIFTED_M = 0.05  # RSI figure: object centre this far above its resting height (extents_z / 2) counts as lifted, m
+_LIFTED_M = (
+    0.05  # RSI figure: object centre this far above its resting height (extents_z / 2) counts as lifted, m
+)
 
 _NB = 15
 
@@ -78,19 +85,30 @@ def _as_scene_objects(objects: Any, task: Task) -> list[SceneObject]:
 _BADQPOS, _BADQVEL, _BADQACC = DIVERGENCE_WARNINGS  # read in the hot path from each env's cached counters
 _DSBL_SENSOR = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 
+
 class BatchedHOISim:
     """N envs of one task; each env draws an object per episode from ``objects``."""
 
-    def __init__(self, task: str | Task, n_envs: int, objects: Sequence[Any] | str | None = None,
-                 sim: SimConfig | None = None, task_config: TaskConfig | None = None, seed: int = 0,
-                 reset_state_fn: ResetStateFn | None = None, record_episodes: bool = False) -> None:
+    def __init__(
+        self,
+        task: str | Task,
+        n_envs: int,
+        objects: Sequence[Any] | str | None = None,
+        sim: SimConfig | None = None,
+        task_config: TaskConfig | None = None,
+        seed: int = 0,
+        reset_state_fn: ResetStateFn | None = None,
+        record_episodes: bool = False,
+    ) -> None:
         if n_envs < 1:
             raise ValueError(f"n_envs must be >= 1, got {n_envs}")
         self.task = get_task(task) if isinstance(task, str) else task
         self.sim = sim or SimConfig()
         self.task_cfg = task_config or default_task_config(self.task.name)
         if self.task_cfg.task != self.task.name:
-            raise ValueError(f"task_config.task={self.task_cfg.task!r} does not match task {self.task.name!r}")
+            raise ValueError(
+                f"task_config.task={self.task_cfg.task!r} does not match task {self.task.name!r}"
+            )
         self.objects = _as_scene_objects(objects, self.task)
         self._obj_ids = {o.object_id: j for j, o in enumerate(self.objects)}  # object-aware RSI picks by id
         self._top_heights = np.array([o.top_height() for o in self.objects])  # (K,) m, height curriculum
@@ -103,15 +121,21 @@ class BatchedHOISim:
         self.obj_index = np.zeros(n_envs, int)
         self.rsi_object = np.zeros(n_envs, bool)  # episode started from an object-aware RSI state
         self.rsi_lift_frames = np.zeros(n_envs, int)  # frames with the object lifted (_LIFTED_M)
-        self.obj_was_lifted = np.zeros(n_envs, bool)  # the object was off the floor earlier in this episode (drops)
+        self.obj_was_lifted = np.zeros(
+            n_envs, bool
+        )  # the object was off the floor earlier in this episode (drops)
         self.obj_hand_lifted = np.zeros(n_envs, bool)  # ... lifted >= 0.1 m with a hand on it (strict carry)
-        self.strict_run = np.zeros(n_envs, int)  # frames in a row meeting the task's strict condition, up to now
+        self.strict_run = np.zeros(
+            n_envs, int
+        )  # frames in a row meeting the task's strict condition, up to now
         self.strict_best = np.zeros(n_envs, int)  # longest such run this episode
         self.tracking = TrackingState(n_envs)  # the clip each env's episode started from (tracking reward)
         self.seed(seed)
         probe = self._get_scene(0, 0)
         if probe.sensors is None:
-            raise RuntimeError("scene compiled without state sensors; the batched env reads everything from sensordata")
+            raise RuntimeError(
+                "scene compiled without state sensors; the batched env reads everything from sensordata"
+            )
         self.layout = probe.sensors
         self.spec = probe.spec
         self.num_actions = self.spec.num_actions
@@ -126,7 +150,9 @@ class BatchedHOISim:
         self.frame = np.zeros(n_envs, int)
         self.ep_return = np.zeros(n_envs)
         self.ep_success = np.zeros(n_envs, bool)  # success at any frame of the episode (the success flag)
-        self.success_frames = np.zeros(n_envs, int)  # frames at success (with success on the last frame: pass vs stay)
+        self.success_frames = np.zeros(
+            n_envs, int
+        )  # frames at success (with success on the last frame: pass vs stay)
         self.episode_seed = np.zeros(n_envs, int)
         self.object_params: list[dict[str, Any]] = [{} for _ in range(n_envs)]
         # (N, nsensordata + A): sensordata | actuator_force of the current frames; a fresh array per step,
@@ -157,7 +183,9 @@ class BatchedHOISim:
         if obj_idx not in cache:
             scene = Scene(self.sim, self.objects[obj_idx], fixed=self.task.fixed_object)
             if getattr(self, "layout", scene.sensors) != scene.sensors:
-                raise RuntimeError(f"object {self.objects[obj_idx].object_id!r}: scene sensor layout differs from the batch's")
+                raise RuntimeError(
+                    f"object {self.objects[obj_idx].object_id!r}: scene sensor layout differs from the batch's"
+                )
             cache[obj_idx] = scene
         return cache[obj_idx]
 
@@ -198,11 +226,15 @@ class BatchedHOISim:
                 else:  # the object keeps the layout's xy (goal sampled around it); the humanoid is placed around it
                     dyaw = layout.humanoid_yaw - float(heading_angle(np.asarray(qpos[3:7], float)))
                 rot = yaw_quat(np.array(dyaw))
-                rel = quat_rotate(rot, np.append(np.asarray(obj_state[0][:2], float) - np.asarray(qpos[:2], float), 0.0))
+                rel = quat_rotate(
+                    rot, np.append(np.asarray(obj_state[0][:2], float) - np.asarray(qpos[:2], float), 0.0)
+                )
                 layout.humanoid_xy = layout.object_pos[:2] - rel[:2]
                 if self.task_cfg.rsi_clip_goal and getattr(st, "put_down_pos", None) is not None:
                     # the clip's own put-down spot, placed like the object (same yaw, relative to the box)
-                    to_goal = quat_rotate(rot, np.append(np.asarray(st.put_down_pos[:2], float) - obj_state[0][:2], 0.0))
+                    to_goal = quat_rotate(
+                        rot, np.append(np.asarray(st.put_down_pos[:2], float) - obj_state[0][:2], 0.0)
+                    )
                     layout.goal = np.array([*(layout.object_pos[:2] + to_goal[:2]), layout.goal[2]])
                 ref = getattr(st, "reference", None)
                 if ref is not None:
@@ -216,7 +248,17 @@ class BatchedHOISim:
         self.scenes[i] = scene
         m, d = scene.model, scene.data
         on = int(m.opt.disableflags) & ~_DSBL_SENSOR
-        self._views[i] = (m, d, d.ctrl, d.sensordata, d.actuator_force, d.warning.number, m.opt, on, on | _DSBL_SENSOR)
+        self._views[i] = (
+            m,
+            d,
+            d.ctrl,
+            d.sensordata,
+            d.actuator_force,
+            d.warning.number,
+            m.opt,
+            on,
+            on | _DSBL_SENSOR,
+        )
         self.obj_index[i] = k
         self.goal[i] = layout.goal
         self.extents[i] = obj.extents
@@ -232,9 +274,14 @@ class BatchedHOISim:
         self.ep_return[i] = 0.0
         self.ep_success[i] = False
         self.success_frames[i] = 0
-        self.object_params[i] = {**obj.params(), "mass_kg": layout.mass_kg, "friction": layout.friction,
-                                 "fixed": self.task.fixed_object, "initial_object_pos": layout.object_pos.tolist(),
-                                 "initial_object_yaw": layout.object_yaw}
+        self.object_params[i] = {
+            **obj.params(),
+            "mass_kg": layout.mass_kg,
+            "friction": layout.friction,
+            "fixed": self.task.fixed_object,
+            "initial_object_pos": layout.object_pos.tolist(),
+            "initial_object_yaw": layout.object_yaw,
+        }
         self._frames[i] = []
 
     def _draw_object(self, rng: np.random.Generator) -> int:
@@ -245,8 +292,10 @@ class BatchedHOISim:
             return int(rng.integers(len(self.objects)))
         allowed = np.flatnonzero(self._top_heights <= limit + 1e-9)
         if allowed.size == 0:
-            raise ValueError(f"{self.task.name}.max_top_height={limit} m is below every object's top "
-                             f"(lowest {self._top_heights.min():.3f} m): raise it or add lower objects")
+            raise ValueError(
+                f"{self.task.name}.max_top_height={limit} m is below every object's top "
+                f"(lowest {self._top_heights.min():.3f} m): raise it or add lower objects"
+            )
         return int(allowed[rng.integers(allowed.size)])
 
     def _object_index(self, object_id: str) -> int:
@@ -302,8 +351,8 @@ class BatchedHOISim:
         """Copy env ``i``'s current sensordata and divergence flag (valid after ``mj_forward``/``mj_step1``)."""
         _, _, _, sd, af, warn = self._views[i][:6]
         row = sens[i]
-        row[:self._ns] = sd
-        row[self._ns:] = af
+        row[: self._ns] = sd
+        row[self._ns :] = af
         self._unstable[i] = warn[_BADQPOS] + warn[_BADQVEL] + warn[_BADQACC] > 0
 
     def gather(self, refresh: bool = True) -> BatchState:
@@ -329,16 +378,31 @@ class BatchedHOISim:
         joint_vel = s[:, lay.joint_vel]
         flags = lay.flags(s)
         return BatchState(
-            body_pos=s[:, lay.body_pos].reshape(n, _NB, 3), body_quat=s[:, lay.body_quat].reshape(n, _NB, 4),
-            body_linvel=s[:, lay.body_linvel].reshape(n, _NB, 3), body_angvel=s[:, lay.body_angvel].reshape(n, _NB, 3),
-            joint_pos=s[:, lay.joint_pos], joint_vel=joint_vel, obj_pos=obj_pos, obj_quat=obj_quat,
-            obj_linvel=obj_linvel, obj_angvel=obj_angvel, contacts=flags[:, :2], floor_contact=flags[:, 2],
-            power=np.abs(s[:, self._ns:] * joint_vel).sum(1),  # actuators are in joint order
+            body_pos=s[:, lay.body_pos].reshape(n, _NB, 3),
+            body_quat=s[:, lay.body_quat].reshape(n, _NB, 4),
+            body_linvel=s[:, lay.body_linvel].reshape(n, _NB, 3),
+            body_angvel=s[:, lay.body_angvel].reshape(n, _NB, 3),
+            joint_pos=s[:, lay.joint_pos],
+            joint_vel=joint_vel,
+            obj_pos=obj_pos,
+            obj_quat=obj_quat,
+            obj_linvel=obj_linvel,
+            obj_angvel=obj_angvel,
+            contacts=flags[:, :2],
+            floor_contact=flags[:, 2],
+            power=np.abs(s[:, self._ns :] * joint_vel).sum(1),  # actuators are in joint order
         )
 
     def context(self) -> TaskContext:
-        return TaskContext(goal=self.goal, extents=self.extents, corners=self.corners, top_height=self.top_height,
-                           was_lifted=self.obj_was_lifted, seat_box=self.seat_box, hand_lifted=self.obj_hand_lifted)
+        return TaskContext(
+            goal=self.goal,
+            extents=self.extents,
+            corners=self.corners,
+            top_height=self.top_height,
+            was_lifted=self.obj_was_lifted,
+            seat_box=self.seat_box,
+            hand_lifted=self.obj_hand_lifted,
+        )
 
     def observe(self, state: BatchState) -> np.ndarray:
         """(N, obs_dim) float32: proprioception (223) + task observation."""
@@ -346,13 +410,27 @@ class BatchedHOISim:
         return np.concatenate([prop, self.task.task_obs(state, self.context())], 1)
 
     def amp(self, state: BatchState) -> np.ndarray:
-        return amp_features(state.body_pos, state.body_quat, state.body_linvel, state.body_angvel,
-                            state.joint_pos, state.joint_vel)
+        return amp_features(
+            state.body_pos,
+            state.body_quat,
+            state.body_linvel,
+            state.body_angvel,
+            state.joint_pos,
+            state.joint_vel,
+        )
 
     def observe_and_amp(self, state: BatchState) -> tuple[np.ndarray, np.ndarray]:
         """``(observe(state), amp(state))`` sharing the heading-frame work (same values)."""
-        prop, amp = humanoid_obs_and_amp(state.body_pos, state.body_quat, state.body_linvel, state.body_angvel,
-                                         state.joint_pos, state.joint_vel, state.body_rotmat, state.heading_inv)
+        prop, amp = humanoid_obs_and_amp(
+            state.body_pos,
+            state.body_quat,
+            state.body_linvel,
+            state.body_angvel,
+            state.joint_pos,
+            state.joint_vel,
+            state.body_rotmat,
+            state.heading_inv,
+        )
         return np.concatenate([prop, self.task.task_obs(state, self.context())], 1), amp
 
     # ------------------------------------------------------------------ step
@@ -369,8 +447,9 @@ class BatchedHOISim:
         ctx = self.context()
         obs, amp = self.observe_and_amp(state)
         task_r, _terms = self.task.reward(state, ctx, self.task_cfg.reward_weights)
-        lost_track = self.tracking.mix(state, self.frame, task_r, self.task_cfg.tracking_weight,
-                                       self.task_cfg.tracking_max_error_m)
+        lost_track = self.tracking.mix(
+            state, self.frame, task_r, self.task_cfg.tracking_weight, self.task_cfg.tracking_max_error_m
+        )
         reward = task_r - self.task_cfg.power_coef * state.power
         success = self.task.success(state, ctx)
         self.ep_success |= success
@@ -381,8 +460,8 @@ class BatchedHOISim:
         self.strict_best = np.maximum(self.strict_best, self.strict_run)
         head_low = state.body_pos[:, 2, 2] < self.task_cfg.fall_height
         # diverged physics or a blown-up object contact ends the episode as a failure (a "fall")
-        unstable = self._unstable | ((state.obj_linvel ** 2).sum(-1) > MAX_OBJECT_SPEED_MPS ** 2)
-        fell = ((state.floor_contact & (self.frame > self.task_cfg.fall_grace_frames)) | head_low | unstable)
+        unstable = self._unstable | ((state.obj_linvel**2).sum(-1) > MAX_OBJECT_SPEED_MPS**2)
+        fell = (state.floor_contact & (self.frame > self.task_cfg.fall_grace_frames)) | head_low | unstable
         timeout = self.frame >= self.task_cfg.episode_frames
         dropped, lifted = self.task.drop_and_lift(state, ctx, self.obj_was_lifted)
         self.obj_was_lifted |= lifted
@@ -393,15 +472,33 @@ class BatchedHOISim:
             done |= success
         self.ep_return += reward
         if self.rsi_object.any():  # object lifted: centre this much above its resting height (RSI figures)
-            self.rsi_lift_frames += self.rsi_object & (state.obj_pos[:, 2] > self.extents[:, 2] / 2 + _LIFTED_M)
+            self.rsi_lift_frames += self.rsi_object & (
+                state.obj_pos[:, 2] > self.extents[:, 2] / 2 + _LIFTED_M
+            )
         # per-env infos from whole-batch conversions (rows of private copies: no per-element numpy calls)
         amp_rows, contact_rows = list(amp.copy()), list(state.contacts.copy())
         infos: list[dict[str, Any]] = [
-            {"amp_obs": a_i, "unstable": u, "task_reward": r, "power": p, "success": s_i, "fell": f, "dropped": dr,
-             "contacts": c}
-            for a_i, u, r, p, s_i, f, dr, c in zip(amp_rows, unstable.tolist(), task_r.astype(float).tolist(),
-                                                    state.power.tolist(), success.astype(bool).tolist(), fell.tolist(),
-                                                    dropped.tolist(), contact_rows)
+            {
+                "amp_obs": a_i,
+                "unstable": u,
+                "task_reward": r,
+                "power": p,
+                "success": s_i,
+                "fell": f,
+                "dropped": dr,
+                "contacts": c,
+            }
+            for a_i, u, r, p, s_i, f, dr, c in zip(
+                amp_rows,
+                unstable.tolist(),
+                task_r.astype(float).tolist(),
+                state.power.tolist(),
+                success.astype(bool).tolist(),
+                fell.tolist(),
+                dropped.tolist(),
+                contact_rows,
+                strict=False,
+            )
         ]
         done_idx = np.flatnonzero(done)
         for i in done_idx.tolist():
@@ -411,18 +508,33 @@ class BatchedHOISim:
             # a success stop is a truncation too: PPO bootstraps V(s_T) there, so ending the episode at
             # success never costs the agent the reward it would have kept collecting (no bonus needed)
             # a drop (terminate_on_drop) is a failure like a fall: terminal, no bootstrap
-            info["TimeLimit.truncated"] = bool((timeout[i] or success[i]) and not fell[i] and not lost_track[i]
-                                               and not (dropped[i] and self.task_cfg.terminate_on_drop))
+            info["TimeLimit.truncated"] = bool(
+                (timeout[i] or success[i])
+                and not fell[i]
+                and not lost_track[i]
+                and not (dropped[i] and self.task_cfg.terminate_on_drop)
+            )
             info["lost_track"] = bool(lost_track[i])
             strict = self.strict_success(i, bool(fell[i]))
-            info["episode"] = {"r": float(self.ep_return[i]), "l": int(self.frame[i]),
-                               "success": bool(self.ep_success[i]), "success_frames": int(self.success_frames[i]),
-                               "success_at_end": bool(success[i]), "strict_success": strict,
-                               "strict_frames": int(self.strict_best[i])}
+            info["episode"] = {
+                "r": float(self.ep_return[i]),
+                "l": int(self.frame[i]),
+                "success": bool(self.ep_success[i]),
+                "success_frames": int(self.success_frames[i]),
+                "success_at_end": bool(success[i]),
+                "strict_success": strict,
+                "strict_frames": int(self.strict_best[i]),
+            }
             info["rsi_object"] = float(self.rsi_object[i])
-            info["rsi_lift_frac"] = float(self.rsi_lift_frames[i] / max(int(self.frame[i]), 1)) if self.rsi_object[i] else float("nan")
+            info["rsi_lift_frac"] = (
+                float(self.rsi_lift_frames[i] / max(int(self.frame[i]), 1))
+                if self.rsi_object[i]
+                else float("nan")
+            )
             if self.record_episodes:
-                self._finish_episode(i, fell=bool(fell[i]), success_at_end=bool(success[i]), strict_success=strict)
+                self._finish_episode(
+                    i, fell=bool(fell[i]), success_at_end=bool(success[i]), strict_success=strict
+                )
         if len(done_idx):
             sens = self._sens.copy()  # the finished frames stay in the old buffer (infos, recordings)
             for i in done_idx.tolist():
@@ -440,11 +552,18 @@ class BatchedHOISim:
     # ------------------------------------------------------------------ recording
     def _record(self, state: BatchState, actions: np.ndarray) -> None:
         for i in range(self.n):
-            self._frames[i].append({
-                "body_pos": state.body_pos[i], "body_quat": state.body_quat[i], "body_linvel": state.body_linvel[i],
-                "body_angvel": state.body_angvel[i], "actions": actions[i], "obj_pos": state.obj_pos[i],
-                "obj_quat": state.obj_quat[i], "contacts": state.contacts[i],
-            })
+            self._frames[i].append(
+                {
+                    "body_pos": state.body_pos[i],
+                    "body_quat": state.body_quat[i],
+                    "body_linvel": state.body_linvel[i],
+                    "body_angvel": state.body_angvel[i],
+                    "actions": actions[i],
+                    "obj_pos": state.obj_pos[i],
+                    "obj_quat": state.obj_quat[i],
+                    "contacts": state.contacts[i],
+                }
+            )
 
     def strict_success(self, i: int, fell: bool) -> bool:
         """Env ``i``'s episode (ending now) met the task's strict success: its strict condition held
@@ -458,14 +577,28 @@ class BatchedHOISim:
         if not frames:
             return
         arrays = {k: np.stack([f[k] for f in frames]) for k in frames[0]}
-        self.completed_episodes.append(EpisodeRecord(
-            **arrays, task=self.task.name, object_id=self.objects[self.obj_index[i]].object_id, text=self.task.text,
-            success=bool(self.ep_success[i]), fell=fell, seed=int(self.episode_seed[i]),
-            figures={"return": float(self.ep_return[i]), "frames": float(len(frames)),
-                     "success_frames": float(self.success_frames[i]), "success_at_end": float(success_at_end),
-                     "strict_success": float(strict_success), "strict_frames": float(self.strict_best[i])},
-            object_params=self.object_params[i], goal=self.goal[i].copy(), fps=float(self.sim.control_hz),
-        ))
+        self.completed_episodes.append(
+            EpisodeRecord(
+                **arrays,
+                task=self.task.name,
+                object_id=self.objects[self.obj_index[i]].object_id,
+                text=self.task.text,
+                success=bool(self.ep_success[i]),
+                fell=fell,
+                seed=int(self.episode_seed[i]),
+                figures={
+                    "return": float(self.ep_return[i]),
+                    "frames": float(len(frames)),
+                    "success_frames": float(self.success_frames[i]),
+                    "success_at_end": float(success_at_end),
+                    "strict_success": float(strict_success),
+                    "strict_frames": float(self.strict_best[i]),
+                },
+                object_params=self.object_params[i],
+                goal=self.goal[i].copy(),
+                fps=float(self.sim.control_hz),
+            )
+        )
         self._frames[i] = []
 
     def pop_episodes(self) -> list[EpisodeRecord]:
@@ -557,8 +690,14 @@ class HOIEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, task: str = "carry", objects: Sequence[Any] | str | None = None, sim: SimConfig | None = None,
-                 task_config: TaskConfig | None = None, reset_state_fn: ResetStateFn | None = None) -> None:
+    def __init__(
+        self,
+        task: str = "carry",
+        objects: Sequence[Any] | str | None = None,
+        sim: SimConfig | None = None,
+        task_config: TaskConfig | None = None,
+        reset_state_fn: ResetStateFn | None = None,
+    ) -> None:
         cfg = (sim or SimConfig()).model_copy(update={"physics_backend": "serial"})
         self.core = BatchedHOISim(task, 1, objects, cfg, task_config, seed=0, reset_state_fn=reset_state_fn)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (self.core.obs_dim,), np.float32)
@@ -591,15 +730,24 @@ class HOIEnv(gym.Env):
         return obs[0], float(rew[0]), terminated, truncated, info
 
 
-def make_vec_env(task: str, n_envs: int, objects: Sequence[Any] | str | None = None, sim: SimConfig | None = None,
-                 task_config: TaskConfig | None = None, seed: int = 0, reset_state_fn: ResetStateFn | None = None,
-                 record_episodes: bool = False) -> HOIVecEnv:
+def make_vec_env(
+    task: str,
+    n_envs: int,
+    objects: Sequence[Any] | str | None = None,
+    sim: SimConfig | None = None,
+    task_config: TaskConfig | None = None,
+    seed: int = 0,
+    reset_state_fn: ResetStateFn | None = None,
+    record_episodes: bool = False,
+) -> HOIVecEnv:
     """SB3 VecEnv of ``n_envs`` scenes of ``task`` ("carry"|"sit"|"climb").
 
     ``objects``: list of ``SceneObject``/``ObjectAsset``/catalog dicts, a path to an ``objects``
     artifact, or None for the built-in fallback set.
     """
-    return HOIVecEnv(BatchedHOISim(task, n_envs, objects, sim, task_config, seed, reset_state_fn, record_episodes))
+    return HOIVecEnv(
+        BatchedHOISim(task, n_envs, objects, sim, task_config, seed, reset_state_fn, record_episodes)
+    )
 
 
 def make_env(task: str = "carry", **kwargs) -> HOIEnv:

@@ -10,5 +10,12 @@ from padhoi.text.encoders import (
     prompt_key,
 )
 
-__all__ = ["CachedTextEncoder", "MiniLMTextEncoder", "OpenCLIPTextEncoder", "TextEncoder", "TextEncoderConfig",
-           "build_text_encoder", "prompt_key"]
+__all__ = [
+    "CachedTextEncoder",
+    "MiniLMTextEncoder",
+    "OpenCLIPTextEncoder",
+    "TextEncoder",
+    "TextEncoderConfig",
+    "build_text_encoder",
+    "prompt_key",
+]

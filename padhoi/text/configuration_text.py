@@ -16,7 +16,8 @@ class TextEncoderConfig(StrictConfig):
         "'clip': open_clip ViT-B/32 text tower (512-d), needs local weights (clip_weights).",
     )
     clip_weights: str | None = Field(
-        None, description="Path to a local open_clip ViT-B-32 checkpoint (.pt/.bin/.safetensors); required for kind='clip'."
+        None,
+        description="Path to a local open_clip ViT-B-32 checkpoint (.pt/.bin/.safetensors); required for kind='clip'.",
     )
     clip_model: str = Field("ViT-B-32", description="open_clip architecture name for kind='clip'.")
     max_tokens: int = Field(64, ge=8, le=512, description="Tokenizer truncation length (tokens) for MiniLM.")

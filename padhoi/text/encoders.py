@@ -66,8 +66,9 @@ class MiniLMTextEncoder:
 
         if not prompts:
             return np.zeros((0, self.dim), np.float32)
-        batch = self.tokenizer(list(prompts), padding=True, truncation=True, max_length=self.max_tokens,
-                               return_tensors="pt").to(self.device)
+        batch = self.tokenizer(
+            list(prompts), padding=True, truncation=True, max_length=self.max_tokens, return_tensors="pt"
+        ).to(self.device)
         with torch.no_grad():
             hidden = self.model(**batch).last_hidden_state  # (N, L, 384)
         mask = batch["attention_mask"].unsqueeze(-1).to(hidden.dtype)
@@ -128,8 +129,12 @@ class CachedTextEncoder:
     prompts themselves; ``save()`` writes it atomically.
     """
 
-    def __init__(self, config: TextEncoderConfig | None = None, cache_path: str | Path | None = None,
-                 encoder: TextEncoder | None = None) -> None:
+    def __init__(
+        self,
+        config: TextEncoderConfig | None = None,
+        cache_path: str | Path | None = None,
+        encoder: TextEncoder | None = None,
+    ) -> None:
         self.config = config or TextEncoderConfig()
         self._encoder = encoder
         self.name = encoder.name if encoder is not None else self.config.kind
@@ -145,7 +150,9 @@ class CachedTextEncoder:
         with np.load(path, allow_pickle=False) as data:
             name = str(data["__encoder__"]) if "__encoder__" in data else self.name
             if name != self.name:
-                raise ValueError(f"text cache {path} was built with encoder {name!r}, not {self.name!r}; delete it")
+                raise ValueError(
+                    f"text cache {path} was built with encoder {name!r}, not {self.name!r}; delete it"
+                )
             for k in data.files:
                 if k.startswith("emb_"):
                     self.cache[k[4:]] = data[k].astype(np.float32)
@@ -172,11 +179,11 @@ class CachedTextEncoder:
 
     def encode(self, prompts: list[str]) -> np.ndarray:
         keys = [prompt_key(p) for p in prompts]
-        missing = sorted({(k, p.strip()) for k, p in zip(keys, prompts) if k not in self.cache})
+        missing = sorted({(k, p.strip()) for k, p in zip(keys, prompts, strict=False) if k not in self.cache})
         if missing:
             self.misses += len(missing)
             emb = self.encoder.encode([p for _, p in missing])
-            for (k, p), e in zip(missing, emb):
+            for (k, p), e in zip(missing, emb, strict=False):
                 self.cache[k] = e.astype(np.float32)
                 self.prompts[k] = p
         if not prompts:

@@ -25,16 +25,24 @@ def _object_half_extents(obj_id: str | None) -> np.ndarray | None:
 
 @app.command("motion")
 def motion(
-    spec: str = typer.Argument(..., help="'<kind>:<clip>', kind in deepmimic|omomo_demo|climb_demo|amass|omomo|authored|"
-                                         "climb_ik, e.g. deepmimic:walk, authored:sit_down, climb_ik:mocap_climb_seq_3#0"),
+    spec: str = typer.Argument(
+        ...,
+        help="'<kind>:<clip>', kind in deepmimic|omomo_demo|climb_demo|amass|omomo|authored|"
+        "climb_ik, e.g. deepmimic:walk, authored:sit_down, climb_ik:mocap_climb_seq_3#0",
+    ),
     out: Path = typer.Option(Path("motion.mp4"), help="Output .mp4 or .gif"),
     path: str = typer.Option(None, help="Data file/folder (default: the installed demo data for the kind)"),
     max_frames: int = typer.Option(150, help="Render at most this many frames (after stride)"),
     stride: int = typer.Option(1, help="Render every n-th frame"),
     size: int = typer.Option(400, help="Frame size in pixels"),
-    still: list[int] = typer.Option([], help="Also save these rendered frame indices as PNG stills next to --out"),
-    objects: str = typer.Option("", help="authored clips: objects artifact folder whose chairs they are authored for "
-                                         "(default: the built-in fallback chairs)"),
+    still: list[int] = typer.Option(
+        [], help="Also save these rendered frame indices as PNG stills next to --out"
+    ),
+    objects: str = typer.Option(
+        "",
+        help="authored clips: objects artifact folder whose chairs they are authored for "
+        "(default: the built-in fallback chairs)",
+    ),
     object_id: str = typer.Option("", help="authored clips: which chair (default: the first)"),
 ) -> None:
     """Render one clip as a matplotlib 3D stick figure (+ object box) into an MP4/GIF; authored clips
@@ -54,14 +62,18 @@ def motion(
     from padhoi.viz.video import write_video
 
     if ":" not in spec:
-        raise typer.BadParameter(f"{spec!r}: use '<kind>:<clip>', e.g. deepmimic:walk or omomo_demo:sub3_largebox_003")
+        raise typer.BadParameter(
+            f"{spec!r}: use '<kind>:<clip>', e.g. deepmimic:walk or omomo_demo:sub3_largebox_003"
+        )
     kind, clip = spec.split(":", 1)
     try:
         src = MotionSourceConfig(name=kind, kind=kind, path=path, clips=(clip,))
         rec = load_source(src)[0]
     except Exception as exc:
         raise typer.BadParameter(str(exc)) from exc
-    frames = record_frames(rec, _object_half_extents(rec.obj_id), stride=stride, max_frames=max_frames * stride, size_px=size)
+    frames = record_frames(
+        rec, _object_half_extents(rec.obj_id), stride=stride, max_frames=max_frames * stride, size_px=size
+    )
     write_video(frames, out, fps=rec.fps / stride)
     for k in still:
         if 0 <= k < len(frames):
@@ -77,23 +89,36 @@ def _authored_motion(clip: str, out: Path, objects: str, object_id: str, size: i
     from padhoi.viz.mujoco_render import render_qpos
 
     if clip not in AUTHORED_CLIPS:
-        raise typer.BadParameter(f"authored:{clip}: choose one of {[f'authored:{c}' for c in AUTHORED_CLIPS]}")
+        raise typer.BadParameter(
+            f"authored:{clip}: choose one of {[f'authored:{c}' for c in AUTHORED_CLIPS]}"
+        )
     chairs = [o for o in _as_scene_objects(objects or None, get_task("sit")) if o.family == "chair"]
     if object_id:
         chairs = [o for o in chairs if o.object_id == object_id]
         if not chairs:
             raise typer.BadParameter(f"--object-id {object_id!r}: no such chair among the objects")
     if not chairs:
-        raise typer.BadParameter("no chairs among the objects: authored sit clips are made from a chair's geometry")
+        raise typer.BadParameter(
+            "no chairs among the objects: authored sit clips are made from a chair's geometry"
+        )
     ref = AuthoredReference(chairs[:1], clips=(clip,))
     scene = chair_scene(chairs[0], SimConfig())
-    frames, _ = render_qpos(scene.model, ref.motion.clips[0].qpos, width=size, height=size, distance=2.8, azimuth=90.0,
-                            elevation=-10.0)
+    frames, _ = render_qpos(
+        scene.model,
+        ref.motion.clips[0].qpos,
+        width=size,
+        height=size,
+        distance=2.8,
+        azimuth=90.0,
+        elevation=-10.0,
+    )
     strip = _write_clip(frames, out, ref.motion.clips[0].fps, still)
     chk = ref.checks[0]
-    typer.echo(f"wrote {out} and {strip} ({len(frames)} frames, authored:{clip} on {chairs[0].object_id}; playback check: "
-               f"penetration {chk['max_object_penetration_m'] * 100:.1f} cm, foot skate {chk['max_foot_skate_m'] * 100:.1f} cm, "
-               f"joint-limit excess {chk['max_joint_limit_excess_rad']:.3f} rad)")
+    typer.echo(
+        f"wrote {out} and {strip} ({len(frames)} frames, authored:{clip} on {chairs[0].object_id}; playback check: "
+        f"penetration {chk['max_object_penetration_m'] * 100:.1f} cm, foot skate {chk['max_foot_skate_m'] * 100:.1f} cm, "
+        f"joint-limit excess {chk['max_joint_limit_excess_rad']:.3f} rad)"
+    )
 
 
 def _write_clip(frames: list, out: Path, fps: float, still: list[int]) -> Path:
@@ -106,8 +131,10 @@ def _write_clip(frames: list, out: Path, fps: float, still: list[int]) -> Path:
     for k in still:
         if 0 <= k < len(frames):
             imageio.imwrite(out.with_name(f"{out.stem}_f{k:04d}.png"), frames[k])
-    return write_strip([frames[i] for i in np.linspace(0, len(frames) - 1, 8).round().astype(int)],
-                       out.with_name(f"{out.stem}_strip.png"))
+    return write_strip(
+        [frames[i] for i in np.linspace(0, len(frames) - 1, 8).round().astype(int)],
+        out.with_name(f"{out.stem}_strip.png"),
+    )
 
 
 def _climb_ik_motion(segment: str, out: Path, objects: str, size: int, still: list[int]) -> None:
@@ -123,18 +150,24 @@ def _climb_ik_motion(segment: str, out: Path, objects: str, size: int, still: li
         ref = ClimbMocapReference(_as_scene_objects(objects or None, get_task("climb")), clips=[clip])
     except Exception as exc:  # unknown clip, no platforms, no climb found: say which
         raise typer.BadParameter(f"climb_ik:{segment}: {exc}") from exc
-    names = [ref_.clip + rest for ref_, rest in (split_record_name(s.name) for s in ref.segments)]  # '<clip>#<k>'
+    names = [
+        ref_.clip + rest for ref_, rest in (split_record_name(s.name) for s in ref.segments)
+    ]  # '<clip>#<k>'
     if "#" in segment and segment not in names:
         raise typer.BadParameter(f"climb_ik:{segment}: segments of {clip} are {names}")
     i = names.index(segment) if "#" in segment else 0
     seg, pb = ref.segments[i], ref.motion.clips[i]
     scene = fixed_object_scene(ref.platforms[seg.object_id], ref.sim, seg.obj_pos)
-    frames, _ = render_qpos(scene.model, pb.qpos, width=size, height=size, distance=3.2, azimuth=90.0, elevation=-10.0)
+    frames, _ = render_qpos(
+        scene.model, pb.qpos, width=size, height=size, distance=3.2, azimuth=90.0, elevation=-10.0
+    )
     strip = _write_clip(frames, out, pb.fps, still)
     chk = ref.checks[i]
-    typer.echo(f"wrote {out} and {strip} ({len(frames)} frames, {seg.name} on {seg.object_id}; IK error mean "
-               f"{seg.ik_error_m.mean() * 100:.1f} cm; playback check: platform penetration "
-               f"{chk['max_object_penetration_m'] * 100:.1f} cm, foot skate {chk['max_foot_skate_m'] * 100:.1f} cm)")
+    typer.echo(
+        f"wrote {out} and {strip} ({len(frames)} frames, {seg.name} on {seg.object_id}; IK error mean "
+        f"{seg.ik_error_m.mean() * 100:.1f} cm; playback check: platform penetration "
+        f"{chk['max_object_penetration_m'] * 100:.1f} cm, foot skate {chk['max_foot_skate_m'] * 100:.1f} cm)"
+    )
 
 
 @app.command("episode")
@@ -158,8 +191,10 @@ def episode(
         raise typer.BadParameter(str(exc)) from exc
     frames, backend = render_episode(ep, width=width, height=height, stride=stride, max_frames=max_frames)
     write_video(frames, out, fps=ep.fps / max(1, stride))
-    typer.echo(f"wrote {out} ({len(frames)} frames, task={ep.task}, object={ep.object_id}, success={ep.success}, "
-               f"renderer={backend})")
+    typer.echo(
+        f"wrote {out} ({len(frames)} frames, task={ep.task}, object={ep.object_id}, success={ep.success}, "
+        f"renderer={backend})"
+    )
 
 
 @app.callback()

@@ -26,11 +26,18 @@ _GL_OK: dict[str, bool] = {}
 def _probe(backend: str) -> bool:
     """Can a MuJoCo renderer be created with ``backend``? (probed in a subprocess, cached)."""
     if backend not in _GL_OK:
-        code = ("import mujoco;m=mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size=\".1\"/></worldbody></mujoco>');"
-                "r=mujoco.Renderer(m,16,16);d=mujoco.MjData(m);mujoco.mj_forward(m,d);r.update_scene(d);r.render()")
+        code = (
+            "import mujoco;m=mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size=\".1\"/></worldbody></mujoco>');"
+            "r=mujoco.Renderer(m,16,16);d=mujoco.MjData(m);mujoco.mj_forward(m,d);r.update_scene(d);r.render()"
+        )
         env = {**os.environ, "MUJOCO_GL": backend}
         try:
-            ok = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, timeout=60).returncode == 0
+            ok = (
+                subprocess.run(
+                    [sys.executable, "-c", code], env=env, capture_output=True, timeout=60
+                ).returncode
+                == 0
+            )
         except (OSError, subprocess.TimeoutExpired):
             ok = False
         _GL_OK[backend] = ok
@@ -66,15 +73,30 @@ def _scene_for_episode(episode, sim=None):
     params = dict(episode.object_params or {})
     obj = None
     if params.get("primitives"):
-        obj = SceneObject(str(params.get("object_id", episode.object_id)), str(params.get("family", "box")),
-                          params["primitives"], np.asarray(params["extents"]), float(params.get("mass_kg", 1.0)),
-                          float(params.get("friction", 0.8)))
+        obj = SceneObject(
+            str(params.get("object_id", episode.object_id)),
+            str(params.get("family", "box")),
+            params["primitives"],
+            np.asarray(params["extents"]),
+            float(params.get("mass_kg", 1.0)),
+            float(params.get("friction", 0.8)),
+        )
     return compile_scene_model(sim or SimConfig(), obj, bool(params.get("fixed", episode.task != "carry")))
 
 
-def render_episode(episode, width: int = 480, height: int = 360, stride: int = 1, max_frames: int | None = None,
-                   distance: float = 4.5, azimuth: float = 135.0, elevation: float = -20.0, sim=None,
-                   frames: np.ndarray | None = None, follow_pelvis: bool = False) -> tuple[list[np.ndarray], str]:
+def render_episode(
+    episode,
+    width: int = 480,
+    height: int = 360,
+    stride: int = 1,
+    max_frames: int | None = None,
+    distance: float = 4.5,
+    azimuth: float = 135.0,
+    elevation: float = -20.0,
+    sim=None,
+    frames: np.ndarray | None = None,
+    follow_pelvis: bool = False,
+) -> tuple[list[np.ndarray], str]:
     """Frames ``(H, W, 3)`` uint8 of an ``EpisodeRecord`` (camera follows the pelvis/object midpoint, or the pelvis
     with ``follow_pelvis``); ``frames``: render exactly these frame indices instead of every ``stride``-th."""
     idx = np.arange(0, episode.num_frames, max(1, stride))
@@ -87,8 +109,16 @@ def render_episode(episode, width: int = 480, height: int = 360, stride: int = 1
         from padhoi.viz.skeleton import render_skeleton_frames
 
         he = np.asarray((episode.object_params or {}).get("extents", [0.4, 0.4, 0.4])) / 2
-        frames = render_skeleton_frames(episode.body_pos[idx], "humanoid15", episode.obj_pos[idx], episode.obj_quat[idx],
-                                        he, episode.contacts[idx], title=episode.task, size_px=max(width, height))
+        frames = render_skeleton_frames(
+            episode.body_pos[idx],
+            "humanoid15",
+            episode.obj_pos[idx],
+            episode.obj_quat[idx],
+            he,
+            episode.contacts[idx],
+            title=episode.task,
+            size_px=max(width, height),
+        )
         return frames, backend
     import mujoco
 
@@ -110,22 +140,37 @@ def render_episode(episode, width: int = 480, height: int = 360, stride: int = 1
                 bpos[obj_body], bquat[obj_body] = episode.obj_pos[t], episode.obj_quat[t]
             moving = gbody > 0
             gq = quat_mul(bquat[gbody[moving]], model.geom_quat[moving])
-            data.geom_xpos[moving] = bpos[gbody[moving]] + quat_rotate(bquat[gbody[moving]], model.geom_pos[moving])
+            data.geom_xpos[moving] = bpos[gbody[moving]] + quat_rotate(
+                bquat[gbody[moving]], model.geom_pos[moving]
+            )
             data.geom_xmat[moving] = quat_to_matrix(gq).reshape(-1, 9)
             data.xpos[:] = bpos
             data.xquat[:] = bquat
-            look = episode.body_pos[t, 0].copy() if follow_pelvis else 0.5 * (episode.body_pos[t, 0] + episode.obj_pos[t])
+            look = (
+                episode.body_pos[t, 0].copy()
+                if follow_pelvis
+                else 0.5 * (episode.body_pos[t, 0] + episode.obj_pos[t])
+            )
             look[2] = 0.8
             renderer.update_scene(data, _camera(look, distance, azimuth, elevation), opt)
             frames.append(renderer.render().copy())
     return frames, backend
 
 
-def render_qpos(model, qpos: np.ndarray, width: int = 480, height: int = 360, distance: float = 3.5,
-                azimuth: float = 135.0, elevation: float = -15.0) -> tuple[list[np.ndarray], str]:
+def render_qpos(
+    model,
+    qpos: np.ndarray,
+    width: int = 480,
+    height: int = 360,
+    distance: float = 3.5,
+    azimuth: float = 135.0,
+    elevation: float = -15.0,
+) -> tuple[list[np.ndarray], str]:
     """Frames of a qpos sequence ``(T, nq)`` played kinematically (``mj_kinematics``), camera on the pelvis."""
     if gl_backend() == "matplotlib":
-        raise RuntimeError("no GL backend (EGL/OSMesa) works here; install libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0")
+        raise RuntimeError(
+            "no GL backend (EGL/OSMesa) works here; install libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0"
+        )
     import mujoco
 
     data = mujoco.MjData(model)
@@ -146,15 +191,22 @@ STRIP_SIZE = (360, 300)  # px (height, width) per frame: a 1.7 m humanoid at STR
 STRIP_DISTANCE = 3.0  # m, camera distance of strip frames
 
 
-def render_frame_strip(episode, path, n: int = STRIP_FRAMES, size: tuple[int, int] = STRIP_SIZE,
-                       distance: float = STRIP_DISTANCE, sim=None) -> tuple[Path, str]:
+def render_frame_strip(
+    episode,
+    path,
+    n: int = STRIP_FRAMES,
+    size: tuple[int, int] = STRIP_SIZE,
+    distance: float = STRIP_DISTANCE,
+    sim=None,
+) -> tuple[Path, str]:
     """A PNG of ``n`` evenly spaced frames of ``episode`` side by side (first and last included), framed close enough
     that the humanoid stands ≥ 150 px tall, so a person can look without a player. Returns (path, backend)."""
     from padhoi.viz.video import write_strip
 
     idx = np.linspace(0, episode.num_frames - 1, n).round().astype(int)
-    frames, backend = render_episode(episode, width=size[1], height=size[0], distance=distance, sim=sim, frames=idx,
-                                     follow_pelvis=True)
+    frames, backend = render_episode(
+        episode, width=size[1], height=size[0], distance=distance, sim=sim, frames=idx, follow_pelvis=True
+    )
     return write_strip(frames, path), backend
 
 

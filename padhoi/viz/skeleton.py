@@ -16,15 +16,23 @@ def _side_colors(skeleton: str) -> list[str]:
         from padhoi.body.constants import HUMANOID_BODY_NAMES as names
     else:
         from padhoi.body.constants import SMPL_JOINT_NAMES as names
-    return [_LEFT_COLOR if n.startswith(("l_", "left")) else _RIGHT_COLOR if n.startswith(("r_", "right")) else _MID_COLOR
-            for n in names]
+    return [
+        _LEFT_COLOR
+        if n.startswith(("l_", "left"))
+        else _RIGHT_COLOR
+        if n.startswith(("r_", "right"))
+        else _MID_COLOR
+        for n in names
+    ]
 
 
 def box_corners(center: np.ndarray, quat: np.ndarray, half_extents: np.ndarray) -> np.ndarray:
     """``(8, 3)`` world corners of an oriented box (corner k has signs from the bits of k: x=bit2, y=bit1, z=bit0)."""
     signs = np.array([[(k >> 2) & 1, (k >> 1) & 1, k & 1] for k in range(8)], dtype=np.float64) * 2 - 1
     local = signs * np.asarray(half_extents, dtype=np.float64)
-    return rot.quat_rotate(np.broadcast_to(np.asarray(quat, np.float64), (8, 4)), local) + np.asarray(center, np.float64)
+    return rot.quat_rotate(np.broadcast_to(np.asarray(quat, np.float64), (8, 4)), local) + np.asarray(
+        center, np.float64
+    )
 
 
 def render_skeleton_frames(
@@ -59,7 +67,11 @@ def render_skeleton_frames(
     ax.view_init(elev=view[0], azim=view[1])
     lines = [ax.plot([], [], [], color=colors[c], lw=2.5)[0] for c in range(1, j)]
     pts = ax.scatter([], [], [], s=8, c="k")
-    box_lines = [ax.plot([], [], [], color="tab:orange", lw=1.5)[0] for _ in _BOX_EDGES] if obj_trans is not None else []
+    box_lines = (
+        [ax.plot([], [], [], color="tab:orange", lw=1.5)[0] for _ in _BOX_EDGES]
+        if obj_trans is not None
+        else []
+    )
     hands = (22, 23) if skeleton == "smpl22" and j == 24 else (8, 5) if skeleton == "humanoid15" else None
     hand_pts = ax.scatter([], [], [], s=40, c="tab:green") if contacts is not None and hands else None
     lo_all, hi_all = joints.reshape(-1, 3).min(0), joints.reshape(-1, 3).max(0)
@@ -75,10 +87,14 @@ def render_skeleton_frames(
         pts._offsets3d = (jk[:, 0], jk[:, 1], jk[:, 2])
         if box_lines:
             corners = box_corners(obj_trans[k], obj_rot[k], obj_half_extents)
-            for line, (a, b) in zip(box_lines, _BOX_EDGES):
-                line.set_data_3d([corners[a, 0], corners[b, 0]], [corners[a, 1], corners[b, 1]], [corners[a, 2], corners[b, 2]])
+            for line, (a, b) in zip(box_lines, _BOX_EDGES, strict=False):
+                line.set_data_3d(
+                    [corners[a, 0], corners[b, 0]],
+                    [corners[a, 1], corners[b, 1]],
+                    [corners[a, 2], corners[b, 2]],
+                )
         if hand_pts is not None:
-            on = [h for h, c in zip(hands, contacts[k]) if c]
+            on = [h for h, c in zip(hands, contacts[k], strict=False) if c]
             hand_pts._offsets3d = (jk[on, 0], jk[on, 1], jk[on, 2])
         if follow:
             c0 = jk[0]
@@ -99,17 +115,27 @@ def render_skeleton_frames(
     return frames
 
 
-def record_frames(rec, obj_half_extents: np.ndarray | None = None, stride: int = 1, max_frames: int | None = None,
-                  size_px: int = 480, body_model=None) -> list[np.ndarray]:
+def record_frames(
+    rec,
+    obj_half_extents: np.ndarray | None = None,
+    stride: int = 1,
+    max_frames: int | None = None,
+    size_px: int = 480,
+    body_model=None,
+) -> list[np.ndarray]:
     """Frames of a ``MotionRecord`` (joints from the record, or FK with ``body_model`` / the humanoid)."""
     joints = rec.joints if rec.joints is not None else rec.fk_joints(body_model)
     sl = slice(0, max_frames, stride)
     has_obj = rec.obj_trans is not None and obj_half_extents is not None
     return render_skeleton_frames(
-        joints[sl], rec.skeleton,
-        obj_trans=rec.obj_trans[sl] if has_obj else None, obj_rot=rec.obj_rot[sl] if has_obj else None,
-        obj_half_extents=obj_half_extents, contacts=rec.contacts[sl] if rec.contacts is not None else None,
-        title=rec.name, size_px=size_px,
+        joints[sl],
+        rec.skeleton,
+        obj_trans=rec.obj_trans[sl] if has_obj else None,
+        obj_rot=rec.obj_rot[sl] if has_obj else None,
+        obj_half_extents=obj_half_extents,
+        contacts=rec.contacts[sl] if rec.contacts is not None else None,
+        title=rec.name,
+        size_px=size_px,
     )
 
 

@@ -17,7 +17,9 @@ def write_video(frames, path: str | os.PathLike, fps: float = 30.0) -> Path:
     if arr.ndim != 4 or arr.shape[-1] != 3 or arr.shape[0] == 0:
         raise ValueError(f"write_video: frames must be (N>0, H, W, 3) uint8, got {arr.shape}")
     if arr.dtype != np.uint8:
-        raise ValueError(f"write_video: frames dtype must be uint8, got {arr.dtype} (scale to 0..255 and cast)")
+        raise ValueError(
+            f"write_video: frames dtype must be uint8, got {arr.dtype} (scale to 0..255 and cast)"
+        )
     if fps <= 0:
         raise ValueError(f"write_video: fps must be > 0, got {fps}")
     suffix = p.suffix.lower()
@@ -29,8 +31,15 @@ def write_video(frames, path: str | os.PathLike, fps: float = 30.0) -> Path:
         if suffix == ".mp4":
             h, w = arr.shape[1:3]
             padded = np.pad(arr, ((0, 0), (0, h % 2), (0, w % 2), (0, 0)), mode="edge")
-            with imageio.get_writer(tmp, format="FFMPEG", mode="I", fps=fps, codec="libx264",
-                                    pixelformat="yuv420p", macro_block_size=1) as wr:
+            with imageio.get_writer(
+                tmp,
+                format="FFMPEG",
+                mode="I",
+                fps=fps,
+                codec="libx264",
+                pixelformat="yuv420p",
+                macro_block_size=1,
+            ) as wr:
                 for f in padded:
                     wr.append_data(f)
         else:

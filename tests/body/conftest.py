@@ -33,12 +33,32 @@ def smplh_parents() -> list[int]:
 
 
 # canonical-frame T-pose joint positions (Z-up, facing +X, left +Y) of the 22 body joints
-_BODY_CANON = np.array([
-    [0, 0, 0.95], [0, 0.09, 0.88], [0, -0.09, 0.88], [0, 0, 1.05], [0, 0.1, 0.5], [0, -0.1, 0.5], [0, 0, 1.18],
-    [0, 0.1, 0.1], [0, -0.1, 0.1], [0, 0, 1.25], [0.12, 0.11, 0.03], [0.12, -0.11, 0.03], [0, 0, 1.45],
-    [0, 0.07, 1.38], [0, -0.07, 1.38], [0.02, 0, 1.6], [0, 0.18, 1.4], [0, -0.18, 1.4], [0, 0.45, 1.4],
-    [0, -0.45, 1.4], [0, 0.7, 1.4], [0, -0.7, 1.4],
-])
+_BODY_CANON = np.array(
+    [
+        [0, 0, 0.95],
+        [0, 0.09, 0.88],
+        [0, -0.09, 0.88],
+        [0, 0, 1.05],
+        [0, 0.1, 0.5],
+        [0, -0.1, 0.5],
+        [0, 0, 1.18],
+        [0, 0.1, 0.1],
+        [0, -0.1, 0.1],
+        [0, 0, 1.25],
+        [0.12, 0.11, 0.03],
+        [0.12, -0.11, 0.03],
+        [0, 0, 1.45],
+        [0, 0.07, 1.38],
+        [0, -0.07, 1.38],
+        [0.02, 0, 1.6],
+        [0, 0.18, 1.4],
+        [0, -0.18, 1.4],
+        [0, 0.45, 1.4],
+        [0, -0.45, 1.4],
+        [0, 0.7, 1.4],
+        [0, -0.7, 1.4],
+    ]
+)
 
 
 def build_tiny_smplh(num_betas: int = 10, seed: int = 0) -> dict:
@@ -53,7 +73,11 @@ def build_tiny_smplh(num_betas: int = 10, seed: int = 0) -> dict:
     for wrist, start, sign in ((20, 22, 1.0), (21, 37, -1.0)):
         for finger in range(5):
             for k in range(3):
-                canon[start + 3 * finger + k] = canon[wrist] + [0.03 * (finger - 2), sign * 0.04 * (k + 1), 0.0]
+                canon[start + 3 * finger + k] = canon[wrist] + [
+                    0.03 * (finger - 2),
+                    sign * 0.04 * (k + 1),
+                    0.0,
+                ]
     native_j = canon @ A.T
     verts, faces, weights = [], [], np.zeros((52 * 3, 52))
     for j in range(52):
@@ -71,7 +95,7 @@ def build_tiny_smplh(num_betas: int = 10, seed: int = 0) -> dict:
     nv = v.shape[0]
     jreg = np.zeros((52, nv))
     for j in range(52):
-        jreg[j, 3 * j:3 * j + 3] = 1 / 3  # joint = centroid of its triangle (~ its position)
+        jreg[j, 3 * j : 3 * j + 3] = 1 / 3  # joint = centroid of its triangle (~ its position)
     return {
         "v_template": v,
         "shapedirs": rng.normal(scale=0.01, size=(nv, 3, num_betas)),
@@ -80,8 +104,10 @@ def build_tiny_smplh(num_betas: int = 10, seed: int = 0) -> dict:
         "weights": weights,
         "kintree_table": np.stack([np.array([4294967295] + parents[1:], dtype=np.int64), np.arange(52)]),
         "f": np.asarray(faces, dtype=np.int64),
-        "hands_componentsl": np.eye(45), "hands_componentsr": np.eye(45),
-        "hands_meanl": np.zeros(45), "hands_meanr": np.zeros(45),
+        "hands_componentsl": np.eye(45),
+        "hands_componentsr": np.eye(45),
+        "hands_meanl": np.zeros(45),
+        "hands_meanr": np.zeros(45),
     }
 
 
@@ -99,8 +125,13 @@ def smplx_body(tiny_smplh_dir):
     from padhoi.body.configuration_body import BodyConfig
     from padhoi.body.kinematic import load_body_model
 
-    cfg = BodyConfig(backend="smplx", smplx_model_path=str(tiny_smplh_dir), smplx_model_type="smplh",
-                     smplx_num_betas=10, dtype="float64")
+    cfg = BodyConfig(
+        backend="smplx",
+        smplx_model_path=str(tiny_smplh_dir),
+        smplx_model_type="smplh",
+        smplx_num_betas=10,
+        dtype="float64",
+    )
     return load_body_model(cfg)
 
 
@@ -109,8 +140,27 @@ def smplx_reference_model(tiny_smplh_dir):
     """smplx's own SMPLH model on the same file (tiny vertex_ids so its forward runs)."""
     import smplx
 
-    keys = ["nose", "reye", "leye", "rear", "lear", "LBigToe", "LSmallToe", "LHeel", "RBigToe", "RSmallToe", "RHeel"]
+    keys = [
+        "nose",
+        "reye",
+        "leye",
+        "rear",
+        "lear",
+        "LBigToe",
+        "LSmallToe",
+        "LHeel",
+        "RBigToe",
+        "RSmallToe",
+        "RHeel",
+    ]
     keys += [s + t for s in "lr" for t in ("thumb", "index", "middle", "ring", "pinky")]
-    return smplx.create(str(tiny_smplh_dir / "smplh" / "SMPLH_NEUTRAL.pkl"), model_type="smplh", ext="pkl",
-                        num_betas=10, use_pca=False, flat_hand_mean=True, vertex_ids={k: 0 for k in keys},
-                        dtype=torch.float64)
+    return smplx.create(
+        str(tiny_smplh_dir / "smplh" / "SMPLH_NEUTRAL.pkl"),
+        model_type="smplh",
+        ext="pkl",
+        num_betas=10,
+        use_pca=False,
+        flat_hand_mean=True,
+        vertex_ids={k: 0 for k in keys},
+        dtype=torch.float64,
+    )

@@ -7,7 +7,11 @@ import torch
 
 from padhoi.body.constants import HUMANOID_BODY_NAMES, HUMANOID_OFFSETS, HUMANOID_PARENTS
 from padhoi.body.humanoid import (
-    ARM_REST_CORRECTION, humanoid_features, humanoid_fk, humanoid_local_quats, smpl_to_humanoid_bodies,
+    ARM_REST_CORRECTION,
+    humanoid_features,
+    humanoid_fk,
+    humanoid_local_quats,
+    smpl_to_humanoid_bodies,
 )
 from padhoi.geometry import rotations as rot
 
@@ -74,7 +78,9 @@ def test_features_known_joint_rotation_and_spin():
     f = humanoid_features(pos, quat, fps).reshape(t, 15, 18)
     r_local = rot.axis_angle_to_matrix(np.array([0.0, ang, 0.0]))
     assert np.allclose(f[:, elbow, 0:6], rot.matrix_to_rot6d(r_local), atol=1e-9)
-    assert np.allclose(f[:, elbow + 1, 6:12], rot.matrix_to_rot6d(r_local), atol=1e-9)  # hand inherits it globally
+    assert np.allclose(
+        f[:, elbow + 1, 6:12], rot.matrix_to_rot6d(r_local), atol=1e-9
+    )  # hand inherits it globally
     assert np.allclose(f[:, :, 15:18], [0, 0, w], atol=1e-6)  # every body spins with the root
     ft = humanoid_features(torch.tensor(pos), torch.tensor(quat), fps)
     assert ft.shape == (t, 270) and np.allclose(ft.numpy(), f.reshape(t, 270))
@@ -96,7 +102,11 @@ def test_smpl_to_humanoid_bodies_bones_point_like_smpl(anny_body):
     g = torch.Generator().manual_seed(0)
     local = rot.axis_angle_to_matrix(0.6 * torch.randn(4, 21, 3, generator=g, dtype=torch.float64)).float()
     rest = anny_body.rest_joints()
-    out = anny_body.forward(rest[0].expand(4, 3), rot.axis_angle_to_matrix(0.3 * torch.randn(4, 3, generator=g, dtype=torch.float64)).float(), local)
+    out = anny_body.forward(
+        rest[0].expand(4, 3),
+        rot.axis_angle_to_matrix(0.3 * torch.randn(4, 3, generator=g, dtype=torch.float64)).float(),
+        local,
+    )
     pos, quat = smpl_to_humanoid_bodies(out.joints, out.global_rot)
     hpos, _ = humanoid_fk(pos[:, 0], quat[:, 0], humanoid_local_quats(quat))
     for child in ("right_lower_arm", "left_lower_arm", "right_hand", "left_hand", "right_shin", "left_shin"):

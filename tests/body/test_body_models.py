@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 import torch
 
@@ -27,9 +26,15 @@ def test_smplx_backend_matches_smplx_output(smplx_body, smplx_reference_model):
     body_aa = 0.4 * torch.randn(n, 63, generator=g, dtype=torch.float64)
     betas = torch.randn(n, 10, generator=g, dtype=torch.float64)
     transl = torch.randn(n, 3, generator=g, dtype=torch.float64)
-    ref = smplx_reference_model(global_orient=root_aa, body_pose=body_aa, betas=betas, transl=transl,
-                                left_hand_pose=torch.zeros(n, 45, dtype=torch.float64),
-                                right_hand_pose=torch.zeros(n, 45, dtype=torch.float64), return_verts=True)
+    ref = smplx_reference_model(
+        global_orient=root_aa,
+        body_pose=body_aa,
+        betas=betas,
+        transl=transl,
+        left_hand_pose=torch.zeros(n, 45, dtype=torch.float64),
+        right_hand_pose=torch.zeros(n, 45, dtype=torch.float64),
+        return_verts=True,
+    )
     from padhoi.body.smplx_backend import smpl_params_to_canonical
 
     root_rot, local_rot = smpl_params_to_canonical(root_aa, body_aa)
@@ -53,7 +58,7 @@ def test_generic_fk_matches_explicit_chain(anny_body):
     # walk the left arm chain by hand: pelvis->spine1->spine2->spine3->l_collar->l_shoulder->l_elbow->l_wrist
     chain = [0, 3, 6, 9, 13, 16, 18, 20]
     gr, p = root, trans
-    for a, b in zip(chain[:-1], chain[1:]):
+    for a, b in zip(chain[:-1], chain[1:], strict=False):
         p = p + (gr @ (rest[b] - rest[a])[:, None])[..., 0]
         gr = gr @ local[:, b - 1]
     assert torch.allclose(joints[:, 20], p, atol=1e-5)
@@ -65,7 +70,10 @@ def test_anny_rest_mesh_matches_anny_output(anny_body):
     from padhoi.body.anny_backend import ANNY_FROM_CANONICAL
 
     model = anny_body._anny
-    phen = {"height": torch.tensor([0.8], dtype=torch.float64), "weight": torch.tensor([0.3], dtype=torch.float64)}
+    phen = {
+        "height": torch.tensor([0.8], dtype=torch.float64),
+        "weight": torch.tensor([0.3], dtype=torch.float64),
+    }
     ref = model(phenotype_kwargs=phen)
     betas = torch.zeros(anny_body.num_betas)
     betas[anny_body.phenotype_names.index("height")] = 0.3
@@ -88,7 +96,11 @@ def test_anny_tpose_convention(anny_body):
         assert torch.allclose(d, torch.tensor([0.0, sign, 0.0]).expand_as(d), atol=1e-4)
     assert j[1, 1] > 0 > j[2, 1]
     assert j[15, 2] > j[12, 2] > j[0, 2] > j[4, 2] > j[7, 2]
-    assert torch.allclose(j[:, 1], -j[[0, 2, 1, 3, 5, 4, 6, 8, 7, 9, 11, 10, 12, 14, 13, 15, 17, 16, 19, 18, 21, 20, 23, 22], 1], atol=2e-3)
+    assert torch.allclose(
+        j[:, 1],
+        -j[[0, 2, 1, 3, 5, 4, 6, 8, 7, 9, 11, 10, 12, 14, 13, 15, 17, 16, 19, 18, 21, 20, 23, 22], 1],
+        atol=2e-3,
+    )
     eye = torch.eye(3).expand(21, 3, 3)
     verts = anny_body.skin(j[0], torch.eye(3), eye)
     assert torch.allclose(verts, anny_body.rest_vertices(), atol=1e-5)
@@ -121,7 +133,9 @@ def test_joint_tree_semantics(backend, anny_body, smplx_body):
     left, right = body.vertex_ids("left_hand"), body.vertex_ids("right_hand")
     assert (v1[left] - v0[left]).norm(dim=-1).min() > 0.02
     if backend == "anny":  # (the tiny smplx model's random pose correctives move every vertex a little)
-        assert torch.allclose(v1[right], v0[right], atol=2e-3)  # one anny right-hand vertex carries 6e-4 l_wrist weight
+        assert torch.allclose(
+            v1[right], v0[right], atol=2e-3
+        )  # one anny right-hand vertex carries 6e-4 l_wrist weight
 
 
 @pytest.mark.parametrize("backend", ["anny", "smplx"])

@@ -7,13 +7,25 @@ import numpy as np
 from padhoi.geometry.rotations import axis_angle_to_quat, yaw_quat
 from padhoi.motion.record import MotionRecord
 
+OBJECTS = [
+    ("box_a", "box", "seen"),
+    ("box_b", "box", "seen"),
+    ("chair_a", "chair", "seen"),
+    ("table_u", "table", "unseen"),
+    ("omomo_largebox", "box", "seen"),
+]
 
-OBJECTS = [("box_a", "box", "seen"), ("box_b", "box", "seen"), ("chair_a", "chair", "seen"),
-           ("table_u", "table", "unseen"), ("omomo_largebox", "box", "seen")]
 
-
-def make_record(rng: np.random.Generator, name: str, length: int, obj_id: str, source: str = "real",
-                task: str = "carry", yaw: float = 0.3, with_joints: bool = True) -> MotionRecord:
+def make_record(
+    rng: np.random.Generator,
+    name: str,
+    length: int,
+    obj_id: str,
+    source: str = "real",
+    task: str = "carry",
+    yaw: float = 0.3,
+    with_joints: bool = True,
+) -> MotionRecord:
     t = np.arange(length) / 30.0
     root = np.stack([1.0 + 0.5 * t, -0.5 + 0.2 * t, 0.9 + 0.01 * np.sin(t)], -1)
     yaws = yaw + 0.2 * np.sin(t)
@@ -24,6 +36,20 @@ def make_record(rng: np.random.Generator, name: str, length: int, obj_id: str, s
     obj_q = yaw_quat(yaws * 0.5)
     contacts = rng.random((length, 2)) > 0.5
     text = f"A person does {task} with {obj_id}."
-    return MotionRecord(name=name, fps=30.0, skeleton="smpl22", root_trans=root, root_rot=root_rot, local_rot=local,
-                      joints=joints, obj_id=obj_id, obj_trans=obj_t, obj_rot=obj_q, contacts=contacts, text=text,
-                      task=task, source=source, meta={"success": True} if source == "sim" else {})
+    return MotionRecord(
+        name=name,
+        fps=30.0,
+        skeleton="smpl22",
+        root_trans=root,
+        root_rot=root_rot,
+        local_rot=local,
+        joints=joints,
+        obj_id=obj_id,
+        obj_trans=obj_t,
+        obj_rot=obj_q,
+        contacts=contacts,
+        text=text,
+        task=task,
+        source=source,
+        meta={"success": True} if source == "sim" else {},
+    )

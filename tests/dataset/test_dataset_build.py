@@ -24,8 +24,10 @@ CFG = ShardsConfig(chunk_frames=64, shard_frames=256, split=SplitConfig(seed=1, 
 
 
 def _split_sources(records):
-    return [("motions", "kmot", [r for r in records if r.source == "real"]),
-            ("refine", "kref", [r for r in records if r.source == "sim"])]
+    return [
+        ("motions", "kmot", [r for r in records if r.source == "real"]),
+        ("refine", "kref", [r for r in records if r.source == "sim"]),
+    ]
 
 
 @pytest.fixture
@@ -41,7 +43,11 @@ def test_build_manifest_and_verify(tmp_path, records, objects_dir) -> None:
     assert fig["skipped_no_rotations"] == 1 and fig["skipped_no_object"] == 1
     assert fig["episodes_real"] == 5 and fig["episodes_sim"] == 8
     ds = HOIDataStore(out)
-    assert ds.verify() == {"episodes": 13, "frames": fig["frames"], "shards": int(np.ceil(fig["frames"] / 256))}
+    assert ds.verify() == {
+        "episodes": 13,
+        "frames": fig["frames"],
+        "shards": int(np.ceil(fig["frames"] / 256)),
+    }
     df = ds.episodes_frame()
     assert tuple(df.columns) == EPISODE_COLUMNS
     assert set(df.loc[df.object_id == "table_u", "split"]) == {"test_unseen"}
@@ -79,13 +85,20 @@ def test_loader_windows_and_ragged_edges(dataset_dir) -> None:
     assert item["length"] == 45 and item["valid"].sum() == 45
     m = item["motion"].numpy()
     assert np.array_equal(m[45:], np.repeat(m[44:45], 75, 0))  # padding repeats the last frame
-    assert item["cond_mask"].shape == (120, 220) and item["cond_mask"][44, :3].all() and not item["cond_mask"][59].any()
+    assert (
+        item["cond_mask"].shape == (120, 220)
+        and item["cond_mask"][44, :3].all()
+        and not item["cond_mask"][59].any()
+    )
     # canonical window maps back to the stored world frames
     last = int(np.flatnonzero(ds.index[:, 0] == 0)[-1])
     it = ds[last]
-    world = store.episode_features(0)[it["start"]: it["start"] + 120]
-    np.testing.assert_allclose(F.decanonicalize(it["motion"].numpy().astype(np.float64), it["canon"].numpy().astype(np.float64)),
-                               world, atol=2e-5)
+    world = store.episode_features(0)[it["start"] : it["start"] + 120]
+    np.testing.assert_allclose(
+        F.decanonicalize(it["motion"].numpy().astype(np.float64), it["canon"].numpy().astype(np.float64)),
+        world,
+        atol=2e-5,
+    )
     assert it["start"] + 120 == lengths[0]
     parts = F.features_to_sequence(it["motion"].numpy())
     np.testing.assert_allclose(parts["joints"][0, 0, :2], 0.0, atol=1e-5)
@@ -99,7 +112,9 @@ def test_loader_normalize_and_split_filter(dataset_dir) -> None:
     raw = HOIWindowDataset(dataset_dir, "train", with_contacts=False)
     norm = HOIWindowDataset(dataset_dir, "train", with_contacts=False, normalize=True)
     assert raw[0]["motion"].shape == (120, 216)
-    np.testing.assert_allclose(norm.denormalize(norm[0]["motion"]).numpy(), raw[0]["motion"].numpy(), atol=1e-4)
+    np.testing.assert_allclose(
+        norm.denormalize(norm[0]["motion"]).numpy(), raw[0]["motion"].numpy(), atol=1e-4
+    )
     store = HOIDataStore(dataset_dir)
     test_eps = set(HOIWindowDataset(dataset_dir, "test_unseen").episodes)
     assert test_eps == set(store.splits["test_unseen"]) and not test_eps & set(raw.episodes)
@@ -108,8 +123,13 @@ def test_loader_normalize_and_split_filter(dataset_dir) -> None:
 
 
 def test_substitute_mix_in_build(tmp_path, records, objects_dir) -> None:
-    cfg = CFG.model_copy(update={"split": SplitConfig(seed=0, val_fraction=0.0,
-                                                      mix=MixConfig(mode="substitute", sim_fraction=0.5, budget=4))})
+    cfg = CFG.model_copy(
+        update={
+            "split": SplitConfig(
+                seed=0, val_fraction=0.0, mix=MixConfig(mode="substitute", sim_fraction=0.5, budget=4)
+            )
+        }
+    )
     fig = build_dataset(_split_sources(records), objects_dir, tmp_path / "m", cfg, sdf=None)
     assert fig["train_episodes"] == 4 and fig["train_sim"] == 2
     df = HOIDataStore(tmp_path / "m").episodes_frame()
@@ -119,24 +139,37 @@ def test_substitute_mix_in_build(tmp_path, records, objects_dir) -> None:
 def test_stage_with_zero_sim_episodes(tmp_path, library_dir, monkeypatch) -> None:
     """Real objects library (SDF → penetration), real MotionRecords, an empty refine artifact."""
     from dataset_fixtures import make_record
+
     from padhoi.motion.record import MotionRecord, write_records
 
     rng = np.random.default_rng(7)
-    fakes = [make_record(rng, f"clip{i}", 80 + 30 * i, o) for i, o in enumerate(["box_000", "box_001", "chair_000", "table_000"])]
+    fakes = [
+        make_record(rng, f"clip{i}", 80 + 30 * i, o)
+        for i, o in enumerate(["box_000", "box_001", "chair_000", "table_000"])
+    ]
     recs = [MotionRecord(**{k: getattr(f, k) for k in f.__dataclass_fields__}) for f in fakes]
     write_records(tmp_path / "motions" / "records", recs)  # the motions artifact layout
     (tmp_path / "refine").mkdir()
     out = tmp_path / "out"
     out.mkdir()
-    ctx = StageContext(config=ShardsConfig(chunk_frames=64, shard_frames=128), out_dir=out,
-                       inputs={"motions": tmp_path / "motions", "refine": tmp_path / "refine", "objects": library_dir},
-                       upstream_keys={"motions": "a", "refine": "b", "objects": "c"})
+    ctx = StageContext(
+        config=ShardsConfig(chunk_frames=64, shard_frames=128),
+        out_dir=out,
+        inputs={"motions": tmp_path / "motions", "refine": tmp_path / "refine", "objects": library_dir},
+        upstream_keys={"motions": "a", "refine": "b", "objects": "c"},
+    )
     fig = stage_mod.SHARDS_STAGE.run(ctx)
     json.dumps(fig)  # manifest-ready
     assert fig["episodes_sim"] == 0 and fig["episodes_real"] == 4 and fig["records_refine"] == 0
     assert fig["test_unseen_episodes"] == 1 and fig["mean_penetration_m"] is not None
-    assert sorted(p.name for p in out.iterdir()) == ["episodes.parquet", "objects.npz", "splits.json", "stats.npz",
-                                                      "store.zarr", "texts.json"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "episodes.parquet",
+        "objects.npz",
+        "splits.json",
+        "stats.npz",
+        "store.zarr",
+        "texts.json",
+    ]
     ds = HOIDataStore(out)
     ds.verify()
     assert ds.episodes_frame().object_family.tolist() == ["box", "box", "chair", "table"]
@@ -158,7 +191,10 @@ def test_fk_used_when_joints_missing(tmp_path, records, objects_dir) -> None:
 def test_contacts_from_sdf_when_unlabelled(tmp_path, records, objects_dir) -> None:
     rec = records[1]
     rec.contacts = None
-    sdf = lambda obj, pts: np.linalg.norm(pts, axis=-1) - 0.5  # sphere of radius 0.5 m
+
+    def sdf(obj, pts):  # sphere of radius 0.5 m
+        return np.linalg.norm(pts, axis=-1) - 0.5
+
     fig = build_dataset([("motions", "k", [rec])], objects_dir, tmp_path / "c", CFG, sdf=sdf)
     ds = HOIDataStore(tmp_path / "c")
     c = ds.reader.read_episode(0)["contacts"][:, :2].astype(bool)
@@ -175,7 +211,9 @@ def test_cli_info_ls_show(dataset_dir, tmp_path) -> None:
     assert "13 / " in res.output and png.stat().st_size > 1000
     res = runner.invoke(app, ["ls", "--store", str(dataset_dir), "--source", "sim"])
     assert res.exit_code == 0 and "8 episodes" in res.output
-    res = runner.invoke(app, ["show", "real:real_chair", "--store", str(dataset_dir), "--plot", str(tmp_path / "e.png")])
+    res = runner.invoke(
+        app, ["show", "real:real_chair", "--store", str(dataset_dir), "--plot", str(tmp_path / "e.png")]
+    )
     assert res.exit_code == 0 and "chair_a" in res.output and (tmp_path / "e.png").exists()
     res = runner.invoke(app, ["show", "nope", "--store", str(dataset_dir)])
     assert res.exit_code == 1 and "no episode" in res.output
@@ -197,7 +235,9 @@ def test_parallel_shard_writers_in_build(tmp_path, records, objects_dir) -> None
     cfg = CFG.model_copy(update={"writers": 2, "chunk_frames": 32, "shard_frames": 128})
     build_dataset(_split_sources(records), objects_dir, tmp_path / "p", cfg, sdf=None)
     serial = tmp_path / "s"
-    build_dataset(_split_sources(records), objects_dir, serial, cfg.model_copy(update={"writers": 1}), sdf=None)
+    build_dataset(
+        _split_sources(records), objects_dir, serial, cfg.model_copy(update={"writers": 1}), sdf=None
+    )
     a, b = HOIDataStore(tmp_path / "p"), HOIDataStore(serial)
     a.verify()
     np.testing.assert_array_equal(a.reader.read_array("joints"), b.reader.read_array("joints"))

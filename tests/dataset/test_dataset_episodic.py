@@ -13,8 +13,14 @@ import pyarrow as pa
 import pytest
 
 from storage.episodic import (
-    ArraySpec, ChecksumMismatchError, EpisodeStoreReader, EpisodeStoreWriter, IncompleteStoreError,
-    MissingShardError, SchemaMismatchError, TruncatedArrayError,
+    ArraySpec,
+    ChecksumMismatchError,
+    EpisodeStoreReader,
+    EpisodeStoreWriter,
+    IncompleteStoreError,
+    MissingShardError,
+    SchemaMismatchError,
+    TruncatedArrayError,
 )
 from storage.tables import parquet_metadata, read_parquet, write_parquet
 
@@ -24,14 +30,27 @@ LENGTHS = [100, 37, 250, 5, 300, 1]
 
 def _episodes(seed: int = 0) -> list[dict[str, np.ndarray]]:
     rng = np.random.default_rng(seed)
-    return [{"pos": rng.normal(size=(n, 3)).astype(np.float32), "flag": (rng.random((n, 2)) > 0.5).astype(np.uint8)}
-            for n in LENGTHS]
+    return [
+        {
+            "pos": rng.normal(size=(n, 3)).astype(np.float32),
+            "flag": (rng.random((n, 2)) > 0.5).astype(np.uint8),
+        }
+        for n in LENGTHS
+    ]
 
 
 def _build(url, eps=None, **kw) -> str:
     eps = eps or _episodes()
-    w = EpisodeStoreWriter.create(url, SPECS, [len(e["pos"]) for e in eps], schema="test", schema_version=2,
-                                  chunk_frames=32, shard_frames=128, **kw)
+    w = EpisodeStoreWriter.create(
+        url,
+        SPECS,
+        [len(e["pos"]) for e in eps],
+        schema="test",
+        schema_version=2,
+        chunk_frames=32,
+        shard_frames=128,
+        **kw,
+    )
     w.write_episodes(eps)
     return w.commit()
 
@@ -57,8 +76,9 @@ def test_round_trip_ragged_episodes(tmp_path: Path) -> None:
 
 
 def test_shard_pieces_cover_frames_exactly(tmp_path: Path) -> None:
-    w = EpisodeStoreWriter.create(tmp_path / "s.zarr", SPECS, LENGTHS, schema="t", schema_version=1,
-                                  chunk_frames=32, shard_frames=128)
+    w = EpisodeStoreWriter.create(
+        tmp_path / "s.zarr", SPECS, LENGTHS, schema="t", schema_version=1, chunk_frames=32, shard_frames=128
+    )
     covered = []
     for k in range(w.n_shards):
         s, e = w.shard_range(k)
@@ -72,8 +92,9 @@ def test_shard_pieces_cover_frames_exactly(tmp_path: Path) -> None:
 
 def test_parallel_writers_own_distinct_shards(tmp_path: Path) -> None:
     eps = _episodes(3)
-    w = EpisodeStoreWriter.create(tmp_path / "p.zarr", SPECS, LENGTHS, schema="t", schema_version=1,
-                                  chunk_frames=32, shard_frames=64)
+    w = EpisodeStoreWriter.create(
+        tmp_path / "p.zarr", SPECS, LENGTHS, schema="t", schema_version=1, chunk_frames=32, shard_frames=64
+    )
     cat = {n: np.concatenate([e[n] for e in eps]) for n in SPECS}
 
     def worker(shards: list[int]) -> None:
@@ -100,12 +121,17 @@ def _spawn_write(staging: str, k: int, blocks: dict) -> int:
 @pytest.mark.slow
 def test_parallel_writers_spawn_processes(tmp_path: Path) -> None:
     eps = _episodes(4)
-    w = EpisodeStoreWriter.create(tmp_path / "p.zarr", SPECS, LENGTHS, schema="t", schema_version=1,
-                                  chunk_frames=32, shard_frames=128)
+    w = EpisodeStoreWriter.create(
+        tmp_path / "p.zarr", SPECS, LENGTHS, schema="t", schema_version=1, chunk_frames=32, shard_frames=128
+    )
     cat = {n: np.concatenate([e[n] for e in eps]) for n in SPECS}
     with ProcessPoolExecutor(2, mp_context=mp.get_context("spawn")) as pool:
-        futs = [pool.submit(_spawn_write, w.staging_url, k, {n: v[slice(*w.shard_range(k))] for n, v in cat.items()})
-                for k in range(w.n_shards)]
+        futs = [
+            pool.submit(
+                _spawn_write, w.staging_url, k, {n: v[slice(*w.shard_range(k))] for n, v in cat.items()}
+            )
+            for k in range(w.n_shards)
+        ]
         assert sorted(f.result() for f in futs) == list(range(w.n_shards))
     r = EpisodeStoreReader(w.commit())
     r.verify()
@@ -115,7 +141,9 @@ def test_parallel_writers_spawn_processes(tmp_path: Path) -> None:
 def test_interrupted_write_leaves_nothing_visible(tmp_path: Path) -> None:
     url = tmp_path / "s.zarr"
     eps = _episodes()
-    w = EpisodeStoreWriter.create(url, SPECS, LENGTHS, schema="t", schema_version=1, chunk_frames=32, shard_frames=128)
+    w = EpisodeStoreWriter.create(
+        url, SPECS, LENGTHS, schema="t", schema_version=1, chunk_frames=32, shard_frames=128
+    )
     s, e = w.shard_range(0)
     cat = {n: np.concatenate([x[n] for x in eps]) for n in SPECS}
     w.write_shard(0, {n: v[s:e] for n, v in cat.items()})
@@ -198,10 +226,14 @@ def test_detects_schema_mismatch(tmp_path: Path) -> None:
 
 def test_bad_writes_are_rejected(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="multiple"):
-        EpisodeStoreWriter.create(tmp_path / "a", SPECS, [3], schema="t", schema_version=1, chunk_frames=30, shard_frames=64)
+        EpisodeStoreWriter.create(
+            tmp_path / "a", SPECS, [3], schema="t", schema_version=1, chunk_frames=30, shard_frames=64
+        )
     with pytest.raises(ValueError, match="> 0"):
         EpisodeStoreWriter.create(tmp_path / "a", SPECS, [3, 0], schema="t", schema_version=1)
-    w = EpisodeStoreWriter.create(tmp_path / "b", SPECS, [10], schema="t", schema_version=1, chunk_frames=8, shard_frames=16)
+    w = EpisodeStoreWriter.create(
+        tmp_path / "b", SPECS, [10], schema="t", schema_version=1, chunk_frames=8, shard_frames=16
+    )
     with pytest.raises(ValueError, match="expected \\(10, 3\\)"):
         w.write_shard(0, {"pos": np.zeros((9, 3)), "flag": np.zeros((10, 2))})
     with pytest.raises(ValueError, match="declared"):

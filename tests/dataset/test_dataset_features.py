@@ -27,7 +27,7 @@ def test_layout_and_split_round_trip() -> None:
     assert f.shape == (12, F.FEATURE_DIM_WITH_CONTACTS)
     assert F.sequence_to_features(joints, rot6d, obj_t, obj_r).shape == (12, F.FEATURE_DIM)
     np.testing.assert_allclose(f[:, F.OBJ_ROT].reshape(12, 3, 3), obj_r)  # row-major
-    np.testing.assert_allclose(f[:, 12 + 3 * 22: 12 + 3 * 23], joints[:, 22])  # joint-major
+    np.testing.assert_allclose(f[:, 12 + 3 * 22 : 12 + 3 * 23], joints[:, 22])  # joint-major
     parts = F.features_to_sequence(f)
     np.testing.assert_allclose(parts["joints"], joints)
     np.testing.assert_allclose(parts["global_rot6d"], rot6d)
@@ -59,7 +59,9 @@ def test_canonical_features_invariant_to_world_yaw_and_shift() -> None:
     rz = yaw_matrix(np.array(1.1))
     moved = F.decanonicalize(f, np.array([1.1, 3.0, -2.0]))  # a rigid yaw + xy shift of the world
     assert not np.allclose(moved, f)
-    np.testing.assert_allclose(moved[:, F.OBJ_ROT].reshape(-1, 3, 3), rz @ f[:, F.OBJ_ROT].reshape(-1, 3, 3), atol=1e-12)
+    np.testing.assert_allclose(
+        moved[:, F.OBJ_ROT].reshape(-1, 3, 3), rz @ f[:, F.OBJ_ROT].reshape(-1, 3, 3), atol=1e-12
+    )
     np.testing.assert_allclose(F.canonicalize_window(moved)[0], F.canonicalize_window(f)[0], atol=1e-9)
 
 

@@ -2,7 +2,6 @@
 
 import pytest
 import torch
-
 from diffusion_fixtures import HashTextEncoder, SyntheticWindows
 
 

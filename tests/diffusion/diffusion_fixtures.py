@@ -1,15 +1,16 @@
 """Tiny synthetic HOI windows following the HOIWindowDataset item contract."""
 
 import numpy as np
-import pytest
 import torch
 
 from padhoi.dataset.features import canonicalize_window, condition_mask, sequence_to_features
 from padhoi.diffusion.configuration_diffusion import DiffusionConfig
 from padhoi.geometry.rotations import matrix_to_rot6d, yaw_matrix
 
-PROMPTS = ["A person approaches a box, picks it up, and places it in the designated location.",
-           "A person approaches and sits on a chair."]
+PROMPTS = [
+    "A person approaches a box, picks it up, and places it in the designated location.",
+    "A person approaches and sits on a chair.",
+]
 
 
 def synthetic_world_window(rng, frames):
@@ -43,11 +44,17 @@ class SyntheticWindows(torch.utils.data.Dataset):
             world = synthetic_world_window(rng, window)
             canon_motion, canon = canonicalize_window(world)
             canon_motion[length:] = 0.0
-            self.items.append({
-                "motion": canon_motion.astype(np.float32), "bps": bps[i % 2], "text": PROMPTS[i % 2],
-                "object_id": f"obj{i % 2}", "length": length, "canon": canon,
-                "cond_mask": condition_mask(window, length, 220),
-            })
+            self.items.append(
+                {
+                    "motion": canon_motion.astype(np.float32),
+                    "bps": bps[i % 2],
+                    "text": PROMPTS[i % 2],
+                    "object_id": f"obj{i % 2}",
+                    "length": length,
+                    "canon": canon,
+                    "cond_mask": condition_mask(window, length, 220),
+                }
+            )
         self.key = f"synthetic-{seed}"
 
     def __len__(self):
@@ -73,13 +80,36 @@ class HashTextEncoder:
 
 
 def tiny_config(bps_points=16, **train):
-    t = {"steps": 30, "batch_size": 8, "grad_accum": 1, "lr": 2e-3, "checkpoint_every": 10, "log_every": 5,
-         "precision": "fp32", "device": "cpu", "max_norm_windows": 64, "overlap": 4}
+    t = {
+        "steps": 30,
+        "batch_size": 8,
+        "grad_accum": 1,
+        "lr": 2e-3,
+        "checkpoint_every": 10,
+        "log_every": 5,
+        "precision": "fp32",
+        "device": "cpu",
+        "max_norm_windows": 64,
+        "overlap": 4,
+    }
     t.update(train)
-    return DiffusionConfig.model_validate({
-        "model": {"window": 32, "use_contacts": False, "d_model": 32, "num_layers": 1, "num_heads": 2, "head_dim": 16,
-                  "ff_dim": 64, "bps_points": bps_points, "bps_hidden": 32, "bps_dim": 16, "dropout": 0.0},
-        "schedule": {"num_steps": 50}, "train": t, "sampling": {"ddim_steps": 5, "overlap": 4},
-    })
-
-
+    return DiffusionConfig.model_validate(
+        {
+            "model": {
+                "window": 32,
+                "use_contacts": False,
+                "d_model": 32,
+                "num_layers": 1,
+                "num_heads": 2,
+                "head_dim": 16,
+                "ff_dim": 64,
+                "bps_points": bps_points,
+                "bps_hidden": 32,
+                "bps_dim": 16,
+                "dropout": 0.0,
+            },
+            "schedule": {"num_steps": 50},
+            "train": t,
+            "sampling": {"ddim_steps": 5, "overlap": 4},
+        }
+    )

@@ -2,9 +2,9 @@ import json
 
 import numpy as np
 import pytest
+from diffusion_fixtures import SyntheticWindows, tiny_config
 from typer.testing import CliRunner
 
-from diffusion_fixtures import SyntheticWindows, tiny_config
 from padhoi.diffusion.cli import app, default_bps_basis, parse_waypoints, start_state
 from padhoi.diffusion.train import train_diffusion
 from padhoi.objects import ObjectsConfig, build_library, write_library
@@ -17,9 +17,16 @@ def test_parse_waypoints():
 
 
 def _tiny_library_config():
-    return ObjectsConfig.model_validate({"boxes": {"count": 1}, "tables": {"count": 0}, "chairs": {"count": 0},
-                                         "platforms": {"count": 0}, "include_omomo_largebox": False,
-                                         "bps_surface_samples": 2000})
+    return ObjectsConfig.model_validate(
+        {
+            "boxes": {"count": 1},
+            "tables": {"count": 0},
+            "chairs": {"count": 0},
+            "platforms": {"count": 0},
+            "include_omomo_largebox": False,
+            "bps_surface_samples": 2000,
+        }
+    )
 
 
 @pytest.fixture(scope="module")
@@ -30,8 +37,12 @@ def tiny_library(tmp_path_factory):
 
 def _model(tmp_path, hash_text, bps_points):
     model = tmp_path / f"model{bps_points}"
-    train_diffusion(tiny_config(bps_points=bps_points, steps=5), SyntheticWindows(bps_points=bps_points), model, hash_text)
-    hash_text.encode([PROMPT])  # pre-cache the prompt: the CLI reads the artifact's cache, no text model loads
+    train_diffusion(
+        tiny_config(bps_points=bps_points, steps=5), SyntheticWindows(bps_points=bps_points), model, hash_text
+    )
+    hash_text.encode(
+        [PROMPT]
+    )  # pre-cache the prompt: the CLI reads the artifact's cache, no text model loads
     hash_text.save(model / "text_cache.npz")
     return model
 
@@ -42,14 +53,37 @@ def _box_obj(path, size):
     v = [(x * sx + 2.0, y * sy - 1.0, z * sz + 0.5) for x in (0, 1) for y in (0, 1) for z in (0, 1)]
     quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
     faces = [f for a, b, c, d in quads for f in ((a, b, c), (a, c, d))]
-    path.write_text("".join(f"v {x} {y} {z}\n" for x, y, z in v) + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in faces))
+    path.write_text(
+        "".join(f"v {x} {y} {z}\n" for x, y, z in v)
+        + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in faces)
+    )
     return path
 
 
 def _generate(model, out, obj, *extra):
-    return CliRunner().invoke(app, ["generate", "--object", str(obj), "--text", PROMPT, "--waypoints", "1,0;1.5,0.5;2,1",
-                                    "--frames", "70", "--out", str(out), "--model", str(model), "--steps", "3",
-                                    "--device", "cpu", *extra])
+    return CliRunner().invoke(
+        app,
+        [
+            "generate",
+            "--object",
+            str(obj),
+            "--text",
+            PROMPT,
+            "--waypoints",
+            "1,0;1.5,0.5;2,1",
+            "--frames",
+            "70",
+            "--out",
+            str(out),
+            "--model",
+            str(model),
+            "--steps",
+            "3",
+            "--device",
+            "cpu",
+            *extra,
+        ],
+    )
 
 
 def test_default_basis_is_the_library_basis(tiny_library):
@@ -61,13 +95,22 @@ def test_default_basis_is_the_library_basis(tiny_library):
 def test_generate_cli_library_object_with_video(tmp_path, hash_text, tiny_library):
     lib, objects = tiny_library
     box = lib.ids[0]
-    res = _generate(_model(tmp_path, hash_text, 1024), tmp_path / "run", box, "--objects", str(objects),
-                    "--video-stride", "7")
+    res = _generate(
+        _model(tmp_path, hash_text, 1024),
+        tmp_path / "run",
+        box,
+        "--objects",
+        str(objects),
+        "--video-stride",
+        "7",
+    )
     assert res.exit_code == 0, res.output
     seq = np.load(tmp_path / "run" / "sequence.npz")
     assert seq["joints"].shape == (70, 24, 3) and seq["local_rot"].shape == (70, 21, 4)
     rest = lib[box].extents[2] / 2
-    np.testing.assert_allclose(seq["obj_trans"][0], [1, 0, rest], atol=1e-5)  # start object at waypoint 0, resting
+    np.testing.assert_allclose(
+        seq["obj_trans"][0], [1, 0, rest], atol=1e-5
+    )  # start object at waypoint 0, resting
     np.testing.assert_allclose(seq["obj_trans"][-1], [2, 1, rest], atol=1e-5)  # final object xyz
     mid = int(np.round(np.linspace(0, 69, 3))[1])  # the middle waypoint is pinned at its frame
     np.testing.assert_allclose(seq["obj_trans"][mid, :2], [1.5, 0.5], atol=1e-5)
@@ -80,7 +123,9 @@ def test_generate_cli_library_object_with_video(tmp_path, hash_text, tiny_librar
     assert summary["max_joint_jump_within_windows_m"] == pytest.approx(float(others.max()), abs=1e-6)
     assert summary["median_joint_jump_within_windows_m"] == pytest.approx(float(np.median(others)), abs=1e-6)
     assert summary["seam_blend_frames"] == 10 and summary["max_joint_jump_at_seams_before_blend_m"] > 0
-    np.testing.assert_allclose(jumps, np.linalg.norm(np.diff(seq["joints"], axis=0), axis=-1).max(-1), atol=1e-5)
+    np.testing.assert_allclose(
+        jumps, np.linalg.norm(np.diff(seq["joints"], axis=0), axis=-1).max(-1), atol=1e-5
+    )
     video = tmp_path / "run" / "video.mp4"
     assert summary["video"] == str(video) and video.stat().st_size > 1000
     import imageio.v2 as imageio
@@ -98,7 +143,9 @@ def test_generate_cli_unseen_mesh_uses_the_library_basis(tmp_path, hash_text, ti
     assert summary["object"] == "crate" and summary["object_source"] == "real"
     np.testing.assert_allclose(summary["object_extents_m"], [0.3, 0.2, 0.4], atol=1e-6)
     seq = np.load(tmp_path / "run" / "sequence.npz")
-    np.testing.assert_allclose(seq["obj_trans"][[0, -1], 2], [0.2, 0.2], atol=1e-5)  # resting height of a 0.4 m box
+    np.testing.assert_allclose(
+        seq["obj_trans"][[0, -1], 2], [0.2, 0.2], atol=1e-5
+    )  # resting height of a 0.4 m box
     # the same mesh through the objects artifact: same BPS (library basis == default basis) => same sample
     res2 = _generate(model, tmp_path / "run2", mesh, "--objects", str(objects), "--no-video")
     assert res2.exit_code == 0, res2.output
@@ -113,7 +160,9 @@ def test_generate_cli_bps_size_mismatch_is_a_clear_error(tmp_path, hash_text):
 
 def test_generate_cli_unknown_id_names_the_fix(tmp_path, hash_text, tiny_library):
     _, objects = tiny_library
-    res = _generate(_model(tmp_path, hash_text, 16), tmp_path / "run", "no_such_box", "--objects", str(objects))
+    res = _generate(
+        _model(tmp_path, hash_text, 16), tmp_path / "run", "no_such_box", "--objects", str(objects)
+    )
     assert res.exit_code != 0 and "not in" in res.output
     res = _generate(_model(tmp_path, hash_text, 16), tmp_path / "run", "no_such_box")
     assert res.exit_code != 0 and "--objects" in res.output
@@ -121,7 +170,9 @@ def test_generate_cli_unknown_id_names_the_fix(tmp_path, hash_text, tiny_library
 
 def test_start_state_keeps_the_template_object_pose_for_the_template_object():
     world = SyntheticWindows()[0]["motion"][0, :216].astype(np.float64)
-    world[3:12] = np.array([[1, 0, 0], [0, -1, 0], [0, 0, -1]], float).reshape(-1)  # a box resting upside down
+    world[3:12] = np.array([[1, 0, 0], [0, -1, 0], [0, 0, -1]], float).reshape(
+        -1
+    )  # a box resting upside down
     up = start_state(world, np.array([2.0, -1.0]), 0.25)
     np.testing.assert_allclose(up[:3], [2.0, -1.0, 0.25], atol=1e-6)
     np.testing.assert_allclose(up[3:12], np.eye(3).reshape(-1), atol=1e-6)

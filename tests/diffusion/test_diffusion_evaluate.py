@@ -1,6 +1,6 @@
 import numpy as np
-
 from diffusion_fixtures import tiny_config
+
 from padhoi.diffusion.evaluation import aggregate, evaluate_dataset, results_markdown, score_window
 from padhoi.diffusion.train import load_trained, train_diffusion
 
@@ -23,11 +23,15 @@ def test_evaluate_dataset_table(tmp_path, synthetic_dataset, hash_text):
     train_diffusion(tiny_config(steps=10), synthetic_dataset, tmp_path / "m", hash_text)
     trained = load_trained(tmp_path / "m", device="cpu")
     trained.text._encoder = hash_text.encoder
-    scores = evaluate_dataset(trained, synthetic_dataset, box_sdf, "ddim", 3, seed=0, batch_size=8, max_windows=10)
+    scores = evaluate_dataset(
+        trained, synthetic_dataset, box_sdf, "ddim", 3, seed=0, batch_size=8, max_windows=10
+    )
     assert len(scores) == 10
     agg = aggregate(scores)
     assert agg["windows"] == 10 and agg["T_s"] < 1e-3  # frame 0 is given exactly
-    again = aggregate(evaluate_dataset(trained, synthetic_dataset, box_sdf, "ddim", 3, seed=0, batch_size=8, max_windows=10))
+    again = aggregate(
+        evaluate_dataset(trained, synthetic_dataset, box_sdf, "ddim", 3, seed=0, batch_size=8, max_windows=10)
+    )
     assert again["MPJPE"] == agg["MPJPE"]  # fixed seed => reproducible
     md = results_markdown({"seen": agg, "unseen": aggregate([])})
     assert "| seen | 10 |" in md and "MPJPE" in md and "| unseen | 0 |" in md

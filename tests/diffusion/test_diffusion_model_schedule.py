@@ -15,8 +15,11 @@ def test_cosine_schedule_properties():
     assert torch.all(ac[1:] < ac[:-1])  # strictly decreasing
     assert 0.99 < ac[0] <= 1.0 and ac[-1] < 1e-4
     assert torch.all(s.betas > 0) and torch.all(s.betas <= 0.999)
+
     # cosine formula at the midpoint: ᾱ(T/2) = cos²((0.5+s)/(1+s)·π/2)/cos²(s/(1+s)·π/2)
-    f = lambda t: np.cos((t + 0.008) / 1.008 * np.pi / 2) ** 2
+    def f(t):
+        return np.cos((t + 0.008) / 1.008 * np.pi / 2) ** 2
+
     assert float(ac[499]) == pytest.approx(f(0.5) / f(0.0), rel=1e-9)
     assert torch.all(s.posterior_variance[1:] <= s.betas[1:] + 1e-12)
 
@@ -55,14 +58,20 @@ def test_inpainting_keeps_known_entries_exactly():
     s = CosineSchedule(ScheduleConfig(num_steps=20))
     known = torch.randn(2, 7, 5)
     mask = torch.rand(2, 7, 5) > 0.6
-    for out in (ddpm_sample(lambda x, t: x * 0.3, s, (2, 7, 5), known, mask, torch.Generator().manual_seed(1)),
-                ddim_sample(lambda x, t: x * 0.3, s, (2, 7, 5), 5, 0.0, known, mask, torch.Generator().manual_seed(1))):
+    for out in (
+        ddpm_sample(lambda x, t: x * 0.3, s, (2, 7, 5), known, mask, torch.Generator().manual_seed(1)),
+        ddim_sample(
+            lambda x, t: x * 0.3, s, (2, 7, 5), 5, 0.0, known, mask, torch.Generator().manual_seed(1)
+        ),
+    ):
         assert torch.equal(out[mask], known[mask])
         assert not torch.equal(out[~mask], known[~mask])
 
 
 def _small_cfg(**kw):
-    base = dict(window=120, d_model=64, num_layers=2, num_heads=2, head_dim=32, ff_dim=128, bps_hidden=64, bps_dim=32)
+    base = dict(
+        window=120, d_model=64, num_layers=2, num_heads=2, head_dim=32, ff_dim=128, bps_hidden=64, bps_dim=32
+    )
     base.update(kw)
     return DenoiserConfig(**base)
 
@@ -73,8 +82,15 @@ def test_model_output_shapes_smoke_size(contacts):
     model = HOIDenoiser(cfg)
     d = cfg.feature_dim
     x = torch.randn(3, 120, d)
-    out = model(x, torch.tensor([0, 5, 99]), x, torch.rand(3, 120, d) > 0.5, torch.randn(3, 1024, 3),
-                torch.randn(3, 384), torch.tensor([120, 60, 1]))
+    out = model(
+        x,
+        torch.tensor([0, 5, 99]),
+        x,
+        torch.rand(3, 120, d) > 0.5,
+        torch.randn(3, 1024, 3),
+        torch.randn(3, 384),
+        torch.tensor([120, 60, 1]),
+    )
     assert out.shape == (3, 120, d) and torch.isfinite(out).all()
 
 
@@ -82,8 +98,13 @@ def test_padding_frames_do_not_change_valid_outputs():
     cfg = _small_cfg(dropout=0.0)
     model = HOIDenoiser(cfg).eval()
     x = torch.randn(1, 120, 216)
-    args = dict(t=torch.tensor([10]), mask=torch.zeros(1, 120, 216, dtype=torch.bool), bps=torch.randn(1, 1024, 3),
-                text=torch.randn(1, 384), lengths=torch.tensor([50]))
+    args = dict(
+        t=torch.tensor([10]),
+        mask=torch.zeros(1, 120, 216, dtype=torch.bool),
+        bps=torch.randn(1, 1024, 3),
+        text=torch.randn(1, 384),
+        lengths=torch.tensor([50]),
+    )
     a = model(x, cond=x, **args)
     x2 = x.clone()
     x2[:, 50:] = 100.0
@@ -115,8 +136,14 @@ def test_sampler_known_entries_exact_in_raw_units():
     mask[:, 0] = True
     mask[:, -1, :3] = True
     out1 = sampler.sample(known, mask, np.random.randn(2, 1024, 3), np.random.randn(2, 384), steps=3, seed=7)
-    out2 = sampler.sample(known, mask, np.random.randn(2, 1024, 3) * 0 + out1[:, :1, :3].mean(), np.random.randn(2, 384),
-                          steps=3, seed=7)
+    out2 = sampler.sample(
+        known,
+        mask,
+        np.random.randn(2, 1024, 3) * 0 + out1[:, :1, :3].mean(),
+        np.random.randn(2, 384),
+        steps=3,
+        seed=7,
+    )
     assert np.array_equal(out1[mask], known[mask])
     assert np.array_equal(out2[mask], known[mask])
     out3 = sampler.sample(known, mask, np.zeros((2, 1024, 3)), np.zeros((2, 384)), steps=3, seed=7)

@@ -13,7 +13,7 @@ from padhoi.diffusion.long_horizon import (
     plan_window_starts,
 )
 
-W, O, N = 120, 10, 330
+W, O, N = 120, 10, 330  # noqa: E741 -- window, overlap, frames (the bench plan's notation)
 WAYPOINTS = (110, 219)  # the bench plan: 4 waypoints spread over 330 frames
 
 
@@ -21,8 +21,17 @@ class RecordingSampler:
     """Stands in for HOISampler: records each window's mask and returns the known entries."""
 
     def __init__(self) -> None:
-        self.cfg = DenoiserConfig(window=W, d_model=8, num_layers=1, num_heads=1, head_dim=4, ff_dim=8,
-                                  bps_points=4, bps_hidden=4, bps_dim=4)
+        self.cfg = DenoiserConfig(
+            window=W,
+            d_model=8,
+            num_layers=1,
+            num_heads=1,
+            head_dim=4,
+            ff_dim=8,
+            bps_points=4,
+            bps_hidden=4,
+            bps_dim=4,
+        )
         self.masks: list[np.ndarray] = []
 
     def sample(self, known, mask, bps, text, lengths, **kw):
@@ -33,18 +42,31 @@ class RecordingSampler:
 def make_plan() -> LongHorizonPlan:
     start = np.zeros(FEATURE_DIM, np.float32)
     start[84:216] = np.tile([1, 0, 0, 0, 1, 0], 22)
-    return LongHorizonPlan(frames=N, start_frame=start, waypoint_frames=np.array(WAYPOINTS),
-                           waypoint_xy=np.array([[1.5, 0.0], [2.5, 0.5]]), final_object_xyz=np.array([3.5, 0.5, 0.2]),
-                           texts=["a"], bps=np.zeros((4, 3)))
+    return LongHorizonPlan(
+        frames=N,
+        start_frame=start,
+        waypoint_frames=np.array(WAYPOINTS),
+        waypoint_xy=np.array([[1.5, 0.0], [2.5, 0.5]]),
+        final_object_xyz=np.array([3.5, 0.5, 0.2]),
+        texts=["a"],
+        bps=np.zeros((4, 3)),
+    )
 
 
 def layout(cwe: str, boundaries: str) -> tuple[list[int], list[dict[str, list[int]]]]:
     """Window starts and, per window, the absolute frames with full state / object xy only / object xyz."""
     sampler = RecordingSampler()
-    res = generate_long_horizon(sampler, lambda p: np.zeros((len(p), 384), np.float32), make_plan(), overlap=O, steps=1,
-                                condition_window_end=cwe, boundaries=boundaries)
+    res = generate_long_horizon(
+        sampler,
+        lambda p: np.zeros((len(p), 384), np.float32),
+        make_plan(),
+        overlap=O,
+        steps=1,
+        condition_window_end=cwe,
+        boundaries=boundaries,
+    )
     out = []
-    for s, m in zip(res.starts, sampler.masks):
+    for s, m in zip(res.starts, sampler.masks, strict=False):
         full = np.nonzero(m[:, :FEATURE_DIM].all(1))[0]
         xyz = np.nonzero(m[:, OBJ_XYZ].all(1) & ~m[:, :FEATURE_DIM].all(1))[0]
         xy = np.nonzero(m[:, OBJ_XY].all(1) & ~m[:, OBJ_XYZ].all(1))[0]
@@ -73,12 +95,19 @@ def test_final_only_drops_the_non_final_window_ends():
 @pytest.mark.parametrize("cwe", ["all", "final_only"])
 def test_avoid_conditions_keeps_conditioned_frames_out_of_the_overlaps(cwe):
     starts, win = layout(cwe, "avoid_conditions")
-    assert starts == [0, 100, 209, 220]  # 110 → 100 (waypoint 110), 210 → 209 (waypoint 219); last window full
+    assert starts == [
+        0,
+        100,
+        209,
+        220,
+    ]  # 110 → 100 (waypoint 110), 210 → 209 (waypoint 219); last window full
     assert starts == plan_window_starts(make_plan(), W, O, "avoid_conditions", cwe)
     for k in range(len(starts) - 1):
         overlap = set(range(starts[k + 1], starts[k + 1] + O))
         assert win[k + 1]["full"] == sorted(overlap)
-        assert not overlap & set(win[k]["xy"] + win[k]["xyz"]), f"window {k + 1}'s overlap holds a conditioned frame"
+        assert not overlap & set(win[k]["xy"] + win[k]["xyz"]), (
+            f"window {k + 1}'s overlap holds a conditioned frame"
+        )
     assert win[1]["xy"][0] == 110  # the waypoint moved out of the overlap is conditioned by the next window
     assert win[-1]["xyz"] == [N - 1] and all(max(w["xy"]) < N - 1 for w in win)
     covered = set().union(*(range(s, min(s + W, N)) for s in starts))

@@ -7,11 +7,21 @@ import pytest
 import torch
 
 from padhoi.dataset.features import (
-    FEATURE_DIM, JOINTS, OBJ_XY, canonical_transform, sequence_to_features, to_canonical,
+    FEATURE_DIM,
+    JOINTS,
+    OBJ_XY,
+    canonical_transform,
+    sequence_to_features,
+    to_canonical,
 )
 from padhoi.diffusion.configuration_diffusion import DenoiserConfig, ScheduleConfig
 from padhoi.diffusion.long_horizon import (
-    LongHorizonPlan, blend_seam, generate_long_horizon, joint_jumps, seam_transitions, window_starts,
+    LongHorizonPlan,
+    blend_seam,
+    generate_long_horizon,
+    joint_jumps,
+    seam_transitions,
+    window_starts,
 )
 from padhoi.diffusion.sampling import HOISampler, Normalizer
 from padhoi.geometry.rotations import matrix_to_rot6d, yaw_matrix
@@ -49,20 +59,39 @@ class OracleDenoiser(torch.nn.Module):
     trajectory; ``bias`` adds a constant canonical-frame offset to every frame (a model whose free frames do
     not continue the injected overlap)."""
 
-    def __init__(self, world: np.ndarray, normalizer: Normalizer, window: int, bias: np.ndarray | None = None,
-                 starts: list[int] | None = None) -> None:
+    def __init__(
+        self,
+        world: np.ndarray,
+        normalizer: Normalizer,
+        window: int,
+        bias: np.ndarray | None = None,
+        starts: list[int] | None = None,
+    ) -> None:
         super().__init__()
-        self.cfg = DenoiserConfig(window=window, d_model=8, num_layers=1, num_heads=1, head_dim=4, ff_dim=8,
-                                  bps_points=4, bps_hidden=4, bps_dim=4)
+        self.cfg = DenoiserConfig(
+            window=window,
+            d_model=8,
+            num_layers=1,
+            num_heads=1,
+            head_dim=4,
+            ff_dim=8,
+            bps_points=4,
+            bps_hidden=4,
+            bps_dim=4,
+        )
         self.dummy = torch.nn.Parameter(torch.zeros(1))
         self.normalizer = normalizer
         n, w = len(world), window
         pad = np.concatenate([world, np.repeat(world[-1:], w, 0)], 0)
-        self.candidates = np.stack([to_canonical(pad[s: s + w], canonical_transform(pad[s: s + 1])) for s in range(n)])
+        self.candidates = np.stack(
+            [to_canonical(pad[s : s + w], canonical_transform(pad[s : s + 1])) for s in range(n)]
+        )
         self.bias = np.zeros(FEATURE_DIM) if bias is None else bias
         self.starts_seen: list[int] = []
         self.masks_seen: list[np.ndarray] = []  # condition mask (W, D) of each window
-        self.starts = starts  # biased mode: the conditions no longer lie on the trajectory; take windows in call order
+        self.starts = (
+            starts  # biased mode: the conditions no longer lie on the trajectory; take windows in call order
+        )
 
     def forward(self, x_t, t, cond, mask, bps, text, lengths=None):
         if self.starts is not None:
@@ -85,8 +114,15 @@ class OracleDenoiser(torch.nn.Module):
 def plan_from(world: np.ndarray) -> LongHorizonPlan:
     n = len(world)
     frames = np.arange(1, n - 1)  # object xy at every inner frame: the dense path is the trajectory's own
-    return LongHorizonPlan(frames=n, start_frame=world[0], waypoint_frames=frames, waypoint_xy=world[frames][:, OBJ_XY],
-                           final_object_xyz=world[-1, :3], texts=["a"], bps=np.zeros((4, 3)))
+    return LongHorizonPlan(
+        frames=n,
+        start_frame=world[0],
+        waypoint_frames=frames,
+        waypoint_xy=world[frames][:, OBJ_XY],
+        final_object_xyz=world[-1, :3],
+        texts=["a"],
+        bps=np.zeros((4, 3)),
+    )
 
 
 STEPS = 20  # diffusion steps of the oracle's schedule
@@ -94,7 +130,9 @@ STEPS = 20  # diffusion steps of the oracle's schedule
 
 def oracle_sampler(world, bias=None):
     norm = Normalizer(np.zeros(FEATURE_DIM), np.ones(FEATURE_DIM))
-    model = OracleDenoiser(world, norm, WINDOW, bias, None if bias is None else window_starts(len(world), WINDOW, OVERLAP))
+    model = OracleDenoiser(
+        world, norm, WINDOW, bias, None if bias is None else window_starts(len(world), WINDOW, OVERLAP)
+    )
     model.max_step = STEPS - 1
     return HOISampler(model, norm, ScheduleConfig(num_steps=STEPS)), model
 
@@ -108,11 +146,14 @@ def text_embed(prompts):
 def test_oracle_trajectory_is_reproduced_exactly(curved, method):
     world = world_trajectory(FRAMES, curved)
     sampler, model = oracle_sampler(world)
-    res = generate_long_horizon(sampler, text_embed, plan_from(world), overlap=OVERLAP, method=method, steps=5,
-                                blend_frames=0)
+    res = generate_long_horizon(
+        sampler, text_embed, plan_from(world), overlap=OVERLAP, method=method, steps=5, blend_frames=0
+    )
     assert res.starts == window_starts(FRAMES, WINDOW, OVERLAP) == [0, 28, 56]
     assert model.starts_seen == res.starts  # each window was canonicalised at its own first frame
-    for k, m in enumerate(model.masks_seen):  # the whole state (object + human) of every overlap frame is injected
+    for k, m in enumerate(
+        model.masks_seen
+    ):  # the whole state (object + human) of every overlap frame is injected
         given = 1 if k == 0 else OVERLAP
         assert m[:given, :FEATURE_DIM].all() and not m[given:, 3:FEATURE_DIM].any()
     np.testing.assert_allclose(res.features, world, atol=1e-5)
@@ -127,7 +168,9 @@ def test_oracle_straight_walk_survives_the_seam_blend():
     """Constant velocity: the blend's continuation of the previous window equals the truth, so it changes nothing."""
     world = world_trajectory(FRAMES, curved=False)
     sampler, _ = oracle_sampler(world)
-    res = generate_long_horizon(sampler, text_embed, plan_from(world), overlap=OVERLAP, steps=5, blend_frames=8)
+    res = generate_long_horizon(
+        sampler, text_embed, plan_from(world), overlap=OVERLAP, steps=5, blend_frames=8
+    )
     np.testing.assert_allclose(res.features, world, atol=1e-5)
     assert res.raw_boundary_jump == pytest.approx(res.boundary_jump, abs=1e-5)
 
@@ -135,26 +178,49 @@ def test_oracle_straight_walk_survives_the_seam_blend():
 def test_biased_model_jumps_at_the_seam_and_the_blend_removes_it():
     world = world_trajectory(FRAMES, curved=True)
     bias = np.zeros(FEATURE_DIM)
-    bias[JOINTS] = np.tile([0.3, -0.2, 0.0], 24)  # every generated frame 0.36 m off the truth, canonical frame
+    bias[JOINTS] = np.tile(
+        [0.3, -0.2, 0.0], 24
+    )  # every generated frame 0.36 m off the truth, canonical frame
     bias[0:3] = [0.3, -0.2, 0.0]
     plan = plan_from(world)
     plan.waypoint_frames, plan.waypoint_xy = np.zeros(0, int), np.zeros((0, 2))  # the path no longer matches
-    raw = generate_long_horizon(oracle_sampler(world, bias)[0], text_embed, plan, overlap=OVERLAP, steps=5, blend_frames=0,
-                                boundaries="fixed")  # the oracle knows the fixed-stride starts
+    raw = generate_long_horizon(
+        oracle_sampler(world, bias)[0],
+        text_embed,
+        plan,
+        overlap=OVERLAP,
+        steps=5,
+        blend_frames=0,
+        boundaries="fixed",
+    )  # the oracle knows the fixed-stride starts
     step = joint_jumps(world).max()
     assert raw.boundary_jump > 0.3  # hard-injected overlap, biased free frames: a visible jump
-    blended = generate_long_horizon(oracle_sampler(world, bias)[0], text_embed, plan, overlap=OVERLAP, steps=5,
-                                    blend_frames=10, boundaries="fixed")
+    blended = generate_long_horizon(
+        oracle_sampler(world, bias)[0],
+        text_embed,
+        plan,
+        overlap=OVERLAP,
+        steps=5,
+        blend_frames=10,
+        boundaries="fixed",
+    )
     assert blended.raw_boundary_jump == pytest.approx(raw.boundary_jump, abs=1e-6)
     assert blended.boundary_jump < 3 * step  # spread over 10 frames: the seam is an ordinary frame step
     assert blended.blend_zone_max < 3 * step and raw.blend_zone_max == pytest.approx(raw.boundary_jump)
     zone = [t + i for t in seam_transitions(blended.starts, OVERLAP, FRAMES) for i in range(10)]
     assert blended.blend_zone_max == pytest.approx(blended.per_frame_jump[zone].max())
-    np.testing.assert_allclose(blended.features[:WINDOW], raw.features[:WINDOW], atol=1e-6)  # window 0 untouched
+    np.testing.assert_allclose(
+        blended.features[:WINDOW], raw.features[:WINDOW], atol=1e-6
+    )  # window 0 untouched
     for s in blended.starts[1:]:  # injected frames stay bit-exact; far from the seam the window is its own
-        np.testing.assert_allclose(blended.features[s: s + OVERLAP], raw.features[s: s + OVERLAP], atol=1e-6)
-        np.testing.assert_allclose(blended.features[s + OVERLAP + 10: s + WINDOW], raw.features[s + OVERLAP + 10: s + WINDOW],
-                                   atol=1e-6)
+        np.testing.assert_allclose(
+            blended.features[s : s + OVERLAP], raw.features[s : s + OVERLAP], atol=1e-6
+        )
+        np.testing.assert_allclose(
+            blended.features[s + OVERLAP + 10 : s + WINDOW],
+            raw.features[s + OVERLAP + 10 : s + WINDOW],
+            atol=1e-6,
+        )
 
 
 def test_blend_seam_continues_the_previous_velocity():
@@ -163,7 +229,9 @@ def test_blend_seam_continues_the_previous_velocity():
     w[6:] += 0.5  # a jump after 6 injected frames
     out = blend_seam(w, given=6, frames=8)
     np.testing.assert_array_equal(out[:6], w[:6])
-    np.testing.assert_allclose(out[6], 2 * w[5] - w[4], atol=1e-12)  # first free frame = constant-velocity step
+    np.testing.assert_allclose(
+        out[6], 2 * w[5] - w[4], atol=1e-12
+    )  # first free frame = constant-velocity step
     np.testing.assert_allclose(out[14:], w[14:], atol=1e-12)  # correction has faded out
     assert np.abs(np.diff(out, axis=0)).max() < 0.15  # no frame step carries the 0.5 jump
     np.testing.assert_array_equal(blend_seam(w, given=6, frames=0), w)

@@ -76,7 +76,9 @@ def test_object_errors():
     assert object_translation_error(pr_t, gt_t) == pytest.approx(50.0 / 3)
     ts, te = start_end_object_error(pr_t, gt_t[0], gt_t[-1])
     assert ts == pytest.approx(0.0) and te == pytest.approx(50.0)
-    assert waypoint_xy_error(pr_t, [1, 2], np.array([[0.0, 0.0], [0.0, 0.4]])) == pytest.approx((0.0 + 30.0) / 2)
+    assert waypoint_xy_error(pr_t, [1, 2], np.array([[0.0, 0.0], [0.0, 0.4]])) == pytest.approx(
+        (0.0 + 30.0) / 2
+    )
     # centroid offset rotates with the object
     rot = np.tile(yaw_matrix(np.array(np.pi / 2)), (T, 1, 1))
     cen = object_centroids(gt_t, rot, np.array([1.0, 0.0, 0.0]))

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
 import pytest
 import torch
 from motion_fixtures import make_record
@@ -21,8 +20,12 @@ def record():
 def deepmimic_fixture(tmp_path):
     """A 3-frame DeepMimic file with varying dt: root moves along DeepMimic +X, 1 m/s then 2 m/s."""
     frames = []
-    for k, (dt, x) in enumerate([(0.05, 0.0), (0.1, 0.05), (0.0, 0.25)]):
-        f = [dt, x, 0.85, 0.0, 1, 0, 0, 0] + [1, 0, 0, 0] * 2 + [1, 0, 0, 0, 0.0, 1, 0, 0, 0, 1, 0, 0, 0, 0.0] * 2
+    for _k, (dt, x) in enumerate([(0.05, 0.0), (0.1, 0.05), (0.0, 0.25)]):
+        f = (
+            [dt, x, 0.85, 0.0, 1, 0, 0, 0]
+            + [1, 0, 0, 0] * 2
+            + [1, 0, 0, 0, 0.0, 1, 0, 0, 0, 1, 0, 0, 0, 0.0] * 2
+        )
         frames.append(f)
     p = tmp_path / "humanoid3d_test.txt"
     p.write_text(json.dumps({"Loop": "none", "Frames": frames}))

@@ -16,8 +16,14 @@ from padhoi.motion.clip_ref import (
     split_record_name,
 )
 
-CONFIG_FORMS = ["walk", "omomo_demo:sub3_largebox_003", "authored:sit_down", "authored:stand_up", "climb_demo:all",
-                "climb_demo:mocap_climb_seq_0"]
+CONFIG_FORMS = [
+    "walk",
+    "omomo_demo:sub3_largebox_003",
+    "authored:sit_down",
+    "authored:stand_up",
+    "climb_demo:all",
+    "climb_demo:mocap_climb_seq_0",
+]
 
 
 @pytest.mark.parametrize("text", CONFIG_FORMS)
@@ -30,11 +36,15 @@ def test_parse_round_trips(text):
 def test_parse_kinds_and_clips():
     assert ClipRef.parse("walk") == ClipRef("deepmimic", "walk")
     assert ClipRef.parse("deepmimic:walk") == ClipRef("deepmimic", "walk")  # explicit kind, same clip
-    assert str(ClipRef.parse("deepmimic:walk")) == "walk"  # the config form of a DeepMimic clip is its bare name
+    assert (
+        str(ClipRef.parse("deepmimic:walk")) == "walk"
+    )  # the config form of a DeepMimic clip is its bare name
     assert ClipRef.parse("omomo_demo:sub3_largebox_003") == ClipRef("omomo_demo", "sub3_largebox_003")
     assert ClipRef.parse("authored:sit_down").kind == "authored"
     assert ClipRef.parse("climb_demo:all").is_all and not ClipRef.parse("climb_demo:mocap_climb_seq_0").is_all
-    assert ClipRef.parse("mocap_climb_seq_0", default_kind="climb_demo") == ClipRef("climb_demo", "mocap_climb_seq_0")
+    assert ClipRef.parse("mocap_climb_seq_0", default_kind="climb_demo") == ClipRef(
+        "climb_demo", "mocap_climb_seq_0"
+    )
     assert set(CLIP_KINDS) == {"deepmimic", "omomo_demo", "authored", "climb_demo"}
     # frozen and hashable: usable as set members / dict keys
     assert len({ClipRef.parse("walk"), ClipRef("deepmimic", "walk")}) == 1
@@ -42,9 +52,21 @@ def test_parse_kinds_and_clips():
         ClipRef.parse("walk").clip = "run"  # type: ignore[misc]
 
 
-@pytest.mark.parametrize("text", ["foo:bar", "amass:CMU/01_01", "omomo_demo:", ":walk", "", "omomo_demo/sub3_largebox_003",
-                                  "authored:sit_down/chair_0", "climb_demo:mocap_climb_seq_0#1", "omomo_demo:a:b",
-                                  "walk fast"])
+@pytest.mark.parametrize(
+    "text",
+    [
+        "foo:bar",
+        "amass:CMU/01_01",
+        "omomo_demo:",
+        ":walk",
+        "",
+        "omomo_demo/sub3_largebox_003",
+        "authored:sit_down/chair_0",
+        "climb_demo:mocap_climb_seq_0#1",
+        "omomo_demo:a:b",
+        "walk fast",
+    ],
+)
 def test_parse_refuses_other_forms_naming_text_and_forms(text):
     with pytest.raises(ValueError) as exc:
         ClipRef.parse(text)
@@ -61,11 +83,19 @@ def test_constructor_refuses_unknown_kind_and_bad_clip():
 
 
 def test_record_names():
-    assert split_record_name("omomo_demo/sub3_largebox_003") == (ClipRef("omomo_demo", "sub3_largebox_003"), "")
+    assert split_record_name("omomo_demo/sub3_largebox_003") == (
+        ClipRef("omomo_demo", "sub3_largebox_003"),
+        "",
+    )
     assert split_record_name("deepmimic/walk") == (ClipRef("deepmimic", "walk"), "")
     assert split_record_name("authored:sit_down/chair_0") == (ClipRef("authored", "sit_down"), "/chair_0")
-    assert split_record_name("climb_demo/mocap_climb_seq_0#1") == (ClipRef("climb_demo", "mocap_climb_seq_0"), "#1")
-    assert ClipRef.from_record("climb_demo/mocap_climb_seq_0") == ClipRef.parse("climb_demo:mocap_climb_seq_0")
+    assert split_record_name("climb_demo/mocap_climb_seq_0#1") == (
+        ClipRef("climb_demo", "mocap_climb_seq_0"),
+        "#1",
+    )
+    assert ClipRef.from_record("climb_demo/mocap_climb_seq_0") == ClipRef.parse(
+        "climb_demo:mocap_climb_seq_0"
+    )
     for bad in ("synthetic/box_step", "walk", "omomo_demo:sub3_largebox_003"):
         with pytest.raises(ValueError, match="record name"):
             ClipRef.from_record(bad)
@@ -81,8 +111,12 @@ def test_clip_stem_never_raises():
 
 
 def test_clip_of_kind():
-    for text in ("climb_demo:mocap_climb_seq_0", "climb_demo/mocap_climb_seq_0", "climb_demo/mocap_climb_seq_0#1",
-                 "mocap_climb_seq_0"):
+    for text in (
+        "climb_demo:mocap_climb_seq_0",
+        "climb_demo/mocap_climb_seq_0",
+        "climb_demo/mocap_climb_seq_0#1",
+        "mocap_climb_seq_0",
+    ):
         assert clip_of_kind(text, "climb_demo") == "mocap_climb_seq_0"
     with pytest.raises(ValueError, match="is a omomo_demo clip"):
         clip_of_kind("omomo_demo:sub3_largebox_003", "climb_demo")

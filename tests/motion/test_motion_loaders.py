@@ -10,8 +10,14 @@ import pytest
 
 from padhoi.body.constants import HUMANOID_BODY_INDEX, SMPL_PARENTS
 from padhoi.geometry import rotations as rot
-from padhoi.motion.configuration_motion import MotionSourceConfig, MotionsConfig
-from padhoi.motion.loaders import list_clips, load_amass_npz, load_deepmimic_file, load_omomo_joblib, load_source
+from padhoi.motion.configuration_motion import MotionsConfig, MotionSourceConfig
+from padhoi.motion.loaders import (
+    list_clips,
+    load_amass_npz,
+    load_deepmimic_file,
+    load_omomo_joblib,
+    load_source,
+)
 from padhoi.motion.record import MotionRecordError
 
 
@@ -61,7 +67,9 @@ def test_omomo_demo_clips_are_rigid_and_labelled():
             g.append(rot.quat_mul(g[SMPL_PARENTS[jj]], r.local_rot[:, jj - 1].astype(np.float64)))
         for jj in (4, 7, 18, 20):  # knee, ankle, elbow, wrist
             p = SMPL_PARENTS[jj]
-            off = rot.quat_rotate(rot.quat_conjugate(g[p]), (r.joints[:, jj] - r.joints[:, p]).astype(np.float64))
+            off = rot.quat_rotate(
+                rot.quat_conjugate(g[p]), (r.joints[:, jj] - r.joints[:, p]).astype(np.float64)
+            )
             assert off.std(0).max() < 0.01, (r.name, jj)
         # hands at the box when in contact
         d = np.linalg.norm(r.joints[:, 22] - r.obj_trans, axis=-1)
@@ -76,11 +84,20 @@ def test_climb_clips_joints_only():
 
 def _omomo_seq(name="sub16_clothesstand_000", t=6):
     rng = np.random.default_rng(0)
-    return {"seq_name": name, "betas": rng.normal(size=(1, 16)), "gender": "male", "trans": rng.normal(size=(t, 3)),
-            "root_orient": rng.normal(size=(t, 3)) * 0.3, "pose_body": rng.normal(size=(t, 63)) * 0.2,
-            "rest_offsets": rng.normal(size=(24, 3)), "trans2joint": np.array([0.0, 0.2, -0.03]),
-            "obj_trans": rng.normal(size=(t, 3, 1)), "obj_rot": rot.axis_angle_to_matrix(rng.normal(size=(t, 3))),
-            "obj_scale": np.ones(t), "obj_com_pos": rng.normal(size=(t, 3))}
+    return {
+        "seq_name": name,
+        "betas": rng.normal(size=(1, 16)),
+        "gender": "male",
+        "trans": rng.normal(size=(t, 3)),
+        "root_orient": rng.normal(size=(t, 3)) * 0.3,
+        "pose_body": rng.normal(size=(t, 63)) * 0.2,
+        "rest_offsets": rng.normal(size=(24, 3)),
+        "trans2joint": np.array([0.0, 0.2, -0.03]),
+        "obj_trans": rng.normal(size=(t, 3, 1)),
+        "obj_rot": rot.axis_angle_to_matrix(rng.normal(size=(t, 3))),
+        "obj_scale": np.ones(t),
+        "obj_com_pos": rng.normal(size=(t, 3)),
+    }
 
 
 def test_omomo_joblib_fixture(tmp_path):
@@ -109,8 +126,14 @@ def test_amass_fixture(tmp_path):
     t = 12
     rng = np.random.default_rng(1)
     p = tmp_path / "clip_poses.npz"
-    np.savez(p, poses=rng.normal(size=(t, 156)) * 0.2, trans=rng.normal(size=(t, 3)), betas=rng.normal(size=16),
-             mocap_framerate=np.array(120.0), gender="female")
+    np.savez(
+        p,
+        poses=rng.normal(size=(t, 156)) * 0.2,
+        trans=rng.normal(size=(t, 3)),
+        betas=rng.normal(size=16),
+        mocap_framerate=np.array(120.0),
+        gender="female",
+    )
     rec = load_amass_npz(p)
     assert rec.fps == 120.0 and rec.local_rot.shape == (t, 21, 4) and rec.meta["pelvis_offset"] == "mean"
     assert np.allclose(rec.root_trans, np.load(p)["trans"] + SMPLH_MEAN_PELVIS, atol=1e-6)
@@ -127,7 +150,12 @@ def test_source_config_errors():
     with pytest.raises(ValidationError, match="path is required"):
         MotionSourceConfig(name="o", kind="omomo")
     with pytest.raises(ValidationError, match="duplicate"):
-        MotionsConfig(sources=(MotionSourceConfig(name="a", kind="deepmimic"), MotionSourceConfig(name="a", kind="deepmimic")))
+        MotionsConfig(
+            sources=(
+                MotionSourceConfig(name="a", kind="deepmimic"),
+                MotionSourceConfig(name="a", kind="deepmimic"),
+            )
+        )
     with pytest.raises(MotionRecordError, match="unknown clips"):
         load_source(MotionSourceConfig(name="dm", kind="deepmimic", clips=("moonwalk",)))
 
@@ -138,13 +166,25 @@ def test_motions_stage_writes_records_and_index(tmp_path, deepmimic_fixture):
     from padhoi.motion.stage import MOTIONS_STAGE
     from padhoi.stage import StageContext
 
-    cfg = MotionsConfig(sources=(MotionSourceConfig(name="dm", kind="deepmimic", clips=("walk", "run")),
-                                 MotionSourceConfig(name="od", kind="omomo_demo", clips=("sub3_largebox_003",), max_frames=60)))
+    cfg = MotionsConfig(
+        sources=(
+            MotionSourceConfig(name="dm", kind="deepmimic", clips=("walk", "run")),
+            MotionSourceConfig(name="od", kind="omomo_demo", clips=("sub3_largebox_003",), max_frames=60),
+        )
+    )
     out = tmp_path / "out"
     out.mkdir()
     figs = MOTIONS_STAGE.run(StageContext(config=cfg, inputs={}, out_dir=out, shared={"body": BodyConfig()}))
-    assert figs["num_records"] == 3 and figs["records_per_source"] == {"dm": 2, "od": 1} and figs["num_with_object"] == 1
+    assert (
+        figs["num_records"] == 3
+        and figs["records_per_source"] == {"dm": 2, "od": 1}
+        and figs["num_with_object"] == 1
+    )
     index = json.loads((out / "index.json").read_text())
     recs = read_records(out / "records")
-    assert [r.name for r in recs] == [row["name"] for row in index] == ["dm/walk", "dm/run", "od/sub3_largebox_003"]
+    assert (
+        [r.name for r in recs]
+        == [row["name"] for row in index]
+        == ["dm/walk", "dm/run", "od/sub3_largebox_003"]
+    )
     assert recs[2].num_frames == 60 and json.dumps(figs)

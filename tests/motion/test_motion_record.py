@@ -12,16 +12,32 @@ from padhoi.motion.record import MotionRecord, MotionRecordError, read_records, 
 
 def test_validation_errors_name_the_field():
     with pytest.raises(MotionRecordError, match="local_rot has shape"):
-        MotionRecord(name="x", fps=30, skeleton="smpl22", root_trans=np.zeros((5, 3)), root_rot=np.tile([1.0, 0, 0, 0], (5, 1)),
-                     local_rot=np.tile([1.0, 0, 0, 0], (5, 14, 1)))
+        MotionRecord(
+            name="x",
+            fps=30,
+            skeleton="smpl22",
+            root_trans=np.zeros((5, 3)),
+            root_rot=np.tile([1.0, 0, 0, 0], (5, 1)),
+            local_rot=np.tile([1.0, 0, 0, 0], (5, 14, 1)),
+        )
     with pytest.raises(MotionRecordError, match="rotations .* or joints"):
         MotionRecord(name="x", fps=30, skeleton="smpl22", root_trans=np.zeros((5, 3)))
     with pytest.raises(MotionRecordError, match="fps"):
-        MotionRecord(name="x", fps=-1, skeleton="smpl22", root_trans=np.zeros((5, 3)), joints=np.zeros((5, 24, 3)))
+        MotionRecord(
+            name="x", fps=-1, skeleton="smpl22", root_trans=np.zeros((5, 3)), joints=np.zeros((5, 24, 3))
+        )
     with pytest.raises(MotionRecordError, match="non-unit"):
-        MotionRecord(name="x", fps=30, skeleton="smpl22", root_trans=np.zeros((2, 3)), root_rot=np.ones((2, 4)),
-                     local_rot=np.tile([1.0, 0, 0, 0], (2, 21, 1)))
-    rec = MotionRecord(name="j", fps=30, skeleton="smpl22", root_trans=np.zeros((4, 3)), joints=np.zeros((4, 24, 3)))
+        MotionRecord(
+            name="x",
+            fps=30,
+            skeleton="smpl22",
+            root_trans=np.zeros((2, 3)),
+            root_rot=np.ones((2, 4)),
+            local_rot=np.tile([1.0, 0, 0, 0], (2, 21, 1)),
+        )
+    rec = MotionRecord(
+        name="j", fps=30, skeleton="smpl22", root_trans=np.zeros((4, 3)), joints=np.zeros((4, 24, 3))
+    )
     assert not rec.has_rotations and rec.joints.dtype == np.float32
 
 
@@ -31,7 +47,9 @@ def test_resample_slerp_and_duration(record):
     assert np.allclose(r.root_trans[1], record.root_trans[2], atol=1e-6)
     up = record.resample(60.0)
     assert up.num_frames == 39
-    mid = rot.slerp(record.local_rot[0].astype(np.float64), record.local_rot[1].astype(np.float64), np.full(21, 0.5))
+    mid = rot.slerp(
+        record.local_rot[0].astype(np.float64), record.local_rot[1].astype(np.float64), np.full(21, 0.5)
+    )
     assert np.allclose(np.abs((up.local_rot[1] * mid).sum(-1)), 1.0, atol=1e-5)
     assert np.allclose(up.root_trans[1], 0.5 * (record.root_trans[0] + record.root_trans[1]), atol=1e-6)
     assert up.contacts.dtype == bool
@@ -51,7 +69,9 @@ def test_mirror_is_an_involution_and_swaps_sides(record):
     assert np.allclose(m.joints[:, 1, 1], -record.joints[:, 2, 1])  # mirrored l_hip = reflected r_hip
     assert np.array_equal(m.contacts, record.contacts[:, ::-1])
     mm = m.mirror()
-    assert np.allclose(mm.joints, record.joints, atol=1e-6) and np.allclose(mm.local_rot, record.local_rot, atol=1e-6)
+    assert np.allclose(mm.joints, record.joints, atol=1e-6) and np.allclose(
+        mm.local_rot, record.local_rot, atol=1e-6
+    )
     # reflected rotations are proper rotations equal to M R M
     mat = rot.quat_to_matrix(record.root_rot.astype(np.float64))
     mref = np.diag([1.0, -1, 1])
@@ -74,7 +94,11 @@ def test_write_read_round_trip(tmp_path, record):
     assert not list((tmp_path / "recs").glob(".tmp_*"))
     back = read_records(tmp_path / "recs")
     assert [r.name for r in back] == ["clip", "other/clip"]
-    assert np.array_equal(back[0].local_rot, record.local_rot) and back[0].obj_id == "box" and back[1].obj_trans is None
+    assert (
+        np.array_equal(back[0].local_rot, record.local_rot)
+        and back[0].obj_id == "box"
+        and back[1].obj_trans is None
+    )
     (tmp_path / "recs" / "99999_bad.npz").write_bytes(b"not a zip")
     with pytest.raises(MotionRecordError, match="99999_bad"):
         read_records(tmp_path / "recs")

@@ -28,7 +28,10 @@ def test_viz_motion_cli(tmp_path):
     from padhoi.viz.cli import app
 
     out = tmp_path / "walk.gif"
-    res = CliRunner().invoke(app, ["motion", "deepmimic:walk", "--out", str(out), "--max-frames", "3", "--size", "160", "--still", "1"])
+    res = CliRunner().invoke(
+        app,
+        ["motion", "deepmimic:walk", "--out", str(out), "--max-frames", "3", "--size", "160", "--still", "1"],
+    )
     assert res.exit_code == 0, res.output
     assert out.exists() and (tmp_path / "walk_f0001.png").exists()
     still = __import__("imageio.v2", fromlist=["imread"]).imread(tmp_path / "walk_f0001.png")

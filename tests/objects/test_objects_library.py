@@ -50,7 +50,7 @@ def test_seeded_determinism_and_stable_prefix(make_config):
     a = build_library(make_config())
     b = build_library(make_config())
     assert a.ids == b.ids
-    for x, y in zip(a, b):
+    for x, y in zip(a, b, strict=False):
         assert x.params == y.params and x.primitives == y.primitives and np.array_equal(x.bps, y.bps)
     grown = build_library(make_config(chairs={"count": 5, "armrest_probability": 0.5}))
     assert grown["chair_002"].params == a["chair_002"].params
@@ -60,14 +60,19 @@ def test_seeded_determinism_and_stable_prefix(make_config):
 
 def test_unseen_assignment(make_config):
     config = make_config(
-        unseen={"families": ["platform"], "ranges": [{"family": "box", "param": "size_x_m", "low": 0.35, "high": 0.4}]}
+        unseen={
+            "families": ["platform"],
+            "ranges": [{"family": "box", "param": "size_x_m", "low": 0.35, "high": 0.4}],
+        }
     )
     library = build_library(config)
     for asset in library:
         expected = asset.family == "platform" or (asset.family == "box" and asset.params["size_x_m"] >= 0.35)
         assert (asset.split == "unseen") == expected, asset.object_id
     assert {a.split for a in library} == {"seen", "unseen"}
-    arms = build_library(make_config(unseen={"ranges": [{"family": "chair", "param": "has_armrests", "low": 1, "high": 1}]}))
+    arms = build_library(
+        make_config(unseen={"ranges": [{"family": "chair", "param": "has_armrests", "low": 1, "high": 1}]})
+    )
     chairs = arms.select(family="chair")
     assert {c.split for c in chairs} == {"seen", "unseen"}
     assert all((c.split == "unseen") == c.params["has_armrests"] for c in chairs)
@@ -81,8 +86,14 @@ def test_unseen_assignment(make_config):
         ({"boxes": {"edge_m": [0.4, 0.3]}}, "objects.boxes.edge_m"),
         ({"tables": {"height_m": [-0.1, 0.5]}}, "objects.tables.height_m"),
         ({"chairs": {"armrest_height_m": [0.2, 0.4]}}, "objects.chairs.armrest_height_m"),
-        ({"unseen": {"ranges": [{"family": "chair", "param": "colour", "low": 0, "high": 1}]}}, "objects.unseen.ranges.param"),
-        ({"unseen": {"ranges": [{"family": "chair", "param": "seat_height_m", "low": 0.9, "high": 1.0}]}}, "objects.unseen.ranges"),
+        (
+            {"unseen": {"ranges": [{"family": "chair", "param": "colour", "low": 0, "high": 1}]}},
+            "objects.unseen.ranges.param",
+        ),
+        (
+            {"unseen": {"ranges": [{"family": "chair", "param": "seat_height_m", "low": 0.9, "high": 1.0}]}},
+            "objects.unseen.ranges",
+        ),
         ({"real_meshes": [{"path": "a.obj", "object_id": "x", "family": "box"}] * 2}, "objects.real_meshes"),
         ({"bps_pionts": 10}, "bps_pionts"),
     ],
@@ -158,14 +169,22 @@ def test_real_mesh_import_and_units(tmp_path):
     mesh.copy().apply_scale(1000.0).export(mm)
     with pytest.raises(ValueError, match="scale = 0.001"):
         asset_from_mesh(mm, basis)
-    assert asset_from_mesh(mm, basis, scale=0.001, grid_resolution=12, bps_samples=500).extents == pytest.approx(mesh.extents, rel=1e-6)
+    assert asset_from_mesh(
+        mm, basis, scale=0.001, grid_resolution=12, bps_samples=500
+    ).extents == pytest.approx(mesh.extents, rel=1e-6)
     with pytest.raises(FileNotFoundError, match="does not exist"):
         asset_from_mesh(tmp_path / "nope.obj", basis)
 
 
 def test_stage_writes_loadable_artifact_with_omomo_largebox(tmp_path, make_config):
     pytest.importorskip("holosoma_retargeting")
-    config = make_config(include_omomo_largebox=True, boxes={"count": 1}, tables={"count": 1}, chairs={"count": 1}, platforms={"count": 1})
+    config = make_config(
+        include_omomo_largebox=True,
+        boxes={"count": 1},
+        tables={"count": 1},
+        chairs={"count": 1},
+        platforms={"count": 1},
+    )
     seen = []
     ctx = StageContext(config=config, inputs={}, out_dir=tmp_path, progress=lambda f, m: seen.append(f))
     figures = run_objects_stage(ctx)
@@ -177,7 +196,11 @@ def test_stage_writes_loadable_artifact_with_omomo_largebox(tmp_path, make_confi
     assert box.sdf_kind == "grid" and box.family == "box"
     assert np.all((box.extents > 0.3) & (box.extents < 0.5))  # metres
     assert box.sdf(np.zeros(3)) < -0.1 and box.sdf(np.array([0.0, 0.0, 0.4])) > 0.1
-    assert OBJECTS_STAGE.name == "objects" and OBJECTS_STAGE.config_section == "objects" and OBJECTS_STAGE.upstream == ()
+    assert (
+        OBJECTS_STAGE.name == "objects"
+        and OBJECTS_STAGE.config_section == "objects"
+        and OBJECTS_STAGE.upstream == ()
+    )
     assert omomo_largebox_path().name == "largebox.obj"
 
 
@@ -194,6 +217,8 @@ def test_cli_build_show_bps(tmp_path):
     result = runner.invoke(app, ["show", str(tmp_path / "lib")])
     assert result.exit_code == 0 and "table_000" in result.output
     mesh_path = tmp_path / "lib" / "meshes" / "chair_000.obj"
-    result = runner.invoke(app, ["bps", str(mesh_path), "--library", str(tmp_path / "lib"), "--out", str(tmp_path / "f.npy")])
+    result = runner.invoke(
+        app, ["bps", str(mesh_path), "--library", str(tmp_path / "lib"), "--out", str(tmp_path / "f.npy")]
+    )
     assert result.exit_code == 0, result.output
     assert np.load(tmp_path / "f.npy").shape == (32, 3)

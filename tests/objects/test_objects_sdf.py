@@ -36,13 +36,17 @@ def test_oriented_box_matches_trimesh(rng):
     assert np.allclose(oriented_box_sdf(points, center, half, matrix_to_quat(rotation)), ours, atol=1e-9)
 
 
-@pytest.mark.parametrize("family,index", [("table", 0), ("table", 1), ("chair", 0), ("chair", 4), ("box", 0), ("platform", 0)])
+@pytest.mark.parametrize(
+    "family,index", [("table", 0), ("table", 1), ("chair", 0), ("chair", 4), ("box", 0), ("platform", 0)]
+)
 def test_box_union_matches_trimesh(family, index, rng):
     config = ObjectsConfig(chairs={"armrest_probability": 1.0 if index == 4 else 0.0})
     spec = sample_procedural(family, index, config)
     mesh = union_mesh(spec.primitives)
     sdf = BoxUnionSDF.from_quats(*primitive_arrays(spec.primitives))
-    points = np.concatenate([_query_points(mesh, rng, 500, 0.15), mesh.sample(200, seed=3) + rng.normal(0, 0.01, (200, 3))])
+    points = np.concatenate(
+        [_query_points(mesh, rng, 500, 0.15), mesh.sample(200, seed=3) + rng.normal(0, 0.01, (200, 3))]
+    )
     ours, ref = sdf(points), trimesh_phi(mesh, points)
     outside = ref > 1e-9
     assert outside.sum() > 100 and (~outside).sum() > 10
@@ -67,9 +71,15 @@ def test_gradient_is_outward_face_normal():
     top = spec.primitives[0]
     z_top = top.center[2] + top.half_extents[2]
     for offset in (2e-3, -2e-3):  # just above and just below the top face, away from edges
-        points = torch.tensor([[0.05, -0.02, z_top + offset], [-0.1, 0.08, z_top + offset]], dtype=torch.float64, requires_grad=True)
+        points = torch.tensor(
+            [[0.05, -0.02, z_top + offset], [-0.1, 0.08, z_top + offset]],
+            dtype=torch.float64,
+            requires_grad=True,
+        )
         sdf(points).sum().backward()
-        assert torch.allclose(points.grad, torch.tensor([[0.0, 0.0, 1.0]] * 2, dtype=torch.float64), atol=1e-9)
+        assert torch.allclose(
+            points.grad, torch.tensor([[0.0, 0.0, 1.0]] * 2, dtype=torch.float64), atol=1e-9
+        )
     # a rotated single box: gradient = rotated +x axis near its +x face
     rotation = axis_angle_to_matrix(np.array([0.0, 0.4, 0.7]))
     half = np.array([0.2, 0.1, 0.3])
@@ -134,7 +144,9 @@ def test_grid_sdf_torch_gradient_is_radial(capsule_grid):
     assert np.allclose(values.detach().numpy(), grid(0.14 * directions), atol=1e-6)
     values.sum().backward()
     grads = points.grad.numpy()
-    assert np.all(np.einsum("ij,ij->i", grads / np.linalg.norm(grads, axis=1, keepdims=True), directions) > 0.97)
+    assert np.all(
+        np.einsum("ij,ij->i", grads / np.linalg.norm(grads, axis=1, keepdims=True), directions) > 0.97
+    )
 
 
 def test_grid_sdf_roundtrip(tmp_path, capsule_grid, rng):

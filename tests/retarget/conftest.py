@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from retarget_fixtures import build_synthetic_smplh
 
 from padhoi.body.smplx_backend import SmplxBody
-from retarget_fixtures import build_synthetic_smplh
 
 torch.set_num_threads(1)
 

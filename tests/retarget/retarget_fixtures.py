@@ -16,17 +16,54 @@ from padhoi.retarget.body_utils import identity_pose
 PALM_Z = 0.435  # m, the left palm (bottom face of the synthetic hand box) at root_trans 0, T-pose
 
 # canonical T-pose joints (Z-up, facing +X, left +Y), metres
-_BODY_JOINTS = np.array([
-    (0, 0, 0.93), (0, 0.09, 0.84), (0, -0.09, 0.84), (0, 0, 1.04), (0, 0.09, 0.45), (0, -0.09, 0.45),
-    (0, 0, 1.17), (0, 0.09, 0.07), (0, -0.09, 0.07), (0, 0, 1.22), (0.12, 0.09, 0.02), (0.12, -0.09, 0.02),
-    (0, 0, 1.44), (0, 0.07, 1.36), (0, -0.07, 1.36), (0.03, 0, 1.53), (0, 0.18, 1.38), (0, -0.18, 1.38),
-    (0, 0.44, 1.38), (0, -0.44, 1.38), (0, 0.70, 1.38), (0, -0.70, 1.38),
-], dtype=np.float64)
+_BODY_JOINTS = np.array(
+    [
+        (0, 0, 0.93),
+        (0, 0.09, 0.84),
+        (0, -0.09, 0.84),
+        (0, 0, 1.04),
+        (0, 0.09, 0.45),
+        (0, -0.09, 0.45),
+        (0, 0, 1.17),
+        (0, 0.09, 0.07),
+        (0, -0.09, 0.07),
+        (0, 0, 1.22),
+        (0.12, 0.09, 0.02),
+        (0.12, -0.09, 0.02),
+        (0, 0, 1.44),
+        (0, 0.07, 1.36),
+        (0, -0.07, 1.36),
+        (0.03, 0, 1.53),
+        (0, 0.18, 1.38),
+        (0, -0.18, 1.38),
+        (0, 0.44, 1.38),
+        (0, -0.44, 1.38),
+        (0, 0.70, 1.38),
+        (0, -0.70, 1.38),
+    ],
+    dtype=np.float64,
+)
 _PARENTS22 = [-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19]
 # (joint, child-end point, half thickness) segments that carry skin
-_SEGMENTS = [(0, 3, 0.10), (3, 6, 0.12), (6, 9, 0.13), (9, 12, 0.12), (12, 15, 0.06), (13, 16, 0.05), (14, 17, 0.05),
-             (16, 18, 0.045), (17, 19, 0.045), (18, 20, 0.04), (19, 21, 0.04), (1, 4, 0.06), (2, 5, 0.06),
-             (4, 7, 0.05), (5, 8, 0.05), (7, 10, 0.04), (8, 11, 0.04)]
+_SEGMENTS = [
+    (0, 3, 0.10),
+    (3, 6, 0.12),
+    (6, 9, 0.13),
+    (9, 12, 0.12),
+    (12, 15, 0.06),
+    (13, 16, 0.05),
+    (14, 17, 0.05),
+    (16, 18, 0.045),
+    (17, 19, 0.045),
+    (18, 20, 0.04),
+    (19, 21, 0.04),
+    (1, 4, 0.06),
+    (2, 5, 0.06),
+    (4, 7, 0.05),
+    (5, 8, 0.05),
+    (7, 10, 0.04),
+    (8, 11, 0.04),
+]
 
 
 def _box_between(a: np.ndarray, b: np.ndarray, half: float, subdiv: int = 0) -> trimesh.Trimesh:
@@ -48,7 +85,7 @@ def build_synthetic_smplh(num_betas: int = 4, finger_curl: float = 0.0) -> types
     joints[:22] = _BODY_JOINTS
     parents = np.zeros(52, dtype=np.int64)
     parents[:22] = _PARENTS22
-    for side, wrist, start, sgn in (("l", 20, 22, 1.0), ("r", 21, 37, -1.0)):
+    for _side, wrist, start, sgn in (("l", 20, 22, 1.0), ("r", 21, 37, -1.0)):
         for f in range(5):
             for k in range(3):
                 j = start + 3 * f + k
@@ -71,7 +108,11 @@ def build_synthetic_smplh(num_betas: int = 4, finger_curl: float = 0.0) -> types
         if finger_curl > 0:
             y0 = 0.15 if sgn > 0 else -0.18
             f_lo = a + np.array([-0.04, y0, -0.015 - finger_curl])
-            m = trimesh.creation.box(bounds=np.stack([f_lo, f_lo + np.array([0.08, 0.03, finger_curl])])).subdivide().subdivide()
+            m = (
+                trimesh.creation.box(bounds=np.stack([f_lo, f_lo + np.array([0.08, 0.03, finger_curl])]))
+                .subdivide()
+                .subdivide()
+            )
             faces.append(m.faces + sum(len(v) for v in verts))
             verts.append(m.vertices)
             owner += [wrist] * len(m.vertices)
@@ -98,8 +139,13 @@ def build_synthetic_smplh(num_betas: int = 4, finger_curl: float = 0.0) -> types
     dirs_n = np.einsum("ij,vjb->vib", a, dirs_c)
     t = lambda x: torch.as_tensor(x, dtype=torch.float32)  # noqa: E731
     return types.SimpleNamespace(
-        v_template=t(v_n), shapedirs=t(dirs_n), J_regressor=t(jreg), parents=torch.as_tensor(parents),
-        lbs_weights=t(weights), posedirs=torch.zeros(51 * 9, v * 3), faces=faces.astype(np.int64),
+        v_template=t(v_n),
+        shapedirs=t(dirs_n),
+        J_regressor=t(jreg),
+        parents=torch.as_tensor(parents),
+        lbs_weights=t(weights),
+        posedirs=torch.zeros(51 * 9, v * 3),
+        faces=faces.astype(np.int64),
     )
 
 

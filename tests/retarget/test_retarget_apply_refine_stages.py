@@ -4,8 +4,8 @@ import json
 
 import numpy as np
 import pytest
-
 from retarget_fixtures import synthetic_motion
+
 from padhoi.retarget import stage as S
 from padhoi.retarget.configuration_retarget import CoarseModelConfig, RefineConfig, RetargetApplyConfig
 from padhoi.stage import StageContext
@@ -25,8 +25,15 @@ def artifacts(tiny_body, tmp_path_factory):
     from padhoi.sim.episode import EpisodeRecord, write_episodes
 
     root = tmp_path_factory.mktemp("retarget_e2e")
-    cfg = ObjectsConfig(boxes={"count": 1}, tables={"count": 0}, chairs={"count": 0}, platforms={"count": 0},
-                        include_omomo_largebox=False, bps_points=64, bps_surface_samples=512)
+    cfg = ObjectsConfig(
+        boxes={"count": 1},
+        tables={"count": 0},
+        chairs={"count": 0},
+        platforms={"count": 0},
+        include_omomo_largebox=False,
+        bps_points=64,
+        bps_surface_samples=512,
+    )
     library = build_library(cfg)
     write_library(library, root / "objects")
     box = library.ids[0]
@@ -42,14 +49,32 @@ def artifacts(tiny_body, tmp_path_factory):
     for i in range(2):
         clip = Clip(f"e{i}", 30.0, *synthetic_motion(FRAMES, i))
         _, _, pos, quat = humanoid_playback(clip, tiny_body, betas)
-        hand = coarse_retarget(model.eval(), tiny_body, betas, np.zeros(3), pos, quat, 30.0).joints.numpy()[:, 22]
+        hand = coarse_retarget(model.eval(), tiny_body, betas, np.zeros(3), pos, quat, 30.0).joints.numpy()[
+            :, 22
+        ]
         half = library[box].extents[2] / 2
-        obj_pos = hand + np.array([0.0, 0.0, -half + 0.01])  # box top 1 cm above the coarse left hand joint: it sinks in
+        obj_pos = hand + np.array(
+            [0.0, 0.0, -half + 0.01]
+        )  # box top 1 cm above the coarse left hand joint: it sinks in
         contacts = np.zeros((FRAMES, 2), bool)
         contacts[6:18, 0] = True
         z = np.zeros((FRAMES, 15, 3))
-        episodes.append(EpisodeRecord(pos, quat, z, z, np.zeros((FRAMES, 28)), obj_pos, np.tile([1.0, 0, 0, 0], (FRAMES, 1)),
-                                      contacts, task="carry", object_id=box, text="carry the box", seed=i))
+        episodes.append(
+            EpisodeRecord(
+                pos,
+                quat,
+                z,
+                z,
+                np.zeros((FRAMES, 28)),
+                obj_pos,
+                np.tile([1.0, 0, 0, 0], (FRAMES, 1)),
+                contacts,
+                task="carry",
+                object_id=box,
+                text="carry the box",
+                seed=i,
+            )
+        )
     write_episodes(root / "rollouts", episodes, episodes_per_chunk=1)
     return root
 
@@ -58,7 +83,9 @@ def test_retarget_then_refine_stages(tiny_body, artifacts, tmp_path, monkeypatch
     from padhoi.body.configuration_body import BodyConfig
     from padhoi.motion.record import read_records
 
-    monkeypatch.setattr(S, "_body", lambda ctx: (tiny_body, BodyConfig(backend="smplx", smplx_model_path="unused")))
+    monkeypatch.setattr(
+        S, "_body", lambda ctx: (tiny_body, BodyConfig(backend="smplx", smplx_model_path="unused"))
+    )
     up = {k: artifacts / k for k in ("rollouts", "objects", "body_shape", "retargeter")}
     out = tmp_path / "retarget"
     out.mkdir()

@@ -17,7 +17,9 @@ from padhoi.retarget.body_utils import hand_vertex_ids
 from padhoi.retarget.configuration_retarget import RefineConfig
 
 T = 12
-GAP = 0.05  # the left palm (bottom face of the hand box, z = 0.435 at root_trans 0) hangs 5 cm above the object
+GAP = (
+    0.05  # the left palm (bottom face of the hand box, z = 0.435 at root_trans 0) hangs 5 cm above the object
+)
 
 
 def _scene(body):
@@ -28,9 +30,22 @@ def _scene(body):
 def _run(body, **overrides):
     pelvis, root, local, b, sdf, contacts = _scene(body)
     cfg = RefineConfig(iters_no_contact=10, iters_contact=150, lr=1e-2, body_vertices=200, **overrides)
-    rr = R.refine_motion(body, pelvis, root, local, b, torch.zeros(T, 3), torch.eye(3).expand(T, 3, 3).clone(), sdf, contacts, cfg)
+    rr = R.refine_motion(
+        body,
+        pelvis,
+        root,
+        local,
+        b,
+        torch.zeros(T, 3),
+        torch.eye(3).expand(T, 3, 3).clone(),
+        sdf,
+        contacts,
+        cfg,
+    )
     ids = hand_vertex_ids(body)
-    ev = R._Evaluator(body, pelvis, root, local, b, torch.zeros(T, 3), torch.eye(3).expand(T, 3, 3).clone(), sdf, cfg)
+    ev = R._Evaluator(
+        body, pelvis, root, local, b, torch.zeros(T, 3), torch.eye(3).expand(T, 3, 3).clone(), sdf, cfg
+    )
     with torch.no_grad():
         out = ev(rr.delta, None, False)
         lh = ev.poser.skin(ev.poser.pose(rr.delta), ev.poser.subset(ids["left_hand"]))
@@ -56,7 +71,17 @@ def test_close_reads_the_hand_joint(tiny_body):
     got = {}
     for point in ("hand_joint", "nearest_vertex"):
         cfg = RefineConfig(body_vertices=200, close_point=point)
-        ev = R._Evaluator(tiny_body, pelvis, root, local, b, torch.zeros(T, 3), torch.eye(3).expand(T, 3, 3).clone(), sdf, cfg)
+        ev = R._Evaluator(
+            tiny_body,
+            pelvis,
+            root,
+            local,
+            b,
+            torch.zeros(T, 3),
+            torch.eye(3).expand(T, 3, 3).clone(),
+            sdf,
+            cfg,
+        )
         with torch.no_grad():
             masks = R.contact_masks(ev(zero, None, False)["hand_min_sdf"], contacts, cfg)
             got[point] = float(ev(zero, masks, True)["close"])
@@ -73,7 +98,17 @@ def test_palm_term_only_turns_the_wrist(tiny_body):
     vals, grads = {}, {}
     for wrist_only in (True, False):
         cfg = RefineConfig(body_vertices=200, palm_wrist_only=wrist_only)
-        ev = R._Evaluator(tiny_body, pelvis, root, local, b, torch.zeros(T, 3), torch.eye(3).expand(T, 3, 3).clone(), sdf, cfg)
+        ev = R._Evaluator(
+            tiny_body,
+            pelvis,
+            root,
+            local,
+            b,
+            torch.zeros(T, 3),
+            torch.eye(3).expand(T, 3, 3).clone(),
+            sdf,
+            cfg,
+        )
         with torch.no_grad():
             masks = R.contact_masks(ev(torch.zeros_like(delta0), None, False)["hand_min_sdf"], contacts, cfg)
         delta = delta0.clone().requires_grad_(True)

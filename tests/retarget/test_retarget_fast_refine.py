@@ -6,8 +6,8 @@ import copy
 import numpy as np
 import pytest
 import torch
-
 from retarget_fixtures import synthetic_motion
+
 from padhoi.geometry.rotations import axis_angle_to_matrix
 from padhoi.objects.sdf import BoxUnionSDF
 from padhoi.retarget import refine as R
@@ -55,17 +55,36 @@ def _reference_terms(body, pelvis, root, local, betas, delta, obj_t, obj_r, sdf,
     lh, rh, lp, rp = (verts[:, ids[k]] for k in ("left_hand", "right_hand", "left_palm", "right_palm"))
     pl, pr, ppl, ppr = phi(lh), phi(rh), phi(lp), phi(rp)
     v, c = masks["valid"], masks["contact"]
-    hand = 0.5 * (R.e_hand_pen(pl[:, None], v[:, :1], cfg.hand_pen_clamp) + R.e_hand_pen(pr[:, None], v[:, 1:], cfg.hand_pen_clamp))
+    hand = 0.5 * (
+        R.e_hand_pen(pl[:, None], v[:, :1], cfg.hand_pen_clamp)
+        + R.e_hand_pen(pr[:, None], v[:, 1:], cfg.hand_pen_clamp)
+    )
     body_pts = torch.gather(verts, 1, body_ids[..., None].expand(-1, -1, 3))
-    surf = 0.5 * (R.e_surf(ppl[:, None], c[:, :1], cfg.weight_scale) + R.e_surf(ppr[:, None], c[:, 1:], cfg.weight_scale))
+    surf = 0.5 * (
+        R.e_surf(ppl[:, None], c[:, :1], cfg.weight_scale)
+        + R.e_surf(ppr[:, None], c[:, 1:], cfg.weight_scale)
+    )
     if cfg.close_point == "hand_joint":  # φ of the hand joints 22/23
         pj = phi(out.joints[:, [22, 23]])[..., None]  # (T,2,1)
-        close = 0.5 * (R.e_close(pj[:, :1], c[:, :1], cfg.strict_tau) + R.e_close(pj[:, 1:], c[:, 1:], cfg.strict_tau))
+        close = 0.5 * (
+            R.e_close(pj[:, :1], c[:, :1], cfg.strict_tau) + R.e_close(pj[:, 1:], c[:, 1:], cfg.strict_tau)
+        )
     else:
-        close = 0.5 * (R.e_close(pl[:, None], c[:, :1], cfg.strict_tau) + R.e_close(pr[:, None], c[:, 1:], cfg.strict_tau))
+        close = 0.5 * (
+            R.e_close(pl[:, None], c[:, :1], cfg.strict_tau)
+            + R.e_close(pr[:, None], c[:, 1:], cfg.strict_tau)
+        )
     plane = 0.5 * (R.e_plane(ppl[:, None], c[:, :1]) + R.e_plane(ppr[:, None], c[:, 1:]))
-    return {"hand": hand, "body": R.e_body_pen(phi(body_pts)), "surf": surf, "close": close, "plane": plane,
-            "joints": out.joints, "verts": verts, "hand_min": torch.stack([pl.min(-1).values, pr.min(-1).values], -1)}
+    return {
+        "hand": hand,
+        "body": R.e_body_pen(phi(body_pts)),
+        "surf": surf,
+        "close": close,
+        "plane": plane,
+        "joints": out.joints,
+        "verts": verts,
+        "hand_min": torch.stack([pl.min(-1).values, pr.min(-1).values], -1),
+    }
 
 
 @pytest.mark.parametrize("correctives", [True, False])
@@ -86,7 +105,9 @@ def test_arm_poser_matches_body_model(tiny_body, correctives):
     verts = body.skin(poser.root_trans, root, full, betas)
     ids = torch.arange(0, body.num_vertices, 3)
     assert torch.allclose(poser.skin(pose, poser.subset(ids)), verts[:, ids], atol=1e-5)
-    per_frame = torch.stack([torch.randperm(body.num_vertices, generator=torch.Generator().manual_seed(t))[:50] for t in range(T)])
+    per_frame = torch.stack(
+        [torch.randperm(body.num_vertices, generator=torch.Generator().manual_seed(t))[:50] for t in range(T)]
+    )
     got = poser.skin(pose, poser.subset(per_frame))
     assert torch.allclose(got, torch.gather(verts, 1, per_frame[..., None].expand(-1, -1, 3)), atol=1e-5)
 
@@ -111,10 +132,14 @@ def test_fast_energy_equals_definition(tiny_body, correctives):
     keep = torch.ones(body.num_vertices, dtype=torch.bool)
     keep[torch.cat([ev.ids["left_hand"], ev.ids["right_hand"]])] = False
     cand = torch.nonzero(keep).squeeze(1)
-    body_ids = cand[R.sdf_world(box_sdf, verts0[:, cand], obj_t, obj_r).topk(40, dim=1, largest=False).indices]
+    body_ids = cand[
+        R.sdf_world(box_sdf, verts0[:, cand], obj_t, obj_r).topk(40, dim=1, largest=False).indices
+    ]
     assert all(set(chosen[t][ev.body_mask[t]].tolist()) <= set(body_ids[t].tolist()) for t in range(T))
     delta = (0.1 * torch.randn(T, 8, 3, generator=torch.Generator().manual_seed(1))).requires_grad_(True)
-    ref = _reference_terms(body, pelvis, root, local, betas, delta, obj_t, obj_r, box_sdf, masks, cfg, body_ids)
+    ref = _reference_terms(
+        body, pelvis, root, local, betas, delta, obj_t, obj_r, box_sdf, masks, cfg, body_ids
+    )
     assert ref["hand"].item() > 0 and ref["surf"].item() > 0  # the case exercises penetration and contact
     assert (ref["hand_min"][:, 1] < 0).any()  # the right hand (no contact frames) penetrates too
     if not correctives:
@@ -127,12 +152,30 @@ def test_fast_energy_equals_definition(tiny_body, correctives):
         assert torch.allclose(got["joints"], ref["joints"], atol=1e-5)
         grads.append(torch.autograd.grad(got["total"], delta)[0])
     assert torch.allclose(grads[0], grads[1], atol=1e-6)  # culling changes no gradient
-    ref_total = sum(w * ref[k] for k, w in (("hand", cfg.w_hand_pen), ("body", cfg.w_body_pen), ("surf", cfg.w_surf),
-                                             ("close", cfg.w_close), ("plane", cfg.w_plane)))
+    ref_total = sum(
+        w * ref[k]
+        for k, w in (
+            ("hand", cfg.w_hand_pen),
+            ("body", cfg.w_body_pen),
+            ("surf", cfg.w_surf),
+            ("close", cfg.w_close),
+            ("plane", cfg.w_plane),
+        )
+    )
     got = ev(delta, masks, True)
-    own = sum(w * got[k] for k, w in (("hand", cfg.w_hand_pen), ("body", cfg.w_body_pen), ("surf", cfg.w_surf),
-                                       ("close", cfg.w_close), ("plane", cfg.w_plane)))
+    own = sum(
+        w * got[k]
+        for k, w in (
+            ("hand", cfg.w_hand_pen),
+            ("body", cfg.w_body_pen),
+            ("surf", cfg.w_surf),
+            ("close", cfg.w_close),
+            ("plane", cfg.w_plane),
+        )
+    )
     g_ref = torch.autograd.grad(ref_total, delta)[0]
     g_own = torch.autograd.grad(own, delta)[0]
     assert torch.allclose(g_ref, g_own, atol=1e-5)
-    assert torch.allclose(ev(delta.detach(), None, False)["hand_min_sdf"], ref["hand_min"].detach(), atol=1e-6)
+    assert torch.allclose(
+        ev(delta.detach(), None, False)["hand_min_sdf"], ref["hand_min"].detach(), atol=1e-6
+    )

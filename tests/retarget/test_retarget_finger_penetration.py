@@ -36,7 +36,9 @@ def _scene(body):
 def _refine(body, **overrides):
     pelvis, root, local, b, sdf, contacts = _scene(body)
     eye = torch.eye(3).expand(T, 3, 3).clone()
-    cfg = RefineConfig(**{"iters_no_contact": 10, "iters_contact": 200, "lr": 1e-2, "body_vertices": 200, **overrides})
+    cfg = RefineConfig(
+        **{"iters_no_contact": 10, "iters_contact": 200, "lr": 1e-2, "body_vertices": 200, **overrides}
+    )
     rr = R.refine_motion(body, pelvis, root, local, b, torch.zeros(T, 3), eye, sdf, contacts, cfg)
     ev = R._Evaluator(body, pelvis, root, local, b, torch.zeros(T, 3), eye, sdf, cfg)
     with torch.no_grad():
@@ -71,7 +73,9 @@ def test_hand_penetration_gradient_reaches_the_whole_arm(curled_body):
     """E_hand reads the finger vertices, and its gradient reaches collar, shoulder, elbow and wrist offsets."""
     pelvis, root, local, b, _, contacts = _scene(curled_body)
     # box top 1 cm above the fingertips' bottom: only finger vertices are inside
-    sdf = BoxUnionSDF(np.array([[0.0, 0.82, 0.435 - CURL + 0.01 - 0.08]]), np.array([[0.06, 0.10, 0.08]]), np.eye(3)[None])
+    sdf = BoxUnionSDF(
+        np.array([[0.0, 0.82, 0.435 - CURL + 0.01 - 0.08]]), np.array([[0.06, 0.10, 0.08]]), np.eye(3)[None]
+    )
     cfg = RefineConfig(body_vertices=200)
     eye = torch.eye(3).expand(T, 3, 3).clone()
     ev = R._Evaluator(curled_body, pelvis, root, local, b, torch.zeros(T, 3), eye, sdf, cfg)
@@ -92,10 +96,12 @@ def test_band_formula():
     near = torch.tensor([[0.05], [0.01], [0.0]])
     mask = torch.ones(3, 1, dtype=torch.bool)
     # depth 3 cm: band min(0.02 + 0.03, 0.045) = 0.045; depth 7 cm: band 0.045; depth 3 cm, joint at 3 cm: 0
-    got = [float(R.e_close_band(phi_j[i:i + 1], near[i:i + 1], mask[:1], 0.02, 0.045)) for i in range(3)]
+    got = [float(R.e_close_band(phi_j[i : i + 1], near[i : i + 1], mask[:1], 0.02, 0.045)) for i in range(3)]
     assert got == pytest.approx([0.035**2, 0.035**2, 0.0])
     flat = float(R.e_close_band(torch.tensor([[0.06]]), torch.tensor([[0.05]]), mask[:1], 0.02, 0.045))
-    assert flat == pytest.approx((0.06 - 0.03) ** 2)  # thin hand: pull until the nearest vertex is within 2 cm
+    assert flat == pytest.approx(
+        (0.06 - 0.03) ** 2
+    )  # thin hand: pull until the nearest vertex is within 2 cm
 
 
 def test_config_rejects_band_outside_gate():

@@ -3,14 +3,23 @@
 import numpy as np
 import pytest
 import torch
-
 from retarget_fixtures import synthetic_motion
+
 from padhoi.geometry.rotations import matrix_to_rot6d
 from padhoi.retarget.configuration_retarget import (
-    BodyShapeConfig, CoarseModelConfig, IKConfig, RefineConfig, RetargeterTrainConfig,
+    BodyShapeConfig,
+    CoarseModelConfig,
+    IKConfig,
+    RefineConfig,
+    RetargeterTrainConfig,
 )
 from padhoi.retarget.modeling_retarget import (
-    CoarseRetargeter, lr_at, predict_rotations, retarget_loss, sliding_windows, train_retargeter,
+    CoarseRetargeter,
+    lr_at,
+    predict_rotations,
+    retarget_loss,
+    sliding_windows,
+    train_retargeter,
 )
 from padhoi.retarget.paired import Clip, build_pairs, heading_root, humanoid_playback, perturb, time_warp
 
@@ -20,7 +29,14 @@ TINY = dict(embed_dim=32, num_heads=4, ff_dim=64, num_layers=1)
 def test_paper_defaults():
     c = RetargeterTrainConfig()
     m = c.model
-    assert (m.window, m.input_dim, m.embed_dim, m.num_layers, m.num_heads, m.supervised_frames) == (40, 270, 256, 3, 8, 3)
+    assert (m.window, m.input_dim, m.embed_dim, m.num_layers, m.num_heads, m.supervised_frames) == (
+        40,
+        270,
+        256,
+        3,
+        8,
+        3,
+    )
     assert (c.w_root, c.w_pose, c.w_jpos, c.w_vel, c.lr, c.batch_size) == (0.02, 1.0, 1.0, 0.5, 1e-4, 256)
     assert lr_at(59_999, c) == 1e-4 and lr_at(60_000, c) == 5e-5 and lr_at(130_000, c) == 2.5e-5
     with pytest.raises(ValueError, match="num_heads"):
@@ -70,10 +86,18 @@ def test_augmentations_keep_shapes():
     clip = Clip("c", 30.0, *synthetic_motion(40))
     p = perturb(clip, np.random.default_rng(0), 0.15, 5)
     assert p.local_rot.shape == clip.local_rot.shape
-    ang = np.arccos(np.clip((np.trace(np.swapaxes(clip.local_rot, -1, -2) @ p.local_rot, axis1=-2, axis2=-1) - 1) / 2, -1, 1))
+    ang = np.arccos(
+        np.clip(
+            (np.trace(np.swapaxes(clip.local_rot, -1, -2) @ p.local_rot, axis1=-2, axis2=-1) - 1) / 2, -1, 1
+        )
+    )
     assert 0 < ang.max() <= 0.15 + 1e-6
     w = time_warp(clip, 1.25)
-    assert w.frames == 32 and np.allclose(w.pelvis[0], clip.pelvis[0]) and np.allclose(w.pelvis[-1], clip.pelvis[-1])
+    assert (
+        w.frames == 32
+        and np.allclose(w.pelvis[0], clip.pelvis[0])
+        and np.allclose(w.pelvis[-1], clip.pelvis[-1])
+    )
 
 
 def test_train_resume_and_apply(tiny_body, tmp_path):
@@ -86,7 +110,9 @@ def test_train_resume_and_apply(tiny_body, tmp_path):
     pairs = build_pairs(clips, tiny_body, betas)
     assert pairs.features[0].shape == (60, 270)
     assert np.allclose(pairs.root_rot[0], heading_root(clips[0].root_rot), atol=1e-6)
-    cfg = RetargeterTrainConfig(model=CoarseModelConfig(**TINY), steps=30, batch_size=16, lr=1e-3, log_every=10, checkpoint_every=10)
+    cfg = RetargeterTrainConfig(
+        model=CoarseModelConfig(**TINY), steps=30, batch_size=16, lr=1e-3, log_every=10, checkpoint_every=10
+    )
     first = train_retargeter(pairs, tiny_body, betas, cfg, tmp_path)
     assert first.resumed_from == 0 and first.steps_done == 30
     assert first.loss_curve[-1]["loss"] < first.loss_curve[0]["loss"]
@@ -99,8 +125,8 @@ def test_train_resume_and_apply(tiny_body, tmp_path):
     ik = mapping_ik(tiny_body, betas, np.zeros(3), pos, quat, IKConfig(iterations=150))
     mapped = [0, 6, 12, 17, 19, 21, 16, 18, 20, 2, 5, 8, 1, 4, 7]
     assert np.linalg.norm(ik.joints.numpy()[:, mapped] - j[:, mapped], axis=-1).mean() < 0.02
-    r, l = predict_rotations(second.model, pairs.features[0], batch_size=7)
-    assert r.shape == (60, 3, 3) and l.shape == (60, 21, 3, 3)
+    r, lr = predict_rotations(second.model, pairs.features[0], batch_size=7)
+    assert r.shape == (60, 3, 3) and lr.shape == (60, 21, 3, 3)
 
 
 def test_refinement_removes_hand_penetration(tiny_body, box_sdf):
@@ -118,7 +144,18 @@ def test_refinement_removes_hand_penetration(tiny_body, box_sdf):
     obj_r = torch.eye(3).expand(t, 3, 3)
     contacts = np.zeros((t, 2), bool)
     contacts[:, 0] = True
-    res = refine_motion(tiny_body, pelvis, root, local, b, obj_t, obj_r, box_sdf, contacts, RefineConfig(iters_no_contact=40, iters_contact=60, lr=2e-2))
+    res = refine_motion(
+        tiny_body,
+        pelvis,
+        root,
+        local,
+        b,
+        obj_t,
+        obj_r,
+        box_sdf,
+        contacts,
+        RefineConfig(iters_no_contact=40, iters_contact=60, lr=2e-2),
+    )
     f = res.figures
     assert f["hand_pen_depth_mean_m_after"] < 0.5 * f["hand_pen_depth_mean_m_before"]
     assert f["energy_after"] < f["energy_before"]
@@ -135,10 +172,20 @@ def test_quality_table_three_variants(tiny_body, box_sdf, tmp_path):
     clip = Clip("held", 30.0, *synthetic_motion(30, 3))
     joints, _, pos, quat = humanoid_playback(clip, tiny_body, betas)
     obj_t = joints[:, 22].astype(np.float64) + np.array([0.0, 0.0, -0.22])
-    ep = EvalEpisode("held", 30.0, pos, quat, obj_t, np.repeat(np.eye(3)[None], 30, 0), box_sdf, gt_joints=joints)
+    ep = EvalEpisode(
+        "held", 30.0, pos, quat, obj_t, np.repeat(np.eye(3)[None], 30, 0), box_sdf, gt_joints=joints
+    )
     model = CoarseRetargeter(CoarseModelConfig(**TINY))
-    table, poses = evaluate_variants([ep], tiny_body, betas, np.zeros(3), model, IKConfig(iterations=50),
-                                     RefineConfig(iters_no_contact=5, iters_contact=10), RetargetEvalConfig())
+    table, poses = evaluate_variants(
+        [ep],
+        tiny_body,
+        betas,
+        np.zeros(3),
+        model,
+        IKConfig(iterations=50),
+        RefineConfig(iters_no_contact=5, iters_contact=10),
+        RetargetEvalConfig(),
+    )
     assert list(table) == list(VARIANTS)
     for row in table.values():
         assert 0 <= row["C_F1"] <= 1 and row["P_hand"] >= 0 and row["MPJPE"] >= 0
@@ -154,7 +201,14 @@ def test_side_by_side_video(tiny_body, box_sdf, tmp_path):
     betas = np.zeros(tiny_body.num_betas, np.float32)
     clip = Clip("v", 30.0, *synthetic_motion(4, 1))
     joints, grot, pos, quat = humanoid_playback(clip, tiny_body, betas)
-    pose = PoseSolution(torch.as_tensor(clip.pelvis), torch.as_tensor(clip.root_rot), torch.as_tensor(clip.local_rot), torch.as_tensor(joints))
-    ep = EvalEpisode("v", 30.0, pos, quat, np.zeros((4, 3)), np.repeat(np.eye(3)[None], 4, 0), box_sdf, gt_joints=joints)
+    pose = PoseSolution(
+        torch.as_tensor(clip.pelvis),
+        torch.as_tensor(clip.root_rot),
+        torch.as_tensor(clip.local_rot),
+        torch.as_tensor(joints),
+    )
+    ep = EvalEpisode(
+        "v", 30.0, pos, quat, np.zeros((4, 3)), np.repeat(np.eye(3)[None], 4, 0), box_sdf, gt_joints=joints
+    )
     path = write_side_by_side_video({v: pose for v in VARIANTS}, ep, tmp_path / "v.mp4", 3, np.full(3, 0.2))
     assert path.exists() and path.stat().st_size > 0

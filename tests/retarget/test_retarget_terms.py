@@ -16,7 +16,9 @@ def full(shape, v):
 
 
 def test_e_surf_weighted_square():
-    assert R.e_surf(full((3, 1, 5), 0.01), torch.ones(3, 1, dtype=torch.bool), 0.01).item() == pytest.approx(1e-4)
+    assert R.e_surf(full((3, 1, 5), 0.01), torch.ones(3, 1, dtype=torch.bool), 0.01).item() == pytest.approx(
+        1e-4
+    )
     assert R.e_surf(full((3, 1, 5), 0.01), torch.zeros(3, 1, dtype=torch.bool), 0.01).item() == 0.0
     # a far vertex gets almost no weight: mean is dominated by the near one
     phi = torch.tensor([[[0.0, 0.2]]])
@@ -59,7 +61,9 @@ def test_e_plane_variance():
 def test_e_orient_rotation_change():
     theta = 0.3
     rots = torch.stack([torch.eye(3), axis_angle_to_matrix(torch.tensor([0.0, 0.0, theta]))])[:, None]
-    assert R.e_orient(rots, torch.ones(2, 1, dtype=torch.bool)).item() == pytest.approx(4 * (1 - math.cos(theta)), rel=1e-5)
+    assert R.e_orient(rots, torch.ones(2, 1, dtype=torch.bool)).item() == pytest.approx(
+        4 * (1 - math.cos(theta)), rel=1e-5
+    )
 
 
 def test_penetration_terms():
@@ -108,7 +112,9 @@ def test_sdf_world_uses_transpose(box_sdf):
     slab = BoxUnionSDF(np.zeros((1, 3)), np.array([[0.4, 0.1, 0.1]]), np.eye(3)[None])
     rz = axis_angle_to_matrix(torch.tensor([0.0, 0.0, math.pi / 2]))[None]
     # rotated 90° about z the long axis is world y: (0, 0.3, 0) is inside, 0.1 from the end face
-    assert R.sdf_world(slab, torch.tensor([[[0.0, 0.3, 0.0]]]), torch.zeros(1, 3), rz).item() == pytest.approx(-0.1, abs=1e-6)
+    assert R.sdf_world(
+        slab, torch.tensor([[[0.0, 0.3, 0.0]]]), torch.zeros(1, 3), rz
+    ).item() == pytest.approx(-0.1, abs=1e-6)
     g = R.sdf_gradient_world(slab, torch.tensor([[[0.0, 0.0, 0.3]]]), torch.zeros(1, 3), rz)
     assert torch.allclose(g, torch.tensor([[[0.0, 0.0, 1.0]]]), atol=1e-4)
 

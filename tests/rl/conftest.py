@@ -19,7 +19,9 @@ class FakeAMPVecEnv(VecEnv):
     """
 
     def __init__(self, n: int = 4, horizon: int = 10, seed: int = 0) -> None:
-        super().__init__(n, gym.spaces.Box(-np.inf, np.inf, (4,), np.float32), gym.spaces.Box(-1, 1, (2,), np.float32))
+        super().__init__(
+            n, gym.spaces.Box(-np.inf, np.inf, (4,), np.float32), gym.spaces.Box(-1, 1, (2,), np.float32)
+        )
         self.rng = np.random.default_rng(seed)
         self.horizon = horizon
         self.pos = np.zeros((n, 2))
@@ -48,8 +50,8 @@ class FakeAMPVecEnv(VecEnv):
         self.pos = self.pos + self.vel
         self.t += 1
         obs = self._obs()
-        task = np.exp(-(self.pos ** 2).sum(1))
-        power = (self._a ** 2).sum(1) * 10
+        task = np.exp(-(self.pos**2).sum(1))
+        power = (self._a**2).sum(1) * 10
         done = self.t >= self.horizon
         infos = []
         for i in range(self.num_envs):

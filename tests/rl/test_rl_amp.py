@@ -7,8 +7,8 @@ import pytest
 import torch
 from rl_fixtures import smooth_reference
 from stable_baselines3 import PPO
-from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.logger import Logger
 
 from padhoi.rl.amp import (
     AMPRewardCallback,
@@ -69,14 +69,25 @@ def test_discriminator_separates_reference_from_random():
 def _buffer(n_steps, n_envs, gamma=0.9, lam=0.8):
     import gymnasium as gym
 
-    buf = RolloutBuffer(n_steps, gym.spaces.Box(-1, 1, (3,)), gym.spaces.Box(-1, 1, (2,)), "cpu",
-                        gamma=gamma, gae_lambda=lam, n_envs=n_envs)
+    buf = RolloutBuffer(
+        n_steps,
+        gym.spaces.Box(-1, 1, (3,)),
+        gym.spaces.Box(-1, 1, (2,)),
+        "cpu",
+        gamma=gamma,
+        gae_lambda=lam,
+        n_envs=n_envs,
+    )
     rng = np.random.default_rng(0)
     for t in range(n_steps):
-        buf.add(rng.standard_normal((n_envs, 3)).astype(np.float32), rng.standard_normal((n_envs, 2)).astype(np.float32),
-                rng.standard_normal(n_envs).astype(np.float32), np.array([t == 0] * n_envs, np.float32),
-                torch.as_tensor(rng.standard_normal(n_envs), dtype=torch.float32),
-                torch.zeros(n_envs))
+        buf.add(
+            rng.standard_normal((n_envs, 3)).astype(np.float32),
+            rng.standard_normal((n_envs, 2)).astype(np.float32),
+            rng.standard_normal(n_envs).astype(np.float32),
+            np.array([t == 0] * n_envs, np.float32),
+            torch.as_tensor(rng.standard_normal(n_envs), dtype=torch.float32),
+            torch.zeros(n_envs),
+        )
     return buf
 
 
@@ -130,12 +141,16 @@ def test_callback_relabels_inside_ppo(fake_env):
 
     cb = Check(trainer, weights, disc_updates=2)
     model = PPO("MlpPolicy", fake_env, n_steps=8, batch_size=16, n_epochs=1, device="cpu", seed=0)
-    model.set_logger(Logger(folder=None, output_formats=[]))  # SB3's default logger would create a /tmp/SB3-* folder
+    model.set_logger(
+        Logger(folder=None, output_formats=[])
+    )  # SB3's default logger would create a /tmp/SB3-* folder
     before = trainer.updates
     model.learn(32, callback=cb)
     assert trainer.updates - before == 2 * (32 // (8 * fake_env.num_envs))
     pairs = cb.checked_pairs
-    np.testing.assert_allclose(pairs[1:5, :, :4], pairs[0:4, :, 4:], atol=1e-6)  # horizon 10 > 8 steps: no reset
+    np.testing.assert_allclose(
+        pairs[1:5, :, :4], pairs[0:4, :, 4:], atol=1e-6
+    )  # horizon 10 > 8 steps: no reset
     assert trainer.replay.size == 32
     assert np.isfinite(cb.last.style_reward)
 

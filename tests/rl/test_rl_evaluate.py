@@ -11,19 +11,44 @@ from padhoi.sim.configuration_sim import SimConfig, default_task_config
 
 
 def _ep(lift, hands_on, success=False):
-    return EpisodeStats(env=0, index=0, success=success, fell=False, ret=1.0, length=10, style=float("nan"),
-                        lift=lift, hands_on_frames=hands_on)
+    return EpisodeStats(
+        env=0,
+        index=0,
+        success=success,
+        fell=False,
+        ret=1.0,
+        length=10,
+        style=float("nan"),
+        lift=lift,
+        hands_on_frames=hands_on,
+    )
 
 
 def test_figures_known_answers():
-    eps = [_ep(0.0, 0), _ep(LIFT_RATE_RISE + 0.01, HANDS_ON_FRAMES), _ep(0.05, HANDS_ON_FRAMES - 1), _ep(0.3, 40, True)]
+    eps = [
+        _ep(0.0, 0),
+        _ep(LIFT_RATE_RISE + 0.01, HANDS_ON_FRAMES),
+        _ep(0.05, HANDS_ON_FRAMES - 1),
+        _ep(0.3, 40, True),
+    ]
     fig = EvalResult(eps).figures()
     assert fig["lift_rate"] == 0.5 and fig["hands_on_rate"] == 0.5 and fig["success_rate"] == 0.25
     assert fig["max_lift_m"] == pytest.approx(0.3)
-    fell_after = EpisodeStats(env=0, index=1, success=True, fell=True, ret=1.0, length=10, style=float("nan"),
-                              lift=0.3, hands_on_frames=40)
+    fell_after = EpisodeStats(
+        env=0,
+        index=1,
+        success=True,
+        fell=True,
+        ret=1.0,
+        length=10,
+        style=float("nan"),
+        lift=0.3,
+        hands_on_frames=40,
+    )
     both = EvalResult([eps[-1], fell_after]).figures()
-    assert both["success_rate"] == 1.0 and both["clean_success_rate"] == 0.5  # a success then a fall is not clean
+    assert (
+        both["success_rate"] == 1.0 and both["clean_success_rate"] == 0.5
+    )  # a success then a fall is not clean
     fixed = EvalResult([_ep(float("nan"), 12), _ep(float("nan"), 0)]).figures()  # sit/climb: no lift figures
     assert "lift_rate" not in fixed and fixed["hands_on_rate"] == 0.5
 
@@ -56,8 +81,15 @@ def test_run_expert_measures_the_box_rise(monkeypatch):
 
 
 def test_run_expert_fixed_object_has_no_lift_figures():
-    res = run_expert(lambda o: np.zeros((o.shape[0], 32), np.float32), "sit", 2, n_envs=2, sim=SimConfig(num_threads=1),
-                     task_config=default_task_config("sit", episode_frames=5), seed=1)
+    res = run_expert(
+        lambda o: np.zeros((o.shape[0], 32), np.float32),
+        "sit",
+        2,
+        n_envs=2,
+        sim=SimConfig(num_threads=1),
+        task_config=default_task_config("sit", episode_frames=5),
+        seed=1,
+    )
     assert all(math.isnan(e.lift) for e in res.episodes) and "lift_rate" not in res.figures()
 
 
@@ -67,11 +99,26 @@ def test_training_evaluation_adds_stage_scene_figures(tmp_path):
     from padhoi.rl.train import ExpertTrainer, Reference
 
     cfg = TaskTrainConfig(
-        policy_hidden=(16,), value_hidden=(16,), disc_hidden=(16,), n_envs=2, n_steps=16, batch_size=32, n_epochs=1,
-        disc_updates=2, disc_batch=32, eval_every_samples=32, checkpoint_every_samples=32, train_eval_episodes=2,
-        curriculum=(CurriculumStage(name="near", until_samples=64, start_distance=(0.5, 0.9)),
-                    CurriculumStage(name="full", until_samples=10**9)))
-    ref = Reference(np.random.default_rng(0).standard_normal((200, 184)).astype(np.float32), None, "synthetic")
+        policy_hidden=(16,),
+        value_hidden=(16,),
+        disc_hidden=(16,),
+        n_envs=2,
+        n_steps=16,
+        batch_size=32,
+        n_epochs=1,
+        disc_updates=2,
+        disc_batch=32,
+        eval_every_samples=32,
+        checkpoint_every_samples=32,
+        train_eval_episodes=2,
+        curriculum=(
+            CurriculumStage(name="near", until_samples=64, start_distance=(0.5, 0.9)),
+            CurriculumStage(name="full", until_samples=10**9),
+        ),
+    )
+    ref = Reference(
+        np.random.default_rng(0).standard_normal((200, 184)).astype(np.float32), None, "synthetic"
+    )
     tr = ExpertTrainer("carry", cfg, tmp_path, reference=ref)
     tr.train(96)
     tr.close()

@@ -8,7 +8,10 @@ from padhoi.rl.naturalness import NaturalnessJudge, corrupted_transitions
 def _smooth_clips(n=6, t=80, f=6, seed=0):
     rng = np.random.default_rng(seed)
     time = np.arange(t)[:, None] / 30.0
-    return [np.sin(2 * np.pi * rng.uniform(0.3, 0.8, f) * time + rng.uniform(0, 6, f)).astype(np.float32) for _ in range(n)]
+    return [
+        np.sin(2 * np.pi * rng.uniform(0.3, 0.8, f) * time + rng.uniform(0, 6, f)).astype(np.float32)
+        for _ in range(n)
+    ]
 
 
 def test_corruptions_are_well_formed():

@@ -28,8 +28,9 @@ def _ship_tiny_expert(folder, task, seed=0):
     pol.save(folder / "policy.pt")
     amp = AMPTrainer(np.random.default_rng(seed).standard_normal((64, 184)).astype(np.float32), hidden=(8,))
     amp.save_scorer(folder / "disc.pt")
-    (folder / "manifest.json").write_text(json.dumps({"task": task, "samples_seen": 0, "success_rate": 0.0,
-                                                     "command": "tests/rl fixture"}))
+    (folder / "manifest.json").write_text(
+        json.dumps({"task": task, "samples_seen": 0, "success_rate": 0.0, "command": "tests/rl fixture"})
+    )
 
 
 @pytest.fixture
@@ -53,8 +54,15 @@ def test_experts_shipped_then_rollouts(tmp_path, shipped):
     assert 0.0 <= efig["tasks"]["sit"]["success_rate"] <= 1.0
     assert (tmp_path / "experts" / "sit" / "policy.pt").exists()
 
-    rcfg = RolloutsConfig(tasks=("sit",), sit_episodes=5, episodes_per_chunk=3, n_envs=3, video=True, drop_falls=True,
-                          video_size=(96, 128))
+    rcfg = RolloutsConfig(
+        tasks=("sit",),
+        sit_episodes=5,
+        episodes_per_chunk=3,
+        n_envs=3,
+        video=True,
+        drop_falls=True,
+        video_size=(96, 128),
+    )
     assert [(t, k, n) for t, k, n in rollout_parts(rcfg)] == [("sit", 0, 3), ("sit", 1, 2)]
     out = tmp_path / "rollouts"
     fig = _run(ROLLOUTS_STAGE, rcfg, {"experts": tmp_path / "experts"}, out)
@@ -62,11 +70,13 @@ def test_experts_shipped_then_rollouts(tmp_path, shipped):
     assert len(eps) == 5 == fig["episodes"]
     rows = json.loads((out / "episodes.json").read_text())
     assert len(rows) == 5
-    for e, r in zip(eps, rows):
+    for e, r in zip(eps, rows, strict=False):
         assert e.task == "sit" and e.actions.shape[1] == 32
         assert r["kept"] == (not e.fell) and e.figures["kept"] == float(not e.fell)  # marked, not deleted
         assert r["success"] == e.success
-        assert 0 <= e.figures["hands_on_frames"] <= e.num_frames and "max_lift_m" not in e.figures  # the chair is fixed
+        assert (
+            0 <= e.figures["hands_on_frames"] <= e.num_frames and "max_lift_m" not in e.figures
+        )  # the chair is fixed
         assert e.figures["success_frames"] == 0 or e.success  # frames at the goal imply the success flag
         assert not e.figures["success_at_end"] or e.figures["success_frames"] >= 1
     v = fig["tasks"]["sit"]["video"]
@@ -79,7 +89,7 @@ def test_experts_shipped_then_rollouts(tmp_path, shipped):
     # deterministic per seed: the same chunk again gives identical frames
     again = tmp_path / "again"
     _run(ROLLOUTS_STAGE, rcfg, {"experts": tmp_path / "experts"}, again)
-    for a, b in zip(eps, read_episodes(again)):
+    for a, b in zip(eps, read_episodes(again), strict=False):
         np.testing.assert_array_equal(a.body_pos, b.body_pos)
 
 
@@ -93,12 +103,25 @@ def test_experts_shipped_missing_weights_is_a_clear_error(tmp_path):
 def test_experts_train_mode_resumes_and_writes_manifest(tmp_path):
     from padhoi.rl.configuration_rl import CurriculumStage, TaskTrainConfig
 
-    tiny = TaskTrainConfig(policy_hidden=(16,), value_hidden=(16,), disc_hidden=(16,), n_envs=2, n_steps=16,
-                           batch_size=32, n_epochs=1, disc_updates=1, disc_batch=32, total_samples=32,
-                           eval_every_samples=32, checkpoint_every_samples=32, train_eval_episodes=2,
-                           curriculum=(CurriculumStage(name="full", until_samples=10**9),))
-    cfg = ExpertsConfig(source="train", tasks=("climb",), climb=tiny, eval_episodes=2,
-                        checkpoint_dir=str(tmp_path / "ckpt"))
+    tiny = TaskTrainConfig(
+        policy_hidden=(16,),
+        value_hidden=(16,),
+        disc_hidden=(16,),
+        n_envs=2,
+        n_steps=16,
+        batch_size=32,
+        n_epochs=1,
+        disc_updates=1,
+        disc_batch=32,
+        total_samples=32,
+        eval_every_samples=32,
+        checkpoint_every_samples=32,
+        train_eval_episodes=2,
+        curriculum=(CurriculumStage(name="full", until_samples=10**9),),
+    )
+    cfg = ExpertsConfig(
+        source="train", tasks=("climb",), climb=tiny, eval_episodes=2, checkpoint_dir=str(tmp_path / "ckpt")
+    )
     fig = _run(EXPERTS_STAGE, cfg, {}, tmp_path / "experts")
     man = json.loads((tmp_path / "experts" / "climb" / "manifest.json").read_text())
     assert man["samples_seen"] == 32 and man["task"] == "climb" and "DeepMimic" in man["reference"]
@@ -131,8 +154,14 @@ def test_rollout_scenes_override_the_paper_ranges(tmp_path, shipped):
     """``rollouts.scenes.<task>`` sets that task's scene randomisation (checked per episode) and is recorded."""
     ecfg = ExpertsConfig(source="shipped", tasks=("sit",), eval_episodes=1, shipped_dir=str(shipped))
     _run(EXPERTS_STAGE, ecfg, {}, tmp_path / "experts")
-    rcfg = RolloutsConfig(tasks=("sit",), sit_episodes=3, episodes_per_chunk=3, n_envs=3, video=False,
-                          scenes={"sit": {"start_distance": [2.9, 3.0], "episode_frames": 20}})
+    rcfg = RolloutsConfig(
+        tasks=("sit",),
+        sit_episodes=3,
+        episodes_per_chunk=3,
+        n_envs=3,
+        video=False,
+        scenes={"sit": {"start_distance": [2.9, 3.0], "episode_frames": 20}},
+    )
     fig = _run(ROLLOUTS_STAGE, rcfg, {"experts": tmp_path / "experts"}, tmp_path / "rollouts")
     assert fig["tasks"]["sit"]["scenes"]["start_distance"] == [2.9, 3.0]
     for ep in read_episodes(tmp_path / "rollouts"):
@@ -153,24 +182,48 @@ def test_carry_rollouts_from_held_starts_begin_with_the_box_in_the_hands(tmp_pat
     from padhoi.objects.configuration_objects import ObjectsConfig
     from padhoi.objects.library import build_library, write_library
 
-    lib = build_library(ObjectsConfig.model_validate({
-        "boxes": {"count": 1}, "tables": {"count": 0}, "chairs": {"count": 0}, "platforms": {"count": 0},
-        "bps_points": 64, "bps_surface_samples": 2000, "sdf_grid_resolution": 16, "include_omomo_largebox": True}))
+    lib = build_library(
+        ObjectsConfig.model_validate(
+            {
+                "boxes": {"count": 1},
+                "tables": {"count": 0},
+                "chairs": {"count": 0},
+                "platforms": {"count": 0},
+                "bps_points": 64,
+                "bps_surface_samples": 2000,
+                "sdf_grid_resolution": 16,
+                "include_omomo_largebox": True,
+            }
+        )
+    )
     objects = write_library(lib, tmp_path / "objects")
     _ship_tiny_expert(tmp_path / "experts" / "carry", "carry")
-    rcfg = RolloutsConfig(tasks=("carry",), carry_episodes=2, episodes_per_chunk=2, n_envs=2, video=False,
-                          held_starts={"carry": "omomo_demo:sub3_largebox_003"}, scenes={"carry": {"episode_frames": 8}})
+    rcfg = RolloutsConfig(
+        tasks=("carry",),
+        carry_episodes=2,
+        episodes_per_chunk=2,
+        n_envs=2,
+        video=False,
+        held_starts={"carry": "omomo_demo:sub3_largebox_003"},
+        scenes={"carry": {"episode_frames": 8}},
+    )
     assert rcfg.task_config("carry").rsi_prob == 1.0
-    fig = _run(ROLLOUTS_STAGE, rcfg, {"experts": tmp_path / "experts", "objects": objects}, tmp_path / "rollouts")
+    fig = _run(
+        ROLLOUTS_STAGE, rcfg, {"experts": tmp_path / "experts", "objects": objects}, tmp_path / "rollouts"
+    )
     assert fig["tasks"]["carry"]["starts"].startswith("held-and-lifted frames")
     eps = read_episodes(tmp_path / "rollouts")
     assert len(eps) == 2
     for e in eps:
         assert e.object_id == "omomo_largebox" and e.num_frames == 8
-        assert e.obj_pos[0, 2] > 0.25  # first frame: the box (0.41 m tall, centre 0.20 m at rest) is up in the hands
+        assert (
+            e.obj_pos[0, 2] > 0.25
+        )  # first frame: the box (0.41 m tall, centre 0.20 m at rest) is up in the hands
     with pytest.raises(ValueError, match="held_starts.sit"):
         RolloutsConfig(held_starts={"sit": "omomo_demo:sub3_largebox_003"})
     with pytest.raises(ValueError, match="omomo_demo:<clip>"):
         RolloutsConfig(held_starts={"carry": "sub3_largebox_003"})
-    with pytest.raises(ValueError, match="held out for evaluation"):  # refused at config validation, not at run time
+    with pytest.raises(
+        ValueError, match="held out for evaluation"
+    ):  # refused at config validation, not at run time
         RolloutsConfig(held_starts={"carry": "omomo_demo:sub10_largebox_049"})

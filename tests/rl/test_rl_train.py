@@ -15,10 +15,24 @@ from padhoi.rl.train import ExpertTrainer, Reference, stage_at, stage_task_confi
 
 def _tiny_cfg(**kw):
     return TaskTrainConfig(
-        policy_hidden=(16,), value_hidden=(16,), disc_hidden=(16,), n_envs=2, n_steps=16, batch_size=32, n_epochs=1,
-        disc_updates=2, disc_batch=32, eval_every_samples=64, checkpoint_every_samples=32, train_eval_episodes=2,
-        curriculum=(CurriculumStage(name="near", until_samples=64, start_distance=(0.5, 1.0), rsi_prob=0.5),
-                    CurriculumStage(name="full", until_samples=10**9)), **kw)
+        policy_hidden=(16,),
+        value_hidden=(16,),
+        disc_hidden=(16,),
+        n_envs=2,
+        n_steps=16,
+        batch_size=32,
+        n_epochs=1,
+        disc_updates=2,
+        disc_batch=32,
+        eval_every_samples=64,
+        checkpoint_every_samples=32,
+        train_eval_episodes=2,
+        curriculum=(
+            CurriculumStage(name="near", until_samples=64, start_distance=(0.5, 1.0), rsi_prob=0.5),
+            CurriculumStage(name="full", until_samples=10**9),
+        ),
+        **kw,
+    )
 
 
 @pytest.fixture
@@ -61,28 +75,44 @@ def test_warm_start_copies_another_tasks_policy_then_resumes_itself(tmp_path, re
     src = ExpertTrainer("sit", cfg, tmp_path / "a", reference=reference)
     src.train(64)
     src.close()
-    warm = ExpertTrainer("climb", cfg, tmp_path / "b", reference=reference, init_from=tmp_path / "a" / "sit" / "latest")
+    warm = ExpertTrainer(
+        "climb", cfg, tmp_path / "b", reference=reference, init_from=tmp_path / "a" / "sit" / "latest"
+    )
     assert not warm.resumed and warm.samples == 0 and warm.stage_index == 0
-    for (name, a), b in zip(src.model.policy.state_dict().items(), warm.model.policy.state_dict().values()):
+    for (name, a), b in zip(
+        src.model.policy.state_dict().items(), warm.model.policy.state_dict().values(), strict=False
+    ):
         assert torch.equal(a, b), name
     np.testing.assert_array_equal(warm.venv.obs_rms.mean, src.venv.obs_rms.mean)
     assert warm.amp.updates == src.amp.updates
     warm.train(64)
     warm.close()
     state = json.loads((tmp_path / "b" / "climb" / "latest" / "state.json").read_text())
-    assert state["warm_start"] == {"from": str(tmp_path / "a" / "sit" / "latest"), "task": "sit", "samples": 64}
-    again = ExpertTrainer("climb", cfg, tmp_path / "b", reference=reference, init_from=tmp_path / "a" / "sit" / "latest")
-    assert again.resumed and again.samples == 64 and again.warm_start["task"] == "sit"  # resume wins over init_from
+    assert state["warm_start"] == {
+        "from": str(tmp_path / "a" / "sit" / "latest"),
+        "task": "sit",
+        "samples": 64,
+    }
+    again = ExpertTrainer(
+        "climb", cfg, tmp_path / "b", reference=reference, init_from=tmp_path / "a" / "sit" / "latest"
+    )
+    assert (
+        again.resumed and again.samples == 64 and again.warm_start["task"] == "sit"
+    )  # resume wins over init_from
     again.close()
     with pytest.raises(ValueError, match="observation/action shapes"):
-        ExpertTrainer("carry", cfg, tmp_path / "c", reference=reference, init_from=tmp_path / "a" / "sit" / "latest")
+        ExpertTrainer(
+            "carry", cfg, tmp_path / "c", reference=reference, init_from=tmp_path / "a" / "sit" / "latest"
+        )
     with pytest.raises(FileNotFoundError, match="init_from"):
         ExpertTrainer("climb", cfg, tmp_path / "d", reference=reference, init_from=tmp_path / "nowhere")
 
 
 def test_curriculum_helpers():
-    st = (CurriculumStage(name="a", until_samples=10, start_distance=(0.5, 1.0), face_object_prob=1.0),
-          CurriculumStage(name="b", until_samples=20))
+    st = (
+        CurriculumStage(name="a", until_samples=10, start_distance=(0.5, 1.0), face_object_prob=1.0),
+        CurriculumStage(name="b", until_samples=20),
+    )
     assert [stage_at(st, n) for n in (0, 9, 10, 19, 20, 10**6)] == [0, 0, 1, 1, 1, 1]
     tc = stage_task_config("carry", st[0])
     assert tc.start_distance == (0.5, 1.0) and tc.face_object_prob == 1.0 and tc.terminate_on_success
@@ -93,36 +123,58 @@ def test_curriculum_helpers():
     hold = CurriculumStage(name="hold", until_samples=5, goal_distance=(0.4, 0.8), terminate_on_drop=True)
     tc = stage_task_config("carry", hold)
     assert tc.goal_distance == (0.4, 0.8) and tc.terminate_on_drop
-    assert stage_task_config("carry", CurriculumStage(name="clip", until_samples=5, rsi_clip_goal=True)).rsi_clip_goal
+    assert stage_task_config(
+        "carry", CurriculumStage(name="clip", until_samples=5, rsi_clip_goal=True)
+    ).rsi_clip_goal
     assert not stage_task_config("carry", st[1]).rsi_clip_goal
-    assert stage_task_config("carry", st[1]).goal_distance == (1.5, 3.0) and not stage_task_config("carry", st[1]).terminate_on_drop
+    assert (
+        stage_task_config("carry", st[1]).goal_distance == (1.5, 3.0)
+        and not stage_task_config("carry", st[1]).terminate_on_drop
+    )
     with pytest.raises(ValueError, match="goal_distance"):
         CurriculumStage(name="bad", until_samples=5, goal_distance=(1.0, 0.5))
 
 
 def test_stage_reward_weights_reach_the_env_and_are_checked_early(tmp_path, reference):
-    deliver = CurriculumStage(name="deliver", until_samples=5, reward_weights={"walk_pos": 0.0, "carry_pos": 0.4})
+    deliver = CurriculumStage(
+        name="deliver", until_samples=5, reward_weights={"walk_pos": 0.0, "carry_pos": 0.4}
+    )
     assert stage_task_config("carry", deliver).reward_weights == {"walk_pos": 0.0, "carry_pos": 0.4}
-    with pytest.raises(ValueError, match=r"(?s)stage 'deliver' of sit: .*unknown reward term\(s\) \['carry_pos', 'walk_pos'\]"):
+    with pytest.raises(
+        ValueError,
+        match=r"(?s)stage 'deliver' of sit: .*unknown reward term\(s\) \['carry_pos', 'walk_pos'\]",
+    ):
         stage_task_config("sit", deliver)
-    bad = _tiny_cfg().model_copy(update={"curriculum": (
-        CurriculumStage(name="ok", until_samples=64),
-        CurriculumStage(name="late", until_samples=10**9, reward_weights={"seat": 1.0}))})
-    with pytest.raises(ValueError, match="stage 'late' of sit"):  # refused before any sample, not when the stage starts
+    bad = _tiny_cfg().model_copy(
+        update={
+            "curriculum": (
+                CurriculumStage(name="ok", until_samples=64),
+                CurriculumStage(name="late", until_samples=10**9, reward_weights={"seat": 1.0}),
+            )
+        }
+    )
+    with pytest.raises(
+        ValueError, match="stage 'late' of sit"
+    ):  # refused before any sample, not when the stage starts
         ExpertTrainer("sit", bad, tmp_path, reference=reference)
 
 
 def test_stage_tracking_reaches_the_env_and_evaluations_never_end_on_it(tmp_path, reference):
-    track = CurriculumStage(name="track", until_samples=10**9, rsi_prob=1.0, tracking_weight=0.6, tracking_max_error_m=0.5)
+    track = CurriculumStage(
+        name="track", until_samples=10**9, rsi_prob=1.0, tracking_weight=0.6, tracking_max_error_m=0.5
+    )
     tc = stage_task_config("carry", track)
     assert (tc.tracking_weight, tc.tracking_max_error_m) == (0.6, 0.5)
     assert stage_task_config("carry", CurriculumStage(name="plain", until_samples=5)).tracking_weight == 0.0
     with pytest.raises(ValueError, match="tracking_weight"):
         CurriculumStage(name="bad", until_samples=5, tracking_weight=1.5)
-    tr = ExpertTrainer("carry", _tiny_cfg().model_copy(update={"curriculum": (track,)}), tmp_path, reference=reference)
+    tr = ExpertTrainer(
+        "carry", _tiny_cfg().model_copy(update={"curriculum": (track,)}), tmp_path, reference=reference
+    )
     seen = []
-    tr.evaluate = lambda n, seed=10_000, task_config=None, reset_state_fn=None: seen.append(task_config) or {
-        "samples": 0, "stage": "track", "success_rate": 0.0}
+    tr.evaluate = lambda n, seed=10_000, task_config=None, reset_state_fn=None: (
+        seen.append(task_config) or {"samples": 0, "stage": "track", "success_rate": 0.0}
+    )
     tr.evaluate_and_keep_best(2)
     tr.close()
     staged = [tc for tc in seen if tc is not None]
@@ -143,23 +195,40 @@ def test_warm_start_from_a_shipped_expert_folder_then_critic_warmup(tmp_path, re
     src.close()
     warm = ExpertTrainer("sit", cfg, tmp_path / "b", reference=reference, init_from=shipped)
     assert warm.actor_only_warm_start and warm.warm_start["kind"] == "expert" and warm.samples == 0
-    obs = np.random.default_rng(1).standard_normal((4, warm.venv.observation_space.shape[0])).astype(np.float32) * 2
+    obs = (
+        np.random.default_rng(1).standard_normal((4, warm.venv.observation_space.shape[0])).astype(np.float32)
+        * 2
+    )
     want = ExpertPolicy.load(shipped / "policy.pt").act(obs)
     np.testing.assert_allclose(warm.expert().act(obs), want, atol=1e-6)
-    for a, b in zip(src.amp.disc.state_dict().values(), warm.amp.disc.state_dict().values()):
+    for a, b in zip(src.amp.disc.state_dict().values(), warm.amp.disc.state_dict().values(), strict=False):
         assert torch.equal(a, b)
     actor0 = {k: v.clone() for k, v in warm.model.policy.state_dict().items()}
     warm.train(64)  # inside the warm-up: the actor stays, the critic learns
     after = warm.model.policy.state_dict()
-    assert all(torch.equal(actor0[k], after[k]) for k in actor0 if k.startswith(("mlp_extractor.policy_net", "action_net", "log_std")))
+    assert all(
+        torch.equal(actor0[k], after[k])
+        for k in actor0
+        if k.startswith(("mlp_extractor.policy_net", "action_net", "log_std"))
+    )
     assert not torch.equal(actor0["value_net.weight"], after["value_net.weight"])
     warm.train(128)  # past it: the actor trains too
     assert not torch.equal(actor0["action_net.weight"], warm.model.policy.state_dict()["action_net.weight"])
     warm.close()
-    noisy = ExpertTrainer("sit", cfg.model_copy(update={"warm_start_log_std": -1.5}), tmp_path / "e", reference=reference,
-                          init_from=shipped)
-    assert float(noisy.model.policy.log_std.mean()) == pytest.approx(-1.5) and noisy.warm_start["log_std"] == -1.5
-    np.testing.assert_allclose(noisy.expert().act(obs), want, atol=1e-6)  # same mean actions, wider exploration
+    noisy = ExpertTrainer(
+        "sit",
+        cfg.model_copy(update={"warm_start_log_std": -1.5}),
+        tmp_path / "e",
+        reference=reference,
+        init_from=shipped,
+    )
+    assert (
+        float(noisy.model.policy.log_std.mean()) == pytest.approx(-1.5)
+        and noisy.warm_start["log_std"] == -1.5
+    )
+    np.testing.assert_allclose(
+        noisy.expert().act(obs), want, atol=1e-6
+    )  # same mean actions, wider exploration
     noisy.close()
     wide = cfg.model_copy(update={"policy_hidden": (8,)})
     with pytest.raises(ValueError, match="policy_hidden"):
@@ -174,7 +243,12 @@ def test_config_errors_name_the_field():
     with pytest.raises(ValueError, match="batch_size"):
         TaskTrainConfig(n_envs=2, n_steps=4, batch_size=64)
     with pytest.raises(ValueError, match="until_samples"):
-        TaskTrainConfig(curriculum=(CurriculumStage(name="a", until_samples=5), CurriculumStage(name="b", until_samples=5)))
+        TaskTrainConfig(
+            curriculum=(
+                CurriculumStage(name="a", until_samples=5),
+                CurriculumStage(name="b", until_samples=5),
+            )
+        )
     with pytest.raises(ValueError, match="tasks"):
         ExpertsConfig(tasks=("sit", "sit"))
     with pytest.raises(ValueError):
@@ -191,41 +265,80 @@ def test_ship_command_writes_manifest(tmp_path, reference):
     tr.close()
     ship = ["ship", "--task", "climb", "--checkpoint-dir", str(tmp_path / "ckpt"), "--no-naturalness"]
     few = CliRunner().invoke(app, [*ship, "--dest", str(tmp_path / "assets"), "--episodes", "2"])
-    assert few.exit_code != 0 and "50" in few.output and not (tmp_path / "assets").exists()  # too few for a decision
+    assert (
+        few.exit_code != 0 and "50" in few.output and not (tmp_path / "assets").exists()
+    )  # too few for a decision
     res = CliRunner().invoke(app, [*ship, "--dest", str(tmp_path / "assets"), "--episodes", "2", "--force"])
     assert res.exit_code == 0, res.output
     man = json.loads((tmp_path / "assets" / "climb" / "manifest.json").read_text())
-    assert man["samples_seen"] == 64 and man["eval_episodes"] == 2 and 0 <= man["strict_success_rate"] <= man["success_rate"] <= 1
+    assert (
+        man["samples_seen"] == 64
+        and man["eval_episodes"] == 2
+        and 0 <= man["strict_success_rate"] <= man["success_rate"] <= 1
+    )
     assert man["config"]["n_envs"] == 2 and man["command"].startswith("padhoi experts ship")
     assert man["ship_decision"]["shipped_before"] is None and man["ship_decision"]["beats_shipped"]
-    assert (tmp_path / "assets" / "climb" / "policy.pt").exists() and (tmp_path / "assets" / "climb" / "disc.pt").exists()
+    assert (tmp_path / "assets" / "climb" / "policy.pt").exists() and (
+        tmp_path / "assets" / "climb" / "disc.pt"
+    ).exists()
     # the recorded command reproduces the manifest's figures (deterministic evaluation)
     again = shlex.split(man["command"].removeprefix("padhoi experts "))
     again[again.index("--dest") + 1] = str(tmp_path / "assets_again")
     assert CliRunner().invoke(app, again).exit_code == 0
     man2 = json.loads((tmp_path / "assets_again" / "climb" / "manifest.json").read_text())
-    assert {k: man2[k] for k in ("strict_success_rate", "success_rate", "fall_rate", "episode_return")} == \
-        {k: man[k] for k in ("strict_success_rate", "success_rate", "fall_rate", "episode_return")}
+    assert {k: man2[k] for k in ("strict_success_rate", "success_rate", "fall_rate", "episode_return")} == {
+        k: man[k] for k in ("strict_success_rate", "success_rate", "fall_rate", "episode_return")
+    }
     # the same weights again: no better than the shipped expert on the same fixed evaluation -> not shipped
     before = (tmp_path / "assets" / "climb" / "manifest.json").read_text()
     same = CliRunner().invoke(app, [*ship, "--dest", str(tmp_path / "assets"), "--episodes", "50"])
     assert same.exit_code == 0 and '"shipped": false' in same.output
     assert (tmp_path / "assets" / "climb" / "manifest.json").read_text() == before
-    held = CliRunner().invoke(app, ["ship", "--task", "climb", "--checkpoint-dir", str(tmp_path / "ckpt"), "--dest",
-                                    str(tmp_path / "assets2"), "--episodes", "2", "--force", "--held-starts",
-                                    "omomo_demo:sub3_largebox_003"])
+    held = CliRunner().invoke(
+        app,
+        [
+            "ship",
+            "--task",
+            "climb",
+            "--checkpoint-dir",
+            str(tmp_path / "ckpt"),
+            "--dest",
+            str(tmp_path / "assets2"),
+            "--episodes",
+            "2",
+            "--force",
+            "--held-starts",
+            "omomo_demo:sub3_largebox_003",
+        ],
+    )
     assert held.exit_code != 0 and "--objects" in held.output and not (tmp_path / "assets2").exists()
 
     # evaluate on another scene distribution (TaskConfig overrides), recorded in the output; bad JSON is refused
     folder = str(tmp_path / "assets" / "climb")
-    res = CliRunner().invoke(app, ["evaluate", "--task", "climb", "--folder", folder, "--episodes", "2", "--n-envs", "2",
-                                   "--scene", '{"start_distance": [0.3, 0.6], "episode_frames": 5}'])
+    res = CliRunner().invoke(
+        app,
+        [
+            "evaluate",
+            "--task",
+            "climb",
+            "--folder",
+            folder,
+            "--episodes",
+            "2",
+            "--n-envs",
+            "2",
+            "--scene",
+            '{"start_distance": [0.3, 0.6], "episode_frames": 5}',
+        ],
+    )
     assert res.exit_code == 0, res.output
-    out = json.loads(res.output[res.output.index("{"):])
+    out = json.loads(res.output[res.output.index("{") :])
     assert out["episodes"] == 2 and out["episode_length"] <= 5 and "start_distance" in out["scene"]
     bad = CliRunner().invoke(app, ["evaluate", "--task", "climb", "--folder", folder, "--scene", "[1, 2]"])
     assert bad.exit_code != 0 and "--scene" in bad.output
-    unknown = CliRunner().invoke(app, ["evaluate", "--task", "climb", "--folder", folder, "--scene", '{"start_dist": [1, 2]}'])
+    unknown = CliRunner().invoke(
+        app, ["evaluate", "--task", "climb", "--folder", folder, "--scene", '{"start_dist": [1, 2]}']
+    )
     assert unknown.exit_code != 0 and "start_dist" in str(unknown.exception or unknown.output)
 
 
@@ -240,9 +353,14 @@ def test_export_checkpoint_turns_latest_into_a_shippable_folder(tmp_path, refere
     assert not (latest / "policy.pt").exists()
     export_checkpoint(latest)
     obs = np.random.default_rng(2).standard_normal((3, tr.venv.observation_space.shape[0])).astype(np.float32)
-    np.testing.assert_allclose(ExpertPolicy.load(latest / "policy.pt").act(obs), tr.expert().act(obs), atol=1e-6)
-    np.testing.assert_allclose(load_discriminator(latest / "disc.pt").style_reward(reference.transitions[:8]),
-                               tr.amp.style_reward(reference.transitions[:8]), atol=1e-6)
+    np.testing.assert_allclose(
+        ExpertPolicy.load(latest / "policy.pt").act(obs), tr.expert().act(obs), atol=1e-6
+    )
+    np.testing.assert_allclose(
+        load_discriminator(latest / "disc.pt").style_reward(reference.transitions[:8]),
+        tr.amp.style_reward(reference.transitions[:8]),
+        atol=1e-6,
+    )
     tr.close()
     with pytest.raises(FileNotFoundError, match="ppo.zip"):
         export_checkpoint(tmp_path / "empty")
@@ -251,7 +369,10 @@ def test_export_checkpoint_turns_latest_into_a_shippable_folder(tmp_path, refere
 def test_exported_expert_matches_sb3_policy(tmp_path, reference):
     tr = ExpertTrainer("carry", _tiny_cfg(), tmp_path, reference=reference)
     tr.train(32)
-    obs = np.random.default_rng(0).standard_normal((5, tr.venv.observation_space.shape[0])).astype(np.float32) * 3
+    obs = (
+        np.random.default_rng(0).standard_normal((5, tr.venv.observation_space.shape[0])).astype(np.float32)
+        * 3
+    )
     want, _ = tr.model.predict(tr.venv.normalize_obs(obs), deterministic=True)
     got = tr.expert().act(obs, deterministic=True)
     tr.close()
@@ -273,7 +394,9 @@ def test_carry_with_held_rsi_reports_hold_figures(tmp_path, omomo_largebox):
     tr = ExpertTrainer("carry", cfg, tmp_path, reference=ref, objects=[box])
     fig = tr.evaluate_and_keep_best(2)
     tr.close()
-    assert 1 <= fig["hold_episode_length"] < 300  # an untrained policy lets the box drop: the episode ends early
+    assert (
+        1 <= fig["hold_episode_length"] < 300
+    )  # an untrained policy lets the box drop: the episode ends early
     assert 0.0 <= fig["hold_success_rate"] <= 1.0
     assert "train_rsi_object_frac" in fig
 
@@ -283,9 +406,13 @@ def test_train_figures_report_the_training_episodes_success(tmp_path, reference)
 
     tr = ExpertTrainer("sit", _tiny_cfg(), tmp_path, reference=reference)
     assert "train_success_rate" not in tr.train_rsi_figures()  # no finished episode yet
-    tr.model.ep_info_buffer = deque([{"r": 1.0, "l": 10, "success": 1.0, "rsi_object": 0.0},
-                                     {"r": 0.0, "l": 30, "success": 0.0, "rsi_object": 1.0, "rsi_lift_frac": 0.5},
-                                     {"r": 0.0, "l": 20, "success": 0.0, "rsi_object": 0.0}])
+    tr.model.ep_info_buffer = deque(
+        [
+            {"r": 1.0, "l": 10, "success": 1.0, "rsi_object": 0.0},
+            {"r": 0.0, "l": 30, "success": 0.0, "rsi_object": 1.0, "rsi_lift_frac": 0.5},
+            {"r": 0.0, "l": 20, "success": 0.0, "rsi_object": 0.0},
+        ]
+    )
     fig = tr.train_rsi_figures()
     tr.close()
     assert fig["train_success_rate"] == pytest.approx(1 / 3)
@@ -302,12 +429,16 @@ def test_references_command_writes_the_reference_set_manifest(tmp_path):
     res = CliRunner().invoke(app, ["references", "--task", "sit", "--config-json", cfg, "--out", str(out)])
     assert res.exit_code == 0, res.output
     man = json.loads(out.read_text())
-    assert man["sources"] == ["authored", "deepmimic"] and man["passed"] == len(man["clips"]) == 9  # walk + 8 chairs
+    assert (
+        man["sources"] == ["authored", "deepmimic"] and man["passed"] == len(man["clips"]) == 9
+    )  # walk + 8 chairs
     bad = CliRunner().invoke(app, ["references", "--task", "sit", "--folder", str(tmp_path / "nothing")])
     assert bad.exit_code != 0 and "--folder" in bad.output
 
 
-@pytest.mark.parametrize("task,clip", [("sit", "authored:sit_down"), ("climb", "climb_demo:mocap_climb_seq_3")])
+@pytest.mark.parametrize(
+    "task,clip", [("sit", "authored:sit_down"), ("climb", "climb_demo:mocap_climb_seq_3")]
+)
 def test_training_with_task_motion_references(tmp_path, task, clip):
     """Authored sit clips and IK'd climbing mocap as AMP reference + object-aware RSI on fixed objects, with tracking:
     the reference holds their transitions, resets start from their frames at their objects, and PPO+AMP steps run."""
@@ -321,8 +452,19 @@ def test_training_with_task_motion_references(tmp_path, task, clip):
     assert len(ref.transitions) > len(walk_only.transitions)
     st = ref.sample_state(np.random.default_rng(0))
     assert isinstance(st, InteractionState) and st.reference is not None
-    cfg = _tiny_cfg(rsi_clips=(clip,), reference_clips=("walk", clip)).model_copy(update={"curriculum": (
-        CurriculumStage(name="track", until_samples=10**9, rsi_prob=1.0, tracking_weight=0.5, terminate_on_success=False),)})
+    cfg = _tiny_cfg(rsi_clips=(clip,), reference_clips=("walk", clip)).model_copy(
+        update={
+            "curriculum": (
+                CurriculumStage(
+                    name="track",
+                    until_samples=10**9,
+                    rsi_prob=1.0,
+                    tracking_weight=0.5,
+                    terminate_on_success=False,
+                ),
+            )
+        }
+    )
     tr = ExpertTrainer(task, cfg, tmp_path, sim=sim, reference=ref)
     tr.train(64)
     assert tr.samples >= 64 and tr.raw_env.sim.rsi_object.all() and tr.raw_env.sim.tracking.tracked.all()

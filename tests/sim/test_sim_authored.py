@@ -71,18 +71,29 @@ def test_rsi_from_the_clip_places_the_humanoid_at_the_chair_and_pd_playback_sits
     feeding the clip's joint angles as PD targets seats every env, and the strict sit condition holds."""
     ref = AuthoredReference(CHAIRS, clips=("sit_down",))
     tc = default_task_config("sit", rsi_prob=1.0)
-    env = make_vec_env("sit", 6, objects=CHAIRS, sim=SimConfig(num_threads=1), task_config=tc, seed=4,
-                       reset_state_fn=ref.sample_state)
+    env = make_vec_env(
+        "sit",
+        6,
+        objects=CHAIRS,
+        sim=SimConfig(num_threads=1),
+        task_config=tc,
+        seed=4,
+        reset_state_fn=ref.sample_state,
+    )
     env.reset()
     sim = env.sim
     idx = np.arange(6)
     r0 = sim.tracking.reference(idx, np.zeros(6, int))
     assert np.abs(r0["body_pos"][:, 0] - sim.state.body_pos[:, 0]).max() < 1e-6
-    assert np.abs(r0["obj_pos"] - sim.state.obj_pos).max() < 1e-6  # the clip's chair is where the scene's chair is
+    assert (
+        np.abs(r0["obj_pos"] - sim.state.obj_pos).max() < 1e-6
+    )  # the clip's chair is where the scene's chair is
     spec = sim.spec
     for _ in range(60):
         r = sim.tracking.reference(idx, sim.frame)
-        _, _, done, infos = env.step(np.clip((r["joint_pos"] - spec.default_pose) / spec.action_scale(1.0), -1, 1))
+        _, _, done, infos = env.step(
+            np.clip((r["joint_pos"] - spec.default_pose) / spec.action_scale(1.0), -1, 1)
+        )
         assert not done.any()
     assert all(i["success"] for i in infos)
     assert (sim.strict_best >= 26).all() and (sim.strict_best >= 30).sum() >= 3

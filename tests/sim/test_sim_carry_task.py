@@ -10,7 +10,13 @@ from padhoi.sim.observations import BatchState
 from padhoi.sim.tasks import get_task
 from padhoi.sim.tasks.base import TaskContext
 from padhoi.sim.tasks.carry import (
-    CARRY_WEIGHTS, HAND_FACE_OFFSET, LEFT_HAND, LIFT_CLEARANCE, RIGHT_HAND, box_bottom_clearance, side_face_targets,
+    CARRY_WEIGHTS,
+    HAND_FACE_OFFSET,
+    LEFT_HAND,
+    LIFT_CLEARANCE,
+    RIGHT_HAND,
+    box_bottom_clearance,
+    side_face_targets,
 )
 
 SIZE = np.array([0.3, 0.4, 0.34])  # box edges x, y, z (m)
@@ -20,8 +26,13 @@ SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1
 
 def _ctx(n, goal=(2.0, 0.0, REST_Z), was_lifted=True):
     """Context of ``n`` envs; ``was_lifted``: the box was lifted earlier in the episode (carried, not pushed)."""
-    return TaskContext(np.tile(goal, (n, 1)), np.tile(SIZE, (n, 1)), np.tile(SIGNS * SIZE / 2, (n, 1, 1)),
-                       np.full(n, SIZE[2]), np.full(n, was_lifted))
+    return TaskContext(
+        np.tile(goal, (n, 1)),
+        np.tile(SIZE, (n, 1)),
+        np.tile(SIGNS * SIZE / 2, (n, 1, 1)),
+        np.full(n, SIZE[2]),
+        np.full(n, was_lifted),
+    )
 
 
 def _state(root, box, hands=None, box_quat=None, root_yaw=0.0, contacts=(False, False), obj_vel=(0, 0, 0)):
@@ -32,9 +43,21 @@ def _state(root, box, hands=None, box_quat=None, root_yaw=0.0, contacts=(False, 
     q = np.tile(yaw_quat(np.array(root_yaw)), (1, 15, 1))
     z = np.zeros((1, 15, 3))
     bq = np.array([[1.0, 0, 0, 0]]) if box_quat is None else np.asarray(box_quat, float)[None]
-    return BatchState(bp, q, z, z, np.zeros((1, 32)), np.zeros((1, 32)), np.asarray(box, float)[None], bq,
-                      np.asarray(obj_vel, float)[None], np.zeros((1, 3)), np.asarray(contacts, bool)[None],
-                      np.zeros(1, bool), np.zeros(1))
+    return BatchState(
+        bp,
+        q,
+        z,
+        z,
+        np.zeros((1, 32)),
+        np.zeros((1, 32)),
+        np.asarray(box, float)[None],
+        bq,
+        np.asarray(obj_vel, float)[None],
+        np.zeros((1, 3)),
+        np.asarray(contacts, bool)[None],
+        np.zeros(1, bool),
+        np.zeros(1),
+    )
 
 
 def _reward(*args, **kw):
@@ -57,7 +80,9 @@ def test_tipping_the_box_onto_an_edge_is_not_a_lift():
     quat = np.array([np.cos(a / 2), np.sin(a / 2), 0.0, 0.0])
     centre_z = (SIZE[1] * np.cos(a) + SIZE[2] * np.sin(a)) / 2  # resting on its lower edge
     box = (0.0, 0.0, centre_z)
-    assert box_bottom_clearance(np.array([box]), quat[None], (SIGNS * SIZE / 2)[None])[0] == pytest.approx(0.0, abs=1e-12)
+    assert box_bottom_clearance(np.array([box]), quat[None], (SIGNS * SIZE / 2)[None])[0] == pytest.approx(
+        0.0, abs=1e-12
+    )
     _, t = _reward((0.0, -0.5, 0.9), box, box_quat=quat)
     assert t["lift"] == pytest.approx(0.0, abs=1e-12) and centre_z - REST_Z > 0.05
 
@@ -80,7 +105,9 @@ def test_hand_targets_are_the_side_faces_left_and_right_of_the_humanoid():
 
 def test_hands_on_the_side_faces_beat_hands_on_the_centre_or_hanging():
     root, box = (-0.35, 0.0, 0.9), (0.0, 0.0, REST_Z)
-    faces = side_face_targets(yaw_quat(np.array([0.0])), np.array([box]), np.array([[1.0, 0, 0, 0]]), SIZE[None])[0]
+    faces = side_face_targets(
+        yaw_quat(np.array([0.0])), np.array([box]), np.array([[1.0, 0, 0, 0]]), SIZE[None]
+    )[0]
     _, on_faces = _reward(root, box, hands=faces, contacts=(True, True))
     _, on_centre = _reward(root, box, hands=np.array([box, box]))
     _, hanging = _reward(root, box, hands=np.array([[-0.35, 0.2, 0.75], [-0.35, -0.2, 0.75]]))
@@ -99,10 +126,16 @@ def test_stages_increase_the_reward():
     r_far, _ = _reward((-3.0, 0.0, 0.9), box)
     r_stand, t_stand = _reward((-0.35, 0.0, 0.9), box)  # the old local optimum: standing at the box
     r_grip, _ = _reward((-0.35, 0.0, 0.9), box, hands=faces, contacts=(True, True))
-    r_held, t_held = _reward((-0.35, 0.0, 0.9), lifted, hands=faces + [0, 0, LIFT_CLEARANCE], contacts=(True, True))
+    r_held, t_held = _reward(
+        (-0.35, 0.0, 0.9), lifted, hands=faces + [0, 0, LIFT_CLEARANCE], contacts=(True, True)
+    )
     goal = np.array([2.0, 0.0, REST_Z])
-    r_over, _ = _reward((1.65, 0.0, 0.9), goal + [0, 0, LIFT_CLEARANCE], hands=faces + goal - box + [0, 0, LIFT_CLEARANCE],
-                        contacts=(True, True))
+    r_over, _ = _reward(
+        (1.65, 0.0, 0.9),
+        goal + [0, 0, LIFT_CLEARANCE],
+        hands=faces + goal - box + [0, 0, LIFT_CLEARANCE],
+        contacts=(True, True),
+    )
     r_placed, t_placed = _reward((1.65, 0.0, 0.9), goal)
     assert r_far < r_stand < r_grip < r_held < r_over < r_placed
     assert t_stand["lift"] == 0.0 and r_stand < 0.3  # no longer a comfortable optimum
@@ -127,7 +160,9 @@ def test_success_only_when_resting_at_the_goal():
 def test_hand_term_has_a_slope_for_a_standing_humanoid():
     """Hands hanging ≈ 0.9 m from the faces of a box on the floor: reaching 0.1 m closer must pay noticeably."""
     root, box = (-0.55, 0.0, 0.9), (0.0, 0.0, REST_Z)
-    faces = side_face_targets(yaw_quat(np.array([0.0])), np.array([box]), np.array([[1.0, 0, 0, 0]]), SIZE[None])[0]
+    faces = side_face_targets(
+        yaw_quat(np.array([0.0])), np.array([box]), np.array([[1.0, 0, 0, 0]]), SIZE[None]
+    )[0]
     up = np.array([0.0, 0.0, 1.0])
     _, far = _reward(root, box, hands=faces + 0.9 * up)
     _, nearer = _reward(root, box, hands=faces + 0.8 * up)
@@ -143,7 +178,9 @@ def test_a_once_lifted_box_back_on_the_floor_away_from_the_goal_is_a_drop():
     def dropped(st, was):
         return task.drop_and_lift(st, _ctx(1), was)[0][0]
 
-    assert task.drop_and_lift(lifted, _ctx(1), no)[1][0] and not task.drop_and_lift(resting, _ctx(1), no)[1][0]
+    assert (
+        task.drop_and_lift(lifted, _ctx(1), no)[1][0] and not task.drop_and_lift(resting, _ctx(1), no)[1][0]
+    )
     assert dropped(resting, yes)  # was lifted, now resting 1.5 m from the goal
     assert not dropped(resting, no)  # never lifted: the box simply waits to be picked up
     assert not dropped(lifted, yes)  # still in the air
@@ -170,7 +207,9 @@ def test_reward_weight_overrides_reweight_the_same_terms():
     over = {"walk_pos": 0.0, "walk_vel": 0.0, "carry_pos": 0.5}
     w = resolve_reward_weights(CARRY_WEIGHTS, over)
     assert sum(w.values()) == pytest.approx(1.0) and w["walk_pos"] == 0.0
-    assert w["carry_pos"] / w["lift"] == pytest.approx(0.5 / CARRY_WEIGHTS["lift"])  # unnamed terms keep their ratio
+    assert w["carry_pos"] / w["lift"] == pytest.approx(
+        0.5 / CARRY_WEIGHTS["lift"]
+    )  # unnamed terms keep their ratio
     r_over, terms_over = task.reward(state, ctx, over)
     assert r_over[0] == pytest.approx(sum(w[k] * v[0] for k, v in terms.items()))
     assert r_over[0] != pytest.approx(r_default[0])

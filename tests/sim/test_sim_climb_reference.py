@@ -31,15 +31,17 @@ STEP = 0.2  # m, box height of the fixture
 YAW, SHIFT = 0.7, np.array([2.0, -1.0, 0.0])  # the fixture's world placement (rad, m)
 A = HUMANOID_ANKLE_HEIGHT
 # keyframes (t s, pelvis x, pelvis z, right ankle x, right ankle z, left ankle x, left ankle z); box edge at x = 0
-KEYS = np.array([
-    (0.0, -0.30, 0.86, -0.30, A, -0.30, A),
-    (1.5, -0.30, 0.86, -0.30, A, -0.30, A),
-    (2.1, -0.15, 0.85, 0.20, STEP + A, -0.30, A),   # right foot up (arc below)
-    (2.6, -0.10, 0.85, 0.20, STEP + A, -0.30, A),   # weight shift
-    (3.2, 0.12, 0.98, 0.20, STEP + A, 0.20, STEP + A),  # left foot up
-    (3.8, 0.20, 1.06, 0.20, STEP + A, 0.20, STEP + A),  # stand up on top
-    (5.3, 0.20, 1.06, 0.20, STEP + A, 0.20, STEP + A),
-])
+KEYS = np.array(
+    [
+        (0.0, -0.30, 0.86, -0.30, A, -0.30, A),
+        (1.5, -0.30, 0.86, -0.30, A, -0.30, A),
+        (2.1, -0.15, 0.85, 0.20, STEP + A, -0.30, A),  # right foot up (arc below)
+        (2.6, -0.10, 0.85, 0.20, STEP + A, -0.30, A),  # weight shift
+        (3.2, 0.12, 0.98, 0.20, STEP + A, 0.20, STEP + A),  # left foot up
+        (3.8, 0.20, 1.06, 0.20, STEP + A, 0.20, STEP + A),  # stand up on top
+        (5.3, 0.20, 1.06, 0.20, STEP + A, 0.20, STEP + A),
+    ]
+)
 SWINGS = {"right": (1.5, 2.1), "left": (2.6, 3.2)}  # s, foot lifted by an arc of ARC m between these
 ARC = 0.2
 
@@ -89,8 +91,15 @@ def fixture():
         pts[k] = ik.points()
     joints = np.repeat(pts[:, :1], 24, axis=1)  # joints no IK target uses: at the pelvis
     joints[:, ik.smpl] = pts
-    rec = MotionRecord(name="synthetic/box_step", fps=30.0, skeleton="smpl22", root_trans=joints[:, 0], joints=joints,
-                       task="climb", meta={"joints_only": True})
+    rec = MotionRecord(
+        name="synthetic/box_step",
+        fps=30.0,
+        skeleton="smpl22",
+        root_trans=joints[:, 0],
+        joints=joints,
+        task="climb",
+        meta={"joints_only": True},
+    )
     return ik, qpos, rec
 
 
@@ -99,7 +108,10 @@ def test_ik_recovers_the_fk_positions_of_a_known_motion(fixture):
     joints = np.asarray(rec.joints, float)
     assert abs(leg_scale(joints) - 1.0) < 1e-3  # same skeleton: no scaling
     res = ik.solve(ik.targets(joints), iters=4, joints0=joints[0])
-    assert res.body_error.mean() < 0.01 and res.body_error.max() < 0.03, (res.body_error.mean(), res.body_error.max())
+    assert res.body_error.mean() < 0.01 and res.body_error.max() < 0.03, (
+        res.body_error.mean(),
+        res.body_error.max(),
+    )
     pos, _ = ik.forward(res.qpos)
     true, _ = ik.forward(qpos)
     feet = list(HUMANOID_FOOT_BODIES)
@@ -116,16 +128,20 @@ def test_segmentation_finds_the_one_climb_and_its_step_height(fixture):
     assert abs(ev.step_m - STEP) < 0.03, ev.step_m
     t = np.arange(rec.num_frames) / 30
     assert abs(t[ev.lift] - SWINGS["right"][0]) < 0.15  # the lead (right) foot leaves the floor
-    assert abs(t[ev.blend0] - SWINGS["left"][0]) < 0.15 and abs(t[ev.blend1] - SWINGS["left"][1]) < 0.15  # trailing foot
+    assert (
+        abs(t[ev.blend0] - SWINGS["left"][0]) < 0.15 and abs(t[ev.blend1] - SWINGS["left"][1]) < 0.15
+    )  # trailing foot
     assert t[ev.top] > SWINGS["left"][0]
     assert ev.start < ev.lift < ev.blend0 < ev.blend1 <= ev.stop
 
 
 def test_reference_stands_the_humanoid_on_the_matching_platform(fixture):
     _, _, rec = fixture
-    objects = [box_object((1.0, 1.0, 0.35), object_id="p35", family="platform"),
-               box_object((1.0, 1.0, 0.21), object_id="p21", family="platform"),
-               box_object((0.3, 0.3, 0.3), object_id="carry_box", family="box")]
+    objects = [
+        box_object((1.0, 1.0, 0.35), object_id="p35", family="platform"),
+        box_object((1.0, 1.0, 0.21), object_id="p21", family="platform"),
+        box_object((0.3, 0.3, 0.3), object_id="carry_box", family="box"),
+    ]
     ref = ClimbMocapReference(objects, clips=[rec])
     assert [s.name for s in ref.segments] == ["synthetic/box_step#0"] and ref.segments[0].object_id == "p21"
     row = ref.manifest()["clips"][0]
@@ -142,7 +158,9 @@ def test_reference_stands_the_humanoid_on_the_matching_platform(fixture):
         assert isinstance(st, InteractionState) and st.object_id == "p21"
         assert np.allclose(st.qpos[:2], 0.0) and np.allclose(st.obj_quat, [1, 0, 0, 0])
         assert st.obj_pos[2] == pytest.approx(0.105)
-        body = ref.tracking[0].body_pos[frame] - np.append(ref.tracking[0].body_pos[frame, 0, :2], 0.0)  # root xy at 0
+        body = ref.tracking[0].body_pos[frame] - np.append(
+            ref.tracking[0].body_pos[frame, 0, :2], 0.0
+        )  # root xy at 0
         rel = body[feet] - st.obj_pos
         assert (np.abs(rel[:, :2]) < 0.5).all(), rel  # over the top surface
         assert np.abs(body[feet, 2] - (0.21 + HUMANOID_ANKLE_HEIGHT)).max() < 0.03
@@ -157,7 +175,9 @@ def test_reference_stands_the_humanoid_on_the_matching_platform(fixture):
 def test_sample_state_and_amp_interface(fixture):
     _, _, rec = fixture
     ref = ClimbMocapReference([box_object((1.0, 1.0, 0.2), object_id="p20", family="platform")], clips=[rec])
-    st = ref.sample_state(np.random.default_rng(0), held_only=True)  # extra keywords of the trainer are ignored
+    st = ref.sample_state(
+        np.random.default_rng(0), held_only=True
+    )  # extra keywords of the trainer are ignored
     n = len(ref.motion.clips[0].qpos)
     assert st.reference is ref.tracking[0] and st.reference.num_frames == n and 0 <= st.frame < n
     assert st.qpos.shape == (7 + ref.ik.spec.num_actions,) and st.qvel.shape == (6 + ref.ik.spec.num_actions,)
@@ -189,7 +209,9 @@ def test_one_installed_climb_clip_if_present():
     row = man["clips"][0]
     assert 0.4 < row["step_height_m"] < 0.5 and row["ik_mean_error_m"] < 0.05
     assert row["max_object_penetration_m"] < 0.03 and row["top_standing_frames"] > 0
-    assert [s["name"] for s in man["skipped"]] == ["climb_demo/mocap_climb_seq_0#1"]  # the 21 s kneeling climb
+    assert [s["name"] for s in man["skipped"]] == [
+        "climb_demo/mocap_climb_seq_0#1"
+    ]  # the 21 s kneeling climb
 
 
 def test_viz_motion_renders_an_ik_climb_segment_on_its_platform(tmp_path):
@@ -201,7 +223,9 @@ def test_viz_motion_renders_an_ik_climb_segment_on_its_platform(tmp_path):
     if gl_backend() == "matplotlib":
         pytest.skip("no GL backend (EGL/OSMesa) on this machine")
     out = tmp_path / "climb.mp4"
-    res = CliRunner().invoke(app, ["motion", "climb_ik:mocap_climb_seq_3#0", "--out", str(out), "--size", "64"])
+    res = CliRunner().invoke(
+        app, ["motion", "climb_ik:mocap_climb_seq_3#0", "--out", str(out), "--size", "64"]
+    )
     assert res.exit_code == 0, res.output
     assert out.stat().st_size > 0 and (tmp_path / "climb_strip.png").exists() and "IK error" in res.output
     bad = CliRunner().invoke(app, ["motion", "climb_ik:mocap_climb_seq_3#9", "--out", str(out)])

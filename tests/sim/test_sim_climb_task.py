@@ -16,15 +16,29 @@ SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1
 def _climb(pelvis, feet_z, pelvis_vel=(0.0, 0.0, 0.0)):
     """One env: every body at ``pelvis`` except the feet (at ``feet_z`` under the pelvis)."""
     bp = np.tile(np.asarray(pelvis, float), (1, 15, 1))
-    for b, z in zip(HUMANOID_FOOT_BODIES, feet_z):
+    for b, z in zip(HUMANOID_FOOT_BODIES, feet_z, strict=False):
         bp[0, b, 2] = z
     vel = np.zeros((1, 15, 3))
     vel[0, 0] = pelvis_vel
     q = np.tile([1.0, 0, 0, 0], (1, 15, 1))
-    state = BatchState(bp, q, vel, np.zeros((1, 15, 3)), np.zeros((1, 32)), np.zeros((1, 32)),
-                       np.array([[0.0, 0, TOP / 2]]), np.array([[1.0, 0, 0, 0]]), np.zeros((1, 3)), np.zeros((1, 3)),
-                       np.zeros((1, 2), bool), np.zeros(1, bool), np.zeros(1))
-    ctx = TaskContext(GOAL[None], np.array([[1.0, 1.0, TOP]]), (SIGNS * [0.5, 0.5, TOP / 2])[None], np.array([TOP]))
+    state = BatchState(
+        bp,
+        q,
+        vel,
+        np.zeros((1, 15, 3)),
+        np.zeros((1, 32)),
+        np.zeros((1, 32)),
+        np.array([[0.0, 0, TOP / 2]]),
+        np.array([[1.0, 0, 0, 0]]),
+        np.zeros((1, 3)),
+        np.zeros((1, 3)),
+        np.zeros((1, 2), bool),
+        np.zeros(1, bool),
+        np.zeros(1),
+    )
+    ctx = TaskContext(
+        GOAL[None], np.array([[1.0, 1.0, TOP]]), (SIGNS * [0.5, 0.5, TOP / 2])[None], np.array([TOP])
+    )
     task = get_task("climb")
     r, terms = task.reward(state, ctx)
     return float(r[0]), {k: float(v[0]) for k, v in terms.items()}, bool(task.success(state, ctx)[0])

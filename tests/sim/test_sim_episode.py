@@ -11,11 +11,22 @@ def _episode(t: int, a: int = 32, seed: int = 0, task: str = "carry") -> Episode
     q = rng.normal(size=(t, 15, 4))
     q /= np.linalg.norm(q, axis=-1, keepdims=True)
     return EpisodeRecord(
-        body_pos=rng.normal(size=(t, 15, 3)), body_quat=q, body_linvel=rng.normal(size=(t, 15, 3)),
-        body_angvel=rng.normal(size=(t, 15, 3)), actions=rng.normal(size=(t, a)), obj_pos=rng.normal(size=(t, 3)),
-        obj_quat=np.tile([1.0, 0, 0, 0], (t, 1)), contacts=rng.random((t, 2)) > 0.5, task=task,
-        object_id=f"box_{seed}", text="A person picks up a box.", success=seed % 2 == 0, fell=seed % 3 == 0,
-        seed=seed, figures={"return": 1.5 * seed}, object_params={"mass_kg": 3.0, "extents": np.ones(3)},
+        body_pos=rng.normal(size=(t, 15, 3)),
+        body_quat=q,
+        body_linvel=rng.normal(size=(t, 15, 3)),
+        body_angvel=rng.normal(size=(t, 15, 3)),
+        actions=rng.normal(size=(t, a)),
+        obj_pos=rng.normal(size=(t, 3)),
+        obj_quat=np.tile([1.0, 0, 0, 0], (t, 1)),
+        contacts=rng.random((t, 2)) > 0.5,
+        task=task,
+        object_id=f"box_{seed}",
+        text="A person picks up a box.",
+        success=seed % 2 == 0,
+        fell=seed % 3 == 0,
+        seed=seed,
+        figures={"return": 1.5 * seed},
+        object_params={"mass_kg": 3.0, "extents": np.ones(3)},
         goal=[1.0, 2.0, 0.2],
     )
 
@@ -26,7 +37,7 @@ def test_episode_roundtrip_across_chunks(tmp_path):
     assert index["episodes"] == 5 and index["frames"] == 25 and len(index["chunks"]) == 3
     back = read_episodes(tmp_path / "roll")
     assert len(back) == 5
-    for a, b in zip(eps, back):
+    for a, b in zip(eps, back, strict=False):
         assert b.num_frames == a.num_frames
         np.testing.assert_allclose(b.body_pos, a.body_pos)
         np.testing.assert_array_equal(b.contacts, a.contacts)

@@ -20,6 +20,11 @@ def test_first_mujoco_import_through_padhoi_selects_egl(module):
 
 def test_callers_backend_choice_wins():
     env = {**os.environ, "MUJOCO_GL": "osmesa"}
-    out = subprocess.run([sys.executable, "-c", "import padhoi, os; print(os.environ['MUJOCO_GL'])"], env=env,
-                         capture_output=True, text=True, timeout=60)
+    out = subprocess.run(
+        [sys.executable, "-c", "import padhoi, os; print(os.environ['MUJOCO_GL'])"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert out.stdout.strip() == "osmesa"

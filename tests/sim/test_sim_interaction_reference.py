@@ -43,7 +43,9 @@ def _hand_distances(scene: Scene) -> np.ndarray:
 
 
 def _place(scene: Scene, st, xy=(0.4, -0.3), yaw=0.7) -> None:
-    lay = EpisodeLayout(np.asarray(xy, float), yaw, np.zeros(3), 0.0, np.zeros(3), scene.obj.mass_kg, scene.obj.friction)
+    lay = EpisodeLayout(
+        np.asarray(xy, float), yaw, np.zeros(3), 0.0, np.zeros(3), scene.obj.mass_kg, scene.obj.friction
+    )
     scene.reset(lay, st.qpos, st.qvel, st.object_state())
 
 
@@ -73,7 +75,7 @@ def test_sampled_contact_frame_puts_both_hands_on_the_box(iref, largebox):
         dist = _hand_distances(scene)
         assert np.all(np.abs(dist) < 0.1), (k, dist)
         # rigid re-anchoring: the object is where the state says, relative to the humanoid
-        rel_world = scene.data.qpos[scene.obj_qpos_adr:scene.obj_qpos_adr + 2] - scene.data.qpos[:2]
+        rel_world = scene.data.qpos[scene.obj_qpos_adr : scene.obj_qpos_adr + 2] - scene.data.qpos[:2]
         assert np.linalg.norm(rel_world) == pytest.approx(np.linalg.norm(st.obj_pos[:2]), abs=1e-6)
 
 
@@ -90,8 +92,14 @@ def test_sampled_states_survive_30_control_steps_of_zero_offset_pd(iref, largebo
             d.ctrl[:] = ctrl
             for _ in range(cfg.substeps):
                 mujoco.mj_step(m, d)
-        warn = sum(d.warning[w].number for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
-                                                 mujoco.mjtWarning.mjWARN_BADQPOS))
+        warn = sum(
+            d.warning[w].number
+            for w in (
+                mujoco.mjtWarning.mjWARN_BADQACC,
+                mujoco.mjtWarning.mjWARN_BADQVEL,
+                mujoco.mjtWarning.mjWARN_BADQPOS,
+            )
+        )
         assert warn == 0 and np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()
         assert np.abs(d.qvel).max() < 100.0  # rad/s or m/s: no blow-up
         assert 0.0 < d.qpos[scene.obj_qpos_adr + 2] < 2.0  # the box stays in the scene
@@ -110,8 +118,15 @@ def test_reset_hook_uses_the_clip_object_at_the_layout_position(iref, largebox):
 
     objs = [box_object((0.35, 0.35, 0.35), object_id="small"), largebox]
     tc = default_task_config("carry").model_copy(update={"rsi_prob": 1.0})
-    env = BatchedHOISim("carry", 4, objs, SimConfig(num_threads=1, physics_backend="serial"), tc, seed=1,
-                        reset_state_fn=iref.sample_state)
+    env = BatchedHOISim(
+        "carry",
+        4,
+        objs,
+        SimConfig(num_threads=1, physics_backend="serial"),
+        tc,
+        seed=1,
+        reset_state_fn=iref.sample_state,
+    )
     env.reset()
     assert env.rsi_object.all() and all(env.objects[k].object_id == "omomo_largebox" for k in env.obj_index)
     st = env.state
@@ -122,12 +137,26 @@ def test_reset_hook_uses_the_clip_object_at_the_layout_position(iref, largebox):
         _, _, done, infos = env.step(a)
     assert not env._unstable.any()
     # humanoid-only RSI still works with the same hook, and never picks the clip's object by itself
-    env2 = BatchedHOISim("carry", 2, objs[:1], SimConfig(num_threads=1, physics_backend="serial"), tc, seed=1,
-                         reset_state_fn=lambda rng: (iref.state_at(0, 0).qpos, iref.state_at(0, 0).qvel))
+    env2 = BatchedHOISim(
+        "carry",
+        2,
+        objs[:1],
+        SimConfig(num_threads=1, physics_backend="serial"),
+        tc,
+        seed=1,
+        reset_state_fn=lambda rng: (iref.state_at(0, 0).qpos, iref.state_at(0, 0).qvel),
+    )
     env2.reset()
     assert not env2.rsi_object.any()
-    env3 = BatchedHOISim("carry", 1, objs[:1], SimConfig(num_threads=1, physics_backend="serial"), tc, seed=1,
-                         reset_state_fn=iref.sample_state)
+    env3 = BatchedHOISim(
+        "carry",
+        1,
+        objs[:1],
+        SimConfig(num_threads=1, physics_backend="serial"),
+        tc,
+        seed=1,
+        reset_state_fn=iref.sample_state,
+    )
     with pytest.raises(ValueError, match="not among this env's objects"):
         env3.reset()
 
@@ -138,8 +167,15 @@ def test_rsi_episode_reports_lifted_fraction(iref, largebox):
     c = iref.clips[0]
     k = int(np.flatnonzero(c.valid & c.lifted & c.contacts.all(1))[0])
     tc = default_task_config("carry").model_copy(update={"rsi_prob": 1.0, "episode_frames": 6})
-    env = BatchedHOISim("carry", 1, [largebox], SimConfig(num_threads=1, physics_backend="serial"), tc, seed=0,
-                        reset_state_fn=lambda rng: iref.state_at(0, k))
+    env = BatchedHOISim(
+        "carry",
+        1,
+        [largebox],
+        SimConfig(num_threads=1, physics_backend="serial"),
+        tc,
+        seed=0,
+        reset_state_fn=lambda rng: iref.state_at(0, k),
+    )
     env.reset()
     infos = None
     for _ in range(6):
@@ -189,10 +225,23 @@ def test_held_only_rsi_starts_with_the_box_in_both_hands_and_a_drop_ends_the_epi
     rng = np.random.default_rng(0)
     assert all(iref.sample_state(rng, held_only=True).frame in held for _ in range(40))
     assert not all(iref.sample_state(rng).frame in held for _ in range(40))
-    tc = default_task_config("carry").model_copy(update={"rsi_prob": 1.0, "episode_frames": 120, "terminate_on_drop": True,
-                                                         "goal_distance": (2.0, 2.5)})
-    env = BatchedHOISim("carry", 2, [largebox], SimConfig(num_threads=1, physics_backend="serial"), tc, seed=0,
-                        reset_state_fn=lambda r: iref.sample_state(r, held_only=True))
+    tc = default_task_config("carry").model_copy(
+        update={
+            "rsi_prob": 1.0,
+            "episode_frames": 120,
+            "terminate_on_drop": True,
+            "goal_distance": (2.0, 2.5),
+        }
+    )
+    env = BatchedHOISim(
+        "carry",
+        2,
+        [largebox],
+        SimConfig(num_threads=1, physics_backend="serial"),
+        tc,
+        seed=0,
+        reset_state_fn=lambda r: iref.sample_state(r, held_only=True),
+    )
     env.reset()
     ended = None
     for t in range(120):
@@ -202,7 +251,9 @@ def test_held_only_rsi_starts_with_the_box_in_both_hands_and_a_drop_ends_the_epi
             break
     assert ended is not None and ended[0] < 119
     info = ended[1]
-    assert info["dropped"] and not info["fell"]  # measured: the box is on the floor after 11 frames, upright humanoid
+    assert (
+        info["dropped"] and not info["fell"]
+    )  # measured: the box is on the floor after 11 frames, upright humanoid
     assert info["TimeLimit.truncated"] is False
 
 
@@ -221,15 +272,30 @@ def test_clip_goal_is_the_clips_own_put_down_spot(iref, largebox):
     want = np.linalg.norm(st.put_down_pos[:2] - st.obj_pos[:2])
     assert 0.3 < want < 2.5  # the clip carries the box ~2 m
     tc = default_task_config("carry", rsi_prob=1.0, rsi_clip_goal=True)
-    env = BatchedHOISim("carry", 2, [largebox], SimConfig(num_threads=1, physics_backend="serial"), tc, seed=3,
-                        reset_state_fn=lambda r: iref.state_at(0, frame))
+    env = BatchedHOISim(
+        "carry",
+        2,
+        [largebox],
+        SimConfig(num_threads=1, physics_backend="serial"),
+        tc,
+        seed=3,
+        reset_state_fn=lambda r: iref.state_at(0, frame),
+    )
     env.reset()
     got = np.linalg.norm(env.goal[:, :2] - env.state.obj_pos[:, :2], axis=1)
-    np.testing.assert_allclose(got, want, atol=0.05)  # (the box starts where the clip holds it, up to the reset's settling)
+    np.testing.assert_allclose(
+        got, want, atol=0.05
+    )  # (the box starts where the clip holds it, up to the reset's settling)
     assert np.allclose(env.goal[:, 2], largebox.extents[2] / 2)
-    sampled = BatchedHOISim("carry", 2, [largebox], SimConfig(num_threads=1, physics_backend="serial"),
-                            tc.model_copy(update={"rsi_clip_goal": False, "goal_distance": (2.9, 3.0)}), seed=3,
-                            reset_state_fn=lambda r: iref.state_at(0, frame))
+    sampled = BatchedHOISim(
+        "carry",
+        2,
+        [largebox],
+        SimConfig(num_threads=1, physics_backend="serial"),
+        tc.model_copy(update={"rsi_clip_goal": False, "goal_distance": (2.9, 3.0)}),
+        seed=3,
+        reset_state_fn=lambda r: iref.state_at(0, frame),
+    )
     sampled.reset()
     assert np.all(np.linalg.norm(sampled.goal[:, :2], axis=1) > 2.8)
 

@@ -28,7 +28,9 @@ def test_clear_of_footprint_moves_only_starts_that_are_too_close():
         local = np.array([c * xy[0] + s * xy[1], -s * xy[0] + c * xy[1]])
         if np.max(np.abs(local) - half) >= 0.3:  # already outside the rectangle grown by 0.3 m: unchanged
             np.testing.assert_allclose(out, xy)
-    assert np.linalg.norm(clear_of_footprint(np.zeros(2), half, 0.0, 0.3)) == pytest.approx(1.0)  # centre start
+    assert np.linalg.norm(clear_of_footprint(np.zeros(2), half, 0.0, 0.3)) == pytest.approx(
+        1.0
+    )  # centre start
 
 
 def test_close_climb_starts_never_penetrate_the_platform(sim_cfg):
@@ -44,17 +46,27 @@ def test_close_climb_starts_never_penetrate_the_platform(sim_cfg):
             obj = m.body("object").id
             for c in d.contact[: d.ncon]:
                 b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
-                assert not ((b1 == obj) != (b2 == obj) and min(b1, b2) != 0), "humanoid starts touching the platform"
+                assert not ((b1 == obj) != (b2 == obj) and min(b1, b2) != 0), (
+                    "humanoid starts touching the platform"
+                )
     layout = sample_layout(cfg, fallback_objects("climb", 1)[0], np.random.default_rng(1))
-    assert np.linalg.norm(layout.humanoid_xy) > 0.5 + 0.3 - 1e-9  # 1 m platform: at least 0.3 m beyond its face
+    assert (
+        np.linalg.norm(layout.humanoid_xy) > 0.5 + 0.3 - 1e-9
+    )  # 1 m platform: at least 0.3 m beyond its face
 
 
 def test_max_top_height_restricts_the_drawn_objects(sim_cfg):
     objects = fallback_objects("climb", 8, seed=0)
     heights = sorted(o.top_height() for o in objects)
     limit = heights[2] + 1e-6
-    sim = BatchedHOISim("climb", 2, objects=objects, sim=sim_cfg,
-                        task_config=default_task_config("climb", max_top_height=limit), seed=0)
+    sim = BatchedHOISim(
+        "climb",
+        2,
+        objects=objects,
+        sim=sim_cfg,
+        task_config=default_task_config("climb", max_top_height=limit),
+        seed=0,
+    )
     drawn = set()
     for _ in range(20):
         sim.reset_env(0)

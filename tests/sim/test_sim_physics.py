@@ -1,8 +1,8 @@
 import mujoco
 import numpy as np
 import pytest
-from sim_fixtures import hold_pose
 from scipy.optimize import brentq
+from sim_fixtures import hold_pose
 
 from padhoi.sim.configuration_sim import SimConfig
 from padhoi.sim.mjcf import humanoid_mjcf, humanoid_spec
@@ -51,7 +51,7 @@ def test_box_between_palms_is_held_for_2_seconds(sim_cfg):
 
     s0 = brentq(palm_gap, -15.0, 20.0)  # palm centres 2 mm off the box faces
     palm_gap(s0)
-    d.qpos[sc.obj_qpos_adr:sc.obj_qpos_adr + 3] = d.geom_xpos[hands].mean(0)
+    d.qpos[sc.obj_qpos_adr : sc.obj_qpos_adr + 3] = d.geom_xpos[hands].mean(0)
     mujoco.mj_forward(m, d)
     assert not sc.hand_object_contacts().any()
     d.ctrl[:] = hold_pose(sc.spec, s0 + 8.0)  # closed-loop PD squeezes 8° further
@@ -80,8 +80,10 @@ def test_contact_indicators_fire_exactly_when_hand_and_box_touch(sim_cfg):
     seen = set()
     for dy in np.linspace(-0.02, 0.02, 41):  # box face sweeps through the left palm's outer face
         # box centre outside the left hand (+y side); its -y face at palm_outer + dy... overlap when dy < 0
-        d.qpos[sc.obj_qpos_adr:sc.obj_qpos_adr + 3] = palm + np.array([0.0, m.geom_size[lh, 1] + 0.1 + dy, 0.0])
-        d.qpos[sc.obj_qpos_adr + 3:sc.obj_qpos_adr + 7] = [1, 0, 0, 0]
+        d.qpos[sc.obj_qpos_adr : sc.obj_qpos_adr + 3] = palm + np.array(
+            [0.0, m.geom_size[lh, 1] + 0.1 + dy, 0.0]
+        )
+        d.qpos[sc.obj_qpos_adr + 3 : sc.obj_qpos_adr + 7] = [1, 0, 0, 0]
         mujoco.mj_forward(m, d)
         truth = mujoco.mj_geomDistance(m, d, lh, obj_geom, 0.05, fromto) <= 0.0
         flags = sc.hand_object_contacts()
@@ -90,6 +92,6 @@ def test_contact_indicators_fire_exactly_when_hand_and_box_touch(sim_cfg):
         seen.add(bool(flags[0]))
     assert seen == {True, False}
     # the right hand alone
-    d.qpos[sc.obj_qpos_adr:sc.obj_qpos_adr + 3] = d.geom_xpos[rh] + np.array([0.0, -0.1, 0.0])
+    d.qpos[sc.obj_qpos_adr : sc.obj_qpos_adr + 3] = d.geom_xpos[rh] + np.array([0.0, -0.1, 0.0])
     mujoco.mj_forward(m, d)
     assert sc.hand_object_contacts().tolist() == [False, True]

@@ -10,7 +10,7 @@ def test_deepmimic_playback_matches_the_motion_fk():
 
     recs = load_source(MotionSourceConfig(name="deepmimic", kind="deepmimic", clips=("walk", "kick")))
     ref = ReferenceMotion(recs)
-    for rec, clip in zip(recs, ref.clips):
+    for rec, clip in zip(recs, ref.clips, strict=False):
         assert np.abs(np.asarray(rec.joints) - clip.body_pos).max() < 1e-3  # hinge angles reproduce the poses
         # finite-difference velocities agree with the playback's body velocities
         fd = np.diff(clip.body_pos[:, 0], axis=0) * clip.fps

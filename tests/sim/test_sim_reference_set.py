@@ -48,8 +48,12 @@ def test_posture_of_standing_and_seated_frames():
     pb = ref.motion.clips[0]
     ang = joint_angles(pb.body_pos, pb.body_quat)
     assert ang["hip_deg"][0] > 165 and ang["knee_deg"][0] > 160  # standing: (nearly) straight hips and knees
-    seated = posture_summary(pb.body_pos, pb.body_quat, pb.fps, np.arange(ref.authored[0].seated_from, len(pb.qpos)))
+    seated = posture_summary(
+        pb.body_pos, pb.body_quat, pb.fps, np.arange(ref.authored[0].seated_from, len(pb.qpos))
+    )
     assert 80 < seated["hip_deg"] < 115 and seated["frames"] == len(pb.qpos) - ref.authored[0].seated_from
     slide = pb.body_pos.copy()
-    slide[:, :, 0] += np.arange(len(slide))[:, None] * 0.01  # every body slides 1 cm per frame: 0.3 m/s at 30 fps
+    slide[:, :, 0] += (
+        np.arange(len(slide))[:, None] * 0.01
+    )  # every body slides 1 cm per frame: 0.3 m/s at 30 fps
     assert abs(foot_skate(slide, 30.0) - 0.3) < 1e-6 and foot_skate(pb.body_pos, 30.0) < 1e-9

@@ -8,7 +8,9 @@ from padhoi.sim.vec_env import make_vec_env
 
 
 def _episodes(task: str, frames: int = 8):
-    env = make_vec_env(task, 1, task_config=default_task_config(task, episode_frames=frames), seed=0, record_episodes=True)
+    env = make_vec_env(
+        task, 1, task_config=default_task_config(task, episode_frames=frames), seed=0, record_episodes=True
+    )
     env.reset()
     rng = np.random.default_rng(0)
     for _ in range(frames):
@@ -23,7 +25,21 @@ def test_random_rollout_renders_to_mp4(task, tmp_path):
 
     write_episodes(tmp_path / "roll", _episodes(task))
     out = tmp_path / f"{task}.mp4"
-    res = CliRunner().invoke(app, ["episode", str(tmp_path / "roll"), "--index", "0", "--out", str(out), "--width", "160", "--height", "120"])
+    res = CliRunner().invoke(
+        app,
+        [
+            "episode",
+            str(tmp_path / "roll"),
+            "--index",
+            "0",
+            "--out",
+            str(out),
+            "--width",
+            "160",
+            "--height",
+            "120",
+        ],
+    )
     assert res.exit_code == 0, res.output
     assert out.stat().st_size > 1000 and "renderer=" in res.output
 
@@ -47,8 +63,13 @@ def test_frame_strip_of_an_episode_frames_the_humanoid_tall(tmp_path):
 
     if gl_backend() == "matplotlib":
         pytest.skip("no GL backend (EGL/OSMesa) on this machine")
-    env = make_vec_env("sit", 1, sim=SimConfig(num_threads=1), task_config=default_task_config("sit", episode_frames=6),
-                       record_episodes=True)
+    env = make_vec_env(
+        "sit",
+        1,
+        sim=SimConfig(num_threads=1),
+        task_config=default_task_config("sit", episode_frames=6),
+        record_episodes=True,
+    )
     env.reset()
     for _ in range(6):
         env.step(np.zeros((1, env.sim.num_actions), np.float32))
@@ -58,6 +79,8 @@ def test_frame_strip_of_an_episode_frames_the_humanoid_tall(tmp_path):
     img = imageio.imread(path)
     assert img.shape == (360, 8 * 300, 3) and backend in ("egl", "osmesa")
     first = img[:, :300].astype(int)
-    skin = (np.abs(first - np.array([191, 153, 128])) < 40).all(-1)  # the humanoid's geom colour (rgba 0.75 0.6 0.5)
+    skin = (np.abs(first - np.array([191, 153, 128])) < 40).all(
+        -1
+    )  # the humanoid's geom colour (rgba 0.75 0.6 0.5)
     rows = np.flatnonzero(skin.any(1))
     assert rows.size and rows.max() - rows.min() >= 150

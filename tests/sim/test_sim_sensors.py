@@ -32,9 +32,9 @@ def test_contact_sensors_match_the_contact_list_scan(sim_cfg):
     for k in range(300):  # the box at random offsets around one palm: touching, grazing and apart
         d.qpos[:] = qpos0
         h = hands[k % 2]
-        d.qpos[sc.obj_qpos_adr:sc.obj_qpos_adr + 3] = d.geom_xpos[h] + rng.uniform(-0.16, 0.16, 3)
+        d.qpos[sc.obj_qpos_adr : sc.obj_qpos_adr + 3] = d.geom_xpos[h] + rng.uniform(-0.16, 0.16, 3)
         q = rng.normal(size=4)
-        d.qpos[sc.obj_qpos_adr + 3:sc.obj_qpos_adr + 7] = q / np.linalg.norm(q)
+        d.qpos[sc.obj_qpos_adr + 3 : sc.obj_qpos_adr + 7] = q / np.linalg.norm(q)
         mujoco.mj_forward(m, d)
         ref = contact_flags(d, sc.geom_class)
         np.testing.assert_array_equal(sc.contact_flags(), ref)
@@ -64,7 +64,9 @@ def test_batched_state_equals_mjdata_after_each_control_step(sim_cfg):
         for i, sc in enumerate(core.scenes):
             d = sc.data
             lin = d.cvel[1:16, 3:] + np.cross(d.cvel[1:16, :3], d.xpos[1:16] - d.subtree_com[1])
-            o_lin = d.cvel[sc.obj_body, 3:] + np.cross(d.cvel[sc.obj_body, :3], d.xpos[sc.obj_body] - d.subtree_com[sc.obj_body])
+            o_lin = d.cvel[sc.obj_body, 3:] + np.cross(
+                d.cvel[sc.obj_body, :3], d.xpos[sc.obj_body] - d.subtree_com[sc.obj_body]
+            )
             np.testing.assert_array_equal(st.body_pos[i], d.xpos[1:16])
             np.testing.assert_array_equal(st.body_quat[i], d.xquat[1:16])
             np.testing.assert_array_equal(st.body_linvel[i], lin)
@@ -120,8 +122,14 @@ def test_joint_obs_and_amp_equal_the_separate_features():
     n = 5
     q = rng.normal(size=(n, 15, 4))
     q /= np.linalg.norm(q, axis=-1, keepdims=True)
-    args = (rng.normal(size=(n, 15, 3)), q, rng.normal(size=(n, 15, 3)), rng.normal(size=(n, 15, 3)),
-            rng.normal(size=(n, 32)), rng.normal(size=(n, 32)))
+    args = (
+        rng.normal(size=(n, 15, 3)),
+        q,
+        rng.normal(size=(n, 15, 3)),
+        rng.normal(size=(n, 15, 3)),
+        rng.normal(size=(n, 32)),
+        rng.normal(size=(n, 32)),
+    )
     obs, amp = humanoid_obs_and_amp(*args)
     np.testing.assert_array_equal(obs, humanoid_obs(*args[:4]))
     np.testing.assert_array_equal(amp, amp_features(*args))
@@ -129,8 +137,21 @@ def test_joint_obs_and_amp_equal_the_separate_features():
     from padhoi.sim.observations import BatchState
 
     z = np.zeros((n, 3))
-    st = BatchState(args[0], q, args[2], args[3], args[4], args[5], z, np.tile([1.0, 0, 0, 0], (n, 1)), z, z,
-                    np.zeros((n, 2), bool), np.zeros(n, bool), np.zeros(n))
+    st = BatchState(
+        args[0],
+        q,
+        args[2],
+        args[3],
+        args[4],
+        args[5],
+        z,
+        np.tile([1.0, 0, 0, 0], (n, 1)),
+        z,
+        z,
+        np.zeros((n, 2), bool),
+        np.zeros(n, bool),
+        np.zeros(n),
+    )
     obs_c, amp_c = humanoid_obs_and_amp(*args, st.body_rotmat, st.heading_inv)
     np.testing.assert_array_equal(obs_c, obs)
     np.testing.assert_array_equal(amp_c, amp)

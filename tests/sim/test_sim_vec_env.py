@@ -14,10 +14,16 @@ from padhoi.sim.vec_env import make_env, make_vec_env
 def test_random_policy_rollout_runs(task, sim_cfg):
     env = make_vec_env(task, 3, sim=sim_cfg, seed=1)
     obs = env.reset()
-    assert obs.shape == (3, humanoid_obs_dim() + get_task(task).task_obs_dim) == (3, env.observation_space.shape[0])
+    assert (
+        obs.shape
+        == (3, humanoid_obs_dim() + get_task(task).task_obs_dim)
+        == (3, env.observation_space.shape[0])
+    )
     rng = np.random.default_rng(0)
     for _ in range(40):
-        obs, rew, done, infos = env.step(rng.uniform(-1, 1, (3, env.action_space.shape[0])).astype(np.float32))
+        obs, rew, done, infos = env.step(
+            rng.uniform(-1, 1, (3, env.action_space.shape[0])).astype(np.float32)
+        )
         assert np.isfinite(obs).all() and np.isfinite(rew).all()
         assert infos[0]["amp_obs"].shape == (env.amp_obs_dim,)
         assert 0.0 <= infos[0]["task_reward"] <= 1.0
@@ -44,7 +50,9 @@ def test_auto_reset_semantics(sim_cfg):
 
 
 def test_fall_terminates_without_truncation(sim_cfg):
-    env = make_vec_env("sit", 1, sim=sim_cfg, task_config=default_task_config("sit", episode_frames=400), seed=0)
+    env = make_vec_env(
+        "sit", 1, sim=sim_cfg, task_config=default_task_config("sit", episode_frames=400), seed=0
+    )
     env.reset()
     # lay the humanoid on the floor: the torso touches the floor -> fall after the grace frames
     d = env.sim.scenes[0].data
@@ -130,9 +138,21 @@ def _state(n, root, box, hands, obj_vel=None):
     bp[:, 2, 2] = 1.5
     q = np.tile([1.0, 0, 0, 0], (n, 15, 1))
     z = np.zeros((n, 15, 3))
-    return BatchState(bp, q, z, z, np.zeros((n, 32)), np.zeros((n, 32)), box, np.tile([1.0, 0, 0, 0], (n, 1)),
-                      np.zeros((n, 3)) if obj_vel is None else obj_vel, np.zeros((n, 3)), np.zeros((n, 2), bool),
-                      np.zeros(n, bool), np.zeros(n))
+    return BatchState(
+        bp,
+        q,
+        z,
+        z,
+        np.zeros((n, 32)),
+        np.zeros((n, 32)),
+        box,
+        np.tile([1.0, 0, 0, 0], (n, 1)),
+        np.zeros((n, 3)) if obj_vel is None else obj_vel,
+        np.zeros((n, 3)),
+        np.zeros((n, 2), bool),
+        np.zeros(n, bool),
+        np.zeros(n),
+    )
 
 
 def test_carry_reward_and_success_by_phase():
@@ -140,7 +160,13 @@ def test_carry_reward_and_success_by_phase():
     goal = np.array([[2.0, 0.0, 0.15]] * 3)
     corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * 0.15
     # env 2 carried its box to the goal (lifted earlier this episode)
-    ctx = TaskContext(goal, np.full((3, 3), 0.3), np.tile(corners, (3, 1, 1)), np.full(3, 0.3), np.array([False, False, True]))
+    ctx = TaskContext(
+        goal,
+        np.full((3, 3), 0.3),
+        np.tile(corners, (3, 1, 1)),
+        np.full(3, 0.3),
+        np.array([False, False, True]),
+    )
     root = np.array([[-3.0, 0, 0.9], [0.0, 0, 0.9], [2.0, -0.4, 0.9]])
     box = np.array([[0.0, 0, 0.15], [0.0, 0, 0.5], [2.0, 0, 0.15]])
     hands = box[:, None] + np.array([[0, 0.16, 0], [0, -0.16, 0]])
@@ -193,7 +219,9 @@ def test_success_stop_is_a_truncation_so_ppo_bootstraps(sim_cfg):
 def test_a_pass_through_the_goal_is_a_success_but_not_at_the_end(sim_cfg):
     import mujoco
 
-    env = make_vec_env("climb", 1, sim=sim_cfg, task_config=default_task_config("climb", episode_frames=3), seed=0)
+    env = make_vec_env(
+        "climb", 1, sim=sim_cfg, task_config=default_task_config("climb", episode_frames=3), seed=0
+    )
     env.reset()
     sim = env.sim
     m, d = sim.scenes[0].model, sim.scenes[0].data

@@ -64,7 +64,16 @@ def toy_stages(tmp_path, monkeypatch):
         "a": StageSpec("a", 1, "schedule", (), run_a, code_modules=("toy_helper",)),
         "b": StageSpec("b", 1, "store", ("a",), run_b, code_modules=("toy_helper",)),
         "c": StageSpec("c", 1, "runner", (), run_c, code_modules=("toy_helper",)),
-        "p": StageSpec("p", 1, "runner", ("c",), run_p, num_parts=parts_n, run_part=run_part, code_modules=("toy_helper",)),
+        "p": StageSpec(
+            "p",
+            1,
+            "runner",
+            ("c",),
+            run_p,
+            num_parts=parts_n,
+            run_part=run_part,
+            code_modules=("toy_helper",),
+        ),
     }
     monkeypatch.setattr(pl, "_builtin_stages", lambda: stages)
     return {"stages": stages, "calls": calls, "helper_dir": helper_dir}
@@ -73,11 +82,21 @@ def toy_stages(tmp_path, monkeypatch):
 @pytest.fixture()
 def toy_profile(tmp_path):
     """A profile TOML whose store lives in tmp_path."""
+
     def make(**sections) -> str:
-        lines = ['profile = "toy"', "[store]", f'root = "{tmp_path / "store"}"', f'state_dir = "{tmp_path / "state"}"',
-                 "[runner]", 'kind = "threads"', f"max_workers = {sections.get('max_workers', 2)}",
-                 "[schedule]", f'dataset_cron = "{sections.get("cron", "0 3 * * 0")}"']
+        lines = [
+            'profile = "toy"',
+            "[store]",
+            f'root = "{tmp_path / "store"}"',
+            f'state_dir = "{tmp_path / "state"}"',
+            "[runner]",
+            'kind = "threads"',
+            f"max_workers = {sections.get('max_workers', 2)}",
+            "[schedule]",
+            f'dataset_cron = "{sections.get("cron", "0 3 * * 0")}"',
+        ]
         path = tmp_path / "toy.toml"
         path.write_text("\n".join(lines) + "\n")
         return str(path)
+
     return make

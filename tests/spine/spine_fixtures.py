@@ -20,16 +20,28 @@ from storage import ArtifactStore
 # The smallest real config that still fans out: a 5-object library (no imported mesh, 32 BPS points)
 # and the shipped sit/climb experts evaluated on one episode each (climb falls after ~40 frames).
 SMALL = [
-    "objects.include_omomo_largebox=false", "objects.bps_points=32", "objects.bps_surface_samples=1000",
-    "objects.boxes.count=2", "objects.tables.count=0", "objects.chairs.count=2", "objects.platforms.count=1",
-    "experts.source=shipped", 'experts.tasks=["sit","climb"]', "experts.eval_episodes=1",
+    "objects.include_omomo_largebox=false",
+    "objects.bps_points=32",
+    "objects.bps_surface_samples=1000",
+    "objects.boxes.count=2",
+    "objects.tables.count=0",
+    "objects.chairs.count=2",
+    "objects.platforms.count=1",
+    "experts.source=shipped",
+    'experts.tasks=["sit","climb"]',
+    "experts.eval_episodes=1",
 ]
 
 
 def overrides(root: Path, kind: str) -> list[str]:
     """``--set`` overrides: a store and Prefect state under ``root``, ``runner.kind = kind`` with 2 workers, ``SMALL``."""
-    return [f"store.root={root / 'store'}", f"store.state_dir={root / 'state'}", f"runner.kind={kind}",
-            "runner.max_workers=2", *SMALL]
+    return [
+        f"store.root={root / 'store'}",
+        f"store.state_dir={root / 'state'}",
+        f"runner.kind={kind}",
+        "runner.max_workers=2",
+        *SMALL,
+    ]
 
 
 def statuses(rows: list[dict]) -> dict[str, str]:

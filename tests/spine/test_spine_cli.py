@@ -40,7 +40,9 @@ def test_bad_override_fails_before_work(toy_stages, toy_profile):
 
 
 def test_serve_dry_run_builds_cron_deployment():
-    res = runner.invoke(app, ["serve", "--config", "smoke", "--dry-run", "--set", "schedule.dataset_cron=0 5 * * 1"])
+    res = runner.invoke(
+        app, ["serve", "--config", "smoke", "--dry-run", "--set", "schedule.dataset_cron=0 5 * * 1"]
+    )
     assert res.exit_code == 0, res.output
     flat = "".join(res.output.split())  # rich wraps long lines
     assert "dataset-regeneration" in flat and "schedule:05**1" in flat
@@ -53,9 +55,13 @@ def test_doctor_runs():
 
 def test_retarget_mount_and_deprecated_eval_alias():
     top = runner.invoke(app, ["--help"])
-    assert top.exit_code == 0 and "retarget" in top.output and " eval " not in top.output  # the alias is hidden
+    assert (
+        top.exit_code == 0 and "retarget" in top.output and " eval " not in top.output
+    )  # the alias is hidden
     res = runner.invoke(app, ["retarget", "retarget", "--help"])
     assert res.exit_code == 0 and "--retargeter" in res.output and "deprecated" not in res.output
-    old = runner.invoke(app, ["eval", "retarget", "--help"])  # the former mount still works, with a one-line note
+    old = runner.invoke(
+        app, ["eval", "retarget", "--help"]
+    )  # the former mount still works, with a one-line note
     assert old.exit_code == 0 and "--retargeter" in old.output
     assert "'padhoi eval' is deprecated; use 'padhoi retarget'" in old.output

@@ -37,7 +37,9 @@ def _plan_keys(cfg: PadhoiConfig, source_overrides: dict[str, str] | None = None
     pipe = Pipeline(cfg)
     fake = {name: pipe.store.ref(name, f"{i:064x}") for i, name in enumerate(pipe.stages)}
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(pl, "stage_code_version", functools.partial(stage_code_version, source_overrides=source_overrides))
+        mp.setattr(
+            pl, "stage_code_version", functools.partial(stage_code_version, source_overrides=source_overrides)
+        )
         return {name: pipe.plan(name, fake).key for name in pipe.stages}
 
 
@@ -68,7 +70,9 @@ def test_editing_rotations_changes_experts(smoke, base_keys):
 
 
 # --------------------------------------------------------------------------- (b) front ends do not count
-@pytest.mark.parametrize("module", ["padhoi.diffusion.cli", "padhoi.rl.cli", "padhoi.viz.video", "padhoi.viz.mujoco_render"])
+@pytest.mark.parametrize(
+    "module", ["padhoi.diffusion.cli", "padhoi.rl.cli", "padhoi.viz.video", "padhoi.viz.mujoco_render"]
+)
 def test_editing_a_front_end_changes_no_key(smoke, base_keys, module):
     assert _plan_keys(smoke, _edited(module)) == base_keys
 
@@ -83,13 +87,23 @@ def test_editing_diffusion_code_changes_diffusion_keys_only_where_imported(smoke
 def test_location_fields_change_no_key_recipe_fields_do(tmp_path):
     root = [f"store.root={tmp_path / 'store'}"]
     base = _plan_keys(load_config("smoke", root))
-    moved = _plan_keys(load_config("smoke", [*root, f"diffusion.train.checkpoint_dir={tmp_path / 'ck'}",
-                                             f"experts.checkpoint_dir={tmp_path / 'training'}",
-                                             f"retargeter.checkpoint_dir={tmp_path / 'rt'}",
-                                             f"body.cache_dir={tmp_path / 'anny'}",
-                                             f"store.state_dir={tmp_path / 'state'}"]))
+    moved = _plan_keys(
+        load_config(
+            "smoke",
+            [
+                *root,
+                f"diffusion.train.checkpoint_dir={tmp_path / 'ck'}",
+                f"experts.checkpoint_dir={tmp_path / 'training'}",
+                f"retargeter.checkpoint_dir={tmp_path / 'rt'}",
+                f"body.cache_dir={tmp_path / 'anny'}",
+                f"store.state_dir={tmp_path / 'state'}",
+            ],
+        )
+    )
     assert moved == base
-    lr = _plan_keys(load_config("smoke", [*root, "diffusion.train.lr=0.000123"]))  # a recipe field, same section
+    lr = _plan_keys(
+        load_config("smoke", [*root, "diffusion.train.lr=0.000123"])
+    )  # a recipe field, same section
     assert {s for s in lr if lr[s] != base[s]} == {"diffusion"}  # (downstream follows by its upstream key)
 
 
@@ -122,8 +136,14 @@ def _marked(model: type[BaseModel], prefix: str = "") -> set[str]:
 def test_marked_location_fields():
     """The fields left out of keys, pinned (a new one should be a deliberate choice)."""
     assert _marked(PadhoiConfig) == {
-        "store.root", "store.state_dir", "body.cache_dir", "diffusion.train.checkpoint_dir",
-        "retargeter.checkpoint_dir", "retargeter.shipped_dir", "experts.checkpoint_dir", "experts.shipped_dir",
+        "store.root",
+        "store.state_dir",
+        "body.cache_dir",
+        "diffusion.train.checkpoint_dir",
+        "retargeter.checkpoint_dir",
+        "retargeter.shipped_dir",
+        "experts.checkpoint_dir",
+        "experts.shipped_dir",
     }
 
 
@@ -146,12 +166,26 @@ def test_key_dump_honours_markers_at_every_level():
 def test_experts_closure_follows_imports():
     specs = pl.default_stages()
     closure = stage_code_closure(specs["experts"])
-    assert {"padhoi.body.constants", "padhoi.geometry.rotations", "padhoi.sim.mjcf", "padhoi.rl.stage"} <= set(closure)
+    assert {
+        "padhoi.body.constants",
+        "padhoi.geometry.rotations",
+        "padhoi.sim.mjcf",
+        "padhoi.rl.stage",
+    } <= set(closure)
     # re-exported by padhoi/sim/tasks/__init__.py only
-    assert {"padhoi.sim.tasks", "padhoi.sim.tasks.carry", "padhoi.sim.tasks.sit", "padhoi.sim.tasks.climb"} <= set(closure)
+    assert {
+        "padhoi.sim.tasks",
+        "padhoi.sim.tasks.carry",
+        "padhoi.sim.tasks.sit",
+        "padhoi.sim.tasks.climb",
+    } <= set(closure)
     assert "padhoi.objects.library" in closure  # a lazy export of padhoi/objects/__init__.py
     assert "padhoi.rl.cli" not in closure and not any(m.startswith("padhoi.viz") for m in closure)
-    assert not any(m.endswith(".cli") or m.startswith("flows") for c in map(stage_code_closure, specs.values()) for m in c)
+    assert not any(
+        m.endswith(".cli") or m.startswith("flows")
+        for c in map(stage_code_closure, specs.values())
+        for m in c
+    )
     assert stage_code_closure(specs["rollouts"]) == closure  # same defining module
 
 
@@ -176,7 +210,7 @@ def toy_tree(tmp_path, monkeypatch):
         "front/cli.py": "from ckpkg import core\n",
         "sub/__init__.py": "from .leaf import leaf_fn\n",  # re-export
         "sub/leaf.py": "def leaf_fn():\n    return 1\n",
-        "core.py": textwrap.dedent('''
+        "core.py": textwrap.dedent("""
             from __future__ import annotations
             from typing import TYPE_CHECKING
             import json
@@ -188,7 +222,7 @@ def toy_tree(tmp_path, monkeypatch):
             def run():
                 from .helpers.deep import value  # lazy, inside a function
                 return value
-            '''),
+            """),
         "helpers/__init__.py": "",
         "helpers/deep.py": "from ..sub import leaf\nvalue = 2\n",
         "lazy_target.py": "",
@@ -204,8 +238,16 @@ def toy_tree(tmp_path, monkeypatch):
 
 def test_walker_sees_every_import_form(toy_tree):
     closure = import_closure(["ckpkg.core"], ["ckpkg"], exclude=["*.cli"])
-    assert set(closure) == {"ckpkg", "ckpkg.core", "ckpkg.sub", "ckpkg.sub.leaf", "ckpkg.front", "ckpkg.helpers",
-                            "ckpkg.helpers.deep", "ckpkg.lazy_target"}
+    assert set(closure) == {
+        "ckpkg",
+        "ckpkg.core",
+        "ckpkg.sub",
+        "ckpkg.sub.leaf",
+        "ckpkg.front",
+        "ckpkg.helpers",
+        "ckpkg.helpers.deep",
+        "ckpkg.lazy_target",
+    }
     assert closure["ckpkg.sub"].is_package and closure["ckpkg.sub.leaf"].path == toy_tree / "sub" / "leaf.py"
 
 

@@ -38,7 +38,9 @@ def test_dask_local_cluster_matches_threads_and_caches(prefect_harness, dask_sub
     runner = make_task_runner(load_config("smoke", overrides(tmp_path / "dask", "dask")).runner)
     assert runner.cluster_kwargs == {"n_workers": 2, "threads_per_worker": 1, "processes": True}
     t = check_partitioned_stage("dask", dask_submits, tmp_path)
-    print(f"threads {t['threads']:.1f} s | dask (2 processes) {t['first']:.1f} s | dask cached {t['cached']:.1f} s")
+    print(
+        f"threads {t['threads']:.1f} s | dask (2 processes) {t['first']:.1f} s | dask cached {t['cached']:.1f} s"
+    )
 
 
 def test_dask_address_connects_without_starting_a_cluster():
@@ -48,7 +50,9 @@ def test_dask_address_connects_without_starting_a_cluster():
     assert runner.duplicate().address == runner.address  # Prefect duplicates the runner per flow run
 
 
-@pytest.mark.parametrize(("kind", "module", "extra"), [("ray", "prefect_ray", "ray"), ("dask", "prefect_dask", "dask")])
+@pytest.mark.parametrize(
+    ("kind", "module", "extra"), [("ray", "prefect_ray", "ray"), ("dask", "prefect_dask", "dask")]
+)
 def test_missing_extra_is_a_clear_error(kind, module, extra, monkeypatch):
     monkeypatch.setitem(sys.modules, module, None)  # as if the extra were not installed
     with pytest.raises(RuntimeError, match=rf"runner.kind='{kind}' needs the '{extra}' extra.*\.\[{extra}\]"):

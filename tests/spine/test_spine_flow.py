@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from prefect import flow
+
 from flows.pipeline import execute, padhoi_flow
 from padhoi.pipeline import load_config
-from prefect import flow
 
 
 @flow
@@ -60,7 +61,9 @@ def test_stage_reports_become_prefect_artifacts(prefect_harness, tmp_path):
     from flows.reports import _as_rows, publish_stage_reports
 
     (tmp_path / "results.md").write_text("# table\n| a | b |\n|---|---|\n| 1 | 2 |\n")
-    (tmp_path / "losses.json").write_text(json.dumps({"step": list(range(1000)), "loss": [1.0 / (i + 1) for i in range(1000)]}))
+    (tmp_path / "losses.json").write_text(
+        json.dumps({"step": list(range(1000)), "loss": [1.0 / (i + 1) for i in range(1000)]})
+    )
     (tmp_path / "config.json").write_text(json.dumps({"lr": 0.1}))  # not tabular: skipped
 
     @_flow

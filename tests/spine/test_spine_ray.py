@@ -34,17 +34,25 @@ def test_ray_local_instance_matches_threads_and_caches(prefect_harness, ray_subm
 
     runner = make_task_runner(load_config("smoke", overrides(tmp_path / "ray", "ray")).runner)
     assert runner.address is None
-    assert runner.init_kwargs == {"address": "local", "num_cpus": 2, "include_dashboard": False, "namespace": "prefect"}
+    assert runner.init_kwargs == {
+        "address": "local",
+        "num_cpus": 2,
+        "include_dashboard": False,
+        "namespace": "prefect",
+    }
     assert runner.duplicate() == runner  # Prefect duplicates the runner per flow run
     t = check_partitioned_stage("ray", ray_submits, tmp_path)
     assert not ray.is_initialized()  # the runner shut down the Ray instance it started
     print(f"threads {t['threads']:.1f} s | ray (2 CPUs) {t['first']:.1f} s | ray cached {t['cached']:.1f} s")
 
 
-@pytest.mark.parametrize(("address", "init_kwargs"), [
-    ("ray://10.0.0.5:10001", {"namespace": "prefect"}),
-    ("auto", {"address": "auto", "namespace": "prefect"}),  # ray.init("auto"): connect, never start one
-])
+@pytest.mark.parametrize(
+    ("address", "init_kwargs"),
+    [
+        ("ray://10.0.0.5:10001", {"namespace": "prefect"}),
+        ("auto", {"address": "auto", "namespace": "prefect"}),  # ray.init("auto"): connect, never start one
+    ],
+)
 def test_ray_address_connects_to_that_cluster(address, init_kwargs):
     pytest.importorskip("prefect_ray")
     runner = make_task_runner(RunnerConfig(kind="ray", address=address))

@@ -15,7 +15,12 @@ def test_reuse_and_invalidation(toy_stages, toy_profile):
     cfg = load_config(toy_profile())
     pipe = Pipeline(cfg)
     first = pipe.run(["b", "p"])
-    assert {k: r.status for k, r in first.items()} == {"a": "computed", "b": "computed", "c": "computed", "p": "computed"}
+    assert {k: r.status for k, r in first.items()} == {
+        "a": "computed",
+        "b": "computed",
+        "c": "computed",
+        "p": "computed",
+    }
     assert first["p"].figures == {"parts": 3, "total": 5}
     again = Pipeline(cfg).run(["b", "p"])
     assert all(r.status == "reused" for r in again.values())
@@ -23,7 +28,12 @@ def test_reuse_and_invalidation(toy_stages, toy_profile):
     # a config change of `a` recomputes a and its descendant b only
     cfg2 = load_config(toy_profile(cron="0 4 * * 0"))
     third = Pipeline(cfg2).run(["b", "p"])
-    assert {k: r.status for k, r in third.items()} == {"a": "computed", "b": "computed", "c": "reused", "p": "reused"}
+    assert {k: r.status for k, r in third.items()} == {
+        "a": "computed",
+        "b": "computed",
+        "c": "reused",
+        "p": "reused",
+    }
     # editing a helper module listed in code_modules changes every key that lists it
     (toy_stages["helper_dir"] / "toy_helper.py").write_text("def factor():\n    return 3\n")
     fourth = Pipeline(cfg2).run(["c"])
@@ -58,7 +68,9 @@ def test_external_input_file_changes_key(toy_stages, toy_profile, tmp_path, monk
     data = tmp_path / "mesh.obj"
     data.write_text("v 0 0 0\n")
     spec = toy_stages["stages"]["a"]
-    monkeypatch.setitem(toy_stages["stages"], "a", type(spec)(**{**spec.__dict__, "external_inputs": lambda cfg: [data]}))
+    monkeypatch.setitem(
+        toy_stages["stages"], "a", type(spec)(**{**spec.__dict__, "external_inputs": lambda cfg: [data]})
+    )
     cfg = load_config(toy_profile())
     key1 = Pipeline(cfg).run(["a"])["a"].ref.key
     assert Pipeline(cfg).run(["a"])["a"].status == "reused"
@@ -76,7 +88,10 @@ def test_external_inputs_keyed_by_content_not_location(toy_stages, toy_profile, 
     cfg = load_config(toy_profile())
     keys = []
     for d in (a_dir, b_dir):
-        monkeypatch.setitem(toy_stages["stages"], "a",
-                            type(spec)(**{**spec.__dict__, "external_inputs": lambda c, d=d: [d / "largebox.obj"]}))
+        monkeypatch.setitem(
+            toy_stages["stages"],
+            "a",
+            type(spec)(**{**spec.__dict__, "external_inputs": lambda c, d=d: [d / "largebox.obj"]}),
+        )
         keys.append(Pipeline(cfg).plan("a", {}).key)
     assert keys[0] == keys[1]

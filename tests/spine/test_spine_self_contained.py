@@ -25,7 +25,10 @@ def _repo_files() -> list[Path]:
     try:
         out = subprocess.run(
             ["git", "ls-files", "--cached", "--others", "--exclude-standard"],
-            cwd=ROOT, capture_output=True, text=True, check=True,
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            check=True,
         ).stdout
     except (OSError, subprocess.CalledProcessError) as exc:  # not a checkout
         pytest.skip(f"git ls-files unavailable: {exc}")
@@ -86,7 +89,10 @@ def test_docs_citations_resolve():
         for i, line in enumerate(text.splitlines(), 1):
             refs = [(ROOT / "docs" / m.group(1), m.group(2)) for m in CITATION.finditer(line)]
             if rel.startswith("docs/") and rel.endswith(".md"):
-                refs += [((f.parent / m.group(1)) if m.group(1) else f, m.group(2)) for m in DOC_LINK.finditer(line)]
+                refs += [
+                    ((f.parent / m.group(1)) if m.group(1) else f, m.group(2))
+                    for m in DOC_LINK.finditer(line)
+                ]
             for target, anchor in refs:
                 cited += 1
                 where = f"{rel}:{i}: {target.relative_to(ROOT).as_posix()}" + (f"#{anchor}" if anchor else "")

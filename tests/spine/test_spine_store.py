@@ -15,8 +15,16 @@ def _publish(store: ArtifactStore, stage: str, key: str, payload: bytes = b"hell
     (staging / "data.bin").write_bytes(payload)
     (staging / "sub").mkdir()
     (staging / "sub" / "x.txt").write_text("x")
-    return store.publish(staging, stage=stage, key=key, schema_version=1, config={"a": 1},
-                         upstream=upstream or {}, code_version="abc", figures={"n": 2})
+    return store.publish(
+        staging,
+        stage=stage,
+        key=key,
+        schema_version=1,
+        config={"a": 1},
+        upstream=upstream or {},
+        code_version="abc",
+        figures={"n": 2},
+    )
 
 
 def test_canonical_json_is_order_and_spelling_independent():

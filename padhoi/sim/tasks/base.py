@@ -24,17 +24,22 @@ class TaskContext:
     extents: np.ndarray  # (N, 3) object bounding-box size, m
     corners: np.ndarray  # (N, 8, 3) object-frame bounding-box corners
     top_height: np.ndarray  # (N,) object top surface height above the floor, m
-    was_lifted: np.ndarray | None = None  # (N,) bool: the movable object was lifted earlier this episode (None: never)
+    was_lifted: np.ndarray | None = (
+        None  # (N,) bool: the movable object was lifted earlier this episode (None: never)
+    )
     seat_box: np.ndarray | None = None  # (N, 2, 3) object-frame [min, max] of the seat (sit; None: not known)
-    hand_lifted: np.ndarray | None = None  # (N,) bool: the object was lifted >= 0.1 m with a hand on it (strict carry)
+    hand_lifted: np.ndarray | None = (
+        None  # (N,) bool: the object was lifted >= 0.1 m with a hand on it (strict carry)
+    )
 
     def lifted_before(self, n: int) -> np.ndarray:
         """(N,) bool ``was_lifted`` (all False when the context carries no episode history)."""
         return np.zeros(n, bool) if self.was_lifted is None else np.asarray(self.was_lifted, bool)
 
 
-def approach_speed_reward(pos_xy: np.ndarray, vel_xy: np.ndarray, target_xy: np.ndarray,
-                          near_radius: float = NEAR_RADIUS) -> np.ndarray:
+def approach_speed_reward(
+    pos_xy: np.ndarray, vel_xy: np.ndarray, target_xy: np.ndarray, near_radius: float = NEAR_RADIUS
+) -> np.ndarray:
     """exp(-2 (1.5 - v·dir)²), 0 when moving away, 1 within ``near_radius`` m (TokenHSI: 0.5)."""
     delta = target_xy - pos_xy
     dist = np.linalg.norm(delta, axis=-1)
@@ -63,15 +68,18 @@ def goal_obs(state: BatchState, ctx: TaskContext) -> np.ndarray:
     return to_heading(state.heading_inv, ctx.goal - state.body_pos[:, 0])
 
 
-def resolve_reward_weights(defaults: dict[str, float], overrides: dict[str, float] | None,
-                           where: str = "reward_weights") -> dict[str, float]:
+def resolve_reward_weights(
+    defaults: dict[str, float], overrides: dict[str, float] | None, where: str = "reward_weights"
+) -> dict[str, float]:
     """The task's term weights with ``overrides`` applied (unnamed terms keep their default), normalised to sum 1
     so that r_G stays in [0, 1]. Unknown term names or negative/all-zero weights raise a ``ValueError`` naming them."""
     if not overrides:
         return dict(defaults)
     unknown = sorted(set(overrides) - set(defaults))
     if unknown:
-        raise ValueError(f"{where}: unknown reward term(s) {unknown}; this task's terms are {sorted(defaults)}")
+        raise ValueError(
+            f"{where}: unknown reward term(s) {unknown}; this task's terms are {sorted(defaults)}"
+        )
     merged = {**defaults, **{k: float(v) for k, v in overrides.items()}}
     if any(v < 0 for v in merged.values()) or sum(merged.values()) <= 0:
         raise ValueError(f"{where}: weights must be >= 0 with a positive sum, got {merged}")
@@ -97,8 +105,9 @@ class Task(ABC):
     def reward_terms(self, state: BatchState, ctx: TaskContext) -> dict[str, np.ndarray]:
         """The named (N,) reward terms, each in [0, 1] (keys = ``reward_weights``)."""
 
-    def reward(self, state: BatchState, ctx: TaskContext,
-               weights: dict[str, float] | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    def reward(
+        self, state: BatchState, ctx: TaskContext, weights: dict[str, float] | None = None
+    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """(N,) task reward = Σ w_k term_k and the dict of (N,) terms; ``weights`` = overrides of some
         ``reward_weights`` (e.g. a curriculum stage's, ``TaskConfig.reward_weights``), renormalised to sum 1."""
         terms = self.reward_terms(state, ctx)
@@ -110,7 +119,9 @@ class Task(ABC):
         """(N,) bool success at this frame."""
 
     strict_hold_frames: int = 30  # frames the strict condition must hold in a row (30 = 1 s at 30 Hz)
-    strict_until_end: bool = False  # the run must also last to the episode's last frame (carry: released at the end)
+    strict_until_end: bool = (
+        False  # the run must also last to the episode's last frame (carry: released at the end)
+    )
 
     @abstractmethod
     def strict_condition(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
@@ -121,7 +132,9 @@ class Task(ABC):
         """(N,) bool: a hand lifts the movable object this frame (strict carry; never for fixed-object tasks)."""
         return np.zeros(state.n, bool)
 
-    def drop_and_lift(self, state: BatchState, ctx: TaskContext, was_lifted: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def drop_and_lift(
+        self, state: BatchState, ctx: TaskContext, was_lifted: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """(N,) bool pair: ``dropped`` = an object lifted earlier in the episode (``was_lifted``) is back on the floor
         away from the goal, i.e. the task failed (``TaskConfig.terminate_on_drop``); ``lifted`` = the movable object
         is off the floor this frame. Both never for fixed-object tasks."""
@@ -153,4 +166,6 @@ class StaticObjectTask(Task):
     task_obs_dim = 3 + 6 + 3 + 24 + 3
 
     def task_obs(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
-        return np.concatenate([*object_obs(state, ctx, with_velocity=False), goal_obs(state, ctx)], 1).astype(np.float32)
+        return np.concatenate([*object_obs(state, ctx, with_velocity=False), goal_obs(state, ctx)], 1).astype(
+            np.float32
+        )

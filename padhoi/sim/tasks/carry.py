@@ -30,25 +30,44 @@ import numpy as np
 from padhoi.body.constants import HUMANOID_BODY_INDEX
 from padhoi.geometry.rotations import as_matrix, heading_angle
 from padhoi.sim.observations import BatchState
-from padhoi.sim.tasks.base import Task, TaskContext, approach_speed_reward, goal_obs, object_obs, torso_tilt_cos
+from padhoi.sim.tasks.base import (
+    Task,
+    TaskContext,
+    approach_speed_reward,
+    goal_obs,
+    object_obs,
+    torso_tilt_cos,
+)
 
 # weights of the terms (sum 1)
 CARRY_WEIGHTS: dict[str, float] = {
-    "walk_pos": 0.1, "walk_vel": 0.1, "hands": 0.2, "grip": 0.1, "lift": 0.2, "carry_pos": 0.1, "carry_vel": 0.05,
+    "walk_pos": 0.1,
+    "walk_vel": 0.1,
+    "hands": 0.2,
+    "grip": 0.1,
+    "lift": 0.2,
+    "carry_pos": 0.1,
+    "carry_vel": 0.05,
     "put_down": 0.15,
 }
 LIFT_CLEARANCE = 0.2  # m: bottom clearance at which the lift term saturates (centre at h/2 + 0.2 m)
 LIFTED_CLEARANCE = 0.03  # m: the box counts as lifted (carry stage) above this bottom clearance
 NEAR_BOX_RADIUS = 0.5  # m (xy, pelvis to box centre): walk terms saturate
-HANDS_RADIUS = 0.7  # m (xy): hand terms active when the pelvis is this close to the box (or the box is lifted)
-HAND_FACE_OFFSET = 0.045  # m: hand body origin (wrist) outside the face = palm half thickness + its inward shift
+HANDS_RADIUS = (
+    0.7  # m (xy): hand terms active when the pelvis is this close to the box (or the box is lifted)
+)
+HAND_FACE_OFFSET = (
+    0.045  # m: hand body origin (wrist) outside the face = palm half thickness + its inward shift
+)
 GOAL_RADIUS = 0.2  # m (xy): success radius
 PUT_DOWN_RADIUS = 0.3  # m (xy): put-down term active within this distance of the goal
 PUT_DOWN_SLOPE_HEIGHT = 1.0  # m: bottom clearance from which the wide half of the put-down term starts paying
 REST_TOLERANCE = 0.05  # m: box counts as put down when its centre is within this of the goal height
 DROPPED_CLEARANCE = 0.01  # m: a once-lifted box whose lowest corner is this close to the floor is back down
 LEFT_HAND, RIGHT_HAND = HUMANOID_BODY_INDEX["left_hand"], HUMANOID_BODY_INDEX["right_hand"]
-STRICT_LIFT_M = 0.1  # m: strict success needs the box's lowest corner this far off the floor with a hand on it
+STRICT_LIFT_M = (
+    0.1  # m: strict success needs the box's lowest corner this far off the floor with a hand on it
+)
 STRICT_REST_SPEED = 0.2  # m/s: the box counts as resting below this speed
 STRICT_UPRIGHT_COS = float(np.cos(np.deg2rad(45.0)))  # the person stands (torso within 45° of vertical) ...
 STRICT_UPRIGHT_PELVIS = 0.7  # m: ... with the pelvis at least this high
@@ -61,8 +80,13 @@ def box_bottom_clearance(obj_pos: np.ndarray, obj_rot: np.ndarray, corners: np.n
     return world_z.min(-1)
 
 
-def side_face_targets(root_rot: np.ndarray, obj_pos: np.ndarray, obj_rot: np.ndarray,
-                      extents: np.ndarray, offset: float = HAND_FACE_OFFSET) -> np.ndarray:
+def side_face_targets(
+    root_rot: np.ndarray,
+    obj_pos: np.ndarray,
+    obj_rot: np.ndarray,
+    extents: np.ndarray,
+    offset: float = HAND_FACE_OFFSET,
+) -> np.ndarray:
     """(N, 2, 3) world hand targets [left, right]: centres of the two box faces most aligned with the
     humanoid's left/right (heading) axis, pushed ``offset`` m outward along the face normal. Rotations: (N, 4)
     wxyz quats or (N, 3, 3) matrices (pelvis, box)."""
@@ -91,7 +115,9 @@ class CarryTask(Task):
     reward_weights = CARRY_WEIGHTS
 
     def task_obs(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
-        return np.concatenate([*object_obs(state, ctx, with_velocity=True), goal_obs(state, ctx)], 1).astype(np.float32)
+        return np.concatenate([*object_obs(state, ctx, with_velocity=True), goal_obs(state, ctx)], 1).astype(
+            np.float32
+        )
 
     def reward_terms(self, state: BatchState, ctx: TaskContext) -> dict[str, np.ndarray]:
         root = state.body_pos[:, 0]
@@ -101,18 +127,20 @@ class CarryTask(Task):
         lifted = clearance > LIFTED_CLEARANCE
         d_bg2 = ((ctx.goal[:, :2] - box[:, :2]) ** 2).sum(-1)
         # at the goal counts only for a box that was carried there (lifted earlier or now), not pushed along the floor
-        at_goal = (d_bg2 < PUT_DOWN_RADIUS ** 2) & (ctx.lifted_before(len(box)) | lifted)
+        at_goal = (d_bg2 < PUT_DOWN_RADIUS**2) & (ctx.lifted_before(len(box)) | lifted)
         done_stage = lifted | at_goal  # walking/gripping no longer the question
         # walk
         d_rb2 = ((box[:, :2] - root[:, :2]) ** 2).sum(-1)
-        walk_pos = np.where((d_rb2 < NEAR_BOX_RADIUS ** 2) | done_stage, 1.0, np.exp(-0.5 * d_rb2))
-        walk_vel = np.where(done_stage, 1.0, approach_speed_reward(root[:, :2], state.body_linvel[:, 0, :2], box[:, :2]))
+        walk_pos = np.where((d_rb2 < NEAR_BOX_RADIUS**2) | done_stage, 1.0, np.exp(-0.5 * d_rb2))
+        walk_vel = np.where(
+            done_stage, 1.0, approach_speed_reward(root[:, :2], state.body_linvel[:, 0, :2], box[:, :2])
+        )
         # hands on the two side faces
         targets = side_face_targets(state.body_rotmat[:, 0], box, state.obj_rotmat, ctx.extents)
         hands = state.body_pos[:, [LEFT_HAND, RIGHT_HAND]]
         d2 = ((hands - targets) ** 2).sum(-1)
         hand_close = (0.5 * np.exp(-5.0 * d2) + 0.5 * np.exp(-d2)).mean(-1)
-        hands_active = (d_rb2 < HANDS_RADIUS ** 2) | lifted
+        hands_active = (d_rb2 < HANDS_RADIUS**2) | lifted
         hands_r = np.where(hands_active, hand_close, 0.0)
         grip = np.where(hands_active, state.contacts.astype(float).mean(-1), 0.0)
         placed = at_goal & ~lifted
@@ -125,30 +153,47 @@ class CarryTask(Task):
         carry_vel = np.where(done_stage, carry_vel, 0.0)
         lowered = 0.5 * (1.0 - lift_raw) + 0.5 * (1.0 - np.clip(clearance / PUT_DOWN_SLOPE_HEIGHT, 0.0, 1.0))
         put_down = np.where(at_goal, lowered, 0.0)
-        return {"walk_pos": walk_pos, "walk_vel": walk_vel, "hands": hands_r, "grip": grip, "lift": lift_r,
-                "carry_pos": carry_pos, "carry_vel": carry_vel, "put_down": put_down}
+        return {
+            "walk_pos": walk_pos,
+            "walk_vel": walk_vel,
+            "hands": hands_r,
+            "grip": grip,
+            "lift": lift_r,
+            "carry_pos": carry_pos,
+            "carry_vel": carry_vel,
+            "put_down": put_down,
+        }
 
-    def drop_and_lift(self, state: BatchState, ctx: TaskContext, was_lifted: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def drop_and_lift(
+        self, state: BatchState, ctx: TaskContext, was_lifted: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Lifted: the box's lowest corner above ``LIFTED_CLEARANCE``. Dropped: once lifted, that corner is back within
         ``DROPPED_CLEARANCE`` of the floor (dropped, or tipped onto an edge) more than ``PUT_DOWN_RADIUS`` (xy) from the goal."""
         clearance = box_bottom_clearance(state.obj_pos, state.obj_rotmat, ctx.corners)
-        away = ((ctx.goal[:, :2] - state.obj_pos[:, :2]) ** 2).sum(-1) >= PUT_DOWN_RADIUS ** 2
+        away = ((ctx.goal[:, :2] - state.obj_pos[:, :2]) ** 2).sum(-1) >= PUT_DOWN_RADIUS**2
         return was_lifted & (clearance < DROPPED_CLEARANCE) & away, clearance > LIFTED_CLEARANCE
 
     def success(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
         """The box rests within ``GOAL_RADIUS`` (xy) of the goal at its height, having been lifted earlier in the
         episode (a box pushed or tipped into the goal along the floor is not a carry)."""
         d_bg2 = ((ctx.goal[:, :2] - state.obj_pos[:, :2]) ** 2).sum(-1)
-        return ((d_bg2 < GOAL_RADIUS ** 2) & (np.abs(state.obj_pos[:, 2] - ctx.goal[:, 2]) < REST_TOLERANCE)
-                & ctx.lifted_before(state.n))
+        return (
+            (d_bg2 < GOAL_RADIUS**2)
+            & (np.abs(state.obj_pos[:, 2] - ctx.goal[:, 2]) < REST_TOLERANCE)
+            & ctx.lifted_before(state.n)
+        )
 
     def strict_condition(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
         lifted = np.zeros(state.n, bool) if ctx.hand_lifted is None else np.asarray(ctx.hand_lifted, bool)
-        resting = (state.obj_linvel ** 2).sum(-1) < STRICT_REST_SPEED ** 2
+        resting = (state.obj_linvel**2).sum(-1) < STRICT_REST_SPEED**2
         released = ~state.contacts.any(-1)
-        upright = (torso_tilt_cos(state) > STRICT_UPRIGHT_COS) & (state.body_pos[:, 0, 2] >= STRICT_UPRIGHT_PELVIS)
+        upright = (torso_tilt_cos(state) > STRICT_UPRIGHT_COS) & (
+            state.body_pos[:, 0, 2] >= STRICT_UPRIGHT_PELVIS
+        )
         return lifted & self.success(state, ctx) & resting & released & upright
 
     def hand_lift(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
         """(N,) bool: the box's lowest corner is ≥ ``STRICT_LIFT_M`` off the floor while a hand touches it."""
-        return (box_bottom_clearance(state.obj_pos, state.obj_rotmat, ctx.corners) >= STRICT_LIFT_M) & state.contacts.any(-1)
+        return (
+            box_bottom_clearance(state.obj_pos, state.obj_rotmat, ctx.corners) >= STRICT_LIFT_M
+        ) & state.contacts.any(-1)

@@ -33,7 +33,10 @@ from padhoi.sim.tasks.base import (
 
 FOOT_TERM_RADIUS = 1.0  # m (xy): foot-height term active this close to the target
 CLIMB_SUCCESS_RADIUS = 0.25  # m, pelvis to standing target (3D)
-UPRIGHT_LEGS = (0.3, 0.6)  # m, pelvis height above the mean foot height: foot term gated from 0 to 1 over this range
+UPRIGHT_LEGS = (
+    0.3,
+    0.6,
+)  # m, pelvis height above the mean foot height: foot term gated from 0 to 1 over this range
 ON_TOP_PELVIS = 0.6  # m, pelvis above the top surface: standing on it (speed term saturates near the target)
 STRICT_STANDING_PELVIS = 0.7  # m, strict success: pelvis at least this far above the top surface
 
@@ -58,18 +61,24 @@ class ClimbTask(StaticObjectTask):
         d2 = ((ctx.goal - root) ** 2).sum(-1)
         dxy2 = ((ctx.goal[:, :2] - root[:, :2]) ** 2).sum(-1)
         on_top = root[:, 2] > ctx.top_height + ON_TOP_PELVIS
-        speed = approach_speed_reward(root[:, :2], state.body_linvel[:, 0, :2], ctx.goal[:, :2], near_radius=0.0)
-        vel = np.where(on_top & (dxy2 < NEAR_RADIUS ** 2), 1.0, speed)  # saturates near the target only on top
+        speed = approach_speed_reward(
+            root[:, :2], state.body_linvel[:, 0, :2], ctx.goal[:, :2], near_radius=0.0
+        )
+        vel = np.where(on_top & (dxy2 < NEAR_RADIUS**2), 1.0, speed)  # saturates near the target only on top
         pos = 0.5 * np.exp(-10.0 * d2) + 0.5 * np.exp(-2.0 * d2)
         feet_z = self._feet_z(state)
         # legs under the pelvis: pelvis height above the feet, gated over UPRIGHT_LEGS
-        upright = np.clip((root[:, 2] - feet_z - UPRIGHT_LEGS[0]) / (UPRIGHT_LEGS[1] - UPRIGHT_LEGS[0]), 0.0, 1.0)
-        foot = np.where(dxy2 < FOOT_TERM_RADIUS ** 2, upright * np.exp(-50.0 * self._foot_err(feet_z, ctx) ** 2), 0.0)
+        upright = np.clip(
+            (root[:, 2] - feet_z - UPRIGHT_LEGS[0]) / (UPRIGHT_LEGS[1] - UPRIGHT_LEGS[0]), 0.0, 1.0
+        )
+        foot = np.where(
+            dxy2 < FOOT_TERM_RADIUS**2, upright * np.exp(-50.0 * self._foot_err(feet_z, ctx) ** 2), 0.0
+        )
         return {"vel": vel, "pos": pos, "foot": foot}
 
     def success(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
         d2 = ((ctx.goal - state.body_pos[:, 0]) ** 2).sum(-1)
-        return (d2 < CLIMB_SUCCESS_RADIUS ** 2) & (self._foot_err(self._feet_z(state), ctx) > -0.05)
+        return (d2 < CLIMB_SUCCESS_RADIUS**2) & (self._foot_err(self._feet_z(state), ctx) > -0.05)
 
     def strict_condition(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
         """Standing on the top (module docstring)."""

@@ -30,7 +30,9 @@ from padhoi.sim.tasks.base import (
 )
 
 SIT_SUCCESS_RADIUS = 0.25  # m, pelvis to seat target (3D)
-SEAT_MARGIN_M = 0.05  # m: the pelvis may be this far outside the seat's footprint (its sphere still rests on the seat)
+SEAT_MARGIN_M = (
+    0.05  # m: the pelvis may be this far outside the seat's footprint (its sphere still rests on the seat)
+)
 SEAT_PELVIS_MAX_M = 0.25  # m: pelvis origin at most this far above the seat surface (and not below it)
 UPRIGHT_ZERO_COS = float(np.cos(np.deg2rad(60.0)))  # the seated term's upright factor is 0 from 60° of tilt
 FACING_RADIUS_M = 0.8  # m (xy, pelvis to seat target): the facing term is active this close
@@ -46,7 +48,9 @@ class SitTask(StaticObjectTask):
         d2 = ((ctx.goal - root) ** 2).sum(-1)
         pos = np.exp(-10.0 * d2)
         vel = approach_speed_reward(root[:, :2], state.body_linvel[:, 0, :2], ctx.goal[:, :2])
-        upright = np.clip((torso_tilt_cos(state) - UPRIGHT_ZERO_COS) / (MAX_TORSO_TILT_COS - UPRIGHT_ZERO_COS), 0.0, 1.0)
+        upright = np.clip(
+            (torso_tilt_cos(state) - UPRIGHT_ZERO_COS) / (MAX_TORSO_TILT_COS - UPRIGHT_ZERO_COS), 0.0, 1.0
+        )
         feet = np.clip(1.0 - (feet_height(state) - ANKLE_HEIGHT) / 0.1, 0.0, 1.0).mean(-1)
         # facing: within FACING_RADIUS_M of the seat the pelvis heading agrees with the chair's (its +X: a seated person
         # looks along it), i.e. the person has turned its back to the chair, as the authored sit_down clip starts
@@ -54,12 +58,12 @@ class SitTask(StaticObjectTask):
         heading = state.body_rotmat[:, 0, :2, 0]
         norms = np.linalg.norm(chair_fwd, axis=-1) * np.linalg.norm(heading, axis=-1)
         cos = (chair_fwd * heading).sum(-1) / np.maximum(norms, 1e-9)
-        near = ((ctx.goal[:, :2] - root[:, :2]) ** 2).sum(-1) < FACING_RADIUS_M ** 2
+        near = ((ctx.goal[:, :2] - root[:, :2]) ** 2).sum(-1) < FACING_RADIUS_M**2
         facing = np.where(near, np.clip(cos, 0.0, 1.0), 0.0)
         return {"pos": pos, "vel": vel, "seated": pos * upright * feet, "facing": facing}
 
     def success(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
-        return ((ctx.goal - state.body_pos[:, 0]) ** 2).sum(-1) < SIT_SUCCESS_RADIUS ** 2
+        return ((ctx.goal - state.body_pos[:, 0]) ** 2).sum(-1) < SIT_SUCCESS_RADIUS**2
 
     def strict_condition(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
         """Seated like a person (module docstring); needs ``ctx.seat_box`` (all False without it)."""
