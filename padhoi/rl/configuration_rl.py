@@ -82,6 +82,12 @@ class CurriculumStage(StrictConfig):
         gt=0,
         description="carry: end a tracked episode once pelvis or object is this far from the clip, metres",
     )
+    tracking_trigger_m: float | None = Field(
+        None,
+        gt=0,
+        description="start tracking the object's first clip mid-episode once the pelvis is this close (xy, m) to its "
+        "first frame's pose (TaskConfig.tracking_trigger_m); None = never",
+    )
     reward_weights: dict[str, float] | None = Field(
         None,
         description="task reward term weights to override in this stage (renormalised to sum 1), e.g. carry "
@@ -102,6 +108,7 @@ class CurriculumStage(StrictConfig):
                 "reward_weights",
                 "tracking_weight",
                 "tracking_max_error_m",
+                "tracking_trigger_m",
             )
             if getattr(self, f) is not None
         }

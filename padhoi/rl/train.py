@@ -61,6 +61,9 @@ class Reference:
     sample_state: Any = None
     source: str = ""
     sample_held_state: Any = None
+    # object id -> frame 0 of its first RSI clip (authored sit, IK'd climb): where TaskConfig.tracking_trigger_m starts
+    # tracking in episodes that did not start from a clip
+    trigger_states: dict[str, Any] | None = None
 
 
 def load_reference(
@@ -143,6 +146,11 @@ def load_reference(
         raise ValueError("reference: no AMP clips (reference_clips is empty)")
     pairs = np.asarray(np.concatenate(parts, 0), np.float32)
     sample = ref.sample_state if ref is not None else None
+    triggers: dict[str, Any] = {}
+    for src_ref in (made if authored_rsi else None, climbs if climb_rsi else None):
+        if src_ref is not None:
+            for k in src_ref.rsi_clip_indices():
+                triggers.setdefault(src_ref.state_at(k, 0).object_id, src_ref.state_at(k, 0))
     sources = [
         x
         for x in (
@@ -176,6 +184,7 @@ def load_reference(
         + (f", lowering {rsi_put_down_frac}" if rsi_put_down_frac else "")
         + ")",
         sample_held_state=held,
+        trigger_states=triggers or None,
     )
 
 
@@ -385,6 +394,7 @@ class ExpertTrainer:
             seed=seed + 7919 * (samples // max(cfg.n_envs * cfg.n_steps, 1) + 1),
             reset_state_fn=self.reference.sample_state,
         )
+        raw.sim.tracking_triggers = dict(self.reference.trigger_states or {})
         self.raw_env = raw
         mon = VecMonitor(raw, info_keywords=("success", "rsi_object", "rsi_lift_frac"))
         latest = self.dir / "latest"

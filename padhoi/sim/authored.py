@@ -383,6 +383,10 @@ class AuthoredReference:
         c = self._rsi[int(rng.integers(len(self._rsi)))]
         return self.state_at(c, int(rng.integers(len(self.motion.clips[c].qpos))))
 
+    def rsi_clip_indices(self) -> list[int]:
+        """Indices of the clips RSI starts come from (``rsi_clips``)."""
+        return list(self._rsi)
+
     def state_at(self, clip: int, frame: int) -> InteractionState:
         """Clip ``clip``'s frame ``frame`` as an RSI start (``padhoi.sim.reference.object_clip_start``)."""
         ac = self.authored[clip]

@@ -784,6 +784,10 @@ class ClimbMocapReference:
         c = int(rng.integers(len(self.segments)))
         return self.state_at(c, int(rng.integers(len(self.motion.clips[c].qpos))))
 
+    def rsi_clip_indices(self) -> list[int]:
+        """Indices of the segments RSI starts come from (all of them)."""
+        return list(range(len(self.segments)))
+
     def state_at(self, clip: int, frame: int) -> InteractionState:
         """Segment ``clip``'s frame ``frame`` as an RSI start: ``qpos``/``qvel`` with the root xy at 0, ``obj_pos`` the
         platform centre relative to it (m, clip frame), identity ``obj_quat`` (platform yaw = clip-frame yaw)."""

@@ -165,6 +165,13 @@ class TaskConfig(StrictConfig):
         description="RL: end a tracked episode as a failure once the pelvis or the object is this far from "
         "the clip's reference, metres (DeepMimic early termination); None = never",
     )
+    tracking_trigger_m: float | None = Field(
+        None,
+        gt=0,
+        description="RL: an episode not started from a clip starts tracking its object's first clip (from frame 0) once "
+        "the pelvis comes within this distance (xy, m) of that frame's pelvis relative to the object, heading within "
+        "30° of it (sit: reaching the stand-in-front pose starts the sit-down reference); None = never",
+    )
     reward_weights: dict[str, float] | None = Field(
         None,
         description="override some task reward term weights by name (others keep the task's default; the result "

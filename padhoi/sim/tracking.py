@@ -121,7 +121,7 @@ class TrackingState:
         rows = []
         for i, t in zip(idx.tolist(), frames.tolist(), strict=False):
             c = self.clips[i]
-            j = min(self.frame0[i] + int(t), c.num_frames - 1)
+            j = min(max(self.frame0[i] + int(t), 0), c.num_frames - 1)
             rows.append((c.joint_pos[j], c.joint_vel[j], c.body_pos[j], c.obj_pos[j]))
         jp, jv, bp, op = (np.stack(x) for x in zip(*rows, strict=False))
         return {

@@ -130,6 +130,8 @@ class BatchedHOISim:
         )  # frames in a row meeting the task's strict condition, up to now
         self.strict_best = np.zeros(n_envs, int)  # longest such run this episode
         self.tracking = TrackingState(n_envs)  # the clip each env's episode started from (tracking reward)
+        # object id -> the RSI start (frame 0 of its first clip) that TaskConfig.tracking_trigger_m starts tracking at
+        self.tracking_triggers: dict[str, Any] = {}
         self.seed(seed)
         probe = self._get_scene(0, 0)
         if probe.sensors is None:
@@ -447,6 +449,8 @@ class BatchedHOISim:
         ctx = self.context()
         obs, amp = self.observe_and_amp(state)
         task_r, _terms = self.task.reward(state, ctx, self.task_cfg.reward_weights)
+        if self.tracking_triggers and self.task_cfg.tracking_trigger_m is not None:
+            self._trigger_tracking(state)
         lost_track = self.tracking.mix(
             state, self.frame, task_r, self.task_cfg.tracking_weight, self.task_cfg.tracking_max_error_m
         )
@@ -548,6 +552,38 @@ class BatchedHOISim:
         self.state = state
         self.last_amp_obs = amp
         return obs, reward.astype(np.float32), done, infos
+
+    def _trigger_tracking(self, state: BatchState) -> None:
+        """Untracked envs whose pelvis reached their object's trigger pose (``tracking_triggers``: frame 0 of a clip,
+        within ``tracking_trigger_m`` in xy and 30° in heading, in the object's frame) start tracking that clip now:
+        the reference is the clip placed at the object (as an RSI start there would be), its frame 0 at this frame."""
+        radius = float(self.task_cfg.tracking_trigger_m)
+        for i in np.flatnonzero(~self.tracking.tracked).tolist():
+            st = self.tracking_triggers.get(self.objects[self.obj_index[i]].object_id)
+            if st is None or st.reference is None:
+                continue
+            p = self.object_params[i]
+            yaw = float(p["initial_object_yaw"]) - float(heading_angle(np.asarray(st.obj_quat, float)))
+            obj_xy = np.asarray(p["initial_object_pos"], float)[:2]
+            rel_clip = -np.asarray(
+                st.obj_pos[:2], float
+            )  # the clip's pelvis (at the xy origin) relative to its object
+            c, s_ = np.cos(-yaw), np.sin(-yaw)
+            d = state.body_pos[i, 0, :2] - obj_xy
+            rel_env = np.array([c * d[0] - s_ * d[1], s_ * d[0] + c * d[1]])
+            dh = (
+                float(heading_angle(state.body_rotmat[i, 0]))
+                - yaw
+                - float(heading_angle(np.asarray(st.qpos[3:7])))
+            )
+            dh = (dh + np.pi) % (2 * np.pi) - np.pi
+            if np.linalg.norm(rel_env - rel_clip) > radius or abs(dh) > np.deg2rad(30.0):
+                continue
+            anchor = obj_xy + quat_rotate(yaw_quat(np.array(yaw)), np.append(rel_clip, 0.0))[:2]
+            self.tracking.start(i, st.reference, int(st.frame), yaw, anchor)
+            self.tracking.frame0[i] = int(st.frame) - int(
+                self.frame[i]
+            )  # clip frame st.frame is this episode frame
 
     # ------------------------------------------------------------------ recording
     def _record(self, state: BatchState, actions: np.ndarray) -> None:

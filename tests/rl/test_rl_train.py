@@ -452,6 +452,9 @@ def test_training_with_task_motion_references(tmp_path, task, clip):
     assert len(ref.transitions) > len(walk_only.transitions)
     st = ref.sample_state(np.random.default_rng(0))
     assert isinstance(st, InteractionState) and st.reference is not None
+    assert ref.trigger_states and all(
+        s.frame == 0 for s in ref.trigger_states.values()
+    )  # one start pose per object
     cfg = _tiny_cfg(rsi_clips=(clip,), reference_clips=("walk", clip)).model_copy(
         update={
             "curriculum": (

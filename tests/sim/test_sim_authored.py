@@ -117,3 +117,45 @@ def test_viz_motion_renders_an_authored_clip_with_its_chair_and_a_strip(tmp_path
     assert out.stat().st_size > 0 and strip.shape == (96, 8 * 96, 3) and strip.std() > 5  # not a blank image
     bad = CliRunner().invoke(app, ["motion", "authored:cartwheel", "--out", str(out)])
     assert bad.exit_code != 0 and "authored:sit_down" in bad.output
+
+
+def test_tracking_trigger_starts_the_sit_down_reference_when_the_pose_is_reached():
+    """tracking_trigger_m: an episode that did not start from a clip starts tracking its chair's sit_down clip once the
+    humanoid stands where the clip begins (here: put there by RSI, then untracked); one far away stays untracked."""
+    ref = AuthoredReference(CHAIRS[:1], clips=("sit_down",))
+    start = ref.state_at(0, 0)
+    tc = default_task_config("sit", rsi_prob=1.0, tracking_trigger_m=0.15)
+    env = make_vec_env(
+        "sit",
+        1,
+        objects=CHAIRS[:1],
+        sim=SimConfig(num_threads=1),
+        task_config=tc,
+        seed=2,
+        reset_state_fn=lambda rng: start,
+    )
+    env.reset()
+    sim = env.sim
+    sim.tracking.start(0, None)  # as if the episode had walked here
+    sim.tracking_triggers = {CHAIRS[0].object_id: start}
+    pelvis = sim.state.body_pos[0, 0].copy()
+    env.step(np.clip((start.qpos[7:] - sim.spec.default_pose) / sim.spec.action_scale(1.0), -1, 1)[None])
+    assert sim.tracking.tracked[0]
+    ref_now = sim.tracking.reference(np.arange(1), sim.frame)
+    assert (
+        np.linalg.norm(ref_now["body_pos"][0, 0, :2] - pelvis[:2]) < 0.02
+    )  # the clip's frame 0, at the chair
+    far = make_vec_env(
+        "sit",
+        1,
+        objects=CHAIRS[:1],
+        sim=SimConfig(num_threads=1),
+        task_config=default_task_config("sit", tracking_trigger_m=0.15),
+        seed=2,
+    )
+    far.reset()
+    far.sim.tracking_triggers = {CHAIRS[0].object_id: start}
+    far.step(np.zeros((1, far.sim.num_actions), np.float32))
+    assert not far.sim.tracking.tracked[0]  # 1-3 m away: no trigger
+    env.close()
+    far.close()
