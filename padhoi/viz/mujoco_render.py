@@ -200,12 +200,22 @@ def render_frame_strip(
     sim=None,
 ) -> tuple[Path, str]:
     """A PNG of ``n`` evenly spaced frames of ``episode`` side by side (first and last included), framed close enough
-    that the humanoid stands ≥ 150 px tall, so a person can look without a player. Returns (path, backend)."""
+    that the humanoid stands ≥ 150 px tall, seen from its side as it stands at the last frame (the pose the episode
+    ends in: seated, on top, setting down), so a person can look without a player. Returns (path, backend)."""
+    from padhoi.geometry.rotations import heading_angle
     from padhoi.viz.video import write_strip
 
     idx = np.linspace(0, episode.num_frames - 1, n).round().astype(int)
+    side = float(np.degrees(heading_angle(np.asarray(episode.body_quat[-1, 0], float)))) + 90.0
     frames, backend = render_episode(
-        episode, width=size[1], height=size[0], distance=distance, sim=sim, frames=idx, follow_pelvis=True
+        episode,
+        width=size[1],
+        height=size[0],
+        distance=distance,
+        sim=sim,
+        frames=idx,
+        follow_pelvis=True,
+        azimuth=side,
     )
     return write_strip(frames, path), backend
 
