@@ -18,22 +18,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
-import tempfile
 from pathlib import Path
 
 from padhoi.rl.evaluate import run_expert
-from padhoi.rl.policy import ExpertPolicy
-from padhoi.rl.train import export_checkpoint
+from padhoi.rl.train import policy_from_folder
 from padhoi.sim.configuration_sim import SimConfig, default_task_config
-
-
-def _policy(folder: Path, tmp: Path) -> ExpertPolicy:
-    if (folder / "policy.pt").exists() and not (folder / "ppo.zip").exists():
-        return ExpertPolicy.load(folder / "policy.pt")
-    dst = tmp / folder.as_posix().strip("/").replace("/", "_")
-    shutil.copytree(folder, dst, ignore=shutil.ignore_patterns("policy.pt", "disc.pt"))
-    return ExpertPolicy.load(export_checkpoint(dst) / "policy.pt")
 
 
 def main() -> None:
@@ -66,37 +55,36 @@ def main() -> None:
         "paper ranges": (default_task_config("carry"), None),
     }
     rows = {}
-    with tempfile.TemporaryDirectory() as tmp:
-        for folder in args.folders:
-            pol = _policy(folder, Path(tmp))
-            row = {}
-            for name, (tc, fn) in columns.items():
-                res = run_expert(
-                    pol,
-                    "carry",
-                    args.episodes,
-                    n_envs=args.n_envs,
-                    task_config=tc,
-                    objects=args.objects,
-                    seed=args.seed,
-                    reset_state_fn=fn,
-                )
-                fig = res.figures()
-                row[name] = {
-                    "success": fig["success_rate"],
-                    "clean_success": fig["clean_success_rate"],
-                    "falls": fig["fall_rate"],
-                }
-            rows[str(folder)] = row
-            print(
-                f"| {folder} | "
-                + " | ".join(
-                    f"{v['success']:.1%} ({v['clean_success']:.1%} clean) / {v['falls']:.0%}"
-                    for v in row.values()
-                )
-                + " |",
-                flush=True,
+    for folder in args.folders:
+        pol = policy_from_folder(folder)
+        row = {}
+        for name, (tc, fn) in columns.items():
+            res = run_expert(
+                pol,
+                "carry",
+                args.episodes,
+                n_envs=args.n_envs,
+                task_config=tc,
+                objects=args.objects,
+                seed=args.seed,
+                reset_state_fn=fn,
             )
+            fig = res.figures()
+            row[name] = {
+                "success": fig["success_rate"],
+                "clean_success": fig["clean_success_rate"],
+                "falls": fig["fall_rate"],
+            }
+        rows[str(folder)] = row
+        print(
+            f"| {folder} | "
+            + " | ".join(
+                f"{v['success']:.1%} ({v['clean_success']:.1%} clean) / {v['falls']:.0%}"
+                for v in row.values()
+            )
+            + " |",
+            flush=True,
+        )
     print(json.dumps(rows, indent=1))
 
 

@@ -17,26 +17,14 @@ angle, torso tilt, degrees) and the naturalness score (``padhoi.rl.naturalness``
 from __future__ import annotations
 
 import argparse
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from padhoi.rl.evaluate import posture_figures, run_expert
 from padhoi.rl.naturalness import judge_for
-from padhoi.rl.policy import ExpertPolicy
-from padhoi.rl.train import export_checkpoint, load_reference
+from padhoi.rl.train import load_reference, policy_from_folder
 from padhoi.sim.configuration_sim import SimConfig, default_task_config
-
-
-def _policy(folder: Path) -> ExpertPolicy:
-    if (folder / "policy.pt").exists() and not (folder / "ppo.zip").exists():
-        return ExpertPolicy.load(folder / "policy.pt")
-    with tempfile.TemporaryDirectory() as tmp:
-        copy = Path(tmp) / folder.name
-        shutil.copytree(folder, copy, ignore=shutil.ignore_patterns("policy.pt", "disc.pt"))
-        return ExpertPolicy.load(export_checkpoint(copy) / "policy.pt")
 
 
 def main() -> None:
@@ -64,7 +52,7 @@ def main() -> None:
     )
     print("|---" * (len(sets) + 3) + "|")
     for folder in a.folders:
-        pol = _policy(folder)
+        pol = policy_from_folder(folder)
         cells, post, nat = [], {}, float("nan")
         for name, (tc, reset) in sets.items():
             seen: list[np.ndarray] = []

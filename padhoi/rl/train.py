@@ -221,6 +221,20 @@ def export_checkpoint(folder: str | Path) -> Path:
     return folder
 
 
+def policy_from_folder(folder: str | Path) -> ExpertPolicy:
+    """The expert in ``folder`` without writing into it: a shipped folder's ``policy.pt``, or a training checkpoint
+    (``latest``/``best``, possibly of a live run) copied to a temporary folder and exported there."""
+    import tempfile
+
+    folder = Path(folder)
+    if (folder / "policy.pt").exists() and not (folder / "ppo.zip").exists():
+        return ExpertPolicy.load(folder / "policy.pt")
+    with tempfile.TemporaryDirectory() as tmp:
+        copy = Path(tmp) / folder.name
+        shutil.copytree(folder, copy, ignore=shutil.ignore_patterns("policy.pt", "disc.pt"))
+        return ExpertPolicy.load(export_checkpoint(copy) / "policy.pt")
+
+
 CHECKPOINT_FILES = ("ppo.zip", "vecnormalize.pkl", "amp.pt", "state.json")
 
 

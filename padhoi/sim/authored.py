@@ -298,8 +298,7 @@ def check_clip(
         idx = np.flatnonzero(clip.planted[:, f])
         if idx.size:
             skate = max(skate, float(np.linalg.norm(foot_xy[idx, f] - foot_xy[idx[0], f], axis=-1).max()))
-    lo, hi = spec.joint_range[:, 0], spec.joint_range[:, 1]
-    excess = float(np.maximum(np.maximum(lo - clip.qpos[:, 7:], clip.qpos[:, 7:] - hi), 0.0).max())
+    excess = float(spec.limit_excess(clip.qpos[:, 7:]).max())
     out = {
         "frames": float(len(clip.qpos)),
         "max_object_penetration_m": max(pen_obj, 0.0),
@@ -312,7 +311,7 @@ def check_clip(
     }
     if clip.seated_from >= 0:
         q = clip.qpos[clip.seated_from].copy()
-        q[7:] = np.clip(q[7:], lo, hi)
+        q[7:] = np.clip(q[7:], spec.joint_range[:, 0], spec.joint_range[:, 1])
         mujoco.mj_resetData(m, d)
         d.qpos[:7] = q[:7]
         d.qpos[scene.joint_qpos_adr] = q[7:]

@@ -165,6 +165,11 @@ class HumanoidSpec:
     def num_actions(self) -> int:
         return len(self.joint_names)
 
+    def limit_excess(self, joint_pos: np.ndarray) -> np.ndarray:
+        """(..., A) how far joint angles ``joint_pos (..., A)`` lie outside the joint ranges, rad (0 inside)."""
+        lo, hi = self.joint_range[:, 0], self.joint_range[:, 1]
+        return np.maximum(np.maximum(lo - joint_pos, joint_pos - hi), 0.0)
+
     def action_scale(self, action_scale: float) -> np.ndarray:
         """(A,) radians per unit action: action_scale × half range."""
         return action_scale * 0.5 * (self.joint_range[:, 1] - self.joint_range[:, 0])

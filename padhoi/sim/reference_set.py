@@ -23,6 +23,7 @@ import numpy as np
 
 from padhoi.metrics.posture import foot_skate, posture_summary
 from padhoi.sim.configuration_sim import SimConfig
+from padhoi.sim.mjcf import humanoid_spec
 from padhoi.sim.reference import PlaybackFrames
 
 PLAYBACK_LIMITS: dict[str, float] = {
@@ -52,20 +53,13 @@ def _floor_penetration(pb: PlaybackFrames, sim: SimConfig) -> float:
     return float(max(0.0, -low))
 
 
-def _limit_excess(qpos: np.ndarray, sim: SimConfig) -> float:
-    from padhoi.sim.mjcf import humanoid_spec
-
-    r = humanoid_spec(sim).joint_range
-    return float(np.maximum(np.maximum(r[:, 0] - qpos[:, 7:], qpos[:, 7:] - r[:, 1]), 0.0).max())
-
-
 def _row(name: str, source: str, pb: PlaybackFrames, sim: SimConfig, **extra: Any) -> dict[str, Any]:
     row = {
         "clip": name,
         "source": source,
         "fps": pb.fps,
         "max_floor_penetration_m": _floor_penetration(pb, sim),
-        "max_joint_limit_excess_rad": _limit_excess(pb.qpos, sim),
+        "max_joint_limit_excess_rad": float(humanoid_spec(sim).limit_excess(pb.qpos[:, 7:]).max()),
         "foot_skate_m_s": foot_skate(pb.body_pos, pb.fps),
         "posture": posture_summary(pb.body_pos, pb.body_quat, pb.fps),
         **extra,
