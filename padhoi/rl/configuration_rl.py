@@ -52,6 +52,21 @@ class CurriculumStage(StrictConfig):
     face_object_prob: float | None = Field(
         None, ge=0, le=1, description="probability to start facing the object"
     )
+    back_to_object_prob: float | None = Field(
+        None,
+        ge=0,
+        le=1,
+        description="probability to start with the back to the object (sit: ready to sit down)",
+    )
+    start_arc_deg: float | None = Field(
+        None,
+        gt=0,
+        le=180,
+        description="start within ± this angle of the object's front (+X), degrees; None = task default (any)",
+    )
+    start_yaw_jitter_deg: float | None = Field(
+        None, ge=0, le=180, description="± jitter on the facing / back-to-object start heading, degrees"
+    )
     max_top_height: float | None = Field(
         None,
         gt=0,
@@ -102,6 +117,9 @@ class CurriculumStage(StrictConfig):
                 "start_distance",
                 "goal_distance",
                 "face_object_prob",
+                "back_to_object_prob",
+                "start_arc_deg",
+                "start_yaw_jitter_deg",
                 "max_top_height",
                 "terminate_on_drop",
                 "rsi_clip_goal",

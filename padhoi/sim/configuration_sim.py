@@ -129,6 +129,26 @@ class TaskConfig(StrictConfig):
         le=1,
         description="probability that the humanoid starts facing the object (else uniform heading)",
     )
+    back_to_object_prob: float = Field(
+        0.0,
+        ge=0,
+        le=1,
+        description="probability that the humanoid starts with its back to the object (heading away from its centre; "
+        "sit: turned as a person is before sitting down); face_object_prob + back_to_object_prob <= 1",
+    )
+    start_arc_deg: float = Field(
+        180.0,
+        gt=0,
+        le=180,
+        description="the humanoid starts within ± this angle of the object's front (its +X: where a chair's seat "
+        "faces), degrees; 180 = any direction (paper)",
+    )
+    start_yaw_jitter_deg: float = Field(
+        0.0,
+        ge=0,
+        le=180,
+        description="uniform ± jitter added to the facing / back-to-object start heading, degrees",
+    )
     terminate_on_success: bool = Field(
         False, description="end the episode early on success (RL); data keeps fixed lengths"
     )
@@ -186,6 +206,11 @@ class TaskConfig(StrictConfig):
                 raise ValueError(f"{self.task}.{name}={(lo, hi)} must satisfy 0 <= min <= max")
         if self.mass_scale[0] <= 0 or self.friction_range[0] <= 0:
             raise ValueError(f"{self.task}.mass_scale and friction_range must be > 0")
+        if self.face_object_prob + self.back_to_object_prob > 1 + 1e-9:
+            raise ValueError(
+                f"{self.task}.face_object_prob + back_to_object_prob = "
+                f"{self.face_object_prob + self.back_to_object_prob:g} must be <= 1; lower one of them"
+            )
         if self.reward_weights is not None:
             from padhoi.sim.tasks import TASK_REGISTRY
             from padhoi.sim.tasks.base import resolve_reward_weights

@@ -600,15 +600,26 @@ def clear_of_footprint(xy: np.ndarray, half_xy: np.ndarray, yaw: float, clearanc
 
 def sample_layout(task: TaskConfig, obj: SceneObject, rng: np.random.Generator) -> EpisodeLayout:
     """Paper randomisation (docs/paper.md#randomisation): humanoid ``start_distance`` from the object centre (at least
-    ``start_clearance`` outside its footprint), carry goal ``goal_distance`` around the box's start;
+    ``start_clearance`` outside its footprint; curricula may narrow it to ``start_arc_deg`` around the object's front
+    and turn it toward / away from the object), carry goal ``goal_distance`` around the box's start;
     mass × U(mass_scale), friction ~ U(friction_range)."""
     obj_yaw = float(rng.uniform(-np.pi, np.pi))
     obj_pos = np.array([0.0, 0.0, obj.extents[2] / 2])
     r = rng.uniform(*task.start_distance)
-    ang = rng.uniform(-np.pi, np.pi)
+    if task.start_arc_deg < 180.0:  # a sector around the object's front (+X); else the paper's any direction
+        arc = np.deg2rad(task.start_arc_deg)
+        ang = obj_yaw + rng.uniform(-arc, arc)
+    else:
+        ang = rng.uniform(-np.pi, np.pi)
     hxy = np.array([r * np.cos(ang), r * np.sin(ang)])
-    if rng.random() < task.face_object_prob:
-        hyaw = float(np.arctan2(-hxy[1], -hxy[0]))
+    u = rng.random()
+    if u < task.face_object_prob + task.back_to_object_prob:
+        toward = float(np.arctan2(-hxy[1], -hxy[0]))
+        hyaw = toward if u < task.face_object_prob else toward + np.pi
+        if task.start_yaw_jitter_deg > 0:
+            jitter = np.deg2rad(task.start_yaw_jitter_deg)
+            hyaw += float(rng.uniform(-jitter, jitter))
+        hyaw = float(np.arctan2(np.sin(hyaw), np.cos(hyaw)))
     else:
         hyaw = float(rng.uniform(-np.pi, np.pi))
     hxy = clear_of_footprint(hxy, obj.extents[:2] / 2, obj_yaw, task.start_clearance)

@@ -76,3 +76,44 @@ def test_max_top_height_restricts_the_drawn_objects(sim_cfg):
     sim.task_cfg = default_task_config("climb", max_top_height=heights[0] / 2)
     with pytest.raises(ValueError, match="max_top_height"):
         sim.reset_env(0)
+
+
+def test_front_arc_back_to_object_starts_stand_ready_to_sit():
+    """A sit curriculum's first stage: in front of the chair (its +X), turned away from it, ± the jitter."""
+    chair = fallback_objects("sit", 1)[0]
+    cfg = default_task_config(
+        "sit",
+        start_distance=(0.6, 1.0),
+        start_arc_deg=30.0,
+        back_to_object_prob=1.0,
+        start_yaw_jitter_deg=20.0,
+    )
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        lay = sample_layout(cfg, chair, rng)
+        side = np.arctan2(lay.humanoid_xy[1], lay.humanoid_xy[0]) - lay.object_yaw
+        assert abs(np.arctan2(np.sin(side), np.cos(side))) <= np.deg2rad(30.0) + 1e-9
+        away = np.arctan2(
+            lay.humanoid_xy[1], lay.humanoid_xy[0]
+        )  # heading pointing away from the chair centre
+        off = lay.humanoid_yaw - away
+        assert abs(np.arctan2(np.sin(off), np.cos(off))) <= np.deg2rad(20.0) + 1e-9
+
+
+def test_paper_layout_draws_are_unchanged_by_the_curriculum_fields():
+    """Defaults keep the paper's random stream: the fixed evaluation's seeds give the same scenes as before."""
+    chair = fallback_objects("sit", 1)[0]
+    lay = sample_layout(default_task_config("sit"), chair, np.random.default_rng(11))
+    rng = np.random.default_rng(11)
+    obj_yaw = rng.uniform(-np.pi, np.pi)
+    r, ang = rng.uniform(1.0, 3.0), rng.uniform(-np.pi, np.pi)
+    rng.random()
+    assert lay.object_yaw == obj_yaw
+    assert np.hypot(*lay.humanoid_xy) == pytest.approx(max(r, np.hypot(*lay.humanoid_xy)))
+    assert lay.humanoid_yaw == pytest.approx(rng.uniform(-np.pi, np.pi))
+    assert np.arctan2(lay.humanoid_xy[1], lay.humanoid_xy[0]) == pytest.approx(ang)
+
+
+def test_face_plus_back_probability_above_one_is_refused():
+    with pytest.raises(ValueError, match="face_object_prob \\+ back_to_object_prob"):
+        default_task_config("sit", face_object_prob=0.7, back_to_object_prob=0.5)
