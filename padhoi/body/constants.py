@@ -176,5 +176,3 @@ HUMANOID_TO_SMPL: tuple[int, ...] = (
     4,
     7,  # left -> l_hip, l_knee, l_ankle
 )
-
-TASKS: tuple[str, ...] = ("carry", "sit", "climb")

@@ -6,15 +6,28 @@ Units: samples = environment control steps (30 Hz) summed over all parallel envs
 from __future__ import annotations
 
 import itertools
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import AfterValidator, Field, field_validator, model_validator
 
 from padhoi.configuration_base import StrictConfig, location_field
 from padhoi.motion.clip_ref import DEEPMIMIC, OMOMO_DEMO, ClipRef
 
-Task = Literal["carry", "sit", "climb"]
-TASKS: tuple[str, ...] = ("carry", "sit", "climb")
+
+def _registered_task(name: str) -> str:
+    from padhoi.sim.tasks import check_task_name  # the task registry is the one task list
+
+    return check_task_name(name)
+
+
+def _task_names() -> tuple[str, ...]:
+    from padhoi.sim.tasks import task_names
+
+    return task_names()
+
+
+Task = Annotated[str, AfterValidator(_registered_task)]
+"""A registered task name (``padhoi.sim.tasks.task_names()``: carry, sit, climb, ...)."""
 
 
 def _clip_ref(text: str) -> ClipRef | None:
@@ -143,36 +156,11 @@ class CurriculumStage(StrictConfig):
 
 
 def _default_curriculum(task: str) -> tuple[CurriculumStage, ...]:
-    """Easy → paper-hard: close starts with RSI from the clips, then the paper's ranges with AMP weight.
+    """The task's own default curriculum (``Task.default_curriculum``: easy → paper-hard, close starts with RSI from
+    the clips, then the paper's ranges with more AMP weight)."""
+    from padhoi.sim.tasks import get_task
 
-    carry starts right at the box (0.5–0.9 m from its centre, always facing it) with a small style
-    weight: the reference clips hold no bending/lifting, so a strong motion prior fights the pick-up.
-    """
-    near = {"carry": (0.5, 0.9), "sit": (0.6, 1.2), "climb": (0.6, 1.2)}[task]
-    mid = {"carry": (1.5, 2.5), "sit": (1.0, 2.0), "climb": (1.0, 2.0)}[task]
-    first = {"carry": "approach_lift", "sit": "approach_sit", "climb": "approach_climb"}[task]
-    w_first = {"carry": (0.8, 0.2)}.get(task, (0.7, 0.3))
-    return (
-        CurriculumStage(
-            name=first,
-            until_samples=2_000_000,
-            w_goal=w_first[0],
-            w_style=w_first[1],
-            rsi_prob=0.2 if task == "carry" else 0.5,
-            start_distance=near,
-            face_object_prob=1.0 if task == "carry" else 0.8,
-        ),
-        CurriculumStage(
-            name="mid",
-            until_samples=6_000_000,
-            w_goal=0.6,
-            w_style=0.4,
-            rsi_prob=0.3,
-            start_distance=mid,
-            face_object_prob=0.5,
-        ),
-        CurriculumStage(name="full", until_samples=10**12, w_goal=0.5, w_style=0.5, rsi_prob=0.1),
-    )
+    return tuple(CurriculumStage(**stage) for stage in get_task(task).default_curriculum)
 
 
 class TaskTrainConfig(StrictConfig):
@@ -323,10 +311,12 @@ class ExpertsConfig(StrictConfig):
         "shipped",
         description="shipped: copy padhoi/assets/experts/<task>/ and evaluate; train: PPO+AMP from checkpoints",
     )
-    tasks: tuple[Task, ...] = Field(TASKS, description="tasks to provide experts for")
-    carry: TaskTrainConfig = Field(default_factory=TaskTrainConfig, description="carry hyper-parameters")
-    sit: TaskTrainConfig = Field(default_factory=TaskTrainConfig, description="sit hyper-parameters")
-    climb: TaskTrainConfig = Field(default_factory=TaskTrainConfig, description="climb hyper-parameters")
+    tasks: tuple[Task, ...] = Field(default_factory=_task_names, description="tasks to provide experts for")
+    train: dict[Task, TaskTrainConfig] = Field(
+        default_factory=dict,
+        description="per task, its PPO + AMP hyper-parameters (e.g. sit = { total_samples = 2e7 }); a task not named "
+        "trains with the defaults",
+    )
     eval_episodes: int = Field(8, ge=1, description="episodes per task for the stage's evaluation figures")
     device: Literal["cpu", "cuda", "auto"] = Field(
         "cpu", description="torch device for policy and discriminator"
@@ -340,30 +330,45 @@ class ExpertsConfig(StrictConfig):
     )
     seed: int = Field(0, ge=0, description="training / evaluation seed")
 
+    @model_validator(mode="before")
+    @classmethod
+    def _moved_task_sections(cls, data: Any) -> Any:
+        if isinstance(data, dict):
+            moved = sorted(k for k in data if k in _task_names())
+            if moved:
+                raise ValueError(
+                    f"experts.{moved[0]}: per-task settings live under experts.train.{moved[0]} "
+                    f"(e.g. [experts.train.{moved[0]}] or train = {{ {moved[0]} = {{ ... }} }})"
+                )
+        return data
+
     @field_validator("tasks")
     @classmethod
     def _unique(cls, v: tuple[str, ...]) -> tuple[str, ...]:
         if not v or len(set(v)) != len(v):
             raise ValueError(
-                f"experts.tasks must be a non-empty list of distinct tasks from {TASKS}, got {v}"
+                f"experts.tasks must be a non-empty list of distinct tasks from {list(_task_names())}, got {v}"
             )
         return v
 
     def task_config(self, task: str) -> TaskTrainConfig:
-        if task not in TASKS:
-            raise ValueError(f"task must be one of {TASKS}, got {task!r}")
-        return getattr(self, task)
+        """``task``'s hyper-parameters: ``train[task]``, or the defaults."""
+        _registered_task(task)
+        return self.train.get(task) or TaskTrainConfig()
 
 
 class RolloutsConfig(StrictConfig):
     """The ``rollouts`` stage section: episodes of each expert over randomised scenes (D_phys)."""
 
-    tasks: tuple[Task, ...] = Field(TASKS, description="tasks to roll out (each needs an expert)")
-    carry_episodes: int = Field(
-        64, ge=0, description="carry episodes (paper: 400 boxes + 2,048 tables/chairs)"
+    tasks: tuple[Task, ...] = Field(
+        default_factory=_task_names, description="tasks to roll out (each needs an expert)"
     )
-    sit_episodes: int = Field(64, ge=0, description="sit episodes (paper: 1,024 × 200 frames)")
-    climb_episodes: int = Field(64, ge=0, description="climb episodes (paper: 1,024 × 200 frames)")
+    episodes: dict[Task, Annotated[int, Field(ge=0)]] = Field(
+        default_factory=dict,
+        description="per task, episodes to roll out (paper: carry 400 boxes + 2,048 tables/chairs, sit 1,024, "
+        "climb 1,024); a task not named rolls out default_episodes",
+    )
+    default_episodes: int = Field(64, ge=0, description="episodes of a task not named in episodes")
     episodes_per_chunk: int = Field(
         32, ge=1, description="episodes per chunk file = per stage part (one writer each)"
     )
@@ -394,18 +399,22 @@ class RolloutsConfig(StrictConfig):
     @model_validator(mode="after")
     def _scenes(self) -> RolloutsConfig:
         for task, clip in self.held_starts.items():
-            if task != "carry":
-                raise ValueError(f"rollouts.held_starts.{task}: only carry moves its object; remove it")
+            from padhoi.sim.tasks import get_task
+
+            if get_task(task).fixed_object:
+                raise ValueError(
+                    f"rollouts.held_starts.{task}: only a task that moves its object (carry) holds it"
+                )
             ref = _clip_ref(clip)
             if ref is None or ref.kind != OMOMO_DEMO:
-                raise ValueError(f"rollouts.held_starts.carry = {clip!r}: use 'omomo_demo:<clip>'")
+                raise ValueError(f"rollouts.held_starts.{task} = {clip!r}: use 'omomo_demo:<clip>'")
             from padhoi.sim.reference import HELD_OUT_CLIPS
 
             if _held_out(
                 clip, HELD_OUT_CLIPS
             ):  # D_phys trains the diffusion model: keep evaluation clips out
                 raise ValueError(
-                    f"rollouts.held_starts.carry = {clip!r} is held out for evaluation; pick a training clip"
+                    f"rollouts.held_starts.{task} = {clip!r} is held out for evaluation; pick a training clip"
                 )
         for task in self.scenes:
             try:
@@ -415,7 +424,7 @@ class RolloutsConfig(StrictConfig):
         return self
 
     def episodes_for(self, task: str) -> int:
-        return int(getattr(self, f"{task}_episodes"))
+        return int(self.episodes.get(task, self.default_episodes))
 
     def task_config(self, task: str) -> Any:
         """The ``TaskConfig`` this stage rolls ``task`` out under: the paper's, with ``scenes[task]`` applied."""
@@ -425,4 +434,4 @@ class RolloutsConfig(StrictConfig):
         return default_task_config(task, **{**held, **self.scenes.get(task, {})})
 
 
-__all__ = ["TASKS", "CurriculumStage", "ExpertsConfig", "RolloutsConfig", "Task", "TaskTrainConfig"]
+__all__ = ["CurriculumStage", "ExpertsConfig", "RolloutsConfig", "Task", "TaskTrainConfig"]

@@ -91,31 +91,17 @@ class EvalResult:
 
 
 def posture_figures(task: str, records: Sequence[EpisodeRecord]) -> dict[str, float]:
-    """Naturalness figures of recorded episodes (``padhoi.metrics.posture``): mean foot skate (m/s) over episodes and,
-    for sit, the mean hip / knee angle, torso tilt (degrees) and pelvis height above the seat (m) over the frames where
-    the pelvis is within the success radius of the seat target (``seated_frames`` of them), to compare with the
-    reference set's ``seated_reference``."""
-    from padhoi.metrics.posture import foot_skate, posture_summary
-    from padhoi.sim.scene import SEAT_PELVIS_CLEARANCE
-    from padhoi.sim.tasks.sit import SIT_SUCCESS_RADIUS
+    """Naturalness figures of recorded episodes (``padhoi.metrics.posture``): mean foot skate (m/s) over episodes and
+    the task's own posture figures (``Task.posture_figures``; sit: seated hip / knee / tilt / pelvis height, to compare
+    with the reference set's ``seated_reference``)."""
+    from padhoi.metrics.posture import foot_skate
+    from padhoi.sim.tasks import get_task
 
     if not records:
         return {}
     skate = [foot_skate(r.body_pos, r.fps) for r in records]
     out = {"foot_skate_m_s": float(np.nanmean(skate)) if not np.isnan(skate).all() else float("nan")}
-    if task == "sit":
-        rows = []
-        for r in records:
-            near = np.linalg.norm(r.body_pos[:, 0] - r.goal, axis=-1) < SIT_SUCCESS_RADIUS
-            if near.any():
-                rows.append(
-                    posture_summary(r.body_pos, r.body_quat, r.fps, near, r.goal[2] - SEAT_PELVIS_CLEARANCE)
-                )
-        n = sum(x["frames"] for x in rows)
-        out["seated_frames"] = float(n)
-        for k in ("hip_deg", "knee_deg", "torso_tilt_deg", "pelvis_above_m"):
-            out[f"seated_{k}"] = float(sum(x[k] * x["frames"] for x in rows) / n) if n else float("nan")
-    return out
+    return {**out, **get_task(task).posture_figures(records)}
 
 
 def run_expert(

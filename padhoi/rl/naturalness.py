@@ -83,52 +83,14 @@ class NaturalnessJudge:
 
 
 def held_out_reference(task: str, sim=None) -> tuple[list[np.ndarray], str]:
-    """Per-clip AMP features of ``task``'s held-out reference clips and what they are: DeepMimic walk plus — carry: the
-    held-out OMOMO clip (``HELD_OUT_CLIPS``, never trained on: a truly independent reference); sit: the authored
-    sit_down/stand_up clips on the built-in fallback chairs (other chair geometries than an objects artifact's, but the
-    same authoring recipe: not independent of the training reference); climb: the IK'd climbing mocap on the fallback
-    platforms (the same mocap as ``climb_demo:all`` on other platforms: not independent either)."""
-    from padhoi.sim.authored import AuthoredReference
+    """Per-clip AMP features of ``task``'s held-out reference clips and what they are (``Task.held_out_reference``):
+    DeepMimic walk plus — carry: the held-out OMOMO clip (never trained on: a truly independent reference); sit: the
+    authored sit_down/stand_up clips on the built-in fallback chairs (same authoring recipe as training: not
+    independent); climb: the IK'd climbing mocap on the fallback platforms (not independent either)."""
     from padhoi.sim.configuration_sim import SimConfig
-    from padhoi.sim.reference import HELD_OUT_CLIPS, ReferenceMotion
-    from padhoi.sim.scene import fallback_objects
+    from padhoi.sim.tasks import get_task
 
-    sim = sim or SimConfig()
-    walk = ReferenceMotion.from_deepmimic(("walk",), sim=sim)
-    clips = [walk.amp_features(0)]
-    if task == "sit":
-        ref = AuthoredReference(fallback_objects("sit"), sim=sim)
-        return clips + [
-            ref.motion.amp_features(i) for i in range(len(ref.motion.clips))
-        ], "DeepMimic walk + authored sit_down/stand_up on the 8 fallback chairs"
-    if task == "carry":
-        from padhoi.body.constants import HUMANOID_ANKLE_HEIGHT, HUMANOID_FOOT_BODIES
-        from padhoi.motion.configuration_motion import MotionSourceConfig
-        from padhoi.motion.loaders import load_source
-        from padhoi.sim.reference import record_to_qpos, smpl22_to_humanoid15
-
-        recs = load_source(MotionSourceConfig(name="omomo_demo", kind="omomo_demo", clips=HELD_OUT_CLIPS))
-        raw = ReferenceMotion([smpl22_to_humanoid15(r) for r in recs], sim)
-        fixed = []
-        for rec, pb in zip(
-            recs, raw.clips, strict=False
-        ):  # feet on the floor: the lowest foot origin at ankle height
-            q = record_to_qpos(smpl22_to_humanoid15(rec), sim)
-            q[:, 2] -= pb.body_pos[:, list(HUMANOID_FOOT_BODIES), 2].min() - HUMANOID_ANKLE_HEIGHT
-            fixed.append((pb.name, q, pb.fps))
-        motion = ReferenceMotion.from_qpos(fixed, sim)
-        return (
-            clips + [motion.amp_features(i) for i in range(len(motion.clips))],
-            f"DeepMimic walk + held-out OMOMO clip(s) {list(HELD_OUT_CLIPS)} (humanoid motion only, never trained on)",
-        )
-    if task == "climb":
-        from padhoi.sim.climb_reference import ClimbMocapReference
-
-        ref = ClimbMocapReference(fallback_objects("climb"), sim)
-        return clips + [
-            ref.motion.amp_features(i) for i in range(len(ref.motion.clips))
-        ], "DeepMimic walk + IK'd climbing mocap segments on the fallback platforms"
-    raise ValueError(f"task must be carry, sit or climb, got {task!r}")
+    return get_task(task).held_out_reference(sim or SimConfig())
 
 
 _JUDGES: dict[str, tuple[NaturalnessJudge, str]] = {}

@@ -197,7 +197,10 @@ def rollout_parts(cfg: RolloutsConfig) -> list[tuple[str, int, int]]:
 
 
 def chunk_seed(seed: int, task: str, k: int) -> int:
-    return int(np.random.SeedSequence([seed, ("carry", "sit", "climb").index(task), k]).generate_state(1)[0])
+    """Seed of rollout chunk ``k`` of ``task``: depends only on (seed, the task's registry position, k)."""
+    from padhoi.sim.tasks import task_names
+
+    return int(np.random.SeedSequence([seed, task_names().index(task), k]).generate_state(1)[0])
 
 
 def keep_reasons(cfg: RolloutsConfig, success: bool, fell: bool, frames: int) -> list[str]:

@@ -71,9 +71,10 @@ from padhoi.sim.scene import (
     SceneObject,
     fixed_object_scene,
 )
+from padhoi.sim.tasks.climb import ClimbTask
 from padhoi.sim.tracking import TrackingClip
 
-CLIMB_FAMILIES: tuple[str, ...] = ("platform", "table")
+CLIMB_FAMILIES: tuple[str, ...] = ClimbTask.object_families
 FPS = 30.0
 HUMANOID_LEG_M = float(
     -HUMANOID_OFFSETS[HUMANOID_BODY_INDEX["right_shin"]][2]

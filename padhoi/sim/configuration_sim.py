@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from padhoi.configuration_base import StrictConfig
 
@@ -95,7 +95,7 @@ class TaskConfig(StrictConfig):
     Use :func:`default_task_config` for each task's paper values.
     """
 
-    task: Literal["carry", "sit", "climb"] = Field(description="task name")
+    task: str = Field(description="task name (a registered task: carry, sit, climb, ...)")
     episode_frames: int = Field(
         300, ge=2, description="episode length in control frames (30 Hz): carry 300, sit/climb 200"
     )
@@ -198,6 +198,13 @@ class TaskConfig(StrictConfig):
         'is renormalised to sum 1), e.g. carry {"carry_pos": 0.35, "put_down": 0.25}; None = the task\'s weights',
     )
 
+    @field_validator("task")
+    @classmethod
+    def _known_task(cls, v: str) -> str:
+        from padhoi.sim.tasks import check_task_name
+
+        return check_task_name(v, "task_config.task")
+
     @model_validator(mode="after")
     def _ranges(self) -> TaskConfig:
         for name in ("start_distance", "goal_distance", "mass_scale", "friction_range"):
@@ -222,15 +229,12 @@ class TaskConfig(StrictConfig):
 
 
 def default_task_config(task: str, **overrides) -> TaskConfig:
-    """Paper defaults for ``task`` (carry: 300 frames, box 3–4 m away; sit/climb: 200 frames, 1–3 m)."""
-    base = {
-        "carry": {"episode_frames": 300, "start_distance": (3.0, 4.0)},
-        "sit": {"episode_frames": 200, "start_distance": (1.0, 3.0)},
-        "climb": {"episode_frames": 200, "start_distance": (1.0, 3.0)},
-    }
-    if task not in base:
-        raise ValueError(f"task must be one of {sorted(base)}, got {task!r}")
-    return TaskConfig(task=task, **{**base[task], **overrides})
+    """The paper's scene of ``task`` (its ``Task.scene_defaults``; carry: 300 frames, box 3–4 m away; sit/climb:
+    200 frames, 1–3 m) with ``overrides`` applied."""
+    from padhoi.sim.tasks import check_task_name, get_task
+
+    check_task_name(task)
+    return TaskConfig(task=task, **{**get_task(task).scene_defaults, **overrides})
 
 
 __all__ = ["SimConfig", "JointGains", "TaskConfig", "default_task_config", "JOINT_GROUPS"]

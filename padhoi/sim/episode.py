@@ -136,8 +136,9 @@ class EpisodeRecord:
             if not ok:
                 want = "(T," + ",".join("A" if w is None else str(w) for w in tail) + ")"
                 raise ValueError(f"EpisodeRecord.{name} must be {want} with T={t}, got {arr.shape}")
-        if self.task not in ("carry", "sit", "climb"):
-            raise ValueError(f"EpisodeRecord.task must be one of carry/sit/climb, got {self.task!r}")
+        from padhoi.sim.tasks import check_task_name
+
+        check_task_name(self.task, "EpisodeRecord.task")
 
     def meta(self) -> dict[str, Any]:
         """JSON-serialisable per-episode fields."""

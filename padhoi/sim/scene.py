@@ -623,15 +623,9 @@ def sample_layout(task: TaskConfig, obj: SceneObject, rng: np.random.Generator) 
     else:
         hyaw = float(rng.uniform(-np.pi, np.pi))
     hxy = clear_of_footprint(hxy, obj.extents[:2] / 2, obj_yaw, task.start_clearance)
-    q_obj = yaw_quat(np.array(obj_yaw))
-    if task.task == "carry":
-        rg = rng.uniform(*task.goal_distance)
-        ag = rng.uniform(-np.pi, np.pi)
-        goal = np.array([rg * np.cos(ag), rg * np.sin(ag), obj.extents[2] / 2])
-    elif task.task == "sit":
-        goal = obj_pos + quat_rotate(q_obj, obj.seat_point()) + np.array([0, 0, SEAT_PELVIS_CLEARANCE])
-    else:  # climb: stand on the top surface
-        goal = np.array([0.0, 0.0, obj.top_height() + HUMANOID_STANDING_PELVIS_HEIGHT])
+    from padhoi.sim.tasks import get_task  # the task owns its goal (scene.py knows no task)
+
+    goal = get_task(task.task).sample_goal(task, obj, obj_pos, obj_yaw, rng)
     return EpisodeLayout(
         humanoid_xy=hxy,
         humanoid_yaw=hyaw,
@@ -648,75 +642,6 @@ def object_world_corners(obj_pos: np.ndarray, obj_quat: np.ndarray, corners: np.
     return np.einsum("nij,nkj->nki", quat_to_matrix(obj_quat), corners) + obj_pos[:, None, :]
 
 
-def fallback_objects(task: str, count: int = 8, seed: int = 0) -> list[SceneObject]:
-    """Small built-in object set for when no ``objects`` artifact is given (tests, quick RL starts).
-
-    carry: boxes with edges U[0.3, 0.4] m (paper), density 40–120 kg/m³; sit: four-legged chairs
-    (seat 0.42–0.5 m high) with a backrest; climb: platforms 1.0×1.0 m, 0.2–0.45 m high. Production
-    runs use the ``objects`` stage (``padhoi.objects.load_library``).
-    """
-    rng = np.random.default_rng(seed)
-    out: list[SceneObject] = []
-    for k in range(count):
-        if task == "carry":
-            size = rng.uniform(0.3, 0.4, 3)
-            out.append(
-                box_object(
-                    tuple(size),
-                    mass_kg=float(np.prod(size) * rng.uniform(40, 120)),
-                    friction=float(rng.uniform(0.6, 1.0)),
-                    object_id=f"fallback_box_{k}",
-                )
-            )
-        elif task == "sit":
-            w, dpt = rng.uniform(0.42, 0.5), rng.uniform(0.42, 0.5)
-            seat_h, back_h, th, leg = rng.uniform(0.42, 0.5), rng.uniform(0.35, 0.5), 0.05, 0.04
-            total_h = seat_h + back_h
-            z0 = -total_h / 2  # object frame: origin at the AABB centre
-            prims = [
-                {
-                    "type": "box",
-                    "center": [0, 0, z0 + seat_h - th / 2],
-                    "half_extents": [dpt / 2, w / 2, th / 2],
-                    "quat": [1, 0, 0, 0],
-                },
-                {
-                    "type": "box",
-                    "center": [-dpt / 2 + leg / 2, 0, z0 + seat_h + back_h / 2],
-                    "half_extents": [leg / 2, w / 2, back_h / 2],
-                    "quat": [1, 0, 0, 0],
-                },
-            ]
-            lh = (seat_h - th) / 2
-            for sx in (-1, 1):
-                for sy in (-1, 1):
-                    prims.append(
-                        {
-                            "type": "box",
-                            "center": [sx * (dpt / 2 - leg / 2), sy * (w / 2 - leg / 2), z0 + lh],
-                            "half_extents": [leg / 2, leg / 2, lh],
-                            "quat": [1, 0, 0, 0],
-                        }
-                    )
-            out.append(
-                SceneObject(f"fallback_chair_{k}", "chair", prims, np.array([dpt, w, total_h]), 6.0, 0.8)
-            )
-        elif task == "climb":
-            h = rng.uniform(0.2, 0.45)
-            out.append(
-                box_object(
-                    (1.0, 1.0, h),
-                    mass_kg=50.0,
-                    friction=0.9,
-                    object_id=f"fallback_platform_{k}",
-                    family="platform",
-                )
-            )
-        else:
-            raise ValueError(f"task must be carry/sit/climb, got {task!r}")
-    return out
-
-
 __all__ = [
     "SceneObject",
     "box_object",
@@ -730,7 +655,6 @@ __all__ = [
     "sample_layout",
     "contact_flags",
     "object_world_corners",
-    "fallback_objects",
     "BOX_CORNER_SIGNS",
     "DIVERGENCE_WARNINGS",
     "diverged",

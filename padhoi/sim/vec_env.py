@@ -47,8 +47,8 @@ from padhoi.sim.observations import (
     humanoid_obs_and_amp,
     humanoid_obs_dim,
 )
-from padhoi.sim.scene import DIVERGENCE_WARNINGS, Scene, SceneObject, fallback_objects, sample_layout
-from padhoi.sim.tasks import Task, TaskContext, get_task
+from padhoi.sim.scene import DIVERGENCE_WARNINGS, Scene, SceneObject, sample_layout
+from padhoi.sim.tasks import Task, TaskContext, fallback_objects, get_task
 from padhoi.sim.tracking import TrackingState
 
 ResetStateFn = Callable[[np.random.Generator], Any]
@@ -72,9 +72,8 @@ def _as_scene_objects(objects: Any, task: Task) -> list[SceneObject]:
         from padhoi.objects import load_library  # objects stage API (ARCHITECTURE.md)
 
         lib = load_library(objects)
-        families = {"carry": ("box",), "sit": ("chair",), "climb": ("platform", "table")}[task.name]
         items = [lib[i] for i in lib.ids]
-        chosen = [a for a in items if getattr(a, "family", None) in families] or items
+        chosen = [a for a in items if getattr(a, "family", None) in task.object_families] or items
         return [SceneObject.from_asset(a) for a in chosen]
     out = [o if isinstance(o, SceneObject) else SceneObject.from_asset(o) for o in objects]
     if not out:
@@ -232,12 +231,12 @@ class BatchedHOISim:
                     rot, np.append(np.asarray(obj_state[0][:2], float) - np.asarray(qpos[:2], float), 0.0)
                 )
                 layout.humanoid_xy = layout.object_pos[:2] - rel[:2]
-                if self.task_cfg.rsi_clip_goal and getattr(st, "put_down_pos", None) is not None:
-                    # the clip's own put-down spot, placed like the object (same yaw, relative to the box)
-                    to_goal = quat_rotate(
-                        rot, np.append(np.asarray(st.put_down_pos[:2], float) - obj_state[0][:2], 0.0)
-                    )
-                    layout.goal = np.array([*(layout.object_pos[:2] + to_goal[:2]), layout.goal[2]])
+                layout.goal = self.task.clip_start_goal(  # e.g. carry: the clip's own put-down spot
+                    self.task_cfg,
+                    st,
+                    layout.goal,
+                    lambda xy, rot=rot, o=layout.object_pos: o[:2] + quat_rotate(rot, np.append(xy, 0.0))[:2],
+                )
                 ref = getattr(st, "reference", None)
                 if ref is not None:
                     track = (ref, int(st.frame), dyaw)

@@ -69,6 +69,7 @@ def _camera(lookat: np.ndarray, distance: float, azimuth: float, elevation: floa
 def _scene_for_episode(episode, sim=None):
     from padhoi.sim.configuration_sim import SimConfig
     from padhoi.sim.scene import SceneObject, compile_scene_model
+    from padhoi.sim.tasks import get_task
 
     params = dict(episode.object_params or {})
     obj = None
@@ -81,7 +82,9 @@ def _scene_for_episode(episode, sim=None):
             float(params.get("mass_kg", 1.0)),
             float(params.get("friction", 0.8)),
         )
-    return compile_scene_model(sim or SimConfig(), obj, bool(params.get("fixed", episode.task != "carry")))
+    return compile_scene_model(
+        sim or SimConfig(), obj, bool(params.get("fixed", get_task(episode.task).fixed_object))
+    )
 
 
 def render_episode(

@@ -56,7 +56,7 @@ def test_experts_shipped_then_rollouts(tmp_path, shipped):
 
     rcfg = RolloutsConfig(
         tasks=("sit",),
-        sit_episodes=5,
+        episodes={"sit": 5},
         episodes_per_chunk=3,
         n_envs=3,
         video=True,
@@ -120,14 +120,18 @@ def test_experts_train_mode_resumes_and_writes_manifest(tmp_path):
         curriculum=(CurriculumStage(name="full", until_samples=10**9),),
     )
     cfg = ExpertsConfig(
-        source="train", tasks=("climb",), climb=tiny, eval_episodes=2, checkpoint_dir=str(tmp_path / "ckpt")
+        source="train",
+        tasks=("climb",),
+        train={"climb": tiny},
+        eval_episodes=2,
+        checkpoint_dir=str(tmp_path / "ckpt"),
     )
     fig = _run(EXPERTS_STAGE, cfg, {}, tmp_path / "experts")
     man = json.loads((tmp_path / "experts" / "climb" / "manifest.json").read_text())
     assert man["samples_seen"] == 32 and man["task"] == "climb" and "DeepMimic" in man["reference"]
     assert fig["tasks"]["climb"]["episodes"] == 2
     # a second stage run with a larger budget continues the same checkpoint
-    cfg2 = cfg.model_copy(update={"climb": tiny.model_copy(update={"total_samples": 64})})
+    cfg2 = cfg.model_copy(update={"train": {"climb": tiny.model_copy(update={"total_samples": 64})}})
     _run(EXPERTS_STAGE, cfg2, {}, tmp_path / "experts2")
     state = json.loads((tmp_path / "ckpt" / "climb" / "latest" / "state.json").read_text())
     assert state["samples"] == 64
@@ -156,7 +160,7 @@ def test_rollout_scenes_override_the_paper_ranges(tmp_path, shipped):
     _run(EXPERTS_STAGE, ecfg, {}, tmp_path / "experts")
     rcfg = RolloutsConfig(
         tasks=("sit",),
-        sit_episodes=3,
+        episodes={"sit": 3},
         episodes_per_chunk=3,
         n_envs=3,
         video=False,
@@ -200,7 +204,7 @@ def test_carry_rollouts_from_held_starts_begin_with_the_box_in_the_hands(tmp_pat
     _ship_tiny_expert(tmp_path / "experts" / "carry", "carry")
     rcfg = RolloutsConfig(
         tasks=("carry",),
-        carry_episodes=2,
+        episodes={"carry": 2},
         episodes_per_chunk=2,
         n_envs=2,
         video=False,

@@ -8,7 +8,8 @@ from padhoi.body.constants import HUMANOID_ANKLE_HEIGHT, HUMANOID_BODY_INDEX
 from padhoi.sim.authored import AuthoredReference, author_sit_down, author_stand_up, leg_ik
 from padhoi.sim.configuration_sim import SimConfig, default_task_config
 from padhoi.sim.mjcf import humanoid_mjcf, humanoid_spec
-from padhoi.sim.scene import box_object, fallback_objects
+from padhoi.sim.scene import box_object
+from padhoi.sim.tasks import fallback_objects
 from padhoi.sim.vec_env import make_vec_env
 
 CHAIRS = fallback_objects("sit")[:3]

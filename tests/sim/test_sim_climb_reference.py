@@ -197,7 +197,7 @@ def test_one_installed_climb_clip_if_present():
     """The installed mocap (holosoma demo data), first clip only: one kept climb-up onto the highest platform."""
     from padhoi.motion.record import MotionRecordError
     from padhoi.sim.climb_reference import load_climb_records
-    from padhoi.sim.scene import fallback_objects
+    from padhoi.sim.tasks import fallback_objects
 
     try:
         recs = load_climb_records(["mocap_climb_seq_0"])

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from padhoi.sim.configuration_sim import default_task_config
-from padhoi.sim.scene import clear_of_footprint, fallback_objects, sample_layout
+from padhoi.sim.scene import clear_of_footprint, sample_layout
+from padhoi.sim.tasks import fallback_objects
 from padhoi.sim.vec_env import BatchedHOISim
 
 

@@ -9,7 +9,7 @@ from padhoi.metrics.posture import foot_skate, joint_angles, posture_summary
 from padhoi.sim.authored import AuthoredReference
 from padhoi.sim.reference import ball_hinge_angles
 from padhoi.sim.reference_set import PLAYBACK_LIMITS, reference_set_manifest
-from padhoi.sim.scene import fallback_objects
+from padhoi.sim.tasks import fallback_objects
 
 
 def test_ball_hinge_angles_keep_the_rotation_and_pick_the_branch_inside_the_limits():

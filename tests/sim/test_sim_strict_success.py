@@ -5,8 +5,7 @@ import numpy as np
 from padhoi.body.constants import HUMANOID_ANKLE_HEIGHT, HUMANOID_FOOT_BODIES, HUMANOID_STANDING_PELVIS_HEIGHT
 from padhoi.sim.configuration_sim import SimConfig, default_task_config
 from padhoi.sim.observations import BatchState
-from padhoi.sim.scene import fallback_objects
-from padhoi.sim.tasks import get_task
+from padhoi.sim.tasks import fallback_objects, get_task
 from padhoi.sim.tasks.base import TaskContext
 from padhoi.sim.vec_env import make_vec_env
 

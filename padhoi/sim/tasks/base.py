@@ -1,14 +1,27 @@
-"""Task interface: task observations, TokenHSI-style task rewards and success, vectorised over N envs."""
+"""Task interface: everything one HOI task knows, in the task's own file (``sim/tasks/<task>.py``).
+
+A task owns its observations, TokenHSI-style reward terms, success and strict success (vectorised over N envs), and
+its scene knowledge: the object families it draws, its paper scene ranges (``scene_defaults``, applied by
+``default_task_config``), how the episode goal is placed, its built-in fallback objects, its default training
+curriculum, the held-out reference its naturalness judge is fit on and its posture figures. Everything else derives
+the task list from the registry (``padhoi.sim.tasks.task_names``); a new task is one file plus ``register_task``.
+"""
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from padhoi.geometry.rotations import matrix_to_rot6d
 from padhoi.sim.observations import BatchState, to_heading
+
+if TYPE_CHECKING:
+    from padhoi.sim.configuration_sim import SimConfig, TaskConfig
+    from padhoi.sim.episode import EpisodeRecord
+    from padhoi.sim.scene import SceneObject
 
 TARGET_SPEED = 1.5  # m/s, approach speed of the TokenHSI speed terms
 FOOT_DOWN_TOLERANCE = 0.05  # m: a foot is on its support when its origin is at most this above ANKLE_HEIGHT
@@ -96,6 +109,47 @@ class Task(ABC):
     text: str
     task_obs_dim: int
     reward_weights: dict[str, float]
+    object_families: ClassVar[tuple[str, ...]] = ()
+    """objects-library families this task's episodes draw (none of them in the library: every object)"""
+    scene_defaults: ClassVar[dict[str, Any]] = {}
+    """``TaskConfig`` fields of this task's paper scene (docs/paper.md#randomisation), over the generic defaults"""
+    default_curriculum: ClassVar[tuple[dict[str, Any], ...]] = (
+        {"name": "full", "until_samples": 10**12, "w_goal": 0.5, "w_style": 0.5, "rsi_prob": 0.1},
+    )
+    """``CurriculumStage`` fields of the default training curriculum, easy → the paper's ranges"""
+
+    @abstractmethod
+    def sample_goal(
+        self,
+        cfg: TaskConfig,
+        obj: SceneObject,
+        object_pos: np.ndarray,
+        object_yaw: float,
+        rng: np.random.Generator,
+    ) -> np.ndarray:
+        """(3,) world goal of one episode (pelvis target or object destination) for ``obj`` placed at ``object_pos``
+        (object centre, m) turned by ``object_yaw`` (rad); may draw from ``rng`` (the layout's stream)."""
+
+    @abstractmethod
+    def fallback_object(self, k: int, rng: np.random.Generator) -> SceneObject:
+        """The ``k``-th built-in object (tests, quick RL starts without an ``objects`` artifact), drawn from ``rng``."""
+
+    def clip_start_goal(self, cfg: TaskConfig, start: Any, goal: np.ndarray, to_layout: Any) -> np.ndarray:
+        """(3,) goal of an episode started from a clip frame (object-aware RSI ``start``); ``to_layout(xy)`` maps a
+        clip-frame xy offset from the object into the layout. Default: the sampled ``goal`` unchanged."""
+        return goal
+
+    def held_out_reference(self, sim: SimConfig) -> tuple[list[np.ndarray], str]:
+        """AMP transition features of reference clips no training run of this task uses (the naturalness judge's
+        positives) and a one-line description. Default: DeepMimic walk only."""
+        from padhoi.sim.reference import ReferenceMotion
+
+        walk = ReferenceMotion.from_deepmimic(("walk",), sim=sim)
+        return [walk.amp_features(0)], "DeepMimic walk"
+
+    def posture_figures(self, records: list[EpisodeRecord]) -> dict[str, float]:
+        """Task-specific posture figures of evaluated episodes (e.g. sit: seated hip/knee angles); default none."""
+        return {}
 
     @abstractmethod
     def task_obs(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
@@ -157,6 +211,39 @@ def feet_height(state: BatchState) -> np.ndarray:
 def in_object_frame(state: BatchState, points: np.ndarray) -> np.ndarray:
     """(N, 3) world points -> the object's frame (centre origin, object axes)."""
     return np.einsum("nji,nj->ni", state.obj_rotmat, points - state.obj_pos)
+
+
+def approach_curriculum(
+    first: str,
+    near: tuple[float, float],
+    mid: tuple[float, float],
+    first_weights: tuple[float, float] = (0.7, 0.3),
+    first_rsi: float = 0.5,
+    first_face: float = 0.8,
+) -> tuple[dict[str, Any], ...]:
+    """The three-stage default curriculum (``CurriculumStage`` fields): close starts (``near`` m, RSI, mostly facing
+    the object) to 2M samples, ``mid`` starts to 6M, then the paper's ranges with equal goal / style weights."""
+    return (
+        {
+            "name": first,
+            "until_samples": 2_000_000,
+            "w_goal": first_weights[0],
+            "w_style": first_weights[1],
+            "rsi_prob": first_rsi,
+            "start_distance": near,
+            "face_object_prob": first_face,
+        },
+        {
+            "name": "mid",
+            "until_samples": 6_000_000,
+            "w_goal": 0.6,
+            "w_style": 0.4,
+            "rsi_prob": 0.3,
+            "start_distance": mid,
+            "face_object_prob": 0.5,
+        },
+        {"name": "full", "until_samples": 10**12, "w_goal": 0.5, "w_style": 0.5, "rsi_prob": 0.1},
+    )
 
 
 class StaticObjectTask(Task):

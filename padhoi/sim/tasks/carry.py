@@ -25,19 +25,26 @@ saturate at 1 once a later stage is reached, so progress never lowers the reward
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
 from padhoi.body.constants import HUMANOID_BODY_INDEX
 from padhoi.geometry.rotations import as_matrix, heading_angle
 from padhoi.sim.observations import BatchState
+from padhoi.sim.scene import SceneObject, box_object
 from padhoi.sim.tasks.base import (
     Task,
     TaskContext,
+    approach_curriculum,
     approach_speed_reward,
     goal_obs,
     object_obs,
     torso_tilt_cos,
 )
+
+if TYPE_CHECKING:
+    from padhoi.sim.configuration_sim import SimConfig, TaskConfig
 
 # weights of the terms (sum 1)
 CARRY_WEIGHTS: dict[str, float] = {
@@ -113,6 +120,73 @@ class CarryTask(Task):
     text = "A person approaches a box, picks it up, and places it in the designated location."
     task_obs_dim = 3 + 6 + 3 + 3 + 3 + 24 + 3
     reward_weights = CARRY_WEIGHTS
+    object_families = ("box",)
+    scene_defaults = {"episode_frames": 300, "start_distance": (3.0, 4.0)}
+    # starts right at the box (0.5–0.9 m from its centre, always facing it) with a small style weight: the locomotion
+    # reference clips hold no bending or lifting, so a strong motion prior fights the pick-up
+    default_curriculum = approach_curriculum(
+        "approach_lift",
+        near=(0.5, 0.9),
+        mid=(1.5, 2.5),
+        first_weights=(0.8, 0.2),
+        first_rsi=0.2,
+        first_face=1.0,
+    )
+
+    def sample_goal(
+        self,
+        cfg: TaskConfig,
+        obj: SceneObject,
+        object_pos: np.ndarray,
+        object_yaw: float,
+        rng: np.random.Generator,
+    ) -> np.ndarray:
+        """The box's destination: ``goal_distance`` m from its start in a uniform direction, resting on the floor."""
+        rg = rng.uniform(*cfg.goal_distance)
+        ag = rng.uniform(-np.pi, np.pi)
+        return np.array(
+            [object_pos[0] + rg * np.cos(ag), object_pos[1] + rg * np.sin(ag), obj.extents[2] / 2]
+        )
+
+    def fallback_object(self, k: int, rng: np.random.Generator) -> SceneObject:
+        """A box with edges U[0.3, 0.4] m (paper), density 40–120 kg/m³, friction 0.6–1.0."""
+        size = rng.uniform(0.3, 0.4, 3)
+        return box_object(
+            tuple(size),
+            mass_kg=float(np.prod(size) * rng.uniform(40, 120)),
+            friction=float(rng.uniform(0.6, 1.0)),
+            object_id=f"fallback_box_{k}",
+        )
+
+    def clip_start_goal(self, cfg: TaskConfig, start: Any, goal: np.ndarray, to_layout: Any) -> np.ndarray:
+        """With ``rsi_clip_goal``: the clip's own put-down spot, placed like the box (same yaw, relative to it)."""
+        put_down = getattr(start, "put_down_pos", None)
+        if not cfg.rsi_clip_goal or put_down is None:
+            return goal
+        xy = to_layout(np.asarray(put_down[:2], float) - np.asarray(start.object_state()[0][:2], float))
+        return np.array([*xy, goal[2]])
+
+    def held_out_reference(self, sim: SimConfig) -> tuple[list[np.ndarray], str]:
+        """DeepMimic walk + the held-out OMOMO clip(s) (humanoid motion only, never trained on; feet put on the
+        floor: the lowest foot origin at ankle height)."""
+        from padhoi.body.constants import HUMANOID_ANKLE_HEIGHT, HUMANOID_FOOT_BODIES
+        from padhoi.motion.configuration_motion import MotionSourceConfig
+        from padhoi.motion.loaders import load_source
+        from padhoi.sim.reference import HELD_OUT_CLIPS, ReferenceMotion, record_to_qpos, smpl22_to_humanoid15
+
+        clips, _ = super().held_out_reference(sim)
+        recs = load_source(MotionSourceConfig(name="omomo_demo", kind="omomo_demo", clips=HELD_OUT_CLIPS))
+        raw = ReferenceMotion([smpl22_to_humanoid15(r) for r in recs], sim)
+        fixed = []
+        for rec, pb in zip(recs, raw.clips, strict=False):
+            q = record_to_qpos(smpl22_to_humanoid15(rec), sim)
+            q[:, 2] -= pb.body_pos[:, list(HUMANOID_FOOT_BODIES), 2].min() - HUMANOID_ANKLE_HEIGHT
+            fixed.append((pb.name, q, pb.fps))
+        motion = ReferenceMotion.from_qpos(fixed, sim)
+        return (
+            clips + [motion.amp_features(i) for i in range(len(motion.clips))],
+            f"DeepMimic walk + held-out OMOMO clip(s) {list(HELD_OUT_CLIPS)} (humanoid motion only, never trained on)",
+        )
 
     def task_obs(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
         return np.concatenate([*object_obs(state, ctx, with_velocity=True), goal_obs(state, ctx)], 1).astype(

@@ -17,19 +17,26 @@ object's footprint, foot origin within ``FOOT_DOWN_TOLERANCE`` of its standing h
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from padhoi.body.constants import HUMANOID_ANKLE_HEIGHT as ANKLE_HEIGHT
-from padhoi.body.constants import HUMANOID_FOOT_BODIES
+from padhoi.body.constants import HUMANOID_FOOT_BODIES, HUMANOID_STANDING_PELVIS_HEIGHT
 from padhoi.sim.observations import BatchState
+from padhoi.sim.scene import SceneObject, box_object
 from padhoi.sim.tasks.base import (
     FOOT_DOWN_TOLERANCE,
     NEAR_RADIUS,
     StaticObjectTask,
     TaskContext,
+    approach_curriculum,
     approach_speed_reward,
     in_object_frame,
 )
+
+if TYPE_CHECKING:
+    from padhoi.sim.configuration_sim import SimConfig, TaskConfig
 
 FOOT_TERM_RADIUS = 1.0  # m (xy): foot-height term active this close to the target
 CLIMB_SUCCESS_RADIUS = 0.25  # m, pelvis to standing target (3D)
@@ -45,6 +52,39 @@ class ClimbTask(StaticObjectTask):
     name = "climb"
     text = "A person climbs onto a platform."
     reward_weights = {"vel": 0.2, "pos": 0.5, "foot": 0.3}
+    object_families = ("platform", "table")
+    scene_defaults = {"episode_frames": 200, "start_distance": (1.0, 3.0)}
+    default_curriculum = approach_curriculum("approach_climb", near=(0.6, 1.2), mid=(1.0, 2.0))
+
+    def sample_goal(
+        self,
+        cfg: TaskConfig,
+        obj: SceneObject,
+        object_pos: np.ndarray,
+        object_yaw: float,
+        rng: np.random.Generator,
+    ) -> np.ndarray:
+        """The standing pelvis on the top surface, above the object's centre."""
+        return np.array([object_pos[0], object_pos[1], obj.top_height() + HUMANOID_STANDING_PELVIS_HEIGHT])
+
+    def fallback_object(self, k: int, rng: np.random.Generator) -> SceneObject:
+        """A 1.0 × 1.0 m platform, 0.2–0.45 m high, 50 kg."""
+        h = rng.uniform(0.2, 0.45)
+        return box_object(
+            (1.0, 1.0, h), mass_kg=50.0, friction=0.9, object_id=f"fallback_platform_{k}", family="platform"
+        )
+
+    def held_out_reference(self, sim: SimConfig) -> tuple[list[np.ndarray], str]:
+        """DeepMimic walk + the IK'd climbing mocap segments on the fallback platforms (the same mocap as
+        ``climb_demo:all`` on other platforms: not independent either)."""
+        from padhoi.sim.climb_reference import ClimbMocapReference
+        from padhoi.sim.tasks import fallback_objects
+
+        clips, _ = super().held_out_reference(sim)
+        ref = ClimbMocapReference(fallback_objects("climb"), sim)
+        return clips + [
+            ref.motion.amp_features(i) for i in range(len(ref.motion.clips))
+        ], "DeepMimic walk + IK'd climbing mocap segments on the fallback platforms"
 
     @staticmethod
     def _feet_z(state: BatchState) -> np.ndarray:

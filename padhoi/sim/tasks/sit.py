@@ -14,20 +14,29 @@ both feet on the floor (foot origin within ``FOOT_DOWN_TOLERANCE`` of its standi
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from padhoi.body.constants import HUMANOID_ANKLE_HEIGHT as ANKLE_HEIGHT
+from padhoi.geometry.rotations import quat_rotate, yaw_quat
 from padhoi.sim.observations import BatchState
+from padhoi.sim.scene import SEAT_PELVIS_CLEARANCE, SceneObject
 from padhoi.sim.tasks.base import (
     FOOT_DOWN_TOLERANCE,
     MAX_TORSO_TILT_COS,
     StaticObjectTask,
     TaskContext,
+    approach_curriculum,
     approach_speed_reward,
     feet_height,
     in_object_frame,
     torso_tilt_cos,
 )
+
+if TYPE_CHECKING:
+    from padhoi.sim.configuration_sim import SimConfig, TaskConfig
+    from padhoi.sim.episode import EpisodeRecord
 
 SIT_SUCCESS_RADIUS = 0.25  # m, pelvis to seat target (3D)
 SEAT_MARGIN_M = (
@@ -42,6 +51,73 @@ class SitTask(StaticObjectTask):
     name = "sit"
     text = "A person approaches and sits on a chair."
     reward_weights = {"pos": 0.7, "vel": 0.3, "seated": 0.0, "facing": 0.0}
+    object_families = ("chair",)
+    scene_defaults = {"episode_frames": 200, "start_distance": (1.0, 3.0)}
+    default_curriculum = approach_curriculum("approach_sit", near=(0.6, 1.2), mid=(1.0, 2.0))
+
+    def sample_goal(
+        self,
+        cfg: TaskConfig,
+        obj: SceneObject,
+        object_pos: np.ndarray,
+        object_yaw: float,
+        rng: np.random.Generator,
+    ) -> np.ndarray:
+        """The seated pelvis: ``SEAT_PELVIS_CLEARANCE`` above the seat surface's centre (world)."""
+        return (
+            object_pos
+            + quat_rotate(yaw_quat(np.array(object_yaw)), obj.seat_point())
+            + np.array([0, 0, SEAT_PELVIS_CLEARANCE])
+        )
+
+    def fallback_object(self, k: int, rng: np.random.Generator) -> SceneObject:
+        """A four-legged chair, seat 0.42–0.5 m wide / deep / high, backrest 0.35–0.5 m, looking along +X."""
+        w, dpt = rng.uniform(0.42, 0.5), rng.uniform(0.42, 0.5)
+        seat_h, back_h, th, leg = rng.uniform(0.42, 0.5), rng.uniform(0.35, 0.5), 0.05, 0.04
+        total_h = seat_h + back_h
+        z0 = -total_h / 2  # object frame: origin at the AABB centre
+        box = lambda c, h: {"type": "box", "center": c, "half_extents": h, "quat": [1, 0, 0, 0]}  # noqa: E731
+        prims = [
+            box([0, 0, z0 + seat_h - th / 2], [dpt / 2, w / 2, th / 2]),
+            box([-dpt / 2 + leg / 2, 0, z0 + seat_h + back_h / 2], [leg / 2, w / 2, back_h / 2]),
+        ]
+        lh = (seat_h - th) / 2
+        for sx in (-1, 1):
+            for sy in (-1, 1):
+                prims.append(
+                    box([sx * (dpt / 2 - leg / 2), sy * (w / 2 - leg / 2), z0 + lh], [leg / 2, leg / 2, lh])
+                )
+        return SceneObject(f"fallback_chair_{k}", "chair", prims, np.array([dpt, w, total_h]), 6.0, 0.8)
+
+    def held_out_reference(self, sim: SimConfig) -> tuple[list[np.ndarray], str]:
+        """DeepMimic walk + the authored sit_down / stand_up clips on the 8 fallback chairs (other chairs than a
+        training run's: the same recipe, so not independent)."""
+        from padhoi.sim.authored import AuthoredReference
+        from padhoi.sim.tasks import fallback_objects
+
+        clips, _ = super().held_out_reference(sim)
+        ref = AuthoredReference(fallback_objects("sit"), sim=sim)
+        return clips + [
+            ref.motion.amp_features(i) for i in range(len(ref.motion.clips))
+        ], "DeepMimic walk + authored sit_down/stand_up on the 8 fallback chairs"
+
+    def posture_figures(self, records: list[EpisodeRecord]) -> dict[str, float]:
+        """Seated posture over the frames with the pelvis within ``SIT_SUCCESS_RADIUS`` of the seat target
+        (``padhoi.metrics.posture.posture_summary``, frame-weighted means); ``seated_frames`` = their count."""
+        from padhoi.metrics.posture import posture_summary
+
+        rows = []
+        for r in records:
+            near = np.linalg.norm(r.body_pos[:, 0] - r.goal, axis=-1) < SIT_SUCCESS_RADIUS
+            if near.any():
+                rows.append(
+                    posture_summary(r.body_pos, r.body_quat, r.fps, near, r.goal[2] - SEAT_PELVIS_CLEARANCE)
+                )
+        n = sum(x["frames"] for x in rows)
+        out = {"seated_frames": float(n)}
+        for k in ("hip_deg", "knee_deg", "torso_tilt_deg", "pelvis_above_m"):
+            out[f"seated_{k}"] = float(sum(x[k] * x["frames"] for x in rows) / n) if n else float("nan")
+        return out
 
     def reward_terms(self, state: BatchState, ctx: TaskContext) -> dict[str, np.ndarray]:
         root = state.body_pos[:, 0]
