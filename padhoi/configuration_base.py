@@ -6,7 +6,9 @@ Each component keeps its config in ``configuration_<component>.py`` beside its m
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import tomllib
+from collections.abc import Callable, Mapping
+from pathlib import Path
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -63,3 +65,35 @@ class StrictConfig(BaseModel):
     def key_dump(self) -> dict[str, Any]:
         """JSON-able dump for artifact keys: every field except those marked ``NOT_HASHED``/``LOCATION``."""
         return key_dump(self)
+
+
+def merge_mappings(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    """``over`` applied onto ``base``: nested tables merge key by key, anything else (lists included) replaces."""
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = (
+            merge_mappings(out[k], v) if isinstance(v, Mapping) and isinstance(out.get(k), Mapping) else v
+        )
+    return out
+
+
+def load_toml_chain(
+    path: Path, resolve: Callable[[str], Path], _chain: tuple[Path, ...] = ()
+) -> dict[str, Any]:
+    """A TOML file's tables with its ``extends = "<name>"`` parent (``resolve(name)`` -> its path) merged under it,
+    recursively: the profile / recipe diff model. A file that extends itself, directly or through others, and a file
+    that is not TOML raise a one-line ``ValueError`` naming the file."""
+    path = Path(path).resolve()
+    if path in _chain:
+        loop = " -> ".join(p.stem for p in (*_chain, path))
+        raise ValueError(f"{path}: 'extends' loops back to itself ({loop}); point it at another file")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: not valid TOML ({exc})") from exc
+    parent = data.pop("extends", None)
+    if parent is None:
+        return data
+    if not isinstance(parent, str) or not parent:
+        raise ValueError(f"{path}: extends must be the name of another file, got {parent!r}")
+    return merge_mappings(load_toml_chain(resolve(parent), resolve, (*_chain, path)), data)

@@ -30,7 +30,12 @@ def train(
     n_envs: int = typer.Option(0, help="parallel scenes (0 = config)"),
     seed: int = 0,
     threads: int = typer.Option(1, help="torch threads"),
-    config_json: str = typer.Option("", help="TaskTrainConfig as JSON (default: the pydantic defaults)"),
+    recipe: str = typer.Option(
+        "", help="training recipe: configs/experts/<name>.toml (a TaskTrainConfig diff) or a path to one"
+    ),
+    config_json: str = typer.Option(
+        "", help="TaskTrainConfig fields as JSON (over --recipe when given; default: the pydantic defaults)"
+    ),
     objects: str = typer.Option("", help="objects artifact folder (default: the built-in fallback objects)"),
     init_from: str = typer.Option(
         "",
@@ -50,10 +55,33 @@ def train(
         n_envs,
         seed,
         threads,
-        config_json,
+        _train_config_json(recipe, config_json),
         objects,
         init_from,
     )
+
+
+def _train_config_json(recipe: str, config_json: str) -> str:
+    """``--config-json`` with ``--recipe`` as its ``extends``, checked here so that a bad one is one clear line."""
+    from pydantic import ValidationError
+
+    from padhoi.rl.configuration_rl import TaskTrainConfig
+
+    try:
+        fields = json.loads(config_json) if config_json else {}
+    except json.JSONDecodeError as exc:
+        raise typer.BadParameter(f"--config-json is not JSON ({exc})") from exc
+    if not isinstance(fields, dict):
+        raise typer.BadParameter("--config-json must be a JSON object of TaskTrainConfig fields")
+    if recipe:
+        fields = {"extends": recipe, **fields}
+    try:
+        TaskTrainConfig.model_validate(fields)
+    except (ValidationError, ValueError) as exc:
+        errors = exc.errors() if isinstance(exc, ValidationError) else [{"loc": (), "msg": str(exc)}]
+        why = "; ".join(f"{'.'.join(map(str, e['loc'])) or 'recipe'}: {e['msg']}" for e in errors)
+        raise typer.BadParameter(f"training config: {why}") from exc
+    return json.dumps(fields) if fields else ""
 
 
 def _evaluate_folder(
@@ -75,12 +103,13 @@ def _evaluate_folder(
     strip ``<video>_strip.png`` beside it; ``naturalness``: add the held-out-reference discriminator's score
     (``padhoi.rl.naturalness``) of the episodes' transitions."""
     import numpy as np
+    from pydantic import ValidationError
 
     from padhoi.rl.amp import load_discriminator
     from padhoi.rl.evaluate import posture_figures, run_expert
     from padhoi.rl.policy import ExpertPolicy
     from padhoi.rl.train import export_checkpoint
-    from padhoi.sim.configuration_sim import SimConfig, default_task_config
+    from padhoi.sim.configuration_sim import SceneOverrides, SimConfig, default_task_config
 
     policy = ExpertPolicy.load(export_checkpoint(folder) / "policy.pt")
     disc = folder / "disc.pt"
@@ -93,6 +122,11 @@ def _evaluate_folder(
         ) from exc
     if not isinstance(overrides, dict):
         raise typer.BadParameter("--scene must be a JSON object of TaskConfig fields")
+    try:
+        overrides = SceneOverrides.model_validate(overrides).set_fields()
+    except ValidationError as exc:
+        why = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors())
+        raise typer.BadParameter(f"--scene: {why} (the fields of TaskConfig but task)") from exc
     reset_fn = None
     if held_starts:
         from padhoi.rl.train import held_start_sampler
@@ -220,11 +254,11 @@ def evaluate(
 @app.command()
 def references(
     task: str = typer.Option(..., help="carry | sit | climb"),
-    config_json: str = typer.Option(
+    recipe: str = typer.Option(
         "",
-        help="TaskTrainConfig JSON whose reference_clips / rsi_clips make the set "
-        '(e.g. "$(cat configs/experts/sit_authored.json)"); default: the defaults',
+        help="training recipe whose reference_clips / rsi_clips make the set (configs/experts/<name>.toml)",
     ),
+    config_json: str = typer.Option("", help="or TaskTrainConfig fields as JSON (over --recipe when given)"),
     folder: str = typer.Option(
         "", help="or: an expert folder (manifest.json) or checkpoint (state.json) to read them from"
     ),
@@ -245,7 +279,7 @@ def references(
             raise typer.BadParameter(f"--folder {folder}: no manifest.json or state.json there")
         cfg = TaskTrainConfig.model_validate((json.loads(meta.read_text()) or {}).get("config") or {})
     else:
-        cfg = TaskTrainConfig.model_validate_json(config_json) if config_json else TaskTrainConfig()
+        cfg = TaskTrainConfig.model_validate_json(_train_config_json(recipe, config_json) or "{}")
     man = reference_set_manifest(cfg.reference_clips, cfg.rsi_clips, objects or None, task)
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     Path(out).write_text(json.dumps(man, indent=1))

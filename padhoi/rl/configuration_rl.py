@@ -6,12 +6,14 @@ Units: samples = environment control steps (30 Hz) summed over all parallel envs
 from __future__ import annotations
 
 import itertools
+from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, Field, field_validator, model_validator
 
 from padhoi.configuration_base import StrictConfig, location_field
 from padhoi.motion.clip_ref import DEEPMIMIC, OMOMO_DEMO, ClipRef
+from padhoi.sim.configuration_sim import SceneOverrides
 
 
 def _registered_task(name: str) -> str:
@@ -44,10 +46,12 @@ def _held_out(text: str, held_out: tuple[str, ...]) -> bool:
     return ref is not None and ref.kind != DEEPMIMIC and ref.clip in held_out
 
 
-class CurriculumStage(StrictConfig):
+class CurriculumStage(SceneOverrides):
     """One curriculum stage: active until ``until_samples`` samples have been seen in total.
 
-    Task-scene overrides are handed to the simulator's ``TaskConfig`` (None = keep the task default).
+    Besides its own fields it takes any scene override (``SceneOverrides``: every ``TaskConfig`` field, e.g.
+    ``start_distance``, ``reward_weights``, ``tracking_weight``), handed to the simulator's ``TaskConfig``
+    (None = keep the task's value); ``rsi_prob`` and ``terminate_on_success`` always apply (defaults 0 / True).
     """
 
     name: str = Field(description="stage label, e.g. 'approach', 'lift', 'carry'")
@@ -59,89 +63,16 @@ class CurriculumStage(StrictConfig):
     rsi_prob: float = Field(
         0.0, ge=0, le=1, description="probability of reference-state initialisation at reset"
     )
-    start_distance: tuple[float, float] | None = Field(
-        None, description="humanoid start distance from the object, metres [min, max]; None = task default"
-    )
-    face_object_prob: float | None = Field(
-        None, ge=0, le=1, description="probability to start facing the object"
-    )
-    back_to_object_prob: float | None = Field(
-        None,
-        ge=0,
-        le=1,
-        description="probability to start with the back to the object (sit: ready to sit down)",
-    )
-    start_arc_deg: float | None = Field(
-        None,
-        gt=0,
-        le=180,
-        description="start within ± this angle of the object's front (+X), degrees; None = task default (any)",
-    )
-    start_yaw_jitter_deg: float | None = Field(
-        None, ge=0, le=180, description="± jitter on the facing / back-to-object start heading, degrees"
-    )
-    max_top_height: float | None = Field(
-        None,
-        gt=0,
-        description="draw only objects whose top is at most this high, metres (climb: low steps first); None = all",
-    )
-    goal_distance: tuple[float, float] | None = Field(
-        None,
-        description="carry: goal distance from the box's start, metres [min, max] (near goals first); None = task default",
-    )
     terminate_on_success: bool = Field(True, description="end the episode at success (RL only)")
-    terminate_on_drop: bool | None = Field(
-        None,
-        description="carry: end the episode as a failure when a lifted box is back on the floor away from the goal",
-    )
-    rsi_clip_goal: bool | None = Field(
-        None,
-        description="carry: episodes started from a human-object clip frame get the clip's put-down spot as goal",
-    )
-    tracking_weight: float | None = Field(
-        None,
-        ge=0,
-        le=1,
-        description="carry: weight of the DeepMimic-style tracking reward against the RSI clip in the "
-        "goal reward (r_G = (1-w) r_task + w r_track; a curriculum before the adversarial prior takes over); None = 0",
-    )
-    tracking_max_error_m: float | None = Field(
-        None,
-        gt=0,
-        description="carry: end a tracked episode once pelvis or object is this far from the clip, metres",
-    )
-    tracking_trigger_m: float | None = Field(
-        None,
-        gt=0,
-        description="start tracking the object's first clip mid-episode once the pelvis is this close (xy, m) to its "
-        "first frame's pose (TaskConfig.tracking_trigger_m); None = never",
-    )
-    reward_weights: dict[str, float] | None = Field(
-        None,
-        description="task reward term weights to override in this stage (renormalised to sum 1), e.g. carry "
-        '{"walk_pos": 0, "walk_vel": 0, "carry_pos": 0.35, "put_down": 0.25}; None = the task\'s weights',
-    )
 
     def scene_overrides(self) -> dict[str, Any]:
-        """The task-scene fields this stage sets (``TaskConfig`` names; the ones left None keep the task default)."""
+        """The task-scene fields this stage changes beyond ``rsi_prob`` / ``terminate_on_success`` (``TaskConfig``
+        names; the ones left None keep the task's value)."""
+        own = set(CurriculumStage.model_fields) - set(SceneOverrides.model_fields)
         return {
-            f: getattr(self, f)
-            for f in (
-                "start_distance",
-                "goal_distance",
-                "face_object_prob",
-                "back_to_object_prob",
-                "start_arc_deg",
-                "start_yaw_jitter_deg",
-                "max_top_height",
-                "terminate_on_drop",
-                "rsi_clip_goal",
-                "reward_weights",
-                "tracking_weight",
-                "tracking_max_error_m",
-                "tracking_trigger_m",
-            )
-            if getattr(self, f) is not None
+            k: v
+            for k, v in self.set_fields().items()
+            if k not in own and k not in ("rsi_prob", "terminate_on_success")
         }
 
     @model_validator(mode="after")
@@ -161,6 +92,26 @@ def _default_curriculum(task: str) -> tuple[CurriculumStage, ...]:
     from padhoi.sim.tasks import get_task
 
     return tuple(CurriculumStage(**stage) for stage in get_task(task).default_curriculum)
+
+
+def recipe_path(name: str) -> Path:
+    """An expert training recipe by name (``sit_reverse`` -> ``configs/experts/sit_reverse.toml``) or a path to a
+    ``.toml`` file; a recipe is a ``TaskTrainConfig`` diff (over the defaults, or over the recipe it ``extends``)."""
+    from padhoi.paths import CONFIG_DIR
+
+    p = Path(name)
+    if p.suffix == ".toml" and p.exists():
+        return p
+    cand = CONFIG_DIR / "experts" / f"{name}.toml"
+    if not cand.exists():
+        names = sorted(x.stem for x in (CONFIG_DIR / "experts").glob("*.toml"))
+        raise ValueError(f"unknown expert recipe {name!r}: use one of {names} or a path to a .toml file")
+    return cand
+
+
+def load_recipe(name: str, **overrides: Any) -> TaskTrainConfig:
+    """The ``TaskTrainConfig`` of recipe ``name`` (its ``extends`` chain resolved) with ``overrides`` on top."""
+    return TaskTrainConfig.model_validate({"extends": name, **overrides})
 
 
 class TaskTrainConfig(StrictConfig):
@@ -197,11 +148,6 @@ class TaskTrainConfig(StrictConfig):
         description="initial log std of the Gaussian policy (normalised PD offsets; AMP: -2.9; -1 falls in 1 s)",
     )
     max_grad_norm: float = Field(1.0, gt=0, description="gradient clip norm")
-    power_coef: float = Field(
-        1e-5,
-        ge=0,
-        description="reward penalty per watt of actuator power Σ|τ·q̇| (exploration noise ≈ 5-10 kW)",
-    )
     disc_objective: Literal["bce", "lsgan"] = Field(
         "bce",
         description="bce: r_S = -log(1 - D) clipped (paper formula); lsgan: AMP's max(0, 1 - 0.25 (d - 1)^2)",
@@ -300,6 +246,31 @@ class TaskTrainConfig(StrictConfig):
             raise ValueError(f"clips {bad} are held out for evaluation; do not train on them")
         return v
 
+    @model_validator(mode="before")
+    @classmethod
+    def _recipe_and_legacy(cls, data: Any) -> Any:
+        """``extends = "<recipe>"``: this config is a diff over that recipe (``configs/experts/<recipe>.toml``, which
+        may extend another). Configs written before the one power penalty (shipped manifests) carry ``power_coef``:
+        the value every run used (1e-5, now ``TaskConfig.power_coef``'s default) is dropped; another is refused."""
+        if not isinstance(data, dict):
+            return data
+        if "extends" in data:
+            from padhoi.configuration_base import load_toml_chain, merge_mappings
+
+            own = {k: v for k, v in data.items() if k != "extends"}
+            data = merge_mappings(load_toml_chain(recipe_path(data["extends"]), recipe_path), own)
+        if "power_coef" in data:
+            from padhoi.sim.configuration_sim import TaskConfig
+
+            data = dict(data)
+            value = float(data.pop("power_coef"))
+            if abs(value - TaskConfig.model_fields["power_coef"].default) > 1e-12:
+                raise ValueError(
+                    f"power_coef={value:g}: the actuator-power penalty is one scene setting now; set it per curriculum "
+                    "stage (curriculum[i].power_coef) instead"
+                )
+        return data
+
     def stages(self, task: str) -> tuple[CurriculumStage, ...]:
         return self.curriculum if self.curriculum else _default_curriculum(task)
 
@@ -384,9 +355,9 @@ class RolloutsConfig(StrictConfig):
         True, description="render videos/<task>_success.mp4 (or <task>_best_no_success.mp4 if none succeeded)"
     )
     video_size: tuple[int, int] = Field((240, 320), description="video height, width in pixels")
-    scenes: dict[Task, dict[str, Any]] = Field(
+    scenes: dict[Task, SceneOverrides] = Field(
         default_factory=dict,
-        description="per task, TaskConfig fields that replace the paper's scene randomisation "
+        description="per task, scene overrides (SceneOverrides: TaskConfig fields) of the paper's scene randomisation "
         "(e.g. climb = {start_distance = [0.5, 1.2], max_top_height = 0.3}); empty = paper ranges",
     )
 
@@ -431,7 +402,16 @@ class RolloutsConfig(StrictConfig):
         from padhoi.sim.configuration_sim import default_task_config
 
         held = {"rsi_prob": 1.0} if task in self.held_starts else {}
-        return default_task_config(task, **{**held, **self.scenes.get(task, {})})
+        scene = self.scenes[task].set_fields() if task in self.scenes else {}
+        return default_task_config(task, **{**held, **scene})
 
 
-__all__ = ["CurriculumStage", "ExpertsConfig", "RolloutsConfig", "Task", "TaskTrainConfig"]
+__all__ = [
+    "load_recipe",
+    "recipe_path",
+    "CurriculumStage",
+    "ExpertsConfig",
+    "RolloutsConfig",
+    "Task",
+    "TaskTrainConfig",
+]

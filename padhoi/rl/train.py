@@ -484,7 +484,7 @@ class ExpertTrainer:
                     self.model.policy.log_std.fill_(cfg.warm_start_log_std)
                 self.warm_start["log_std"] = cfg.warm_start_log_std
         st = self.stages[self.stage_index]
-        self.weights = RewardWeights(st.w_goal, st.w_style, cfg.power_coef)
+        self.weights = RewardWeights(st.w_goal, st.w_style, stage_task_config(task, st).power_coef)
         self.amp_callback = AMPRewardCallback(self.amp, self.weights, cfg.disc_updates)
         self.evals: list[dict[str, Any]] = list(state.get("evals", []))
         self.best: dict[str, Any] | None = state.get("best")
@@ -601,6 +601,7 @@ class ExpertTrainer:
             st = self.stages[i]
             self.raw_env.sim.task_cfg = stage_task_config(self.task, st)
             self.weights.w_goal, self.weights.w_style = st.w_goal, st.w_style
+            self.weights.power_coef = self.raw_env.sim.task_cfg.power_coef
 
     def expert(self) -> ExpertPolicy:
         return ExpertPolicy.from_sb3(self.task, self.model, self.venv.obs_rms, ACTIVATION, self.venv.clip_obs)

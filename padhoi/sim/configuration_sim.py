@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, create_model, field_validator, model_validator
 
 from padhoi.configuration_base import StrictConfig
 
@@ -161,7 +161,10 @@ class TaskConfig(StrictConfig):
     )
     fall_height: float = Field(0.35, ge=0, description="fall when the head is below this height, metres")
     power_coef: float = Field(
-        0.0005, ge=0, description="reward penalty per watt of actuator power Σ|τ·q̇| (TokenHSI)"
+        1e-5,
+        ge=0,
+        description="reward penalty per watt of actuator power Σ|τ·q̇| (exploration noise ≈ 5-10 kW): the env's reward "
+        "and the training's combined reward both use it",
     )
     rsi_prob: float = Field(
         0.0, ge=0, le=1, description="probability of reference-state initialisation at reset"
@@ -237,4 +240,26 @@ def default_task_config(task: str, **overrides) -> TaskConfig:
     return TaskConfig(task=task, **{**get_task(task).scene_defaults, **overrides})
 
 
-__all__ = ["SimConfig", "JointGains", "TaskConfig", "default_task_config", "JOINT_GROUPS"]
+def _optional_field(info: Any) -> tuple[Any, Any]:
+    """``(annotation | None, Field(None, ...))`` keeping the field's constraints and description."""
+    ann = Annotated[(info.annotation, *info.metadata)] if info.metadata else info.annotation
+    return ann | None, Field(None, description=info.description)
+
+
+class _Overrides(StrictConfig):
+    def set_fields(self) -> dict[str, Any]:
+        """The fields this override sets (not None), as ``TaskConfig`` keyword arguments."""
+        return {f: v for f in type(self).model_fields if (v := getattr(self, f)) is not None}
+
+
+SceneOverrides = create_model(
+    "SceneOverrides",
+    __base__=_Overrides,
+    __doc__="Every ``TaskConfig`` field but ``task``, optional: the one override model of a task's scene and episode "
+    "rules, used by curriculum stages (``CurriculumStage``), rollouts (``rollouts.scenes.<task>``) and evaluation "
+    "(``--scene``). None = keep the task's value; ``set_fields()`` is what an override changes.",
+    **{name: _optional_field(info) for name, info in TaskConfig.model_fields.items() if name != "task"},
+)
+
+
+__all__ = ["SimConfig", "JointGains", "TaskConfig", "SceneOverrides", "default_task_config", "JOINT_GROUPS"]

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import pytest
@@ -123,11 +122,13 @@ def test_clip_of_kind():
 
 
 def test_shipped_config_clips_parse():
+    from padhoi.rl.configuration_rl import load_recipe
+
     root = Path(__file__).resolve().parents[2] / "configs" / "experts"
     clips = []
-    for f in sorted(root.glob("*.json")):
-        cfg = json.loads(f.read_text())
-        clips += [*(cfg.get("reference_clips") or ()), *(cfg.get("rsi_clips") or ())]
+    for f in sorted(root.glob("*.toml")):
+        cfg = load_recipe(f.stem)
+        clips += [*cfg.reference_clips, *cfg.rsi_clips]
     assert clips
     for c in clips:
         assert str(ClipRef.parse(c)) == c

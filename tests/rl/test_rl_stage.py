@@ -173,9 +173,9 @@ def test_rollout_scenes_override_the_paper_ranges(tmp_path, shipped):
         assert 2.9 - 1e-6 <= np.linalg.norm(start) <= 3.0 + 0.02  # the pelvis starts where the scene says
         assert ep.num_frames <= 20
     assert RolloutsConfig().task_config("sit").start_distance == (1.0, 3.0)  # default: the paper's
-    with pytest.raises(ValueError, match=r"(?s)rollouts\.scenes\.climb.*start_dist"):
+    with pytest.raises(ValueError, match=r"(?s)scenes\.climb\.start_dist"):
         RolloutsConfig(scenes={"climb": {"start_dist": [0.5, 1.0]}})
-    with pytest.raises(ValueError, match=r"rollouts\.scenes\.sit"):
+    with pytest.raises(ValueError, match=r"scenes\.sit\.task"):
         RolloutsConfig(scenes={"sit": {"task": "climb"}})
 
 

@@ -339,7 +339,7 @@ def test_ship_command_writes_manifest(tmp_path, reference):
     unknown = CliRunner().invoke(
         app, ["evaluate", "--task", "climb", "--folder", folder, "--scene", '{"start_dist": [1, 2]}']
     )
-    assert unknown.exit_code != 0 and "start_dist" in str(unknown.exception or unknown.output)
+    assert unknown.exit_code != 0 and "start_dist" in unknown.output  # one clear line, no traceback
 
 
 def test_export_checkpoint_turns_latest_into_a_shippable_folder(tmp_path, reference):
@@ -474,17 +474,40 @@ def test_training_with_task_motion_references(tmp_path, task, clip):
     tr.close()
 
 
-def test_every_shipped_training_config_validates():
-    """configs/experts/<task>_*.json: a TaskTrainConfig whose stages give valid TaskConfigs for that task."""
+def test_every_shipped_training_recipe_validates():
+    """configs/experts/<task>_*.toml: a TaskTrainConfig diff (its extends chain resolved) whose stages give valid
+    TaskConfigs for that task."""
     from pathlib import Path
 
-    files = sorted((Path(__file__).resolve().parents[2] / "configs" / "experts").glob("*.json"))
-    assert files
+    from padhoi.rl.configuration_rl import load_recipe
+
+    files = sorted((Path(__file__).resolve().parents[2] / "configs" / "experts").glob("*.toml"))
+    assert files and not list(files[0].parent.glob("*.json"))  # one format for recipes
     for f in files:
         task = f.stem.split("_")[0]
-        cfg = TaskTrainConfig.model_validate_json(f.read_text())
+        cfg = load_recipe(f.stem)
         for st in cfg.stages(task):
             stage_task_config(task, st)  # reward_weights / scene fields checked against the task
+
+
+def test_recipes_are_diffs_that_extend_and_refuse_loops(tmp_path):
+    from padhoi.rl.configuration_rl import load_recipe
+
+    base = load_recipe("sit_authored")
+    child = load_recipe("sit_reverse")
+    assert (
+        child.reference_clips == base.reference_clips and child.curriculum != base.curriculum
+    )  # inherited / own
+    assert load_recipe("sit_reverse", total_samples=5).total_samples == 5
+    (tmp_path / "a.toml").write_text(f'extends = "{tmp_path / "b.toml"}"\n')
+    (tmp_path / "b.toml").write_text(f'extends = "{tmp_path / "a.toml"}"\nn_envs = 8\n')
+    with pytest.raises(ValueError, match="loops back to itself"):
+        load_recipe(str(tmp_path / "a.toml"))
+    with pytest.raises(ValueError, match="unknown expert recipe 'nope'"):
+        load_recipe("nope")
+    assert TaskTrainConfig.model_validate({"power_coef": 1e-5}) == TaskTrainConfig()  # legacy manifests
+    with pytest.raises(ValueError, match="power_coef=0.001"):
+        TaskTrainConfig.model_validate({"power_coef": 1e-3})
 
 
 def test_compact_checkpoint_resumes_without_the_replay(tmp_path, reference):
