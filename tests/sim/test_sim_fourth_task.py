@@ -71,7 +71,9 @@ def test_a_task_in_one_file_registers_configures_and_trains(tmp_path, reach_task
         train_eval_episodes=2,
     )
     assert [s.name for s in tiny.stages("reach")] == ["full"]  # the base Task's default curriculum
-    ref = Reference(np.random.default_rng(0).standard_normal((200, 184)).astype(np.float32), None, "synthetic")
+    ref = Reference(
+        np.random.default_rng(0).standard_normal((200, 184)).astype(np.float32), None, "synthetic"
+    )
     tr = ExpertTrainer("reach", tiny, tmp_path, reference=ref)
     out = tr.train(256)
     tr.close()
