@@ -100,7 +100,7 @@ def run(
         _fail(f"unknown flow {flow_name!r}; choose one of {sorted(FLOW_TARGETS)}")
     from flows.runners import MissingExtraError
 
-    _load(config, set_)  # validate before any work starts
+    _writable_store(_load(config, set_))  # validate config and store root before any work starts
     t0 = time.perf_counter()
     try:  # run_flow builds the task runner before any stage runs
         rows = run_flow(flow_name, config, list(set_ or []))
@@ -124,18 +124,21 @@ def stage(
     from padhoi.pipeline import Pipeline, stage_order
 
     cfg = _load(config, set_)
-    pipe = Pipeline(cfg)
+    pipe = Pipeline(cfg, store=_writable_store(cfg))
     if name not in pipe.stages:
         _fail(f"unknown stage {name!r}; known: {sorted(pipe.stages)}")
     results: dict = {}
     rows = []
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        TextColumn("{task.percentage:>3.0f}%"),
-        TimeElapsedColumn(),
-        console=console,
-    ) as progress:
+    with (
+        pipe.lease(),
+        Progress(
+            TextColumn("{task.description}"),
+            BarColumn(),
+            TextColumn("{task.percentage:>3.0f}%"),
+            TimeElapsedColumn(),
+            console=console,
+        ) as progress,
+    ):
         for st in stage_order(pipe.stages, [name]):
             bar = progress.add_task(st, total=1.0)
 
@@ -159,11 +162,31 @@ def stage(
 
 
 # --------------------------------------------------------------------------- artifacts
-def _store(config: str, set_: list[str] | None):
-    from storage import ArtifactStore
+def _store(config: str, set_: list[str] | None, allow_empty: bool = False):
+    """The configured artifact store; a root that is not a store is a one-line error (``allow_empty``:
+    a missing or empty root passes, for read-only listings)."""
+    from storage import ArtifactStore, NotAStoreError
 
     cfg = _load(config, set_)
-    return ArtifactStore(cfg.store.root)
+    try:
+        store = ArtifactStore(cfg.store.root)
+        store.ensure_store(allow_empty=allow_empty)
+    except NotAStoreError as exc:
+        _fail(str(exc))
+    return store
+
+
+def _writable_store(cfg):
+    """The config's store, checked (created if missing/empty) before a run writes into it."""
+    from padhoi.paths import cache_root
+    from storage import ArtifactStore, NotAStoreError
+
+    try:
+        store = ArtifactStore(cfg.store.root, cache_dir=cache_root() / "artifacts")
+        store.ensure_store(create=True)
+    except NotAStoreError as exc:
+        _fail(str(exc))
+    return store
 
 
 @artifacts_app.command("ls")
@@ -172,14 +195,22 @@ def artifacts_ls(
     config: ConfigOpt = "smoke",
     set_: SetOpt = None,
 ) -> None:
-    """List published artifacts, newest first."""
-    store = _store(config, set_)
+    """List published artifacts, newest first; corrupt ones (unreadable manifest) last, in red."""
+    store = _store(config, set_, allow_empty=True)
     table = Table(title=f"artifacts in {store.url}")
     for col in ("stage", "key", "created", "files", "MB", "figures"):
         table.add_column(col, overflow="fold")
+    from rich.markup import escape
+
     from flows.pipeline import _figure_summary
 
-    for m in store.list(stage):
+    for e in store.entries(stage):
+        m = e.manifest
+        if m is None:
+            table.add_row(
+                e.stage, e.key[:12], "[red]CORRUPT[/]", "", "", f"[red]{escape(e.problem or '')}[/]"
+            )
+            continue
         size = sum(f.size for f in m.files.values()) / 1e6
         table.add_row(
             m.stage, m.key[:12], m.created[:19], str(len(m.files)), f"{size:.2f}", _figure_summary(m.figures)
@@ -195,10 +226,12 @@ def artifacts_show(
     set_: SetOpt = None,
 ) -> None:
     """Show an artifact's manifest and lineage."""
-    store = _store(config, set_)
+    from storage import ArtifactCorruptError
+
+    store = _store(config, set_, allow_empty=True)
     try:
         m = store.find(key)
-    except (FileNotFoundError, ValueError) as exc:
+    except (FileNotFoundError, ValueError, ArtifactCorruptError) as exc:
         _fail(str(exc))
     console.print_json(json.dumps({k: v for k, v in m.model_dump(mode="json").items() if k != "files"}))
     console.print(f"{len(m.files)} files, {sum(f.size for f in m.files.values()) / 1e6:.2f} MB")
@@ -206,6 +239,7 @@ def artifacts_show(
 
         def show(node: dict, depth: int = 0) -> None:
             flag = " [red](missing)[/]" if node.get("missing") else ""
+            flag += " [red](corrupt)[/]" if node.get("corrupt") else ""
             console.print("  " * depth + f"└ {node['stage']} {node['key'][:12]}{flag}")
             for child in node.get("upstream", []):
                 show(child, depth + 1)
@@ -219,17 +253,28 @@ def artifacts_verify(
     config: ConfigOpt = "smoke",
     set_: SetOpt = None,
 ) -> None:
-    """Re-hash artifacts against their manifests; exit 1 if any fails."""
+    """Re-hash artifacts against their manifests; exit 1 if any fails (a missing or unreadable
+    manifest is a failure)."""
+    from rich.markup import escape
+
     store = _store(config, set_)
-    mans = [store.find(key)] if key else store.list()
+    if key:
+        try:
+            e = store.find_entry(key)
+        except (FileNotFoundError, ValueError) as exc:
+            _fail(str(exc))
+        results = {f"{e.stage}/{e.key}": [e.problem] if e.problem else store.verify(e.stage, e.key)}
+    else:
+        results = store.verify_all()
     bad = 0
-    for m in mans:
-        problems = store.verify(m.stage, m.key)
+    for name, problems in results.items():
+        stage, k = name.split("/", 1)
         if problems:
             bad += 1
-            console.print(f"[red]FAIL[/] {m.stage}/{m.key[:12]}: " + "; ".join(problems))
+            console.print(f"[red]FAIL[/] {stage}/{k[:12]}: " + escape("; ".join(problems)))
         else:
-            console.print(f"[green]ok[/]   {m.stage}/{m.key[:12]}")
+            console.print(f"[green]ok[/]   {stage}/{k[:12]}")
+    console.print(f"{len(results) - bad} ok, {bad} failed")
     if bad:
         raise typer.Exit(1)
 
@@ -237,15 +282,29 @@ def artifacts_verify(
 @artifacts_app.command("gc")
 def artifacts_gc(
     keep_runs: Annotated[
-        int | None, typer.Option(help="Keep artifacts of the newest N runs (default all runs).")
+        int | None, typer.Option(help="Keep artifacts of the newest N >= 1 runs (default all runs).")
     ] = None,
     dry_run: Annotated[bool, typer.Option(help="Only list what would be removed.")] = False,
     config: ConfigOpt = "smoke",
     set_: SetOpt = None,
 ) -> None:
-    """Remove artifacts unreachable from recorded runs (and leftover staging folders)."""
+    """Remove artifacts unreachable from recorded runs, corrupt ones, leftover staging folders and
+    stale in-progress leases; never what a run in progress uses or anything newer than its start."""
+    from storage import ArtifactCorruptError
+
+    if keep_runs is not None and keep_runs < 1:
+        _fail(f"--keep-runs must be >= 1 (got {keep_runs}); omit it to keep every recorded run")
     store = _store(config, set_)
-    removed = store.gc(keep_runs=keep_runs, dry_run=dry_run)
+    for lease in store.leases():
+        if not lease["stale"]:
+            console.print(
+                f"keeping in-progress run {lease.get('run_id')} (pid {lease.get('pid')} on "
+                f"{lease.get('host')}, started {lease.get('started', '?')}): {lease['path']}"
+            )
+    try:
+        removed = store.gc(keep_runs=keep_runs, dry_run=dry_run)
+    except (ArtifactCorruptError, ValueError) as exc:
+        _fail(str(exc))
     verb = "would remove" if dry_run else "removed"
     for r in removed:
         console.print(f"{verb} {r}")

@@ -53,58 +53,62 @@ def execute(config: PadhoiConfig, targets: list[str] | None) -> list[dict[str, A
     opts = configure_task_storage(config.store.state_dir)
     stage = stage_task.with_options(**opts)
     started_utc = _dt.datetime.now(_dt.UTC)
+    run_name = f"{config.profile}-{started_utc.strftime('%Y%m%dT%H%M%S%f')}"
     refs: dict[str, ArtifactRef] = {}
     states: dict[str, str] = {}
     rows: list[dict[str, Any]] = []
-    for name in stage_order(pipe.stages, targets):
-        spec = pipe.stages[name]
-        ups = {u: refs[u] for u in spec.upstream}
-        t0, wall0 = time.perf_counter(), time.time()
-        if spec.num_parts is not None and spec.run_part is not None:
+    with pipe.lease(run_name) as lease:  # in progress until the run record pins what it made
+        for name in stage_order(pipe.stages, targets):
+            spec = pipe.stages[name]
+            ups = {u: refs[u] for u in spec.upstream}
+            t0, wall0 = time.perf_counter(), time.time()
             plan = pipe.plan(name, ups)
-            if pipe.is_cached(plan):
-                ref, state_name = pipe.store.ref(name, plan.key), "Reused"
+            pipe.register(plan)  # gc keeps what this run is about to reuse or make
+            if spec.num_parts is not None and spec.run_part is not None:
+                if pipe.is_cached(plan):
+                    ref, state_name = pipe.store.ref(name, plan.key), "Reused"
+                else:
+                    staging = pipe.store.staging_dir()
+                    lease.add(staging=[staging])
+                    n = spec.num_parts(pipe.context(plan, staging))
+                    logger.info("stage %s: fanning out %d parts", name, n)
+                    part_futs = [
+                        stage_part_task.submit(name, cfg_json, ups, str(staging), i) for i in range(n)
+                    ]
+                    try:
+                        figs = [f.result() for f in part_futs]
+                    except BaseException:  # a part failed: let the others stop writing, drop the staging
+                        wait(part_futs)
+                        pipe.store.discard(staging)
+                        raise
+                    ref = stage_finalize_task(name, cfg_json, ups, str(staging), figs, wall0)
+                    state_name = "Completed"
             else:
-                staging = pipe.store.staging_dir()
-                n = spec.num_parts(pipe.context(plan, staging))
-                logger.info("stage %s: fanning out %d parts", name, n)
-                part_futs = [stage_part_task.submit(name, cfg_json, ups, str(staging), i) for i in range(n)]
+                future = stage.submit(name, cfg_json, ups)
+                ref = future.result()
+                state_name = future.state.name
+            refs[name] = ref
+            man = pipe.store.manifest(name, ref.key)
+            status = _status(state_name, man.created, started_utc)
+            states[name] = status
+            rows.append(
+                {
+                    "stage": name,
+                    "key": ref.key[:12],
+                    "status": status,
+                    "duration_s": round(time.perf_counter() - t0, 2)
+                    if status != "computed"
+                    else man.duration_s,
+                    "figures": _figure_summary(man.figures),
+                }
+            )
+            logger.info("stage %-12s %-8s %s %s", name, status, ref.key[:12], rows[-1]["figures"])
+            if status == "computed":
                 try:
-                    figs = [f.result() for f in part_futs]
-                except BaseException:  # one part failed: let the others stop writing, then drop the staging
-                    wait(part_futs)
-                    pipe.store.discard(staging)
-                    raise
-                ref = stage_finalize_task(name, cfg_json, ups, str(staging), figs, wall0)
-                state_name = "Completed"
-        else:
-            future = stage.submit(name, cfg_json, ups)
-            ref = future.result()
-            state_name = future.state.name
-        refs[name] = ref
-        man = pipe.store.manifest(name, ref.key)
-        status = _status(state_name, man.created, started_utc)
-        states[name] = status
-        rows.append(
-            {
-                "stage": name,
-                "key": ref.key[:12],
-                "status": status,
-                "duration_s": round(time.perf_counter() - t0, 2) if status != "computed" else man.duration_s,
-                "figures": _figure_summary(man.figures),
-            }
-        )
-        logger.info("stage %-12s %-8s %s %s", name, status, ref.key[:12], rows[-1]["figures"])
-        if status == "computed":
-            try:
-                publish_stage_reports(name, pipe.store.open_local(ref, verify=False))
-            except Exception as exc:  # UI niceties never fail a run
-                logger.warning("stage %s: could not publish reports: %s", name, exc)
-    pipe.store.record_run(
-        f"{config.profile}-{started_utc.strftime('%Y%m%dT%H%M%S%f')}",
-        refs,
-        {"profile": config.profile, "statuses": states},
-    )
+                    publish_stage_reports(name, pipe.store.open_local(ref, verify=False))
+                except Exception as exc:  # UI niceties never fail a run
+                    logger.warning("stage %s: could not publish reports: %s", name, exc)
+        pipe.store.record_run(run_name, refs, {"profile": config.profile, "statuses": states})
     try:
         create_table_artifact(
             table=rows, key="padhoi-stages", description=f"padhoi stages ({config.profile})"

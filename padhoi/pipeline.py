@@ -12,7 +12,9 @@ import importlib
 import json
 import time
 import tomllib
-from collections.abc import Callable, Iterable, Mapping
+import uuid
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
@@ -38,7 +40,7 @@ from padhoi.retarget.configuration_retarget import (
 from padhoi.rl.configuration_rl import ExpertsConfig, RolloutsConfig
 from padhoi.sim.configuration_sim import SimConfig
 from padhoi.stage import StageContext, StageSpec, stage_code_version
-from storage import ArtifactRef, ArtifactStore, artifact_key
+from storage import ArtifactRef, ArtifactStore, RunLease, artifact_key
 from storage.hashing import file_fingerprint
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
@@ -262,6 +264,26 @@ class Pipeline:
         self.config = config
         self.store = store or ArtifactStore(config.store.root, cache_dir=cache_root() / "artifacts")
         self.stages = dict(stages) if stages is not None else default_stages()
+        self._lease: RunLease | None = None  # the in-progress registration of the current run, if any
+
+    @contextmanager
+    def lease(self, run_id: str | None = None, info: dict[str, Any] | None = None) -> Iterator[RunLease]:
+        """Register a run as in progress in the store for the block (``gc`` leaves its artifacts and
+        staging folders alone); nested calls reuse the outer lease."""
+        if self._lease is not None:
+            yield self._lease
+            return
+        with self.store.lease(run_id, {"profile": self.config.profile, **(info or {})}) as lease:
+            self._lease = lease
+            try:
+                yield lease
+            finally:
+                self._lease = None
+
+    def register(self, plan: StagePlan) -> None:
+        """Name a stage's artifact and its upstream in the current lease (before using them)."""
+        if self._lease is not None:
+            self._lease.add([(plan.spec.name, plan.key), *((u, r.key) for u, r in plan.upstream.items())])
 
     def section(self, name: str) -> BaseModel:
         try:
@@ -336,11 +358,24 @@ class Pipeline:
         flows pass one that fans them out over the Prefect task runner.
         """
         plan = self.plan(name, upstream)
-        if not force and self.is_cached(plan):
-            man = self.store.manifest(name, plan.key)
-            return StageRun(self.store.ref(name, plan.key), "reused", 0.0, man.figures)
+        with self.lease(f"stage-{name}-{uuid.uuid4().hex[:12]}"):
+            self.register(plan)
+            if not force and self.is_cached(plan):
+                man = self.store.manifest(name, plan.key)
+                return StageRun(self.store.ref(name, plan.key), "reused", 0.0, man.figures)
+            return self._compute(plan, progress, part_map)
+
+    def _compute(
+        self,
+        plan: StagePlan,
+        progress: Callable[[float, str], None] | None,
+        part_map: Callable[[Callable[[int], dict[str, Any]], int], list[dict[str, Any]]] | None,
+    ) -> StageRun:
+        """Compute a planned stage into a fresh staging folder and publish it."""
         t0 = time.perf_counter()
         staging = self.store.staging_dir()
+        if self._lease is not None:
+            self._lease.add(staging=[staging])
         try:
             ctx = self.context(plan, staging, progress)
             spec = plan.spec
@@ -360,7 +395,8 @@ class Pipeline:
         """Run targets and their upstream sequentially in this process (no Prefect)."""
         force = set(force)
         results: dict[str, StageRun] = {}
-        for name in stage_order(self.stages, targets):
-            ups = {u: results[u].ref for u in self.stages[name].upstream}
-            results[name] = self.run_stage(name, ups, force=name in force)
+        with self.lease():
+            for name in stage_order(self.stages, targets):
+                ups = {u: results[u].ref for u in self.stages[name].upstream}
+                results[name] = self.run_stage(name, ups, force=name in force)
         return results

@@ -24,7 +24,10 @@ writes ``episode_ends``, checksums and ``committed = true`` and (local paths) re
 folder onto the final path, so a half-written store is never visible. Remote fsspec URLs
 (``s3://…``) are written in place and become readable only when the commit flag lands last.
 
-Reading: ``EpisodeStoreReader`` refuses uncommitted stores or a wrong schema, reads whole shards
+Reading: ``EpisodeStoreReader`` refuses uncommitted stores or a wrong schema, checks at open that
+every array's shard files exist with their recorded sizes (Zarr would read a missing chunk as fill
+values, i.e. zeros), wraps zarr/codec decode errors in ``StoreIntegrityError`` naming the store and
+array, reads whole shards
 (``read_array`` / ``read_shard``, an LRU block cache for ``read_frames``) and cuts windows in numpy;
 ``verify()`` checks counts, shapes, shard files, sizes and per-shard sha256 checksums.
 """
@@ -473,7 +476,7 @@ class EpisodeStoreReader:
             )
         self.info = info
         self.attrs: dict[str, Any] = dict(self._group.attrs.get("user", {}))
-        self.episode_ends = np.asarray(self._group["meta/episode_ends"][:], dtype=np.int64)
+        self.episode_ends = self._read_episode_ends()
         self.episode_starts = (
             np.concatenate([[0], self.episode_ends[:-1]]).astype(np.int64)
             if len(self.episode_ends)
@@ -482,6 +485,72 @@ class EpisodeStoreReader:
         self._cache: OrderedDict[tuple[str, int], np.ndarray] = OrderedDict()
         self._cache_bytes = int(cache_bytes)
         self._cached = 0
+        self._check_shard_files()
+
+    def _read_episode_ends(self) -> np.ndarray:
+        """``meta/episode_ends``; a missing chunk (zarr would give zeros) or a decode error raises."""
+        try:
+            arr = self._group["meta/episode_ends"]
+        except KeyError:
+            raise MissingShardError(f"{self.url}: meta/episode_ends is gone; rebuild the store") from None
+        if int(self.info.get("n_episodes", 0)) > 0:
+            fs, root = filesystem(self.url, self._storage_options)
+            path = _join(root, "meta", "episode_ends", arr.metadata.encode_chunk_key((0,)))
+            if not fs.exists(path):
+                raise MissingShardError(
+                    f"{self.url}: meta/episode_ends chunk is missing: {path}; rebuild the store"
+                )
+        try:
+            return np.asarray(arr[:], dtype=np.int64)
+        except Exception as exc:  # zarr / codec errors
+            raise StoreIntegrityError(
+                f"{self.url}: meta/episode_ends fails to decode ({type(exc).__name__}: {exc}); rebuild the store"
+            ) from exc
+
+    def _check_shard_files(self) -> None:
+        """Every array's shard files exist with the sizes recorded at commit (one listing per array).
+
+        Zarr returns fill values for a missing chunk; without this a deleted shard reads as zeros."""
+        fs, root = filesystem(self.url, self._storage_options)
+        for name in self.array_names:
+            a = self._array_info(name)
+            try:
+                arr = self._group[f"data/{name}"]
+            except KeyError:
+                raise MissingShardError(
+                    f"{self.url}: array {name!r} is gone (data/{name}); rebuild the store"
+                ) from None
+            base = _join(root, "data", name)
+            try:
+                listing = fs.find(base, detail=True)
+            except FileNotFoundError:
+                listing = {}
+            sizes = {str(k).rstrip("/"): v.get("size") for k, v in listing.items()}
+            nbytes = a.get("nbytes") or []
+            for k in range(self.n_shards):
+                path = _join(base, _shard_key(arr, k))
+                if path not in sizes:
+                    raise MissingShardError(
+                        f"{self.url}: array {name!r} shard {k} (frames {k * self.shard_frames}..) is "
+                        f"missing: {path}; rebuild the store"
+                    )
+                if k < len(nbytes) and sizes[path] is not None and int(sizes[path]) != int(nbytes[k]):
+                    raise TruncatedArrayError(
+                        f"{self.url}: array {name!r} shard {k} file is {sizes[path]} bytes; "
+                        f"{nbytes[k]} were written: {path}; rebuild the store"
+                    )
+
+    def _read(self, name: str, start: int, stop: int | None) -> np.ndarray:
+        """Frames ``[start, stop)`` of ``name`` through zarr; decode errors name the store and array."""
+        try:
+            return np.asarray(self._group[f"data/{name}"][start:stop])
+        except EpisodeStoreError:
+            raise
+        except Exception as exc:  # zarr / codec errors (checksum, truncated zstd frame, missing key)
+            raise StoreIntegrityError(
+                f"{self.url}: array {name!r} frames [{start}, {stop if stop is not None else self.n_frames}) "
+                f"fail to decode ({type(exc).__name__}: {exc}); the store is corrupt: rebuild it"
+            ) from exc
 
     # ---- shape of the store
     @property
@@ -534,7 +603,7 @@ class EpisodeStoreReader:
     def read_array(self, name: str) -> np.ndarray:
         """The whole ``(n_frames, *tail)`` array (reads every shard once)."""
         self._array_info(name)
-        return np.asarray(self._group[f"data/{name}"][:])
+        return self._read(name, 0, None)
 
     def load(self, names: Sequence[str] | None = None) -> dict[str, np.ndarray]:
         """Whole arrays for ``names`` (default: all)."""
@@ -546,7 +615,7 @@ class EpisodeStoreReader:
         if not 0 <= index < self.n_shards:
             raise IndexError(f"shard {index} out of range [0, {self.n_shards})")
         s = index * self.shard_frames
-        return np.asarray(self._group[f"data/{name}"][s : min(s + self.shard_frames, self.n_frames)])
+        return self._read(name, s, min(s + self.shard_frames, self.n_frames))
 
     def read_frames(self, name: str, start: int, stop: int) -> np.ndarray:
         """Frames ``[start, stop)`` of ``name``, assembled from cached whole shard blocks."""

@@ -11,7 +11,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from storage.episodic import EpisodeStoreError
+from storage.episodic import EpisodeStoreError, StoreIntegrityError
 
 if TYPE_CHECKING:
     from padhoi.dataset.store import HOIDataStore
@@ -31,6 +31,11 @@ def _open(store: Path) -> HOIDataStore:
 
     try:
         return HOIDataStore(store)
+    except (
+        StoreIntegrityError
+    ) as exc:  # found at open (a missing or truncated shard file): corrupt, as in verify
+        console.print(f"[red]corrupt:[/red] {exc}")
+        raise typer.Exit(2) from exc
     except (DatasetError, EpisodeStoreError) as exc:
         console.print(f"[red]error:[/red] {exc}")
         raise typer.Exit(1) from exc
