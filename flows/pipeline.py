@@ -1,8 +1,10 @@
 """The padhoi Prefect flows: the whole DAG, or a named sub-graph, with per-stage caching.
 
 Each stage becomes a task (``flows.tasks.stage_task``) cached on its artifact key; partitioned
-stages (``StageSpec.num_parts``) fan their parts out over the configured task runner, one writer
-per part, then finalise and publish. The run ends with a Prefect table artifact of the stages.
+stages (``StageSpec.num_parts``) that must be computed fan their parts out over the configured task runner, one
+writer per part, then finalise and publish, through the same ``Pipeline.begin / run_part / finish`` the in-process
+runner uses. Reused and cached stages, partitioned ones included, are tasks too, so the run graph shows every stage.
+The run ends with a Prefect table artifact of the stages.
 """
 
 from __future__ import annotations
@@ -57,33 +59,30 @@ def execute(config: PadhoiConfig, targets: list[str] | None) -> list[dict[str, A
     refs: dict[str, ArtifactRef] = {}
     states: dict[str, str] = {}
     rows: list[dict[str, Any]] = []
-    with pipe.lease(run_name) as lease:  # in progress until the run record pins what it made
+    with pipe.lease(run_name):  # in progress until the run record pins what it made
         for name in stage_order(pipe.stages, targets):
             spec = pipe.stages[name]
             ups = {u: refs[u] for u in spec.upstream}
-            t0, wall0 = time.perf_counter(), time.time()
+            t0 = time.perf_counter()
             plan = pipe.plan(name, ups)
             pipe.register(plan)  # gc keeps what this run is about to reuse or make
-            if spec.num_parts is not None and spec.run_part is not None:
-                if pipe.is_cached(plan):
-                    ref, state_name = pipe.store.ref(name, plan.key), "Reused"
-                else:
-                    staging = pipe.store.staging_dir()
-                    lease.add(staging=[staging])
-                    n = spec.num_parts(pipe.context(plan, staging))
-                    logger.info("stage %s: fanning out %d parts", name, n)
-                    part_futs = [
-                        stage_part_task.submit(name, cfg_json, ups, str(staging), i) for i in range(n)
-                    ]
-                    try:
-                        figs = [f.result() for f in part_futs]
-                    except BaseException:  # a part failed: let the others stop writing, drop the staging
-                        wait(part_futs)
-                        pipe.store.discard(staging)
-                        raise
-                    ref = stage_finalize_task(name, cfg_json, ups, str(staging), figs, wall0)
-                    state_name = "Completed"
-            else:
+            partitioned = spec.num_parts is not None and spec.run_part is not None
+            if partitioned and not pipe.is_cached(plan):  # fan the parts out over the task runner
+                attempt = pipe.begin(plan)
+                logger.info("stage %s: fanning out %d parts", name, attempt.parts)
+                part_futs = [
+                    stage_part_task.submit(name, cfg_json, ups, str(attempt.staging), attempt.started, i)
+                    for i in range(attempt.parts)
+                ]
+                try:
+                    figs = [f.result() for f in part_futs]
+                except BaseException:  # a part failed: let the others stop writing, drop the staging
+                    wait(part_futs)
+                    pipe.abort(attempt)
+                    raise
+                ref = stage_finalize_task(name, cfg_json, ups, str(attempt.staging), figs, attempt.started)
+                state_name = "Completed"
+            else:  # computed, reused or cached: every stage is a Prefect task in the run graph
                 future = stage.submit(name, cfg_json, ups)
                 ref = future.result()
                 state_name = future.state.name

@@ -18,7 +18,7 @@ from prefect import task
 from prefect.cache_policies import CachePolicy
 from prefect.context import TaskRunContext
 
-from padhoi.pipeline import PadhoiConfig, Pipeline
+from padhoi.pipeline import PadhoiConfig, Pipeline, StageAttempt
 from storage import ArtifactRef, ArtifactStore
 
 
@@ -98,14 +98,18 @@ def stage_task(stage: str, config_json: dict[str, Any], upstream: dict[str, Arti
 
 @task(name="stage-part", task_run_name="{stage}[{index}]")
 def stage_part_task(
-    stage: str, config_json: dict[str, Any], upstream: dict[str, ArtifactRef], staging: str, index: int
+    stage: str,
+    config_json: dict[str, Any],
+    upstream: dict[str, ArtifactRef],
+    staging: str,
+    started: float,
+    index: int,
 ) -> dict[str, Any]:
-    """Run part ``index`` of a partitioned stage into the shared staging folder (one writer per part)."""
+    """``Pipeline.run_part``: part ``index`` of a partitioned stage into the shared staging folder."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     pipe = pipeline_from(config_json)
     plan = pipe.plan(stage, resolve_refs(upstream))
-    ctx = pipe.context(plan, Path(staging))
-    return plan.spec.run_part(ctx, index) or {}
+    return pipe.run_part(StageAttempt(plan, Path(staging), started, 0), index)
 
 
 @task(name="stage-finalize", task_run_name="{stage}-finalize")
@@ -117,17 +121,11 @@ def stage_finalize_task(
     part_figures: list[dict[str, Any]],
     started: float,
 ) -> ArtifactRef:
-    """Finalise a partitioned stage from its parts and publish the artifact atomically."""
+    """``Pipeline.finish``: a partitioned stage's run over its parts, published atomically."""
     pipe = pipeline_from(config_json)
     plan = pipe.plan(stage, resolve_refs(upstream))
-    ctx = pipe.context(plan, Path(staging), progress=_ProgressSink(stage))
-    ctx.part_figures = list(part_figures)
-    try:
-        figures = plan.spec.run(ctx) or {}
-        return pipe.publish(plan, Path(staging), figures, time.time() - started)
-    except BaseException:
-        pipe.store.discard(Path(staging))
-        raise
+    attempt = StageAttempt(plan, Path(staging), started, len(part_figures))
+    return pipe.finish(attempt, part_figures, progress=_ProgressSink(stage)).ref
 
 
 def configure_task_storage(state_dir: str | Path) -> dict[str, Any]:

@@ -252,6 +252,17 @@ class StagePlan:
     upstream: dict[str, ArtifactRef]
 
 
+@dataclass
+class StageAttempt:
+    """A stage being computed: its plan, the staging folder its parts and finish write into, the wall-clock start
+    (``time.time()``, s) and its part count (0 = unpartitioned)."""
+
+    plan: StagePlan
+    staging: Path
+    started: float
+    parts: int
+
+
 class Pipeline:
     """Binds a config, a store and a stage registry."""
 
@@ -371,25 +382,68 @@ class Pipeline:
         progress: Callable[[float, str], None] | None,
         part_map: Callable[[Callable[[int], dict[str, Any]], int], list[dict[str, Any]]] | None,
     ) -> StageRun:
-        """Compute a planned stage into a fresh staging folder and publish it."""
-        t0 = time.perf_counter()
+        """Compute a planned stage in this process: begin, its parts through ``part_map`` (default: in order), finish."""
+        attempt = self.begin(plan)
+        runner = part_map or (lambda fn, k: [fn(i) for i in range(k)])
+        try:
+            figs = (
+                list(runner(lambda i: self.run_part(attempt, i, progress), attempt.parts))
+                if attempt.parts
+                else []
+            )
+        except BaseException:
+            self.abort(attempt)
+            raise
+        return self.finish(attempt, figs, progress)
+
+    # The one compute path, shared by the in-process runner (``_compute``) and the Prefect flows (``flows.pipeline``,
+    # whose part and finish tasks may run in other processes: a ``StageAttempt`` is rebuilt there from its fields).
+    def begin(self, plan: StagePlan) -> StageAttempt:
+        """Start computing ``plan``: a fresh staging folder (named in the current lease) and the part count."""
         staging = self.store.staging_dir()
         if self._lease is not None:
             self._lease.add(staging=[staging])
+        spec = plan.spec
         try:
-            ctx = self.context(plan, staging, progress)
-            spec = plan.spec
-            if spec.num_parts is not None and spec.run_part is not None:
-                n = spec.num_parts(ctx)
-                runner = part_map or (lambda fn, k: [fn(i) for i in range(k)])
-                ctx.part_figures = list(runner(lambda i: spec.run_part(ctx, i), n))
-            figures = spec.run(ctx) or {}
-            duration = time.perf_counter() - t0
-            ref = self.publish(plan, staging, figures, duration)
+            parts = (
+                int(spec.num_parts(self.context(plan, staging)))
+                if spec.num_parts is not None and spec.run_part is not None
+                else 0
+            )
         except BaseException:
             self.store.discard(staging)
             raise
+        return StageAttempt(plan, staging, time.time(), parts)
+
+    def run_part(
+        self, attempt: StageAttempt, index: int, progress: Callable[[float, str], None] | None = None
+    ) -> dict[str, Any]:
+        """Part ``index`` of a partitioned stage into the attempt's staging folder (one writer per part)."""
+        return attempt.plan.spec.run_part(self.context(attempt.plan, attempt.staging, progress), index) or {}
+
+    def finish(
+        self,
+        attempt: StageAttempt,
+        part_figures: Iterable[dict[str, Any]] = (),
+        progress: Callable[[float, str], None] | None = None,
+    ) -> StageRun:
+        """The stage's ``run`` over its staging folder (with its parts' figures), then publish atomically; any
+        failure discards the staging folder."""
+        plan = attempt.plan
+        try:
+            ctx = self.context(plan, attempt.staging, progress)
+            ctx.part_figures = list(part_figures)
+            figures = plan.spec.run(ctx) or {}
+            duration = time.time() - attempt.started
+            ref = self.publish(plan, attempt.staging, figures, duration)
+        except BaseException:
+            self.abort(attempt)
+            raise
         return StageRun(ref, "computed", duration, figures)
+
+    def abort(self, attempt: StageAttempt) -> None:
+        """Drop a failed attempt's staging folder (nothing of it was published)."""
+        self.store.discard(attempt.staging)
 
     def run(self, targets: Iterable[str] | None = None, force: Iterable[str] = ()) -> dict[str, StageRun]:
         """Run targets and their upstream sequentially in this process (no Prefect)."""

@@ -104,9 +104,9 @@ def check_partitioned_stage(kind: str, submits: Counter[str], tmp_path: Path) ->
     t0 = time.perf_counter()
     second = flow_pipeline.run_flow("experts", "smoke", overrides(tmp_path / kind, kind))
     t_cached = time.perf_counter() - t0
-    # objects: a Prefect cache hit computed on a worker; experts: the flow's store check, no part submitted
+    # objects: a Prefect cache hit computed on a worker; experts: reused as one stage task (in the run graph), no part
     assert statuses(second) == {"objects": "cached", "experts": "reused"}
-    assert submits == {"stage": 1}
+    assert submits == {"stage": 2}
     assert second[1]["key"] == experts_key
     assert ArtifactStore(tmp_path / kind / "store").list("experts")[0].created == made
     return {"threads": t_threads, "first": t_first, "cached": t_cached}

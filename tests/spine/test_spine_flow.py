@@ -27,12 +27,12 @@ def test_prefect_cache_hits_and_invalidation(prefect_harness, toy_stages, toy_pr
     second = _toy_flow(prof, ["b", "p"])
     st = _statuses(second)
     assert st["a"] == "cached" and st["b"] == "cached" and st["c"] == "cached"  # Prefect cache = artifact key
-    assert st["p"] == "reused"  # partitioned stage: store check in the flow
+    assert st["p"] == "reused"  # partitioned stage reused: one stage task (its first, so no Prefect record yet)
     assert calls == {"a": 1, "b": 1, "c": 1, "parts": 3}
     # change only `a`'s section: a and b recompute, c and p stay cached
     prof2 = toy_profile(cron="5 3 * * 0")
     st3 = _statuses(_toy_flow(prof2, ["b", "p"]))
-    assert st3 == {"a": "computed", "b": "computed", "c": "cached", "p": "reused"}
+    assert st3 == {"a": "computed", "b": "computed", "c": "cached", "p": "cached"}
     # corrupt b's artifact: Prefect's cache must not hide it
     cfg = load_config(prof2)
     from padhoi.pipeline import Pipeline
@@ -44,6 +44,30 @@ def test_prefect_cache_hits_and_invalidation(prefect_harness, toy_stages, toy_pr
     st4 = _statuses(_toy_flow(prof2, ["b"]))
     assert st4 == {"a": "cached", "b": "computed"}
     assert pipe.store.verify("b", b_key) == []
+
+
+def _task_run_names(state) -> set[str]:
+    """Names of the Prefect task runs of the flow run that ended in ``state`` (its run graph's nodes)."""
+    from prefect.client.orchestration import get_client
+    from prefect.client.schemas.filters import FlowRunFilter, FlowRunFilterId
+
+    with get_client(sync_client=True) as client:
+        runs = client.read_task_runs(
+            flow_run_filter=FlowRunFilter(id=FlowRunFilterId(any_=[state.state_details.flow_run_id]))
+        )
+    return {r.name for r in runs}
+
+
+def test_a_fully_cached_run_shows_every_stage_in_the_run_graph(prefect_harness, toy_stages, toy_profile):
+    prof = toy_profile()
+    first = _toy_flow(prof, ["b", "p"], return_state=True)
+    assert {"a", "b", "c", "p[0]", "p[1]", "p[2]", "p-finalize"} <= _task_run_names(first)  # computed: fan-out
+    again = _toy_flow(prof, ["b", "p"], return_state=True)
+    rows = again.result()
+    assert set(_statuses(rows).values()) <= {"cached", "reused"}
+    names = _task_run_names(again)
+    assert {"a", "b", "c", "p"} <= names and not any(n.startswith("p[") for n in names)  # reused: one task, no parts
+    assert toy_stages["calls"]["parts"] == 3
 
 
 def test_named_flow_rejects_unknown(prefect_harness):
