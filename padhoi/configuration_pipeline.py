@@ -52,4 +52,13 @@ class ScheduleConfig(StrictConfig):
             raise ValueError(
                 f"dataset_cron must have 5 space-separated fields (min hour dom month dow), got {v!r}"
             )
+        # the deployment's scheduler is Prefect's: check with its own cron parser now, not when `padhoi serve` starts
+        from prefect.client.schemas.schedules import CronSchedule
+
+        try:
+            CronSchedule(cron=v)
+        except ValueError as exc:
+            raise ValueError(
+                f"dataset_cron={v!r} is not a valid cron (min 0-59, hour 0-23, day 1-31, month 1-12, weekday 0-6)"
+            ) from exc
         return v

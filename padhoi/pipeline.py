@@ -23,13 +23,13 @@ from typing import Any, Literal
 from pydantic import BaseModel, Field, ValidationError
 
 from padhoi.body.configuration_body import BodyConfig
-from padhoi.configuration_base import StrictConfig, key_dump
+from padhoi.configuration_base import StrictConfig, key_dump, load_toml_chain
 from padhoi.configuration_pipeline import RunnerConfig, ScheduleConfig, StoreConfig
 from padhoi.dataset.configuration_dataset import ShardsConfig
 from padhoi.diffusion.configuration_diffusion import DiffusionConfig, EvaluateConfig
 from padhoi.motion.configuration_motion import MotionsConfig
 from padhoi.objects.configuration_objects import ObjectsConfig
-from padhoi.paths import cache_root
+from padhoi.paths import CONFIG_DIR, cache_root
 from padhoi.retarget.configuration_retarget import (
     BodyShapeConfig,
     RefineConfig,
@@ -42,8 +42,6 @@ from padhoi.sim.configuration_sim import SimConfig
 from padhoi.stage import StageContext, StageSpec, stage_code_version
 from storage import ArtifactRef, ArtifactStore, RunLease, artifact_key
 from storage.hashing import file_fingerprint
-
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 
 # Stage modules in pipeline order; each exports StageSpec objects named *_STAGE.
 STAGE_MODULES: tuple[str, ...] = (
@@ -111,13 +109,6 @@ def _set_dotted(data: dict[str, Any], dotted: str, value: Any) -> None:
     node[parts[-1]] = value
 
 
-def _merge(base: dict[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for k, v in over.items():
-        out[k] = _merge(out[k], v) if isinstance(v, Mapping) and isinstance(out.get(k), dict) else v
-    return out
-
-
 def profile_path(profile: str) -> Path:
     """Resolve a profile name (``smoke``) or a path to a TOML file."""
     p = Path(profile)
@@ -131,14 +122,12 @@ def profile_path(profile: str) -> Path:
 
 
 def load_raw_profile(profile: str) -> dict[str, Any]:
+    """A profile's tables with its ``extends`` chain merged under them (a loop is a ``ConfigError``)."""
     path = profile_path(profile)
     try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML ({exc})") from exc
-    parent = data.pop("extends", None)
-    if parent:
-        data = _merge(load_raw_profile(parent), data)
+        data = load_toml_chain(path, lambda parent: profile_path(parent))
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
     data.setdefault("profile", path.stem)
     return data
 
