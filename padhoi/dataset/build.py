@@ -50,7 +50,7 @@ from padhoi.dataset.features import (
     global_rotations,
     sequence_to_features,
 )
-from padhoi.dataset.splits import make_splits
+from padhoi.dataset.splits import SplitResult, make_splits
 from padhoi.dataset.store import (
     EPISODES_FILE,
     HOI_SCHEMA,
@@ -182,78 +182,17 @@ def record_to_episodes(
 ) -> list[EpisodeData]:
     """Turn one ``MotionRecord`` into store episodes (several when cut by ``max_length``); a record
     that cannot be used returns ``[]`` and increments ``counts["skipped_<reason>"]``."""
-    if _get(rec, "skeleton", "smpl22") != "smpl22":
-        counts["skipped_skeleton"] += 1
+    usable = _usable_record(rec, objects, config, counts)
+    if usable is None:
         return []
-    if abs(float(_get(rec, "fps", config.fps)) - config.fps) > 1e-6:
-        if not hasattr(rec, "resample"):
-            counts["skipped_fps"] += 1
-            return []
-        rec = rec.resample(config.fps)  # MotionRecord.resample: lerp positions, slerp rotations
-        counts["resampled_fps"] += 1
+    rec, root_trans = usable
     obj_id = _get(rec, "obj_id")
-    if obj_id is None or _get(rec, "obj_trans") is None or _get(rec, "obj_rot") is None:
-        counts["skipped_no_object"] += 1
-        return []
-    if obj_id not in objects.ids:
-        counts["skipped_unknown_object"] += 1
-        return []
-    root_rot, local_rot = _get(rec, "root_rot"), _get(rec, "local_rot")
-    if root_rot is None or local_rot is None:
-        counts["skipped_no_rotations"] += 1
-        return []
-    root_trans = np.asarray(_get(rec, "root_trans"), dtype=np.float64)
     t = len(root_trans)
-    if t < config.min_length:
-        counts["skipped_short"] += 1
-        return []
-    root_m = quat_to_matrix(np.asarray(root_rot, dtype=np.float64))
-    local_m = quat_to_matrix(np.asarray(local_rot, dtype=np.float64))
-    grot = global_rotations(root_m, local_m)
-    joints = _get(rec, "joints")
-    if joints is None:
-        if fk is None:
-            raise ValueError(
-                f"record {_get(rec, 'name')!r} has no joints and no body model was given "
-                "(declare the shared 'body' section)"
-            )
-        joints = fk(rec)
-        counts["fk_computed"] += 1
-    joints = np.asarray(joints, dtype=np.float64)
-    obj_trans = np.asarray(_get(rec, "obj_trans"), dtype=np.float64).reshape(t, 3)
-    obj_rot = quat_to_matrix(np.asarray(_get(rec, "obj_rot"), dtype=np.float64))
-    for name, arr, shape in (
-        ("joints", joints, (t, 24, 3)),
-        ("obj_rot", obj_rot, (t, 3, 3)),
-        ("local_rot", local_m, (t, 21, 3, 3)),
-    ):
-        if arr.shape != shape:
-            raise ValueError(f"record {_get(rec, 'name')!r}: {name} has shape {arr.shape}; expected {shape}")
-
-    # hand-object distances (object frame) for contact labels / penetration when needed
-    contacts = _get(rec, "contacts")
-    phi = None
-    if sdf is not None:
-        hands = joints[:, 22:24]  # (T, 2, 3) [left, right]
-        local = np.einsum("tji,tkj->tki", obj_rot, hands - obj_trans[:, None])  # R^T (p - t)
-        phi = sdf(obj_id, local)  # (T, 2)
-    if contacts is None:
-        if phi is None:
-            counts["contacts_missing"] += 1
-            hand_c = np.zeros((t, 2), dtype=bool)
-        else:
-            hand_c = phi < config.contact_threshold_m
-            counts["contacts_from_sdf"] += 1
-    else:
-        hand_c = np.asarray(contacts, dtype=bool).reshape(t, 2)
+    grot, joints, obj_trans, obj_rot = _body_and_object(rec, t, fk, counts)
+    hand_c, phi = _hand_contacts(rec, obj_id, joints, obj_trans, obj_rot, sdf, config, counts)
     contact4 = np.zeros((t, 4), dtype=np.uint8)
     contact4[:, :2] = hand_c
-    meta = _get(rec, "meta", None) or {}
-    figs = meta.get("figures") if isinstance(meta.get("figures"), dict) else {}
-    pen = meta.get("penetration", figs.get("penetration"))
-    if pen is None and phi is not None:
-        pen = float(np.maximum(-phi, 0.0).mean())
-    success = meta.get("success", figs.get("success", _get(rec, "success", None)))
+    pen, success = _quality_labels(rec, phi)
     source = str(_get(rec, "source", "real"))
     if source not in ("real", "sim"):
         raise ValueError(f"record {_get(rec, 'name')!r}: source {source!r} must be 'real' or 'sim'")
@@ -296,6 +235,115 @@ def record_to_episodes(
         }
         out.append(EpisodeData(arrays, row))
     return out
+
+
+def _usable_record(
+    rec: Any, objects: ObjectTable, config: ShardsConfig, counts: Counter
+) -> tuple[Any, np.ndarray] | None:
+    """The record at ``config.fps`` (resampled when it has another rate: ``counts["resampled_fps"]``) and its
+    ``root_trans (T, 3)`` (m, float64); None when it cannot be used, with ``counts["skipped_<reason>"]``
+    incremented: not smpl22, another fps and no ``resample``, no or an unknown object, no rotations, or shorter than
+    ``config.min_length`` frames."""
+    if _get(rec, "skeleton", "smpl22") != "smpl22":
+        counts["skipped_skeleton"] += 1
+        return None
+    if abs(float(_get(rec, "fps", config.fps)) - config.fps) > 1e-6:
+        if not hasattr(rec, "resample"):
+            counts["skipped_fps"] += 1
+            return None
+        rec = rec.resample(config.fps)  # MotionRecord.resample: lerp positions, slerp rotations
+        counts["resampled_fps"] += 1
+    obj_id = _get(rec, "obj_id")
+    if obj_id is None or _get(rec, "obj_trans") is None or _get(rec, "obj_rot") is None:
+        counts["skipped_no_object"] += 1
+        return None
+    if obj_id not in objects.ids:
+        counts["skipped_unknown_object"] += 1
+        return None
+    if _get(rec, "root_rot") is None or _get(rec, "local_rot") is None:
+        counts["skipped_no_rotations"] += 1
+        return None
+    root_trans = np.asarray(_get(rec, "root_trans"), dtype=np.float64)
+    if len(root_trans) < config.min_length:
+        counts["skipped_short"] += 1
+        return None
+    return rec, root_trans
+
+
+def _body_and_object(
+    rec: Any, t: int, fk: Callable[[Any], np.ndarray] | None, counts: Counter
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Float64 per-frame arrays of a usable record of ``t`` frames: global joint rotations ``(T, 22, 3, 3)``, joints
+    ``(T, 24, 3)`` (m; by ``fk`` when the record has none: ``counts["fk_computed"]``), object translation ``(T, 3)``
+    (m) and rotation ``(T, 3, 3)``. Raises ValueError when joints cannot be had or a shape is off."""
+    root_m = quat_to_matrix(np.asarray(_get(rec, "root_rot"), dtype=np.float64))
+    local_m = quat_to_matrix(np.asarray(_get(rec, "local_rot"), dtype=np.float64))
+    grot = global_rotations(root_m, local_m)
+    joints = _get(rec, "joints")
+    if joints is None:
+        if fk is None:
+            raise ValueError(
+                f"record {_get(rec, 'name')!r} has no joints and no body model was given "
+                "(declare the shared 'body' section)"
+            )
+        joints = fk(rec)
+        counts["fk_computed"] += 1
+    joints = np.asarray(joints, dtype=np.float64)
+    obj_trans = np.asarray(_get(rec, "obj_trans"), dtype=np.float64).reshape(t, 3)
+    obj_rot = quat_to_matrix(np.asarray(_get(rec, "obj_rot"), dtype=np.float64))
+    for name, arr, shape in (
+        ("joints", joints, (t, 24, 3)),
+        ("obj_rot", obj_rot, (t, 3, 3)),
+        ("local_rot", local_m, (t, 21, 3, 3)),
+    ):
+        if arr.shape != shape:
+            raise ValueError(f"record {_get(rec, 'name')!r}: {name} has shape {arr.shape}; expected {shape}")
+    return grot, joints, obj_trans, obj_rot
+
+
+def _hand_contacts(
+    rec: Any,
+    obj_id: str,
+    joints: np.ndarray,
+    obj_trans: np.ndarray,
+    obj_rot: np.ndarray,
+    sdf: SdfFn | None,
+    config: ShardsConfig,
+    counts: Counter,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Hand contact labels ``(T, 2)`` bool [left, right] and the hand joints' signed distances to the object
+    ``(T, 2)`` (m, object frame; None without ``sdf``). The record's own contacts when it has them, else hand distance
+    below ``config.contact_threshold_m`` (``counts["contacts_from_sdf"]``), else none (``counts["contacts_missing"]``)."""
+    t = len(joints)
+    contacts = _get(rec, "contacts")
+    phi = None
+    if sdf is not None:
+        hands = joints[:, 22:24]  # (T, 2, 3) [left, right]
+        local = np.einsum("tji,tkj->tki", obj_rot, hands - obj_trans[:, None])  # R^T (p - t)
+        phi = sdf(obj_id, local)  # (T, 2)
+    if contacts is None:
+        if phi is None:
+            counts["contacts_missing"] += 1
+            hand_c = np.zeros((t, 2), dtype=bool)
+        else:
+            hand_c = phi < config.contact_threshold_m
+            counts["contacts_from_sdf"] += 1
+    else:
+        hand_c = np.asarray(contacts, dtype=bool).reshape(t, 2)
+    return hand_c, phi
+
+
+def _quality_labels(rec: Any, phi: np.ndarray | None) -> tuple[Any, Any]:
+    """Penetration (m) and task success of a record: its ``meta["penetration"]`` / ``meta["success"]`` (or those in
+    ``meta["figures"]``; success also the record's ``success``), else for penetration the mean over frames and hands
+    of max(-``phi``, 0) from the hand distances ``phi (T, 2)`` (m); None when unknown."""
+    meta = _get(rec, "meta", None) or {}
+    figs = meta.get("figures") if isinstance(meta.get("figures"), dict) else {}
+    pen = meta.get("penetration", figs.get("penetration"))
+    if pen is None and phi is not None:
+        pen = float(np.maximum(-phi, 0.0).mean())
+    success = meta.get("success", figs.get("success", _get(rec, "success", None)))
+    return pen, success
 
 
 # --------------------------------------------------------------------------- stats
@@ -402,6 +450,35 @@ def build_dataset(
     objects = load_object_table(objects_dir)
     sdf_fn = library_sdf(objects_dir) if sdf == "library" else sdf
     counts: Counter = Counter()
+    episodes = _collect_episodes(sources, objects, config, sdf_fn, fk, counts, report)
+    _make_episode_ids_unique(episodes)
+    split_res, texts, frames = _index_episodes(episodes, objects, config)
+
+    report(0.55, "writing store")
+    attrs = {
+        "fps": config.fps,
+        "feature_dim": FEATURE_DIM_WITH_CONTACTS,
+        "contacts": ["l_hand", "r_hand", "l_foot", "r_foot"],
+    }
+    write_store(out / STORE_DIR, episodes, config, attrs)
+    report(0.8, "manifest + stats")
+    _write_tables(out, episodes, objects, texts, split_res.splits)
+    n_stat = _write_training_stats(out, episodes, split_res.splits["train"], config)
+    report(1.0, "done")
+    return _dataset_figures(episodes, frames, len(texts), n_stat, counts, split_res.figures)
+
+
+def _collect_episodes(
+    sources: Sequence[tuple[str, str, Sequence[Any]]],
+    objects: ObjectTable,
+    config: ShardsConfig,
+    sdf: SdfFn | None,
+    fk: Callable[[Any], np.ndarray] | None,
+    counts: Counter,
+    report: Callable[..., None],
+) -> list[EpisodeData]:
+    """Every usable record's episodes, in source order (sim / real records left out when ``config`` disables
+    them); counts ``records_<stage>`` per source and reports progress 0–0.5."""
     episodes: list[EpisodeData] = []
     total = sum(len(r) for _, _, r in sources) or 1
     done = 0
@@ -413,10 +490,14 @@ def build_dataset(
             if (src == "sim" and not config.include_sim) or (src == "real" and not config.include_real):
                 counts[f"skipped_{src}_disabled"] += 1
             else:
-                episodes += record_to_episodes(rec, stage_name, key, objects, config, sdf_fn, fk, counts)
+                episodes += record_to_episodes(rec, stage_name, key, objects, config, sdf, fk, counts)
             done += 1
             report(0.5 * done / total, "records")
-    # unique ids
+    return episodes
+
+
+def _make_episode_ids_unique(episodes: Sequence[EpisodeData]) -> None:
+    """Suffix repeated ``episode_id``s in place: the second ``x`` becomes ``x~1``, the third ``x~2``, …"""
     seen_ids: Counter = Counter()
     for ep in episodes:
         base = ep.row["episode_id"]
@@ -424,6 +505,12 @@ def build_dataset(
             ep.row["episode_id"] = f"{base}~{seen_ids[base]}"
         seen_ids[base] += 1
 
+
+def _index_episodes(
+    episodes: Sequence[EpisodeData], objects: ObjectTable, config: ShardsConfig
+) -> tuple[SplitResult, list[str], int]:
+    """Assign each episode its store index, split (``padhoi.dataset.splits.make_splits``), text id and start frame in
+    place; returns the split result, the sorted texts and the total number of frames."""
     split_res = make_splits(
         [e.row["object_id"] for e in episodes],
         [e.row["source"] for e in episodes],
@@ -437,15 +524,17 @@ def build_dataset(
     for i, ep in enumerate(episodes):
         ep.row.update(episode=i, split=split_of[i], text_id=text_index[ep.row["text"]], start_frame=start)
         start += ep.row["length"]
+    return split_res, texts, start
 
-    report(0.55, "writing store")
-    attrs = {
-        "fps": config.fps,
-        "feature_dim": FEATURE_DIM_WITH_CONTACTS,
-        "contacts": ["l_hand", "r_hand", "l_foot", "r_foot"],
-    }
-    write_store(out / STORE_DIR, episodes, config, attrs)
-    report(0.8, "manifest + stats")
+
+def _write_tables(
+    out: Path,
+    episodes: Sequence[EpisodeData],
+    objects: ObjectTable,
+    texts: Sequence[str],
+    splits: Mapping[str, Any],
+) -> None:
+    """Write the episode manifest (parquet, ``EPISODE_SCHEMA``), the objects, the texts and the splits files."""
     write_parquet(
         out / EPISODES_FILE,
         [{c: e.row.get(c) for c in EPISODE_COLUMNS} for e in episodes],
@@ -460,7 +549,14 @@ def build_dataset(
         bps=objects.bps,
     )
     (out / TEXTS_FILE).write_text(json.dumps(texts, indent=1))
-    (out / SPLITS_FILE).write_text(json.dumps(split_res.splits))
+    (out / SPLITS_FILE).write_text(json.dumps(splits))
+
+
+def _write_training_stats(
+    out: Path, episodes: Sequence[EpisodeData], train: Sequence[int], config: ShardsConfig
+) -> int:
+    """Write the feature mean/std ``(220,)`` over the canonicalised windows of the ``train`` episodes
+    (:func:`training_stats`); returns the number of frames counted."""
 
     def feats(i: int) -> np.ndarray:
         a = episodes[i].arrays
@@ -469,28 +565,39 @@ def build_dataset(
         )
 
     mean, std, n_stat = training_stats(
-        feats, split_res.splits["train"], config.stats_window, config.stats_stride, config.std_floor
+        feats, train, config.stats_window, config.stats_stride, config.std_floor
     )
     np.savez(out / STATS_FILE, mean=mean, std=std, n_frames=np.int64(n_stat))
-    report(1.0, "done")
+    return n_stat
 
+
+def _dataset_figures(
+    episodes: Sequence[EpisodeData],
+    frames: int,
+    n_texts: int,
+    n_stat: int,
+    counts: Counter,
+    split_figures: Mapping[str, Any],
+) -> dict[str, Any]:
+    """The dataset's figures: episode/frame counts by source and task, mean contact ratio, mean penetration (m),
+    sim success rate, the record ``counts`` and the split figures."""
     rows = [e.row for e in episodes]
     pen = [r["penetration_m"] for r in rows if r["penetration_m"] is not None]
     succ = [r["success"] for r in rows if r["success"] is not None]
     figures: dict[str, Any] = {
         "episodes": len(rows),
-        "frames": int(start),
+        "frames": int(frames),
         "episodes_real": sum(r["source"] == "real" for r in rows),
         "episodes_sim": sum(r["source"] == "sim" for r in rows),
         "tasks": dict(Counter(r["task"] for r in rows)),
         "objects_used": len({r["object_id"] for r in rows}),
-        "texts": len(texts),
+        "texts": n_texts,
         "stats_frames": n_stat,
         "mean_contact_ratio": float(np.mean([r["contact_ratio"] for r in rows])) if rows else 0.0,
         "mean_penetration_m": float(np.mean(pen)) if pen else None,
         "sim_success_rate": float(np.mean(succ)) if succ else None,
         **{k: int(v) for k, v in sorted(counts.items())},
-        **split_res.figures,
+        **split_figures,
     }
     if not math.isfinite(float(figures["mean_contact_ratio"])):
         figures["mean_contact_ratio"] = 0.0

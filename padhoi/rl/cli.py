@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import json
 import shlex
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated
 
 import typer
+
+from padhoi.rl.ship import FIXED_EVAL_MIN_EPISODES
 
 app = typer.Typer(
     help="RL experts: PPO + adversarial motion prior (train / evaluate / ship).", no_args_is_help=True
@@ -84,114 +88,15 @@ def _train_config_json(recipe: str, config_json: str) -> str:
     return json.dumps(fields) if fields else ""
 
 
-def _evaluate_folder(
-    folder: Path,
-    task: str,
-    episodes: int,
-    seed: int,
-    n_envs: int,
-    objects: str = "",
-    scene: str = "",
-    held_starts: str = "",
-    video: str = "",
-    naturalness: bool = False,
-) -> dict:
-    """Deterministic figures of the expert in ``folder``: paper ranges, or ``scene`` (TaskConfig overrides as JSON);
-    ``objects`` = an objects artifact folder (default: the fallback set); ``held_starts`` = an ``omomo_demo:<clip>``
-    whose held-and-lifted frames start every episode (carry), which then ends at a drop; ``video`` = an .mp4 path: the
-    first strict success (else success, else the longest episode without a fall) is rendered there, with an 8-frame
-    strip ``<video>_strip.png`` beside it; ``naturalness``: add the held-out-reference discriminator's score
-    (``padhoi.rl.naturalness``) of the episodes' transitions."""
-    import numpy as np
-    from pydantic import ValidationError
+@contextmanager
+def _scene_errors_as_bad_parameter() -> Iterator[None]:
+    """A bad ``--scene`` (``padhoi.rl.ship.SceneError``) as the option's usage error (exit code 2)."""
+    from padhoi.rl.ship import SceneError
 
-    from padhoi.rl.amp import load_discriminator
-    from padhoi.rl.evaluate import posture_figures, run_expert
-    from padhoi.rl.policy import ExpertPolicy
-    from padhoi.rl.train import export_checkpoint
-    from padhoi.sim.configuration_sim import SceneOverrides, SimConfig, default_task_config
-
-    policy = ExpertPolicy.load(export_checkpoint(folder) / "policy.pt")
-    disc = folder / "disc.pt"
-    style = load_discriminator(disc).style_reward if disc.exists() else None
     try:
-        overrides = json.loads(scene) if scene else {}
-    except json.JSONDecodeError as exc:
-        raise typer.BadParameter(
-            f"--scene must be a JSON object of TaskConfig fields, e.g. '{{\"max_top_height\": 0.3}}' ({exc})"
-        ) from exc
-    if not isinstance(overrides, dict):
-        raise typer.BadParameter("--scene must be a JSON object of TaskConfig fields")
-    try:
-        overrides = SceneOverrides.model_validate(overrides).set_fields()
-    except ValidationError as exc:
-        why = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors())
-        raise typer.BadParameter(f"--scene: {why} (the fields of TaskConfig but task)") from exc
-    reset_fn = None
-    if held_starts:
-        from padhoi.rl.train import held_start_sampler
-
-        reset_fn = held_start_sampler(SimConfig(), held_starts, objects or None, task)
-        overrides = {"rsi_prob": 1.0, "terminate_on_drop": True, **overrides}
-    tc = default_task_config(task, **overrides)
-    seen: list = []
-
-    def style_and_keep(x):
-        seen.append(np.asarray(x, np.float32))
-        return style(x) if style is not None else np.full(len(x), np.nan)
-
-    res = run_expert(
-        policy,
-        task,
-        episodes,
-        n_envs=n_envs,
-        task_config=tc,
-        objects=objects or None,
-        seed=seed,
-        style_fn=style_and_keep,
-        progress=True,
-        reset_state_fn=reset_fn,
-        record=True,
-    )
-    fig = res.figures()
-    fig["posture"] = posture_figures(task, res.records)
-    if naturalness:
-        from padhoi.rl.naturalness import judge_for
-
-        judge, what = judge_for(task)
-        fig["naturalness"] = {
-            "score": judge.score(np.concatenate(seen, 0)),
-            "held_out_score": judge.score(judge.held_out_pairs),
-            "held_out": what,
-            "method": "padhoi.rl.naturalness (held-out clips vs their corruptions)",
-        }
-    if video:
-        from padhoi.viz.mujoco_render import render_episode, render_frame_strip
-        from padhoi.viz.video import write_video
-
-        k = max(
-            range(len(res.records)),
-            key=lambda i: (
-                res.episodes[i].strict_success,
-                res.episodes[i].success,
-                not res.episodes[i].fell,
-                res.episodes[i].length,
-            ),
-        )
-        ep = res.records[k]
-        frames, backend = render_episode(ep, width=480, height=360)
-        out = write_video(frames, video, fps=ep.fps)
-        strip, _ = render_frame_strip(ep, out.with_name(f"{out.stem}_strip.png"))
-        fig["video"] = {
-            "file": str(out),
-            "strip": str(strip),
-            "episode": k,
-            "renderer": backend,
-            "strict_success": res.episodes[k].strict_success,
-            "success": res.episodes[k].success,
-            "fell": res.episodes[k].fell,
-        }
-    return fig
+        yield
+    except SceneError as exc:
+        raise typer.BadParameter(str(exc)) from exc
 
 
 @app.command()
@@ -234,8 +139,13 @@ def evaluate(
     torch.set_num_threads(1)
     if video and not video.endswith(".mp4"):
         raise typer.BadParameter(f"--video {video!r}: give a path ending in .mp4")
+    from padhoi.rl.ship import evaluate_folder
+
     f = Path(folder) if folder else Path(checkpoint_dir) / task / "best"
-    fig = _evaluate_folder(f, task, episodes, seed, n_envs, objects, scene, held_starts, video, naturalness)
+    with _scene_errors_as_bad_parameter():
+        fig = evaluate_folder(
+            f, task, episodes, seed, n_envs, objects, scene, held_starts, video, naturalness
+        )
     typer.echo(
         json.dumps(
             {
@@ -320,9 +230,6 @@ def save_checkpoint(
     )
 
 
-FIXED_EVAL_MIN_EPISODES = 50  # a ship decision is made on at least this many episodes
-
-
 @app.command()
 def ship(
     task: Annotated[list[str], typer.Option("--task", help="tasks to ship")],
@@ -365,7 +272,8 @@ def ship(
     only when the candidate's ``strict_success_rate`` beats the shipped one's."""
     import torch
 
-    from padhoi.rl.stage import ASSET_DIR, write_manifest
+    from padhoi.rl.ship import fixed_evaluation, held_start_evaluation, ship_decision, write_ship_manifest
+    from padhoi.rl.stage import ASSET_DIR
 
     torch.set_num_threads(1)
     if episodes < FIXED_EVAL_MIN_EPISODES and not force:
@@ -376,141 +284,64 @@ def ship(
     if held_starts and not objects:
         raise typer.BadParameter("--held-starts needs --objects (an objects artifact holding the clip's box)")
     root = Path(dest) if dest else ASSET_DIR
-    for t in task:
-        src = Path(checkpoint_dir) / t / which
-        n_envs = min(10, episodes)
-        fig = _evaluate_folder(src, t, episodes, seed, n_envs, objects, naturalness=naturalness)
-        shipped = root / t
-        before = (
-            _evaluate_folder(shipped, t, episodes, seed, n_envs, objects, naturalness=naturalness)
-            if (shipped / "policy.pt").exists()
-            else None
-        )
-        beats = before is None or fig["strict_success_rate"] > before["strict_success_rate"]
-        cmd = (
-            f"padhoi experts ship --task {t} --checkpoint-dir {shlex.quote(checkpoint_dir)} "
-            f"--which {which} --episodes {episodes} --seed {seed}"
-            + (f" --dest {shlex.quote(dest)}" if dest else "")
-            + (f" --objects {shlex.quote(objects)}" if objects else "")
-            + (f" --held-starts {shlex.quote(held_starts)}" if held_starts else "")
-            + (" --force" if force else "")
-            + ("" if naturalness else " --no-naturalness")
-        )
-        keys = ("strict_success_rate", "success_rate", "fall_rate", "style_score")
-
-        def brief(f: dict) -> dict:
-            return {**{k: f[k] for k in keys}, "naturalness": (f.get("naturalness") or {}).get("score")}  # noqa: B023
-
-        decision = {
-            "candidate": brief(fig),
-            "shipped_before": None if before is None else brief(before),
-            "beats_shipped": beats,
-            "forced": bool(force and not beats),
-        }
-        if not beats and not force:
-            typer.echo(
-                json.dumps(
-                    {
-                        "task": t,
-                        "shipped": False,
-                        "reason": "strict_success_rate does not beat the shipped "
-                        "expert's on the same fixed evaluation",
-                        **decision,
-                    }
+    with _scene_errors_as_bad_parameter():
+        for t in task:
+            src = Path(checkpoint_dir) / t / which
+            fig, before = fixed_evaluation(src, root / t, t, episodes, seed, objects, naturalness)
+            cmd = _ship_command(
+                t, checkpoint_dir, which, episodes, seed, dest, objects, held_starts, force, naturalness
+            )
+            decision = ship_decision(fig, before, force)
+            if not decision["beats_shipped"] and not force:
+                typer.echo(
+                    json.dumps(
+                        {
+                            "task": t,
+                            "shipped": False,
+                            "reason": "strict_success_rate does not beat the shipped "
+                            "expert's on the same fixed evaluation",
+                            **decision,
+                        }
+                    )
                 )
+                continue
+            held_fig = (
+                held_start_evaluation(src, t, episodes, seed, objects, held_starts) if held_starts else None
             )
-            continue
-        held_fig = None
-        if held_starts:
-            h = _evaluate_folder(
-                src, t, episodes, seed, n_envs, objects, json.dumps({"rsi_clip_goal": True}), held_starts
+            man = write_ship_manifest(src, root / t, t, cmd, fig, decision, seed, objects, held_fig)
+            shown = (
+                "task",
+                "samples_seen",
+                "strict_success_rate",
+                "success_rate",
+                "fall_rate",
+                "style_score",
             )
-            held_fig = {
-                "starts": f"held-and-lifted frames of {held_starts}, goal = the clip's put-down spot, ends at a drop",
-                **{
-                    k: h[k]
-                    for k in (
-                        "episodes",
-                        "strict_success_rate",
-                        "success_rate",
-                        "clean_success_rate",
-                        "fall_rate",
-                        "episode_length",
-                    )
-                },
-            }
-        state = json.loads((src / "state.json").read_text())
-        from padhoi.rl.amp import load_discriminator
-        from padhoi.rl.train import load_reference
-        from padhoi.sim.configuration_sim import SimConfig
+            typer.echo(json.dumps({"shipped": True, **{k: man[k] for k in shown}}))
 
-        ref = load_reference(
-            SimConfig(), (state.get("config") or {}).get("reference_clips"), objects=objects or None, task=t
-        )
-        ref_style = float(load_discriminator(src / "disc.pt").style_reward(ref.transitions).mean())
-        from padhoi.sim.reference_set import reference_set_manifest
 
-        conf = state.get("config") or {}
-        ref_set = reference_set_manifest(
-            conf.get("reference_clips"), conf.get("rsi_clips") or (), objects or None, t
-        )
-        man = write_manifest(
-            src,
-            root / t,
-            t,
-            cmd,
-            extra={
-                "style_score_reference": ref_style,
-                **{
-                    k: fig[k]
-                    for k in (
-                        "strict_success_rate",
-                        "success_rate",
-                        "success_at_end_rate",
-                        "clean_success_rate",
-                        "fall_rate",
-                        "style_score",
-                        "episode_return",
-                    )
-                },
-                "eval_episodes": fig["episodes"],
-                "eval_seed": seed,
-                "eval_scenes": f"paper ranges (default_task_config), objects {objects or 'fallback'}, full-length episodes, "
-                "deterministic",
-                "ship_decision": decision,
-                "posture": fig["posture"],
-                "posture_reference": ref_set["seated_reference"],
-                "naturalness": fig.get("naturalness"),
-                "reference_set": {
-                    "file": "reference_set.json",
-                    "clips": len(ref_set["clips"]),
-                    "passed": ref_set["passed"],
-                    "failed": ref_set["failed_clips"],
-                    "sources": ref_set["sources"],
-                },
-                "training_eval": state.get("eval"),
-                **({"held_start_eval": held_fig} if held_fig else {}),
-            },
-        )
-        (root / t / "reference_set.json").write_text(json.dumps(ref_set, indent=1))
-        typer.echo(
-            json.dumps(
-                {
-                    "shipped": True,
-                    **{
-                        k: man[k]
-                        for k in (
-                            "task",
-                            "samples_seen",
-                            "strict_success_rate",
-                            "success_rate",
-                            "fall_rate",
-                            "style_score",
-                        )
-                    },
-                }
-            )
-        )
+def _ship_command(
+    task: str,
+    checkpoint_dir: str,
+    which: str,
+    episodes: int,
+    seed: int,
+    dest: str,
+    objects: str,
+    held_starts: str,
+    force: bool,
+    naturalness: bool,
+) -> str:
+    """The ``padhoi experts ship`` command line of this ship of ``task`` (recorded in its manifest to reproduce it)."""
+    return (
+        f"padhoi experts ship --task {task} --checkpoint-dir {shlex.quote(checkpoint_dir)} "
+        f"--which {which} --episodes {episodes} --seed {seed}"
+        + (f" --dest {shlex.quote(dest)}" if dest else "")
+        + (f" --objects {shlex.quote(objects)}" if objects else "")
+        + (f" --held-starts {shlex.quote(held_starts)}" if held_starts else "")
+        + (" --force" if force else "")
+        + ("" if naturalness else " --no-naturalness")
+    )
 
 
 if __name__ == "__main__":

@@ -25,11 +25,8 @@ Pipeline per source clip (``MotionRecord`` with ``joints (T, 24, 3)`` SMPL-24 wo
    overlaps the platform least, plus the heel overhang of feet resting on top (searched around the rearmost
    top-resting foot, :func:`build_segment`), its y at the top-resting feet. Platform frame = clip frame (yaw 0),
    centre ``(0, 0, extents_z / 2)``.
-5. **IK** (:class:`HumanoidIK`): per frame, damped least squares on this MJCF's Jacobians (``mj_jac``) of the 15 body
-   origins (targets: SMPL joints ``HUMANOID_TO_SMPL``), plus a toe point on each foot (SMPL ``l_foot``/``r_foot``,
-   sets the foot pitch/yaw) and a head point (SMPL ``head``, sets the head pitch/roll); warm-started from the previous
-   frame, joints clipped to their ranges every iteration; a weak prior holds the knee side hinges, the foot roll and
-   the head twist at 0.
+5. **IK** (``padhoi.sim.humanoid_ik.HumanoidIK``): per frame, damped least squares on this MJCF's Jacobians of the 15
+   body origins plus a toe point on each foot and a head point (SMPL targets), warm-started from the previous frame.
 
 Playback check per segment (:func:`check_segment`, kinematic in the platform scene): deepest humanoid–platform and
 humanoid–floor penetration, the largest amount the last IK update per frame pushed a joint past its range (clipped
@@ -53,18 +50,15 @@ import numpy as np
 from padhoi.body.constants import (
     HUMANOID_ANKLE_HEIGHT,
     HUMANOID_BODY_INDEX,
-    HUMANOID_BODY_NAMES,
     HUMANOID_OFFSETS,
-    HUMANOID_TO_SMPL,
     SMPL_JOINT_INDEX,
 )
 from padhoi.geometry.rotations import quat_rotate, yaw_quat
 from padhoi.motion.clip_ref import CLIMB_DEMO, clip_of_kind
 from padhoi.sim.configuration_sim import SimConfig
-from padhoi.sim.mjcf import humanoid_mjcf, humanoid_spec
+from padhoi.sim.humanoid_ik import HumanoidIK
 from padhoi.sim.reference import InteractionState, ReferenceMotion, object_clip_start
 from padhoi.sim.scene import (
-    BOX_CORNER_SIGNS,
     GC_FLOOR,
     GC_OBJECT,
     Scene,
@@ -80,47 +74,8 @@ HUMANOID_LEG_M = float(
     -HUMANOID_OFFSETS[HUMANOID_BODY_INDEX["right_shin"]][2]
     - HUMANOID_OFFSETS[HUMANOID_BODY_INDEX["right_foot"]][2]
 )  # hip -> ankle, straight leg, m
-# IK target points: (humanoid body, point in the body frame (m), SMPL-24 joint, weight)
-TOE_POINT = (
-    0.145,
-    0.0,
-    -0.058,
-)  # foot frame: SMPL toe joint of a flat foot (mocap ankle->toe ≈ 0.159 m, 0.06 down)
-HEAD_POINT = (0.0, 0.0, 0.15)  # head frame: SMPL head joint (mocap neck->head ≈ 0.15 m, upward)
-_BODY_WEIGHTS = {
-    "pelvis": 3.0,
-    "torso": 0.3,
-    "head": 0.3,
-    "right_thigh": 1.0,
-    "left_thigh": 1.0,
-    "right_shin": 1.5,
-    "left_shin": 1.5,
-    "right_foot": 3.0,
-    "left_foot": 3.0,
-}
-_UPPER_LIMB_WEIGHT = 0.5  # shoulders, elbows, wrists (their bone lengths differ most from the mocap)
-IK_TARGETS: tuple[tuple[str, tuple[float, float, float], int, float], ...] = tuple(
-    [
-        (b, (0.0, 0.0, 0.0), HUMANOID_TO_SMPL[i], _BODY_WEIGHTS.get(b, _UPPER_LIMB_WEIGHT))
-        for i, b in enumerate(HUMANOID_BODY_NAMES)
-    ]
-    + [
-        ("right_foot", TOE_POINT, SMPL_JOINT_INDEX["r_foot"], 1.5),
-        ("left_foot", TOE_POINT, SMPL_JOINT_INDEX["l_foot"], 1.5),
-        ("head", HEAD_POINT, SMPL_JOINT_INDEX["head"], 0.3),
-    ]
-)
 HAND_CLEARANCE_M = (
     0.11  # planted wrist target at least this far above the platform top (humanoid hand box length)
-)
-_PRIOR_JOINTS = (
-    "right_shin_x",
-    "right_shin_z",
-    "left_shin_x",
-    "left_shin_z",
-    "right_foot_x",
-    "left_foot_x",
-    "head_z",
 )
 _LEG_SMPL = tuple(
     (SMPL_JOINT_INDEX[f"{s}_ankle"], SMPL_JOINT_INDEX[f"{s}_foot"], SMPL_JOINT_INDEX[f"{s}_knee"])
@@ -133,133 +88,6 @@ _FOOT_SMPL = {
     "ankle": (SMPL_JOINT_INDEX["r_ankle"], SMPL_JOINT_INDEX["l_ankle"]),
     "toe": (SMPL_JOINT_INDEX["r_foot"], SMPL_JOINT_INDEX["l_foot"]),
 }  # [right, left], humanoid foot order
-
-
-# --------------------------------------------------------------------------- IK
-@dataclass
-class IKResult:
-    """IK of T frames: ``qpos (T, 7+A)`` (joints within range), ``body_error (T, 15)`` m distance of each body origin to
-    its target, ``limit_excess (T,)`` rad the last update of each frame pushed a joint past its range (clipped away),
-    ``at_limit (T,)`` bool some joint sits at a range end."""
-
-    qpos: np.ndarray
-    body_error: np.ndarray
-    limit_excess: np.ndarray
-    at_limit: np.ndarray
-
-
-class HumanoidIK:
-    """Position IK of the humanoid MJCF (``humanoid_mjcf(sim)``, free root + A hinges) onto :data:`IK_TARGETS`.
-
-    Each iteration: ``mj_kinematics`` + ``mj_comPos``, ``mj_jac`` of every target point, weighted damped least squares
-    ``(JᵀWJ + λ²I + P) dq = JᵀW e − P q`` (``P``: prior weight on :data:`_PRIOR_JOINTS`), ``mj_integratePos``, joints
-    clipped to their ranges."""
-
-    def __init__(self, sim: SimConfig | None = None, damping: float = 0.03, prior: float = 0.3) -> None:
-        self.sim = sim or SimConfig()
-        self.spec = humanoid_spec(self.sim)
-        self.model = mujoco.MjModel.from_xml_string(humanoid_mjcf(self.sim))
-        self.data = mujoco.MjData(self.model)
-        m = self.model
-        self.body = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b, *_ in IK_TARGETS])
-        self.local = np.array([p for _, p, *_ in IK_TARGETS], float)
-        self.smpl = np.array([j for *_, j, _ in IK_TARGETS])
-        self.sqrt_w = np.sqrt(np.repeat([w for *_, w in IK_TARGETS], 3))
-        self.lo, self.hi = self.spec.joint_range[:, 0], self.spec.joint_range[:, 1]
-        reg = np.full(m.nv, damping**2)
-        prior_w = np.zeros(m.nv)
-        for j in _PRIOR_JOINTS:
-            if j in self.spec.joint_names:
-                prior_w[6 + self.spec.joint_names.index(j)] = prior**2
-        self.reg, self.prior_w = reg, prior_w
-        self._jac = np.zeros((3 * len(IK_TARGETS), m.nv))
-        self._dq = np.zeros(m.nv)
-        self._diag = np.diag_indices(m.nv)
-
-    def targets(self, joints: np.ndarray) -> np.ndarray:
-        """``(T, 24, 3)`` SMPL-24 joints -> ``(T, K, 3)`` IK target positions (:data:`IK_TARGETS` order)."""
-        return np.asarray(joints, float)[:, self.smpl]
-
-    def points(self) -> np.ndarray:
-        """``(K, 3)`` world target points of the current ``data`` (after kinematics)."""
-        d = self.data
-        return d.xpos[self.body] + np.einsum("kij,kj->ki", d.xmat[self.body].reshape(-1, 3, 3), self.local)
-
-    def initial_qpos(self, joints: np.ndarray) -> np.ndarray:
-        """``(7+A,)`` start for frame 0 of ``joints (24, 3)``: root at the pelvis, yaw from the hips (left = +Y), rest pose."""
-        j = np.asarray(joints, float)
-        left = j[SMPL_JOINT_INDEX["l_hip"]] - j[SMPL_JOINT_INDEX["r_hip"]]
-        q = np.zeros(self.model.nq)
-        q[:3] = j[0]
-        q[3:7] = yaw_quat(np.array(np.arctan2(-left[0], left[1])))
-        return q
-
-    def _iterate(self, q: np.ndarray, target: np.ndarray) -> float:
-        """One DLS update of ``q (nq,)`` in place toward ``target (K, 3)``; returns the joint-range excess (rad) of the
-        unclipped update."""
-        m, d = self.model, self.data
-        d.qpos[:] = q
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_comPos(m, d)
-        pts = self.points()
-        jac = self._jac
-        for k in range(len(self.body)):
-            mujoco.mj_jac(m, d, jac[3 * k : 3 * k + 3], None, pts[k], int(self.body[k]))
-        e = (target - pts).reshape(-1) * self.sqrt_w
-        jw = jac * self.sqrt_w[:, None]
-        h = jw.T @ jw
-        h[self._diag] += self.reg + self.prior_w
-        g = jw.T @ e
-        g[6:] -= self.prior_w[6:] * q[7:]
-        self._dq[:] = np.linalg.solve(h, g)
-        mujoco.mj_integratePos(m, q, self._dq, 1.0)
-        jq = q[7:]
-        excess = float(max((jq - self.hi).max(), (self.lo - jq).max(), 0.0))
-        np.clip(jq, self.lo, self.hi, out=jq)
-        return excess
-
-    def solve(
-        self,
-        targets: np.ndarray,
-        iters: int = 6,
-        first_iters: int = 80,
-        q0: np.ndarray | None = None,
-        joints0: np.ndarray | None = None,
-    ) -> IKResult:
-        """IK of ``targets (T, K, 3)`` frame by frame (``first_iters`` on frame 0 from ``q0`` or
-        :meth:`initial_qpos` of ``joints0 (24, 3)``, then ``iters`` per frame warm-started from the previous one)."""
-        t_n = len(targets)
-        if q0 is None:
-            if joints0 is None:
-                raise ValueError("HumanoidIK.solve needs q0 or joints0 to start frame 0")
-            q0 = self.initial_qpos(joints0)
-        q = np.asarray(q0, float).copy()
-        q[7:] = np.clip(q[7:], self.lo, self.hi)
-        out = np.zeros((t_n, self.model.nq))
-        excess = np.zeros(t_n)
-        for t in range(t_n):
-            for _ in range(first_iters if t == 0 else iters):
-                excess[t] = self._iterate(q, targets[t])
-            out[t] = q
-        pos, _ = self.forward(out)
-        err = np.linalg.norm(pos - targets[:, :15], axis=-1)
-        at_limit = ((out[:, 7:] <= self.lo + 1e-9) | (out[:, 7:] >= self.hi - 1e-9)).any(1)
-        return IKResult(out, err, excess, at_limit)
-
-    def forward(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Kinematics of ``qpos (T, nq)``: body origins ``(T, 15, 3)`` and foot-box corners ``(T, 2, 8, 3)`` [right, left]."""
-        m, d = self.model, self.data
-        feet = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in ("right_foot", "left_foot")]
-        half = [BOX_CORNER_SIGNS * m.geom_size[g] for g in feet]
-        pos = np.zeros((len(qpos), 15, 3))
-        corners = np.zeros((len(qpos), 2, 8, 3))
-        for t, q in enumerate(qpos):
-            d.qpos[:] = q
-            mujoco.mj_kinematics(m, d)
-            pos[t] = d.xpos[1:16]
-            for f, g in enumerate(feet):
-                corners[t, f] = half[f] @ d.geom_xmat[g].reshape(3, 3).T + d.geom_xpos[g]
-        return pos, corners
 
 
 # --------------------------------------------------------------------------- segmentation
@@ -490,56 +318,8 @@ def build_segment(
     """IK + platform placement of climb ``ev`` of scaled SMPL-24 ``joints (T, 24, 3)`` onto ``platform`` (module
     docstring, steps 4-5; the near edge is searched from ``edge_search_m`` behind to 0.1 m in front of the rearmost
     top-resting foot in 2 cm steps)."""
-    seg = np.asarray(joints[ev.start : ev.stop], float).copy()
-    yaw = _heading_rotation(joints, ev)
-    q = np.broadcast_to(yaw_quat(np.array(-yaw)), seg.shape[:-1] + (4,))
-    seg = quat_rotate(q, seg)
     top = platform.top_height()
-    t = np.arange(ev.start, ev.stop, dtype=float)
-    w = _smoothstep(t, ev.blend0, ev.blend1)
-    dz = (1 - w) * (HUMANOID_ANKLE_HEIGHT - ev.low.ankle_m) + w * (
-        top + HUMANOID_ANKLE_HEIGHT - ev.high.ankle_m
-    )
-    seg[..., 2] += dz[:, None]
-    # per-limb height correction where the platform top differs from the step: a foot gets the lower level's shift at
-    # the lower level, the upper level's at the upper one, blended by its toe height between them (knee by half); a
-    # hand planted on the upper level (wrist at most 0.15 m above it, slow) gets the upper level's shift (elbow by
-    # half), faded in and out over 0.3 s.
-    src = np.asarray(joints[ev.start : ev.stop], float)
-    toe_z, _, planted = foot_signals(src, FPS, rule.planted_speed)
-    dz_low = HUMANOID_ANKLE_HEIGHT - ev.low.ankle_m
-    dz_high = top + HUMANOID_ANKLE_HEIGHT - ev.high.ankle_m
-    lam = _smoothstep(toe_z, ev.low.level_m, ev.high.level_m)  # (T, 2)
-    corr = (1 - lam) * dz_low + lam * dz_high - dz[:, None]
-    for f, (ank, toe, knee) in enumerate(_LEG_SMPL):
-        seg[:, [ank, toe], 2] += corr[:, f : f + 1]
-        seg[:, knee, 2] += 0.5 * corr[:, f]
-    wrist = src[:, list(_ARM_SMPL[:, 0])]  # (T, 2, 3)
-    hand_speed = np.linalg.norm(np.gradient(wrist, axis=0), axis=-1) * FPS
-    on_top = (
-        (wrist[..., 2] > ev.high.level_m - 0.05)
-        & (wrist[..., 2] < ev.high.level_m + 0.15)
-        & (hand_speed < 2 * rule.planted_speed)
-    )
-    k = max(round(0.3 * FPS), 1)
-    hand_w = np.stack(
-        [
-            np.convolve(
-                np.pad(on_top[:, h].astype(float), (k // 2, k - 1 - k // 2), mode="edge"),
-                np.ones(k) / k,
-                "valid",
-            )
-            for h in range(2)
-        ],
-        1,
-    )
-    hand_corr = hand_w * (dz_high - dz)[:, None]
-    for h, (wr, el) in enumerate(_ARM_SMPL):
-        # the humanoid's hand box reaches ~0.1 m below the wrist: keep a planted wrist that far above the top
-        lifted = np.maximum(seg[:, wr, 2] + hand_corr[:, h], top + HAND_CLEARANCE_M) - seg[:, wr, 2]
-        hand_corr[:, h] = np.where(hand_w[:, h] > 0, hand_w[:, h] * lifted, 0.0)
-        seg[:, wr, 2] += hand_corr[:, h]
-        seg[:, el, 2] += 0.5 * hand_corr[:, h]
+    seg, yaw, planted, corr, hand_corr = _climb_targets(joints, ev, top, rule)
     res = ik.solve(ik.targets(seg), iters=iters, joints0=seg[0])
     qpos = res.qpos
     _, corners = ik.forward(qpos)  # (T, 2, 8, 3)
@@ -550,18 +330,7 @@ def build_segment(
     rest_x = corners[..., 0].min(-1)[resting]
     x_hi = float(rest_x.min()) if rest_x.size else float(qpos[-1, 0])
     cy = float(corners[..., 1].mean(-1)[resting].mean()) if rest_x.size else float(qpos[-1, 1])
-    # near edge: the candidate from ``edge_search_m`` behind to 0.1 m in front of the top-resting feet's rearmost point
-    # with the least (deepest humanoid-platform overlap + largest heel overhang of a top-resting foot) over the segment
-    # (the middle one of those within 2 mm of the least)
-    scene = fixed_object_scene(platform, ik.sim, np.array([x_hi + ext[0] / 2, cy, ext[2] / 2]))
-    cands = x_hi + np.arange(-edge_search_m, 0.1 + 1e-9, 0.02)
-    overhang = np.array([max(float((e - rest_x).max()), 0.0) if rest_x.size else 0.0 for e in cands])
-    pen = np.array(
-        [_penetrations(scene, qpos, np.array([e + ext[0] / 2, cy, ext[2] / 2]))[0].max() for e in cands]
-    )
-    cost = pen + overhang
-    good = np.flatnonzero(cost <= cost.min() + 0.002)
-    edge = float(cands[good[len(good) // 2]])
+    edge = _near_edge(platform, ik.sim, qpos, rest_x, x_hi, cy, edge_search_m)
     cx = edge + ext[0] / 2
     qpos[:, 0] -= cx
     qpos[:, 1] -= cy
@@ -613,6 +382,115 @@ def build_segment(
         mocap_xy,
         meta,
     )
+
+
+def _climb_targets(
+    joints: np.ndarray, ev: ClimbEvent, top: float, rule: SegmentRule
+) -> tuple[np.ndarray, float, np.ndarray, np.ndarray, np.ndarray]:
+    """Climb ``ev`` of scaled SMPL-24 ``joints (T, 24, 3)`` in its clip frame as IK targets for a platform of top
+    height ``top`` (m; module docstring, step 4): the segment's joints ``(n, 24, 3)`` turned so the climb runs along +X
+    and lifted by the smoothstep-blended body shift, with the feet and planted hands at their own level's height.
+    Returns those joints, the climb yaw (rad), the mocap feet's ``planted (n, 2)`` and the foot ``(n, 2)`` and hand
+    ``(n, 2)`` height corrections (m) on top of the body shift."""
+    seg = np.asarray(joints[ev.start : ev.stop], float).copy()
+    yaw = _heading_rotation(joints, ev)
+    q = np.broadcast_to(yaw_quat(np.array(-yaw)), seg.shape[:-1] + (4,))
+    seg = quat_rotate(q, seg)
+    t = np.arange(ev.start, ev.stop, dtype=float)
+    w = _smoothstep(t, ev.blend0, ev.blend1)
+    dz = (1 - w) * (HUMANOID_ANKLE_HEIGHT - ev.low.ankle_m) + w * (
+        top + HUMANOID_ANKLE_HEIGHT - ev.high.ankle_m
+    )
+    seg[..., 2] += dz[:, None]
+    src = np.asarray(joints[ev.start : ev.stop], float)
+    toe_z, _, planted = foot_signals(src, FPS, rule.planted_speed)
+    dz_low = HUMANOID_ANKLE_HEIGHT - ev.low.ankle_m
+    dz_high = top + HUMANOID_ANKLE_HEIGHT - ev.high.ankle_m
+    corr = _correct_feet(seg, toe_z, ev, dz, dz_low, dz_high)
+    hand_corr = _correct_hands(seg, src, ev, top, dz, dz_high, rule.planted_speed)
+    return seg, yaw, planted, corr, hand_corr
+
+
+def _correct_feet(
+    seg: np.ndarray, toe_z: np.ndarray, ev: ClimbEvent, dz: np.ndarray, dz_low: float, dz_high: float
+) -> np.ndarray:
+    """Per-foot height correction of ``seg (n, 24, 3)`` in place, where the platform top differs from the step: a foot
+    gets the lower level's shift ``dz_low`` at the lower level, the upper level's ``dz_high`` at the upper one (m),
+    blended by its mocap toe height ``toe_z (n, 2)`` between them, instead of the body shift ``dz (n,)`` (knee by
+    half). Returns the correction ``(n, 2)`` (m) [right, left]."""
+    lam = _smoothstep(toe_z, ev.low.level_m, ev.high.level_m)  # (T, 2)
+    corr = (1 - lam) * dz_low + lam * dz_high - dz[:, None]
+    for f, (ank, toe, knee) in enumerate(_LEG_SMPL):
+        seg[:, [ank, toe], 2] += corr[:, f : f + 1]
+        seg[:, knee, 2] += 0.5 * corr[:, f]
+    return corr
+
+
+def _correct_hands(
+    seg: np.ndarray,
+    src: np.ndarray,
+    ev: ClimbEvent,
+    top: float,
+    dz: np.ndarray,
+    dz_high: float,
+    planted_speed: float,
+) -> np.ndarray:
+    """Per-hand height correction of ``seg (n, 24, 3)`` in place: a hand planted on the upper level in the mocap
+    ``src (n, 24, 3)`` (wrist at most 0.15 m above it, slower than ``2 * planted_speed`` m/s) gets the upper level's
+    shift ``dz_high`` instead of the body shift ``dz (n,)`` (elbow by half), faded in and out over 0.3 s, its wrist kept
+    ``HAND_CLEARANCE_M`` above the top ``top`` (m). Returns the correction ``(n, 2)`` (m) [right, left]."""
+    wrist = src[:, list(_ARM_SMPL[:, 0])]  # (T, 2, 3)
+    hand_speed = np.linalg.norm(np.gradient(wrist, axis=0), axis=-1) * FPS
+    on_top = (
+        (wrist[..., 2] > ev.high.level_m - 0.05)
+        & (wrist[..., 2] < ev.high.level_m + 0.15)
+        & (hand_speed < 2 * planted_speed)
+    )
+    k = max(round(0.3 * FPS), 1)
+    hand_w = np.stack(
+        [
+            np.convolve(
+                np.pad(on_top[:, h].astype(float), (k // 2, k - 1 - k // 2), mode="edge"),
+                np.ones(k) / k,
+                "valid",
+            )
+            for h in range(2)
+        ],
+        1,
+    )
+    hand_corr = hand_w * (dz_high - dz)[:, None]
+    for h, (wr, el) in enumerate(_ARM_SMPL):
+        # the humanoid's hand box reaches ~0.1 m below the wrist: keep a planted wrist that far above the top
+        lifted = np.maximum(seg[:, wr, 2] + hand_corr[:, h], top + HAND_CLEARANCE_M) - seg[:, wr, 2]
+        hand_corr[:, h] = np.where(hand_w[:, h] > 0, hand_w[:, h] * lifted, 0.0)
+        seg[:, wr, 2] += hand_corr[:, h]
+        seg[:, el, 2] += 0.5 * hand_corr[:, h]
+    return hand_corr
+
+
+def _near_edge(
+    platform: SceneObject,
+    sim: SimConfig,
+    qpos: np.ndarray,
+    rest_x: np.ndarray,
+    x_hi: float,
+    cy: float,
+    edge_search_m: float,
+) -> float:
+    """x (m, clip frame) of the platform's near edge for the IK'd ``qpos (T, 7+A)``: among the candidates from
+    ``edge_search_m`` behind to 0.1 m in front of the top-resting feet's rearmost point ``x_hi`` (2 cm steps), the one
+    with the least (deepest humanoid-platform overlap + largest heel overhang of the top-resting foot-box corners
+    ``rest_x``) over the segment (the middle one of those within 2 mm of the least); platform centre y at ``cy``."""
+    ext = platform.extents
+    scene = fixed_object_scene(platform, sim, np.array([x_hi + ext[0] / 2, cy, ext[2] / 2]))
+    cands = x_hi + np.arange(-edge_search_m, 0.1 + 1e-9, 0.02)
+    overhang = np.array([max(float((e - rest_x).max()), 0.0) if rest_x.size else 0.0 for e in cands])
+    pen = np.array(
+        [_penetrations(scene, qpos, np.array([e + ext[0] / 2, cy, ext[2] / 2]))[0].max() for e in cands]
+    )
+    cost = pen + overhang
+    good = np.flatnonzero(cost <= cost.min() + 0.002)
+    return float(cands[good[len(good) // 2]])
 
 
 def _penetrations(
@@ -838,12 +716,9 @@ class ClimbMocapReference:
 
 __all__ = [
     "CLIMB_FAMILIES",
-    "IK_TARGETS",
     "ClimbEvent",
     "ClimbMocapReference",
     "ClimbSegment",
-    "HumanoidIK",
-    "IKResult",
     "SegmentRule",
     "Stance",
     "build_segment",

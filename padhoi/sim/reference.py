@@ -304,6 +304,99 @@ class InteractionClip:
         return down + int(np.flatnonzero(np.append(self.lifted[down:], True))[0]) - 1
 
 
+def _object_lowest_z(obj, o_pos: np.ndarray, o_quat: np.ndarray) -> np.ndarray:
+    """(T,) height (m) of the object's lowest primitive corner per frame, for centres ``o_pos (T, 3)`` (m) and
+    orientations ``o_quat (T, 4)`` wxyz."""
+    from padhoi.geometry import rotations as rot
+
+    prim = obj.primitive_corners().reshape(-1, 3)  # (P*8, 3) object frame
+    return (
+        np.array(
+            [
+                (rot.quat_rotate(np.broadcast_to(o_quat[k], prim.shape[:-1] + (4,)), prim)[:, 2]).min()
+                for k in range(len(o_quat))
+            ]
+        )
+        + o_pos[:, 2]
+    )
+
+
+def _humanoid_lows_and_hands(scene, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Kinematics of ``qpos (T, 7+A)`` in ``scene``: per frame the humanoid's lowest point ``(T,)`` (m) and the
+    left/right hand body positions ``(T, 2, 3)`` (m, world)."""
+    m, d = scene.model, scene.data
+    t = qpos.shape[0]
+    lows = np.zeros(t)
+    hands = np.zeros((t, 2, 3))
+    lh, rh = HUMANOID_BODY_NAMES.index("left_hand"), HUMANOID_BODY_NAMES.index("right_hand")
+    mujoco.mj_resetData(m, d)
+    for k in range(t):
+        d.qpos[:7] = qpos[k, :7]
+        d.qpos[scene.joint_qpos_adr] = qpos[k, 7:]
+        mujoco.mj_kinematics(m, d)
+        lows[k] = scene.min_humanoid_height()
+        hands[k] = d.xpos[scene.body_ids[[lh, rh]]]
+    return lows, hands
+
+
+def _object_velocities(o_pos: np.ndarray, o_quat: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
+    """Finite-difference object velocities at ``fps`` (Hz): world linear ``(T, 3)`` m/s (``np.gradient`` of
+    ``o_pos (T, 3)``) and body-frame angular ``(T, 3)`` rad/s (``log(q_k^-1 q_k+1) * fps`` of ``o_quat (T, 4)``
+    wxyz, the last frame repeating the previous one); zeros for a single frame."""
+    from padhoi.geometry import rotations as rot
+
+    t = o_pos.shape[0]
+    o_lin = np.gradient(o_pos, 1.0 / fps, axis=0) if t > 1 else np.zeros_like(o_pos)
+    o_ang = np.zeros((t, 3))
+    for k in range(t - 1):
+        dq = rot.quat_mul(rot.quat_conjugate(o_quat[k]), o_quat[k + 1])
+        o_ang[k] = rot.quat_to_axis_angle(dq * np.sign(dq[0] + 1e-12)) * fps
+    if t > 1:
+        o_ang[-1] = o_ang[-2]
+    return o_lin, o_ang
+
+
+def _check_geoms(scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Geom ids of the physics check: the object's, the humanoid's trunk/legs and its arms/hands."""
+    from padhoi.sim.scene import GC_FLOOR, GC_OBJECT
+
+    m = scene.model
+    obj_geoms = np.flatnonzero(scene.geom_class == GC_OBJECT)
+    gname = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "" for g in range(m.ngeom)]
+    limbs = np.array([g for g in range(m.ngeom) if gname[g].endswith(("_arm", "_hand"))])
+    trunk = np.array(
+        [g for g in range(m.ngeom) if scene.geom_class[g] not in (GC_OBJECT, GC_FLOOR) and g not in limbs]
+    )
+    return obj_geoms, trunk, limbs
+
+
+def _object_penetration(d: mujoco.MjData, obj_geoms: np.ndarray, geoms: np.ndarray) -> float:
+    """Deepest overlap (m, ≥ 0) between the object's ``obj_geoms`` and ``geoms`` among ``d``'s current contacts."""
+    n = d.ncon
+    g = d.contact.geom[:n]
+    on = np.isin(g, obj_geoms).any(1) & np.isin(g, geoms).any(1)
+    return float(-d.contact.dist[:n][on].min()) if on.any() else 0.0
+
+
+def _holds_under_pd(scene, ctrl: np.ndarray, check_steps: int, substeps: int) -> tuple[bool, float]:
+    """Run ``check_steps`` control steps (``substeps`` physics steps each) holding the PD targets ``ctrl (A,)``.
+    Returns whether the humanoid stayed sound (no divergence, finite state, pelvis ≥ 0.5 m) and the object's height
+    change (m)."""
+    from padhoi.sim.scene import diverged
+
+    m, d = scene.model, scene.data
+    z0 = d.qpos[scene.obj_qpos_adr + 2]
+    fine = True
+    for _ in range(check_steps):
+        d.ctrl[:] = ctrl
+        for _ in range(substeps):
+            mujoco.mj_step(m, d)
+        if diverged(d) or not np.isfinite(d.qpos).all() or d.qpos[2] < 0.5:
+            fine = False
+            break
+    return fine, float(d.qpos[scene.obj_qpos_adr + 2] - z0)
+
+
 class InteractionReference:
     """Object-aware RSI from real human–object mocap (e.g. ``omomo_demo:sub3_largebox_003``).
 
@@ -399,41 +492,39 @@ class InteractionReference:
 
     # ------------------------------------------------------------------ conversion
     def _convert(self, rec, pb: PlaybackFrames, scene, check_steps: int, max_pen: float) -> InteractionClip:
-        from padhoi.geometry import rotations as rot
-        from padhoi.sim.scene import GC_FLOOR, GC_OBJECT, diverged
+        """One clip's playback ``pb`` -> its states in ``scene``: placed on the object's floor with the object in
+        the humanoid's hands (:meth:`_place_clip`), finite-difference velocities at the clip fps, then the per-frame
+        physics check (:meth:`_physics_check`; it may move the object forward or open the grip)."""
+        qpos, o_pos, o_quat, contacts, lifted = self._place_clip(rec, pb, scene)
+        qvel = finite_difference_qvel(self.motion.model, qpos, pb.fps)
+        o_lin, o_ang = _object_velocities(o_pos, o_quat, pb.fps)
+        ok, check = self._physics_check(
+            scene, qpos, qvel, (o_pos, o_quat, o_lin, o_ang), lifted & contacts.all(1), check_steps, max_pen
+        )
+        return InteractionClip(
+            rec.name, rec.obj_id, qpos, qvel, o_pos, o_quat, o_lin, o_ang, contacts, lifted, ok, check
+        )
 
-        m, d = scene.model, scene.data
-        obj = scene.obj
+    def _place_clip(
+        self, rec, pb: PlaybackFrames, scene
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The clip on the simulator's floor: humanoid ``qpos (T, 7+A)``, object centres ``(T, 3)`` (m) and
+        quaternions ``(T, 4)`` wxyz, hand ``contacts (T, 2)`` bool and ``lifted (T,)`` bool. The object's lowest
+        corner over the clip rests at z = 0, the root height is shifted so the humanoid's lowest point over the clip
+        touches that floor, and on frames both hands hold the object its centre moves by the mean of (sim hand −
+        mocap wrist) of both hands (the bone lengths differ; the grip is kept)."""
+        from padhoi.geometry import rotations as rot
+
         t = pb.qpos.shape[0]
         qpos = pb.qpos.copy()
         o_pos = np.asarray(rec.obj_trans, float).copy()
         o_quat = rot.quat_normalize(np.asarray(rec.obj_rot, float))
         contacts = np.asarray(rec.contacts, bool) if rec.contacts is not None else np.zeros((t, 2), bool)
-        # floor: the object's lowest primitive corner over the clip rests at z = 0
-        prim = obj.primitive_corners().reshape(-1, 3)  # (P*8, 3) object frame
-        low = (
-            np.array(
-                [
-                    (rot.quat_rotate(np.broadcast_to(o_quat[k], prim.shape[:-1] + (4,)), prim)[:, 2]).min()
-                    for k in range(t)
-                ]
-            )
-            + o_pos[:, 2]
-        )
+        low = _object_lowest_z(scene.obj, o_pos, o_quat)
         floor = float(low.min())
         o_pos[:, 2] -= floor
         qpos[:, 2] -= floor
-        # humanoid height: lowest humanoid point over the clip touches the floor
-        lows = np.zeros(t)
-        hands = np.zeros((t, 2, 3))
-        lh, rh = HUMANOID_BODY_NAMES.index("left_hand"), HUMANOID_BODY_NAMES.index("right_hand")
-        mujoco.mj_resetData(m, d)
-        for k in range(t):
-            d.qpos[:7] = qpos[k, :7]
-            d.qpos[scene.joint_qpos_adr] = qpos[k, 7:]
-            mujoco.mj_kinematics(m, d)
-            lows[k] = scene.min_humanoid_height()
-            hands[k] = d.xpos[scene.body_ids[[lh, rh]]]
+        lows, hands = _humanoid_lows_and_hands(scene, qpos)
         qpos[:, 2] -= lows.min()
         hands[:, :, 2] -= lows.min()
         held = contacts.all(1)
@@ -441,31 +532,40 @@ class InteractionReference:
             wrists = np.asarray(rec.joints, float)[:, [20, 21]].copy()
             wrists[:, :, 2] -= floor
             o_pos[held] += (hands[held] - wrists[held]).mean(1)
-        qvel = finite_difference_qvel(self.motion.model, qpos, pb.fps)
-        o_lin = np.gradient(o_pos, 1.0 / pb.fps, axis=0) if t > 1 else np.zeros_like(o_pos)
-        o_ang = np.zeros((t, 3))
-        for k in range(t - 1):  # body-frame angular velocity: log(q_k^-1 q_k+1) * fps
-            dq = rot.quat_mul(rot.quat_conjugate(o_quat[k]), o_quat[k + 1])
-            o_ang[k] = rot.quat_to_axis_angle(dq * np.sign(dq[0] + 1e-12)) * pb.fps
-        if t > 1:
-            o_ang[-1] = o_ang[-2]
         lifted = (low - floor) > LIFTED_CLEARANCE_M
-        # physics check
+        return qpos, o_pos, o_quat, contacts, lifted
+
+    def _physics_check(
+        self,
+        scene,
+        qpos: np.ndarray,
+        qvel: np.ndarray,
+        obj_state: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+        held_lifted: np.ndarray,
+        check_steps: int,
+        max_pen: float,
+    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Per frame: place humanoid ``qpos (T, 7+A)``/``qvel (T, 6+A)`` and the object (``obj_state``: centres,
+        quaternions, world linear and body angular velocities, ``(T, 3|4)`` each) in ``scene``, clear the trunk
+        (:meth:`_shift_out_of_trunk`) and the arms (:meth:`_open_grip`), then hold zero-offset PD for
+        ``check_steps`` control steps (:func:`_holds_under_pd`). Returns ``valid (T,)`` bool and the per-frame
+        figures; writes the shifted object centres into ``obj_state[0]`` and the opened grips into ``qpos``.
+        ``held_lifted (T,)``: both hands hold the lifted object in the clip (such frames must not drop it more than
+        ``max_drop_m``)."""
+        from padhoi.geometry import rotations as rot
         from padhoi.sim.scene import EpisodeLayout
 
+        o_pos, o_quat, o_lin, o_ang = obj_state
+        d = scene.data
+        obj = scene.obj
+        t = qpos.shape[0]
         pen = np.zeros(t)
         shift = np.zeros(t)
         drift = np.zeros(t)
         ok = np.zeros(t, bool)
-        obj_geoms = np.flatnonzero(scene.geom_class == GC_OBJECT)
-        gname = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "" for g in range(m.ngeom)]
-        limbs = np.array([g for g in range(m.ngeom) if gname[g].endswith(("_arm", "_hand"))])
-        trunk = np.array(
-            [g for g in range(m.ngeom) if scene.geom_class[g] not in (GC_OBJECT, GC_FLOOR) and g not in limbs]
-        )
         limb_pen = np.zeros(t)
         opened = np.zeros(t)
-        arm_x = [self.spec.joint_names.index(f"{side}_upper_arm_x") for side in ("right", "left")]
+        obj_geoms, trunk, limbs = _check_geoms(scene)
         for k in range(t):
             q0 = qpos[k].copy()
             q0[7:] = np.clip(q0[7:], self.spec.joint_range[:, 0], self.spec.joint_range[:, 1])
@@ -479,82 +579,76 @@ class InteractionReference:
                 friction=obj.friction,
             )
             scene.reset(lay, q0, qvel[k], (o_pos[k], o_quat[k], o_lin[k], o_ang[k]))
-
-            def penetration(geoms: np.ndarray) -> float:
-                """Deepest overlap (m) between the object and humanoid ``geoms``."""
-                n = d.ncon
-                g = d.contact.geom[:n]
-                on = np.isin(g, obj_geoms).any(1) & np.isin(g, geoms).any(1)
-                return float(-d.contact.dist[:n][on].min()) if on.any() else 0.0
-
-            pen[k] = penetration(trunk)
+            fwd = np.array([np.cos(lay.humanoid_yaw), np.sin(lay.humanoid_yaw), 0.0])
+            pen[k], shift[k] = self._shift_out_of_trunk(scene, obj_geoms, trunk, fwd, max_pen)
             if pen[k] > max_pen:
-                # the humanoid's capsules are thicker than the person: move the object forward (heading
-                # direction) out of the torso/arms by the smallest shift that clears it
-                fwd = np.array([np.cos(lay.humanoid_yaw), np.sin(lay.humanoid_yaw), 0.0])
-                a = scene.obj_qpos_adr
-                base = d.qpos[a : a + 3].copy()
-                for sh in self.shifts_m:
-                    d.qpos[a : a + 3] = base + sh * fwd
-                    mujoco.mj_forward(m, d)
-                    pen[k] = penetration(trunk)
-                    if pen[k] <= max_pen:
-                        o_pos[k] += sh * fwd
-                        shift[k] = sh
-                        break
-                if pen[k] > max_pen:
-                    continue
+                continue
+            if shift[k]:
+                o_pos[k] += shift[k] * fwd
             ctrl = d.ctrl.copy()  # PD targets: the clip's (clipped) pose, also for an opened grip
-            limb_pen[k] = penetration(limbs)
+            limb_pen[k], opened[k], joints = self._open_grip(scene, obj_geoms, limbs)
             if limb_pen[k] > self.max_limb_penetration_m:
-                # the humanoid's arms are thicker: open both shoulders (roll) by the smallest step that
-                # leaves only a shallow overlap; the PD targets keep the clip pose (the grip squeezes)
-                j0 = d.qpos[scene.joint_qpos_adr].copy()
-                for da in self.open_rad:
-                    jq = j0.copy()
-                    jq[arm_x[0]] -= da
-                    jq[arm_x[1]] += da
-                    jq = np.clip(jq, self.spec.joint_range[:, 0], self.spec.joint_range[:, 1])
-                    d.qpos[scene.joint_qpos_adr] = jq
-                    mujoco.mj_forward(m, d)
-                    limb_pen[k] = penetration(limbs)
-                    if limb_pen[k] <= self.max_limb_penetration_m:
-                        qpos[k, 7:] = jq
-                        opened[k] = da
-                        break
-                if limb_pen[k] > self.max_limb_penetration_m or penetration(trunk) > max_pen:
+                continue
+            if joints is not None:
+                qpos[k, 7:] = joints
+                if _object_penetration(d, obj_geoms, trunk) > max_pen:
                     continue
-            z0 = d.qpos[scene.obj_qpos_adr + 2]
-            fine = True
-            for _ in range(check_steps):
-                d.ctrl[:] = ctrl
-                for _ in range(self.sim.substeps):
-                    mujoco.mj_step(m, d)
-                if diverged(d) or not np.isfinite(d.qpos).all() or d.qpos[2] < 0.5:
-                    fine = False
-                    break
-            drift[k] = float(d.qpos[scene.obj_qpos_adr + 2] - z0)
-            ok[k] = fine and not (lifted[k] and held[k] and drift[k] < -self.max_drop_m)
-        return InteractionClip(
-            rec.name,
-            rec.obj_id,
-            qpos,
-            qvel,
-            o_pos,
-            o_quat,
-            o_lin,
-            o_ang,
-            contacts,
-            lifted,
-            ok,
-            {
-                "penetration_m": pen,
-                "limb_penetration_m": limb_pen,
-                "object_dz_m": drift,
-                "forward_shift_m": shift,
-                "arm_open_rad": opened,
-            },
-        )
+            fine, drift[k] = _holds_under_pd(scene, ctrl, check_steps, self.sim.substeps)
+            ok[k] = fine and not (held_lifted[k] and drift[k] < -self.max_drop_m)
+        return ok, {
+            "penetration_m": pen,
+            "limb_penetration_m": limb_pen,
+            "object_dz_m": drift,
+            "forward_shift_m": shift,
+            "arm_open_rad": opened,
+        }
+
+    def _shift_out_of_trunk(
+        self, scene, obj_geoms: np.ndarray, trunk: np.ndarray, fwd: np.ndarray, max_pen: float
+    ) -> tuple[float, float]:
+        """Where the object overlaps the humanoid's trunk/legs deeper than ``max_pen`` (m; its capsules are thicker
+        than the person), move it along the heading ``fwd (3,)`` by the smallest ``shifts_m`` step that clears it.
+        Returns the overlap left (m) and the shift (m, 0 when none was needed or none cleared it); leaves
+        ``scene.data`` at the last try."""
+        m, d = scene.model, scene.data
+        pen = _object_penetration(d, obj_geoms, trunk)
+        if pen <= max_pen:
+            return pen, 0.0
+        a = scene.obj_qpos_adr
+        base = d.qpos[a : a + 3].copy()
+        for sh in self.shifts_m:
+            d.qpos[a : a + 3] = base + sh * fwd
+            mujoco.mj_forward(m, d)
+            pen = _object_penetration(d, obj_geoms, trunk)
+            if pen <= max_pen:
+                return pen, float(sh)
+        return pen, 0.0
+
+    def _open_grip(
+        self, scene, obj_geoms: np.ndarray, limbs: np.ndarray
+    ) -> tuple[float, float, np.ndarray | None]:
+        """Where the arms/hands overlap the object deeper than ``max_limb_penetration_m`` (the humanoid's arms are
+        thicker), open both shoulders' roll hinges by the smallest ``open_rad`` step that leaves only a shallow
+        overlap (the PD targets keep the clip pose: the grip squeezes). Returns the overlap left (m), the opening
+        (rad) and the opened joint angles ``(A,)`` (rad); 0 and None when no opening was needed or none sufficed.
+        Leaves ``scene.data`` at the last try."""
+        m, d = scene.model, scene.data
+        limb_pen = _object_penetration(d, obj_geoms, limbs)
+        if limb_pen <= self.max_limb_penetration_m:
+            return limb_pen, 0.0, None
+        arm_x = [self.spec.joint_names.index(f"{side}_upper_arm_x") for side in ("right", "left")]
+        j0 = d.qpos[scene.joint_qpos_adr].copy()
+        for da in self.open_rad:
+            jq = j0.copy()
+            jq[arm_x[0]] -= da
+            jq[arm_x[1]] += da
+            jq = np.clip(jq, self.spec.joint_range[:, 0], self.spec.joint_range[:, 1])
+            d.qpos[scene.joint_qpos_adr] = jq
+            mujoco.mj_forward(m, d)
+            limb_pen = _object_penetration(d, obj_geoms, limbs)
+            if limb_pen <= self.max_limb_penetration_m:
+                return limb_pen, float(da), jq
+        return limb_pen, 0.0, None
 
     # ------------------------------------------------------------------ sampling
     def amp_transitions(self) -> np.ndarray:

@@ -19,11 +19,11 @@ from padhoi.motion.record import MotionRecord
 from padhoi.sim.authored import leg_ik
 from padhoi.sim.climb_reference import (
     ClimbMocapReference,
-    HumanoidIK,
     find_climbs,
     leg_scale,
 )
 from padhoi.sim.configuration_sim import SimConfig
+from padhoi.sim.humanoid_ik import HumanoidIK
 from padhoi.sim.reference import InteractionState
 from padhoi.sim.scene import box_object
 
