@@ -113,7 +113,7 @@ def start_state(
     human-to-object offset. The object is upright (identity rotation) at ``rest_height``, unless
     ``keep_object_pose`` (the object is the template's own): then it keeps the template's rotation and
     height — the condition the model saw in training (an OMOMO box rests in its source orientation, far
-    from identity; forcing identity made the first generated frame jump, issue 8)."""
+    from identity; forcing identity made the first generated frame jump)."""
     from padhoi.dataset.features import FEATURE_DIM, OBJ_ROT, OBJ_TRANS, OBJ_XY, decanonicalize
 
     frame = np.asarray(template[:FEATURE_DIM], np.float64).copy()

@@ -132,14 +132,14 @@ class SamplingConfig(StrictConfig):
         description="Long horizon: 'all' gives every window's last frame the densified path's object xy (CHOIS); "
         "'final_only' (default) conditions only the sequence's last frame — user waypoints stay hard constraints either "
         "way. Measured over 5 seeds: raw seam 0.685 -> 0.472 m, faded seam 0.263 -> 0.043 m, within-window max "
-        "unchanged (a mask pattern training does not draw; issue 8, BENCHMARKS.md).",
+        "unchanged (a mask pattern training does not draw; BENCHMARKS.md).",
     )
     window_boundaries: Literal["fixed", "avoid_conditions"] = Field(
         "fixed",
         description="Long horizon: 'fixed' stride window−overlap; 'avoid_conditions' starts each window early enough "
         "that no overlap frame is one the previous window conditions (padhoi.diffusion.long_horizon.plan_window_starts; "
         "lower raw seam and within-window jumps, may add a window, but raises the within-window max when seam_blend > 0; "
-        "issue 8, BENCHMARKS.md).",
+        "BENCHMARKS.md).",
     )
 
 

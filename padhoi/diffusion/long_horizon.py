@@ -4,14 +4,14 @@ previous window's overlap frames injected as hard constraints, stitched in the w
 Plan (world frame, Z-up, metres, 30 fps): a start state (object pose + human pose at frame 0), object
 xy waypoints at given frames (densified to a piecewise-linear path), the final object xyz, and text
 segments spread evenly over the frames. With ``boundaries = "fixed"`` window ``k`` covers frames
-``[k·(W−o), k·(W−o)+W)``; ``"avoid_conditions"`` (``sampling.window_boundaries``, issue 8) starts a window
+``[k·(W−o), k·(W−o)+W)``; ``"avoid_conditions"`` (``sampling.window_boundaries``) starts a window
 earlier where one of its overlap frames would be a frame the previous window conditions (``plan_window_starts``).
 Its conditions (``window_conditions``) are the CHOIS mask (window frame 0 full state — for ``k > 0`` the ``o`` overlap frames —,
 object xy of the densified path at window frames 29/59/89 and at its last frame — unless
 ``condition_window_end = "final_only"`` —, object xyz at the sequence's last frame) plus the user's waypoints at their
 exact frames.
 
-Seams (issue 8): the injected overlap frames are kept bit-exact, so any jump sits at the transition from the
+Seams: the injected overlap frames are kept bit-exact, so any jump sits at the transition from the
 last injected frame to the first generated one and comes from the denoiser not continuing the overlap (the
 bookkeeping itself reproduces a known trajectory exactly: ``tests/diffusion/test_long_horizon_seams.py``).
 ``blend_frames > 0`` then fades that jump out over the next frames (``blend_seam``, an extra on top of the

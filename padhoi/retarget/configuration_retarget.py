@@ -215,7 +215,7 @@ class RefineConfig(StrictConfig):
             "docs/paper.md#contact-aware-refinement): the SMPL hand joint 22/23, the point the contact rule reads "
             "(docs/paper.md#contact-metrics). 'nearest_vertex': the nearest hand "
             "vertex; with the anny hand (relaxed fingers curl ~6 cm below the hand joint) a fingertip within 2 cm leaves the "
-            "joint outside the 0.05 m contact rule, so refinement could not raise recall (issue 6)"
+            "joint outside the 0.05 m contact rule, so refinement could not raise recall"
         ),
     )
     close_joint_max: float | None = Field(
@@ -233,7 +233,7 @@ class RefineConfig(StrictConfig):
         True,
         description=(
             "E_palm turns the palm with the wrist offset only (its gradient into collar/shoulder/elbow is cut; its value is "
-            "unchanged). Deviation (issue 6): E_palm is O(1) while the distance terms are O(cm²), so with every arm joint "
+            "unchanged). Deviation: E_palm is O(1) while the distance terms are O(cm²), so with every arm joint "
             "free it dominated Adam's step and swung whole arms off the surface to turn the palm (recall dropped)"
         ),
     )

@@ -34,7 +34,7 @@ Terms (each a mean over its active (t, h) entries, 0 when none is active):
   differences, 1 mm, detached) at the palm centroid: the palm faces the surface. [contact]
   With ``palm_wrist_only`` (default) its gradient reaches only the wrist offsets (value unchanged:
   n is rewritten as G_elbow⁻ L_wrist G_wrist⁻ᵀ n⁻ with ⁻ = detached), so turning the palm never
-  swings the upper arm off the surface (issue 6: with all joints free this O(1) term outweighed
+  swings the upper arm off the surface (with all joints free this O(1) term outweighed
   the O(cm²) distance terms in Adam's step and recall dropped).
 * ``E_plane`` = variance over palm vertices of φ: the palm lies flat on the surface. [contact]
 * ``E_orient``= ‖R^obj_{t+1} − R^obj_t‖_F² of the wrist's global rotation in the object frame
