@@ -47,6 +47,26 @@ def _figure_summary(figures: dict[str, Any], limit: int = 4) -> str:
     return ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in items)
 
 
+def _fan_out(
+    pipe: Pipeline, plan: Any, cfg_json: dict[str, Any], ups: dict[str, ArtifactRef], logger: Any
+) -> ArtifactRef:
+    """Compute a partitioned stage: ``Pipeline.begin``, one Prefect task per part, then the finalise task."""
+    name = plan.spec.name
+    attempt = pipe.begin(plan)
+    logger.info("stage %s: fanning out %d parts", name, attempt.parts)
+    part_futs = [
+        stage_part_task.submit(name, cfg_json, ups, str(attempt.staging), attempt.started, i)
+        for i in range(attempt.parts)
+    ]
+    try:
+        figs = [f.result() for f in part_futs]
+    except BaseException:  # a part failed: let the others stop writing, drop the staging
+        wait(part_futs)
+        pipe.abort(attempt)
+        raise
+    return stage_finalize_task(name, cfg_json, ups, str(attempt.staging), figs, attempt.started)
+
+
 def execute(config: PadhoiConfig, targets: list[str] | None) -> list[dict[str, Any]]:
     """Body of every padhoi flow (must run inside a Prefect flow)."""
     logger = get_run_logger()
@@ -67,22 +87,13 @@ def execute(config: PadhoiConfig, targets: list[str] | None) -> list[dict[str, A
             plan = pipe.plan(name, ups)
             pipe.register(plan)  # gc keeps what this run is about to reuse or make
             partitioned = spec.num_parts is not None and spec.run_part is not None
+            ref = None
             if partitioned and not pipe.is_cached(plan):  # fan the parts out over the task runner
-                attempt = pipe.begin(plan)
-                logger.info("stage %s: fanning out %d parts", name, attempt.parts)
-                part_futs = [
-                    stage_part_task.submit(name, cfg_json, ups, str(attempt.staging), attempt.started, i)
-                    for i in range(attempt.parts)
-                ]
-                try:
-                    figs = [f.result() for f in part_futs]
-                except BaseException:  # a part failed: let the others stop writing, drop the staging
-                    wait(part_futs)
-                    pipe.abort(attempt)
-                    raise
-                ref = stage_finalize_task(name, cfg_json, ups, str(attempt.staging), figs, attempt.started)
-                state_name = "Completed"
-            else:  # computed, reused or cached: every stage is a Prefect task in the run graph
+                with pipe.store.key_lock(name, plan.key):  # another run computing this key: wait, then reuse
+                    if not pipe.is_cached(plan):
+                        ref = _fan_out(pipe, plan, cfg_json, ups, logger)
+                        state_name = "Completed"
+            if ref is None:  # computed, reused or cached: every stage is a Prefect task in the run graph
                 future = stage.submit(name, cfg_json, ups)
                 ref = future.result()
                 state_name = future.state.name

@@ -361,9 +361,17 @@ class Pipeline:
         with self.lease(f"stage-{name}-{uuid.uuid4().hex[:12]}"):
             self.register(plan)
             if not force and self.is_cached(plan):
-                man = self.store.manifest(name, plan.key)
-                return StageRun(self.store.ref(name, plan.key), "reused", 0.0, man.figures)
-            return self._compute(plan, progress, part_map)
+                return self._reused(plan)
+            with self.store.key_lock(
+                name, plan.key
+            ):  # one run computes a key; the others wait, then reuse it
+                if not force and self.is_cached(plan):
+                    return self._reused(plan)
+                return self._compute(plan, progress, part_map)
+
+    def _reused(self, plan: StagePlan) -> StageRun:
+        man = self.store.manifest(plan.spec.name, plan.key)
+        return StageRun(self.store.ref(plan.spec.name, plan.key), "reused", 0.0, man.figures)
 
     def _compute(
         self,

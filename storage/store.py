@@ -21,6 +21,11 @@ Trust boundaries:
   artifacts and staging folders it uses; ``RunLease``), removed when it ends. A lease is stale when
   its pid is dead on this host. ``gc`` never removes what a live lease names (and its upstream),
   nor anything (artifact or staging folder) newer than the oldest live lease's start.
+- **Key locks.** Compute-and-publish of one ``(stage, key)`` holds ``runs/<stage>-<key>.lock`` (``key_lock``, an
+  exclusive ``flock``): a second run that wants the same key waits, re-checks, and reuses what the first published.
+  Local roots only: on a remote fsspec root (``s3://…``) there is no cross-machine lock (two machines may compute the
+  same key; the last publish wins, both copies being the same recipe). Publish never replaces a valid artifact
+  (a concurrent reader keeps its files); only a missing or corrupt one.
 - **Corruption.** A key folder whose manifest is missing, not JSON or not of the manifest schema is
   corrupt: ``verify``/``verify_all`` report it, ``entries`` lists it with its problem, ``gc``
   treats it as unreachable garbage, and the runner recomputes it (``is_valid`` is False).
@@ -36,7 +41,8 @@ import socket
 import tempfile
 import time
 import uuid
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -53,6 +59,7 @@ MARKER = ".padhoi-store.json"
 STORE_FORMAT = "padhoi-artifact-store"
 STORE_FORMAT_VERSION = 1
 LEASE_SUFFIX = ".inprogress"
+LOCK_SUFFIX = ".lock"
 # gc keeps anything modified later than (oldest live lease start - LEASE_SLACK_S): clock skew of shared disks.
 LEASE_SLACK_S = 300.0
 
@@ -288,7 +295,9 @@ class ArtifactStore:
                 continue
             if name == RUNS:
                 for r in self._ls(self._join(RUNS)):
-                    if r.get("type") == "directory" or not r["base"].endswith((".json", LEASE_SUFFIX)):
+                    if r.get("type") == "directory" or not r["base"].endswith(
+                        (".json", LEASE_SUFFIX, LOCK_SUFFIX)
+                    ):
                         return f"{RUNS}/{r['base']} is not a run record"
                     evidence = True
                 continue
@@ -545,9 +554,12 @@ class ArtifactStore:
         )
         (staging / MANIFEST).write_text(json.dumps(man.model_dump(mode="json"), indent=2, sort_keys=True))
         target = self.artifact_path(stage, key)
+        if self.is_valid(stage, key):  # same key = same recipe, and a reader may hold the published copy
+            self.discard(staging)
+            return self.ref(stage, key)
         if self.is_local:
             Path(target).parent.mkdir(parents=True, exist_ok=True)
-            if Path(target).exists():  # stale/corrupt copy, or a concurrent writer: replace it
+            if Path(target).exists():  # stale or corrupt copy: replace it
                 trash = Path(self.root) / STAGING / f"trash-{uuid.uuid4().hex}"
                 os.rename(target, trash)
                 shutil.rmtree(trash, ignore_errors=True)
@@ -560,6 +572,27 @@ class ArtifactStore:
             self.fs.put_file(str(staging / MANIFEST), f"{target}/{MANIFEST}")  # last: marks complete
             shutil.rmtree(staging, ignore_errors=True)
         return self.ref(stage, key)
+
+    @contextmanager
+    def key_lock(self, stage: str, key: str) -> Iterator[None]:
+        """Hold the exclusive lock of ``(stage, key)`` for the block (blocks while another run holds it), so that one
+        run computes and publishes a key and the others then reuse it. Local roots: ``flock`` on
+        ``runs/<stage>-<key>.lock`` (works across threads and processes on one machine, and on NFS with lockd);
+        remote fsspec roots: no lock (documented in the module)."""
+        if not self.is_local:
+            yield
+            return
+        import fcntl
+
+        self.ensure_store(create=True)
+        path = Path(self.root) / RUNS / f"{stage}-{key}{LOCK_SUFFIX}"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "a+") as fh:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
+            try:
+                yield
+            finally:
+                fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
 
     def discard(self, staging: Path) -> None:
         shutil.rmtree(staging, ignore_errors=True)
