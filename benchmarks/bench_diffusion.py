@@ -201,9 +201,9 @@ def bench_long_horizon(
         bps=asset.bps,
     )
     losses = [v for _, v in json.loads((Path(model_dir) / "losses.json").read_text())["losses"]]
-    train_steps = int(
-        torch.load(Path(model_dir) / "model.pt", map_location="cpu", weights_only=False)["step"]
-    )
+    from padhoi.safe_load import load_torch
+
+    train_steps = int(load_torch(Path(model_dir) / "model.pt", map_location="cpu")["step"])
     fps = 30.0
     rows = []
     for blend in blends:

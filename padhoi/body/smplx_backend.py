@@ -1,6 +1,8 @@
 """Official SMPL-H / SMPL-X body through the ``smplx`` package, mapped onto SMPL-22 (+2 hand joints).
 
-The model files are loaded with ``smplx.create`` (flat hands, no PCA) and their buffers re-expressed
+The model files are read as data only (:func:`read_model_file`: ``.npz`` without pickle, ``.pkl`` through the
+restricted unpickler of ``padhoi.safe_load``), copied to a temporary data-only ``.npz`` and loaded from it with
+``smplx.create`` (flat hands, no PCA); their buffers are re-expressed
 in padhoi's canonical body frame (Z-up, facing +X, left +Y). SMPL's native frame is Y-up, facing
 +Z, left +X: ``v_native = A @ v_canonical`` with ``A = NATIVE_FROM_CANONICAL``. Converting SMPL
 parameters: ``root_rot = R_native_root @ A``, ``local_rot = Aᵀ @ R_native_local @ A``,
@@ -13,7 +15,9 @@ Hand joints 22/23 = the left/right middle-finger base (SMPL-H 25/40, SMPL-X 28/4
 
 from __future__ import annotations
 
+import tempfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -56,6 +60,81 @@ def _resolve_model_file(path: Path, model_type: str, gender: str) -> Path:
         f"body.smplx_model_path={path}: no {stem}.npz/.pkl found in {path} or {path / model_type}; "
         "download the official model files and point body.smplx_model_path at their folder"
     )
+
+
+def _model_globals() -> dict[tuple[str, str], Any]:
+    """Allow-list of an SMPL-family ``.pkl`` beyond numpy: scipy sparse matrices (J_regressor), as inert stand-ins."""
+    from padhoi.safe_load import Opaque
+
+    out: dict[tuple[str, str], Any] = {}
+    for fmt in ("csc", "csr", "coo"):
+        stand_in = type(
+            f"{fmt}_matrix", (Opaque,), {"sparse_format": fmt}
+        )  # format: a class attribute in scipy
+        for mod in ("scipy.sparse", f"scipy.sparse.{fmt}", f"scipy.sparse._{fmt}"):
+            out[(mod, f"{fmt}_matrix")] = stand_in
+    return out
+
+
+def _dense(where: str, key: str, v: Any) -> np.ndarray | str | None:
+    """A model-file value as a plain array: numpy as is, a pickled scipy sparse matrix densified, str kept,
+    anything else (metadata dicts, ...) dropped."""
+    from padhoi.safe_load import Opaque
+
+    if isinstance(v, np.ndarray):
+        return None if v.dtype.hasobject else v
+    if isinstance(v, str):
+        return v
+    if isinstance(v, Opaque):
+        import scipy.sparse as sp
+
+        d = v.__dict__
+        shape = d.get("_shape", d.get("shape"))
+        fmt = str(getattr(v, "sparse_format", d.get("format", "")))
+        try:
+            if fmt in ("csc", "csr"):
+                cls = sp.csc_matrix if fmt == "csc" else sp.csr_matrix
+                return cls((d["data"], d["indices"], d["indptr"]), shape=tuple(shape)).toarray()
+            if fmt == "coo":
+                rc = tuple(d["coords"]) if "coords" in d else (d["row"], d["col"])  # scipy >= 1.13 / older
+                return sp.coo_matrix((d["data"], rc), shape=tuple(shape)).toarray()
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"{where}: {key!r} is not a readable scipy sparse matrix: {exc}") from exc
+        raise ValueError(f"{where}: {key!r} is a sparse matrix of unknown format {fmt!r}")
+    return None
+
+
+def read_model_file(path: str | Path) -> dict[str, np.ndarray | str]:
+    """An official SMPL-H / SMPL-X model file as ``{name: array}`` without running code from it: ``.npz`` with
+    ``allow_pickle=False`` (object entries, which smplx does not use, are skipped), ``.pkl`` through the restricted
+    unpickler (numpy + scipy sparse; chumpy-era files are refused: strip them with smplx's ``tools/clean_ch.py``)."""
+    from padhoi.safe_load import load_pickle
+
+    p = Path(path)
+    out: dict[str, np.ndarray | str] = {}
+    if p.suffix == ".npz":
+        with np.load(p, allow_pickle=False) as z:
+            for k in z.files:
+                try:
+                    out[k] = z[k]
+                except ValueError:  # an object array: pickled, not read
+                    continue
+        return out
+    data = load_pickle(
+        p,
+        _model_globals(),
+        what="SMPL model file",
+        hint="model .pkl files hold numpy arrays and scipy sparse matrices; a file with chumpy objects needs "
+        "smplx's tools/clean_ch.py first (or use the .npz release)",
+        encoding="latin1",
+    )
+    if not isinstance(data, dict):
+        raise ValueError(f"{p}: an SMPL model file holds a dict, got {type(data).__name__}")
+    for k, v in data.items():
+        dv = _dense(str(p), str(k), v)
+        if dv is not None:
+            out[str(k)] = dv
+    return out
 
 
 class SmplxBody(BodyModel):
@@ -130,7 +209,12 @@ class SmplxBody(BodyModel):
         if cfg.smplx_model_type == "smplx":
             kwargs.update(use_face_contour=False)
         try:
-            model = smplx.create(str(model_file), **kwargs)
+            with tempfile.TemporaryDirectory(prefix="padhoi_smpl_") as tmp:
+                # smplx.create takes the model type from the file name (<TYPE>_<GENDER>.npz)
+                data_only = Path(tmp) / f"{cfg.smplx_model_type.upper()}_{cfg.smplx_gender.upper()}.npz"
+                np.savez(data_only, **read_model_file(model_file))
+                kwargs["ext"] = "npz"
+                model = smplx.create(str(data_only), **kwargs)
         except Exception as exc:
             raise ValueError(
                 f"body.smplx_model_path: could not load {model_file} as {cfg.smplx_model_type}: {exc}"

@@ -31,6 +31,7 @@ from padhoi.diffusion.configuration_diffusion import (
 from padhoi.diffusion.modeling_diffusion import HOIDenoiser, count_parameters
 from padhoi.diffusion.sampling import HOISampler, Normalizer
 from padhoi.diffusion.schedule import CosineSchedule
+from padhoi.safe_load import load_torch
 from padhoi.text import CachedTextEncoder
 
 MODEL_FILE = "model.pt"
@@ -273,7 +274,7 @@ def train_diffusion(
     losses: list[tuple[int, float]] = []
     start = 0
     if ckpt_path.exists():
-        state = torch.load(ckpt_path, map_location=device, weights_only=False)
+        state = load_torch(ckpt_path, map_location=device, what="diffusion checkpoint")
         if state.get("tag") != checkpoint_tag(cfg, state.get("data_key", "")):
             raise RuntimeError(
                 f"checkpoint {ckpt_path} was written by a different configuration; "
@@ -283,7 +284,9 @@ def train_diffusion(
         ema.load_state_dict(state["ema"])
         opt.load_state_dict(state["opt"])
         start, losses = int(state["step"]), [tuple(x) for x in state["losses"]]
-        normalizer = Normalizer(state["norm_mean"], state["norm_std"])
+        normalizer = Normalizer(
+            *(np.asarray(torch.as_tensor(state[k]).cpu()) for k in ("norm_mean", "norm_std"))
+        )
         torch.set_rng_state(state["rng"])
     elif hasattr(dataset, "stats"):  # HOIWindowDataset: training stats stored with the dataset
         mean, std = dataset.stats
@@ -321,8 +324,8 @@ def train_diffusion(
                 "opt": opt.state_dict(),
                 "losses": losses,
                 "rng": torch.get_rng_state(),
-                "norm_mean": normalizer.mean,
-                "norm_std": normalizer.std,
+                "norm_mean": torch.from_numpy(normalizer.mean),  # tensors: the file loads with weights_only
+                "norm_std": torch.from_numpy(normalizer.std),
             },
             tmp,
         )
@@ -411,7 +414,9 @@ def load_trained(model_dir: str | Path, device: str = "auto") -> TrainedDiffusio
     cfg = DiffusionConfig.model_validate_json((model_dir / CONFIG_FILE).read_text())
     dev = resolve_device(device)
     model = HOIDenoiser(cfg.model)
-    model.load_state_dict(torch.load(model_dir / MODEL_FILE, map_location="cpu", weights_only=False)["ema"])
+    model.load_state_dict(
+        load_torch(model_dir / MODEL_FILE, map_location="cpu", what="diffusion model file")["ema"]
+    )
     sampler = HOISampler(model, Normalizer.load(model_dir / NORMALIZER_FILE), cfg.schedule, dev)
     text = CachedTextEncoder(
         cfg.text, model_dir / TEXT_CACHE_FILE if (model_dir / TEXT_CACHE_FILE).exists() else None

@@ -2,7 +2,10 @@
 
 Registry: ``LOADERS[kind]`` (kind in deepmimic | omomo | omomo_demo | climb_demo | amass); use
 :func:`load_source` (one ``MotionSourceConfig``) or :func:`list_clips`. Every loader raises
-``MotionRecordError`` naming the file and what is wrong for malformed input.
+``MotionRecordError`` naming the file and what is wrong for malformed input, and for implausible input
+(``padhoi.motion.record.check_plausible``: non-finite values, |position| >= 1000 m, fps outside [1, 1000],
+more than 1e6 frames or an hour). Files are read as data only: JSON, ``np.load`` without pickle,
+``torch.load(weights_only=True)`` and, for OMOMO joblib, the restricted unpickler of ``padhoi.safe_load``.
 
 **DeepMimic** (``pybullet_data/data/motions/humanoid3d_*.txt``): JSON ``{"Loop", "Frames"}``,
 44 floats/frame: ``dt`` (s, to the next frame), root pos (3), root quat (wxyz), then in this order
@@ -53,7 +56,7 @@ import numpy as np
 
 from padhoi.geometry import rotations as rot
 from padhoi.motion.configuration_motion import MotionSourceConfig
-from padhoi.motion.record import Y_UP_TO_Z_UP, MotionRecord, MotionRecordError
+from padhoi.motion.record import Y_UP_TO_Z_UP, MotionRecord, MotionRecordError, check_plausible
 
 TARGET_FPS = 30.0
 CLIMB_FPS = 30.0
@@ -127,6 +130,14 @@ def load_deepmimic_file(path: str | Path, fps: float = TARGET_FPS, name: str | N
     if np.any(dt <= 0):
         raise MotionRecordError(f"{p}: frame durations (column 0) must be > 0 except the last frame's")
     t = frames.shape[0]
+    check_plausible(
+        str(p),
+        frames=t,
+        positions={"Frames[:, 1:4] (root position)": frames[:, 1:4]},
+        values={"Frames": frames},
+        frame_dt=dt,
+        dt_field="Frames[:, 0] (dt)",
+    )
     root_pos = frames[:, 1:4] @ Y_UP_TO_Z_UP.T
     root_q = _yup_quat_to_zup(frames[:, 4:8])
     local = np.zeros((t, 14, 4))
@@ -271,9 +282,11 @@ def load_omomo_demo_file(path: str | Path, name: str | None = None) -> MotionRec
     """One holosoma OMOMO_new ``.pt`` clip -> smpl22 record with the large box (see module docstring)."""
     import torch
 
+    from padhoi.safe_load import load_torch
+
     p = Path(path)
     try:
-        arr = torch.load(p, map_location="cpu", weights_only=True)
+        arr = load_torch(p, map_location="cpu", what="InterMimic/OMOMO tensor file")
         arr = (
             arr.detach().cpu().numpy().astype(np.float64)
             if isinstance(arr, torch.Tensor)
@@ -285,6 +298,17 @@ def load_omomo_demo_file(path: str | Path, name: str | None = None) -> MotionRec
         raise MotionRecordError(
             f"{p}: expected a [T>=2, 591] tensor (InterMimic layout), got {list(arr.shape)}"
         )
+    check_plausible(
+        str(p),
+        fps=TARGET_FPS,
+        frames=arr.shape[0],
+        positions={
+            "[:, 0:3] (root position)": arr[:, 0:3],
+            "[:, 162:318] (joint positions)": arr[:, 162:318],
+            "[:, 318:321] (box position)": arr[:, 318:321],
+        },
+        values={"tensor": arr},
+    )
     body_q = _xyzw_to_wxyz(arr[:, 383:591].reshape(-1, 52, 4))
     if np.any(np.abs(np.linalg.norm(body_q, axis=-1) - 1) > 1e-2):
         raise MotionRecordError(f"{p}: columns 383:591 are not unit body quaternions (xyzw); wrong layout?")
@@ -422,6 +446,7 @@ def load_climb_file(path: str | Path, name: str | None = None) -> MotionRecord:
         raise MotionRecordError(
             f"{p}: expected (T>=2, {len(CLIMB_JOINTS)}, 3) joint positions, got {a.shape}"
         )
+    check_plausible(str(p), fps=CLIMB_FPS, frames=a.shape[0], positions={"joint positions": a})
     idx = {n: i for i, n in enumerate(CLIMB_JOINTS)}
     joints = np.zeros((a.shape[0], 24, 3))
     for j, n in enumerate(_CLIMB_TO_SMPL24):
@@ -459,6 +484,8 @@ def omomo_record_from_dict(seq: dict, where: str = "<omomo>", mesh_dir: Path | N
     """One OMOMO sequence dict (docs/conventions.md#omomo-joblib-format) -> smpl22 record (30 fps, Z-up)."""
     from padhoi.body.smplx_backend import smpl_params_to_canonical
 
+    if not isinstance(seq, dict):
+        raise MotionRecordError(f"{where}: an OMOMO sequence must be a dict, got {type(seq).__name__}")
     missing = [k for k in _OMOMO_KEYS if k not in seq]
     if missing:
         raise MotionRecordError(f"{where}: OMOMO sequence lacks keys {missing} (needs {list(_OMOMO_KEYS)})")
@@ -471,6 +498,13 @@ def omomo_record_from_dict(seq: dict, where: str = "<omomo>", mesh_dir: Path | N
             raise MotionRecordError(
                 f"{where} [{name}]: {k} has shape {np.asarray(seq[k]).shape}, expected {s}"
             )
+    check_plausible(
+        f"{where} [{name}]",
+        fps=TARGET_FPS,
+        frames=t,
+        positions={k: seq[k] for k in ("trans", "trans2joint", "obj_trans")},
+        values={k: seq.get(k) for k in ("root_orient", "pose_body", "betas", "obj_rot", "obj_scale")},
+    )
     obj_trans = np.asarray(seq["obj_trans"], dtype=np.float64).reshape(t, 3)
     root_rot, local_rot = smpl_params_to_canonical(
         np.asarray(seq["root_orient"], np.float64), np.asarray(seq["pose_body"], np.float64)
@@ -518,12 +552,15 @@ def omomo_record_from_dict(seq: dict, where: str = "<omomo>", mesh_dir: Path | N
 
 
 def load_omomo_joblib(path: str | Path) -> list[MotionRecord]:
-    """A ``*_diffusion_manip_seq_joints24.p`` joblib file -> records (sorted by sequence name)."""
-    import joblib
+    """A ``*_diffusion_manip_seq_joints24.p`` joblib file -> records (sorted by sequence name). Read through
+    the restricted unpickler (``padhoi.safe_load``): arrays, dicts, lists and scalars only, no code."""
+    from padhoi.safe_load import UnsafeDataError, load_joblib
 
     p = Path(path)
     try:
-        data = joblib.load(p)
+        data = load_joblib(p, what="OMOMO joblib file")
+    except UnsafeDataError as exc:
+        raise MotionRecordError(str(exc)) from None
     except Exception as exc:
         raise MotionRecordError(f"{p}: cannot read as an OMOMO joblib file: {exc}") from exc
     if not isinstance(data, dict):
@@ -534,14 +571,31 @@ def load_omomo_joblib(path: str | Path) -> list[MotionRecord]:
 
 
 # --------------------------------------------------------------------------- AMASS
+_AMASS_KEYS = ("poses", "trans", "betas", "mocap_framerate", "mocap_frame_rate", "gender")
+
+
 def load_amass_npz(path: str | Path, body=None, name: str | None = None) -> MotionRecord:
-    """One AMASS-style ``.npz`` -> smpl22 record at its own fps (resample afterwards)."""
+    """One AMASS-style ``.npz`` -> smpl22 record at its own fps (resample afterwards). Only the entries used are
+    read, without pickle (an object-array entry among them is refused: unpickling it could run code)."""
     from padhoi.body.smplx_backend import NATIVE_FROM_CANONICAL, smpl_params_to_canonical
 
     p = Path(path)
+    d: dict[str, np.ndarray] = {}
     try:
-        with np.load(p, allow_pickle=True) as z:
-            d = {k: z[k] for k in z.files}
+        with np.load(p, allow_pickle=False) as z:
+            for k in _AMASS_KEYS:
+                if k in z.files:
+                    try:
+                        d[k] = z[k]
+                    except ValueError as exc:
+                        if "allow_pickle" not in str(exc):
+                            raise
+                        raise MotionRecordError(
+                            f"{p}: npz entry {k!r} is a pickled object array; refusing to unpickle it "
+                            "(only numeric/string arrays are data)"
+                        ) from None
+    except MotionRecordError:
+        raise
     except Exception as exc:
         raise MotionRecordError(f"{p}: cannot read .npz: {exc}") from exc
     for k in ("poses", "trans"):
@@ -565,6 +619,19 @@ def load_amass_npz(path: str | Path, body=None, name: str | None = None) -> Moti
             f"{p}: poses must be (T, >=66) and trans (T, 3), got {poses.shape} and {trans.shape}"
         )
     betas = np.asarray(d["betas"], np.float64).reshape(-1) if "betas" in d else None
+    fps = np.asarray(d[fps_key])
+    if fps.size != 1 or not np.issubdtype(fps.dtype, np.number):
+        raise MotionRecordError(
+            f"{p}: {fps_key!r} must be one number (frames/s), got {fps.dtype} {fps.shape}"
+        )
+    check_plausible(
+        str(p),
+        fps=float(fps.reshape(())),
+        fps_field=fps_key,
+        frames=poses.shape[0],
+        positions={"trans": trans},
+        values={"poses": poses, "betas": betas},
+    )
     root_rot, local_rot = smpl_params_to_canonical(poses[:, :3], poses[:, 3:66])
     meta = {
         "format": "amass",
@@ -584,7 +651,7 @@ def load_amass_npz(path: str | Path, body=None, name: str | None = None) -> Moti
             meta["pelvis_offset"] = "body_model"
     return MotionRecord(
         name=name or p.stem,
-        fps=float(np.asarray(d[fps_key])),
+        fps=float(fps.reshape(())),
         skeleton="smpl22",
         root_trans=trans + pelvis_native,
         root_rot=rot.matrix_to_quat(root_rot),

@@ -308,6 +308,85 @@ class MotionRecord:
 
 Y_UP_TO_Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # +90° about X: y -> z
 
+# ---------------------------------------------------------------------- plausibility at the file boundary
+MAX_ABS_POSITION_M = 1000.0  # any |coordinate| at or above this is not a human motion in metres
+MIN_FPS, MAX_FPS = 1.0, 1000.0  # frames per second
+MIN_FRAME_DT_S, MAX_FRAME_DT_S = 1e-3, 1.0  # per-frame durations (DeepMimic), open interval
+MAX_FRAMES = 1_000_000
+MAX_DURATION_S = 3600.0
+
+
+def check_plausible(
+    where: str,
+    *,
+    fps: float | None = None,
+    fps_field: str = "fps",
+    frames: int | None = None,
+    positions: dict[str, Any] | None = None,
+    values: dict[str, Any] | None = None,
+    frame_dt: np.ndarray | None = None,
+    dt_field: str = "dt",
+) -> None:
+    """Refuse implausible motion data read from a file, before any expensive work (FK, resampling) on it.
+
+    ``positions`` (field name -> array, metres) must be finite with every |coordinate| < ``MAX_ABS_POSITION_M``;
+    ``values`` (other numeric fields) finite; ``fps`` in [``MIN_FPS``, ``MAX_FPS``]; ``frame_dt`` (s, per frame)
+    in (``MIN_FRAME_DT_S``, ``MAX_FRAME_DT_S``); ``frames`` <= ``MAX_FRAMES`` and the clip <= ``MAX_DURATION_S``
+    (from ``fps`` or the summed ``frame_dt``). Raises one-line ``MotionRecordError``: ``<where>: <field> ...``."""
+
+    def err(msg: str) -> MotionRecordError:
+        return MotionRecordError(f"{where}: {msg}")
+
+    for kind, fields in (("position", positions or {}), ("value", values or {})):
+        for name, v in fields.items():
+            if v is None:
+                continue
+            a = np.asarray(v)
+            if not np.issubdtype(a.dtype, np.number) and a.dtype != np.bool_:
+                raise err(f"{name!r} has dtype {a.dtype}; expected numbers")
+            if a.size and not np.all(np.isfinite(a)):
+                raise err(f"{name!r} contains NaN/inf values")
+            if kind == "position" and a.size:
+                peak = float(np.abs(a).max())
+                if peak >= MAX_ABS_POSITION_M:
+                    raise err(
+                        f"{name!r} has |position| up to {peak:.4g} m (limit {MAX_ABS_POSITION_M:g} m); "
+                        "not metres (millimetres?) or corrupt"
+                    )
+    if fps is not None:
+        f = float(fps)
+        if not np.isfinite(f) or not MIN_FPS <= f <= MAX_FPS:
+            raise err(f"{fps_field!r} is {f:g} frames/s, outside [{MIN_FPS:g}, {MAX_FPS:g}]")
+    duration = None
+    if frame_dt is not None and np.asarray(frame_dt).size:
+        dt = np.asarray(frame_dt, dtype=np.float64)
+        bad = ~np.isfinite(dt) | (dt <= MIN_FRAME_DT_S) | (dt >= MAX_FRAME_DT_S)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise err(
+                f"{dt_field} of frame {i} is {dt[i]!r} s, outside ({MIN_FRAME_DT_S:g}, {MAX_FRAME_DT_S:g}) s"
+            )
+        duration = float(dt.sum())
+    if frames is not None:
+        if frames > MAX_FRAMES:
+            raise err(f"{frames} frames exceed the limit of {MAX_FRAMES} (frame count)")
+        if duration is None and fps is not None:
+            duration = (frames - 1) / float(fps)
+    if duration is not None and duration > MAX_DURATION_S:
+        raise err(f"duration {duration:.1f} s exceeds the limit of {MAX_DURATION_S:g} s")
+
+
+def check_record_plausible(rec: MotionRecord, where: str) -> MotionRecord:
+    """:func:`check_plausible` on a record's fields (for records read back from files); returns ``rec``."""
+    check_plausible(
+        where,
+        fps=rec.fps,
+        frames=rec.num_frames,
+        positions={f: getattr(rec, f) for f in ("root_trans", "joints", "obj_trans")},
+        values={f: getattr(rec, f) for f in ("root_rot", "local_rot", "obj_rot", "betas")},
+    )
+    return rec
+
 
 # ---------------------------------------------------------------------- I/O
 def _safe(name: str) -> str:
@@ -386,7 +465,9 @@ def read_records(directory: str | os.PathLike, names: list[str] | None = None) -
     for p in sorted(d.glob("[0-9]*.npz")):
         try:
             with np.load(p, allow_pickle=False) as z:
-                rec = record_from_arrays({k: z[k] for k in z.files}, where=str(p))
+                rec = check_record_plausible(
+                    record_from_arrays({k: z[k] for k in z.files}, where=str(p)), str(p)
+                )
         except MotionRecordError:
             raise
         except Exception as exc:
@@ -399,6 +480,8 @@ def read_records(directory: str | os.PathLike, names: list[str] | None = None) -
 __all__ = [
     "MotionRecord",
     "MotionRecordError",
+    "check_plausible",
+    "check_record_plausible",
     "write_records",
     "read_records",
     "Y_UP_TO_Z_UP",

@@ -32,6 +32,7 @@ from padhoi.geometry.rotations import matrix_to_rot6d, rot6d_to_matrix
 from padhoi.paths import cache_root
 from padhoi.retarget.body_utils import BodyModelLike, pelvis_rest_offset
 from padhoi.retarget.configuration_retarget import CoarseModelConfig, RetargeterTrainConfig
+from padhoi.safe_load import load_torch
 
 NUM_LOCAL = 21
 
@@ -265,7 +266,7 @@ def train_retargeter(
     sampler = WindowSampler(clips, config.model.window, config.model.supervised_frames, config.seed)
     step, curve = 0, []
     if ck_path.exists():
-        state = torch.load(ck_path, weights_only=False)
+        state = load_torch(ck_path)
         model.load_state_dict(state["model"])
         opt.load_state_dict(state["optimizer"])
         sched.load_state_dict(state["scheduler"])
@@ -326,15 +327,16 @@ def save_model(
         {
             "state_dict": model.state_dict(),
             "model_config": model.config.model_dump(mode="json"),
-            "betas": np.asarray(betas, np.float32),
-            "pelvis_offset": np.asarray(pelvis_offset, np.float32),
+            "betas": torch.as_tensor(np.asarray(betas, np.float32)),  # tensors: loads with weights_only
+            "pelvis_offset": torch.as_tensor(np.asarray(pelvis_offset, np.float32)),
         },
         path,
     )
 
 
 def load_model(path: str | Path) -> tuple[CoarseRetargeter, np.ndarray, np.ndarray]:
-    """Read ``model.pt`` → ``(model (eval mode), betas, pelvis_offset)``."""
+    """Read ``model.pt`` → ``(model (eval mode), betas, pelvis_offset)`` as data (``padhoi.safe_load.load_torch``;
+    β and the offset are numpy arrays, whether the file holds tensors or, written before, numpy arrays)."""
     p = Path(path)
     if p.is_dir():
         p = p / "model.pt"
@@ -342,11 +344,15 @@ def load_model(path: str | Path) -> tuple[CoarseRetargeter, np.ndarray, np.ndarr
         raise FileNotFoundError(
             f"{p} missing: expected a retargeter artifact (model.pt); run the retargeter stage"
         )
-    state = torch.load(p, weights_only=False)
+    state = load_torch(p, what="retargeter model file")
     model = CoarseRetargeter(CoarseModelConfig(**state["model_config"]))
     model.load_state_dict(state["state_dict"])
     model.eval()
-    return model, state["betas"], state["pelvis_offset"]
+    return model, _as_numpy(state["betas"]), _as_numpy(state["pelvis_offset"])
+
+
+def _as_numpy(x: Any) -> np.ndarray:
+    return x.detach().cpu().numpy() if isinstance(x, torch.Tensor) else np.asarray(x)
 
 
 def lr_at(step: int, config: RetargeterTrainConfig) -> float:

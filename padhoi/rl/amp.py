@@ -301,7 +301,9 @@ class AMPTrainer:
             "hidden": list(self.disc.hidden),
             "objective": self.objective,
             "dim": self.dim,
-            "replay": self.replay.data[order].copy() if keep else np.zeros((0, self.dim), np.float32),
+            "replay": torch.from_numpy(
+                self.replay.data[order].copy() if keep else np.zeros((0, self.dim), np.float32)
+            ),  # a tensor: checkpoints hold no numpy objects, so weights_only loading needs no allow-list
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -313,7 +315,9 @@ class AMPTrainer:
         self.disc.load_state_dict(state["disc"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.updates = int(state.get("updates", 0))
-        rep = np.asarray(state.get("replay", np.zeros((0, self.dim))), np.float32)
+        rep = state.get("replay", np.zeros((0, self.dim)))
+        rep = rep.detach().cpu().numpy() if isinstance(rep, torch.Tensor) else np.asarray(rep)  # older: numpy
+        rep = rep.astype(np.float32)
         if len(rep):
             self.replay.add(rep)
 
@@ -341,7 +345,9 @@ class DiscriminatorScorer:
 
 def load_discriminator(path: str | Any) -> DiscriminatorScorer:
     """Load ``disc.pt`` written by the trainer (``{"disc", "hidden", "objective", "dim", "reward_clip"}``)."""
-    d = torch.load(path, map_location="cpu", weights_only=False)
+    from padhoi.safe_load import load_torch
+
+    d = load_torch(path, map_location="cpu")
     if not isinstance(d, dict) or "disc" not in d:
         raise ValueError(
             f"{path} is not a padhoi discriminator file (expected keys disc, hidden, objective, dim)"

@@ -138,10 +138,10 @@ class ExpertPolicy(nn.Module):
             "act_dim": self.act_dim,
             "hidden": list(self.hidden),
             "activation": self.activation,
-            "obs_mean": self.obs_mean.cpu().numpy(),
-            "obs_var": self.obs_var.cpu().numpy(),
+            "obs_mean": self.obs_mean.detach().cpu().clone(),  # tensors, not numpy: loads with weights_only
+            "obs_var": self.obs_var.detach().cpu().clone(),
             "clip_obs": self.clip_obs,
-            "log_std": self.log_std.cpu().numpy(),
+            "log_std": self.log_std.detach().cpu().clone(),
             "state_dict": {k: v.detach().cpu() for k, v in self.actor.state_dict().items()},
         }
 
@@ -153,13 +153,16 @@ class ExpertPolicy(nn.Module):
 
     @classmethod
     def load(cls, path: str | Path) -> ExpertPolicy:
+        """Read ``policy.pt`` as data (``torch.load(weights_only=True)``; older files' numpy arrays allowed)."""
+        from padhoi.safe_load import load_torch
+
         path = Path(path)
         if not path.exists():
             raise FileNotFoundError(
                 f"expert policy {path} does not exist; train one (experts.source='train') "
                 "or ship one into padhoi/assets/experts/<task>/policy.pt"
             )
-        d = torch.load(path, map_location="cpu", weights_only=False)
+        d = load_torch(path, map_location="cpu", what="expert policy file")
         if not isinstance(d, dict) or d.get("format") != EXPERT_FORMAT:
             raise ValueError(f"{path} is not a padhoi expert (format {EXPERT_FORMAT!r} expected)")
         out = cls(

@@ -3,7 +3,7 @@
 Checkpoint folder ``<checkpoint_dir>/<task>/``::
 
     latest/ppo.zip          SB3 PPO (policy, value, Adam state, num_timesteps = samples seen)
-    latest/vecnormalize.pkl observation normaliser statistics
+    latest/vecnormalize.json observation normaliser statistics (data; older runs: SB3's vecnormalize.pkl)
     latest/amp.pt           discriminator + its Adam state + a recent slice of the policy replay
     latest/state.json       {samples, stage, evals: [...], best, config, reference}
     best/                   the same files for the best evaluation so far (+ policy.pt, disc.pt, eval.json)
@@ -18,7 +18,6 @@ total; ``--device cuda --n-envs 256`` is the GPU path (same code).
 from __future__ import annotations
 
 import json
-import pickle
 import shutil
 import signal
 import threading
@@ -38,9 +37,18 @@ from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 from torch import nn
 
 from padhoi.rl.amp import AMPRewardCallback, AMPTrainer, RewardWeights
+from padhoi.rl.checkpoint_io import (
+    LEGACY_NORMALISER_FILE,
+    NORMALISER_FILE,
+    has_normaliser,
+    load_ppo,
+    read_normaliser,
+    write_normaliser,
+)
 from padhoi.rl.configuration_rl import CurriculumStage, TaskTrainConfig
 from padhoi.rl.evaluate import run_expert
 from padhoi.rl.policy import ExpertPolicy
+from padhoi.safe_load import load_torch
 from padhoi.sim.configuration_sim import SimConfig, TaskConfig, default_task_config
 
 ACTIVATION = "relu"
@@ -190,23 +198,25 @@ def load_reference(
 
 def export_checkpoint(folder: str | Path) -> Path:
     """Write ``policy.pt`` (actor + observation normaliser) and ``disc.pt`` (discriminator scorer) into a training
-    checkpoint folder that holds only ``ppo.zip`` / ``vecnormalize.pkl`` / ``amp.pt`` (``latest`` or a copy of it), so
-    that ``experts evaluate`` / ``ship`` take it like ``best``. Existing files are kept; returns the folder."""
+    checkpoint folder that holds only ``ppo.zip`` / ``vecnormalize.json`` (or ``.pkl``) / ``amp.pt`` (``latest`` or a
+    copy of it), so that ``experts evaluate`` / ``ship`` take it like ``best``. Existing files are kept; returns the
+    folder. Every file is read as data only (``padhoi.rl.checkpoint_io``, ``padhoi.safe_load``)."""
     folder = Path(folder)
     state = json.loads((folder / "state.json").read_text()) if (folder / "state.json").exists() else {}
     if not (folder / "policy.pt").exists():
-        if not (folder / "ppo.zip").exists() or not (folder / "vecnormalize.pkl").exists():
+        if not (folder / "ppo.zip").exists() or not has_normaliser(folder):
             raise FileNotFoundError(
-                f"{folder}: neither policy.pt nor ppo.zip + vecnormalize.pkl (a training checkpoint "
+                f"{folder}: neither policy.pt nor ppo.zip + {NORMALISER_FILE} (a training checkpoint "
                 "folder <dir>/<task>/latest or best is expected)"
             )
-        model = PPO.load(str(folder / "ppo.zip"), device="cpu")
-        with open(folder / "vecnormalize.pkl", "rb") as fh:
-            norm = pickle.load(fh)  # VecNormalize pickles without its env
+        model = load_ppo(folder / "ppo.zip", device="cpu")
+        norm = read_normaliser(folder)
         task = state.get("task") or folder.parent.name
-        ExpertPolicy.from_sb3(task, model, norm.obs_rms, ACTIVATION, norm.clip_obs).save(folder / "policy.pt")
+        ExpertPolicy.from_sb3(task, model, norm.obs_rms(), ACTIVATION, norm.clip_obs).save(
+            folder / "policy.pt"
+        )
     if not (folder / "disc.pt").exists() and (folder / "amp.pt").exists():
-        amp = torch.load(folder / "amp.pt", map_location="cpu", weights_only=False)
+        amp = load_torch(folder / "amp.pt", map_location="cpu")
         cfg = state.get("config") or {}
         torch.save(
             {
@@ -235,7 +245,7 @@ def policy_from_folder(folder: str | Path) -> ExpertPolicy:
         return ExpertPolicy.load(export_checkpoint(copy) / "policy.pt")
 
 
-CHECKPOINT_FILES = ("ppo.zip", "vecnormalize.pkl", "amp.pt", "state.json")
+CHECKPOINT_FILES = ("ppo.zip", NORMALISER_FILE, "amp.pt", "state.json")  # older runs: LEGACY_NORMALISER_FILE
 
 
 def compact_checkpoint(src: str | Path, dst: str | Path) -> Path:
@@ -244,7 +254,11 @@ def compact_checkpoint(src: str | Path, dst: str | Path) -> Path:
     the repository so training accumulates across machines. Resuming from it refills the replay in the first rollouts.
     Written to ``<dst>.tmp`` and renamed; returns ``dst``."""
     src, dst = Path(src), Path(dst)
-    missing = [f for f in CHECKPOINT_FILES if not (src / f).exists()]
+    missing = [
+        f
+        for f in CHECKPOINT_FILES
+        if not (src / f).exists() and not (f == NORMALISER_FILE and (src / LEGACY_NORMALISER_FILE).exists())
+    ]
     if missing:
         raise FileNotFoundError(
             f"{src}: not a training checkpoint (missing {missing}); give <checkpoint_dir>/<task>/latest"
@@ -253,10 +267,11 @@ def compact_checkpoint(src: str | Path, dst: str | Path) -> Path:
     if tmp.exists():
         shutil.rmtree(tmp)
     tmp.mkdir(parents=True)
-    for f in ("ppo.zip", "vecnormalize.pkl", "state.json"):
-        shutil.copy2(src / f, tmp / f)
-    amp = torch.load(src / "amp.pt", map_location="cpu", weights_only=False)
-    amp["replay"] = np.zeros((0, int(amp["dim"])), np.float32)
+    for f in ("ppo.zip", NORMALISER_FILE, LEGACY_NORMALISER_FILE, "state.json"):
+        if (src / f).exists():
+            shutil.copy2(src / f, tmp / f)
+    amp = load_torch(src / "amp.pt", map_location="cpu")
+    amp["replay"] = torch.zeros((0, int(amp["dim"])), dtype=torch.float32)
     torch.save(amp, tmp / "amp.pt")
     if dst.exists():
         shutil.rmtree(dst)
@@ -413,10 +428,10 @@ class ExpertTrainer:
         mon = VecMonitor(raw, info_keywords=("success", "rsi_object", "rsi_lift_frac"))
         latest = self.dir / "latest"
         if (latest / "ppo.zip").exists():
-            self.venv = VecNormalize.load(str(latest / "vecnormalize.pkl"), mon)
+            self.venv = read_normaliser(latest).wrap(mon)
             self.venv.training, self.venv.norm_reward = True, False
-            self.model = PPO.load(
-                str(latest / "ppo.zip"),
+            self.model = load_ppo(
+                latest / "ppo.zip",
                 env=self.venv,
                 device=self.device,
                 custom_objects={
@@ -474,9 +489,7 @@ class ExpertTrainer:
             seed,
         )
         if (latest / "amp.pt").exists():
-            self.amp.load_state_dict(
-                torch.load(latest / "amp.pt", map_location=self.device, weights_only=False)
-            )
+            self.amp.load_state_dict(load_torch(latest / "amp.pt", map_location=self.device))
         if init_from is not None and not self.resumed:  # a run that has its own checkpoint resumes it instead
             self._warm_start(Path(init_from))
             if cfg.warm_start_log_std is not None:
@@ -520,7 +533,7 @@ class ExpertTrainer:
                 f"init_from={src}: no ppo.zip or policy.pt there (give a checkpoint folder "
                 "<dir>/<task>/latest or best, or a shipped expert folder padhoi/assets/experts/<task>)"
             )
-        other = PPO.load(str(src / "ppo.zip"), device=self.device)
+        other = load_ppo(src / "ppo.zip", device=self.device)
         mine = (self.model.observation_space.shape, self.model.action_space.shape)
         theirs = (other.observation_space.shape, other.action_space.shape)
         if mine != theirs:
@@ -529,10 +542,9 @@ class ExpertTrainer:
                 "warm starts need the same task observation layout (sit <-> climb)"
             )
         self.model.policy.load_state_dict(other.policy.state_dict())
-        with open(src / "vecnormalize.pkl", "rb") as fh:
-            self.venv.obs_rms = pickle.load(fh).obs_rms  # VecNormalize pickles without its env
+        self.venv.obs_rms = read_normaliser(src).obs_rms()
         if (src / "amp.pt").exists():
-            self.amp.load_state_dict(torch.load(src / "amp.pt", map_location=self.device, weights_only=False))
+            self.amp.load_state_dict(load_torch(src / "amp.pt", map_location=self.device))
         src_state = json.loads((src / "state.json").read_text()) if (src / "state.json").exists() else {}
         self.warm_start = {
             "from": str(src),
@@ -570,7 +582,7 @@ class ExpertTrainer:
         rms.count = EXPERT_NORMALISER_COUNT
         self.venv.clip_obs = expert.clip_obs
         if (src / "disc.pt").exists():
-            d = torch.load(src / "disc.pt", map_location=self.device, weights_only=False)
+            d = load_torch(src / "disc.pt", map_location=self.device)
             if int(d["dim"]) != self.amp.dim or list(d["hidden"]) != list(self.amp.disc.hidden):
                 raise ValueError(
                     f"init_from={src}: disc.pt (dim {d['dim']}, hidden {d['hidden']}) does not fit "
@@ -613,7 +625,7 @@ class ExpertTrainer:
             shutil.rmtree(tmp)
         tmp.mkdir(parents=True)
         self.model.save(tmp / "ppo.zip")
-        self.venv.save(str(tmp / "vecnormalize.pkl"))
+        write_normaliser(self.venv, tmp)
         torch.save(self.amp.state_dict(), tmp / "amp.pt")
         state = {
             "task": self.task,

@@ -517,9 +517,9 @@ def test_compact_checkpoint_resumes_without_the_replay(tmp_path, reference):
     tr.train(64)
     tr.close()
     out = compact_checkpoint(tmp_path / "run" / "sit" / "latest", tmp_path / "repo" / "sit" / "latest")
-    import torch
+    from padhoi.safe_load import load_torch
 
-    amp = torch.load(out / "amp.pt", map_location="cpu", weights_only=False)
+    amp = load_torch(out / "amp.pt", map_location="cpu")
     assert len(amp["replay"]) == 0 and (out / "ppo.zip").exists()
     tr2 = ExpertTrainer("sit", _tiny_cfg(), tmp_path / "repo", reference=reference)
     assert tr2.resumed and tr2.samples == 64

@@ -27,7 +27,9 @@ def test_prefect_cache_hits_and_invalidation(prefect_harness, toy_stages, toy_pr
     second = _toy_flow(prof, ["b", "p"])
     st = _statuses(second)
     assert st["a"] == "cached" and st["b"] == "cached" and st["c"] == "cached"  # Prefect cache = artifact key
-    assert st["p"] == "reused"  # partitioned stage reused: one stage task (its first, so no Prefect record yet)
+    assert (
+        st["p"] == "reused"
+    )  # partitioned stage reused: one stage task (its first, so no Prefect record yet)
     assert calls == {"a": 1, "b": 1, "c": 1, "parts": 3}
     # change only `a`'s section: a and b recompute, c and p stay cached
     prof2 = toy_profile(cron="5 3 * * 0")
@@ -61,12 +63,16 @@ def _task_run_names(state) -> set[str]:
 def test_a_fully_cached_run_shows_every_stage_in_the_run_graph(prefect_harness, toy_stages, toy_profile):
     prof = toy_profile()
     first = _toy_flow(prof, ["b", "p"], return_state=True)
-    assert {"a", "b", "c", "p[0]", "p[1]", "p[2]", "p-finalize"} <= _task_run_names(first)  # computed: fan-out
+    assert {"a", "b", "c", "p[0]", "p[1]", "p[2]", "p-finalize"} <= _task_run_names(
+        first
+    )  # computed: fan-out
     again = _toy_flow(prof, ["b", "p"], return_state=True)
     rows = again.result()
     assert set(_statuses(rows).values()) <= {"cached", "reused"}
     names = _task_run_names(again)
-    assert {"a", "b", "c", "p"} <= names and not any(n.startswith("p[") for n in names)  # reused: one task, no parts
+    assert {"a", "b", "c", "p"} <= names and not any(
+        n.startswith("p[") for n in names
+    )  # reused: one task, no parts
     assert toy_stages["calls"]["parts"] == 3
 
 
