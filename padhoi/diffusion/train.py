@@ -151,7 +151,7 @@ def training_conditions(
     mask: torch.Tensor, lengths: torch.Tensor, tc: TrainConfig, generator: torch.Generator | None = None
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Randomise the loader's CHOIS condition mask ``(B, W, D)`` bool and valid ``lengths (B,)`` so that training
-    covers every condition pattern ``generate_long_horizon`` gives the model (the train/sample match, issue 8):
+    covers every condition pattern ``generate_long_horizon`` gives the model (the train/sample match):
 
     - ``short_window_prob``: valid length cut to a random value in ``[overlap + 2, length − 1]`` and the mask rebuilt
       for it (``features.condition_mask``) — the padded last window of a long sequence;
