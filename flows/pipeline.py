@@ -19,6 +19,7 @@ from prefect.futures import wait
 
 from flows.reports import publish_stage_reports
 from flows.runners import make_task_runner
+from flows.shutdown import guard_ephemeral_server
 from flows.tasks import configure_task_storage, stage_finalize_task, stage_part_task, stage_task
 from padhoi.pipeline import PadhoiConfig, Pipeline, load_config, stage_order
 from storage import ArtifactRef
@@ -70,6 +71,7 @@ def _fan_out(
 def execute(config: PadhoiConfig, targets: list[str] | None) -> list[dict[str, Any]]:
     """Body of every padhoi flow (must run inside a Prefect flow)."""
     logger = get_run_logger()
+    guard_ephemeral_server()  # a SIGKILL of this process must not leave Prefect's temporary server listening
     pipe = Pipeline(config)
     cfg_json = config.model_dump(mode="json")
     opts = configure_task_storage(config.store.state_dir)
