@@ -33,6 +33,9 @@ MESH_SDF_RESOLUTION = (
 )
 
 
+MAX_WAYPOINT_M = 1000.0  # metres: an object path beyond this is a typo, not a room
+
+
 def parse_waypoints(text: str) -> np.ndarray:
     """``"x,y;x,y"`` (metres, world) → ``(K, 2)``."""
     try:
@@ -41,7 +44,12 @@ def parse_waypoints(text: str) -> np.ndarray:
         raise typer.BadParameter(f"--waypoints {text!r}: expected 'x,y;x,y;...' in metres") from None
     if not pts or any(len(p) != 2 for p in pts):
         raise typer.BadParameter(f"--waypoints {text!r}: expected 'x,y;x,y;...' (two numbers per waypoint)")
-    return np.asarray(pts, np.float32)
+    arr = np.asarray(pts, np.float64)
+    if not np.isfinite(arr).all() or np.abs(arr).max() > MAX_WAYPOINT_M:
+        raise typer.BadParameter(
+            f"--waypoints {text!r}: every coordinate must be a finite number within ±{MAX_WAYPOINT_M:g} m"
+        )
+    return arr.astype(np.float32)
 
 
 def default_bps_basis() -> np.ndarray:

@@ -50,6 +50,7 @@ REQUIRED_KEYS = (
 )
 MAX_EXTENT_M = 10.0
 MIN_EXTENT_M = 0.01
+MIN_THICKNESS_M = 0.002  # a mesh thinner than this along its thinnest axis is flat: its SDF has no inside
 
 ProgressFn = Callable[[float, str], None]
 
@@ -211,6 +212,7 @@ def load_mesh(path: str | Path, scale: float = 1.0, field_name: str = "path") ->
         raise ValueError(f"{field_name}: {path} holds no triangles")
     # geometry only: dropping UVs/normals lets seams merge, so closed meshes come out watertight
     mesh = trimesh.Trimesh(vertices=np.asarray(mesh.vertices), faces=np.asarray(mesh.faces), process=True)
+    mesh = _closed_surface(mesh, path, field_name)
     if scale != 1.0:
         mesh.apply_scale(scale)
     largest = float(mesh.extents.max())
@@ -219,7 +221,37 @@ def load_mesh(path: str | Path, scale: float = 1.0, field_name: str = "path") ->
             f"{field_name}: {path} is {largest:.4g} units across after scale {scale}; objects must be "
             f"{MIN_EXTENT_M}-{MAX_EXTENT_M} m. If the file is in millimetres set scale = 0.001 (centimetres: 0.01)"
         )
+    thin = float(mesh.extents.min())
+    if thin < MIN_THICKNESS_M:
+        raise ValueError(
+            f"{field_name}: {path} is flat ({thin:.3g} m along its thinnest axis): an object needs a volume "
+            f"(>= {MIN_THICKNESS_M} m thick) for its SDF to have an inside; give the surface a thickness"
+        )
     return mesh
+
+
+def _open_edges(mesh: trimesh.Trimesh) -> int:
+    """Edges used by exactly one face: the boundary of holes (0 for a closed surface, even a non-manifold one)."""
+    return len(trimesh.grouping.group_rows(mesh.edges_sorted, require_count=1))
+
+
+def _closed_surface(mesh: trimesh.Trimesh, path: Path, field_name: str) -> trimesh.Trimesh:
+    """``mesh`` if closed; holes trimesh can fill are filled (with a warning); an open surface is refused (its
+    SDF's flood fill would leak through the hole: measured, an open box came out positive at its centre)."""
+    n = _open_edges(mesh)
+    if n == 0:
+        return mesh
+    repaired = mesh.copy()
+    trimesh.repair.fill_holes(repaired)
+    if _open_edges(repaired) == 0:
+        import warnings
+
+        warnings.warn(f"{field_name}: {path} had {n} open edges; its holes were filled", stacklevel=3)
+        return repaired
+    raise ValueError(
+        f"{field_name}: {path} is an open surface ({n} boundary edges trimesh cannot close): its SDF would have no "
+        "inside; close the mesh (e.g. Blender: Mesh > Clean Up > Fill Holes) and import it again"
+    )
 
 
 def _obb_primitive(mesh: trimesh.Trimesh) -> BoxPrimitive:
