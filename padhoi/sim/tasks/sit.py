@@ -50,7 +50,7 @@ FACING_RADIUS_M = 0.8  # m (xy, pelvis to seat target): the facing term is activ
 class SitTask(StaticObjectTask):
     name = "sit"
     text = "A person approaches and sits on a chair."
-    reward_weights = {"pos": 0.7, "vel": 0.3, "seated": 0.0, "facing": 0.0}
+    reward_weights = {"pos": 0.7, "vel": 0.3, "seated": 0.0, "facing": 0.0, "strict": 0.0}
     object_families = ("chair",)
     scene_defaults = {"episode_frames": 200, "start_distance": (1.0, 3.0)}
     default_curriculum = approach_curriculum("approach_sit", near=(0.6, 1.2), mid=(1.0, 2.0))
@@ -136,7 +136,8 @@ class SitTask(StaticObjectTask):
         cos = (chair_fwd * heading).sum(-1) / np.maximum(norms, 1e-9)
         near = ((ctx.goal[:, :2] - root[:, :2]) ** 2).sum(-1) < FACING_RADIUS_M**2
         facing = np.where(near, np.clip(cos, 0.0, 1.0), 0.0)
-        return {"pos": pos, "vel": vel, "seated": pos * upright * feet, "facing": facing}
+        strict = self.strict_condition(state, ctx).astype(np.float64)  # this frame counts toward strict success
+        return {"pos": pos, "vel": vel, "seated": pos * upright * feet, "facing": facing, "strict": strict}
 
     def success(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
         return ((ctx.goal - state.body_pos[:, 0]) ** 2).sum(-1) < SIT_SUCCESS_RADIUS**2
