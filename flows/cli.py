@@ -438,8 +438,28 @@ def _mount_subcommands() -> None:
 _mount_subcommands()
 
 
+USER_ERRORS: tuple[type[BaseException], ...] = (ValueError, OSError, RuntimeError)
+"""What bad input raises (config, files, stores, data plausibility: ValueError / FileNotFoundError / NotAStoreError /
+ArtifactCorruptError / UnsafeDataError ...): printed as one red line; programming errors keep their traceback."""
+
+
 def main() -> None:
-    app()
+    """The ``padhoi`` entry point. ``--debug`` (anywhere, or ``PADHOI_DEBUG=1``) shows full tracebacks."""
+    import os
+    import sys
+
+    debug = "--debug" in sys.argv[1:] or os.environ.get("PADHOI_DEBUG") == "1"
+    sys.argv = [a for i, a in enumerate(sys.argv) if i == 0 or a != "--debug"]
+    try:
+        app()
+    except USER_ERRORS as exc:
+        if debug:
+            raise
+        from rich.markup import escape
+
+        text = " ".join(str(exc).split()) or type(exc).__name__
+        console.print(f"[bold red]error:[/] {escape(text)} [dim](--debug for the traceback)[/]")
+        raise SystemExit(1) from None
 
 
 if __name__ == "__main__":

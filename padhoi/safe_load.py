@@ -20,6 +20,7 @@ import contextlib
 import os
 import pickle
 import re
+import threading
 from collections.abc import Iterator, Mapping
 from functools import cache
 from pathlib import Path
@@ -192,10 +193,21 @@ _GLOBAL_RE = re.compile(r"GLOBAL ([\w.]+)")
 
 @contextlib.contextmanager
 def _torch_numpy_allowed() -> Iterator[None]:
+    """The numpy allow-list registered for ``torch.load(weights_only=True)``, once per process: torch's
+    ``safe_globals`` context manager swaps a process-global list and is not thread-safe (measured: two expert parts
+    loading in threads refused ``_reconstruct`` while the other's context had just restored the list)."""
     import torch
 
-    with torch.serialization.safe_globals(_torch_numpy_globals()):
-        yield
+    with _TORCH_REGISTER_LOCK:
+        global _TORCH_REGISTERED
+        if not _TORCH_REGISTERED:
+            torch.serialization.add_safe_globals(_torch_numpy_globals())
+            _TORCH_REGISTERED = True
+    yield
+
+
+_TORCH_REGISTER_LOCK = threading.Lock()
+_TORCH_REGISTERED = False
 
 
 def load_torch(

@@ -296,6 +296,11 @@ def test_new_expert_files_hold_no_numpy(tmp_path):
 
     pol = ExpertPolicy.load(EXPERTS / "sit" / "policy.pt")
     pol.save(tmp_path / "policy.pt")
+    import zipfile
+
+    with zipfile.ZipFile(tmp_path / "policy.pt") as zf:  # the pickle inside names no numpy global at all
+        pkl = next(zf.read(n) for n in zf.namelist() if n.endswith("data.pkl"))
+    assert b"numpy" not in pkl
     d = torch.load(tmp_path / "policy.pt", map_location="cpu", weights_only=True)
     assert isinstance(d["obs_mean"], torch.Tensor)
     again = ExpertPolicy.load(tmp_path / "policy.pt")
