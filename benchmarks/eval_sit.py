@@ -7,6 +7,8 @@ exported there, so a live run's folder is never written). Start sets (determinis
 
 * clip: every episode starts at a frame of an authored ``sit_down`` clip at its chair (object-aware RSI, no tracking
   reward in evaluation): can the expert finish sitting down and stay seated?
+* back: 0.5–1.0 m in front of the chair (±30° of its front), turned away from it ±30° (the reverse curriculum's
+  first stage: a person about to sit down);
 * near: 0.4–1.5 m from the chair, random heading (the tracking stage's own non-RSI starts);
 * paper: the paper's ranges (``default_task_config``): what the fixed ship evaluation measures.
 
@@ -41,6 +43,16 @@ def main() -> None:
     judge, what = judge_for("sit")
     sets = {
         "clip": (default_task_config("sit", rsi_prob=1.0), ref.sample_state),
+        "back": (
+            default_task_config(
+                "sit",
+                start_distance=(0.5, 1.0),
+                start_arc_deg=30.0,
+                back_to_object_prob=1.0,
+                start_yaw_jitter_deg=30.0,
+            ),
+            None,
+        ),
         "near": (default_task_config("sit", start_distance=(0.4, 1.5)), None),
         "paper": (default_task_config("sit"), None),
     }
