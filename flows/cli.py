@@ -197,8 +197,8 @@ def artifacts_ls(
 ) -> None:
     """List published artifacts, newest first; corrupt ones (unreadable manifest) last, in red."""
     store = _store(config, set_, allow_empty=True)
-    table = Table(title=f"artifacts in {store.url}")
-    for col in ("stage", "key", "created", "files", "MB", "figures"):
+    table = Table(title=f"artifacts in {store.url} (a ref works in any --objects / --store / --model)")
+    for col in ("ref", "created", "files", "MB", "figures"):
         table.add_column(col, overflow="fold")
     from rich.markup import escape
 
@@ -208,12 +208,16 @@ def artifacts_ls(
         m = e.manifest
         if m is None:
             table.add_row(
-                e.stage, e.key[:12], "[red]CORRUPT[/]", "", "", f"[red]{escape(e.problem or '')}[/]"
+                f"{e.stage}:{e.key[:12]}", "[red]CORRUPT[/]", "", "", f"[red]{escape(e.problem or '')}[/]"
             )
             continue
         size = sum(f.size for f in m.files.values()) / 1e6
         table.add_row(
-            m.stage, m.key[:12], m.created[:19], str(len(m.files)), f"{size:.2f}", _figure_summary(m.figures)
+            f"{m.stage}:{m.key[:12]}",
+            m.created[:19],
+            str(len(m.files)),
+            f"{size:.2f}",
+            _figure_summary(m.figures),
         )
     console.print(table)
 

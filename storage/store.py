@@ -473,6 +473,32 @@ class ArtifactStore:
             raise ValueError(f"key prefix {key_prefix!r} is ambiguous: {[e.short for e in hits]}")
         return hits[0]
 
+    def resolve(self, text: str, stage: str | None = None) -> ArtifactRef:
+        """An artifact by a reference a person can type: ``<stage>:latest`` (the newest readable one of that stage),
+        ``<stage>:<key prefix>``, ``<stage>/<key prefix>`` or a bare unique key prefix; ``stage`` (when given) is
+        the stage the caller needs, checked. Errors are one line naming the store and what to run."""
+        want, ref, named = stage, text.strip(), None
+        for sep in (":", "/"):
+            if sep in ref:
+                named, ref = ref.split(sep, 1)
+                if want and named != want:
+                    raise ValueError(f"{text!r} names a {named!r} artifact; this option takes a {want!r} one")
+                want = named
+                break
+        if ref == "latest":
+            if not want:
+                raise ValueError(f"{text!r}: say which stage, e.g. objects:latest")
+            newest = self.list(want)
+            if not newest:
+                raise ArtifactNotFoundError(
+                    f"no published {want!r} artifact in {self.url}; make one with `padhoi stage {want}`"
+                )
+            return self.ref(want, newest[0].key)
+        entry = self.find_entry(f"{named}/{ref}" if named else ref)
+        if want and entry.stage != want:
+            raise ValueError(f"{text!r} is a {entry.stage!r} artifact; this option takes a {want!r} one")
+        return self.ref(entry.stage, entry.key)
+
     def find(self, key_prefix: str) -> Manifest:
         """The manifest of the unique artifact whose key starts with ``key_prefix`` (``stage/prefix`` too)."""
         entry = self.find_entry(key_prefix)

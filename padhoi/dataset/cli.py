@@ -11,6 +11,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from padhoi.artifacts import artifact_folder
 from storage.episodic import EpisodeStoreError, StoreIntegrityError
 
 if TYPE_CHECKING:
@@ -22,7 +23,10 @@ app = typer.Typer(
 console = Console()
 
 StoreOpt = typer.Option(
-    ..., "--store", help="Dataset folder (the shards artifact: store.zarr, episodes.parquet, ...)."
+    ...,
+    "--store",
+    help="Dataset: the shards artifact's folder, shards:latest or a key prefix (padhoi artifacts ls).",
+    parser=lambda text: artifact_folder(text, "shards"),
 )
 
 

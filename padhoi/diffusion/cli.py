@@ -22,6 +22,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 import typer
 
+from padhoi.artifacts import artifact_folder
+
 if TYPE_CHECKING:
     from padhoi.objects import ObjectAsset
 
@@ -146,9 +148,17 @@ def generate(
     ),
     frames: int = typer.Option(300, "--frames", min=2, help="Total frames (30 fps)."),
     out: Path = typer.Option(..., "--out", help="Output folder."),
-    model: Path = typer.Option(..., "--model", help="Diffusion artifact folder (the 'diffusion' stage)."),
+    model: Path = typer.Option(
+        ...,
+        "--model",
+        help="Diffusion artifact: folder, diffusion:latest or key prefix (padhoi artifacts ls).",
+        parser=lambda text: artifact_folder(text, "diffusion"),
+    ),
     objects: Path | None = typer.Option(
-        None, "--objects", help="Objects artifact folder (ids; BPS basis for meshes)."
+        None,
+        "--objects",
+        help="Objects artifact: folder, objects:latest or key prefix (ids; BPS basis for meshes).",
+        parser=lambda text: artifact_folder(text, "objects"),
     ),
     method: str = typer.Option("ddim", "--method", help="'ddim' or 'ddpm'."),
     steps: int = typer.Option(50, "--steps", min=1, help="DDIM steps."),

@@ -11,6 +11,7 @@ from typing import Annotated
 
 import typer
 
+from padhoi.artifacts import artifact_parser
 from padhoi.rl.ship import FIXED_EVAL_MIN_EPISODES
 
 app = typer.Typer(
@@ -40,7 +41,11 @@ def train(
     config_json: str = typer.Option(
         "", help="TaskTrainConfig fields as JSON (over --recipe when given; default: the pydantic defaults)"
     ),
-    objects: str = typer.Option("", help="objects artifact folder (default: the built-in fallback objects)"),
+    objects: str = typer.Option(
+        "",
+        help="objects artifact: folder, objects:latest or key prefix (default: the built-in fallback objects)",
+        parser=artifact_parser("objects"),
+    ),
     init_from: str = typer.Option(
         "",
         help="fresh runs only: start from this checkpoint folder of another task "
@@ -111,7 +116,11 @@ def evaluate(
     episodes: int = 20,
     seed: int = 12345,
     n_envs: int = 10,
-    objects: str = typer.Option("", help="objects artifact folder (default: the built-in fallback objects)"),
+    objects: str = typer.Option(
+        "",
+        help="objects artifact: folder, objects:latest or key prefix (default: the built-in fallback objects)",
+        parser=artifact_parser("objects"),
+    ),
     scene: str = typer.Option(
         "",
         help='TaskConfig overrides as JSON, e.g. \'{"start_distance": [0.3, 1.0], '
@@ -173,7 +182,9 @@ def references(
         "", help="or: an expert folder (manifest.json) or checkpoint (state.json) to read them from"
     ),
     objects: str = typer.Option(
-        "", help="objects artifact folder (authored clips and mocap objects come from it)"
+        "",
+        help="objects artifact: folder, objects:latest or key prefix (authored clips and mocap objects come from it)",
+        parser=artifact_parser("objects"),
     ),
     out: str = typer.Option("reference_set.json", help="where to write the reference-set manifest (JSON)"),
 ) -> None:
@@ -246,9 +257,10 @@ def ship(
     seed: int = typer.Option(12345, help="fixed-evaluation seed (use one the candidate was not selected on)"),
     objects: str = typer.Option(
         "",
-        help="objects artifact folder: the fixed evaluation runs on its objects (the "
-        "default profile's, `padhoi stage objects -c default`) and the reference "
+        help="objects artifact (folder, objects:latest or key prefix): the fixed evaluation runs on its objects "
+        "(the default profile's, `padhoi stage objects -c default`) and the reference "
         "clips' objects come from it; default: the built-in fallback objects",
+        parser=artifact_parser("objects"),
     ),
     held_starts: str = typer.Option(
         "",
