@@ -45,6 +45,32 @@ DIVERGENCE_WARNINGS = tuple(
 """MuJoCo warnings raised when it resets diverged data (BADQPOS/BADQVEL/BADQACC)."""
 
 
+def route_mujoco_warnings() -> None:
+    """Send MuJoCo's warnings to the ``padhoi.sim.mujoco`` logger instead of its default handler, which appends
+    them to ``MUJOCO_LOG.TXT`` in the working folder where no output mentions them. Each kind of warning is logged
+    on its 1st, 10th, 100th, ... occurrence; per-episode divergence counts are already in the episode figures
+    (``DIVERGENCE_WARNINGS``, read from each env's ``data.warning`` counters)."""
+    import collections
+    import logging
+
+    log = logging.getLogger("padhoi.sim.mujoco")
+    seen: collections.Counter[str] = collections.Counter()
+
+    def handler(message: str) -> None:
+        kind = message.split(" at ")[0].split(".")[0].strip()[:80]
+        seen[kind] += 1
+        n = seen[kind]
+        if str(n).rstrip("0") == "1":  # 1st, 10th, 100th, ...
+            log.warning(
+                "MuJoCo: %s (%d so far; counted per episode in the episode figures)", message.strip(), n
+            )
+
+    mujoco.set_mju_user_warning(handler)
+
+
+route_mujoco_warnings()
+
+
 def diverged(data: mujoco.MjData) -> bool:
     """Has MuJoCo reset this data after a diverged step since the last ``mj_resetData``?"""
     counts = data.warning.number  # one read of all counters (per-item access costs ~1 µs each)
