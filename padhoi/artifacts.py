@@ -40,12 +40,21 @@ def artifact_folder(text: str | Path, stage: str, store_root: str | None = None)
     return store.open_local(store.resolve(str(text), stage))
 
 
-def artifact_parser(stage: str):
+def artifact_parser(stage: str, as_path: bool = False):
     """A typer ``parser=`` for an option that takes a ``stage`` artifact: '' stays '' (option not given), anything
-    else becomes the resolved folder as a string."""
+    else becomes the resolved folder (a ``str``, or a ``Path`` with ``as_path``); a bad reference is a usage error
+    (exit 2) whose one line says what to give."""
 
-    def parse(text: str) -> str:
-        return str(artifact_folder(text, stage)) if text else ""
+    def parse(text: str) -> str | Path:
+        if not text:
+            return text
+        try:
+            folder = artifact_folder(text, stage)
+        except (OSError, ValueError) as exc:
+            import typer
+
+            raise typer.BadParameter(str(exc)) from None
+        return folder if as_path else str(folder)
 
     return parse
 

@@ -11,7 +11,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from padhoi.artifacts import artifact_folder
+from padhoi.artifacts import artifact_parser
 from storage.episodic import EpisodeStoreError, StoreIntegrityError
 
 if TYPE_CHECKING:
@@ -26,7 +26,7 @@ StoreOpt = typer.Option(
     ...,
     "--store",
     help="Dataset: the shards artifact's folder, shards:latest or a key prefix (padhoi artifacts ls).",
-    parser=lambda text: artifact_folder(text, "shards"),
+    parser=artifact_parser("shards", as_path=True),
 )
 
 

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import typer
 
-from padhoi.artifacts import artifact_folder
+from padhoi.artifacts import artifact_parser
 
 if TYPE_CHECKING:
     from padhoi.objects import ObjectAsset
@@ -152,13 +152,13 @@ def generate(
         ...,
         "--model",
         help="Diffusion artifact: folder, diffusion:latest or key prefix (padhoi artifacts ls).",
-        parser=lambda text: artifact_folder(text, "diffusion"),
+        parser=artifact_parser("diffusion", as_path=True),
     ),
     objects: Path | None = typer.Option(
         None,
         "--objects",
         help="Objects artifact: folder, objects:latest or key prefix (ids; BPS basis for meshes).",
-        parser=lambda text: artifact_folder(text, "objects"),
+        parser=artifact_parser("objects", as_path=True),
     ),
     method: str = typer.Option("ddim", "--method", help="'ddim' or 'ddpm'."),
     steps: int = typer.Option(50, "--steps", min=1, help="DDIM steps."),

@@ -48,28 +48,35 @@ def test_prefect_cache_hits_and_invalidation(prefect_harness, toy_stages, toy_pr
     assert pipe.store.verify("b", b_key) == []
 
 
-def _task_run_names(state) -> set[str]:
-    """Names of the Prefect task runs of the flow run that ended in ``state`` (its run graph's nodes)."""
+def _task_run_names(state, expected: set[str] = frozenset(), wait_s: float = 15.0) -> set[str]:
+    """Names of the Prefect task runs of the flow run that ended in ``state`` (its run graph's nodes); task runs
+    reach the API asynchronously (events), so this polls up to ``wait_s`` until ``expected`` are all there."""
+    import time
+
     from prefect.client.orchestration import get_client
     from prefect.client.schemas.filters import FlowRunFilter, FlowRunFilterId
 
-    with get_client(sync_client=True) as client:
-        runs = client.read_task_runs(
-            flow_run_filter=FlowRunFilter(id=FlowRunFilterId(any_=[state.state_details.flow_run_id]))
-        )
-    return {r.name for r in runs}
+    deadline = time.monotonic() + wait_s
+    while True:
+        with get_client(sync_client=True) as client:
+            runs = client.read_task_runs(
+                flow_run_filter=FlowRunFilter(id=FlowRunFilterId(any_=[state.state_details.flow_run_id]))
+            )
+        names = {r.name for r in runs}
+        if expected <= names or time.monotonic() > deadline:
+            return names
+        time.sleep(0.5)
 
 
 def test_a_fully_cached_run_shows_every_stage_in_the_run_graph(prefect_harness, toy_stages, toy_profile):
     prof = toy_profile()
     first = _toy_flow(prof, ["b", "p"], return_state=True)
-    assert {"a", "b", "c", "p[0]", "p[1]", "p[2]", "p-finalize"} <= _task_run_names(
-        first
-    )  # computed: fan-out
+    computed = {"a", "b", "c", "p[0]", "p[1]", "p[2]", "p-finalize"}
+    assert computed <= _task_run_names(first, computed)  # computed: the parts fan out
     again = _toy_flow(prof, ["b", "p"], return_state=True)
     rows = again.result()
     assert set(_statuses(rows).values()) <= {"cached", "reused"}
-    names = _task_run_names(again)
+    names = _task_run_names(again, {"a", "b", "c", "p"})
     assert {"a", "b", "c", "p"} <= names and not any(
         n.startswith("p[") for n in names
     )  # reused: one task, no parts

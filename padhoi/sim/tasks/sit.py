@@ -136,7 +136,9 @@ class SitTask(StaticObjectTask):
         cos = (chair_fwd * heading).sum(-1) / np.maximum(norms, 1e-9)
         near = ((ctx.goal[:, :2] - root[:, :2]) ** 2).sum(-1) < FACING_RADIUS_M**2
         facing = np.where(near, np.clip(cos, 0.0, 1.0), 0.0)
-        strict = self.strict_condition(state, ctx).astype(np.float64)  # this frame counts toward strict success
+        strict = self.strict_condition(state, ctx).astype(
+            np.float64
+        )  # this frame counts toward strict success
         return {"pos": pos, "vel": vel, "seated": pos * upright * feet, "facing": facing, "strict": strict}
 
     def success(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
