@@ -86,10 +86,35 @@ def rotation_between(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return eye + k + k @ k / (1.0 + c).clamp_min(1e-6)
 
 
+def quiet_warp() -> None:
+    """Initialise NVIDIA Warp (anny's skinning kernels) without its start-up banner and, on machines without a CUDA
+    driver, without the C-level "Could not find or load the NVIDIA CUDA driver" line it writes to stderr (file
+    descriptor 2, muted for the ``wp.init()`` call only). ``PADHOI_VERBOSE=1`` or ``PADHOI_DEBUG=1`` keeps both."""
+    if os.environ.get("PADHOI_VERBOSE") == "1" or os.environ.get("PADHOI_DEBUG") == "1":
+        return
+    try:
+        import warp as wp
+    except ImportError:
+        return
+    wp.config.log_level = max(wp.config.log_level, wp.LOG_WARNING)
+    import sys
+
+    sys.stderr.flush()
+    saved, devnull = os.dup(2), os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 2)
+        wp.init()  # idempotent: anny's own wp.init() calls find it done
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)
+
+
 def build_anny_model(cfg: BodyConfig):
     """Construct ``anny.Anny(rig=cfg.anny_rig)``, building into ``cfg.cache_dir`` on first use (~1 min, ~1.7 GB)."""
     os.makedirs(cfg.cache_dir, exist_ok=True)
     os.environ["ANNY_CACHE_DIR"] = cfg.cache_dir
+    quiet_warp()
     import anny
     import anny.paths
 
