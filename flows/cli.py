@@ -68,16 +68,17 @@ def _load(profile: str, overrides: list[str] | None):
 
 def _stage_table(rows: list[dict], title: str) -> Table:
     table = Table(title=title)
-    for col in ("stage", "key", "status", "duration_s", "figures"):
-        table.add_column(col, overflow="fold")
+    for col in ("stage", "key", "status", "s"):
+        table.add_column(col, no_wrap=True)
+    table.add_column("figures", overflow="fold", min_width=24)  # one figure per line: readable at 80 columns
     colors = {"computed": "yellow", "reused": "green", "cached": "green"}
     for r in rows:
         table.add_row(
             r["stage"],
             r["key"],
             f"[{colors.get(r['status'], 'white')}]{r['status']}[/]",
-            f"{r['duration_s']:.2f}",
-            r["figures"],
+            f"{r['duration_s']:.1f}",
+            r["figures"].replace(", ", "\n"),
         )
     return table
 
