@@ -399,11 +399,20 @@ def doctor() -> None:
             "imageio-ffmpeg bundled",
         )
     )
+    try:  # offscreen rendering (videos, frame strips): EGL on a headless machine, else OSMesa
+        from padhoi.viz.mujoco_render import gl_backend
+
+        backend = gl_backend()
+        checks.append(("MuJoCo offscreen renderer", True, backend))
+    except Exception as exc:  # no GL at all: videos fall back or are skipped
+        checks.append(("MuJoCo offscreen renderer", False, f"none ({type(exc).__name__}: {exc})"))
+    from rich.markup import escape
+
     table = Table(title="padhoi doctor")
     for col in ("check", "ok", "detail"):
         table.add_column(col, overflow="fold")
-    for name, ok, info in checks:
-        table.add_row(name, "[green]yes[/]" if ok else "[yellow]no[/]", info)
+    for name, ok, info in checks:  # details are literal text (pip extras like '.[ray]' are not markup)
+        table.add_row(name, "[green]yes[/]" if ok else "[yellow]no[/]", escape(str(info)))
     console.print(table)
     console.print(f"python {sys.version.split()[0]}")
 

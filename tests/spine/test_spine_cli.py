@@ -50,7 +50,9 @@ def test_serve_dry_run_builds_cron_deployment():
 
 def test_doctor_runs():
     res = runner.invoke(app, ["doctor"])
-    assert res.exit_code == 0 and "mujoco" in res.output
+    text = " ".join(res.output.split())
+    assert res.exit_code == 0 and "mujoco" in text and "renderer" in text
+    assert "'.[dask]'" in text or "prefect_dask │ yes" in text  # pip hints printed literally, not eaten as markup
 
 
 def test_retarget_mount_and_deprecated_eval_alias():
