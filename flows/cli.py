@@ -332,7 +332,11 @@ def serve(
         sched = (
             ", ".join(getattr(s.schedule, "cron", str(s.schedule)) for s in (d.schedules or [])) or "manual"
         )
-        console.print(f"deployment [bold]{d.name}[/] ({d.flow_name}) schedule: {sched}")
+        params = d.parameters or {}
+        console.print(
+            f"deployment [bold]{d.name}[/] ({d.flow_name}) schedule: {sched}; profile {params.get('profile')!r}"
+            + (f", overrides {params.get('overrides')}" if params.get("overrides") else "")
+        )
     if not dry_run:
         serve_deployments(deployments)
 

@@ -22,7 +22,7 @@ def build_deployments(config: PadhoiConfig, profile: str, overrides: list[str]) 
         dataset_regeneration_flow.to_deployment(
             name="dataset-regeneration",
             cron=config.schedule.dataset_cron,
-            parameters={"profile": config.schedule.deployment_profile, "overrides": overrides},
+            parameters={"profile": config.schedule.deployment_profile or profile, "overrides": overrides},
             description="Scheduled regeneration of the hybrid dataset (cron from schedule.dataset_cron).",
         ),
     ]

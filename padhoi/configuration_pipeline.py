@@ -43,7 +43,10 @@ class ScheduleConfig(StrictConfig):
     dataset_cron: str = Field(
         "0 3 * * 0", description="Cron for the scheduled dataset regeneration deployment (UTC)."
     )
-    deployment_profile: str = Field("default", description="Profile the scheduled deployment runs.")
+    deployment_profile: str | None = Field(
+        None,
+        description="Profile the scheduled deployment runs; None = the profile `padhoi serve` was given.",
+    )
 
     @field_validator("dataset_cron")
     @classmethod

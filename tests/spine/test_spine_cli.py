@@ -46,13 +46,20 @@ def test_serve_dry_run_builds_cron_deployment():
     assert res.exit_code == 0, res.output
     flat = "".join(res.output.split())  # rich wraps long lines
     assert "dataset-regeneration" in flat and "schedule:05**1" in flat
+    assert flat.count("profile'smoke'") == 2  # the cron deployment runs the profile serve was given
+    pinned = runner.invoke(
+        app, ["serve", "-c", "smoke", "--dry-run", "--set", "schedule.deployment_profile=default"]
+    )
+    assert "".join(pinned.output.split()).count("profile'default'") == 1  # unless pinned
 
 
 def test_doctor_runs():
     res = runner.invoke(app, ["doctor"])
     text = " ".join(res.output.split())
     assert res.exit_code == 0 and "mujoco" in text and "renderer" in text
-    assert "'.[dask]'" in text or "prefect_dask │ yes" in text  # pip hints printed literally, not eaten as markup
+    assert (
+        "'.[dask]'" in text or "prefect_dask │ yes" in text
+    )  # pip hints printed literally, not eaten as markup
 
 
 def test_retarget_mount_and_deprecated_eval_alias():
