@@ -115,11 +115,10 @@ def execute(config: PadhoiConfig, targets: list[str] | None) -> list[dict[str, A
                 }
             )
             logger.info("stage %-12s %-8s %s %s", name, status, ref.key[:12], rows[-1]["figures"])
-            if status == "computed":
-                try:
-                    publish_stage_reports(name, pipe.store.open_local(ref, verify=False))
-                except Exception as exc:  # UI niceties never fail a run
-                    logger.warning("stage %s: could not publish reports: %s", name, exc)
+            try:  # every run shows its stages' reports, reused and cached ones too
+                publish_stage_reports(name, pipe.store.open_local(ref, verify=False))
+            except Exception as exc:  # UI niceties never fail a run
+                logger.warning("stage %s: could not publish reports: %s", name, exc)
         pipe.store.record_run(run_name, refs, {"profile": config.profile, "statuses": states})
     try:
         create_table_artifact(

@@ -45,6 +45,9 @@ def toy_stages(tmp_path, monkeypatch):
     def run_c(ctx: StageContext) -> dict:
         calls["c"] += 1
         (ctx.out_dir / "c.txt").write_text(str(ctx.config.max_workers))
+        (ctx.out_dir / "report.md").write_text(
+            f"# c\nmax_workers = {ctx.config.max_workers}\n"
+        )  # a stage report
         return {}
 
     def parts_n(ctx: StageContext) -> int:

@@ -81,6 +81,14 @@ def test_a_fully_cached_run_shows_every_stage_in_the_run_graph(prefect_harness, 
         n.startswith("p[") for n in names
     )  # reused: one task, no parts
     assert toy_stages["calls"]["parts"] == 3
+    from prefect.client.orchestration import get_client
+    from prefect.client.schemas.filters import FlowRunFilter, FlowRunFilterId
+
+    with get_client(sync_client=True) as client:  # the cached run re-published the stage's report
+        arts = client.read_artifacts(
+            flow_run_filter=FlowRunFilter(id=FlowRunFilterId(any_=[again.state_details.flow_run_id]))
+        )
+    assert "c-report" in {a.key for a in arts}
 
 
 def test_named_flow_rejects_unknown(prefect_harness):
