@@ -9,7 +9,8 @@ import pytest
 
 os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
 os.environ.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "120")
-os.environ.setdefault("PREFECT_LOGGING_LEVEL", "WARNING")
+os.environ.setdefault("PREFECT_LOGGING_LEVEL", "INFO")  # as the CLI: INFO to the API, the console quiet
+os.environ.setdefault("PREFECT_LOGGING_HANDLERS_CONSOLE_LEVEL", "WARNING")
 os.environ.setdefault("MUJOCO_GL", "egl")
 # Caches that are expensive to build (anny rig, warp kernels) are shared by the whole suite and CI.
 _CACHE = Path(os.environ.setdefault("PADHOI_CACHE_DIR", str(Path.home() / ".cache" / "padhoi")))

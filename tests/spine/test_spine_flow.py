@@ -89,6 +89,21 @@ def test_a_fully_cached_run_shows_every_stage_in_the_run_graph(prefect_harness, 
             flow_run_filter=FlowRunFilter(id=FlowRunFilterId(any_=[again.state_details.flow_run_id]))
         )
     assert "c-report" in {a.key for a in arts}
+    import time
+
+    from prefect.client.schemas.filters import LogFilter, LogFilterFlowRunId
+
+    deadline, lines = time.monotonic() + 15, []
+    while time.monotonic() < deadline and not any(
+        "stage a" in m for m in lines
+    ):  # logs reach the API in batches
+        with get_client(sync_client=True) as client:
+            logs = client.read_logs(
+                log_filter=LogFilter(flow_run_id=LogFilterFlowRunId(any_=[again.state_details.flow_run_id]))
+            )
+        lines = [lg.message for lg in logs if lg.level == 20]  # INFO: the UI's Logs tab is not empty
+        time.sleep(0.5)
+    assert any("stage a" in m for m in lines), lines
 
 
 def test_named_flow_rejects_unknown(prefect_harness):
