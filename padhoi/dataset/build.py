@@ -41,7 +41,6 @@ from typing import Any
 
 import numpy as np
 import pyarrow as pa
-from tqdm import tqdm
 
 from padhoi.dataset.configuration_dataset import ShardsConfig
 from padhoi.dataset.features import (
@@ -63,6 +62,7 @@ from padhoi.dataset.store import (
     window_starts,
 )
 from padhoi.geometry.rotations import matrix_to_rot6d, quat_to_matrix
+from padhoi.progress import progress_bar
 from storage.episodic import ArraySpec, EpisodeStoreWriter
 from storage.tables import write_parquet
 
@@ -418,10 +418,10 @@ def write_store(
                     )
                     for k in range(writer.n_shards)
                 ]
-                for f in tqdm(futs, disable=not progress, desc="shards"):
+                for f in progress_bar(futs, enabled=progress, desc="shards"):
                     f.result()
         else:
-            for k in tqdm(range(writer.n_shards), disable=not progress, desc="shards"):
+            for k in progress_bar(range(writer.n_shards), enabled=progress, desc="shards"):
                 writer.write_shard(k, _shard_blocks(writer, episodes, k))
         return writer.commit()
     except BaseException:

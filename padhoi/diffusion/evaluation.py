@@ -11,7 +11,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from tqdm.auto import tqdm
 
 from padhoi.dataset.features import OBJ_XY, features_to_sequence, project_to_rotation
 from padhoi.diffusion.long_horizon import features_to_smpl_params
@@ -32,6 +31,7 @@ from padhoi.metrics import (
     start_end_object_error,
     waypoint_xy_error,
 )
+from padhoi.progress import progress_bar
 
 ObjectSDF = Callable[[str, np.ndarray], np.ndarray]  # (object_id, object-frame points (..., 3)) -> (...)
 HandVertices = Callable[[dict[str, np.ndarray]], np.ndarray]  # smpl params of one window -> (T, V, 3) world
@@ -139,7 +139,7 @@ def evaluate_dataset(
     dim = trained.sampler.cfg.feature_dim
     n = len(dataset) if max_windows is None else min(len(dataset), max_windows)
     scores: list[WindowScores] = []
-    for b0 in tqdm(range(0, n, batch_size), desc="evaluate", leave=False):
+    for b0 in progress_bar(range(0, n, batch_size), desc="evaluate", leave=False):
         items = [dataset[i] for i in range(b0, min(n, b0 + batch_size))]
         batch = collate_windows(items)
         gt = batch["motion"].numpy()[..., :dim]

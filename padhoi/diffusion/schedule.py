@@ -12,9 +12,9 @@ import math
 from collections.abc import Callable
 
 import torch
-from tqdm.auto import tqdm
 
 from padhoi.diffusion.configuration_diffusion import ScheduleConfig
+from padhoi.progress import progress_bar
 
 X0Model = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]  # (x_t (B,W,D), t (B,)) -> x0_hat (B,W,D)
 
@@ -75,7 +75,7 @@ def ddpm_sample(
     """Ancestral DDPM sampling over all T steps (posterior variance β̃_t). Returns ``(B, W, D)``."""
     device = torch.device(device)
     x = _noise(torch.Size(shape), generator, device)
-    for i in tqdm(range(schedule.num_steps - 1, -1, -1), disable=not progress, desc="ddpm", leave=False):
+    for i in progress_bar(range(schedule.num_steps - 1, -1, -1), enabled=progress, desc="ddpm", leave=False):
         t = torch.full((shape[0],), i, device=device, dtype=torch.long)
         x0 = _inpaint(model(x, t), known, mask)
         mean = (
@@ -118,7 +118,7 @@ def ddim_sample(
     ts = ddim_timesteps(schedule.num_steps, steps)
     x = _noise(torch.Size(shape), generator, device)
     ac = schedule.alphas_cumprod
-    for k, i in enumerate(tqdm(ts, disable=not progress, desc="ddim", leave=False)):
+    for k, i in enumerate(progress_bar(ts, enabled=progress, desc="ddim", leave=False)):
         t = torch.full((shape[0],), i, device=device, dtype=torch.long)
         x0 = _inpaint(model(x, t), known, mask)
         ab = ac[i]

@@ -19,7 +19,6 @@ from typing import Any
 import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset
-from tqdm.auto import tqdm
 
 from padhoi.dataset.features import FEATURE_DIM, OBJ_XYZ, condition_mask
 from padhoi.diffusion.configuration_diffusion import (
@@ -31,6 +30,7 @@ from padhoi.diffusion.configuration_diffusion import (
 from padhoi.diffusion.modeling_diffusion import HOIDenoiser, count_parameters
 from padhoi.diffusion.sampling import HOISampler, Normalizer
 from padhoi.diffusion.schedule import CosineSchedule
+from padhoi.progress import progress_bar
 from padhoi.safe_load import load_torch
 from padhoi.text import CachedTextEncoder
 
@@ -334,7 +334,7 @@ def train_diffusion(
     model.train()
     t0 = time.perf_counter()
     running, count = 0.0, 0
-    bar = tqdm(range(start, tc.steps), desc="diffusion train", leave=False, disable=start >= tc.steps)
+    bar = progress_bar(range(start, tc.steps), desc="diffusion train", leave=False, enabled=start < tc.steps)
     for step in bar:
         opt.zero_grad(set_to_none=True)
         for _ in range(tc.grad_accum):

@@ -23,8 +23,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
+from padhoi.progress import progress_bar
 from padhoi.rl.policy import ExpertPolicy
 from padhoi.sim.configuration_sim import SimConfig, TaskConfig, default_task_config
 from padhoi.sim.episode import EpisodeRecord
@@ -156,7 +156,7 @@ def run_expert(
         kept: dict[tuple[int, int], EpisodeStats] = {}
         recs: dict[tuple[int, int], EpisodeRecord] = {}
         act_fn = policy.act if isinstance(policy, ExpertPolicy) else None
-        bar = tqdm(total=n_envs * quota, desc=f"{task} episodes", disable=not progress, leave=False)
+        bar = progress_bar(total=n_envs * quota, desc=f"{task} episodes", enabled=progress, leave=False)
         while (done_count < quota).any():
             if act_fn is not None:
                 actions = act_fn(obs, deterministic=deterministic, rng=rng)
