@@ -14,14 +14,6 @@ import numpy as np
 
 from padhoi.rl.train import policy_from_folder
 from padhoi.sim.configuration_sim import default_task_config
-from padhoi.sim.tasks.base import (
-    FOOT_DOWN_TOLERANCE,
-    MAX_TORSO_TILT_COS,
-    feet_height,
-    in_object_frame,
-    torso_tilt_cos,
-)
-from padhoi.sim.tasks.sit import ANKLE_HEIGHT, SEAT_MARGIN_M, SEAT_PELVIS_MAX_M
 from padhoi.sim.vec_env import BatchedHOISim
 
 SCENES = {
@@ -43,17 +35,13 @@ def main() -> None:
     for name, scene in SCENES.items():
         tc = default_task_config("sit", **scene)
         sim = BatchedHOISim("sit", a.envs, objects=a.objects, task_config=tc, seed=a.seed)
+        task = sim.task
         obs = sim.reset()
         cnt = dict.fromkeys(("over", "height", "upright", "feet", "all"), 0)
         for _ in range(tc.episode_frames):
             obs, *_ = sim.step(pol.act(obs, deterministic=True))
-            st, ctx = sim.gather(refresh=False), sim.context()
-            p = in_object_frame(st, st.body_pos[:, 0])
-            lo, hi = ctx.seat_box[:, 0], ctx.seat_box[:, 1]
-            over = ((p[:, :2] >= lo[:, :2] - SEAT_MARGIN_M) & (p[:, :2] <= hi[:, :2] + SEAT_MARGIN_M)).all(-1)
-            height = (p[:, 2] >= hi[:, 2]) & (p[:, 2] <= hi[:, 2] + SEAT_PELVIS_MAX_M)
-            up = torso_tilt_cos(st) > MAX_TORSO_TILT_COS
-            feet = (feet_height(st) < ANKLE_HEIGHT + FOOT_DOWN_TOLERANCE).all(-1)
+            part = task.strict_parts(sim.gather(refresh=False), sim.context())
+            over, height, up, feet = part["over"], part["height"], part["upright"], part["feet"]
             cnt["over"] += int(over.sum())
             cnt["height"] += int((over & height).sum())
             cnt["upright"] += int((over & up).sum())

@@ -144,14 +144,25 @@ class SitTask(StaticObjectTask):
     def success(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
         return ((ctx.goal - state.body_pos[:, 0]) ** 2).sum(-1) < SIT_SUCCESS_RADIUS**2
 
-    def strict_condition(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
-        """Seated like a person (module docstring); needs ``ctx.seat_box`` (all False without it)."""
+    def strict_parts(self, state: BatchState, ctx: TaskContext) -> dict[str, np.ndarray]:
+        """The four (N,) bool conditions of the strict seated posture (module docstring): ``over`` the seat's
+        footprint, pelvis ``height`` above the seat surface, ``upright`` torso, both ``feet`` down; needs
+        ``ctx.seat_box`` (all False without it)."""
         if ctx.seat_box is None:
-            return np.zeros(state.n, bool)
+            none = np.zeros(state.n, bool)
+            return {"over": none, "height": none, "upright": none, "feet": none}
         p = in_object_frame(state, state.body_pos[:, 0])
         lo, hi = ctx.seat_box[:, 0], ctx.seat_box[:, 1]
-        over = ((p[:, :2] >= lo[:, :2] - SEAT_MARGIN_M) & (p[:, :2] <= hi[:, :2] + SEAT_MARGIN_M)).all(-1)
-        height = (p[:, 2] >= hi[:, 2]) & (p[:, 2] <= hi[:, 2] + SEAT_PELVIS_MAX_M)
-        upright = torso_tilt_cos(state) > MAX_TORSO_TILT_COS
-        feet = (feet_height(state) < ANKLE_HEIGHT + FOOT_DOWN_TOLERANCE).all(-1)
-        return over & height & upright & feet
+        return {
+            "over": ((p[:, :2] >= lo[:, :2] - SEAT_MARGIN_M) & (p[:, :2] <= hi[:, :2] + SEAT_MARGIN_M)).all(
+                -1
+            ),
+            "height": (p[:, 2] >= hi[:, 2]) & (p[:, 2] <= hi[:, 2] + SEAT_PELVIS_MAX_M),
+            "upright": torso_tilt_cos(state) > MAX_TORSO_TILT_COS,
+            "feet": (feet_height(state) < ANKLE_HEIGHT + FOOT_DOWN_TOLERANCE).all(-1),
+        }
+
+    def strict_condition(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
+        """Seated like a person: all four ``strict_parts``."""
+        parts = self.strict_parts(state, ctx)
+        return parts["over"] & parts["height"] & parts["upright"] & parts["feet"]
