@@ -45,7 +45,11 @@ def _outputs(root: Path) -> dict[str, str]:
 def test_twenty_interrupted_runs_end_clean_and_identical(tmp_path):
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     ref, soak = tmp_path / "ref", tmp_path / "soak"
+    t0 = time.monotonic()
     assert subprocess.run(_cmd(ref, "run", "objects", "-c", "smoke"), env=env, timeout=600).returncode == 0
+    full = (
+        time.monotonic() - t0
+    )  # one run on this machine now: kills are drawn relative to it (load-independent)
     rng = np.random.default_rng(20261221)
     kills = flips = 0
     for _ in range(20):
@@ -66,7 +70,7 @@ def test_twenty_interrupted_runs_end_clean_and_identical(tmp_path):
             start_new_session=True,
         )
         try:
-            proc.wait(timeout=float(rng.uniform(2.0, 25.0)))  # a run takes ~12 s: some finish, most are cut
+            proc.wait(timeout=float(rng.uniform(0.1, 1.6)) * full)  # ~40 % finish, the rest are cut
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)  # the run and everything it started, mid-flight
             proc.wait()
