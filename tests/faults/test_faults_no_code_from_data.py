@@ -309,13 +309,27 @@ def test_new_expert_files_hold_no_numpy(tmp_path):
 
 
 def test_legacy_vecnormalize_and_json_round_trip(tmp_path):
+    import gymnasium as gym
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
     from padhoi.rl.checkpoint_io import NORMALISER_FILE, NormaliserStats, read_normaliser, write_normaliser
 
-    legacy = read_normaliser(SIT_LATEST)  # only vecnormalize.pkl there
-    with open(
-        SIT_LATEST / "vecnormalize.pkl", "rb"
-    ) as fh:  # the committed file is trusted: compare with SB3's
-        ref = pickle.load(fh)
+    class _Env(gym.Env):  # any Box env: SB3 pickles the VecNormalize itself (the legacy format)
+        observation_space = gym.spaces.Box(-1.0, 1.0, (5,), np.float32)
+        action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+        def reset(self, *, seed=None, options=None):
+            return np.zeros(5, np.float32), {}
+
+        def step(self, action):
+            return np.zeros(5, np.float32), 0.0, False, False, {}
+
+    ref = VecNormalize(DummyVecEnv([_Env]), clip_obs=7.0, gamma=0.97)
+    ref.obs_rms.update(np.random.default_rng(0).normal(size=(64, 5)))
+    old = tmp_path / "old"
+    old.mkdir()
+    ref.save(str(old / "vecnormalize.pkl"))  # SB3's own writer: a pickle of the object (what older runs left)
+    legacy = read_normaliser(old)  # read as data through the restricted unpickler
     np.testing.assert_array_equal(legacy.obs_mean, ref.obs_rms.mean)
     np.testing.assert_array_equal(legacy.obs_var, ref.obs_rms.var)
     assert (legacy.obs_count, legacy.clip_obs, legacy.gamma) == (ref.obs_rms.count, ref.clip_obs, ref.gamma)
