@@ -288,6 +288,8 @@ class ArtifactStore:
         evidence = False
         for e in sorted(entries, key=lambda e: (e.get("type") == "directory", e["base"])):  # files first
             name = e["base"]
+            if e.get("type") != "directory" and name.startswith(f"{MARKER}.tmp"):
+                continue  # a marker another run is writing
             if e.get("type") != "directory":
                 return f"it holds the file {name!r}"
             if name == STAGING:
@@ -319,6 +321,12 @@ class ArtifactStore:
         if self._checked:
             return
         marker = self._join(MARKER)
+        if not self.fs.exists(marker) and create and self._marker_in_flight():
+            # another run is creating this store right now (its marker is being written): wait for it
+            for _ in range(100):
+                time.sleep(0.02)
+                if self.fs.exists(marker):
+                    break
         if self.fs.exists(marker):
             try:
                 with self.fs.open(marker, "r") as f:
@@ -337,7 +345,9 @@ class ArtifactStore:
             return
         if self.fs.exists(self.root) and not self.fs.isdir(self.root):
             raise NotAStoreError(f"store root {self.url} is a file; set store.root to a folder of its own")
-        entries = self._ls(self.root)
+        entries = [e for e in self._ls(self.root) if not e["base"].startswith(f"{MARKER}.tmp")]
+        if any(e["base"] == MARKER for e in entries):  # another run wrote the marker since we looked: read it
+            return self.ensure_store(create, allow_empty)
         if not entries:
             if allow_empty and not create:
                 return
@@ -355,6 +365,10 @@ class ArtifactStore:
                 "set store.root to a folder of its own (e.g. --set store.root=.padhoi/artifacts)"
             )
         self._write_marker(adopted=True)  # a store from before the marker: adopt it
+
+    def _marker_in_flight(self) -> bool:
+        """A marker being written by another run (its temporary file next to where the marker goes)."""
+        return any(e["base"].startswith(f"{MARKER}.tmp") for e in self._ls(self.root))
 
     def _write_marker(self, adopted: bool) -> None:
         if self.is_local:

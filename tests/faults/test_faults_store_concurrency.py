@@ -77,3 +77,23 @@ def test_publish_never_replaces_a_valid_artifact_a_reader_may_hold(store):
     (path.parent / "manifest.json").unlink()  # corrupt: now it is replaced
     publish(store, "s", "k1", b"third")
     assert path.read_bytes() == b"third"
+
+
+def test_runs_that_create_one_fresh_store_at_once_all_see_a_store(tmp_path):
+    """Measured: three threads creating a fresh store raced on its marker ('not an artifact store') in ~1 of 10."""
+    for trial in range(40):
+        root = tmp_path / f"s{trial}"
+        errors: list[BaseException] = []
+
+        def make(root=root, errors=errors) -> None:
+            try:
+                ArtifactStore(root).staging_dir()
+            except BaseException as exc:  # surfaced below
+                errors.append(exc)
+
+        threads = [threading.Thread(target=make) for _ in range(3)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(30)
+        assert not errors, errors
