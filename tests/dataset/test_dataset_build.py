@@ -218,7 +218,8 @@ def test_cli_info_ls_show(dataset_dir, tmp_path) -> None:
     res = runner.invoke(app, ["show", "nope", "--store", str(dataset_dir)])
     assert res.exit_code == 1 and "no episode" in res.output
     res = runner.invoke(app, ["info", "--store", str(tmp_path / "missing")])
-    assert res.exit_code == 2 and "does not exist" in res.output  # a usage error naming what to give
+    flat = " ".join(res.output.replace("│", " ").split())  # rich boxes and wraps the message
+    assert res.exit_code == 2 and "does not exist" in flat  # a usage error naming what to give
 
 
 @pytest.mark.slow
