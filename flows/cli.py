@@ -71,7 +71,7 @@ def _stage_table(rows: list[dict], title: str) -> Table:
     for col in ("stage", "key", "status", "s"):
         table.add_column(col, no_wrap=True)
     table.add_column("figures", overflow="fold", min_width=24)  # one figure per line: readable at 80 columns
-    colors = {"computed": "yellow", "reused": "green", "cached": "green"}
+    colors = {"computed": "yellow", "reused": "green"}
     for r in rows:
         table.add_row(
             r["stage"],

@@ -1,9 +1,10 @@
 """The padhoi Prefect flows: the whole DAG, or a named sub-graph, with per-stage caching.
 
-Each stage becomes a task (``flows.tasks.stage_task``) cached on its artifact key; partitioned
+Each stage becomes a task (``flows.tasks.stage_task``) that reuses the verified artifact of its key from the store
+(shown as ``Cached`` in the UI) or computes and publishes it; partitioned
 stages (``StageSpec.num_parts``) that must be computed fan their parts out over the configured task runner, one
 writer per part, then finalise and publish, through the same ``Pipeline.begin / run_part / finish`` the in-process
-runner uses. Reused and cached stages, partitioned ones included, are tasks too, so the run graph shows every stage.
+runner uses. Reused stages, partitioned ones included, are tasks too, so the run graph shows every stage.
 The run ends with a Prefect table artifact of the stages.
 """
 
@@ -20,7 +21,7 @@ from prefect.futures import wait
 from flows.reports import publish_stage_reports
 from flows.runners import make_task_runner
 from flows.shutdown import guard_ephemeral_server
-from flows.tasks import configure_task_storage, stage_finalize_task, stage_part_task, stage_task
+from flows.tasks import stage_finalize_task, stage_part_task, stage_task
 from padhoi.pipeline import PadhoiConfig, Pipeline, load_config, stage_order
 from storage import ArtifactRef
 
@@ -36,13 +37,6 @@ FLOW_TARGETS: dict[str, tuple[str, ...] | None] = {
 }
 
 
-def _status(state_name: str, created: str, started_utc: _dt.datetime) -> str:
-    if state_name == "Cached":
-        return "cached"
-    made = _dt.datetime.fromisoformat(created)
-    return "computed" if made >= started_utc else "reused"
-
-
 def _figure_summary(figures: dict[str, Any], limit: int = 4) -> str:
     items = [(k, v) for k, v in figures.items() if isinstance(v, (int, float, str, bool))][:limit]
     return ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in items)
@@ -50,7 +44,7 @@ def _figure_summary(figures: dict[str, Any], limit: int = 4) -> str:
 
 def _fan_out(
     pipe: Pipeline, plan: Any, cfg_json: dict[str, Any], ups: dict[str, ArtifactRef], logger: Any
-) -> ArtifactRef:
+) -> dict[str, Any]:
     """Compute a partitioned stage: ``Pipeline.begin``, one Prefect task per part, then the finalise task."""
     name = plan.spec.name
     attempt = pipe.begin(plan)
@@ -65,7 +59,10 @@ def _fan_out(
         wait(part_futs)
         pipe.abort(attempt)
         raise
-    return stage_finalize_task(name, cfg_json, ups, str(attempt.staging), figs, attempt.started)
+    final = stage_finalize_task(  # in the flow's process: the staging folder is local to it
+        name, cfg_json, ups, str(attempt.staging), figs, attempt.started, return_state=True
+    )
+    return final.result()
 
 
 def execute(config: PadhoiConfig, targets: list[str] | None) -> list[dict[str, Any]]:
@@ -74,8 +71,6 @@ def execute(config: PadhoiConfig, targets: list[str] | None) -> list[dict[str, A
     guard_ephemeral_server()  # a SIGKILL of this process must not leave Prefect's temporary server listening
     pipe = Pipeline(config)
     cfg_json = config.model_dump(mode="json")
-    opts = configure_task_storage(config.store.state_dir)
-    stage = stage_task.with_options(**opts)
     started_utc = _dt.datetime.now(_dt.UTC)
     run_name = f"{config.profile}-{started_utc.strftime('%Y%m%dT%H%M%S%f')}"
     refs: dict[str, ArtifactRef] = {}
@@ -89,19 +84,16 @@ def execute(config: PadhoiConfig, targets: list[str] | None) -> list[dict[str, A
             plan = pipe.plan(name, ups)
             pipe.register(plan)  # gc keeps what this run is about to reuse or make
             partitioned = spec.num_parts is not None and spec.run_part is not None
-            ref = None
+            outcome = None
             if partitioned and not pipe.is_cached(plan):  # fan the parts out over the task runner
                 with pipe.store.key_lock(name, plan.key):  # another run computing this key: wait, then reuse
                     if not pipe.is_cached(plan):
-                        ref = _fan_out(pipe, plan, cfg_json, ups, logger)
-                        state_name = "Completed"
-            if ref is None:  # computed, reused or cached: every stage is a Prefect task in the run graph
-                future = stage.submit(name, cfg_json, ups)
-                ref = future.result()
-                state_name = future.state.name
+                        outcome = _fan_out(pipe, plan, cfg_json, ups, logger)
+            if outcome is None:  # computed or reused: every stage is a Prefect task in the run graph
+                outcome = stage_task.submit(name, cfg_json, ups).result()
+            ref, status = outcome["ref"], outcome["status"]
             refs[name] = ref
             man = pipe.store.manifest(name, ref.key)
-            status = _status(state_name, man.created, started_utc)
             states[name] = status
             rows.append(
                 {
@@ -136,7 +128,7 @@ def execute(config: PadhoiConfig, targets: list[str] | None) -> list[dict[str, A
     return rows
 
 
-@flow(name="padhoi", log_prints=True)
+@flow(name="padhoi", log_prints=True, persist_result=False)
 def padhoi_flow(
     flow_name: str = "full", profile: str = "smoke", overrides: list[str] | None = None
 ) -> list[dict[str, Any]]:
@@ -148,7 +140,7 @@ def padhoi_flow(
     return execute(config, list(targets) if targets else None)
 
 
-@flow(name="padhoi-dataset-regeneration", log_prints=True)
+@flow(name="padhoi-dataset-regeneration", log_prints=True, persist_result=False)
 def dataset_regeneration_flow(
     profile: str = "default", overrides: list[str] | None = None
 ) -> list[dict[str, Any]]:

@@ -4,7 +4,7 @@ Dask: without ``runner.address`` a ``distributed.LocalCluster`` of ``max_workers
 *processes* (one thread each) starts per flow run; with an address the flow connects to that
 scheduler. Stage parts write into the store's staging folder (``ArtifactStore.staging_dir``: inside
 a local root, else a temp folder of the flow's machine), so remote workers must see the same local
-``store.root`` and ``store.state_dir`` paths (a shared file system).
+``store.root`` path (a shared file system).
 
 Ray: without ``runner.address`` a fresh local Ray instance with ``max_workers`` CPUs starts per flow
 run (``ray.init(address="local")``: never attaches to a Ray cluster that happens to run on the

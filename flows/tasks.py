@@ -1,25 +1,25 @@
-"""Prefect tasks wrapping padhoi stages, and the cache policy that makes Prefect agree with the store.
+"""Prefect tasks wrapping padhoi stages.
 
-``ArtifactCachePolicy`` returns the stage's artifact key (config sections + upstream keys + code
-version of the stage's modules, see ``padhoi.pipeline``) *only if that artifact is published and
-verifies*; otherwise it returns ``None`` so the task runs. Prefect's ``TASK_SOURCE`` would hash
-only the task body; our key covers the stage's whole code, so an edited helper recomputes.
+The artifact store is the only cache: a stage task plans its artifact key (config sections + upstream keys + code
+version of the stage's modules, see ``padhoi.pipeline``) and reuses the verified artifact with that key, or
+computes and publishes it. Prefect persists no task results: its result files are deserialised with whatever
+serializer the file itself names (pickle included), so a swapped file in the state folder would run code. A reused
+stage ends in a Prefect state named ``Cached`` so the UI shows it as one.
 """
 
 from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from prefect import task
-from prefect.cache_policies import CachePolicy
-from prefect.context import TaskRunContext
+from prefect.cache_policies import NO_CACHE
+from prefect.states import Completed, State
 
-from padhoi.pipeline import PadhoiConfig, Pipeline, StageAttempt
-from storage import ArtifactRef, ArtifactStore
+from padhoi.pipeline import PadhoiConfig, Pipeline, StageAttempt, StageRun
+from storage import ArtifactRef
 
 
 def pipeline_from(config_json: dict[str, Any]) -> Pipeline:
@@ -33,28 +33,13 @@ def resolve_refs(upstream: dict[str, Any]) -> dict[str, ArtifactRef]:
     }
 
 
-@dataclass
-class ArtifactCachePolicy(CachePolicy):
-    """Cache key = artifact key. While the artifact is missing or fails verification, any Prefect
-    record under that key is dropped first, so Prefect runs the task instead of replaying a ref to
-    a broken artifact; the run then records the key afresh (next run: a Prefect cache hit)."""
-
-    result_dir: Path | None = None
-
-    def compute_key(
-        self, task_ctx: TaskRunContext, inputs: dict[str, Any], flow_parameters: dict[str, Any], **kwargs: Any
-    ) -> str | None:
-        try:
-            pipe = pipeline_from(inputs["config_json"])
-            plan = pipe.plan(inputs["stage"], resolve_refs(inputs["upstream"]))
-        except Exception:  # unresolvable inputs: never cache on doubt
-            return None
-        key = f"padhoi-{plan.spec.name}-{plan.key}"
-        if not pipe.is_cached(plan):
-            for folder in (self.key_storage, self.result_dir):
-                if isinstance(folder, (str, Path)):
-                    (Path(folder) / key).unlink(missing_ok=True)
-        return key
+def _stage_state(run: StageRun) -> State:
+    """The task's final state: its data is ``{"ref", "status"}``; a reused artifact shows as ``Cached``."""
+    data = {"ref": run.ref, "status": run.status}
+    message = f"{run.status} {run.ref.stage}/{run.ref.key[:12]}"
+    if run.status == "reused":
+        return Completed(data=data, name="Cached", message=message)
+    return Completed(data=data, message=message)
 
 
 class _ProgressSink:
@@ -88,15 +73,17 @@ class _ProgressSink:
             pass
 
 
-@task(name="stage", cache_policy=ArtifactCachePolicy(), persist_result=True, task_run_name="{stage}")
-def stage_task(stage: str, config_json: dict[str, Any], upstream: dict[str, ArtifactRef]) -> ArtifactRef:
-    """Run (or reuse) one unpartitioned stage; returns its ArtifactRef."""
+_NO_RESULTS = {"cache_policy": NO_CACHE, "persist_result": False}
+
+
+@task(name="stage", task_run_name="{stage}", **_NO_RESULTS)
+def stage_task(stage: str, config_json: dict[str, Any], upstream: dict[str, ArtifactRef]) -> State:
+    """Run (or reuse) one unpartitioned stage; the state's data is ``{"ref": ArtifactRef, "status": str}``."""
     pipe = pipeline_from(config_json)
-    run = pipe.run_stage(stage, resolve_refs(upstream), progress=_ProgressSink(stage))
-    return run.ref
+    return _stage_state(pipe.run_stage(stage, resolve_refs(upstream), progress=_ProgressSink(stage)))
 
 
-@task(name="stage-part", task_run_name="{stage}[{index}]")
+@task(name="stage-part", task_run_name="{stage}[{index}]", **_NO_RESULTS)
 def stage_part_task(
     stage: str,
     config_json: dict[str, Any],
@@ -112,7 +99,7 @@ def stage_part_task(
     return pipe.run_part(StageAttempt(plan, Path(staging), started, 0), index)
 
 
-@task(name="stage-finalize", task_run_name="{stage}-finalize")
+@task(name="stage-finalize", task_run_name="{stage}-finalize", **_NO_RESULTS)
 def stage_finalize_task(
     stage: str,
     config_json: dict[str, Any],
@@ -120,32 +107,9 @@ def stage_finalize_task(
     staging: str,
     part_figures: list[dict[str, Any]],
     started: float,
-) -> ArtifactRef:
+) -> State:
     """``Pipeline.finish``: a partitioned stage's run over its parts, published atomically."""
     pipe = pipeline_from(config_json)
     plan = pipe.plan(stage, resolve_refs(upstream))
     attempt = StageAttempt(plan, Path(staging), started, len(part_figures))
-    return pipe.finish(attempt, part_figures, progress=_ProgressSink(stage)).ref
-
-
-def configure_task_storage(state_dir: str | Path) -> dict[str, Any]:
-    """Options giving Prefect a result store and a *separate* cache-key store under ``state_dir``."""
-    state = Path(state_dir).resolve()
-    results, keys = state / "prefect-results", state / "prefect-cache-keys"
-    results.mkdir(parents=True, exist_ok=True)
-    keys.mkdir(parents=True, exist_ok=True)
-    import hashlib
-
-    from prefect.filesystems import LocalFileSystem
-
-    block = LocalFileSystem(basepath=str(results))
-    name = "padhoi-results-" + hashlib.sha256(str(results).encode()).hexdigest()[:10]
-    block.save(name, overwrite=True)  # Prefect needs result storage persisted server-side
-    return {
-        "result_storage": block,
-        "cache_policy": ArtifactCachePolicy(key_storage=keys, result_dir=results),
-    }
-
-
-def store_for(config: PadhoiConfig) -> ArtifactStore:
-    return ArtifactStore(config.store.root)
+    return _stage_state(pipe.finish(attempt, part_figures, progress=_ProgressSink(stage)))

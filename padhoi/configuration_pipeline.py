@@ -14,10 +14,6 @@ class StoreConfig(StrictConfig):
         ".padhoi/artifacts",
         description="Artifact store root: a local folder or any fsspec URL (s3://bucket/prefix).",
     )
-    state_dir: str = location_field(
-        ".padhoi/state",
-        description="Local folder for Prefect result/key storage and run logs (never the store root).",
-    )
     verify_deep: bool = Field(
         True,
         description="Re-hash every file (sha256) when checking a cached artifact; False checks sizes only.",

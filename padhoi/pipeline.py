@@ -3,7 +3,7 @@
 The runner resolves a stage's artifact key from its config sections, its upstream keys and its
 code version; reuses a verified artifact with that key or computes it into a staging folder and
 publishes it atomically. The Prefect flows in ``flows/`` call exactly these functions, so the
-CLI, the Prefect UI and the tests share one notion of "cached".
+CLI, the Prefect UI and the tests share one notion of "reused".
 """
 
 from __future__ import annotations
@@ -225,7 +225,7 @@ class StageRun:
     """Outcome of one stage: its artifact and whether it was computed now or reused."""
 
     ref: ArtifactRef
-    status: Literal["computed", "reused", "cached"]
+    status: Literal["computed", "reused"]
     duration_s: float
     figures: dict[str, Any] = field(default_factory=dict)
 

@@ -39,6 +39,7 @@ import os
 import shutil
 import socket
 import tempfile
+import threading
 import time
 import uuid
 from collections.abc import Iterable, Iterator
@@ -62,6 +63,10 @@ LEASE_SUFFIX = ".inprogress"
 LOCK_SUFFIX = ".lock"
 # gc keeps anything modified later than (oldest live lease start - LEASE_SLACK_S): clock skew of shared disks.
 LEASE_SLACK_S = 300.0
+# A run rewrites its lease every LEASE_HEARTBEAT_S; a lease not rewritten for LEASE_EXPIRY_S is stale on any host
+# (its machine died, or lost the store), so gc may reclaim what only it protected.
+LEASE_HEARTBEAT_S = 60.0
+LEASE_EXPIRY_S = 900.0
 
 
 class ArtifactNotFoundError(FileNotFoundError):
@@ -181,12 +186,28 @@ class RunLease:
             "artifacts": [],
             "staging": [],
             "info": dict(info or {}),
+            "heartbeat_ts": time.time(),
         }
         self.released = False
+        self._lock = threading.Lock()  # one writer at a time: the run's thread, the heartbeat
+        self._stop = threading.Event()
         self._write()
+        self._beat = threading.Thread(target=self._heartbeat, name=f"lease-{run_id}", daemon=True)
+        self._beat.start()
 
     def _write(self) -> None:
-        self.store._write_json(self.path, self.data)
+        with self._lock:
+            if not self.released:
+                self.store._write_json(self.path, self.data)
+
+    def _heartbeat(self) -> None:
+        """Rewrite the lease every ``LEASE_HEARTBEAT_S`` until released (a failed write is retried next beat)."""
+        while not self._stop.wait(LEASE_HEARTBEAT_S):
+            self.data["heartbeat_ts"] = time.time()
+            try:
+                self._write()
+            except OSError:
+                continue
 
     def add(self, artifacts: Iterable[tuple[str, str]] = (), staging: Iterable[str | Path] = ()) -> None:
         """Register ``(stage, key)`` pairs and staging folders this run uses (before it uses them)."""
@@ -203,9 +224,13 @@ class RunLease:
 
     def release(self) -> None:
         """Remove the lease (the run is over)."""
-        if self.released:
-            return
-        self.released = True
+        with self._lock:
+            if self.released:
+                return
+            self.released = True
+        self._stop.set()
+        if self._beat is not threading.current_thread():
+            self._beat.join(timeout=5.0)
         try:
             self.store.fs.rm(self.path)
         except FileNotFoundError:
@@ -699,23 +724,26 @@ class ArtifactStore:
         return RunLease(self, run_id, info)
 
     def leases(self) -> list[dict[str, Any]]:
-        """In-progress registrations, each with ``stale`` (pid dead on this host) and ``path``; an
-        unreadable lease counts as live, started at its file's mtime (or now)."""
-        host = socket.gethostname()
+        """In-progress registrations, each with ``stale`` and ``path``. Stale: the pid is dead on this host, or the
+        last heartbeat (``heartbeat_ts``, else the file's mtime) is older than ``LEASE_EXPIRY_S``. An unreadable
+        lease counts as live until it expires, started at its file's mtime (or now)."""
+        host, now = socket.gethostname(), time.time()
         out = []
         for e in self._ls(self._join(RUNS)):
             if not e["base"].endswith(LEASE_SUFFIX):
                 continue
             path = self._join(RUNS, e["base"])
+            mtime = self._mtime(e)
             try:
                 with self.fs.open(path, "r") as f:
                     data = dict(json.load(f))
                 pid, lease_host = int(data["pid"]), str(data["host"])
-                started = float(data.get("started_ts") or _iso_to_ts(data.get("started")) or time.time())
+                started = float(data.get("started_ts") or _iso_to_ts(data.get("started")) or now)
+                beat = float(data.get("heartbeat_ts") or mtime or started)
             except (OSError, ValueError, TypeError, KeyError):
                 data, pid, lease_host = {"run_id": e["base"][: -len(LEASE_SUFFIX)]}, -1, ""
-                started = self._mtime(e) or time.time()
-            stale = lease_host == host and not _pid_alive(pid)
+                started = beat = mtime or now
+            stale = (lease_host == host and not _pid_alive(pid)) or now - beat > LEASE_EXPIRY_S
             out.append({**data, "started_ts": started, "stale": stale, "path": path})
         return sorted(out, key=lambda d: d["started_ts"])
 

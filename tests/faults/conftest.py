@@ -62,9 +62,7 @@ def toy_pipeline(tmp_path: Path):
     stages = {"t": StageSpec("t", 1, "schedule", (), run_t)}
 
     def make() -> Pipeline:
-        cfg = PadhoiConfig.model_validate(
-            {"store": {"root": str(tmp_path / "store"), "state_dir": str(tmp_path / "state")}}
-        )
+        cfg = PadhoiConfig.model_validate({"store": {"root": str(tmp_path / "store")}})
         return Pipeline(cfg, stages=stages)
 
     return make, calls

@@ -24,8 +24,6 @@ def _cmd(root: Path, *args: str) -> list[str]:
         *args,
         "--set",
         f"store.root={root / 'store'}",
-        "--set",
-        f"store.state_dir={root / 'state'}",
     ]
 
 

@@ -43,7 +43,7 @@ def _toy_stages(calls: dict[str, int], lock: threading.Lock) -> dict[str, StageS
 
 
 def test_two_concurrent_runs_compute_each_key_once_and_both_succeed(tmp_path):
-    cfg = load_config("smoke", [f"store.root={tmp_path / 'store'}", f"store.state_dir={tmp_path / 'state'}"])
+    cfg = load_config("smoke", [f"store.root={tmp_path / 'store'}"])
     calls, lock = {"a": 0, "p": 0, "parts": 0}, threading.Lock()
     stages = _toy_stages(calls, lock)
     results: list[dict] = [{}, {}]

@@ -1,5 +1,6 @@
 """gc during a run: an in-progress lease protects the run's artifacts and staging folders (and anything
-newer than its start); stale leases (dead pid on this host) are ignored and removed."""
+newer than its start); stale leases (dead pid on this host, or no heartbeat for ``LEASE_EXPIRY_S`` on any host) are
+ignored and removed."""
 
 from __future__ import annotations
 
@@ -8,12 +9,14 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 from faults_fixtures import publish
 
 from storage import ArtifactStore
-from storage.store import LEASE_SLACK_S, LEASE_SUFFIX, MANIFEST, RUNS
+from storage import store as store_module
+from storage.store import LEASE_EXPIRY_S, LEASE_SLACK_S, LEASE_SUFFIX, MANIFEST, RUNS
 
 
 def _age(store: ArtifactStore, stage: str, key: str, seconds: float) -> None:
@@ -80,6 +83,44 @@ def test_stale_lease_is_ignored_and_removed(store):
     assert info["stale"] and info["run_id"] == "crashed"
     assert sorted(store.gc()) == ["a/garbage", f"runs/crashed{LEASE_SUFFIX}"]
     assert store.leases() == []
+
+
+def _foreign_lease(store: ArtifactStore, run_id: str, beat_age_s: float, artifact: tuple[str, str]) -> Path:
+    """A lease written by a run on another machine of a shared store, last heartbeat ``beat_age_s`` ago."""
+    path = Path(store.root, RUNS, run_id + LEASE_SUFFIX)
+    path.parent.mkdir(exist_ok=True)
+    t = time.time() - beat_age_s
+    data = {"run_id": run_id, "pid": 1, "host": "another-machine", "started_ts": t - 3600, "heartbeat_ts": t}
+    path.write_text(json.dumps({**data, "artifacts": [list(artifact)], "staging": [], "info": {}}))
+    os.utime(path, (t, t))
+    return path
+
+
+def test_foreign_host_lease_protects_while_it_beats_and_expires_when_it_stops(store):
+    publish(store, "a", "theirs")
+    _age(store, "a", "theirs", 2 * LEASE_SLACK_S + 60)
+    beating = _foreign_lease(store, "remote-live", 30.0, ("a", "theirs"))
+    (info,) = store.leases()
+    assert not info["stale"]  # another host's pid cannot be checked: its heartbeat is what counts
+    assert store.gc() == [] and store.is_valid("a", "theirs")
+    beating.unlink()
+    _foreign_lease(store, "remote-dead", LEASE_EXPIRY_S + 60, ("a", "theirs"))
+    (info,) = store.leases()
+    assert info["stale"]  # its machine died mid-run: no heartbeat for longer than the expiry
+    assert sorted(store.gc()) == ["a/theirs", f"runs/remote-dead{LEASE_SUFFIX}"]
+
+
+def test_a_live_run_rewrites_its_lease_and_stops_when_released(store, monkeypatch):
+    monkeypatch.setattr(store_module, "LEASE_HEARTBEAT_S", 0.05)
+    with store.lease("beating") as lease:
+        path = Path(lease.path)
+        first = json.loads(path.read_text())["heartbeat_ts"]
+        deadline = time.monotonic() + 10
+        while json.loads(path.read_text())["heartbeat_ts"] == first and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert json.loads(path.read_text())["heartbeat_ts"] > first
+    time.sleep(0.3)  # several beats later: a released lease is never written again
+    assert not path.exists() and not lease._beat.is_alive()
 
 
 def test_unreadable_lease_counts_as_live(store):

@@ -91,7 +91,6 @@ def toy_profile(tmp_path):
             'profile = "toy"',
             "[store]",
             f'root = "{tmp_path / "store"}"',
-            f'state_dir = "{tmp_path / "state"}"',
             "[runner]",
             'kind = "threads"',
             f"max_workers = {sections.get('max_workers', 2)}",

@@ -2,7 +2,7 @@
 
 ``experts`` (source = shipped, two tasks = two parts, one evaluation episode each) runs through
 ``flows.pipeline.run_flow`` with ``runner.kind = "threads"`` and with the runner under test; both
-runs must publish the same artifacts, and a second run must be all cache hits, every task going
+runs must publish the same artifacts, and a second run must reuse every stage, every task going
 through the runner under test (counted by ``submit_spy``).
 """
 
@@ -34,10 +34,9 @@ SMALL = [
 
 
 def overrides(root: Path, kind: str) -> list[str]:
-    """``--set`` overrides: a store and Prefect state under ``root``, ``runner.kind = kind`` with 2 workers, ``SMALL``."""
+    """``--set`` overrides: a store under ``root``, ``runner.kind = kind`` with 2 workers, ``SMALL``."""
     return [
         f"store.root={root / 'store'}",
-        f"store.state_dir={root / 'state'}",
         f"runner.kind={kind}",
         "runner.max_workers=2",
         *SMALL,
@@ -104,8 +103,8 @@ def check_partitioned_stage(kind: str, submits: Counter[str], tmp_path: Path) ->
     t0 = time.perf_counter()
     second = flow_pipeline.run_flow("experts", "smoke", overrides(tmp_path / kind, kind))
     t_cached = time.perf_counter() - t0
-    # objects: a Prefect cache hit computed on a worker; experts: reused as one stage task (in the run graph), no part
-    assert statuses(second) == {"objects": "cached", "experts": "reused"}
+    # both reused from the store as one stage task each (in the run graph), no parts fanned out
+    assert statuses(second) == {"objects": "reused", "experts": "reused"}
     assert submits == {"stage": 2}
     assert second[1]["key"] == experts_key
     assert ArtifactStore(tmp_path / kind / "store").list("experts")[0].created == made

@@ -96,7 +96,6 @@ def test_location_fields_change_no_key_recipe_fields_do(tmp_path):
                 f"experts.checkpoint_dir={tmp_path / 'training'}",
                 f"retargeter.checkpoint_dir={tmp_path / 'rt'}",
                 f"body.cache_dir={tmp_path / 'anny'}",
-                f"store.state_dir={tmp_path / 'state'}",
             ],
         )
     )
@@ -137,7 +136,6 @@ def test_marked_location_fields():
     """The fields left out of keys, pinned (a new one should be a deliberate choice)."""
     assert _marked(PadhoiConfig) == {
         "store.root",
-        "store.state_dir",
         "body.cache_dir",
         "diffusion.train.checkpoint_dir",
         "retargeter.checkpoint_dir",

@@ -4,7 +4,7 @@
 ``flows.pipeline.run_flow`` with ``runner.kind = "threads"`` and with ``runner.kind = "dask"``
 (a ``LocalCluster`` of 2 worker *processes*, one thread each, as ``flows.runners`` builds it by
 default: the stage parts, the Prefect cache policy and the result storage must pickle into other
-processes). Both runs must publish the same artifacts, and a second Dask run must be all cache hits
+processes). Both runs must publish the same artifacts, and a second Dask run must reuse every stage
 (the check itself: ``spine_fixtures.check_partitioned_stage``, shared with ``test_spine_ray.py``).
 A missing extra (simulated by hiding its module, so this holds whether or not dask/ray are installed)
 must fail early, naming the extra.

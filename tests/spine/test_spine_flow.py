@@ -1,4 +1,4 @@
-"""Through a real Prefect run: all-cached rerun, exact invalidation, corruption recompute, fan-out."""
+"""Through a real Prefect run: all-reused rerun, exact invalidation, corruption recompute, fan-out."""
 
 from __future__ import annotations
 
@@ -19,23 +19,19 @@ def _statuses(rows):
     return {r["stage"]: r["status"] for r in rows}
 
 
-def test_prefect_cache_hits_and_invalidation(prefect_harness, toy_stages, toy_profile):
+def test_reuse_and_invalidation(prefect_harness, toy_stages, toy_profile):
     calls = toy_stages["calls"]
     prof = toy_profile()
     first = _toy_flow(prof, ["b", "p"])
     assert set(_statuses(first).values()) == {"computed"}
     second = _toy_flow(prof, ["b", "p"])
-    st = _statuses(second)
-    assert st["a"] == "cached" and st["b"] == "cached" and st["c"] == "cached"  # Prefect cache = artifact key
-    assert (
-        st["p"] == "reused"
-    )  # partitioned stage reused: one stage task (its first, so no Prefect record yet)
+    assert _statuses(second) == {"a": "reused", "b": "reused", "c": "reused", "p": "reused"}
     assert calls == {"a": 1, "b": 1, "c": 1, "parts": 3}
-    # change only `a`'s section: a and b recompute, c and p stay cached
+    # change only `a`'s section: a and b recompute, c and p stay reused
     prof2 = toy_profile(cron="5 3 * * 0")
     st3 = _statuses(_toy_flow(prof2, ["b", "p"]))
-    assert st3 == {"a": "computed", "b": "computed", "c": "cached", "p": "cached"}
-    # corrupt b's artifact: Prefect's cache must not hide it
+    assert st3 == {"a": "computed", "b": "computed", "c": "reused", "p": "reused"}
+    # corrupt b's artifact: reuse must not hide it
     cfg = load_config(prof2)
     from padhoi.pipeline import Pipeline
 
@@ -44,13 +40,14 @@ def test_prefect_cache_hits_and_invalidation(prefect_harness, toy_stages, toy_pr
     path = Path(pipe.store.artifact_path("b", b_key)) / "b.txt"
     path.write_text(path.read_text()[::-1] + "!")
     st4 = _statuses(_toy_flow(prof2, ["b"]))
-    assert st4 == {"a": "cached", "b": "computed"}
+    assert st4 == {"a": "reused", "b": "computed"}
     assert pipe.store.verify("b", b_key) == []
 
 
-def _task_run_names(state, expected: set[str] = frozenset(), wait_s: float = 15.0) -> set[str]:
-    """Names of the Prefect task runs of the flow run that ended in ``state`` (its run graph's nodes); task runs
-    reach the API asynchronously (events), so this polls up to ``wait_s`` until ``expected`` are all there."""
+def _task_run_names(state, expected: set[str] = frozenset(), wait_s: float = 15.0) -> dict[str, str]:
+    """Name -> final state name of the Prefect task runs of the flow run that ended in ``state`` (its run graph's
+    nodes); task runs reach the API asynchronously (events), so this polls up to ``wait_s`` until ``expected`` are
+    all there in a final state."""
     import time
 
     from prefect.client.orchestration import get_client
@@ -62,8 +59,8 @@ def _task_run_names(state, expected: set[str] = frozenset(), wait_s: float = 15.
             runs = client.read_task_runs(
                 flow_run_filter=FlowRunFilter(id=FlowRunFilterId(any_=[state.state_details.flow_run_id]))
             )
-        names = {r.name for r in runs}
-        if expected <= names or time.monotonic() > deadline:
+        names = {r.name: r.state_name for r in runs if r.state and r.state.is_final()}
+        if expected <= names.keys() or time.monotonic() > deadline:
             return names
         time.sleep(0.5)
 
@@ -72,14 +69,15 @@ def test_a_fully_cached_run_shows_every_stage_in_the_run_graph(prefect_harness, 
     prof = toy_profile()
     first = _toy_flow(prof, ["b", "p"], return_state=True)
     computed = {"a", "b", "c", "p[0]", "p[1]", "p[2]", "p-finalize"}
-    assert computed <= _task_run_names(first, computed)  # computed: the parts fan out
+    assert computed <= _task_run_names(first, computed).keys()  # computed: the parts fan out
     again = _toy_flow(prof, ["b", "p"], return_state=True)
     rows = again.result()
-    assert set(_statuses(rows).values()) <= {"cached", "reused"}
+    assert set(_statuses(rows).values()) == {"reused"}
     names = _task_run_names(again, {"a", "b", "c", "p"})
-    assert {"a", "b", "c", "p"} <= names and not any(
+    assert {"a", "b", "c", "p"} <= names.keys() and not any(
         n.startswith("p[") for n in names
     )  # reused: one task, no parts
+    assert {names[n] for n in "abcp"} == {"Cached"}  # the UI shows a reused stage as Cached
     assert toy_stages["calls"]["parts"] == 3
     from prefect.client.orchestration import get_client
     from prefect.client.schemas.filters import FlowRunFilter, FlowRunFilterId

@@ -4,7 +4,7 @@ Same check as ``test_spine_dask.py`` (``spine_fixtures.check_partitioned_stage``
 with ``runner.kind = "threads"`` and with ``runner.kind = "ray"`` (a fresh local Ray with 2 CPUs,
 as ``flows.runners`` builds it by default; every Prefect task is a Ray task in a Ray worker
 *process*, so the stage parts, the cache policy and the result storage must pickle there). Both
-runs must publish the same artifacts, and a second Ray run must be all cache hits. Slow (~50 s on
+runs must publish the same artifacts, and a second Ray run must reuse every stage. Slow (~50 s on
 2 loaded cores: Ray starts once per flow run, ~5 s each) and needs the ``ray`` extra, which CI
 does not install.
 """
