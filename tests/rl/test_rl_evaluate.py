@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from tiny_configs import tiny_train_config
 
 import padhoi.sim.vec_env as vec_env
 from padhoi.rl.evaluate import HANDS_ON_FRAMES, LIFT_RATE_RISE, EpisodeStats, EvalResult, run_expert
@@ -95,22 +96,11 @@ def test_run_expert_fixed_object_has_no_lift_figures():
 
 def test_training_evaluation_adds_stage_scene_figures(tmp_path):
     """While a curriculum stage moves the scene, the train log also holds the figures on that stage's scenes."""
-    from padhoi.rl.configuration_rl import CurriculumStage, TaskTrainConfig
+    from padhoi.rl.configuration_rl import CurriculumStage
     from padhoi.rl.train import ExpertTrainer, Reference
 
-    cfg = TaskTrainConfig(
-        policy_hidden=(16,),
-        value_hidden=(16,),
-        disc_hidden=(16,),
-        n_envs=2,
-        n_steps=16,
-        batch_size=32,
-        n_epochs=1,
-        disc_updates=2,
-        disc_batch=32,
+    cfg = tiny_train_config(
         eval_every_samples=32,
-        checkpoint_every_samples=32,
-        train_eval_episodes=2,
         curriculum=(
             CurriculumStage(name="near", until_samples=64, start_distance=(0.5, 0.9)),
             CurriculumStage(name="full", until_samples=10**9),

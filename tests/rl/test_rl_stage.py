@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from tiny_configs import tiny_train_config
 
 from padhoi.rl.amp import AMPTrainer
 from padhoi.rl.configuration_rl import ExpertsConfig, RolloutsConfig
@@ -101,22 +102,12 @@ def test_experts_shipped_missing_weights_is_a_clear_error(tmp_path):
 
 
 def test_experts_train_mode_resumes_and_writes_manifest(tmp_path):
-    from padhoi.rl.configuration_rl import CurriculumStage, TaskTrainConfig
+    from padhoi.rl.configuration_rl import CurriculumStage
 
-    tiny = TaskTrainConfig(
-        policy_hidden=(16,),
-        value_hidden=(16,),
-        disc_hidden=(16,),
-        n_envs=2,
-        n_steps=16,
-        batch_size=32,
-        n_epochs=1,
+    tiny = tiny_train_config(
         disc_updates=1,
-        disc_batch=32,
         total_samples=32,
         eval_every_samples=32,
-        checkpoint_every_samples=32,
-        train_eval_episodes=2,
         curriculum=(CurriculumStage(name="full", until_samples=10**9),),
     )
     cfg = ExpertsConfig(

@@ -7,32 +7,11 @@ import shlex
 
 import numpy as np
 import pytest
+from tiny_configs import tiny_train_config
 
 from padhoi.rl.configuration_rl import CurriculumStage, ExpertsConfig, TaskTrainConfig
 from padhoi.rl.policy import ExpertPolicy
 from padhoi.rl.train import ExpertTrainer, Reference, stage_at, stage_task_config
-
-
-def _tiny_cfg(**kw):
-    return TaskTrainConfig(
-        policy_hidden=(16,),
-        value_hidden=(16,),
-        disc_hidden=(16,),
-        n_envs=2,
-        n_steps=16,
-        batch_size=32,
-        n_epochs=1,
-        disc_updates=2,
-        disc_batch=32,
-        eval_every_samples=64,
-        checkpoint_every_samples=32,
-        train_eval_episodes=2,
-        curriculum=(
-            CurriculumStage(name="near", until_samples=64, start_distance=(0.5, 1.0), rsi_prob=0.5),
-            CurriculumStage(name="full", until_samples=10**9),
-        ),
-        **kw,
-    )
 
 
 @pytest.fixture
@@ -42,7 +21,7 @@ def reference():
 
 
 def test_training_resumes_from_checkpoint(tmp_path, reference):
-    cfg = _tiny_cfg()
+    cfg = tiny_train_config()
     tr = ExpertTrainer("sit", cfg, tmp_path, reference=reference)
     assert not tr.resumed
     out = tr.train(64)
@@ -71,7 +50,7 @@ def test_warm_start_copies_another_tasks_policy_then_resumes_itself(tmp_path, re
     """``init_from`` (fresh runs only): climb starts from sit's weights, normalisation and discriminator."""
     import torch
 
-    cfg = _tiny_cfg()
+    cfg = tiny_train_config()
     src = ExpertTrainer("sit", cfg, tmp_path / "a", reference=reference)
     src.train(64)
     src.close()
@@ -145,7 +124,7 @@ def test_stage_reward_weights_reach_the_env_and_are_checked_early(tmp_path, refe
         match=r"(?s)stage 'deliver' of sit: .*unknown reward term\(s\) \['carry_pos', 'walk_pos'\]",
     ):
         stage_task_config("sit", deliver)
-    bad = _tiny_cfg().model_copy(
+    bad = tiny_train_config().model_copy(
         update={
             "curriculum": (
                 CurriculumStage(name="ok", until_samples=64),
@@ -169,7 +148,10 @@ def test_stage_tracking_reaches_the_env_and_evaluations_never_end_on_it(tmp_path
     with pytest.raises(ValueError, match="tracking_weight"):
         CurriculumStage(name="bad", until_samples=5, tracking_weight=1.5)
     tr = ExpertTrainer(
-        "carry", _tiny_cfg().model_copy(update={"curriculum": (track,)}), tmp_path, reference=reference
+        "carry",
+        tiny_train_config().model_copy(update={"curriculum": (track,)}),
+        tmp_path,
+        reference=reference,
     )
     seen = []
     tr.evaluate = lambda n, seed=10_000, task_config=None, reset_state_fn=None: (
@@ -186,7 +168,7 @@ def test_warm_start_from_a_shipped_expert_folder_then_critic_warmup(tmp_path, re
     normaliser and discriminator carry over; for ``critic_warmup_samples`` PPO updates only the critic."""
     import torch
 
-    cfg = _tiny_cfg(critic_warmup_samples=64)
+    cfg = tiny_train_config(critic_warmup_samples=64)
     src = ExpertTrainer("sit", cfg, tmp_path / "a", reference=reference)
     src.train(64)
     shipped = tmp_path / "shipped"
@@ -260,7 +242,7 @@ def test_ship_command_writes_manifest(tmp_path, reference):
 
     from padhoi.rl.cli import app
 
-    tr = ExpertTrainer("climb", _tiny_cfg(), tmp_path / "ckpt", reference=reference)
+    tr = ExpertTrainer("climb", tiny_train_config(), tmp_path / "ckpt", reference=reference)
     tr.train(64)
     tr.close()
     ship = ["ship", "--task", "climb", "--checkpoint-dir", str(tmp_path / "ckpt"), "--no-naturalness"]
@@ -347,7 +329,7 @@ def test_export_checkpoint_turns_latest_into_a_shippable_folder(tmp_path, refere
     from padhoi.rl.amp import load_discriminator
     from padhoi.rl.train import export_checkpoint
 
-    tr = ExpertTrainer("sit", _tiny_cfg(), tmp_path, reference=reference)
+    tr = ExpertTrainer("sit", tiny_train_config(), tmp_path, reference=reference)
     tr.train(32)
     latest = tmp_path / "sit" / "latest"
     assert not (latest / "policy.pt").exists()
@@ -367,7 +349,7 @@ def test_export_checkpoint_turns_latest_into_a_shippable_folder(tmp_path, refere
 
 
 def test_exported_expert_matches_sb3_policy(tmp_path, reference):
-    tr = ExpertTrainer("carry", _tiny_cfg(), tmp_path, reference=reference)
+    tr = ExpertTrainer("carry", tiny_train_config(), tmp_path, reference=reference)
     tr.train(32)
     obs = (
         np.random.default_rng(0).standard_normal((5, tr.venv.observation_space.shape[0])).astype(np.float32)
@@ -390,7 +372,7 @@ def test_carry_with_held_rsi_reports_hold_figures(tmp_path, omomo_largebox):
     ref = load_reference(SimConfig(num_threads=1), ("walk",), (clip,), 1.0, [box], "carry", rsi_held_frac=0.5)
     st = ref.sample_held_state(np.random.default_rng(0))
     assert st.lifted and st.contacts.all()
-    cfg = _tiny_cfg(rsi_clips=(clip,), rsi_held_frac=0.5)
+    cfg = tiny_train_config(rsi_clips=(clip,), rsi_held_frac=0.5)
     tr = ExpertTrainer("carry", cfg, tmp_path, reference=ref, objects=[box])
     fig = tr.evaluate_and_keep_best(2)
     tr.close()
@@ -404,7 +386,7 @@ def test_carry_with_held_rsi_reports_hold_figures(tmp_path, omomo_largebox):
 def test_train_figures_report_the_training_episodes_success(tmp_path, reference):
     from collections import deque
 
-    tr = ExpertTrainer("sit", _tiny_cfg(), tmp_path, reference=reference)
+    tr = ExpertTrainer("sit", tiny_train_config(), tmp_path, reference=reference)
     assert "train_success_rate" not in tr.train_rsi_figures()  # no finished episode yet
     tr.model.ep_info_buffer = deque(
         [
@@ -455,7 +437,7 @@ def test_training_with_task_motion_references(tmp_path, task, clip):
     assert ref.trigger_states and all(
         s.frame == 0 for s in ref.trigger_states.values()
     )  # one start pose per object
-    cfg = _tiny_cfg(rsi_clips=(clip,), reference_clips=("walk", clip)).model_copy(
+    cfg = tiny_train_config(rsi_clips=(clip,), reference_clips=("walk", clip)).model_copy(
         update={
             "curriculum": (
                 CurriculumStage(
@@ -513,7 +495,7 @@ def test_recipes_are_diffs_that_extend_and_refuse_loops(tmp_path):
 def test_compact_checkpoint_resumes_without_the_replay(tmp_path, reference):
     from padhoi.rl.train import compact_checkpoint
 
-    tr = ExpertTrainer("sit", _tiny_cfg(), tmp_path / "run", reference=reference)
+    tr = ExpertTrainer("sit", tiny_train_config(), tmp_path / "run", reference=reference)
     tr.train(64)
     tr.close()
     out = compact_checkpoint(tmp_path / "run" / "sit" / "latest", tmp_path / "repo" / "sit" / "latest")
@@ -521,7 +503,7 @@ def test_compact_checkpoint_resumes_without_the_replay(tmp_path, reference):
 
     amp = load_torch(out / "amp.pt", map_location="cpu")
     assert len(amp["replay"]) == 0 and (out / "ppo.zip").exists()
-    tr2 = ExpertTrainer("sit", _tiny_cfg(), tmp_path / "repo", reference=reference)
+    tr2 = ExpertTrainer("sit", tiny_train_config(), tmp_path / "repo", reference=reference)
     assert tr2.resumed and tr2.samples == 64
     tr2.train(128)
     assert tr2.samples >= 128

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from tiny_configs import tiny_train_config
 
 from padhoi.rl.configuration_rl import ExpertsConfig, RolloutsConfig, TaskTrainConfig
 from padhoi.rl.train import ExpertTrainer, Reference
@@ -56,20 +57,7 @@ def test_a_task_in_one_file_registers_configures_and_trains(tmp_path, reach_task
     assert cfg.episode_frames == 40 and cfg.start_distance == (1.0, 2.0)
     assert ExpertsConfig(tasks=("reach",)).task_config("reach") == TaskTrainConfig()
     assert RolloutsConfig(episodes={"reach": 3}).episodes_for("reach") == 3
-    tiny = TaskTrainConfig(
-        policy_hidden=(16,),
-        value_hidden=(16,),
-        disc_hidden=(16,),
-        n_envs=2,
-        n_steps=16,
-        batch_size=32,
-        n_epochs=1,
-        disc_updates=2,
-        disc_batch=32,
-        eval_every_samples=10**9,
-        checkpoint_every_samples=64,
-        train_eval_episodes=2,
-    )
+    tiny = tiny_train_config(eval_every_samples=10**9, checkpoint_every_samples=64, curriculum=())
     assert [s.name for s in tiny.stages("reach")] == ["full"]  # the base Task's default curriculum
     ref = Reference(
         np.random.default_rng(0).standard_normal((200, 184)).astype(np.float32), None, "synthetic"
