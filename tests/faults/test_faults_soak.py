@@ -1,6 +1,7 @@
 """Soak: 20 runs of a small flow on one store, each SIGKILLed at a random moment or broken by a flipped byte in a
 published file between runs; the last, uninterrupted run ends with ``artifacts verify`` clean and the same outputs
-as a run that was never interrupted. Slow (~5 min): ``pytest -m slow tests/faults/test_faults_soak.py``."""
+as a run that was never interrupted. Slow (~5 min): ``pytest -m slow tests/faults/test_faults_soak.py``, run by
+``scripts/test.sh`` (the README test command, CI) after the default suite."""
 
 from __future__ import annotations
 
