@@ -23,7 +23,8 @@ import numpy as np
 import torch
 
 from padhoi.rl.configuration_rl import TaskTrainConfig
-from padhoi.rl.train import ExpertTrainer, Reference
+from padhoi.rl.train import ExpertTrainer
+from padhoi.rl.training_reference import Reference
 from padhoi.sim.configuration_sim import SimConfig
 from padhoi.sim.vec_env import make_vec_env
 

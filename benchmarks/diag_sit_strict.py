@@ -12,7 +12,7 @@ import argparse
 
 import numpy as np
 
-from padhoi.rl.train import policy_from_folder
+from padhoi.rl.training_checkpoint import policy_from_folder
 from padhoi.sim.configuration_sim import default_task_config
 from padhoi.sim.vec_env import BatchedHOISim
 

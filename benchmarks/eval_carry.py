@@ -21,7 +21,7 @@ import json
 from pathlib import Path
 
 from padhoi.rl.evaluate import run_expert
-from padhoi.rl.train import policy_from_folder
+from padhoi.rl.training_checkpoint import policy_from_folder
 from padhoi.sim.configuration_sim import SimConfig, default_task_config
 
 
@@ -34,7 +34,8 @@ def main() -> None:
     ap.add_argument("--clip", default="omomo_demo:sub3_largebox_003")
     ap.add_argument("--n-envs", type=int, default=16)
     args = ap.parse_args()
-    from padhoi.sim.reference import InteractionReference, load_interaction_records
+    from padhoi.sim.interaction_reference import InteractionReference
+    from padhoi.sim.reference import load_interaction_records
     from padhoi.sim.tasks import get_task
     from padhoi.sim.vec_env import _as_scene_objects
 

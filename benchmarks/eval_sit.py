@@ -25,7 +25,8 @@ import numpy as np
 
 from padhoi.rl.evaluate import posture_figures, run_expert
 from padhoi.rl.naturalness import judge_for
-from padhoi.rl.train import load_reference, policy_from_folder
+from padhoi.rl.training_checkpoint import policy_from_folder
+from padhoi.rl.training_reference import load_reference
 from padhoi.sim.configuration_sim import SimConfig, default_task_config
 
 

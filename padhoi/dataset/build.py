@@ -109,12 +109,15 @@ SdfFn = Callable[
 # --------------------------------------------------------------------------- objects
 @dataclass
 class ObjectTable:
-    """Objects of the ``objects`` artifact: ids, families, splits (catalog order) and BPS ``(M,1024,3)``."""
+    """Objects of the ``objects`` artifact: ids, families, splits (catalog order), BPS deltas ``(M,1024,3)`` and the
+    basis ``(1024,3)`` they were computed with (object frame: basis + delta = a surface point of the centred object),
+    None for an artifact without ``bps_basis.npy``."""
 
     ids: list[str]
     families: list[str]
     splits: list[str]
     bps: np.ndarray
+    bps_basis: np.ndarray | None = None
 
     def index(self, object_id: str) -> int:
         return self.ids.index(object_id)
@@ -135,11 +138,18 @@ def load_object_table(objects_dir: str | Path) -> ObjectTable:
             f"objects artifact {d}: bps.npy has shape {bps.shape}; expected ({len(entries)}, 1024, 3) "
             "in catalog order"
         )
+    basis_path = d / "bps_basis.npy"
+    basis = np.load(basis_path, allow_pickle=False).astype(np.float32) if basis_path.exists() else None
+    if basis is not None and basis.shape != bps.shape[1:]:
+        raise ValueError(
+            f"objects artifact {d}: bps_basis.npy has shape {basis.shape}; expected {bps.shape[1:]}"
+        )
     return ObjectTable(
         [str(e["object_id"]) for e in entries],
         [str(e.get("family", "")) for e in entries],
         [str(e.get("split", "seen")) for e in entries],
         bps,
+        basis,
     )
 
 
@@ -547,6 +557,7 @@ def _write_tables(
         families=np.asarray(objects.families, dtype=str),
         splits=np.asarray(objects.splits, dtype=str),
         bps=objects.bps,
+        **({} if objects.bps_basis is None else {"bps_basis": objects.bps_basis}),
     )
     (out / TEXTS_FILE).write_text(json.dumps(texts, indent=1))
     (out / SPLITS_FILE).write_text(json.dumps(splits))

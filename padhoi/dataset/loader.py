@@ -91,6 +91,7 @@ class HOIWindowDataset(Dataset):
         mean, std = store.stats
         self._mean, self._std = mean[: self.dim], std[: self.dim]
         self._bps_table = store.objects["bps"]
+        self.bps_basis = store.bps_basis  # (1024, 3) or None: basis + bps delta = object surface point
         self._obj_index = store.object_index
         self.index = np.asarray(
             [

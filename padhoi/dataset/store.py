@@ -74,7 +74,7 @@ class HOIDataStore:
         if not self.path.is_dir():
             raise DatasetError(
                 f"dataset folder {self.path} does not exist; run the shards stage "
-                "(`padhoi run shards`) or pass the artifact folder"
+                "(`padhoi run dataset`) or pass the artifact folder"
             )
         for f in (STORE_DIR, EPISODES_FILE, OBJECTS_FILE, TEXTS_FILE, STATS_FILE, SPLITS_FILE):
             if not (self.path / f).exists():
@@ -100,6 +100,13 @@ class HOIDataStore:
     @cached_property
     def object_index(self) -> dict[str, int]:
         return {str(o): i for i, o in enumerate(self.objects["object_ids"])}
+
+    @property
+    def bps_basis(self) -> np.ndarray | None:
+        """``(1024, 3)`` the BPS basis of the objects (basis + delta = surface point, object frame); None when the
+        dataset was built without it."""
+        basis = self.objects.get("bps_basis")
+        return None if basis is None else np.asarray(basis, np.float32)
 
     def bps(self, object_id: str) -> np.ndarray:
         """``(1024, 3)`` float32 BPS of an object (object frame)."""

@@ -170,6 +170,12 @@ def generate(
         help="Frames after each window seam over which the model's jump is faded out (0 = off; default: the model's "
         "sampling.seam_blend).",
     ),
+    inpaint: bool | None = typer.Option(
+        None,
+        "--inpaint/--no-inpaint",
+        help="Hard-inpaint the start, waypoints and end into every step (default: the model's sampling.inpaint; "
+        "without it they are model inputs, met as well as the model meets them).",
+    ),
     device: str = typer.Option("auto", "--device"),
     video: bool = typer.Option(True, "--video/--no-video"),
     video_stride: int = typer.Option(
@@ -179,7 +185,12 @@ def generate(
     """Generate a long-horizon interaction window by window and stitch it in the world frame."""
     import torch
 
-    from padhoi.diffusion.long_horizon import LongHorizonPlan, features_to_smpl_params, generate_long_horizon
+    from padhoi.diffusion.long_horizon import (
+        LongHorizonPlan,
+        condition_errors,
+        features_to_smpl_params,
+        generate_long_horizon,
+    )
     from padhoi.diffusion.train import load_trained
 
     torch.set_num_threads(max(1, min(torch.get_num_threads(), 4)))
@@ -209,6 +220,7 @@ def generate(
         bps=asset.bps,
     )
     blend = trained.config.sampling.seam_blend if blend_frames is None else blend_frames
+    inpaint = trained.config.sampling.inpaint if inpaint is None else inpaint
     res = generate_long_horizon(
         trained.sampler,
         trained.text.encode,
@@ -221,6 +233,7 @@ def generate(
         blend_frames=blend,
         condition_window_end=trained.config.sampling.condition_window_end,
         boundaries=trained.config.sampling.window_boundaries,
+        inpaint=inpaint,
     )
     out.mkdir(parents=True, exist_ok=True)
     params = features_to_smpl_params(res.features)
@@ -250,6 +263,8 @@ def generate(
         "method": method,
         "steps": steps,
         "seed": seed,
+        "conditions": "inpainted" if inpaint else "model inputs (not inpainted)",
+        **condition_errors(params["obj_trans"], plan),
     }
     if video:
         title = f"{asset.object_id}, every {video_stride} frames"

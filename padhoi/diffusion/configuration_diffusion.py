@@ -119,6 +119,11 @@ class SamplingConfig(StrictConfig):
         0.0, ge=0.0, le=1.0, description="DDIM η: 0 deterministic, 1 = DDPM posterior noise."
     )
     seed: int = Field(0, description="Sampling seed.")
+    inpaint: bool = Field(
+        False,
+        description="Long horizon: also hard-inpaint the start state, waypoints and final object position into every "
+        "denoising step (they are model inputs either way; the overlap frames are always inpainted, as CHOIS).",
+    )
     batch_size: int = Field(32, ge=1, description="Windows sampled together.")
     overlap: int = Field(10, ge=1, description="Long horizon: overlap frames between windows (CHOIS 10).")
     seam_blend: int = Field(
@@ -187,6 +192,11 @@ class EvaluateConfig(StrictConfig):
     method: Literal["ddpm", "ddim"] = Field("ddim", description="Sampler used for evaluation.")
     ddim_steps: int = Field(50, ge=1, description="DDIM steps when method='ddim'.")
     seed: int = Field(0, description="Fixed sampling seed.")
+    inpaint: bool = Field(
+        False,
+        description="Hard-inpaint the conditions (start pose, waypoints, end) into every denoising step. False "
+        "(CHOIS's protocol): they enter the model as inputs only, so T_s/T_e/T_xy measure the model.",
+    )
     batch_size: int = Field(32, ge=1, description="Windows sampled together.")
     max_windows: int | None = Field(
         None, ge=1, description="Cap on evaluated windows per object group (None = all)."

@@ -134,8 +134,10 @@ def evaluate_dataset(
     hand_vertices: HandVertices | None = None,
     contact_threshold: float = 0.05,
     zero_division: str = "zero",
+    inpaint: bool = False,
 ) -> list[WindowScores]:
-    """Sample one window per dataset item (batched, seeded by ``seed`` + batch index) and score it."""
+    """Sample one window per dataset item (batched, seeded by ``seed`` + batch index) and score it; ``inpaint``
+    as ``HOISampler.sample`` (False: the conditions are model inputs only)."""
     dim = trained.sampler.cfg.feature_dim
     n = len(dataset) if max_windows is None else min(len(dataset), max_windows)
     scores: list[WindowScores] = []
@@ -147,7 +149,15 @@ def evaluate_dataset(
         emb = trained.text.encode(batch["text"])
         lengths = batch["length"].numpy()
         pred = trained.sampler.sample(
-            gt, mask, batch["bps"].numpy(), emb, lengths, method=method, steps=steps, seed=seed + b0
+            gt,
+            mask,
+            batch["bps"].numpy(),
+            emb,
+            lengths,
+            method=method,
+            steps=steps,
+            seed=seed + b0,
+            inpaint=inpaint,
         )
         for j, item in enumerate(items):
             scores.append(

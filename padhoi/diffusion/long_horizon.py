@@ -38,7 +38,7 @@ from padhoi.dataset.features import (
 )
 from padhoi.diffusion.sampling import HOISampler
 from padhoi.geometry.rotations import matrix_to_quat
-from padhoi.motion.loaders import smpl24_local_from_global
+from padhoi.motion.holosoma_loaders import smpl24_local_from_global
 
 
 @dataclass
@@ -294,6 +294,20 @@ def blend_seam(window: np.ndarray, given: int, frames: int) -> np.ndarray:
     return x.astype(window.dtype)
 
 
+def condition_errors(obj_trans: np.ndarray, plan: LongHorizonPlan) -> dict[str, float]:
+    """How far the generated object centre ``obj_trans (T, 3)`` (world, m) is from the plan's conditions: the start
+    (3-d, frame 0), each user waypoint (xy at its frame; the max) and the final object position (3-d, last frame)."""
+    start = float(np.linalg.norm(obj_trans[0] - plan.start_frame[OBJ_XYZ]))
+    end = float(np.linalg.norm(obj_trans[-1] - plan.final_object_xyz))
+    frames = np.asarray(plan.waypoint_frames, int)
+    way = np.linalg.norm(obj_trans[frames, :2] - np.asarray(plan.waypoint_xy), axis=-1) if len(frames) else []
+    return {
+        "start_error_m": start,
+        "waypoint_error_max_m": float(np.max(way)) if len(way) else 0.0,
+        "end_error_m": end,
+    }
+
+
 def generate_long_horizon(
     sampler: HOISampler,
     text_embed,
@@ -307,8 +321,13 @@ def generate_long_horizon(
     blend_frames: int = 0,
     condition_window_end: str = "final_only",
     boundaries: str = "fixed",
+    inpaint: bool = False,
 ) -> LongHorizonResult:
     """Generate ``plan.frames`` frames window by window (see module docstring).
+
+    The previous window's overlap frames are always inpainted (CHOIS's long-sequence scheme); the other
+    conditions (start state, waypoints, final object position) are model inputs, hard-inpainted too only with
+    ``inpaint`` (``HOISampler.sample``).
 
     ``text_embed(list[str]) -> (B, text_dim)`` (e.g. ``CachedTextEncoder.encode``). ``blend_frames``: frames
     after each seam over which the model's jump is faded out (``blend_seam``; 0 = off); the window's hard
@@ -336,6 +355,9 @@ def generate_long_horizon(
         known_c = to_canonical(known, canon)
         text = plan.text_at(s + length // 2)
         used_texts.append(text)
+        hard = mask.copy() if inpaint else np.zeros_like(mask)
+        if k > 0:
+            hard[:overlap] = mask[:overlap]
         sample = sampler.sample(
             known_c[None],
             mask[None],
@@ -347,6 +369,7 @@ def generate_long_horizon(
             eta=eta,
             seed=seed + k,
             progress=progress,
+            inpaint=hard[None],
         )[0]
         world = decanonicalize(sample, canon).astype(np.float32)
         if k > 0:  # the injected overlap frames are the previous window's frames: keep them bit-exact
@@ -356,7 +379,7 @@ def generate_long_horizon(
                 raw_out = out.copy()
             raw_out[s + overlap : s + length] = world[overlap:length]
             blended = blend_seam(world[:length], overlap, blend_frames)
-            world[:length] = np.where(mask[:length], known[:length], blended)  # constraints stay exact
+            world[:length] = np.where(hard[:length], known[:length], blended)  # inpainted entries stay exact
         out[s : s + length] = world[:length]
     st = seam_statistics(out, starts, overlap, blend_frames)
     raw_boundary = (

@@ -1,8 +1,10 @@
 """Feature normaliser and the conditioned sampler (model + schedule + normaliser).
 
 Raw features are the 216(+4)-d canonical-frame windows of ``padhoi.dataset.features``; the model
-works on ``(x − mean) / std``. Known entries (``mask``) are given in raw units and come back
-bit-exact in the returned raw sample.
+works on ``(x − mean) / std``. Conditions (``known`` under ``mask``, raw units) enter the model as input channels
+(CHOIS: concatenation); the sample is the model's own, so condition-matching metrics measure the model. Hard
+inpainting (the known entries substituted into every step's x0 estimate and returned bit-exact) is an option:
+``inpaint=True`` for every condition, or a mask of the entries to inpaint (long sequences: the overlap frames).
 """
 
 from __future__ import annotations
@@ -99,18 +101,27 @@ class HOISampler:
         eta: float = 0.0,
         seed: int = 0,
         progress: bool = False,
+        inpaint: bool | np.ndarray = False,
     ) -> np.ndarray:
         """Generate raw windows ``(B, W, D)``.
 
         ``known`` ``(B, W, D)`` raw canonical features (only entries under ``mask`` are read);
-        ``mask`` ``(B, W, D)`` bool; ``bps`` ``(B, N, 3)`` [m]; ``text`` ``(B, text_dim)``; ``lengths`` ``(B,)``
-        valid frames (default W). Known entries are returned exactly.
+        ``mask`` ``(B, W, D)`` bool, the conditions the model sees; ``bps`` ``(B, N, 3)`` [m]; ``text``
+        ``(B, text_dim)``; ``lengths`` ``(B,)`` valid frames (default W). ``inpaint``: False = the model's sample
+        as is; True = every known entry inpainted at each step and returned exactly; a ``(B, W, D)`` bool array =
+        those entries only (a subset of ``mask``).
         """
         known = np.asarray(known, np.float32)
         mask = np.asarray(mask, bool)
         b, w, d = known.shape
         if mask.shape != known.shape:
             raise ValueError(f"mask must match known {known.shape}; got {mask.shape}")
+        if isinstance(inpaint, (bool, np.bool_)):
+            hard = mask if inpaint else None
+        else:
+            hard = np.asarray(inpaint, bool)
+            if hard.shape != mask.shape or (hard & ~mask).any():
+                raise ValueError(f"inpaint mask must be a {mask.shape} subset of mask (only known entries)")
         if d != self.cfg.feature_dim:
             raise ValueError(
                 f"features are {d}-d but the model expects {self.cfg.feature_dim} (model.use_contacts)"
@@ -128,13 +139,14 @@ class HOISampler:
             return self.model(x_t, t, known_n, mask_t, bps_t, text_t, len_t)
 
         gen = torch.Generator(device="cpu").manual_seed(int(seed))
+        hard_t = None if hard is None else torch.as_tensor(hard, device=dev)
         if method == "ddpm":
-            out = ddpm_sample(x0_model, self.schedule, (b, w, d), known_n, mask_t, gen, dev, progress)
+            out = ddpm_sample(x0_model, self.schedule, (b, w, d), known_n, hard_t, gen, dev, progress)
         elif method == "ddim":
             out = ddim_sample(
-                x0_model, self.schedule, (b, w, d), steps, eta, known_n, mask_t, gen, dev, progress
+                x0_model, self.schedule, (b, w, d), steps, eta, known_n, hard_t, gen, dev, progress
             )
         else:
             raise ValueError(f"sampling method must be 'ddpm' or 'ddim'; got {method!r}")
-        raw = self.normalizer.denormalize(out.float().cpu().numpy())
-        return np.where(mask, known, raw).astype(np.float32)
+        raw = self.normalizer.denormalize(out.float().cpu().numpy()).astype(np.float32)
+        return raw if hard is None else np.where(hard, known, raw).astype(np.float32)

@@ -1,9 +1,9 @@
 """Cosine noise schedule, forward noising, and DDPM / DDIM samplers with hard inpainting.
 
-Samplers work on normalised features ``(B, W, D)``; ``known`` holds the condition values and
-``mask`` (bool, same shape) which entries are known. Inpainting at every step: the model's x0
-estimate gets the known entries substituted before the posterior step, and the returned sample
-holds the known entries exactly.
+Samplers work on normalised features ``(B, W, D)``. Optional hard inpainting: ``known`` holds values and ``mask``
+(bool, same shape) the entries to inpaint; at every step the model's x0 estimate gets them substituted before the
+posterior step, and the returned sample holds them exactly. Without ``mask`` the sample is the model's own (its
+conditions reach it as inputs, ``padhoi.diffusion.sampling.HOISampler``).
 """
 
 from __future__ import annotations

@@ -125,6 +125,7 @@ def run_evaluate(ctx: StageContext) -> dict[str, Any]:
             verts_fn,
             cfg.contact_threshold,
             cfg.zero_division,
+            cfg.inpaint,
         )
         results[group] = aggregate(scores)
         results[group]["split"] = split  # type: ignore[assignment]
@@ -134,6 +135,7 @@ def run_evaluate(ctx: StageContext) -> dict[str, Any]:
         "ddim_steps": cfg.ddim_steps,
         "seed": cfg.seed,  # type: ignore[assignment]
         "p_hand_on": "hand vertices" if verts_fn else "hand joints",
+        "conditions": "inpainted" if cfg.inpaint else "model inputs (not inpainted)",
     }
     (ctx.out_dir / "results.json").write_text(json.dumps(results, indent=2, default=float))
     (ctx.out_dir / "results.md").write_text(
@@ -144,7 +146,7 @@ def run_evaluate(ctx: StageContext) -> dict[str, Any]:
         f"{g}_{k}": v
         for g in ("seen", "unseen")
         for k, v in results[g].items()
-        if k in ("windows", "C_F1", "MPJPE", "P_hand", "T_xy")
+        if k in ("windows", "C_F1", "MPJPE", "P_hand", "T_s", "T_e", "T_xy")
     }
     return figures
 

@@ -169,7 +169,9 @@ class RetargetApplyConfig(StrictConfig):
     batch_size: int = Field(1024, ge=1, description="windows per forward pass at inference")
     num_threads: int = Field(1, ge=1, description="torch CPU threads")
     max_episodes: int | None = Field(
-        None, ge=1, description="retarget only the first N episodes (None = all)"
+        None,
+        ge=1,
+        description="retarget at most N of the kept episodes, taken round-robin over tasks (None = all)",
     )
 
 
@@ -264,7 +266,9 @@ class RefineConfig(StrictConfig):
     )
     iters_contact: int = Field(400, ge=0, description="iterations of phase 2 (all terms)")
     num_threads: int = Field(1, ge=1, description="torch CPU threads")
-    max_episodes: int | None = Field(None, ge=1, description="refine only the first N episodes (None = all)")
+    max_episodes: int | None = Field(
+        None, ge=1, description="refine at most N episodes, taken round-robin over tasks (None = all)"
+    )
 
     @model_validator(mode="after")
     def _check(self) -> RefineConfig:

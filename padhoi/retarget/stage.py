@@ -17,13 +17,16 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import torch
 
 from padhoi.stage import StageContext, StageSpec
+
+T = TypeVar("T")
 
 
 def _body(ctx: StageContext):
@@ -40,6 +43,46 @@ def _records_dir(folder: Path) -> Path:
 
 def _episodes_dir(folder: Path) -> Path:
     return folder / "episodes" if (folder / "episodes").is_dir() else folder
+
+
+def balanced_cap(items: list[T], task_of: Callable[[T], str], cap: int | None) -> list[T]:
+    """At most ``cap`` of ``items`` (all if None), taken round-robin over their tasks in order of first appearance,
+    each task's items in their order: a cap thins every task, never silently drops one."""
+    if cap is None or cap >= len(items):
+        return list(items)
+    queues: dict[str, list[T]] = {}
+    for item in items:
+        queues.setdefault(task_of(item), []).append(item)
+    chosen: list[T] = []
+    while len(chosen) < cap:
+        for queue in queues.values():
+            if queue and len(chosen) < cap:
+                chosen.append(queue.pop(0))
+    order = {id(x): i for i, x in enumerate(items)}
+    return sorted(chosen, key=lambda x: order[id(x)])
+
+
+def kept_episodes(rollouts: Path, cap: int | None) -> tuple[list[tuple[int, Any]], dict[str, Any]]:
+    """D_sim: the rollouts' kept episodes as ``(index in the rollouts, EpisodeRecord)``, capped with
+    ``balanced_cap``; and figures saying what was dropped and why (``episodes.json`` reasons)."""
+    from padhoi.sim.episode import read_episodes
+
+    episodes = read_episodes(_episodes_dir(rollouts))
+    rows_file = rollouts / "episodes.json"
+    rows = json.loads(rows_file.read_text()) if rows_file.is_file() else []
+    kept = [(i, ep) for i, ep in enumerate(episodes) if ep.figures.get("kept", 1.0) >= 0.5]
+    chosen = balanced_cap(kept, lambda pair: pair[1].task, cap)
+    tasks = sorted({ep.task for ep in episodes})
+    figures = {
+        "rollout_episodes": len(episodes),
+        "dropped_by_filter": len(episodes) - len(kept),
+        "dropped_reasons": {
+            why: sum(why in row.get("reasons", []) for row in rows) for why in ("fell", "failed", "short")
+        },
+        "left_out_by_cap": len(kept) - len(chosen),
+        "episodes_per_task": {t: sum(ep.task == t for _, ep in chosen) for t in tasks},
+    }
+    return chosen, figures
 
 
 def _library(folder: Path):
@@ -193,16 +236,16 @@ def run_retarget(ctx: StageContext) -> dict[str, Any]:
     from padhoi.motion.record import write_records
     from padhoi.retarget.apply import coarse_retarget, pose_to_record
     from padhoi.retarget.modeling_retarget import load_model
-    from padhoi.sim.episode import read_episodes
 
     cfg = ctx.config
     torch.set_num_threads(cfg.num_threads)
     body, _ = _body(ctx)
     model, betas, offset = load_model(ctx.inputs["retargeter"])
-    episodes = read_episodes(_episodes_dir(ctx.inputs["rollouts"]))[: cfg.max_episodes]
+    chosen, selection = kept_episodes(Path(ctx.inputs["rollouts"]), cfg.max_episodes)
+    episodes = [ep for _, ep in chosen]
     library = _library(ctx.inputs["objects"])
     records, t0, frames = [], time.perf_counter(), 0
-    for i, ep in enumerate(episodes):
+    for n, (i, ep) in enumerate(chosen):
         pose = coarse_retarget(model, body, betas, offset, ep.body_pos, ep.body_quat, ep.fps, cfg.batch_size)
         records.append(
             pose_to_record(
@@ -221,11 +264,12 @@ def run_retarget(ctx: StageContext) -> dict[str, Any]:
             )
         )
         frames += ep.num_frames
-        ctx.progress((i + 1) / max(len(episodes), 1), f"retargeted {i + 1}/{len(episodes)}")
+        ctx.progress((n + 1) / max(len(chosen), 1), f"retargeted {n + 1}/{len(chosen)}")
     seconds = time.perf_counter() - t0
     write_records(ctx.out_dir / "records", records)
     figures = {
         "episodes": len(records),
+        **selection,
         "frames": frames,
         "frames_per_second": frames / max(seconds, 1e-9),
         **_contact_figures(body, records, episodes, library),
@@ -245,7 +289,9 @@ def run_refine(ctx: StageContext) -> dict[str, Any]:
     cfg = ctx.config
     torch.set_num_threads(cfg.num_threads)
     body, _ = _body(ctx)
-    records = read_records(_records_dir(ctx.inputs["retarget"]))[: cfg.max_episodes]
+    records = balanced_cap(
+        read_records(_records_dir(ctx.inputs["retarget"])), lambda r: r.task, cfg.max_episodes
+    )
     episodes = read_episodes(_episodes_dir(ctx.inputs["rollouts"]))
     library = _library(ctx.inputs["objects"])
     out, per_episode = [], []
@@ -279,6 +325,7 @@ def run_refine(ctx: StageContext) -> dict[str, Any]:
     write_records(ctx.out_dir / "records", out)
     figures = {
         "episodes": len(out),
+        "episodes_per_task": {t: sum(r.task == t for r in out) for t in sorted({r.task for r in out})},
         **_contact_figures(
             body, out, [episodes[int(r.meta.get("episode_index", i))] for i, r in enumerate(out)], library
         ),

@@ -229,7 +229,7 @@ def save_checkpoint(
 ) -> None:
     """Keep a resumable checkpoint in the repository: everything but the AMP replay slice (≈ 1.5 MB). Resume it with
     ``cp -r checkpoints/<run> .padhoi/training_<run>`` and ``padhoi experts train --checkpoint-dir .padhoi/training_<run>``."""
-    from padhoi.rl.train import compact_checkpoint
+    from padhoi.rl.training_checkpoint import compact_checkpoint
 
     out = compact_checkpoint(src, dst)
     size = sum(f.stat().st_size for f in out.iterdir())

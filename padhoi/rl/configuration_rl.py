@@ -349,7 +349,17 @@ class RolloutsConfig(StrictConfig):
     drop_falls: bool = Field(
         True, description="mark episodes where the humanoid fell as not kept (raw data stays)"
     )
-    drop_failures: bool = Field(False, description="mark unsuccessful episodes as not kept (raw data stays)")
+    drop_failures: bool = Field(
+        True,
+        description="mark unsuccessful episodes as not kept (raw data stays); D_sim = kept episodes only, so "
+        "by default a failed or fallen episode never reaches retarget, refine or the shards",
+    )
+    keep_success: Literal["any_frame", "strict"] = Field(
+        "any_frame",
+        description="the success drop_failures asks for: any_frame = the task's goal reached on some frame "
+        "(sit: pelvis at the seat, climb: on top, carry: box at the goal); strict = the task's strict success "
+        "(held >= 1 s, posture; padhoi.sim.tasks)",
+    )
     min_frames: int = Field(30, ge=1, description="mark episodes shorter than this (frames) as not kept")
     video: bool = Field(
         True, description="render videos/<task>_success.mp4 (or <task>_best_no_success.mp4 if none succeeded)"

@@ -91,7 +91,7 @@ def evaluate_folder(
     from padhoi.rl.amp import load_discriminator
     from padhoi.rl.evaluate import posture_figures, run_expert
     from padhoi.rl.policy import ExpertPolicy
-    from padhoi.rl.train import export_checkpoint
+    from padhoi.rl.training_checkpoint import export_checkpoint
     from padhoi.sim.configuration_sim import SimConfig, default_task_config
 
     policy = ExpertPolicy.load(export_checkpoint(folder) / "policy.pt")
@@ -100,7 +100,7 @@ def evaluate_folder(
     overrides = scene_overrides(scene)
     reset_fn = None
     if held_starts:
-        from padhoi.rl.train import held_start_sampler
+        from padhoi.rl.training_reference import held_start_sampler
 
         reset_fn = held_start_sampler(SimConfig(), held_starts, objects or None, task)
         overrides = {"rsi_prob": 1.0, "terminate_on_drop": True, **overrides}
@@ -254,7 +254,7 @@ def write_ship_manifest(
     ``command`` reproduces it. Returns the manifest."""
     from padhoi.rl.amp import load_discriminator
     from padhoi.rl.stage import write_manifest
-    from padhoi.rl.train import load_reference
+    from padhoi.rl.training_reference import load_reference
     from padhoi.sim.configuration_sim import SimConfig
     from padhoi.sim.reference_set import reference_set_manifest
 

@@ -16,8 +16,9 @@
     videos/<task>_success.mp4       one successful episode per task, or
     videos/<task>_best_no_success.mp4  the best non-falling episode when none succeeded
 
-Filtering (``drop_falls``/``drop_failures``/``min_frames``) only marks episodes (``kept`` in
-``episodes.json`` and ``figures["kept"]`` in each record); raw episodes are never deleted.
+Filtering (``drop_falls``/``drop_failures`` with ``keep_success``/``min_frames``) marks episodes (``kept`` and the
+``reasons`` in ``episodes.json``, ``figures["kept"]`` in each record); raw episodes stay in the artifact, and the
+``retarget`` stage reads only the kept ones (D_sim).
 """
 
 from __future__ import annotations
@@ -203,11 +204,14 @@ def chunk_seed(seed: int, task: str, k: int) -> int:
     return int(np.random.SeedSequence([seed, task_names().index(task), k]).generate_state(1)[0])
 
 
-def keep_reasons(cfg: RolloutsConfig, success: bool, fell: bool, frames: int) -> list[str]:
+def keep_reasons(
+    cfg: RolloutsConfig, success: bool, fell: bool, frames: int, strict: bool = False
+) -> list[str]:
+    """Why an episode is not kept (empty = kept): ``fell``, ``failed`` (no ``cfg.keep_success`` success), ``short``."""
     reasons = []
     if cfg.drop_falls and fell:
         reasons.append("fell")
-    if cfg.drop_failures and not success:
+    if cfg.drop_failures and not (strict if cfg.keep_success == "strict" else success):
         reasons.append("failed")
     if frames < cfg.min_frames:
         reasons.append("short")
@@ -232,7 +236,7 @@ def rollouts_run_part(ctx: StageContext, i: int) -> dict[str, Any]:
     if (
         task in cfg.held_starts
     ):  # every episode starts at a held-and-lifted frame of the clip (object-aware RSI)
-        from padhoi.rl.train import held_start_sampler
+        from padhoi.rl.training_reference import held_start_sampler
 
         reset_fn = held_start_sampler(_sim(ctx), cfg.held_starts[task], _objects(ctx), task)
     res = run_expert(
@@ -253,7 +257,8 @@ def rollouts_run_part(ctx: StageContext, i: int) -> dict[str, Any]:
     rows = []
     prefix = f"{task}_{k:04d}"
     for j, (rec, st) in enumerate(zip(res.records, res.episodes, strict=False)):
-        reasons = keep_reasons(cfg, rec.success, rec.fell, rec.num_frames)
+        strict = bool(rec.figures.get("strict_success", 0.0))
+        reasons = keep_reasons(cfg, rec.success, rec.fell, rec.num_frames, strict)
         rec.figures.update(
             {
                 "kept": float(not reasons),
@@ -349,6 +354,7 @@ def run_rollouts(ctx: StageContext) -> dict[str, Any]:
             "success_at_end_rate": float(np.mean([x["figures"].get("success_at_end", 0.0) for x in r])),
             "fall_rate": float(np.mean([x["fell"] for x in r])),
             "kept": int(sum(x["kept"] for x in r)),
+            "dropped": {why: sum(why in x["reasons"] for x in r) for why in ("fell", "failed", "short")},
             "frames": int(sum(x["frames"] for x in r)),
             "style_score": float(np.nanmean([x["figures"].get("style_score", np.nan) for x in r]))
             if any("style_score" in x["figures"] for x in r)
@@ -400,6 +406,7 @@ def run_rollouts(ctx: StageContext) -> dict[str, Any]:
         "filters": {
             "drop_falls": cfg.drop_falls,
             "drop_failures": cfg.drop_failures,
+            "keep_success": cfg.keep_success,
             "min_frames": cfg.min_frames,
         },
     }

@@ -13,6 +13,9 @@ A second run with the same folder resumes from ``latest/`` (the sample counter c
 restarts. Optimisation hyper-parameters (n_steps, batch, epochs, lr, gamma, lambda, clip, entropy) of the
 current config apply on resume; network sizes come from the checkpoint. ``python -m padhoi.rl.train --task carry --samples 2000000`` trains until 2e6 samples in
 total; ``--device cuda --n-envs 256`` is the GPU path (same code).
+
+The reference (AMP clips, RSI samplers) comes from ``padhoi.rl.training_reference``, the curriculum stage from
+``padhoi.rl.curriculum``; exporting/compacting checkpoint folders is ``padhoi.rl.training_checkpoint``.
 """
 
 from __future__ import annotations
@@ -22,8 +25,6 @@ import shutil
 import signal
 import threading
 import time
-from collections.abc import Sequence
-from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Annotated, Any
@@ -37,275 +38,21 @@ from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 from torch import nn
 
 from padhoi.rl.amp import AMPRewardCallback, AMPTrainer, RewardWeights
-from padhoi.rl.checkpoint_io import (
-    LEGACY_NORMALISER_FILE,
-    NORMALISER_FILE,
-    has_normaliser,
-    load_ppo,
-    read_normaliser,
-    write_normaliser,
-)
-from padhoi.rl.configuration_rl import CurriculumStage, TaskTrainConfig
+from padhoi.rl.checkpoint_io import load_ppo, read_normaliser, write_normaliser
+from padhoi.rl.configuration_rl import TaskTrainConfig
+from padhoi.rl.curriculum import stage_at, stage_task_config
 from padhoi.rl.evaluate import run_expert
 from padhoi.rl.policy import ExpertPolicy
+from padhoi.rl.training_checkpoint import ACTIVATION
+from padhoi.rl.training_reference import Reference, load_reference
 from padhoi.safe_load import load_torch
 from padhoi.sim.configuration_sim import SimConfig, TaskConfig, default_task_config
 
-ACTIVATION = "relu"
 _STOP = {"flag": False}
 
 
 def _request_stop(signum: int, frame: Any) -> None:  # SIGTERM/SIGINT: finish the rollout, save, exit
     _STOP["flag"] = True
-
-
-# --------------------------------------------------------------------------- reference motion
-@dataclass
-class Reference:
-    """AMP reference transitions ``(M, 2F)``, an optional RSI sampler ``fn(rng) -> (qpos, qvel)`` (or an
-    ``InteractionState``), and, with object-aware RSI, a sampler of held-and-lifted clip frames only (hold evaluation)."""
-
-    transitions: np.ndarray
-    sample_state: Any = None
-    source: str = ""
-    sample_held_state: Any = None
-    # object id -> frame 0 of its first RSI clip (authored sit, IK'd climb): where TaskConfig.tracking_trigger_m starts
-    # tracking in episodes that did not start from a clip
-    trigger_states: dict[str, Any] | None = None
-
-
-def load_reference(
-    sim: SimConfig,
-    clips: Sequence[str] | None = None,
-    rsi_clips: Sequence[str] = (),
-    rsi_clip_frac: float = 1.0,
-    objects: Any = None,
-    task: str = "carry",
-    rsi_held_frac: float = 0.0,
-    rsi_put_down_frac: float = 0.0,
-) -> Reference:
-    """Clips played back in the simulator (``padhoi.sim.reference``): DeepMimic names,
-    ``omomo_demo:<clip>`` real mocap, ``authored:<clip>`` (``padhoi.sim.authored``, made from the objects' chairs) and
-    ``climb_demo:<clip>|all`` (climbing mocap by IK onto the objects' platforms, ``padhoi.sim.climb_reference``) for
-    AMP; ``rsi_clips`` (any but DeepMimic names) add object-aware RSI
-    states (fraction ``rsi_clip_frac`` of RSI resets; of those, ``rsi_held_frac`` from held-and-lifted
-    frames only and ``rsi_put_down_frac`` from the lowering phase before the clip's put-down). ``objects`` as for
-    ``make_vec_env``."""
-    from padhoi.motion.clip_ref import AUTHORED, CLIMB_DEMO, DEEPMIMIC, OMOMO_DEMO, ClipRef
-    from padhoi.sim.authored import AuthoredReference
-    from padhoi.sim.reference import InteractionReference, ReferenceMotion, load_interaction_records
-
-    names = (
-        [ClipRef.parse(c) for c in clips] if clips else []
-    )  # a ValueError names a malformed or unknown-kind clip
-    rsi = [ClipRef.parse(c) for c in rsi_clips]
-    authored = [r.clip for r in names if r.kind == AUTHORED]
-    authored_rsi = [r.clip for r in rsi if r.kind == AUTHORED]
-    climb = [r for r in names if r.kind == CLIMB_DEMO]
-    climb_rsi = [r for r in rsi if r.kind == CLIMB_DEMO]
-    mocap = [r for r in names if r.kind == OMOMO_DEMO]
-    mocap_rsi = [r for r in rsi if r.kind == OMOMO_DEMO]
-    deepmimic = [r.clip for r in names if r.kind == DEEPMIMIC]
-    # clips None: every DeepMimic clip; only mocap/authored names: no DeepMimic clip (and no humanoid-only RSI)
-    ref = (
-        ReferenceMotion.from_deepmimic(tuple(deepmimic) or None, sim=sim) if deepmimic or not names else None
-    )
-    parts = [ref.amp_transitions()] if ref is not None else []
-    inter = None
-    objs = None
-    if mocap or rsi_clips or authored or climb:
-        from padhoi.sim.tasks import get_task
-        from padhoi.sim.vec_env import _as_scene_objects
-
-        objs = _as_scene_objects(objects, get_task(task))
-    if mocap or mocap_rsi:
-        recs = {
-            r.name: r for r in load_interaction_records([str(r) for r in dict.fromkeys([*mocap, *mocap_rsi])])
-        }
-        inter = InteractionReference(list(recs.values()), objs, sim)
-        parts += [
-            np.stack([a[:-1], a[1:]], 1)
-            for a, c in zip(inter.motion._amp, inter.motion.clips, strict=False)
-            if ClipRef.from_record(c.name) in mocap
-        ]
-    made = None
-    if authored or authored_rsi:  # task motion authored from the objects' geometry (padhoi.sim.authored)
-        made = AuthoredReference(
-            objs, tuple(dict.fromkeys([*authored, *authored_rsi])), sim, rsi_clips=authored_rsi
-        )
-        parts += [
-            np.stack([a[:-1], a[1:]], 1)
-            for a, c in zip(made.motion._amp, made.motion.clips, strict=False)
-            if ClipRef.from_record(c.name).clip in authored
-        ]
-    climbs = None
-    if (
-        climb or climb_rsi
-    ):  # joints-only climbing mocap turned into humanoid motion by IK (padhoi.sim.climb_reference)
-        from padhoi.sim.climb_reference import ClimbMocapReference
-
-        wanted = list(dict.fromkeys([*climb, *climb_rsi]))
-        climbs = ClimbMocapReference(
-            objs, sim, clips=None if any(r.is_all for r in wanted) else [r.clip for r in wanted]
-        )
-        if climb:
-            parts.append(climbs.amp_transitions())
-    if not parts:
-        raise ValueError("reference: no AMP clips (reference_clips is empty)")
-    pairs = np.asarray(np.concatenate(parts, 0), np.float32)
-    sample = ref.sample_state if ref is not None else None
-    triggers: dict[str, Any] = {}
-    for src_ref in (made if authored_rsi else None, climbs if climb_rsi else None):
-        if src_ref is not None:
-            for k in src_ref.rsi_clip_indices():
-                triggers.setdefault(src_ref.state_at(k, 0).object_id, src_ref.state_at(k, 0))
-    sources = [
-        x
-        for x in (
-            (inter if mocap_rsi else None),
-            (made if authored_rsi else None),
-            (climbs if climb_rsi else None),
-        )
-        if x is not None
-    ]
-    if sources:
-        base = sample
-
-        def sample(rng: np.random.Generator) -> Any:
-            if base is None or rng.random() < rsi_clip_frac:
-                src = sources[int(rng.integers(len(sources)))] if len(sources) > 1 else sources[0]
-                u = rng.random() if (rsi_held_frac or rsi_put_down_frac) else 1.0
-                return src.sample_state(
-                    rng, held_only=u < rsi_held_frac + rsi_put_down_frac, lowering_only=u < rsi_put_down_frac
-                )
-            return base(rng)
-
-    held = (lambda rng: inter.sample_state(rng, held_only=True)) if inter is not None and mocap_rsi else None
-    return Reference(
-        pairs.reshape(len(pairs), -1),
-        sample,
-        source=f"padhoi.sim.reference DeepMimic {deepmimic or ('all clips' if not names else [])} + mocap "
-        f"{[str(r) for r in mocap]}"
-        + (f" + authored {authored}" if authored else "")
-        + (f" + climb IK {[str(r) for r in climb]}" if climb else "")
-        + f" (AMP), object-aware RSI {list(rsi_clips)} (frac {rsi_clip_frac}, held {rsi_held_frac}"
-        + (f", lowering {rsi_put_down_frac}" if rsi_put_down_frac else "")
-        + ")",
-        sample_held_state=held,
-        trigger_states=triggers or None,
-    )
-
-
-def export_checkpoint(folder: str | Path) -> Path:
-    """Write ``policy.pt`` (actor + observation normaliser) and ``disc.pt`` (discriminator scorer) into a training
-    checkpoint folder that holds only ``ppo.zip`` / ``vecnormalize.json`` (or ``.pkl``) / ``amp.pt`` (``latest`` or a
-    copy of it), so that ``experts evaluate`` / ``ship`` take it like ``best``. Existing files are kept; returns the
-    folder. Every file is read as data only (``padhoi.rl.checkpoint_io``, ``padhoi.safe_load``)."""
-    folder = Path(folder)
-    state = json.loads((folder / "state.json").read_text()) if (folder / "state.json").exists() else {}
-    if not (folder / "policy.pt").exists():
-        if not (folder / "ppo.zip").exists() or not has_normaliser(folder):
-            raise FileNotFoundError(
-                f"{folder}: neither policy.pt nor ppo.zip + {NORMALISER_FILE} (a training checkpoint "
-                "folder <dir>/<task>/latest or best is expected)"
-            )
-        model = load_ppo(folder / "ppo.zip", device="cpu")
-        norm = read_normaliser(folder)
-        task = state.get("task") or folder.parent.name
-        ExpertPolicy.from_sb3(task, model, norm.obs_rms(), ACTIVATION, norm.clip_obs).save(
-            folder / "policy.pt"
-        )
-    if not (folder / "disc.pt").exists() and (folder / "amp.pt").exists():
-        amp = load_torch(folder / "amp.pt", map_location="cpu")
-        cfg = state.get("config") or {}
-        torch.save(
-            {
-                "disc": amp["disc"],
-                "hidden": amp["hidden"],
-                "objective": amp["objective"],
-                "dim": amp["dim"],
-                "reward_clip": float(cfg.get("style_reward_clip", TaskTrainConfig().style_reward_clip)),
-            },
-            folder / "disc.pt",
-        )
-    return folder
-
-
-def policy_from_folder(folder: str | Path) -> ExpertPolicy:
-    """The expert in ``folder`` without writing into it: a shipped folder's ``policy.pt``, or a training checkpoint
-    (``latest``/``best``, possibly of a live run) copied to a temporary folder and exported there."""
-    import tempfile
-
-    folder = Path(folder)
-    if (folder / "policy.pt").exists() and not (folder / "ppo.zip").exists():
-        return ExpertPolicy.load(folder / "policy.pt")
-    with tempfile.TemporaryDirectory() as tmp:
-        copy = Path(tmp) / folder.name
-        shutil.copytree(folder, copy, ignore=shutil.ignore_patterns("policy.pt", "disc.pt"))
-        return ExpertPolicy.load(export_checkpoint(copy) / "policy.pt")
-
-
-CHECKPOINT_FILES = ("ppo.zip", NORMALISER_FILE, "amp.pt", "state.json")  # older runs: LEGACY_NORMALISER_FILE
-
-
-def compact_checkpoint(src: str | Path, dst: str | Path) -> Path:
-    """Copy the resumable training checkpoint ``src`` (``<dir>/<task>/latest``) to ``dst`` without the AMP policy-replay
-    slice (≈ 55 MB; the discriminator, its optimiser and everything else kept), ≈ 1.5 MB in all, small enough to keep in
-    the repository so training accumulates across machines. Resuming from it refills the replay in the first rollouts.
-    Written to ``<dst>.tmp`` and renamed; returns ``dst``."""
-    src, dst = Path(src), Path(dst)
-    missing = [
-        f
-        for f in CHECKPOINT_FILES
-        if not (src / f).exists() and not (f == NORMALISER_FILE and (src / LEGACY_NORMALISER_FILE).exists())
-    ]
-    if missing:
-        raise FileNotFoundError(
-            f"{src}: not a training checkpoint (missing {missing}); give <checkpoint_dir>/<task>/latest"
-        )
-    tmp = dst.with_name(dst.name + ".tmp")
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir(parents=True)
-    for f in ("ppo.zip", NORMALISER_FILE, LEGACY_NORMALISER_FILE, "state.json"):
-        if (src / f).exists():
-            shutil.copy2(src / f, tmp / f)
-    amp = load_torch(src / "amp.pt", map_location="cpu")
-    amp["replay"] = torch.zeros((0, int(amp["dim"])), dtype=torch.float32)
-    torch.save(amp, tmp / "amp.pt")
-    if dst.exists():
-        shutil.rmtree(dst)
-    tmp.rename(dst)
-    return dst
-
-
-def held_start_sampler(sim: SimConfig, clip: str, objects: Any, task: str = "carry") -> Any:
-    """``fn(rng) -> InteractionState`` at a held-and-lifted frame of ``clip`` (``omomo_demo:<clip>``; ``objects``
-    must hold the clip's object): every episode then starts with the object in both hands."""
-    return load_reference(sim, (), (clip,), 1.0, objects, task).sample_held_state
-
-
-# --------------------------------------------------------------------------- curriculum
-def stage_at(stages: Sequence[CurriculumStage], samples: int) -> int:
-    """Index of the stage active after ``samples`` samples (the last stage once all are passed)."""
-    for i, s in enumerate(stages):
-        if samples < s.until_samples:
-            return i
-    return len(stages) - 1
-
-
-def stage_task_config(task: str, stage: CurriculumStage, base: TaskConfig | None = None) -> TaskConfig:
-    """The simulator's ``TaskConfig`` in ``stage`` (validated: e.g. the stage's reward term names against the task)."""
-    base = base or default_task_config(task)
-    upd: dict[str, Any] = {
-        "rsi_prob": stage.rsi_prob,
-        "terminate_on_success": stage.terminate_on_success,
-        **stage.scene_overrides(),
-    }
-    try:
-        return TaskConfig.model_validate({**base.model_dump(), **upd})
-    except ValueError as exc:
-        raise ValueError(f"curriculum stage {stage.name!r} of {task}: {exc}") from exc
 
 
 def _best_key(fig: dict[str, Any]) -> tuple[float, ...]:

@@ -35,7 +35,8 @@ from padhoi.body.constants import (
 from padhoi.motion.clip_ref import AUTHORED, ClipRef
 from padhoi.sim.configuration_sim import SimConfig
 from padhoi.sim.mjcf import humanoid_spec
-from padhoi.sim.reference import InteractionState, ReferenceMotion, object_clip_start
+from padhoi.sim.reference import ReferenceMotion
+from padhoi.sim.rsi_state import InteractionState, object_clip_start
 from padhoi.sim.scene import GC_FLOOR, GC_OBJECT, Scene, SceneObject, fixed_object_scene
 from padhoi.sim.tracking import TrackingClip
 
@@ -387,7 +388,7 @@ class AuthoredReference:
         return list(self._rsi)
 
     def state_at(self, clip: int, frame: int) -> InteractionState:
-        """Clip ``clip``'s frame ``frame`` as an RSI start (``padhoi.sim.reference.object_clip_start``)."""
+        """Clip ``clip``'s frame ``frame`` as an RSI start (``padhoi.sim.rsi_state.object_clip_start``)."""
         ac = self.authored[clip]
         return object_clip_start(
             self.motion.clips[clip], frame, ac.object_id, ac.obj_pos, self.tracking[clip]

@@ -4,7 +4,7 @@
 (targets: SMPL joints ``HUMANOID_TO_SMPL``), plus a toe point on each foot (SMPL ``l_foot``/``r_foot``, sets the foot
 pitch/yaw) and a head point (SMPL ``head``, sets the head pitch/roll); warm-started from the previous frame, joints
 clipped to their ranges every iteration; a weak prior holds the knee side hinges, the foot roll and the head twist
-at 0 (:data:`IK_TARGETS`, :data:`_PRIOR_JOINTS`). Used by ``padhoi.sim.climb_reference``.
+at 0 (:data:`IK_TARGETS`, :data:`_PRIOR_JOINTS`). Used by ``padhoi.sim.climb_segment_fit``.
 
 Units: metres, radians; quaternions wxyz.
 """

@@ -81,7 +81,8 @@ def reference_set_manifest(
     seated-hold posture, averaged) when authored sit clips are in the set."""
     from padhoi.motion.clip_ref import AUTHORED, CLIMB_DEMO, DEEPMIMIC, OMOMO_DEMO, ClipRef
     from padhoi.sim.authored import AuthoredReference
-    from padhoi.sim.reference import InteractionReference, ReferenceMotion, load_interaction_records
+    from padhoi.sim.interaction_reference import InteractionReference
+    from padhoi.sim.reference import ReferenceMotion, load_interaction_records
     from padhoi.sim.tasks import get_task
     from padhoi.sim.vec_env import _as_scene_objects
 

@@ -53,7 +53,7 @@ from padhoi.sim.tracking import TrackingState
 
 ResetStateFn = Callable[[np.random.Generator], Any]
 """``fn(rng) -> (qpos (7+A,), qvel (6+A,))`` humanoid state for reference-state initialisation, or an
-``InteractionState`` (``padhoi.sim.reference``) that also names the object and its pose (object-aware RSI)."""
+``InteractionState`` (``padhoi.sim.rsi_state``) that also names the object and its pose (object-aware RSI)."""
 
 # an object faster than this is a contact blow-up, not motion (measured: a box squeezed between both hands shot from
 # 4 to 316 m/s in two frames, with no MuJoCo divergence warning); such an episode ends as a failure like diverged physics

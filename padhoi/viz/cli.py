@@ -16,7 +16,7 @@ def _object_half_extents(obj_id: str | None) -> np.ndarray | None:
     if obj_id == "omomo_largebox":
         import trimesh
 
-        from padhoi.motion.loaders import holosoma_largebox_mesh
+        from padhoi.motion.source_common import holosoma_largebox_mesh
 
         b = np.asarray(trimesh.load(holosoma_largebox_mesh(), force="mesh", process=False).bounds)
         return (b[1] - b[0]) / 2

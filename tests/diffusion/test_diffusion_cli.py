@@ -103,6 +103,7 @@ def test_generate_cli_library_object_with_video(tmp_path, hash_text, tiny_librar
         str(objects),
         "--video-stride",
         "7",
+        "--inpaint",
     )
     assert res.exit_code == 0, res.output
     seq = np.load(tmp_path / "run" / "sequence.npz")
@@ -116,6 +117,8 @@ def test_generate_cli_library_object_with_video(tmp_path, hash_text, tiny_librar
     np.testing.assert_allclose(seq["obj_trans"][mid, :2], [1.5, 0.5], atol=1e-5)
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["windows"] == 3 and summary["object"] == box
+    assert summary["conditions"] == "inpainted"
+    assert max(summary[k] for k in ("start_error_m", "waypoint_error_max_m", "end_error_m")) < 1e-4
     jumps = seq["per_frame_jump"]  # issue 8: the seam figures are reported and measured on the output
     seams = [s + summary["overlap"] - 1 for s in summary["window_starts"][1:]]
     assert summary["max_joint_jump_at_seams_m"] == pytest.approx(float(jumps[seams].max()), abs=1e-6)
@@ -137,7 +140,7 @@ def test_generate_cli_unseen_mesh_uses_the_library_basis(tmp_path, hash_text, ti
     _, objects = tiny_library
     mesh = _box_obj(tmp_path / "crate.obj", (0.3, 0.2, 0.4))
     model = _model(tmp_path, hash_text, 1024)
-    res = _generate(model, tmp_path / "run", mesh, "--no-video")
+    res = _generate(model, tmp_path / "run", mesh, "--no-video", "--inpaint")
     assert res.exit_code == 0, res.output
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["object"] == "crate" and summary["object_source"] == "real"
@@ -147,7 +150,7 @@ def test_generate_cli_unseen_mesh_uses_the_library_basis(tmp_path, hash_text, ti
         seq["obj_trans"][[0, -1], 2], [0.2, 0.2], atol=1e-5
     )  # resting height of a 0.4 m box
     # the same mesh through the objects artifact: same BPS (library basis == default basis) => same sample
-    res2 = _generate(model, tmp_path / "run2", mesh, "--objects", str(objects), "--no-video")
+    res2 = _generate(model, tmp_path / "run2", mesh, "--objects", str(objects), "--no-video", "--inpaint")
     assert res2.exit_code == 0, res2.output
     np.testing.assert_array_equal(np.load(tmp_path / "run2" / "sequence.npz")["features"], seq["features"])
 
@@ -180,3 +183,28 @@ def test_start_state_keeps_the_template_object_pose_for_the_template_object():
     np.testing.assert_allclose(kept[:3], [2.0, -1.0, world[2]], atol=1e-6)
     np.testing.assert_allclose(kept[3:12], world[3:12], atol=1e-6)
     np.testing.assert_allclose(kept[12:] - up[12:], 0, atol=1e-6)  # the human is placed the same way
+
+
+def test_generate_without_inpainting_reports_how_far_the_model_is_from_its_conditions(
+    tmp_path, hash_text, tiny_library
+):
+    lib, objects = tiny_library
+    res = _generate(
+        _model(tmp_path, hash_text, 1024),
+        tmp_path / "run",
+        lib.ids[0],
+        "--objects",
+        str(objects),
+        "--no-video",
+    )
+    assert res.exit_code == 0, res.output
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    seq = np.load(tmp_path / "run" / "sequence.npz")
+    assert summary["conditions"] == "model inputs (not inpainted)"
+    final = np.array([2.0, 1.0, lib[lib.ids[0]].extents[2] / 2])
+    assert summary["end_error_m"] == pytest.approx(
+        float(np.linalg.norm(seq["obj_trans"][-1] - final)), abs=1e-5
+    )
+    assert (
+        summary["end_error_m"] > 1e-3
+    )  # an untrained model does not meet its conditions: nothing pastes them in

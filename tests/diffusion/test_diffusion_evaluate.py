@@ -28,10 +28,17 @@ def test_evaluate_dataset_table(tmp_path, synthetic_dataset, hash_text):
     )
     assert len(scores) == 10
     agg = aggregate(scores)
-    assert agg["windows"] == 10 and agg["T_s"] < 1e-3  # frame 0 is given exactly
+    # conditions are model inputs: a 10-step model misses its start and end, and the table says by how much
+    assert agg["windows"] == 10 and agg["T_s"] > 1e-2 and agg["T_e"] > 1e-2
     again = aggregate(
         evaluate_dataset(trained, synthetic_dataset, box_sdf, "ddim", 3, seed=0, batch_size=8, max_windows=10)
     )
     assert again["MPJPE"] == agg["MPJPE"]  # fixed seed => reproducible
+    pasted = aggregate(
+        evaluate_dataset(
+            trained, synthetic_dataset, box_sdf, "ddim", 3, seed=0, batch_size=8, max_windows=10, inpaint=True
+        )
+    )
+    assert pasted["T_s"] < 1e-3 and pasted["T_e"] < 1e-3  # inpainted: 0 by construction, not a measurement
     md = results_markdown({"seen": agg, "unseen": aggregate([])})
     assert "| seen | 10 |" in md and "MPJPE" in md and "| unseen | 0 |" in md

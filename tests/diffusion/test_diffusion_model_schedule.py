@@ -135,7 +135,9 @@ def test_sampler_known_entries_exact_in_raw_units():
     mask = np.zeros_like(known, bool)
     mask[:, 0] = True
     mask[:, -1, :3] = True
-    out1 = sampler.sample(known, mask, np.random.randn(2, 1024, 3), np.random.randn(2, 384), steps=3, seed=7)
+    out1 = sampler.sample(
+        known, mask, np.random.randn(2, 1024, 3), np.random.randn(2, 384), steps=3, seed=7, inpaint=True
+    )
     out2 = sampler.sample(
         known,
         mask,
@@ -143,9 +145,20 @@ def test_sampler_known_entries_exact_in_raw_units():
         np.random.randn(2, 384),
         steps=3,
         seed=7,
+        inpaint=True,
     )
     assert np.array_equal(out1[mask], known[mask])
     assert np.array_equal(out2[mask], known[mask])
+    free = sampler.sample(known, mask, np.zeros((2, 1024, 3)), np.zeros((2, 384)), steps=3, seed=7)
+    assert not np.allclose(free[mask], known[mask])  # not inpainted: the model's own values
+    first = np.zeros_like(mask)
+    first[:, 0] = True  # inpaint frame 0 only: the end condition stays the model's
+    part = sampler.sample(
+        known, mask, np.zeros((2, 1024, 3)), np.zeros((2, 384)), steps=3, seed=7, inpaint=first
+    )
+    assert np.array_equal(part[first], known[first]) and not np.allclose(part[:, -1, :3], known[:, -1, :3])
+    with pytest.raises(ValueError, match="subset of mask"):
+        sampler.sample(known, mask, np.zeros((2, 1024, 3)), np.zeros((2, 384)), steps=3, inpaint=~mask)
     out3 = sampler.sample(known, mask, np.zeros((2, 1024, 3)), np.zeros((2, 384)), steps=3, seed=7)
     out4 = sampler.sample(known, mask, np.zeros((2, 1024, 3)), np.zeros((2, 384)), steps=3, seed=7)
     assert np.array_equal(out3, out4)  # seeded

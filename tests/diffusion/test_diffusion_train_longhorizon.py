@@ -6,6 +6,7 @@ from diffusion_fixtures import tiny_config
 
 from padhoi.diffusion.long_horizon import (
     LongHorizonPlan,
+    condition_errors,
     features_to_smpl_params,
     generate_long_horizon,
     window_starts,
@@ -68,6 +69,7 @@ def test_long_horizon_stitching_continuity(tmp_path, synthetic_dataset, hash_tex
         steps=4,
         seed=1,
         boundaries="fixed",
+        inpaint=True,
     )
     assert res.features.shape == (frames, 216) and np.isfinite(res.features).all()
     assert res.starts == [0, 28, 56] and res.texts == ["a", "b", "c"]
@@ -78,6 +80,22 @@ def test_long_horizon_stitching_continuity(tmp_path, synthetic_dataset, hash_tex
     assert res.boundary_jump <= res.within_max + 1e-6
     params = features_to_smpl_params(res.features)
     assert params["local_rot"].shape == (frames, 21, 4) and params["root_rot"].shape == (frames, 4)
+    free = generate_long_horizon(
+        trained.sampler,
+        trained.text.encode,
+        plan,
+        overlap=4,
+        method="ddim",
+        steps=4,
+        seed=1,
+        boundaries="fixed",
+    )
+    errors = condition_errors(free.features[:, :3], plan)  # conditions are model inputs: measured, not pasted
+    assert errors["end_error_m"] > 1e-3
+    assert errors["end_error_m"] == pytest.approx(
+        float(np.linalg.norm(free.features[-1, :3] - [2.0, 0.0, 0.1]))
+    )
+
     # local rotations recompose to the stored global rotations
     from padhoi.dataset.features import global_rotations
 

@@ -68,7 +68,7 @@ def test_payloads_are_live(tmp_path):
 # --------------------------------------------------------------------------- OMOMO joblib / pickle
 @pytest.mark.parametrize("nesting", ["value", "object_array", "plain_pickle"])
 def test_omomo_joblib_refuses_code(tmp_path, payload, nesting):
-    from padhoi.motion.loaders import load_omomo_joblib
+    from padhoi.motion.smpl_param_loaders import load_omomo_joblib
 
     obj, _ = payload
     p = tmp_path / "evil_diffusion_manip_seq_joints24.p"
@@ -103,7 +103,7 @@ def test_omomo_source_and_viz_cli_refuse_code(tmp_path, payload):
 
 # --------------------------------------------------------------------------- AMASS npz
 def test_amass_npz_object_array_is_not_unpickled(tmp_path, payload):
-    from padhoi.motion.loaders import load_amass_npz
+    from padhoi.motion.smpl_param_loaders import load_amass_npz
 
     obj, _ = payload
     p = tmp_path / "evil.npz"
@@ -139,7 +139,7 @@ def _retargeter_loader(p):
 
 
 def _omomo_demo_loader(p):
-    from padhoi.motion.loaders import load_omomo_demo_file
+    from padhoi.motion.holosoma_loaders import load_omomo_demo_file
 
     return load_omomo_demo_file(p)
 
@@ -157,7 +157,7 @@ def test_torch_checkpoints_refuse_code(tmp_path, payload, loader):
 # --------------------------------------------------------------------------- SB3 normaliser and PPO zip
 def test_vecnormalize_pickle_refuses_code(tmp_path, payload):
     from padhoi.rl.checkpoint_io import read_normaliser
-    from padhoi.rl.train import export_checkpoint
+    from padhoi.rl.training_checkpoint import export_checkpoint
 
     obj, _ = payload
     folder = tmp_path / "latest"
@@ -354,7 +354,7 @@ def test_legacy_vecnormalize_and_json_round_trip(tmp_path):
 def test_committed_checkpoint_exports_an_expert(tmp_path):
     """A legacy training checkpoint (ppo.zip + vecnormalize.pkl + amp.pt) exports through the data-only path."""
     from padhoi.rl.policy import ExpertPolicy
-    from padhoi.rl.train import export_checkpoint
+    from padhoi.rl.training_checkpoint import export_checkpoint
 
     folder = tmp_path / "latest"
     shutil.copytree(SIT_LATEST, folder)
@@ -365,7 +365,7 @@ def test_committed_checkpoint_exports_an_expert(tmp_path):
 
 # --------------------------------------------------------------------------- motion plausibility
 def _deepmimic(p: Path, dt: float = 1 / 30, root_x: float = 0.0, frames: int = 3) -> Path:
-    from padhoi.motion.loaders import DEEPMIMIC_LAYOUT
+    from padhoi.motion.deepmimic_loader import DEEPMIMIC_LAYOUT
 
     row = [dt, root_x, 0.85, 0.0, 1.0, 0.0, 0.0, 0.0]
     for _, n in DEEPMIMIC_LAYOUT:
@@ -386,7 +386,7 @@ def _deepmimic(p: Path, dt: float = 1 / 30, root_x: float = 0.0, frames: int = 3
     ],
 )
 def test_deepmimic_implausible_is_refused(tmp_path, kwargs, field):
-    from padhoi.motion.loaders import load_deepmimic_file
+    from padhoi.motion.deepmimic_loader import load_deepmimic_file
 
     p = tmp_path / "humanoid3d_bad.txt"
     _deepmimic(p, **kwargs)
@@ -396,7 +396,7 @@ def test_deepmimic_implausible_is_refused(tmp_path, kwargs, field):
 
 
 def test_deepmimic_plausible_still_loads(tmp_path):
-    from padhoi.motion.loaders import load_deepmimic_file
+    from padhoi.motion.deepmimic_loader import load_deepmimic_file
 
     assert load_deepmimic_file(_deepmimic(tmp_path / "humanoid3d_ok.txt")).num_frames == 3
 
@@ -411,7 +411,7 @@ def test_deepmimic_plausible_still_loads(tmp_path):
     ],
 )
 def test_amass_implausible_is_refused(tmp_path, fps, trans, frames, field):
-    from padhoi.motion.loaders import load_amass_npz
+    from padhoi.motion.smpl_param_loaders import load_amass_npz
 
     p = tmp_path / "clip.npz"
     np.savez(
@@ -423,7 +423,8 @@ def test_amass_implausible_is_refused(tmp_path, fps, trans, frames, field):
 
 
 def test_climb_and_omomo_non_finite_are_refused(tmp_path):
-    from padhoi.motion.loaders import CLIMB_JOINTS, load_climb_file, load_omomo_joblib
+    from padhoi.motion.holosoma_loaders import CLIMB_JOINTS, load_climb_file
+    from padhoi.motion.smpl_param_loaders import load_omomo_joblib
 
     a = np.zeros((4, len(CLIMB_JOINTS), 3))
     a[2, 5, 1] = np.inf

@@ -135,7 +135,7 @@ def test_shipped_config_clips_parse():
 
 
 def test_load_reference_refuses_unknown_kind_with_the_new_message():
-    from padhoi.rl.train import load_reference
+    from padhoi.rl.training_reference import load_reference
     from padhoi.sim.configuration_sim import SimConfig
 
     for clips, rsi in ((("walk", "amass:CMU/01_01"), ()), (("walk",), ("omomo:sub3_largebox_003",))):

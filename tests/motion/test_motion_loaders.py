@@ -11,14 +11,10 @@ import pytest
 from padhoi.body.constants import HUMANOID_BODY_INDEX, SMPL_PARENTS
 from padhoi.geometry import rotations as rot
 from padhoi.motion.configuration_motion import MotionsConfig, MotionSourceConfig
-from padhoi.motion.loaders import (
-    list_clips,
-    load_amass_npz,
-    load_deepmimic_file,
-    load_omomo_joblib,
-    load_source,
-)
+from padhoi.motion.deepmimic_loader import load_deepmimic_file
+from padhoi.motion.loaders import list_clips, load_source
 from padhoi.motion.record import MotionRecordError
+from padhoi.motion.smpl_param_loaders import load_amass_npz, load_omomo_joblib
 
 
 def test_deepmimic_fixture_varying_dt(deepmimic_fixture):
@@ -121,7 +117,7 @@ def test_omomo_joblib_fixture(tmp_path):
 
 
 def test_amass_fixture(tmp_path):
-    from padhoi.motion.loaders import SMPLH_MEAN_PELVIS
+    from padhoi.motion.smpl_param_loaders import SMPLH_MEAN_PELVIS
 
     t = 12
     rng = np.random.default_rng(1)

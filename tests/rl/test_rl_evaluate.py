@@ -97,7 +97,8 @@ def test_run_expert_fixed_object_has_no_lift_figures():
 def test_training_evaluation_adds_stage_scene_figures(tmp_path):
     """While a curriculum stage moves the scene, the train log also holds the figures on that stage's scenes."""
     from padhoi.rl.configuration_rl import CurriculumStage
-    from padhoi.rl.train import ExpertTrainer, Reference
+    from padhoi.rl.train import ExpertTrainer
+    from padhoi.rl.training_reference import Reference
 
     cfg = tiny_train_config(
         eval_every_samples=32,

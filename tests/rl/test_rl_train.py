@@ -10,8 +10,10 @@ import pytest
 from tiny_configs import tiny_train_config
 
 from padhoi.rl.configuration_rl import CurriculumStage, ExpertsConfig, TaskTrainConfig
+from padhoi.rl.curriculum import stage_at, stage_task_config
 from padhoi.rl.policy import ExpertPolicy
-from padhoi.rl.train import ExpertTrainer, Reference, stage_at, stage_task_config
+from padhoi.rl.train import ExpertTrainer
+from padhoi.rl.training_reference import Reference
 
 
 @pytest.fixture
@@ -327,7 +329,7 @@ def test_ship_command_writes_manifest(tmp_path, reference):
 def test_export_checkpoint_turns_latest_into_a_shippable_folder(tmp_path, reference):
     """``latest`` (ppo.zip + vecnormalize.pkl + amp.pt) gains policy.pt + disc.pt equal to the live trainer's."""
     from padhoi.rl.amp import load_discriminator
-    from padhoi.rl.train import export_checkpoint
+    from padhoi.rl.training_checkpoint import export_checkpoint
 
     tr = ExpertTrainer("sit", tiny_train_config(), tmp_path, reference=reference)
     tr.train(32)
@@ -364,7 +366,7 @@ def test_exported_expert_matches_sb3_policy(tmp_path, reference):
 def test_carry_with_held_rsi_reports_hold_figures(tmp_path, omomo_largebox):
     """rsi_held_frac > 0: every evaluation adds the hold figures (episodes from held-and-lifted clip frames,
     ended by a drop), and the held sampler only returns frames where both hands hold the lifted box."""
-    from padhoi.rl.train import load_reference
+    from padhoi.rl.training_reference import load_reference
     from padhoi.sim.configuration_sim import SimConfig
 
     box = omomo_largebox
@@ -424,9 +426,9 @@ def test_references_command_writes_the_reference_set_manifest(tmp_path):
 def test_training_with_task_motion_references(tmp_path, task, clip):
     """Authored sit clips and IK'd climbing mocap as AMP reference + object-aware RSI on fixed objects, with tracking:
     the reference holds their transitions, resets start from their frames at their objects, and PPO+AMP steps run."""
-    from padhoi.rl.train import load_reference
+    from padhoi.rl.training_reference import load_reference
     from padhoi.sim.configuration_sim import SimConfig
-    from padhoi.sim.reference import InteractionState
+    from padhoi.sim.rsi_state import InteractionState
 
     sim = SimConfig(num_threads=1)
     walk_only = load_reference(sim, ("walk",), (), 1.0, None, task)
@@ -493,7 +495,7 @@ def test_recipes_are_diffs_that_extend_and_refuse_loops(tmp_path):
 
 
 def test_compact_checkpoint_resumes_without_the_replay(tmp_path, reference):
-    from padhoi.rl.train import compact_checkpoint
+    from padhoi.rl.training_checkpoint import compact_checkpoint
 
     tr = ExpertTrainer("sit", tiny_train_config(), tmp_path / "run", reference=reference)
     tr.train(64)

@@ -17,14 +17,11 @@ from padhoi.body.constants import (
 from padhoi.geometry.rotations import quat_mul, quat_rotate, yaw_quat
 from padhoi.motion.record import MotionRecord
 from padhoi.sim.authored import leg_ik
-from padhoi.sim.climb_reference import (
-    ClimbMocapReference,
-    find_climbs,
-    leg_scale,
-)
+from padhoi.sim.climb_reference import ClimbMocapReference
+from padhoi.sim.climb_segmentation import find_climbs, leg_scale
 from padhoi.sim.configuration_sim import SimConfig
 from padhoi.sim.humanoid_ik import HumanoidIK
-from padhoi.sim.reference import InteractionState
+from padhoi.sim.rsi_state import InteractionState
 from padhoi.sim.scene import box_object
 
 STEP = 0.2  # m, box height of the fixture

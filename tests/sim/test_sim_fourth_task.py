@@ -7,7 +7,8 @@ import pytest
 from tiny_configs import tiny_train_config
 
 from padhoi.rl.configuration_rl import ExpertsConfig, RolloutsConfig, TaskTrainConfig
-from padhoi.rl.train import ExpertTrainer, Reference
+from padhoi.rl.train import ExpertTrainer
+from padhoi.rl.training_reference import Reference
 from padhoi.sim.configuration_sim import default_task_config
 from padhoi.sim.observations import BatchState
 from padhoi.sim.scene import SceneObject, box_object

@@ -27,7 +27,7 @@ def records():
 
 @pytest.fixture(scope="module")
 def iref(records, largebox):
-    from padhoi.sim.reference import InteractionReference
+    from padhoi.sim.interaction_reference import InteractionReference
 
     return InteractionReference(records, [largebox], SimConfig(num_threads=1))
 
@@ -107,7 +107,7 @@ def test_sampled_states_survive_30_control_steps_of_zero_offset_pd(iref, largebo
 
 def test_physics_check_rejects_deep_penetration(records, largebox):
     """A tolerance no state can meet leaves no valid frame: the check really rejects."""
-    from padhoi.sim.reference import InteractionReference
+    from padhoi.sim.interaction_reference import InteractionReference
 
     with pytest.raises(RuntimeError, match="no clip frame passed"):
         InteractionReference(records, [largebox], SimConfig(num_threads=1), max_limb_penetration_m=-1.0)
@@ -199,8 +199,8 @@ def test_held_out_clip_is_refused():
 
 
 def test_load_reference_adds_mocap_amp_transitions_and_object_rsi(largebox):
-    from padhoi.rl.train import load_reference
-    from padhoi.sim.reference import InteractionState
+    from padhoi.rl.training_reference import load_reference
+    from padhoi.sim.rsi_state import InteractionState
 
     sim = SimConfig(num_threads=1)
     walk = load_reference(sim, ("walk",))
@@ -301,7 +301,7 @@ def test_clip_goal_is_the_clips_own_put_down_spot(iref, largebox):
 
 
 def test_lowering_phase_starts_are_held_frames_just_before_the_put_down(iref):
-    from padhoi.sim.reference import PUT_DOWN_LEAD_FRAMES
+    from padhoi.sim.interaction_reference import PUT_DOWN_LEAD_FRAMES
 
     c = iref.clips[0]
     rng = np.random.default_rng(5)

@@ -52,7 +52,8 @@ def test_reference_is_mapped_rigidly_into_the_env_world():
 @pytest.fixture(scope="module")
 def iref(omomo_largebox):
     pytest.importorskip("holosoma_retargeting")
-    from padhoi.sim.reference import InteractionReference, load_interaction_records
+    from padhoi.sim.interaction_reference import InteractionReference
+    from padhoi.sim.reference import load_interaction_records
 
     return InteractionReference(load_interaction_records([CLIP]), [omomo_largebox], SimConfig(num_threads=1))
 
