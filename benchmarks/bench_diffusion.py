@@ -24,10 +24,10 @@ import numpy as np
 import torch
 
 from padhoi.diffusion.configuration_diffusion import DenoiserConfig, ScheduleConfig
+from padhoi.diffusion.losses import DenoiserLoss
 from padhoi.diffusion.modeling_diffusion import HOIDenoiser, count_parameters
 from padhoi.diffusion.sampling import HOISampler, Normalizer
 from padhoi.diffusion.schedule import CosineSchedule
-from padhoi.diffusion.train import diffusion_loss
 
 # model sizes and training micro-batch of the profiles (configs/smoke.toml, docs/paper.md#denoiser)
 SIZES = {
@@ -65,11 +65,15 @@ def bench_train(
     mask[:, 0] = True
     bps, text = torch.randn(batch, 1024, 3, device=device), torch.randn(batch, 384, device=device)
     lengths = torch.full((batch,), 120, device=device)
+    basis = torch.randn(1024, 3).numpy()
+    loss_fn = DenoiserLoss(
+        torch.zeros(216).numpy(), torch.ones(216).numpy(), basis, device=device
+    )  # all terms
 
     def step():
         opt.zero_grad()
         with torch.autocast(device.type, dtype=dtype or torch.float32, enabled=dtype is not None):
-            loss = diffusion_loss(model, sched, x0, mask, bps, text, lengths)
+            loss, _ = loss_fn(model, sched, x0, mask, bps, text, lengths)
         loss.backward()
         opt.step()
 

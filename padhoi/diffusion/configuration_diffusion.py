@@ -64,6 +64,20 @@ class TrainConfig(StrictConfig):
         "auto", description="'auto' (cuda if available else cpu), 'cpu', 'cuda', 'cuda:1', ..."
     )
     num_workers: int = Field(0, ge=0, description="DataLoader workers (spawned).")
+    w_contact: float = Field(
+        1.0, ge=0.0, description="Weight of L_contact (contact channels vs labels; CHOIS release 1)."
+    )
+    w_fk: float = Field(
+        0.5,
+        ge=0.0,
+        description="Weight of L_fk (FK of predicted rotations on hands and feet, m; CHOIS release 0.5).",
+    )
+    w_obj: float = Field(
+        1.0,
+        ge=0.0,
+        description="Weight of L_obj (object surface points posed by predicted vs true pose, m; CHOIS 1).",
+    )
+    obj_points: int = Field(100, ge=1, description="Object surface points per batch in L_obj (CHOIS 100).")
     checkpoint_every: int = Field(1000, ge=1, description="Optimiser steps between resumable checkpoints.")
     log_every: int = Field(50, ge=1, description="Optimiser steps between loss log points.")
     checkpoint_dir: str | None = location_field(

@@ -1,5 +1,6 @@
-"""Training of the HOI denoiser: cosine schedule, x0 prediction, L1, Adam, grad accumulation, EMA,
-autocast (bf16 where supported), resumable checkpoints, loss curve.
+"""Training of the HOI denoiser: cosine schedule, x0 prediction, CHOIS's loss (``padhoi.diffusion.losses``: L1 on
+x0 + contact, FK and object-point terms), Adam, grad accumulation, EMA, autocast (bf16 where supported), resumable
+checkpoints, loss curve (total and per term).
 
 Dataset items follow the ``padhoi.dataset.loader.HOIWindowDataset`` contract: ``motion (W, 216|220)``
 canonical-frame window, ``bps (1024, 3)``, ``text`` str, ``length`` int, ``cond_mask (W, D)`` bool.
@@ -27,6 +28,7 @@ from padhoi.diffusion.configuration_diffusion import (
     ScheduleConfig,
     TrainConfig,
 )
+from padhoi.diffusion.losses import DenoiserLoss, LossWeights
 from padhoi.diffusion.modeling_diffusion import HOIDenoiser, count_parameters
 from padhoi.diffusion.sampling import HOISampler, Normalizer
 from padhoi.diffusion.schedule import CosineSchedule
@@ -191,27 +193,6 @@ def ema_update(ema: torch.nn.Module, model: torch.nn.Module, decay: float) -> No
         pe.lerp_(pm.detach(), 1.0 - decay)
 
 
-def diffusion_loss(
-    model: HOIDenoiser,
-    schedule: CosineSchedule,
-    x0: torch.Tensor,
-    mask: torch.Tensor,
-    bps: torch.Tensor,
-    text: torch.Tensor,
-    lengths: torch.Tensor,
-    generator: torch.Generator | None = None,
-) -> torch.Tensor:
-    """L1 between predicted and true normalised x0 over valid frames (all channels, incl. contacts when modelled)."""
-    b, w, _ = x0.shape
-    t = torch.randint(0, schedule.num_steps, (b,), device=x0.device)
-    noise = torch.randn_like(x0)
-    x_t = schedule.q_sample(x0, t, noise)
-    pred = model(x_t, t, x0 * mask, mask, bps, text, lengths)
-    valid = (torch.arange(w, device=x0.device)[None, :] < lengths[:, None]).to(pred.dtype)[..., None]
-    err = (pred.float() - x0).abs() * valid
-    return err.sum() / (valid.sum() * x0.shape[-1]).clamp_min(1.0)
-
-
 @dataclass
 class TrainResult:
     steps: int
@@ -272,6 +253,7 @@ def train_diffusion(
     opt = torch.optim.Adam(model.parameters(), lr=tc.lr)
     schedule = CosineSchedule(cfg.schedule)
     losses: list[tuple[int, float]] = []
+    term_log: list[dict[str, float]] = []  # per log point: step and the mean of each loss term
     start = 0
     if ckpt_path.exists():
         state = load_torch(ckpt_path, map_location=device, what="diffusion checkpoint")
@@ -284,6 +266,7 @@ def train_diffusion(
         ema.load_state_dict(state["ema"])
         opt.load_state_dict(state["opt"])
         start, losses = int(state["step"]), [tuple(x) for x in state["losses"]]
+        term_log = [dict(x) for x in state.get("loss_terms", [])]
         normalizer = Normalizer(
             *(np.asarray(torch.as_tensor(state[k]).cpu()) for k in ("norm_mean", "norm_std"))
         )
@@ -294,6 +277,14 @@ def train_diffusion(
     else:
         normalizer = fit_normalizer(dataset, dim, tc.max_norm_windows, tc.seed)
     data_key = getattr(dataset, "key", "")
+    basis = getattr(dataset, "bps_basis", None)  # HOIWindowDataset: the objects' BPS basis (L_obj's points)
+    loss_fn = DenoiserLoss(
+        normalizer.mean,
+        normalizer.std,
+        basis,
+        LossWeights(tc.w_contact, tc.w_fk, tc.w_obj, tc.obj_points),
+        device,
+    )
 
     loader = DataLoader(
         dataset,
@@ -323,6 +314,7 @@ def train_diffusion(
                 "ema": ema.state_dict(),
                 "opt": opt.state_dict(),
                 "losses": losses,
+                "loss_terms": term_log,
                 "rng": torch.get_rng_state(),
                 "norm_mean": torch.from_numpy(normalizer.mean),  # tensors: the file loads with weights_only
                 "norm_std": torch.from_numpy(normalizer.std),
@@ -333,7 +325,7 @@ def train_diffusion(
 
     model.train()
     t0 = time.perf_counter()
-    running, count = 0.0, 0
+    running, count, running_terms = 0.0, 0, {}
     bar = progress_bar(range(start, tc.steps), desc="diffusion train", leave=False, enabled=start < tc.steps)
     for step in bar:
         opt.zero_grad(set_to_none=True)
@@ -345,9 +337,11 @@ def train_diffusion(
             x0 = normalizer.normalize(motion)
             emb = torch.as_tensor(text.encode(batch["text"]), device=device)
             with torch.autocast(device.type, dtype=amp_dtype or torch.float32, enabled=amp_dtype is not None):
-                loss = diffusion_loss(model, schedule, x0, mask, batch["bps"].to(device), emb, lengths)
+                loss, parts = loss_fn(model, schedule, x0, mask, batch["bps"].to(device), emb, lengths)
             (loss / tc.grad_accum).backward()
             running += float(loss.detach())
+            for k, v in parts.items():
+                running_terms[k] = running_terms.get(k, 0.0) + v
             count += 1
         opt.step()
         if step + 1 > tc.ema_start:
@@ -357,8 +351,9 @@ def train_diffusion(
         done = step + 1
         if done % tc.log_every == 0 or done == tc.steps:
             losses.append((done, running / max(count, 1)))
+            term_log.append({"step": done, **{k: v / max(count, 1) for k, v in running_terms.items()}})
             bar.set_postfix(loss=f"{losses[-1][1]:.4f}")
-            running, count = 0.0, 0
+            running, count, running_terms = 0.0, 0, {}
             if progress:
                 progress(done / tc.steps, f"step {done}/{tc.steps} loss {losses[-1][1]:.4f}")
         if done % tc.checkpoint_every == 0 or done == tc.steps:
@@ -370,7 +365,9 @@ def train_diffusion(
     torch.save({"ema": ema.state_dict(), "step": max(start, tc.steps)}, out_dir / MODEL_FILE)
     (out_dir / CONFIG_FILE).write_text(cfg.model_dump_json(indent=2))
     normalizer.save(out_dir / NORMALIZER_FILE)
-    (out_dir / LOSS_FILE).write_text(json.dumps({"losses": losses}, indent=1))
+    (out_dir / LOSS_FILE).write_text(
+        json.dumps({"losses": losses, "terms": term_log, "bps_basis": basis is not None}, indent=1)
+    )
     _plot_losses(losses, out_dir / LOSS_PLOT)
     text.save(out_dir / TEXT_CACHE_FILE)
     np.savez(
@@ -433,7 +430,6 @@ __all__ = [
     "ScheduleConfig",
     "TrainResult",
     "TrainedDiffusion",
-    "diffusion_loss",
     "fit_normalizer",
     "load_trained",
     "resolve_device",

@@ -119,13 +119,13 @@ def test_train_loop_feeds_the_drawn_conditions_to_the_loss(
     tmp_path, synthetic_dataset, hash_text, monkeypatch
 ):
     seen = []
-    real = train_mod.diffusion_loss
+    real = train_mod.DenoiserLoss.__call__
 
-    def spy(model, schedule, x0, mask, bps, text, lengths, generator=None):
+    def spy(self, model, schedule, x0, mask, bps, text, lengths, generator=None):
         seen.append((mask.clone(), lengths.clone()))
-        return real(model, schedule, x0, mask, bps, text, lengths, generator)
+        return real(self, model, schedule, x0, mask, bps, text, lengths, generator)
 
-    monkeypatch.setattr(train_mod, "diffusion_loss", spy)
+    monkeypatch.setattr(train_mod.DenoiserLoss, "__call__", spy)
     cfg = tiny_config(steps=12, overlap_condition_prob=0.5, last_xy_only_prob=0.5, short_window_prob=0.5)
     train_diffusion(cfg, synthetic_dataset, tmp_path / "m", hash_text)
     masks = torch.cat([m for m, _ in seen])
