@@ -124,6 +124,36 @@ class TrainConfig(StrictConfig):
     seed: int = Field(0, description="Training seed.")
 
 
+class GuidanceConfig(StrictConfig):
+    """Guidance during denoising (``padhoi.diffusion.guidance``): which terms, how strong, at how many final steps."""
+
+    steps: int = Field(
+        2,
+        ge=1,
+        description="Final sampling steps that get one guidance step each (CHOIS: the last 9 of 1,000 DDPM).",
+    )
+    scale: float = Field(1e3, gt=0.0, description="x0 ← x0 − scale·β̃_t·∇loss (CHOIS 1e3).")
+    w_contact: float = Field(
+        1e3, ge=0.0, description="Palms to the object surface on predicted-contact frames."
+    )
+    w_consistency: float = Field(
+        1e3, ge=0.0, description="Palms fixed in the object frame across contact frames."
+    )
+    w_floor_object: float = Field(1e4, ge=0.0, description="Object surface points above the floor.")
+    w_feet_floor: float = Field(1e3, ge=0.0, description="Lower toe at toe_height (feet on the floor).")
+    w_penetration: float = Field(
+        1e3, ge=0.0, description="Wrists and hands outside the object (not in CHOIS)."
+    )
+    w_waypoint: float = Field(1e3, ge=0.0, description="Object centre at its conditions (not in CHOIS).")
+    contact_on: float = Field(
+        0.95, ge=0.0, le=1.0, description="Predicted contact above which a hand is in contact."
+    )
+    contact_margin: float = Field(
+        0.02, ge=0.0, description="Palm-to-surface distance counted as touching (m)."
+    )
+    toe_height: float = Field(0.02, ge=0.0, description="Toe joint height of a foot on the floor (m).")
+
+
 class SamplingConfig(StrictConfig):
     method: Literal["ddpm", "ddim"] = Field(
         "ddim", description="'ddpm' (all T steps) or 'ddim' (ddim_steps)."
@@ -224,6 +254,14 @@ class EvaluateConfig(StrictConfig):
     hand_vertices: bool = Field(
         True,
         description="Skin the body (shared 'body' section) for P_hand on hand vertices; False uses the 2 hand joints.",
+    )
+    guidance: GuidanceConfig = Field(
+        default_factory=GuidanceConfig, description="Guidance weights of the guided rows (guidance_rows)."
+    )
+    guidance_rows: Literal["none", "all", "per_term"] = Field(
+        "all",
+        description="Also sample the seen windows guided, same seeds: 'all' terms together; 'per_term' also each "
+        "term alone (results.json 'guidance', results.md's guidance table); 'none' skips it.",
     )
     device: str = Field("auto", description="'auto', 'cpu' or 'cuda'.")
 

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from padhoi.dataset.features import OBJ_XY, features_to_sequence, project_to_rotation
+from padhoi.diffusion.configuration_diffusion import GuidanceConfig
+from padhoi.diffusion.guidance import Guidance, TorchSDF
 from padhoi.diffusion.long_horizon import features_to_smpl_params
 from padhoi.diffusion.train import TrainedDiffusion, collate_windows
 from padhoi.metrics import (
@@ -135,9 +137,12 @@ def evaluate_dataset(
     contact_threshold: float = 0.05,
     zero_division: str = "zero",
     inpaint: bool = False,
+    guidance: GuidanceConfig | None = None,
+    torch_sdf: TorchSDF | None = None,
 ) -> list[WindowScores]:
     """Sample one window per dataset item (batched, seeded by ``seed`` + batch index) and score it; ``inpaint``
-    as ``HOISampler.sample`` (False: the conditions are model inputs only)."""
+    as ``HOISampler.sample`` (False: the conditions are model inputs only); ``guidance`` guides the last steps
+    (``padhoi.diffusion.guidance``) with the model's BPS basis and ``torch_sdf`` (contact and penetration terms)."""
     dim = trained.sampler.cfg.feature_dim
     n = len(dataset) if max_windows is None else min(len(dataset), max_windows)
     scores: list[WindowScores] = []
@@ -148,6 +153,11 @@ def evaluate_dataset(
         mask = batch["cond_mask"].numpy()[..., :dim]
         emb = trained.text.encode(batch["text"])
         lengths = batch["length"].numpy()
+        guide = (
+            None
+            if guidance is None
+            else Guidance(guidance, trained.bps_basis, [str(i["object_id"]) for i in items], torch_sdf)
+        )
         pred = trained.sampler.sample(
             gt,
             mask,
@@ -158,6 +168,7 @@ def evaluate_dataset(
             steps=steps,
             seed=seed + b0,
             inpaint=inpaint,
+            guidance=guide,
         )
         for j, item in enumerate(items):
             scores.append(

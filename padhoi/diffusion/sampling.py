@@ -10,12 +10,16 @@ inpainting (the known entries substituted into every step's x0 estimate and retu
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
 from padhoi.diffusion.configuration_diffusion import DenoiserConfig, ScheduleConfig
 from padhoi.diffusion.modeling_diffusion import HOIDenoiser
+
+if TYPE_CHECKING:
+    from padhoi.diffusion.guidance import Guidance
 from padhoi.diffusion.schedule import CosineSchedule, ddim_sample, ddpm_sample
 
 STD_FLOOR = 1e-3  # features with less spread than this (units of the feature) are not scaled up
@@ -102,6 +106,7 @@ class HOISampler:
         seed: int = 0,
         progress: bool = False,
         inpaint: bool | np.ndarray = False,
+        guidance: Guidance | None = None,
     ) -> np.ndarray:
         """Generate raw windows ``(B, W, D)``.
 
@@ -109,7 +114,8 @@ class HOISampler:
         ``mask`` ``(B, W, D)`` bool, the conditions the model sees; ``bps`` ``(B, N, 3)`` [m]; ``text``
         ``(B, text_dim)``; ``lengths`` ``(B,)`` valid frames (default W). ``inpaint``: False = the model's sample
         as is; True = every known entry inpainted at each step and returned exactly; a ``(B, W, D)`` bool array =
-        those entries only (a subset of ``mask``).
+        those entries only (a subset of ``mask``). ``guidance``: guide the last steps
+        (``padhoi.diffusion.guidance``; None = unguided).
         """
         known = np.asarray(known, np.float32)
         mask = np.asarray(mask, bool)
@@ -140,11 +146,19 @@ class HOISampler:
 
         gen = torch.Generator(device="cpu").manual_seed(int(seed))
         hard_t = None if hard is None else torch.as_tensor(hard, device=dev)
+        guide = None
+        if guidance is not None:
+            from padhoi.diffusion.guidance import guided_x0
+
+            lens = torch.full((b,), w, device=dev) if len_t is None else len_t
+            raw_known = torch.as_tensor(known, device=dev)
+            terms = guidance.terms(raw_known, mask_t, lens, bps_t.float())
+            guide = guided_x0(guidance.config, terms, self.normalizer, self.schedule)
         if method == "ddpm":
-            out = ddpm_sample(x0_model, self.schedule, (b, w, d), known_n, hard_t, gen, dev, progress)
+            out = ddpm_sample(x0_model, self.schedule, (b, w, d), known_n, hard_t, gen, dev, progress, guide)
         elif method == "ddim":
             out = ddim_sample(
-                x0_model, self.schedule, (b, w, d), steps, eta, known_n, hard_t, gen, dev, progress
+                x0_model, self.schedule, (b, w, d), steps, eta, known_n, hard_t, gen, dev, progress, guide
             )
         else:
             raise ValueError(f"sampling method must be 'ddpm' or 'ddim'; got {method!r}")

@@ -3,7 +3,8 @@
 Samplers work on normalised features ``(B, W, D)``. Optional hard inpainting: ``known`` holds values and ``mask``
 (bool, same shape) the entries to inpaint; at every step the model's x0 estimate gets them substituted before the
 posterior step, and the returned sample holds them exactly. Without ``mask`` the sample is the model's own (its
-conditions reach it as inputs, ``padhoi.diffusion.sampling.HOISampler``).
+conditions reach it as inputs, ``padhoi.diffusion.sampling.HOISampler``). ``guide(x0, t, steps_left)`` (optional,
+``padhoi.diffusion.guidance.guided_x0``) edits each step's x0 estimate before the update (then inpainting again).
 """
 
 from __future__ import annotations
@@ -55,6 +56,11 @@ def _inpaint(x: torch.Tensor, known: torch.Tensor | None, mask: torch.Tensor | N
     return torch.where(mask, known.to(x.dtype), x)
 
 
+Guide = Callable[
+    [torch.Tensor, int, int], torch.Tensor
+]  # (x0 estimate, timestep, steps left incl. this) -> x0
+
+
 def _noise(shape: torch.Size, generator: torch.Generator | None, device: torch.device) -> torch.Tensor:
     return torch.randn(
         shape, generator=generator, device=generator.device if generator is not None else device
@@ -71,6 +77,7 @@ def ddpm_sample(
     generator: torch.Generator | None = None,
     device: torch.device | str = "cpu",
     progress: bool = False,
+    guide: Guide | None = None,
 ) -> torch.Tensor:
     """Ancestral DDPM sampling over all T steps (posterior variance β̃_t). Returns ``(B, W, D)``."""
     device = torch.device(device)
@@ -78,6 +85,8 @@ def ddpm_sample(
     for i in progress_bar(range(schedule.num_steps - 1, -1, -1), enabled=progress, desc="ddpm", leave=False):
         t = torch.full((shape[0],), i, device=device, dtype=torch.long)
         x0 = _inpaint(model(x, t), known, mask)
+        if guide is not None:
+            x0 = _inpaint(guide(x0, i, i + 1), known, mask)
         mean = (
             schedule._at(schedule.posterior_coef_x0, t, x) * x0
             + schedule._at(schedule.posterior_coef_xt, t, x) * x
@@ -111,6 +120,7 @@ def ddim_sample(
     generator: torch.Generator | None = None,
     device: torch.device | str = "cpu",
     progress: bool = False,
+    guide: Guide | None = None,
 ) -> torch.Tensor:
     """DDIM sampling over ``steps`` steps; η = 0 is deterministic given x_T, η = 1 with all T steps
     reproduces DDPM's posterior exactly. Returns ``(B, W, D)``."""
@@ -121,6 +131,8 @@ def ddim_sample(
     for k, i in enumerate(progress_bar(ts, enabled=progress, desc="ddim", leave=False)):
         t = torch.full((shape[0],), i, device=device, dtype=torch.long)
         x0 = _inpaint(model(x, t), known, mask)
+        if guide is not None:
+            x0 = _inpaint(guide(x0, i, len(ts) - k), known, mask)
         ab = ac[i]
         ab_prev = ac[ts[k + 1]] if k + 1 < len(ts) else torch.tensor(1.0, dtype=torch.float64)
         eps = (x - ab.sqrt().to(x.dtype) * x0) / (1 - ab).sqrt().to(x.dtype)

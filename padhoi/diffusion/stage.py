@@ -72,6 +72,33 @@ def object_sdf_from_artifact(objects_dir: Path):
     return sdf
 
 
+def _guided_rows(ctx, cfg: EvaluateConfig, evaluate, data, unguided: dict, trained) -> dict[str, dict]:
+    """The seen windows sampled again with guidance (same seeds): all terms, and with ``per_term`` each term that
+    can act on this model alone (``available_terms``). ``evaluate(data, guidance, torch_sdf)`` scores the windows
+    (``run_evaluate``'s one evaluation call)."""
+    from padhoi.diffusion.evaluation import aggregate
+    from padhoi.diffusion.guidance import TERMS, available_terms
+    from padhoi.objects import load_library
+
+    lib = load_library(Path(ctx.inputs["objects"]))
+
+    def torch_sdf(object_id, points):
+        return lib[object_id].sdf(points)
+
+    variants = {"guided (all terms)": cfg.guidance}
+    if cfg.guidance_rows == "per_term":
+        zero = {f"w_{t}": 0.0 for t in TERMS}
+        usable = available_terms(trained.config.model.use_contacts, True, trained.bps_basis is not None)
+        for t in usable:
+            w = getattr(cfg.guidance, f"w_{t}")
+            if w > 0:
+                variants[f"only {t}"] = cfg.guidance.model_copy(update={**zero, f"w_{t}": w})
+    rows = {"unguided": unguided}
+    for name, gcfg in variants.items():
+        rows[name] = aggregate(evaluate(data, gcfg, torch_sdf))
+    return rows
+
+
 def _hand_vertex_fn(body_cfg):
     import torch
 
@@ -103,17 +130,9 @@ def run_evaluate(ctx: StageContext) -> dict[str, Any]:
     sdf = object_sdf_from_artifact(Path(ctx.inputs["objects"]))
     verts_fn = _hand_vertex_fn(ctx.shared["body"]) if cfg.hand_vertices and "body" in ctx.shared else None
     mcfg = trained.config.model
-    results, per_window = {}, {}
-    for group, split in (("seen", cfg.seen_split), ("unseen", cfg.unseen_split)):
-        data = HOIWindowDataset(
-            ctx.inputs["shards"],
-            split,
-            window=mcfg.window,
-            stride=mcfg.window,
-            with_contacts=mcfg.use_contacts,
-            normalize=False,
-        )
-        scores = evaluate_dataset(
+
+    def evaluate(data, guidance=None, torch_sdf=None):
+        return evaluate_dataset(
             trained,
             data,
             sdf,
@@ -126,21 +145,42 @@ def run_evaluate(ctx: StageContext) -> dict[str, Any]:
             cfg.contact_threshold,
             cfg.zero_division,
             cfg.inpaint,
+            guidance,
+            torch_sdf,
         )
+
+    results, per_window = {}, {}
+    for group, split in (("seen", cfg.seen_split), ("unseen", cfg.unseen_split)):
+        data = HOIWindowDataset(
+            ctx.inputs["shards"],
+            split,
+            window=mcfg.window,
+            stride=mcfg.window,
+            with_contacts=mcfg.use_contacts,
+            normalize=False,
+        )
+        scores = evaluate(data)
         results[group] = aggregate(scores)
         results[group]["split"] = split  # type: ignore[assignment]
         per_window[group] = [{"object_id": s.object_id, **s.values, **s.contact.as_dict()} for s in scores]  # type: ignore[attr-defined]
+        if group == "seen" and cfg.guidance_rows != "none" and len(data):
+            results["guidance"] = _guided_rows(ctx, cfg, evaluate, data, results["seen"], trained)
     results["_setup"] = {
         "method": cfg.method,
         "ddim_steps": cfg.ddim_steps,
         "seed": cfg.seed,  # type: ignore[assignment]
         "p_hand_on": "hand vertices" if verts_fn else "hand joints",
         "conditions": "inpainted" if cfg.inpaint else "model inputs (not inpainted)",
+        "guidance": cfg.guidance.model_dump() if "guidance" in results else None,
     }
     (ctx.out_dir / "results.json").write_text(json.dumps(results, indent=2, default=float))
-    (ctx.out_dir / "results.md").write_text(
-        results_markdown({k: v for k, v in results.items() if not k.startswith("_")})
-    )
+    md = results_markdown({k: v for k, v in results.items() if k in ("seen", "unseen")})
+    if "guidance" in results:
+        md += "\nGuidance: the seen windows again, same seeds, guided at the last "
+        md += f"{cfg.guidance.steps} steps (all terms, then each term that can act on this model alone; "
+        md += "contact terms need a model with contact channels, object-floor the BPS basis).\n\n"
+        md += results_markdown(results["guidance"])  # type: ignore[arg-type]
+    (ctx.out_dir / "results.md").write_text(md)
     (ctx.out_dir / "per_window.json").write_text(json.dumps(per_window, default=float))
     figures = {
         f"{g}_{k}": v
@@ -148,6 +188,11 @@ def run_evaluate(ctx: StageContext) -> dict[str, Any]:
         for k, v in results[g].items()
         if k in ("windows", "C_F1", "MPJPE", "P_hand", "T_s", "T_e", "T_xy")
     }
+    guided = results.get("guidance", {}).get("guided (all terms)")
+    if guided:
+        figures.update(
+            {f"seen_guided_{k}": guided[k] for k in ("C_F1", "P_hand", "FS", "T_xy") if k in guided}
+        )
     return figures
 
 

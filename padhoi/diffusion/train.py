@@ -44,6 +44,9 @@ LOSS_PLOT = "loss_curve.png"
 TEXT_CACHE_FILE = "text_cache.npz"
 TEMPLATE_FILE = "start_template.npz"
 CHECKPOINT_FILE = "checkpoint.pt"
+BASIS_FILE = (
+    "bps_basis.npy"  # the training objects' BPS basis (guidance's object points), when the dataset had one
+)
 
 
 def resolve_device(device: str) -> torch.device:
@@ -365,6 +368,8 @@ def train_diffusion(
     torch.save({"ema": ema.state_dict(), "step": max(start, tc.steps)}, out_dir / MODEL_FILE)
     (out_dir / CONFIG_FILE).write_text(cfg.model_dump_json(indent=2))
     normalizer.save(out_dir / NORMALIZER_FILE)
+    if basis is not None:
+        np.save(out_dir / BASIS_FILE, np.asarray(basis, np.float32))
     (out_dir / LOSS_FILE).write_text(
         json.dumps({"losses": losses, "terms": term_log, "bps_basis": basis is not None}, indent=1)
     )
@@ -397,6 +402,7 @@ class TrainedDiffusion:
     start_frame: np.ndarray  # (D_data,) canonical frame-0 features of a training window (human start pose)
     path: Path
     start_object_id: str = ""  # object of that window ("" when the artifact predates it)
+    bps_basis: np.ndarray | None = None  # (P, 3) the training objects' BPS basis (None: the dataset had none)
 
 
 def load_trained(model_dir: str | Path, device: str = "auto") -> TrainedDiffusion:
@@ -422,7 +428,8 @@ def load_trained(model_dir: str | Path, device: str = "auto") -> TrainedDiffusio
     with np.load(model_dir / TEMPLATE_FILE) as t:
         start = t["frame0"].astype(np.float32)
         start_object = str(t["object_id"]) if "object_id" in t.files else ""
-    return TrainedDiffusion(sampler, cfg, text, start, model_dir, start_object)
+    basis = np.load(model_dir / BASIS_FILE, allow_pickle=False) if (model_dir / BASIS_FILE).exists() else None
+    return TrainedDiffusion(sampler, cfg, text, start, model_dir, start_object, basis)
 
 
 __all__ = [
