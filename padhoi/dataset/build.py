@@ -18,7 +18,7 @@ length              int64      frames
 start_frame         int64      first frame in the concatenated store arrays
 fps                 float64    frames per second
 piece               int32      0.. when a long record was cut, else 0
-upstream_stage      string     artifact the record came from (``motions`` | ``refine``)
+upstream_stage      string     artifact the record came from (``motions`` | ``refine`` | ``retarget``)
 upstream_key        string     that artifact's key (``""`` when unknown)
 penetration_m       float64    record ``meta["penetration"]`` when the producer measured it, else the
                                mean over frames and hands of max(-SDF(hand joint), 0) (m); null if no SDF

@@ -59,7 +59,14 @@ class SplitConfig(StrictConfig):
 class ShardsConfig(StrictConfig):
     """The ``shards`` stage: Zarr v3 episode store + Parquet manifest + stats (padhoi/dataset/stage.py)."""
 
-    include_sim: bool = Field(True, description="Take simulated episodes from the refine artifact (if any).")
+    include_sim: bool = Field(
+        True, description="Take simulated episodes (False = the real-only dataset of Tables 2-3)."
+    )
+    sim_stage: Literal["refine", "retarget"] = Field(
+        "refine",
+        description="Where the simulated episodes come from: 'refine' (Coarse+Refine) or 'retarget' (Coarse-only, the "
+        "paper's Table 3 ablation).",
+    )
     include_real: bool = Field(True, description="Take real clips from the motions artifact.")
     fps: float = Field(
         30.0,

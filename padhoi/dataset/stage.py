@@ -61,7 +61,7 @@ def run_shards(ctx: StageContext) -> dict[str, Any]:
     if "objects" not in ctx.inputs:
         raise ValueError("shards: upstream 'objects' is missing from the stage inputs")
     sources = []
-    for name in ("motions", "refine"):
+    for name in ("motions", cfg.sim_stage):  # real clips, then the simulated episodes (refined or coarse)
         folder = ctx.inputs.get(name)
         if folder is None:
             continue
@@ -81,7 +81,7 @@ SHARDS_STAGE = StageSpec(
     name="shards",
     schema_version=1,
     config_section="shards",
-    upstream=("motions", "refine", "objects"),
+    upstream=("motions", "retarget", "refine", "objects"),
     run=run_shards,
     description="Zarr v3 episode store + Parquet manifest + splits + normalisation stats (real ∪ sim).",
     shared_sections=("body",),

@@ -290,6 +290,12 @@ class RetargetEvalConfig(StrictConfig):
         0.05, gt=0, description="hand joint within this distance of the surface = contact (m)"
     )
     max_episodes: int | None = Field(8, ge=1, description="episodes evaluated (None = all)")
+    reference: Literal["sim", "real"] = Field(
+        "sim",
+        description="'sim' (the paper's Table 4): kept simulator rollouts with hand contact, the simulator's own "
+        "hand-object contacts as ground truth (no joint ground truth: MPJPE-style columns stay empty); 'real': the "
+        "retargeter's held-out real clips played back on the humanoid (contacts by the 0.05 m rule, joints as truth)",
+    )
     ik: IKConfig = Field(default_factory=IKConfig)
     video: bool = Field(
         True, description="write the side-by-side video of the three variants for the first episode"

@@ -43,6 +43,7 @@ class EvalEpisode:
     sdf: Callable[[Any], Any]
     contacts: np.ndarray | None = None
     gt_joints: np.ndarray | None = None
+    object_id: str = ""
 
 
 def _hand_vertices(body: BodyModelLike, pose: PoseSolution, betas: torch.Tensor) -> np.ndarray:

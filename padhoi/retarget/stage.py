@@ -367,9 +367,35 @@ def heldout_eval_episodes(records: list[Any], body, betas: np.ndarray, library) 
                 library[r.obj_id].sdf,
                 contacts=None,
                 gt_joints=joints,
+                object_id=r.obj_id,
             )
         )
     return out
+
+
+def heldout_sim_episodes(rollouts: Path, library, cap: int | None) -> list[Any]:
+    """Kept simulator rollouts whose hands touch the object (none touch: every kept one), capped round-robin over
+    tasks; the simulator's hand-object contacts are the ground truth (EvalEpisode list). The coarse retargeter never
+    trains on simulator data, so every rollout is held out from it."""
+    from padhoi.retarget.evaluate import EvalEpisode
+
+    kept, _ = kept_episodes(rollouts, None)
+    usable = [(i, ep) for i, ep in kept if ep.object_id in set(library.ids)]
+    touching = [(i, ep) for i, ep in usable if ep.contacts.any()] or usable
+    return [
+        EvalEpisode(
+            f"{i:05d}_{ep.task}_{ep.object_id}",
+            ep.fps,
+            ep.body_pos.astype(np.float64),
+            ep.body_quat.astype(np.float64),
+            ep.obj_pos.astype(np.float64),
+            _obj_pose(ep.obj_quat),
+            library[ep.object_id].sdf,
+            contacts=ep.contacts,
+            object_id=ep.object_id,
+        )
+        for i, ep in balanced_cap(touching, lambda pair: pair[1].task, cap)
+    ]
 
 
 def run_retarget_eval(ctx: StageContext) -> dict[str, Any]:
@@ -382,11 +408,20 @@ def run_retarget_eval(ctx: StageContext) -> dict[str, Any]:
     torch.set_num_threads(cfg.num_threads)
     body, _ = _body(ctx)
     model, betas, offset = load_model(ctx.inputs["retargeter"])
-    held_names = json.loads((ctx.inputs["retargeter"] / "holdout.json").read_text())["held_out"]
-    records = read_records(_records_dir(ctx.inputs["motions"]), names=held_names)
-    episodes = heldout_eval_episodes(records, body, betas, _library(ctx.inputs["objects"]))[
-        : cfg.max_episodes
-    ]
+    library = _library(ctx.inputs["objects"])
+    if cfg.reference == "sim":
+        episodes = heldout_sim_episodes(Path(ctx.inputs["rollouts"]), library, cfg.max_episodes)
+        reference = "held-out simulator rollouts (the simulator's hand-object contacts as ground truth)"
+    else:
+        held_names = json.loads((ctx.inputs["retargeter"] / "holdout.json").read_text())["held_out"]
+        records = read_records(_records_dir(ctx.inputs["motions"]), names=held_names)
+        episodes = heldout_eval_episodes(records, body, betas, library)[: cfg.max_episodes]
+        reference = "held-out real motion (contacts by the 0.05 m rule on ground truth)"
+    if not episodes:
+        raise ValueError(
+            f"retarget_eval: no episodes to evaluate with reference={cfg.reference!r} (no kept rollout with an object "
+            "of the library, or no held-out real clip); set retarget_eval.reference to the other one"
+        )
     refine_cfg = ctx.shared.get("refine") or RefineConfig()
     table, poses = evaluate_variants(
         episodes, body, betas, offset, model, cfg.ik, refine_cfg, cfg, ctx.progress
@@ -394,19 +429,11 @@ def run_retarget_eval(ctx: StageContext) -> dict[str, Any]:
     write_table(
         table,
         ctx.out_dir,
-        {
-            "episodes": [e.name for e in episodes],
-            "reference": "held-out real motion (contacts by the 0.05 m rule on ground truth)",
-        },
+        {"episodes": [e.name for e in episodes], "reference": reference},
     )
     if cfg.video:
-        library = _library(ctx.inputs["objects"])
-        rec0 = next(r for r in records if r.name == episodes[0].name)
-        half = (
-            np.asarray(library[rec0.obj_id].extents, np.float64) / 2
-            if hasattr(library[rec0.obj_id], "extents")
-            else None
-        )
+        obj = library[episodes[0].object_id]
+        half = np.asarray(obj.extents, np.float64) / 2 if hasattr(obj, "extents") else None
         write_side_by_side_video(
             {k: v[0] for k, v in poses.items()},
             episodes[0],
@@ -475,9 +502,9 @@ REFINE_STAGE = _spec(
 RETARGET_EVAL_STAGE = _spec(
     "retarget_eval",
     "retarget_eval",
-    ("motions", "retargeter", "body_shape", "objects"),
+    ("motions", "rollouts", "retargeter", "body_shape", "objects"),
     run_retarget_eval,
     ("body", "refine"),
-    "retargeting quality table on held-out real motion",
+    "retargeting quality table (Table 4) on held-out simulator rollouts (or real motion)",
 )
 STAGES = (BODY_SHAPE_STAGE, RETARGETER_STAGE, RETARGET_STAGE, REFINE_STAGE, RETARGET_EVAL_STAGE)

@@ -242,3 +242,35 @@ def test_parallel_shard_writers_in_build(tmp_path, records, objects_dir) -> None
     a, b = HOIDataStore(tmp_path / "p"), HOIDataStore(serial)
     a.verify()
     np.testing.assert_array_equal(a.reader.read_array("joints"), b.reader.read_array("joints"))
+
+
+def test_coarse_only_shards_take_the_sim_episodes_from_retarget(tmp_path, library_dir) -> None:
+    """``shards.sim_stage = "retarget"`` (Table 3's Coarse-only row) reads the retarget artifact, not refine."""
+    from dataset_fixtures import make_record
+
+    from padhoi.motion.record import MotionRecord, write_records
+
+    rng = np.random.default_rng(3)
+
+    def records(prefix: str, n: int, source: str) -> list:
+        fakes = [make_record(rng, f"{prefix}{i}", 90, "box_000", source=source) for i in range(n)]
+        return [MotionRecord(**{k: getattr(f, k) for k in f.__dataclass_fields__}) for f in fakes]
+
+    write_records(tmp_path / "motions" / "records", records("clip", 2, "real"))
+    write_records(tmp_path / "retarget" / "records", records("coarse", 3, "sim"))
+    write_records(tmp_path / "refine" / "records", records("refined", 1, "sim"))
+    inputs = {k: tmp_path / k for k in ("motions", "retarget", "refine")} | {"objects": library_dir}
+    figures = {}
+    for stage in ("refine", "retarget"):
+        out = tmp_path / f"out_{stage}"
+        out.mkdir()
+        ctx = StageContext(
+            config=ShardsConfig(chunk_frames=64, shard_frames=128, sim_stage=stage),
+            out_dir=out,
+            inputs=inputs,
+            upstream_keys={"motions": "a", "retarget": "b", "refine": "c", "objects": "d"},
+        )
+        figures[stage] = stage_mod.SHARDS_STAGE.run(ctx)
+        assert set(HOIDataStore(out).episodes_frame().upstream_stage) == {"motions", stage}
+    assert figures["refine"]["episodes_sim"] == 1 and figures["retarget"]["episodes_sim"] == 3
+    assert figures["retarget"]["episodes_real"] == figures["refine"]["episodes_real"] == 2
