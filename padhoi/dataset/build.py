@@ -242,6 +242,9 @@ def record_to_episodes(
             "penetration_m": None if pen is None else float(pen),
             "contact_ratio": float(hand_c[s:e].any(-1).mean()),
             "success": None if success is None else bool(success),
+            "declared_split": str(
+                (_get(rec, "meta", None) or {}).get("split", "auto")
+            ),  # not stored: splits.json
         }
         out.append(EpisodeData(arrays, row))
     return out
@@ -526,6 +529,7 @@ def _index_episodes(
         [e.row["source"] for e in episodes],
         dict(zip(objects.ids, objects.splits, strict=False)),
         config.split,
+        [e.row.get("declared_split", "auto") for e in episodes],
     )
     split_of = split_res.split_of(len(episodes))
     texts = sorted({e.row["text"] for e in episodes})

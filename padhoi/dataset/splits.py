@@ -4,8 +4,9 @@ Splits (episode indices into the store):
 
 - ``test_unseen``: every episode whose object is unseen (library split ``unseen`` or listed in
   ``SplitConfig.unseen_objects``) — real and sim alike. No unseen object ever reaches train/val.
-- ``val``: ``val_fraction`` of the seen-object episodes (per source, at least one when the source
-  has two or more), chosen by a seeded permutation.
+- ``val``: every seen-object episode its source declares ``test`` (``MotionSourceConfig.split``: OMOMO's test file, a
+  held-out clip), plus ``val_fraction`` of the other seen-object episodes (per source, at least one when the source
+  has two or more), chosen by a seeded permutation among those not declared ``train``.
 - ``train``: the remaining seen-object episodes after mixing (``MixConfig``).
 - ``unused``: seen-object, non-val episodes that the fixed-budget mix left out.
 """
@@ -47,37 +48,52 @@ def _rng(seed: int, *salt: int) -> np.random.Generator:
 
 
 def make_splits(
-    object_ids: Sequence[str], sources: Sequence[str], object_splits: Mapping[str, str], config: SplitConfig
+    object_ids: Sequence[str],
+    sources: Sequence[str],
+    object_splits: Mapping[str, str],
+    config: SplitConfig,
+    declared: Sequence[str] | None = None,
 ) -> SplitResult:
     """Assign every episode (``object_ids[i]``, ``sources[i]`` in {"real", "sim"}) to a split.
 
     ``object_splits`` maps object id → "seen" | "unseen" (the objects library). Objects missing
-    from it are treated as seen unless listed in ``config.unseen_objects``.
+    from it are treated as seen unless listed in ``config.unseen_objects``. ``declared[i]``: the split the
+    episode's source declares ("train" | "test" | "auto"; None = all "auto").
     """
     if len(object_ids) != len(sources):
         raise ValueError(f"make_splits: {len(object_ids)} object ids but {len(sources)} sources")
     bad = sorted({s for s in sources if s not in ("real", "sim")})
     if bad:
         raise ValueError(f"make_splits: sources {bad} are not 'real' or 'sim'")
+    declared = list(declared) if declared is not None else ["auto"] * len(object_ids)
+    if len(declared) != len(object_ids) or set(declared) - {"auto", "train", "test"}:
+        raise ValueError("make_splits: declared must give 'auto', 'train' or 'test' for every episode")
     unseen = {o for o, s in object_splits.items() if s == "unseen"} | set(config.unseen_objects)
     n = len(object_ids)
     test = [i for i in range(n) if object_ids[i] in unseen]
+    fixed_val = [i for i in range(n) if object_ids[i] not in unseen and declared[i] == "test"]
     seen = {
-        src: [i for i in range(n) if object_ids[i] not in unseen and sources[i] == src]
+        src: [
+            i for i in range(n) if object_ids[i] not in unseen and sources[i] == src and declared[i] != "test"
+        ]
         for src in ("real", "sim")
     }
 
-    val: list[int] = []
+    val: list[int] = list(fixed_val)
     pool: dict[str, list[int]] = {}
     for k, src in enumerate(("real", "sim")):
         idx = np.asarray(seen[src], dtype=np.int64)
         perm = idx[_rng(config.seed, 1, k).permutation(len(idx))] if len(idx) else idx
+        drawable = [int(i) for i in perm if declared[i] == "auto"]
+        if any(sources[i] == src for i in fixed_val):  # the source declares its test set: draw none from it
+            drawable = []
         n_val = int(round(config.val_fraction * len(idx)))
         if config.val_fraction > 0 and len(idx) >= 2:
             n_val = max(n_val, 1)
-        n_val = min(n_val, max(len(idx) - 1, 0))
-        val += perm[:n_val].tolist()
-        pool[src] = perm[n_val:].tolist()
+        n_val = min(n_val, max(len(idx) - 1, 0), len(drawable))
+        drawn = set(drawable[:n_val])
+        val += sorted(drawn)
+        pool[src] = [int(i) for i in perm if int(i) not in drawn]
 
     mix = config.mix
     figures: dict[str, float | int | str] = {"mix_mode": mix.mode}
@@ -110,6 +126,7 @@ def make_splits(
         train_real=len(train) - n_sim_train,
         train_sim_fraction=(n_sim_train / len(train)) if train else 0.0,
         val_episodes=len(val),
+        val_declared=len(fixed_val),
         test_unseen_episodes=len(test),
         unused_episodes=len(unused),
         unseen_objects=len({object_ids[i] for i in test}),

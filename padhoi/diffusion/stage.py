@@ -2,8 +2,9 @@
 
 ``diffusion`` artifact: ``model.pt`` (EMA weights), ``config.json`` (DiffusionConfig), ``normalizer.npz``,
 ``losses.json`` + ``loss_curve.png``, ``text_cache.npz`` (per-prompt embeddings), ``start_template.npz``.
-``evaluate`` artifact: ``results.json`` ({"seen": {...}, "unseen": {...}}), ``results.md`` (paper layout),
-``per_window.json``.
+``evaluate`` artifact: ``results.json`` ({"seen": {...}, "unseen": {...}, "unseen_sim": {...}, "guidance": {...},
+"_setup": {...}}: seen = the seen split's windows; unseen = unseen *real* objects' windows, as the paper; unseen_sim =
+held-out procedural objects' simulated windows), ``results.md`` (paper layout), ``per_window.json``.
 """
 
 from __future__ import annotations
@@ -150,7 +151,15 @@ def run_evaluate(ctx: StageContext) -> dict[str, Any]:
         )
 
     results, per_window = {}, {}
-    for group, split in (("seen", cfg.seen_split), ("unseen", cfg.unseen_split)):
+    from padhoi.dataset.store import HOIDataStore
+
+    sources = HOIDataStore(ctx.inputs["shards"]).episodes.column("source").to_pylist()
+    groups = (  # (row, split, episodes of which source; None = all): unseen real objects apart from unseen sim ones
+        ("seen", cfg.seen_split, None),
+        ("unseen", cfg.unseen_split, "real"),
+        ("unseen_sim", cfg.unseen_split, "sim"),
+    )
+    for group, split, source in groups:
         data = HOIWindowDataset(
             ctx.inputs["shards"],
             split,
@@ -158,6 +167,7 @@ def run_evaluate(ctx: StageContext) -> dict[str, Any]:
             stride=mcfg.window,
             with_contacts=mcfg.use_contacts,
             normalize=False,
+            episodes=None if source is None else [i for i, s in enumerate(sources) if s == source],
         )
         scores = evaluate(data)
         results[group] = aggregate(scores)
@@ -174,7 +184,7 @@ def run_evaluate(ctx: StageContext) -> dict[str, Any]:
         "guidance": cfg.guidance.model_dump() if "guidance" in results else None,
     }
     (ctx.out_dir / "results.json").write_text(json.dumps(results, indent=2, default=float))
-    md = results_markdown({k: v for k, v in results.items() if k in ("seen", "unseen")})
+    md = results_markdown({k: v for k, v in results.items() if k in ("seen", "unseen", "unseen_sim")})
     if "guidance" in results:
         md += "\nGuidance: the seen windows again, same seeds, guided at the last "
         md += f"{cfg.guidance.steps} steps (all terms, then each term that can act on this model alone; "
@@ -184,7 +194,7 @@ def run_evaluate(ctx: StageContext) -> dict[str, Any]:
     (ctx.out_dir / "per_window.json").write_text(json.dumps(per_window, default=float))
     figures = {
         f"{g}_{k}": v
-        for g in ("seen", "unseen")
+        for g in ("seen", "unseen", "unseen_sim")
         for k, v in results[g].items()
         if k in ("windows", "C_F1", "MPJPE", "P_hand", "T_s", "T_e", "T_xy")
     }

@@ -29,6 +29,12 @@ class MotionSourceConfig(StrictConfig):
         None, description="Text description for every record (None = the loader's default)."
     )
     task: str = Field("", description="Task label for the records ('carry', 'sit', 'climb' or '').")
+    split: Literal["auto", "train", "test"] = Field(
+        "auto",
+        description="The source's own split (OMOMO's train_/test_ files, a declared held-out clip): 'test' records "
+        "are only ever evaluated (the dataset's val split when their object is seen), 'train' records never are; "
+        "'auto' lets the dataset draw its val fraction.",
+    )
     max_frames: int | None = Field(
         None, ge=2, description="Truncate each clip to at most this many frames (30 fps)."
     )

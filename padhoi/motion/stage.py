@@ -33,6 +33,8 @@ def resolve_motions(cfg: MotionsConfig, body_cfg=None, progress=None) -> list[Mo
         for rec in load_source(src, body):
             if rec.num_frames < cfg.min_frames:
                 continue
+            if src.split != "auto":  # the source's own train/test split travels with its records
+                rec = rec.replace(meta={**rec.meta, "split": src.split})
             if cfg.compute_joints and rec.skeleton == "smpl22" and rec.joints is None and rec.has_rotations:
                 if body_cfg is None:
                     raise ValueError("motions.compute_joints=True needs the shared 'body' section to run FK")

@@ -67,3 +67,25 @@ def test_union_and_shortage() -> None:
     assert capped.figures["mix_shortfall"] > 0 and capped.figures["train_sim"] < 16
     with pytest.raises(ValueError, match="short by"):
         make_splits(objs, srcs, OBJECTS, SplitConfig(mix=cfg.mix.model_copy(update={"on_shortage": "error"})))
+
+
+def test_a_sources_own_train_test_split_is_kept() -> None:
+    """OMOMO's test file (declared 'test') is the seen evaluation set; its train file (declared 'train') never is."""
+    objs, srcs = _episodes()
+    declared = ["test" if i < 20 else "train" if i < 60 else "auto" for i in range(len(objs))]
+    cfg = SplitConfig(seed=3, val_fraction=0.2)
+    res = make_splits(objs, srcs, OBJECTS, cfg, declared)
+    unseen = {"o3", "o7"}
+    val = set(res.splits["val"])
+    declared_test_seen = {i for i in range(20) if objs[i] not in unseen}
+    assert declared_test_seen <= val  # every declared test episode of a seen object is evaluated
+    assert not any(declared[i] == "train" for i in val)  # no declared train episode ever is
+    assert {
+        i for i in val if srcs[i] == "real"
+    } == declared_test_seen  # no random real draws beside the test file
+    assert any(srcs[i] == "sim" for i in val)  # sim still draws its val fraction
+    assert all(i in res.splits["test_unseen"] for i in range(20) if objs[i] in unseen)
+    assert not set(res.splits["train"]) & declared_test_seen
+    assert res.figures["val_declared"] == len(declared_test_seen)
+    with pytest.raises(ValueError, match="declared"):
+        make_splits(objs, srcs, OBJECTS, cfg, ["held"] * len(objs))
