@@ -106,7 +106,18 @@ def _load_files(src, body, fn: Callable[..., MotionRecord]) -> list[MotionRecord
     return [fn(files[n], n, body) for n in names]
 
 
+OMOMO_HELP = (
+    "OMOMO is the user's download (its licence forbids redistribution): get the release's "
+    "train_diffusion_manip_seq_joints24.p / test_diffusion_manip_seq_joints24.p and captured_objects/ "
+    "(docs/conventions.md#omomo-joblib-format) and point motions.sources[].path at them"
+)
+
+
 def _load_omomo_source(src: MotionSourceConfig) -> list[MotionRecord]:
+    if not Path(str(src.path)).is_file():
+        raise MotionRecordError(
+            f"motions.sources[{src.name}].path = {src.path!r} is not a file. {OMOMO_HELP}"
+        )
     recs = load_omomo_joblib(src.path)  # type: ignore[arg-type]
     keep = set(_select([r.name for r in recs], src))
     return [r for r in recs if r.name in keep]

@@ -184,3 +184,15 @@ def test_motions_stage_writes_records_and_index(tmp_path, deepmimic_fixture):
         == ["dm/walk", "dm/run", "od/sub3_largebox_003"]
     )
     assert recs[2].num_frames == 60 and json.dumps(figs)
+
+
+def test_a_missing_omomo_file_names_the_field_and_what_to_download(tmp_path):
+    from padhoi.motion.configuration_motion import MotionSourceConfig
+    from padhoi.motion.loaders import load_source
+    from padhoi.motion.record import MotionRecordError
+
+    src = MotionSourceConfig(name="omomo_test", kind="omomo", path=str(tmp_path / "test.p"), split="test")
+    with pytest.raises(
+        MotionRecordError, match=r"motions.sources\[omomo_test\].path .* is not a file.*train_diffusion"
+    ):
+        load_source(src)
