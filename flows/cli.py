@@ -45,6 +45,7 @@ SUBCOMMANDS: tuple[tuple[str, str], ...] = (
     ("padhoi.retarget.cli", "retarget"),
     ("padhoi.rl.cli", "experts"),
     ("padhoi.diffusion.cli", "+"),
+    ("padhoi.motion.cli", "+"),
 )
 # Former mount names, still accepted (hidden from the help) with a one-line deprecation note: old name -> mount name.
 DEPRECATED_MOUNTS: dict[str, str] = {"eval": "retarget"}

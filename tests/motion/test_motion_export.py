@@ -1,0 +1,98 @@
+"""``padhoi export``: the AMASS-style npz reads back through padhoi's own AMASS loader to the same motion, a
+standing body is Z-up in SMPL's axes, and the csv reads back to the same joints, object and contacts."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from padhoi.geometry import rotations as rot
+from padhoi.motion.export import csv_columns, export_record, to_amass_arrays
+from padhoi.motion.record import MotionRecord, MotionRecordError, write_records
+from padhoi.motion.smpl_param_loaders import load_amass_npz
+
+T = 20
+
+
+def _record(seed: int = 0, name: str = "clip") -> MotionRecord:
+    rng = np.random.default_rng(seed)
+    quats = rng.normal(size=(T, 22, 4))
+    quats /= np.linalg.norm(quats, axis=-1, keepdims=True)
+    return MotionRecord(
+        name=name,
+        fps=30.0,
+        skeleton="smpl22",
+        root_trans=rng.normal(0, 1, (T, 3)) + [0, 0, 0.9],
+        root_rot=quats[:, 0],
+        local_rot=quats[:, 1:],
+        joints=rng.normal(0, 1, (T, 24, 3)),
+        obj_id="box",
+        obj_trans=rng.normal(0, 1, (T, 3)),
+        obj_rot=quats[:, 5],
+        contacts=rng.random((T, 2)) > 0.5,
+        task="carry",
+    )
+
+
+def test_npz_reads_back_through_the_amass_loader_to_the_same_motion(tmp_path):
+    rec = _record()
+    path = export_record(rec, "npz", tmp_path / "clip.npz")
+    back = load_amass_npz(path)
+    np.testing.assert_allclose(back.root_trans, rec.root_trans, atol=1e-6)
+    for a, b in ((back.root_rot, rec.root_rot), (back.local_rot, rec.local_rot)):
+        np.testing.assert_allclose(rot.quat_to_matrix(a), rot.quat_to_matrix(b), atol=1e-5)
+    assert back.fps == 30.0
+    z = np.load(path)
+    assert z["poses"].shape == (T, 66) and str(z["padhoi_body_model"]) == "anny"
+
+
+def test_a_standing_body_is_z_up_in_smpl_axes():
+    rec = _record()
+    rec = rec.replace(
+        root_rot=np.tile([1.0, 0, 0, 0], (T, 1)).astype(np.float32)
+    )  # canonical: standing, facing +x
+    root = rot.axis_angle_to_matrix(to_amass_arrays(rec)["poses"][:, :3])
+    np.testing.assert_allclose(
+        root @ [0.0, 1.0, 0.0], np.tile([0.0, 0.0, 1.0], (T, 1)), atol=1e-6
+    )  # SMPL up: +Z
+    np.testing.assert_allclose(
+        root @ [0.0, 0.0, 1.0], np.tile([1.0, 0.0, 0.0], (T, 1)), atol=1e-6
+    )  # faces +X
+
+
+def test_csv_reads_back_to_the_same_values(tmp_path):
+    rec = _record()
+    path = export_record(rec, "csv", tmp_path / "clip.csv")
+    table = np.genfromtxt(path, delimiter=",", names=True)
+    cols, _ = csv_columns(rec)
+    assert list(table.dtype.names) == cols and len(table) == T
+    np.testing.assert_allclose(table["j22_l_hand_z"], rec.joints[:, 22, 2], atol=1e-6)
+    np.testing.assert_allclose(table["obj_qw"], rec.obj_rot[:, 0], atol=1e-6)
+    assert np.array_equal(table["contact_right"].astype(bool), rec.contacts[:, 1])
+    np.testing.assert_allclose(table["time_s"], np.arange(T) / 30.0, atol=1e-6)
+
+
+def test_joints_only_records_are_refused_for_npz_with_a_way_out(tmp_path):
+    rec = MotionRecord(
+        name="mocap", fps=30.0, skeleton="smpl22", root_trans=np.zeros((T, 3)), joints=np.zeros((T, 24, 3))
+    )
+    with pytest.raises(MotionRecordError, match="export joints-only records as csv"):
+        export_record(rec, "npz", tmp_path / "x.npz")
+    assert export_record(rec, "csv", tmp_path / "x.csv").exists()
+
+
+def test_cli_exports_a_records_folder(tmp_path):
+    from flows.cli import app
+
+    write_records(tmp_path / "art" / "records", [_record(0, "a/one"), _record(1, "a/two")])
+    runner = CliRunner()
+    res = runner.invoke(
+        app, ["export", str(tmp_path / "art"), "--format", "csv", "--out", str(tmp_path / "out")]
+    )
+    assert res.exit_code == 0, res.output
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["a__one.csv", "a__two.csv"]
+    res = runner.invoke(app, ["export", str(tmp_path / "art"), "-i", "1", "--out", str(tmp_path / "npz")])
+    assert res.exit_code == 0 and [p.name for p in (tmp_path / "npz").iterdir()] == ["a__two.npz"]
+    bad = runner.invoke(app, ["export", str(tmp_path / "art"), "--format", "fbx"])
+    assert bad.exit_code == 2 and "use one of npz, csv" in bad.output
