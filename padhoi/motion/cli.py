@@ -1,4 +1,4 @@
-"""``padhoi export``: motion records (a motions / retarget / refine artifact or a records folder) to npz or csv."""
+"""``padhoi export``: motion records (a motions / retarget / refine artifact or a records folder) to npz, bvh or csv."""
 
 from __future__ import annotations
 

@@ -8,6 +8,11 @@
   NATIVE_FROM_CANONICAL``): ``R_native_root = root_rot · Aᵀ``, ``R_native_local = A · local_rot · Aᵀ``. With the
   default anny body the rotations are padhoi's SMPL-22 *layout* on anny's skeleton, not parameters fitted to an
   SMPL body: ``padhoi_body_model`` says which body made them.
+* ``bvh`` — the 22 SMPL joints (+ the two hand joints as end sites) as a BVH skeleton in Y-up axes (x → x, z → y,
+  y → −z; centimetres), ``ZXY`` Euler channels; the root carries the pelvis position. Rest pose = padhoi's canonical
+  T-pose (identity rotations), bone offsets read off the record (``R_parentᵀ (p_j − p_parent)``, averaged over
+  frames: a rigid skeleton has one), so the file's forward kinematics reproduces the record's joints (checked with
+  ``bvhio`` in the tests; the error is the record's own non-rigidity).
 * ``csv`` — one row per frame: ``frame``, ``time_s``, the 24 joints ``j<k>_<name>_{x,y,z}`` (m, world, Z-up), the
   object ``obj_{x,y,z}`` (m) and ``obj_q{w,x,y,z}``, ``contact_left``, ``contact_right`` (0/1); columns a record lacks
   are left out. Plain text, ``%.6f``.
@@ -20,13 +25,15 @@ from pathlib import Path
 
 import numpy as np
 
-from padhoi.body.constants import SMPL_JOINT_NAMES
+from padhoi.body.constants import SMPL_JOINT_NAMES, SMPL_PARENTS
 from padhoi.body.smplx_backend import NATIVE_FROM_CANONICAL
 from padhoi.geometry import rotations as rot
 from padhoi.motion.record import MotionRecord, MotionRecordError
 from padhoi.motion.smpl_param_loaders import SMPLH_MEAN_PELVIS
 
-FORMATS = ("npz", "csv")
+FORMATS = ("npz", "bvh", "csv")
+BVH_FROM_WORLD = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # Z-up world -> Y-up BVH axes
+BVH_UNITS = 100.0  # centimetres per metre
 
 
 def to_amass_arrays(rec: MotionRecord, rest_pelvis: np.ndarray | None = None) -> dict[str, np.ndarray]:
@@ -53,6 +60,82 @@ def to_amass_arrays(rec: MotionRecord, rest_pelvis: np.ndarray | None = None) ->
         "padhoi_body_model": np.array(str(rec.meta.get("betas_model") or rec.meta.get("body", "anny"))),
         "padhoi_rest_pelvis": pelvis,
     }
+
+
+def _global_rotations(rec: MotionRecord) -> np.ndarray:
+    """``(T, 22, 3, 3)`` world rotations of the 22 SMPL joints (canonical rest frame = identity)."""
+    from padhoi.dataset.features import global_rotations
+
+    return global_rotations(
+        rot.quat_to_matrix(rec.root_rot.astype(np.float64)),
+        rot.quat_to_matrix(rec.local_rot.astype(np.float64)),
+    )
+
+
+def rest_offsets(rec: MotionRecord) -> np.ndarray:
+    """``(24, 3)`` each joint's offset from its parent (m, canonical rest frame), averaged over the frames."""
+    parents = np.asarray(SMPL_PARENTS)
+    joints = rec.joints.astype(np.float64)
+    glob = _global_rotations(rec)
+    bone = joints[:, 1:] - joints[:, parents[1:]]
+    local = np.einsum("tjki,tjk->tji", glob[:, parents[1:]], bone)
+    return np.concatenate([np.zeros((1, 3)), local.mean(0)], 0)
+
+
+def bvh_text(rec: MotionRecord) -> str:
+    """The BVH file of an smpl22 record with rotations and joints (module docstring)."""
+    from scipy.spatial.transform import Rotation
+
+    if rec.skeleton != "smpl22" or not rec.has_rotations or rec.joints is None:
+        raise MotionRecordError(
+            f"MotionRecord {rec.name!r}: bvh export needs an smpl22 record with rotations and joints; "
+            "export joints-only records as csv"
+        )
+    w = BVH_FROM_WORLD
+    offsets = (rest_offsets(rec) @ w.T) * BVH_UNITS
+    children: dict[int, list[int]] = {j: [] for j in range(24)}
+    for j in range(1, 24):
+        children[SMPL_PARENTS[j]].append(j)
+    lines, order = ["HIERARCHY"], []  # order: joints as the hierarchy lists them = the MOTION columns' order
+
+    def emit(j: int, depth: int) -> None:
+        pad = "  " * depth
+        if j >= 22:  # the hand joints: end sites of the wrists
+            lines.extend(
+                [
+                    f"{pad}End Site",
+                    f"{pad}{{",
+                    f"{pad}  OFFSET " + " ".join(f"{v:.6f}" for v in offsets[j]),
+                    f"{pad}}}",
+                ]
+            )
+            return
+        order.append(j)
+        head = "ROOT" if j == 0 else "JOINT"
+        lines.extend([f"{pad}{head} {SMPL_JOINT_NAMES[j]}", f"{pad}{{"])
+        lines.append(f"{pad}  OFFSET " + " ".join(f"{v:.6f}" for v in offsets[j]))
+        chans = (
+            "6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"
+            if j == 0
+            else "3 Zrotation Xrotation Yrotation"
+        )
+        lines.append(f"{pad}  CHANNELS {chans}")
+        for c in children[j]:
+            emit(c, depth + 1)
+        lines.append(f"{pad}}}")
+
+    emit(0, 0)
+    t = rec.num_frames
+    root = w @ rot.quat_to_matrix(rec.root_rot.astype(np.float64)) @ w.T
+    local = w @ rot.quat_to_matrix(rec.local_rot.astype(np.float64)) @ w.T
+    mats = np.concatenate([root[:, None], local], 1)  # (T, 22, 3, 3) BVH local rotations
+    euler = (
+        Rotation.from_matrix(mats[:, order].reshape(-1, 3, 3)).as_euler("ZXY", degrees=True).reshape(t, -1)
+    )
+    pelvis = (rec.joints[:, 0].astype(np.float64) @ w.T) * BVH_UNITS
+    lines += ["MOTION", f"Frames: {t}", f"Frame Time: {1.0 / rec.fps:.8f}"]
+    lines += [" ".join(f"{v:.6f}" for v in np.concatenate([pelvis[i], euler[i]])) for i in range(t)]
+    return "\n".join(lines) + "\n"
 
 
 def csv_columns(rec: MotionRecord) -> tuple[list[str], np.ndarray]:
@@ -88,6 +171,9 @@ def export_record(
     if fmt == "npz":
         np.savez(out, **to_amass_arrays(rec, rest_pelvis))
         return out
+    if fmt == "bvh":
+        out.write_text(bvh_text(rec))
+        return out
     cols, values = csv_columns(rec)
     with out.open("w", newline="") as f:
         writer = csv.writer(f)
@@ -98,4 +184,4 @@ def export_record(
     return out
 
 
-__all__ = ["FORMATS", "csv_columns", "export_record", "to_amass_arrays"]
+__all__ = ["FORMATS", "bvh_text", "csv_columns", "export_record", "rest_offsets", "to_amass_arrays"]

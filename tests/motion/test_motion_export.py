@@ -95,4 +95,43 @@ def test_cli_exports_a_records_folder(tmp_path):
     res = runner.invoke(app, ["export", str(tmp_path / "art"), "-i", "1", "--out", str(tmp_path / "npz")])
     assert res.exit_code == 0 and [p.name for p in (tmp_path / "npz").iterdir()] == ["a__two.npz"]
     bad = runner.invoke(app, ["export", str(tmp_path / "art"), "--format", "fbx"])
-    assert bad.exit_code == 2 and "use one of npz, csv" in bad.output
+    assert bad.exit_code == 2 and "use one of npz, bvh, csv" in bad.output
+
+
+def _rigid_record() -> MotionRecord:
+    """A record whose joints are the FK of its rotations through fixed bones (what a body model gives)."""
+    from padhoi.body.constants import SMPL_PARENTS
+    from padhoi.dataset.features import global_rotations
+
+    rec = _record(3)
+    rng = np.random.default_rng(4)
+    bones = rng.normal(0, 0.12, (24, 3))
+    glob = global_rotations(
+        rot.quat_to_matrix(rec.root_rot.astype(np.float64)),
+        rot.quat_to_matrix(rec.local_rot.astype(np.float64)),
+    )
+    joints = np.zeros((T, 24, 3))
+    joints[:, 0] = rec.root_trans
+    for j in range(1, 24):
+        joints[:, j] = joints[:, SMPL_PARENTS[j]] + glob[:, SMPL_PARENTS[j]] @ bones[j]
+    return rec.replace(joints=joints.astype(np.float32))
+
+
+def test_bvh_reads_back_in_bvhio_to_the_same_joints(tmp_path):
+    bvhio = pytest.importorskip("bvhio")
+    from padhoi.body.constants import SMPL_JOINT_NAMES
+    from padhoi.motion.export import BVH_FROM_WORLD, BVH_UNITS
+
+    rec = _rigid_record()
+    path = export_record(rec, "bvh", tmp_path / "clip.bvh")
+    root = bvhio.readAsHierarchy(str(path))
+    joints = {j.Name: j for j, _, _ in root.layout()}
+    assert len(joints) == 22 and root.Name == "pelvis"
+    worst = 0.0
+    for f in range(T):
+        root.loadPose(f)
+        for k in range(22):
+            world = BVH_FROM_WORLD.T @ np.array(joints[SMPL_JOINT_NAMES[k]].PositionWorld) / BVH_UNITS
+            worst = max(worst, float(np.linalg.norm(world - rec.joints[f, k])))
+    assert worst < 1e-3  # the file's forward kinematics gives the record's joints to 1 mm
+    assert "Frame Time: 0.03333333" in path.read_text()
