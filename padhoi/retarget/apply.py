@@ -22,16 +22,18 @@ def coarse_retarget(
     body_quat: np.ndarray,
     fps: float,
     batch_size: int = 1024,
+    decode_frames: int = 1,
 ) -> PoseSolution:
     """Humanoid ``body_pos (T,15,3)`` / ``body_quat (T,15,4)`` (world) → SMPL-22 pose (sliding windows, batched).
 
-    Rotations come from the network; the pelvis from the simulator pelvis + fitted offset.
+    Rotations come from the network (``predict_rotations``; ``decode_frames`` windows' last frames each); the pelvis
+    from the simulator pelvis + fitted offset.
     """
     from padhoi.body.humanoid import humanoid_features
 
     feats = humanoid_features(np.asarray(body_pos, np.float64), np.asarray(body_quat, np.float64), fps)
     feats = feats.detach().numpy() if isinstance(feats, torch.Tensor) else np.asarray(feats)
-    root_h, local = predict_rotations(model, feats.astype(np.float32), batch_size)
+    root_h, local = predict_rotations(model, feats.astype(np.float32), batch_size, decode_frames)
     f = torch.float32
     pelvis_rot = quat_to_matrix(torch.as_tensor(np.asarray(body_quat)[:, 0], dtype=f))
     root = yaw_matrix(heading_angle(pelvis_rot)) @ root_h  # network root is in the sim pelvis heading frame

@@ -167,6 +167,12 @@ class RetargetApplyConfig(StrictConfig):
     """Applying the coarse retargeter to simulator rollouts (sliding windows, batched)."""
 
     batch_size: int = Field(1024, ge=1, description="windows per forward pass at inference")
+    decode_frames: int = Field(
+        1,
+        ge=1,
+        description="frames each window gives (its last ones, ≤ the model's supervised_frames): k = 3 runs 3× fewer "
+        "windows (~3.5× the frames/s; BENCHMARKS.md gives the joint difference to k = 1); 1 = one window per frame",
+    )
     num_threads: int = Field(1, ge=1, description="torch CPU threads")
     max_episodes: int | None = Field(
         None,

@@ -184,18 +184,37 @@ def sliding_windows(features: torch.Tensor, window: int) -> torch.Tensor:
 
 @torch.no_grad()
 def predict_rotations(
-    model: CoarseRetargeter, features: np.ndarray | torch.Tensor, batch_size: int = 1024
+    model: CoarseRetargeter,
+    features: np.ndarray | torch.Tensor,
+    batch_size: int = 1024,
+    decode_frames: int = 1,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Whole-episode inference: ``features (T,270)`` → heading-frame root ``(T,3,3)`` and local ``(T,21,3,3)``."""
+    """Whole-episode inference: ``features (T,270)`` → heading-frame root ``(T,3,3)`` and local ``(T,21,3,3)``.
+
+    ``decode_frames = k`` (1 ≤ k ≤ ``supervised_frames``): one window every k frames, each giving its last k frames
+    (the frames the model is trained to decode), k× fewer forwards; k = 1 is one window per frame, each giving its
+    last frame (the exact per-window path)."""
+    s_frames = model.config.supervised_frames
+    if not 1 <= decode_frames <= s_frames:
+        raise ValueError(f"decode_frames={decode_frames} must lie in [1, supervised_frames={s_frames}]")
     model.eval()
     f = torch.as_tensor(np.asarray(features), dtype=torch.float32)
-    wins = sliding_windows(f, model.config.window)
+    t = f.shape[0]
+    ends = torch.arange(t - 1, -1, -decode_frames).flip(0)  # every frame is one of the last k of some window
+    wins = sliding_windows(f, model.config.window)[ends]
     roots, locs = [], []
     for s in range(0, wins.shape[0], batch_size):
         r6, p6 = model(wins[s : s + batch_size].contiguous())
-        roots.append(r6[:, -1])
-        locs.append(p6[:, -1])
-    return rot6d_to_matrix(torch.cat(roots)), rot6d_to_matrix(torch.cat(locs))
+        roots.append(r6[:, -decode_frames:])
+        locs.append(p6[:, -decode_frames:])
+    root6, local6 = (
+        torch.cat(roots),
+        torch.cat(locs),
+    )  # (n_windows, k, ...): window i covers ends[i]-k+1 .. ends[i]
+    frames = ends[:, None] - torch.arange(decode_frames - 1, -1, -1)[None, :]
+    keep = frames >= 0  # the first window reaches before frame 0 (padding): dropped
+    order = torch.argsort(frames[keep])
+    return rot6d_to_matrix(root6[keep][order]), rot6d_to_matrix(local6[keep][order])
 
 
 # --------------------------------------------------------------------------- training

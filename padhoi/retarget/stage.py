@@ -246,7 +246,9 @@ def run_retarget(ctx: StageContext) -> dict[str, Any]:
     library = _library(ctx.inputs["objects"])
     records, t0, frames = [], time.perf_counter(), 0
     for n, (i, ep) in enumerate(chosen):
-        pose = coarse_retarget(model, body, betas, offset, ep.body_pos, ep.body_quat, ep.fps, cfg.batch_size)
+        pose = coarse_retarget(
+            model, body, betas, offset, ep.body_pos, ep.body_quat, ep.fps, cfg.batch_size, cfg.decode_frames
+        )
         records.append(
             pose_to_record(
                 pose,

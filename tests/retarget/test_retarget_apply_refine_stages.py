@@ -110,3 +110,29 @@ def test_retarget_then_refine_stages(tiny_body, artifacts, tmp_path, monkeypatch
     assert figs["hand_pen_depth_mean_m_after"] <= figs["hand_pen_depth_mean_m_before"]
     summary = json.loads((refined_dir / "figures.json").read_text())
     assert summary["episodes"][0]["contact_frames"] > 0
+
+
+def test_decode_frames_one_is_the_per_window_path_and_three_takes_each_windows_last_three():
+    import torch
+
+    from padhoi.retarget.modeling_retarget import CoarseRetargeter, predict_rotations, sliding_windows
+
+    torch.manual_seed(0)
+    model = CoarseRetargeter(CoarseModelConfig(embed_dim=32, num_heads=4, ff_dim=64, num_layers=1)).eval()
+    t, w = 23, model.config.window
+    feats = torch.randn(t, model.config.input_dim)
+    with torch.no_grad():
+        r6, p6 = model(sliding_windows(feats, w))  # every window, every supervised frame
+    from padhoi.geometry.rotations import rot6d_to_matrix
+
+    root1, local1 = predict_rotations(model, feats, batch_size=5, decode_frames=1)
+    assert torch.allclose(root1, rot6d_to_matrix(r6[:, -1]), atol=1e-4)  # window t's last frame, for every t
+    assert torch.allclose(local1, rot6d_to_matrix(p6[:, -1]), atol=1e-4)
+    k = model.config.supervised_frames
+    root3, local3 = predict_rotations(model, feats, batch_size=5, decode_frames=k)
+    assert root3.shape == (t, 3, 3) and local3.shape == (t, 21, 3, 3)
+    for frame in range(t):  # frame f comes from the window ending at the first end >= f, position f - end - 1
+        end = min(e for e in range(t - 1, -1, -k) if e >= frame)
+        assert torch.allclose(local3[frame], rot6d_to_matrix(p6[end, k - 1 - (end - frame)]), atol=1e-4)
+    with pytest.raises(ValueError, match="decode_frames"):
+        predict_rotations(model, feats, decode_frames=k + 1)
