@@ -89,7 +89,7 @@ def run(
     flow_name: Annotated[
         str,
         typer.Argument(
-            help="Flow: full | objects | rollouts | retarget-eval | dataset | diffusion | evaluate."
+            help="Flow: full | objects | rollouts | retarget-eval | dataset | diffusion | evaluate | paper."
         ),
     ] = "full",
     config: ConfigOpt = "smoke",

@@ -34,6 +34,10 @@ FLOW_TARGETS: dict[str, tuple[str, ...] | None] = {
     "evaluate": ("evaluate",),
     "retarget-eval": ("retarget_eval",),
     "rollouts": ("rollouts",),
+    "paper": (
+        "evaluate",
+        "retarget_eval",
+    ),  # once per experiment of the profile's [paper] section, then the report
 }
 
 
@@ -98,6 +102,7 @@ def execute(config: PadhoiConfig, targets: list[str] | None) -> list[dict[str, A
             rows.append(
                 {
                     "stage": name,
+                    "ref": f"{name}:{ref.key}",
                     "key": ref.key[:12],
                     "status": status,
                     "duration_s": round(time.perf_counter() - t0, 2)
@@ -128,6 +133,65 @@ def execute(config: PadhoiConfig, targets: list[str] | None) -> list[dict[str, A
     return rows
 
 
+def paper_experiments(profile: str, overrides: list[str]) -> list[dict[str, Any]]:
+    """Body of the ``paper`` flow: every experiment of the profile's ``[paper]`` section through evaluate (and
+    retarget_eval once), stages it does not change reused; then ``paper_report.md`` / ``.json`` beside the store
+    (``<store root>/../reports/paper_<profile>/``) and as a Prefect markdown artifact."""
+    import json
+    from pathlib import Path
+
+    from padhoi.paper_report import report, write_report
+
+    base = load_config(profile, overrides)
+    rows: list[dict[str, Any]] = []
+    evaluations: dict[str, dict[str, Any]] = {}
+    quality = None
+    for name, extra in base.paper.experiments.items():
+        cfg = load_config(profile, [*overrides, *extra])
+        targets = ["evaluate", "retarget_eval"] if quality is None else ["evaluate"]
+        got = execute(cfg, targets)
+        rows += [{**r, "stage": f"{name}/{r['stage']}"} for r in got if r["stage"] in targets]
+        store = Pipeline(cfg).store
+        refs = {r["ref"].split(":", 1)[0]: r["ref"] for r in got}
+        folder = store.open_local(store.resolve(refs["evaluate"], "evaluate"))
+        evaluations[name] = {
+            "results": json.loads((folder / "results.json").read_text()),
+            "per_window": json.loads((folder / "per_window.json").read_text()),
+        }
+        if quality is None:
+            rq = store.open_local(store.resolve(refs["retarget_eval"], "retarget_eval"))
+            quality = json.loads((rq / "retarget_quality.json").read_text())
+    sizes = {
+        n: {g: e["results"].get(g, {}).get("windows", 0) for g in ("seen", "unseen", "unseen_sim")}
+        for n, e in evaluations.items()
+    }
+    setup = {
+        "profile": profile,
+        "overrides": " ".join(overrides) or "none",
+        "windows per experiment (seen / unseen / unseen_sim)": json.dumps(sizes),
+        "evaluate seed": base.evaluate.seed,
+        "bootstrap": f"{base.paper.bootstrap} resamples, seed {base.paper.seed}",
+    }
+    markdown, data = report(evaluations, quality, setup, base.paper)
+    out = Path(base.store.root).parent / "reports" / f"paper_{profile}"
+    write_report(out, markdown, data)
+    try:
+        create_markdown_artifact(markdown=markdown, key=f"paper-report-{profile}".replace("_", "-"))
+    except Exception as exc:  # a UI nicety; the report is on disk
+        get_run_logger().warning("could not publish the paper report artifact: %s", exc)
+    rows.append(
+        {
+            "stage": "paper_report",
+            "ref": "",
+            "key": "-",
+            "status": "computed",
+            "duration_s": 0.0,
+            "figures": f"report={out / 'paper_report.md'}",
+        }
+    )
+    return rows
+
+
 @flow(name="padhoi", log_prints=True, persist_result=False)
 def padhoi_flow(
     flow_name: str = "full", profile: str = "smoke", overrides: list[str] | None = None
@@ -135,6 +199,8 @@ def padhoi_flow(
     """Run a named padhoi flow (``full``, ``objects``, ``dataset``, …) on a profile."""
     if flow_name not in FLOW_TARGETS:
         raise ValueError(f"unknown flow {flow_name!r}; known: {sorted(FLOW_TARGETS)}")
+    if flow_name == "paper":
+        return paper_experiments(profile, overrides or [])
     config = load_config(profile, overrides or [])
     targets = FLOW_TARGETS[flow_name]
     return execute(config, list(targets) if targets else None)

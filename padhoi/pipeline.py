@@ -29,6 +29,7 @@ from padhoi.dataset.configuration_dataset import ShardsConfig
 from padhoi.diffusion.configuration_diffusion import DiffusionConfig, EvaluateConfig
 from padhoi.motion.configuration_motion import MotionsConfig
 from padhoi.objects.configuration_objects import ObjectsConfig
+from padhoi.paper_report import PaperConfig
 from padhoi.paths import CONFIG_DIR, cache_root
 from padhoi.retarget.configuration_retarget import (
     BodyShapeConfig,
@@ -82,6 +83,8 @@ class PadhoiConfig(StrictConfig):
     shards: ShardsConfig = _section(ShardsConfig)
     diffusion: DiffusionConfig = _section(DiffusionConfig)
     evaluate: EvaluateConfig = _section(EvaluateConfig)
+    # the paper flow's experiments (overrides of this profile; padhoi.paper_report)
+    paper: PaperConfig = _section(PaperConfig)
 
 
 class ConfigError(ValueError):
