@@ -57,5 +57,6 @@ def export(
     if not records:
         raise typer.BadParameter(f"{folder}: no records" + (f" named {name!r}" if name else ""))
     for rec in records:
-        path = export_record(rec, fmt, out / f"{rec.name.replace('/', '__')}.{fmt}")
+        suffix = "npy" if fmt == "humanml3d" else fmt
+        path = export_record(rec, fmt, out / f"{rec.name.replace('/', '__')}.{suffix}")
         typer.echo(f"{rec.name} -> {path} ({rec.num_frames} frames, {rec.fps:g} fps)")

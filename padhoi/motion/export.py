@@ -13,6 +13,9 @@
   T-pose (identity rotations), bone offsets read off the record (``R_parentᵀ (p_j − p_parent)``, averaged over
   frames: a rigid skeleton has one), so the file's forward kinematics reproduces the record's joints (checked with
   ``bvhio`` in the tests; the error is the record's own non-rigidity).
+* ``humanml3d`` — ``.npy`` of HumanML3D-style features ``(T − 1, 263)`` at HumanML3D's 20 fps (the record resampled;
+  layout and inverse: ``padhoi.motion.humanml3d``); the rotation block holds padhoi's local rotations (HumanML3D:
+  its own IK), so text-to-motion code that reads joints (``recover_from_ric``) gets ours.
 * ``csv`` — one row per frame: ``frame``, ``time_s``, the 24 joints ``j<k>_<name>_{x,y,z}`` (m, world, Z-up), the
   object ``obj_{x,y,z}`` (m) and ``obj_q{w,x,y,z}``, ``contact_left``, ``contact_right`` (0/1); columns a record lacks
   are left out. Plain text, ``%.6f``.
@@ -31,7 +34,8 @@ from padhoi.geometry import rotations as rot
 from padhoi.motion.record import MotionRecord, MotionRecordError
 from padhoi.motion.smpl_param_loaders import SMPLH_MEAN_PELVIS
 
-FORMATS = ("npz", "bvh", "csv")
+FORMATS = ("npz", "bvh", "humanml3d", "csv")
+HUMANML3D_FPS = 20.0
 BVH_FROM_WORLD = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # Z-up world -> Y-up BVH axes
 BVH_UNITS = 100.0  # centimetres per metre
 
@@ -173,6 +177,15 @@ def export_record(
         return out
     if fmt == "bvh":
         out.write_text(bvh_text(rec))
+        return out
+    if fmt == "humanml3d":
+        from padhoi.motion.humanml3d import humanml3d_features
+
+        if rec.joints is None:
+            raise MotionRecordError(f"MotionRecord {rec.name!r}: humanml3d export needs joints")
+        r20 = rec.resample(HUMANML3D_FPS)
+        local = None if not r20.has_rotations else rot.quat_to_matrix(r20.local_rot.astype(np.float64))
+        np.save(out, humanml3d_features(r20.joints, local).astype(np.float32))
         return out
     cols, values = csv_columns(rec)
     with out.open("w", newline="") as f:

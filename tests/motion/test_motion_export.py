@@ -95,7 +95,7 @@ def test_cli_exports_a_records_folder(tmp_path):
     res = runner.invoke(app, ["export", str(tmp_path / "art"), "-i", "1", "--out", str(tmp_path / "npz")])
     assert res.exit_code == 0 and [p.name for p in (tmp_path / "npz").iterdir()] == ["a__two.npz"]
     bad = runner.invoke(app, ["export", str(tmp_path / "art"), "--format", "fbx"])
-    assert bad.exit_code == 2 and "use one of npz, bvh, csv" in bad.output
+    assert bad.exit_code == 2 and "use one of npz, bvh, humanml3d, csv" in bad.output
 
 
 def _rigid_record() -> MotionRecord:
@@ -135,3 +135,21 @@ def test_bvh_reads_back_in_bvhio_to_the_same_joints(tmp_path):
             worst = max(worst, float(np.linalg.norm(world - rec.joints[f, k])))
     assert worst < 1e-3  # the file's forward kinematics gives the record's joints to 1 mm
     assert "Frame Time: 0.03333333" in path.read_text()
+
+
+def test_humanml3d_features_invert_to_the_processed_joints_and_mark_planted_feet(tmp_path):
+    from padhoi.motion.humanml3d import FEATURE_DIM, humanml3d_features, process_joints, recover_joints
+
+    rec = _rigid_record()
+    rng = np.random.default_rng(5)
+    walk = rec.joints.astype(np.float64).copy()
+    walk += np.cumsum(rng.normal(0, 0.02, (T, 1, 3)) * [1, 1, 0], 0)  # the whole body drifts over the floor
+    feats = humanml3d_features(walk)
+    assert feats.shape == (T - 1, FEATURE_DIM) and np.isfinite(feats).all()
+    np.testing.assert_allclose(recover_joints(feats), process_joints(walk)[:-1], atol=1e-9)
+    processed = process_joints(walk)
+    assert abs(processed[..., 1].min()) < 1e-12 and np.allclose(processed[0, 0, [0, 2]], 0)  # floor, origin
+    still = np.repeat(walk[:1], T, 0)
+    assert humanml3d_features(still)[:, -4:].all()  # a body that does not move has its feet planted
+    path = export_record(rec, "humanml3d", tmp_path / "clip.npy")
+    assert np.load(path).shape == (len(rec.resample(20.0).joints) - 1, FEATURE_DIM)
