@@ -13,6 +13,10 @@
   T-pose (identity rotations), bone offsets read off the record (``R_parentᵀ (p_j − p_parent)``, averaged over
   frames: a rigid skeleton has one), so the file's forward kinematics reproduces the record's joints (checked with
   ``bvhio`` in the tests; the error is the record's own non-rigidity).
+* ``glb`` — binary glTF 2.0: the 24 SMPL joints as a node hierarchy (Y-up, metres; rest translations = the BVH
+  offsets, rest rotations identity) with one animation: the root's translation and every joint's rotation per frame
+  (linear; quaternions xyzw). Opens in Blender / three.js / ``pygltflib`` (the tests read it back to the record's
+  joints).
 * ``humanml3d`` — ``.npy`` of HumanML3D-style features ``(T − 1, 263)`` at HumanML3D's 20 fps (the record resampled;
   layout and inverse: ``padhoi.motion.humanml3d``); the rotation block holds padhoi's local rotations (HumanML3D:
   its own IK), so text-to-motion code that reads joints (``recover_from_ric``) gets ours.
@@ -34,7 +38,7 @@ from padhoi.geometry import rotations as rot
 from padhoi.motion.record import MotionRecord, MotionRecordError
 from padhoi.motion.smpl_param_loaders import SMPLH_MEAN_PELVIS
 
-FORMATS = ("npz", "bvh", "humanml3d", "csv")
+FORMATS = ("npz", "bvh", "glb", "humanml3d", "csv")
 HUMANML3D_FPS = 20.0
 BVH_FROM_WORLD = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # Z-up world -> Y-up BVH axes
 BVH_UNITS = 100.0  # centimetres per metre
@@ -90,16 +94,10 @@ def bvh_text(rec: MotionRecord) -> str:
     """The BVH file of an smpl22 record with rotations and joints (module docstring)."""
     from scipy.spatial.transform import Rotation
 
-    if rec.skeleton != "smpl22" or not rec.has_rotations or rec.joints is None:
-        raise MotionRecordError(
-            f"MotionRecord {rec.name!r}: bvh export needs an smpl22 record with rotations and joints; "
-            "export joints-only records as csv"
-        )
+    offsets_m, mats = _skeleton_rotations(rec, "bvh")
     w = BVH_FROM_WORLD
-    offsets = (rest_offsets(rec) @ w.T) * BVH_UNITS
-    children: dict[int, list[int]] = {j: [] for j in range(24)}
-    for j in range(1, 24):
-        children[SMPL_PARENTS[j]].append(j)
+    offsets = offsets_m * BVH_UNITS
+    children = _children()
     lines, order = ["HIERARCHY"], []  # order: joints as the hierarchy lists them = the MOTION columns' order
 
     def emit(j: int, depth: int) -> None:
@@ -130,9 +128,6 @@ def bvh_text(rec: MotionRecord) -> str:
 
     emit(0, 0)
     t = rec.num_frames
-    root = w @ rot.quat_to_matrix(rec.root_rot.astype(np.float64)) @ w.T
-    local = w @ rot.quat_to_matrix(rec.local_rot.astype(np.float64)) @ w.T
-    mats = np.concatenate([root[:, None], local], 1)  # (T, 22, 3, 3) BVH local rotations
     euler = (
         Rotation.from_matrix(mats[:, order].reshape(-1, 3, 3)).as_euler("ZXY", degrees=True).reshape(t, -1)
     )
@@ -140,6 +135,87 @@ def bvh_text(rec: MotionRecord) -> str:
     lines += ["MOTION", f"Frames: {t}", f"Frame Time: {1.0 / rec.fps:.8f}"]
     lines += [" ".join(f"{v:.6f}" for v in np.concatenate([pelvis[i], euler[i]])) for i in range(t)]
     return "\n".join(lines) + "\n"
+
+
+def _children() -> dict[int, list[int]]:
+    """Children of each of the 24 SMPL joints, in joint order."""
+    out: dict[int, list[int]] = {j: [] for j in range(24)}
+    for j in range(1, 24):
+        out[SMPL_PARENTS[j]].append(j)
+    return out
+
+
+def _skeleton_rotations(rec: MotionRecord, fmt: str) -> tuple[np.ndarray, np.ndarray]:
+    """Y-up rest offsets ``(24, 3)`` (m) and local rotations ``(T, 22, 3, 3)`` of a record (checked for ``fmt``)."""
+    if rec.skeleton != "smpl22" or not rec.has_rotations or rec.joints is None:
+        raise MotionRecordError(
+            f"MotionRecord {rec.name!r}: {fmt} export needs an smpl22 record with rotations and joints; "
+            "export joints-only records as csv"
+        )
+    w = BVH_FROM_WORLD
+    root = w @ rot.quat_to_matrix(rec.root_rot.astype(np.float64)) @ w.T
+    local = w @ rot.quat_to_matrix(rec.local_rot.astype(np.float64)) @ w.T
+    return rest_offsets(rec) @ w.T, np.concatenate([root[:, None], local], 1)
+
+
+def glb_bytes(rec: MotionRecord) -> bytes:
+    """The binary glTF of an smpl22 record with rotations and joints (module docstring)."""
+    import json
+    import struct
+
+    offsets, mats = _skeleton_rotations(rec, "glb")
+    t = rec.num_frames
+    pelvis = rec.joints[:, 0].astype(np.float64) @ BVH_FROM_WORLD.T
+    quats = rot.matrix_to_quat(mats)[..., [1, 2, 3, 0]]  # wxyz -> glTF's xyzw
+    blobs = [np.arange(t, dtype=np.float32) / np.float32(rec.fps), pelvis.astype(np.float32)]
+    blobs += [quats[:, j].astype(np.float32) for j in range(22)]
+    views, accessors, data, offset = [], [], b"", 0
+    for i, blob in enumerate(blobs):
+        raw = np.ascontiguousarray(blob).tobytes()
+        views.append({"buffer": 0, "byteOffset": offset, "byteLength": len(raw)})
+        kind = "SCALAR" if blob.ndim == 1 else {3: "VEC3", 4: "VEC4"}[blob.shape[1]]
+        acc = {"bufferView": i, "componentType": 5126, "count": t, "type": kind}
+        if i == 0:  # animation inputs need their range
+            acc.update(min=[float(blob.min())], max=[float(blob.max())])
+        accessors.append(acc)
+        data += raw
+        offset += len(raw)
+    children = _children()
+    nodes = []
+    for j in range(24):
+        node: dict = {
+            "name": SMPL_JOINT_NAMES[j],
+            "translation": [float(v) for v in (pelvis[0] if j == 0 else offsets[j])],
+        }
+        if children[j]:
+            node["children"] = children[j]
+        nodes.append(node)
+    channels = [{"sampler": 0, "target": {"node": 0, "path": "translation"}}]
+    samplers = [{"input": 0, "output": 1, "interpolation": "LINEAR"}]
+    for j in range(22):
+        samplers.append({"input": 0, "output": 2 + j, "interpolation": "LINEAR"})
+        channels.append({"sampler": 1 + j, "target": {"node": j, "path": "rotation"}})
+    doc = {
+        "asset": {"version": "2.0", "generator": "padhoi export"},
+        "scene": 0,
+        "scenes": [{"nodes": [0], "name": rec.name}],
+        "nodes": nodes,
+        "buffers": [{"byteLength": len(data)}],
+        "bufferViews": views,
+        "accessors": accessors,
+        "animations": [{"name": rec.name, "channels": channels, "samplers": samplers}],
+    }
+    js = json.dumps(doc, separators=(",", ":")).encode()
+    js += b" " * (-len(js) % 4)
+    data += b"\0" * (-len(data) % 4)
+    total = 12 + 8 + len(js) + 8 + len(data)
+    return (
+        struct.pack("<4sII", b"glTF", 2, total)
+        + struct.pack("<I4s", len(js), b"JSON")
+        + js
+        + struct.pack("<I4s", len(data), b"BIN\0")
+        + data
+    )
 
 
 def csv_columns(rec: MotionRecord) -> tuple[list[str], np.ndarray]:
@@ -178,6 +254,9 @@ def export_record(
     if fmt == "bvh":
         out.write_text(bvh_text(rec))
         return out
+    if fmt == "glb":
+        out.write_bytes(glb_bytes(rec))
+        return out
     if fmt == "humanml3d":
         from padhoi.motion.humanml3d import humanml3d_features
 
@@ -197,4 +276,12 @@ def export_record(
     return out
 
 
-__all__ = ["FORMATS", "bvh_text", "csv_columns", "export_record", "rest_offsets", "to_amass_arrays"]
+__all__ = [
+    "FORMATS",
+    "bvh_text",
+    "glb_bytes",
+    "csv_columns",
+    "export_record",
+    "rest_offsets",
+    "to_amass_arrays",
+]

@@ -95,7 +95,7 @@ def test_cli_exports_a_records_folder(tmp_path):
     res = runner.invoke(app, ["export", str(tmp_path / "art"), "-i", "1", "--out", str(tmp_path / "npz")])
     assert res.exit_code == 0 and [p.name for p in (tmp_path / "npz").iterdir()] == ["a__two.npz"]
     bad = runner.invoke(app, ["export", str(tmp_path / "art"), "--format", "fbx"])
-    assert bad.exit_code == 2 and "use one of npz, bvh, humanml3d, csv" in bad.output
+    assert bad.exit_code == 2 and "use one of npz, bvh, glb, humanml3d, csv" in bad.output
 
 
 def _rigid_record() -> MotionRecord:
@@ -153,3 +153,43 @@ def test_humanml3d_features_invert_to_the_processed_joints_and_mark_planted_feet
     assert humanml3d_features(still)[:, -4:].all()  # a body that does not move has its feet planted
     path = export_record(rec, "humanml3d", tmp_path / "clip.npy")
     assert np.load(path).shape == (len(rec.resample(20.0).joints) - 1, FEATURE_DIM)
+
+
+def test_glb_reads_back_in_pygltflib_to_the_same_joints(tmp_path):
+    pygltflib = pytest.importorskip("pygltflib")
+    from padhoi.body.constants import SMPL_PARENTS
+    from padhoi.motion.export import BVH_FROM_WORLD
+
+    rec = _rigid_record()
+    path = export_record(rec, "glb", tmp_path / "clip.glb")
+    gltf = pygltflib.GLTF2().load(str(path))
+    blob = gltf.binary_blob()
+
+    def accessor(i: int) -> np.ndarray:
+        acc, view = gltf.accessors[i], gltf.bufferViews[gltf.accessors[i].bufferView]
+        width = {"SCALAR": 1, "VEC3": 3, "VEC4": 4}[acc.type]
+        raw = np.frombuffer(blob[view.byteOffset : view.byteOffset + view.byteLength], np.float32)
+        return raw.reshape(acc.count, width)
+
+    anim = gltf.animations[0]
+    times = accessor(anim.samplers[0].input)[:, 0]
+    np.testing.assert_allclose(times, np.arange(T) / 30.0, atol=1e-6)
+    track = {(c.target.node, c.target.path): accessor(anim.samplers[c.sampler].output) for c in anim.channels}
+    assert len(gltf.nodes) == 24 and len(anim.channels) == 23
+    worst = 0.0
+    for f in range(T):
+        world_rot, world_pos = {}, {}
+        for j in range(24):
+            rest = np.asarray(gltf.nodes[j].translation, np.float64)
+            local_t = track[(0, "translation")][f] if j == 0 else rest
+            q = track[(j, "rotation")][f] if (j, "rotation") in track else np.array([0, 0, 0, 1.0])
+            local_r = rot.quat_to_matrix(np.array([q[3], q[0], q[1], q[2]], np.float64))
+            if j == 0:
+                world_rot[j], world_pos[j] = local_r, local_t
+            else:
+                p = SMPL_PARENTS[j]
+                world_pos[j] = world_pos[p] + world_rot[p] @ local_t
+                world_rot[j] = world_rot[p] @ local_r
+        for j in range(24):
+            worst = max(worst, float(np.linalg.norm(BVH_FROM_WORLD.T @ world_pos[j] - rec.joints[f, j])))
+    assert worst < 1e-3  # the node hierarchy and its animation give the record's 24 joints to 1 mm
