@@ -34,7 +34,10 @@ def export(
         ..., help="Records: a folder, or motions|retarget|refine:<latest|key prefix>."
     ),
     fmt: str = typer.Option(
-        "npz", "--format", help="npz (AMASS/SMPL-H style) or csv (joints, object, contacts)."
+        "npz",
+        "--format",
+        help="npz (AMASS/SMPL-H style), bvh (Y-up skeleton, cm), glb (animated glTF skeleton), "
+        "humanml3d (263-d features, .npy, 20 fps) or csv (joints, object, contacts).",
     ),
     index: int | None = typer.Option(None, "-i", "--index", min=0, help="Only the record at this position."),
     name: str | None = typer.Option(None, "--name", help="Only the record with this name."),

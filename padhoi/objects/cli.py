@@ -17,6 +17,7 @@ from rich.console import Console
 from rich.progress import Progress
 from rich.table import Table
 
+from padhoi.artifacts import artifact_parser
 from padhoi.objects.configuration_objects import ObjectsConfig
 
 app = typer.Typer(help="Object library: procedural families, real meshes, SDF and BPS.", no_args_is_help=True)
@@ -58,7 +59,13 @@ def build(
 
 
 @app.command()
-def show(library_dir: Path = typer.Argument(..., help="objects artifact folder")) -> None:
+def show(
+    library_dir: Path = typer.Argument(
+        ...,
+        help="objects artifact: folder, objects:latest or key prefix (padhoi artifacts ls)",
+        parser=artifact_parser("objects", as_path=True),
+    ),
+) -> None:
     """List the objects of a library (verifies the folder)."""
     from padhoi.objects.library import load_library
 
@@ -83,7 +90,12 @@ def show(library_dir: Path = typer.Argument(..., help="objects artifact folder")
 @app.command()
 def bps(
     mesh: Path = typer.Argument(..., help="OBJ/PLY/GLB/STL mesh, metres unless --scale"),
-    library: Path = typer.Option(..., "--library", help="objects artifact whose BPS basis to use"),
+    library: Path = typer.Option(
+        ...,
+        "--library",
+        help="objects artifact whose BPS basis to use: folder, objects:latest or key prefix",
+        parser=artifact_parser("objects", as_path=True),
+    ),
     out: Path = typer.Option(..., "--out", help="output .npy, (P, 3) float32"),
     scale: float = typer.Option(1.0, "--scale", help="mesh unit -> metres"),
 ) -> None:

@@ -10,15 +10,33 @@ from pathlib import Path
 
 import typer
 
+from padhoi.artifacts import artifact_parser
+
 app = typer.Typer(help="Coarse-to-fine retargeting tools.", no_args_is_help=True)
 
 
 @app.command("retarget")
 def retarget_quality(
-    motions: Path = typer.Option(..., help="motions artifact folder (MotionRecords, smpl22)"),
-    retargeter: Path = typer.Option(..., help="retargeter artifact folder (model.pt, holdout.json)"),
-    body_shape: Path = typer.Option(..., help="body_shape artifact folder (betas.npy)"),
-    objects: Path = typer.Option(..., help="objects artifact folder (catalog.json)"),
+    motions: Path = typer.Option(
+        ...,
+        help="motions artifact (MotionRecords, smpl22): folder, motions:latest or key prefix",
+        parser=artifact_parser("motions", as_path=True),
+    ),
+    retargeter: Path = typer.Option(
+        ...,
+        help="retargeter artifact (model.pt, holdout.json): folder, retargeter:latest or key prefix",
+        parser=artifact_parser("retargeter", as_path=True),
+    ),
+    body_shape: Path = typer.Option(
+        ...,
+        help="body_shape artifact (betas.npy): folder, body_shape:latest or key prefix",
+        parser=artifact_parser("body_shape", as_path=True),
+    ),
+    objects: Path = typer.Option(
+        ...,
+        help="objects artifact (catalog.json): folder, objects:latest or key prefix",
+        parser=artifact_parser("objects", as_path=True),
+    ),
     out: Path = typer.Option(Path("retarget_eval"), help="output folder for retarget_quality.md/.json"),
     body_backend: str = typer.Option("anny", help="body backend: anny or smplx"),
     smplx_model_path: str | None = typer.Option(None, help="official model folder when --body-backend smplx"),
@@ -53,8 +71,16 @@ def retarget_quality(
 
 @app.command("ship")
 def ship_retargeter(
-    motions: Path = typer.Option(..., help="motions artifact folder of the profile"),
-    body_shape: Path = typer.Option(..., help="body_shape artifact folder of the profile"),
+    motions: Path = typer.Option(
+        ...,
+        help="motions artifact of the profile: folder, motions:latest or key prefix",
+        parser=artifact_parser("motions", as_path=True),
+    ),
+    body_shape: Path = typer.Option(
+        ...,
+        help="body_shape artifact of the profile: folder, body_shape:latest or key prefix",
+        parser=artifact_parser("body_shape", as_path=True),
+    ),
     config: str = typer.Option("smoke", help="profile whose [retargeter] recipe is trained"),
     set_: list[str] = typer.Option(
         [], "--set", help="config override, e.g. retargeter.steps=5000 (repeatable)"
