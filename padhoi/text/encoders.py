@@ -54,10 +54,18 @@ class MiniLMTextEncoder:
         os.environ.setdefault("HF_HUB_OFFLINE", "1")
         os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
         from transformers import AutoModel, AutoTokenizer
+        from transformers.utils import logging as hf_logging
 
         path = minilm_model_dir()
-        self.tokenizer = AutoTokenizer.from_pretrained(str(path), local_files_only=True)
-        self.model = AutoModel.from_pretrained(str(path), local_files_only=True).eval().to(device)
+        verbose = os.environ.get("PADHOI_VERBOSE") == "1" or os.environ.get("PADHOI_DEBUG") == "1"
+        if not verbose:  # its "Loading weights" bar on every computing run says nothing a user needs
+            hf_logging.disable_progress_bar()
+        try:
+            self.tokenizer = AutoTokenizer.from_pretrained(str(path), local_files_only=True)
+            self.model = AutoModel.from_pretrained(str(path), local_files_only=True).eval().to(device)
+        finally:
+            if not verbose:
+                hf_logging.enable_progress_bar()
         self.max_tokens = max_tokens
         self.device = device
 
