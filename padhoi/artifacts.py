@@ -59,4 +59,16 @@ def artifact_parser(stage: str, as_path: bool = False):
     return parse
 
 
-__all__ = ["artifact_folder", "artifact_parser", "default_store_root", "STORE_ENV"]
+def artifact_option(stage: str, what: str, *names: str):
+    """A required typer option taking a ``stage`` artifact (folder, ``stage:latest`` or a key prefix) as a Path."""
+    import typer
+
+    return typer.Option(
+        ...,
+        *names,
+        help=f"{what}: folder, {stage}:latest or key prefix (padhoi artifacts ls)",
+        parser=artifact_parser(stage, as_path=True),
+    )
+
+
+__all__ = ["artifact_folder", "artifact_option", "artifact_parser", "default_store_root", "STORE_ENV"]

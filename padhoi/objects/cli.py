@@ -17,7 +17,7 @@ from rich.console import Console
 from rich.progress import Progress
 from rich.table import Table
 
-from padhoi.artifacts import artifact_parser
+from padhoi.artifacts import artifact_option, artifact_parser
 from padhoi.objects.configuration_objects import ObjectsConfig
 
 app = typer.Typer(help="Object library: procedural families, real meshes, SDF and BPS.", no_args_is_help=True)
@@ -90,12 +90,7 @@ def show(
 @app.command()
 def bps(
     mesh: Path = typer.Argument(..., help="OBJ/PLY/GLB/STL mesh, metres unless --scale"),
-    library: Path = typer.Option(
-        ...,
-        "--library",
-        help="objects artifact whose BPS basis to use: folder, objects:latest or key prefix",
-        parser=artifact_parser("objects", as_path=True),
-    ),
+    library: Path = artifact_option("objects", "objects artifact whose BPS basis to use", "--library"),
     out: Path = typer.Option(..., "--out", help="output .npy, (P, 3) float32"),
     scale: float = typer.Option(1.0, "--scale", help="mesh unit -> metres"),
 ) -> None:

@@ -10,33 +10,17 @@ from pathlib import Path
 
 import typer
 
-from padhoi.artifacts import artifact_parser
+from padhoi.artifacts import artifact_option
 
 app = typer.Typer(help="Coarse-to-fine retargeting tools.", no_args_is_help=True)
 
 
 @app.command("retarget")
 def retarget_quality(
-    motions: Path = typer.Option(
-        ...,
-        help="motions artifact (MotionRecords, smpl22): folder, motions:latest or key prefix",
-        parser=artifact_parser("motions", as_path=True),
-    ),
-    retargeter: Path = typer.Option(
-        ...,
-        help="retargeter artifact (model.pt, holdout.json): folder, retargeter:latest or key prefix",
-        parser=artifact_parser("retargeter", as_path=True),
-    ),
-    body_shape: Path = typer.Option(
-        ...,
-        help="body_shape artifact (betas.npy): folder, body_shape:latest or key prefix",
-        parser=artifact_parser("body_shape", as_path=True),
-    ),
-    objects: Path = typer.Option(
-        ...,
-        help="objects artifact (catalog.json): folder, objects:latest or key prefix",
-        parser=artifact_parser("objects", as_path=True),
-    ),
+    motions: Path = artifact_option("motions", "motions artifact (MotionRecords, smpl22)"),
+    retargeter: Path = artifact_option("retargeter", "retargeter artifact (model.pt, holdout.json)"),
+    body_shape: Path = artifact_option("body_shape", "body_shape artifact (betas.npy)"),
+    objects: Path = artifact_option("objects", "objects artifact (catalog.json)"),
     out: Path = typer.Option(Path("retarget_eval"), help="output folder for retarget_quality.md/.json"),
     body_backend: str = typer.Option("anny", help="body backend: anny or smplx"),
     smplx_model_path: str | None = typer.Option(None, help="official model folder when --body-backend smplx"),
@@ -71,16 +55,8 @@ def retarget_quality(
 
 @app.command("ship")
 def ship_retargeter(
-    motions: Path = typer.Option(
-        ...,
-        help="motions artifact of the profile: folder, motions:latest or key prefix",
-        parser=artifact_parser("motions", as_path=True),
-    ),
-    body_shape: Path = typer.Option(
-        ...,
-        help="body_shape artifact of the profile: folder, body_shape:latest or key prefix",
-        parser=artifact_parser("body_shape", as_path=True),
-    ),
+    motions: Path = artifact_option("motions", "motions artifact of the profile"),
+    body_shape: Path = artifact_option("body_shape", "body_shape artifact of the profile"),
     config: str = typer.Option("smoke", help="profile whose [retargeter] recipe is trained"),
     set_: list[str] = typer.Option(
         [], "--set", help="config override, e.g. retargeter.steps=5000 (repeatable)"

@@ -60,17 +60,21 @@ def test_long_horizon_stitching_continuity(tmp_path, synthetic_dataset, hash_tex
         texts=["a", "b", "c"],
         bps=synthetic_dataset[0]["bps"],
     )
-    res = generate_long_horizon(
-        trained.sampler,
-        trained.text.encode,
-        plan,
-        overlap=4,
-        method="ddim",
-        steps=4,
-        seed=1,
-        boundaries="fixed",
-        inpaint=True,
-    )
+
+    def generate(inpaint: bool):
+        return generate_long_horizon(
+            trained.sampler,
+            trained.text.encode,
+            plan,
+            overlap=4,
+            method="ddim",
+            steps=4,
+            seed=1,
+            boundaries="fixed",
+            inpaint=inpaint,
+        )
+
+    res = generate(True)
     assert res.features.shape == (frames, 216) and np.isfinite(res.features).all()
     assert res.starts == [0, 28, 56] and res.texts == ["a", "b", "c"]
     np.testing.assert_allclose(res.features[0], start, atol=1e-5)  # start state honoured
@@ -80,16 +84,7 @@ def test_long_horizon_stitching_continuity(tmp_path, synthetic_dataset, hash_tex
     assert res.boundary_jump <= res.within_max + 1e-6
     params = features_to_smpl_params(res.features)
     assert params["local_rot"].shape == (frames, 21, 4) and params["root_rot"].shape == (frames, 4)
-    free = generate_long_horizon(
-        trained.sampler,
-        trained.text.encode,
-        plan,
-        overlap=4,
-        method="ddim",
-        steps=4,
-        seed=1,
-        boundaries="fixed",
-    )
+    free = generate(False)
     errors = condition_errors(free.features[:, :3], plan)  # conditions are model inputs: measured, not pasted
     assert errors["end_error_m"] > 1e-3
     assert errors["end_error_m"] == pytest.approx(
