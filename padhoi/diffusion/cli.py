@@ -163,6 +163,9 @@ def generate(
     method: str = typer.Option("ddim", "--method", help="'ddim' or 'ddpm'."),
     steps: int = typer.Option(50, "--steps", min=1, help="DDIM steps."),
     seed: int = typer.Option(0, "--seed"),
+    samples: int = typer.Option(
+        1, "--samples", min=1, help="Sequences of the same plan, denoised together (one batch per window)."
+    ),
     blend_frames: int | None = typer.Option(
         None,
         "--blend-frames",
@@ -189,7 +192,7 @@ def generate(
         LongHorizonPlan,
         condition_errors,
         features_to_smpl_params,
-        generate_long_horizon,
+        generate_long_horizon_batch,
     )
     from padhoi.diffusion.train import load_trained
 
@@ -221,10 +224,11 @@ def generate(
     )
     blend = trained.config.sampling.seam_blend if blend_frames is None else blend_frames
     inpaint = trained.config.sampling.inpaint if inpaint is None else inpaint
-    res = generate_long_horizon(
+    results = generate_long_horizon_batch(
         trained.sampler,
         trained.text.encode,
         plan,
+        samples,
         overlap=trained.config.sampling.overlap,
         method=method,
         steps=steps,
@@ -235,42 +239,48 @@ def generate(
         boundaries=trained.config.sampling.window_boundaries,
         inpaint=inpaint,
     )
-    out.mkdir(parents=True, exist_ok=True)
-    params = features_to_smpl_params(res.features)
-    np.savez(
-        out / "sequence.npz",
-        **params,
-        features=res.features,
-        window_starts=np.array(res.starts),
-        boundary_jump=res.boundary_jump,
-        within_max=res.within_max,
-        within_median=res.within_median,
-        raw_boundary_jump=res.raw_boundary_jump,
-        per_frame_jump=res.per_frame_jump,
-        object=np.array(asset.object_id),
-        texts=np.array(res.texts),
-    )
-    summary = {
-        "frames": frames,
-        "windows": len(res.starts),
-        "window_starts": res.starts,
-        "overlap": res.overlap,
-        "object": asset.object_id,
-        "object_source": asset.source,
-        "start_object_pose": "training template" if same_object else "upright",
-        "object_extents_m": [float(v) for v in asset.extents],
-        **res.seam_figures(),
-        "method": method,
-        "steps": steps,
-        "seed": seed,
-        "conditions": "inpainted" if inpaint else "model inputs (not inpainted)",
-        **condition_errors(params["obj_trans"], plan),
-    }
-    if video:
-        title = f"{asset.object_id}, every {video_stride} frames"
-        summary["video"] = str(render_generation_video(params, asset, out / "video.mp4", title, video_stride))
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    typer.echo(json.dumps(summary, indent=2))
+    for i, res in enumerate(results):  # one sample: into --out; several: --out/sample_<i>/
+        folder = out if samples == 1 else out / f"sample_{i:02d}"
+        folder.mkdir(parents=True, exist_ok=True)
+        params = features_to_smpl_params(res.features)
+        np.savez(
+            folder / "sequence.npz",
+            **params,
+            features=res.features,
+            window_starts=np.array(res.starts),
+            boundary_jump=res.boundary_jump,
+            within_max=res.within_max,
+            within_median=res.within_median,
+            raw_boundary_jump=res.raw_boundary_jump,
+            per_frame_jump=res.per_frame_jump,
+            object=np.array(asset.object_id),
+            texts=np.array(res.texts),
+        )
+        summary = {
+            "frames": frames,
+            "windows": len(res.starts),
+            "window_starts": res.starts,
+            "overlap": res.overlap,
+            "object": asset.object_id,
+            "object_source": asset.source,
+            "start_object_pose": "training template" if same_object else "upright",
+            "object_extents_m": [float(v) for v in asset.extents],
+            **res.seam_figures(),
+            "method": method,
+            "steps": steps,
+            "seed": seed,
+            "sample": i,
+            "samples": samples,
+            "conditions": "inpainted" if inpaint else "model inputs (not inpainted)",
+            **condition_errors(params["obj_trans"], plan),
+        }
+        if video:
+            title = f"{asset.object_id}, every {video_stride} frames"
+            summary["video"] = str(
+                render_generation_video(params, asset, folder / "video.mp4", title, video_stride)
+            )
+        (folder / "summary.json").write_text(json.dumps(summary, indent=2))
+        typer.echo(json.dumps(summary, indent=2))
 
 
 @app.callback()

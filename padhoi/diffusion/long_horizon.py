@@ -323,7 +323,44 @@ def generate_long_horizon(
     boundaries: str = "fixed",
     inpaint: bool = False,
 ) -> LongHorizonResult:
-    """Generate ``plan.frames`` frames window by window (see module docstring).
+    """Generate ``plan.frames`` frames window by window (see module docstring): ``generate_long_horizon_batch``
+    with one sample."""
+    return generate_long_horizon_batch(
+        sampler,
+        text_embed,
+        plan,
+        1,
+        overlap,
+        method,
+        steps,
+        eta,
+        seed,
+        progress,
+        blend_frames,
+        condition_window_end,
+        boundaries,
+        inpaint,
+    )[0]
+
+
+def generate_long_horizon_batch(
+    sampler: HOISampler,
+    text_embed,
+    plan: LongHorizonPlan,
+    samples: int = 1,
+    overlap: int = 10,
+    method: str = "ddim",
+    steps: int = 50,
+    eta: float = 0.0,
+    seed: int = 0,
+    progress: bool = False,
+    blend_frames: int = 0,
+    condition_window_end: str = "final_only",
+    boundaries: str = "fixed",
+    inpaint: bool = False,
+) -> list[LongHorizonResult]:
+    """``samples`` sequences of one plan, each window of all of them denoised in one batch (different noise; the
+    first sample is the one ``samples = 1`` gives, up to batch round-off).
 
     The previous window's overlap frames are always inpainted (CHOIS's long-sequence scheme); the other
     conditions (start state, waypoints, final object position) are model inputs, hard-inpainted too only with
@@ -336,68 +373,93 @@ def generate_long_horizon(
     """
     if blend_frames < 0:
         raise ValueError(f"blend_frames must be >= 0; got {blend_frames}")
-    raw_out = None
+    if samples < 1:
+        raise ValueError(f"samples must be >= 1; got {samples}")
     w = sampler.cfg.window
     d = sampler.cfg.feature_dim
     plan.validate(w)
     n = plan.frames
     path = plan.object_xy_path()
     starts = plan_window_starts(plan, w, overlap, boundaries, condition_window_end)
-    out = np.zeros((n, d), np.float32)
+    out = np.zeros((samples, n, d), np.float32)
+    raw_out = out.copy() if blend_frames else None
     start = np.zeros(d, np.float32)
     start[:FEATURE_DIM] = plan.start_frame[:FEATURE_DIM]
     used_texts = []
     for k, s in enumerate(starts):
         length = min(w, n - s)
-        given = out[s : s + overlap] if k > 0 else start[None]
-        known, mask = window_conditions(plan, path, s, length, given, w, d, condition_window_end)
-        canon = canonical_transform(known[:1].astype(np.float64)).astype(np.float32)
-        known_c = to_canonical(known, canon)
+        windows = [
+            window_conditions(
+                plan,
+                path,
+                s,
+                length,
+                out[i, s : s + overlap] if k > 0 else start[None],
+                w,
+                d,
+                condition_window_end,
+            )
+            for i in range(samples)
+        ]
+        known = np.stack([kn for kn, _ in windows])
+        mask = windows[0][1]  # the same conditions for every sample; only the overlap values differ
+        canon = np.stack([canonical_transform(kn[:1].astype(np.float64)).astype(np.float32) for kn in known])
+        known_c = np.stack([to_canonical(kn, c) for kn, c in zip(known, canon, strict=True)])
         text = plan.text_at(s + length // 2)
         used_texts.append(text)
         hard = mask.copy() if inpaint else np.zeros_like(mask)
         if k > 0:
             hard[:overlap] = mask[:overlap]
-        sample = sampler.sample(
-            known_c[None],
-            mask[None],
-            plan.bps[None],
-            text_embed([text]),
-            np.array([length]),
+        batch = sampler.sample(
+            known_c,
+            np.repeat(mask[None], samples, 0),
+            np.repeat(plan.bps[None], samples, 0),
+            np.repeat(text_embed([text]), samples, 0),
+            np.full(samples, length),
             method=method,
             steps=steps,
             eta=eta,
             seed=seed + k,
             progress=progress,
-            inpaint=hard[None],
-        )[0]
-        world = decanonicalize(sample, canon).astype(np.float32)
-        if k > 0:  # the injected overlap frames are the previous window's frames: keep them bit-exact
-            world[:overlap] = out[s : s + overlap]
-        if blend_frames and k > 0:
-            if raw_out is None:
-                raw_out = out.copy()
-            raw_out[s + overlap : s + length] = world[overlap:length]
-            blended = blend_seam(world[:length], overlap, blend_frames)
-            world[:length] = np.where(hard[:length], known[:length], blended)  # inpainted entries stay exact
-        out[s : s + length] = world[:length]
-    st = seam_statistics(out, starts, overlap, blend_frames)
-    raw_boundary = (
-        seam_statistics(raw_out, starts, overlap)["seam_max"] if raw_out is not None else st["seam_max"]
-    )
-    return LongHorizonResult(
-        out,
-        starts,
-        overlap,
-        used_texts,
-        boundary_jump=st["seam_max"],
-        within_max=st["within_max"],
-        per_frame_jump=st["jumps"],
-        within_median=st["within_median"],
-        raw_boundary_jump=raw_boundary,
-        blend_frames=int(blend_frames),
-        blend_zone_max=st["zone_max"],
-    )
+            inpaint=np.repeat(hard[None], samples, 0),
+        )
+        for i in range(samples):
+            world = decanonicalize(batch[i], canon[i]).astype(np.float32)
+            if k > 0:  # the injected overlap frames are the previous window's frames: keep them bit-exact
+                world[:overlap] = out[i, s : s + overlap]
+            if raw_out is not None and k > 0:
+                raw_out[i, s + overlap : s + length] = world[overlap:length]
+                blended = blend_seam(world[:length], overlap, blend_frames)
+                world[:length] = np.where(
+                    hard[:length], known[i, :length], blended
+                )  # inpainted entries stay exact
+            elif raw_out is not None:
+                raw_out[i, s : s + length] = world[:length]
+            out[i, s : s + length] = world[:length]
+    results = []
+    for i in range(samples):
+        st = seam_statistics(out[i], starts, overlap, blend_frames)
+        raw_boundary = (
+            seam_statistics(raw_out[i], starts, overlap)["seam_max"]
+            if raw_out is not None
+            else st["seam_max"]
+        )
+        results.append(
+            LongHorizonResult(
+                out[i],
+                starts,
+                overlap,
+                list(used_texts),
+                boundary_jump=st["seam_max"],
+                within_max=st["within_max"],
+                per_frame_jump=st["jumps"],
+                within_median=st["within_median"],
+                raw_boundary_jump=raw_boundary,
+                blend_frames=int(blend_frames),
+                blend_zone_max=st["zone_max"],
+            )
+        )
+    return results
 
 
 def features_to_smpl_params(features: np.ndarray, fps: float = 30.0) -> dict[str, np.ndarray]:

@@ -208,3 +208,21 @@ def test_generate_without_inpainting_reports_how_far_the_model_is_from_its_condi
     assert (
         summary["end_error_m"] > 1e-3
     )  # an untrained model does not meet its conditions: nothing pastes them in
+
+
+def test_generate_samples_are_denoised_together_and_the_first_is_the_single_one(
+    tmp_path, hash_text, tiny_library
+):
+    lib, objects = tiny_library
+    model = _model(tmp_path, hash_text, 1024)
+    one = _generate(model, tmp_path / "one", lib.ids[0], "--objects", str(objects), "--no-video")
+    three = _generate(
+        model, tmp_path / "three", lib.ids[0], "--objects", str(objects), "--no-video", "--samples", "3"
+    )
+    assert one.exit_code == 0 and three.exit_code == 0, three.output
+    feats = [np.load(tmp_path / "three" / f"sample_{i:02d}" / "sequence.npz")["features"] for i in range(3)]
+    single = np.load(tmp_path / "one" / "sequence.npz")["features"]
+    np.testing.assert_allclose(feats[0], single, atol=1e-4)  # same noise, batch round-off only
+    assert not np.allclose(feats[1], feats[0])  # different noise, different sequence
+    summary = json.loads((tmp_path / "three" / "sample_02" / "summary.json").read_text())
+    assert summary["sample"] == 2 and summary["samples"] == 3
