@@ -320,8 +320,7 @@ def main() -> None:
             )
         nb = 1 if size == "smoke" else args.paper_samples
         runs = [(f"DDPM-1000, batch {nb}", "ddpm", 1000, nb), (f"DDIM-50, batch {nb}", "ddim", 50, nb)]
-        if size == "smoke":
-            runs.append(("DDIM-50, batch 16", "ddim", 50, 16))
+        runs.append(("DDIM-50, batch 16", "ddim", 50, 16))  # batched sampling, beside batch 1 in the same run
         for label, sec in bench_sampling(cfg, device, runs).items():
             print(f"| {size} | s per 120-frame sample, {label} | {sec:.3f} |", flush=True)
     for label, sec in bench_metrics(hand_vertices=args.hand_vertices).items():
