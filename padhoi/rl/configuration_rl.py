@@ -64,6 +64,13 @@ class CurriculumStage(SceneOverrides):
         0.0, ge=0, le=1, description="probability of reference-state initialisation at reset"
     )
     terminate_on_success: bool = Field(True, description="end the episode at success (RL only)")
+    replay: float = Field(
+        0.0,
+        ge=0,
+        le=1,
+        description="fraction of training episodes started from an earlier stage's scenes and RSI (one of them, "
+        "uniformly): keeps what the easier stages taught while this one trains (0 = none)",
+    )
 
     def scene_overrides(self) -> dict[str, Any]:
         """The task-scene fields this stage changes beyond ``rsi_prob`` / ``terminate_on_success`` (``TaskConfig``

@@ -31,3 +31,12 @@ def stage_task_config(task: str, stage: CurriculumStage, base: TaskConfig | None
         return TaskConfig.model_validate({**base.model_dump(), **upd})
     except ValueError as exc:
         raise ValueError(f"curriculum stage {stage.name!r} of {task}: {exc}") from exc
+
+
+def replay_configs(
+    task: str, stages: Sequence[CurriculumStage], index: int
+) -> tuple[list[TaskConfig], float]:
+    """The earlier stages' ``TaskConfig``s a training env draws its starts from while stage ``index`` is active, and
+    the probability it does (``CurriculumStage.replay``; none when 0)."""
+    st = stages[index]
+    return ([stage_task_config(task, s) for s in stages[:index]] if st.replay > 0 else []), st.replay

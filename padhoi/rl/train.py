@@ -40,7 +40,7 @@ from torch import nn
 from padhoi.rl.amp import AMPRewardCallback, AMPTrainer, RewardWeights
 from padhoi.rl.checkpoint_io import load_ppo, read_normaliser, write_normaliser
 from padhoi.rl.configuration_rl import TaskTrainConfig
-from padhoi.rl.curriculum import stage_at, stage_task_config
+from padhoi.rl.curriculum import replay_configs, stage_at, stage_task_config
 from padhoi.rl.evaluate import run_expert
 from padhoi.rl.policy import ExpertPolicy
 from padhoi.rl.training_checkpoint import ACTIVATION
@@ -172,6 +172,7 @@ class ExpertTrainer:
         )
         raw.sim.tracking_triggers = dict(self.reference.trigger_states or {})
         self.raw_env = raw
+        self._set_replay()
         mon = VecMonitor(raw, info_keywords=("success", "rsi_object", "rsi_lift_frac"))
         latest = self.dir / "latest"
         if (latest / "ppo.zip").exists():
@@ -359,8 +360,15 @@ class ExpertTrainer:
             self.stage_index = i
             st = self.stages[i]
             self.raw_env.sim.task_cfg = stage_task_config(self.task, st)
+            self._set_replay()
             self.weights.w_goal, self.weights.w_style = st.w_goal, st.w_style
             self.weights.power_coef = self.raw_env.sim.task_cfg.power_coef
+
+    def _set_replay(self) -> None:
+        """The training env's replay of earlier stages' scenes for the active stage (``replay_configs``)."""
+        self.raw_env.sim.replay_cfgs, self.raw_env.sim.replay_prob = replay_configs(
+            self.task, self.stages, self.stage_index
+        )
 
     def expert(self) -> ExpertPolicy:
         return ExpertPolicy.from_sb3(self.task, self.model, self.venv.obs_rms, ACTIVATION, self.venv.clip_obs)

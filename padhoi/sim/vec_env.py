@@ -104,6 +104,9 @@ class BatchedHOISim:
         self.task = get_task(task) if isinstance(task, str) else task
         self.sim = sim or SimConfig()
         self.task_cfg = task_config or default_task_config(self.task.name)
+        # curriculum replay (padhoi.rl CurriculumStage.replay): earlier stages' scene configs, drawn at reset
+        self.replay_cfgs: list[TaskConfig] = []
+        self.replay_prob = 0.0
         if self.task_cfg.task != self.task.name:
             raise ValueError(
                 f"task_config.task={self.task_cfg.task!r} does not match task {self.task.name!r}"
@@ -208,17 +211,22 @@ class BatchedHOISim:
         k = self._draw_object(ep_rng)
         scene = self._get_scene(i, k)
         obj = self.objects[k]
-        layout = sample_layout(self.task_cfg, obj, ep_rng)
+        scene_cfg = (
+            self.task_cfg
+        )  # where the episode starts: this stage's scenes, or a replayed earlier stage's
+        if self.replay_cfgs and ep_rng.random() < self.replay_prob:
+            scene_cfg = self.replay_cfgs[int(ep_rng.integers(len(self.replay_cfgs)))]
+        layout = sample_layout(scene_cfg, obj, ep_rng)
         qpos = qvel = obj_state = None
         track: tuple[Any, int, float] | None = None
-        if self.reset_state_fn is not None and ep_rng.random() < self.task_cfg.rsi_prob:
+        if self.reset_state_fn is not None and ep_rng.random() < scene_cfg.rsi_prob:
             st = self.reset_state_fn(ep_rng)
             if isinstance(st, tuple):
                 qpos, qvel = st
             else:  # object-aware RSI (``InteractionState``): that object, its pose relative to the humanoid
                 k = self._object_index(st.object_id)
                 scene, obj = self._get_scene(i, k), self.objects[k]
-                layout = sample_layout(self.task_cfg, obj, ep_rng)
+                layout = sample_layout(scene_cfg, obj, ep_rng)
                 qpos, qvel, obj_state = st.qpos, st.qvel, st.object_state()
                 if self.task.fixed_object:
                     # a fixed object keeps the layout's pose: the clip turns with it (its yaw, not the humanoid's)
@@ -232,7 +240,7 @@ class BatchedHOISim:
                 )
                 layout.humanoid_xy = layout.object_pos[:2] - rel[:2]
                 layout.goal = self.task.clip_start_goal(  # e.g. carry: the clip's own put-down spot
-                    self.task_cfg,
+                    scene_cfg,
                     st,
                     layout.goal,
                     lambda xy, rot=rot, o=layout.object_pos: o[:2] + quat_rotate(rot, np.append(xy, 0.0))[:2],

@@ -512,3 +512,30 @@ def test_compact_checkpoint_resumes_without_the_replay(tmp_path, reference):
     tr2.close()
     with pytest.raises(FileNotFoundError, match="not a training checkpoint"):
         compact_checkpoint(tmp_path / "nothing", tmp_path / "x")
+
+
+def test_replay_starts_some_episodes_from_earlier_stages_scenes(tmp_path, reference):
+    """``CurriculumStage.replay``: the training env draws that fraction of its starts from an earlier stage's scene
+    config (here: 0.5–1.0 m starts while the active stage starts 3–4 m away)."""
+    from padhoi.rl.curriculum import replay_configs
+
+    stages = (
+        CurriculumStage(name="near", until_samples=32, start_distance=(0.5, 1.0)),
+        CurriculumStage(name="far", until_samples=10**9, start_distance=(3.0, 4.0), replay=0.5),
+    )
+    cfgs, prob = replay_configs("sit", stages, 1)
+    assert prob == 0.5 and [c.start_distance for c in cfgs] == [(0.5, 1.0)]
+    assert replay_configs("sit", stages, 0) == ([], 0.0)
+    tr = ExpertTrainer("sit", tiny_train_config(curriculum=stages), tmp_path, reference=reference)
+    tr.apply_stage(10**6)  # the far stage is active
+    sim = tr.raw_env.sim
+    assert sim.replay_prob == 0.5 and sim.replay_cfgs[0].start_distance == (0.5, 1.0)
+    import numpy as np
+
+    distances = []
+    for _ in range(40):
+        sim.reset_env(0)
+        distances.append(float(np.linalg.norm(sim.scenes[0].data.qpos[:2] - sim.goal[0][:2])))
+    near = sum(d < 2.0 for d in distances)
+    assert 8 <= near <= 32, distances  # about half the starts are the near stage's, the rest the far stage's
+    assert 8 <= len(distances) - near
