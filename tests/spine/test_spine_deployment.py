@@ -46,8 +46,8 @@ def test_a_deployment_run_triggered_through_the_api_completes_with_every_stage(t
 
     port = _free_port()
     api = f"http://127.0.0.1:{port}/api"
-    env = {
-        **os.environ,
+    env = {  # this server's own home and API only, whatever Prefect settings the test session carries
+        **{k: v for k, v in os.environ.items() if not k.startswith("PREFECT_")},
         "PREFECT_HOME": str(tmp_path / "prefect"),
         "PREFECT_API_URL": api,
         "PREFECT_SERVER_ANALYTICS_ENABLED": "false",
@@ -74,9 +74,11 @@ def test_a_deployment_run_triggered_through_the_api_completes_with_every_stage(t
         )
         deployment = _wait(lambda: _deployment(httpx, api, "padhoi-full"), 180, "the padhoi-full deployment")
         params = {**deployment["parameters"], "flow_name": "objects"}
-        run = httpx.post(
+        made = httpx.post(
             f"{api}/deployments/{deployment['id']}/create_flow_run", json={"parameters": params}
-        ).json()
+        )
+        assert made.status_code in (200, 201), made.text
+        run = made.json()
         state = _wait(lambda: _final_state(httpx, api, run["id"]), 300, "the flow run to finish")
         assert state == "COMPLETED", (logs / "serve.log").read_text()[-3000:]
         tasks = httpx.post(
