@@ -302,6 +302,11 @@ class RetargetEvalConfig(StrictConfig):
         "hand-object contacts as ground truth (no joint ground truth: MPJPE-style columns stay empty); 'real': the "
         "retargeter's held-out real clips played back on the humanoid (contacts by the 0.05 m rule, joints as truth)",
     )
+    decode_frames: int = Field(
+        1,
+        ge=1,
+        description="the Coarse rows' retarget.decode_frames (1 = one window per frame, as retarget runs)",
+    )
     ik: IKConfig = Field(default_factory=IKConfig)
     video: bool = Field(
         True, description="write the side-by-side video of the three variants for the first episode"

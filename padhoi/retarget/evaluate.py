@@ -98,7 +98,16 @@ def evaluate_variants(
         if progress is not None:
             progress(i / len(episodes), f"evaluating {ep.name}")
         ik = mapping_ik(body, betas, pelvis_offset, ep.body_pos, ep.body_quat, ik_config)
-        coarse = coarse_retarget(model, body, betas, pelvis_offset, ep.body_pos, ep.body_quat, ep.fps)
+        coarse = coarse_retarget(
+            model,
+            body,
+            betas,
+            pelvis_offset,
+            ep.body_pos,
+            ep.body_quat,
+            ep.fps,
+            decode_frames=eval_config.decode_frames,
+        )
         sim_contacts = ep.contacts
         if sim_contacts is None:  # real playback: the reference contact labels play the simulator's role
             from padhoi.metrics import hand_contact, hand_signed_distance
