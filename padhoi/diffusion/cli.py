@@ -94,12 +94,14 @@ def render_generation_video(
     stride: int = 1,
     size_px: int = 400,
 ) -> Path:
-    """Stick-figure video (``padhoi.viz``, camera following the pelvis) of generated SMPL params with the
-    object as its oriented box (object-frame AABB = ``asset.extents``); every ``stride``-th frame at ``fps / stride``."""
+    """Stick-figure video (``padhoi.viz``, a fixed camera framing the whole sequence) of generated SMPL params with
+    the object as its oriented box (object-frame AABB = ``asset.extents``); every ``stride``-th frame at
+    ``fps / stride``, and always the last frame (the sequence's end is never skipped)."""
     from padhoi.viz.skeleton import render_skeleton_frames
     from padhoi.viz.video import write_video
 
-    sl = slice(None, None, max(1, stride))
+    n = len(params["joints"])
+    sl = np.unique(np.append(np.arange(0, n, max(1, stride)), n - 1))
     contacts = params["contacts"][sl, :2] > 0.5 if "contacts" in params else None
     frames = render_skeleton_frames(
         params["joints"][sl],
@@ -110,7 +112,7 @@ def render_generation_video(
         contacts=contacts,
         title=title,
         size_px=size_px,
-        follow=True,
+        follow=False,
     )
     return write_video(frames, path, fps=float(params["fps"]) / max(1, stride))
 

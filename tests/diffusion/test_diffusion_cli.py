@@ -133,7 +133,7 @@ def test_generate_cli_library_object_with_video(tmp_path, hash_text, tiny_librar
     assert summary["video"] == str(video) and video.stat().st_size > 1000
     import imageio.v2 as imageio
 
-    assert imageio.get_reader(video).count_frames() == 10  # frames 0, 7, ..., 63
+    assert imageio.get_reader(video).count_frames() == 11  # frames 0, 7, ..., 63 and the last one, 69
 
 
 def test_generate_cli_unseen_mesh_uses_the_library_basis(tmp_path, hash_text, tiny_library):
