@@ -202,6 +202,23 @@ def show(
 
 
 @app.command()
+def report(
+    store: Path = StoreOpt,
+    out: Path = typer.Option(
+        Path("dataset_report"), "--out", help="Output folder (index.html, strips/, lengths.png)."
+    ),
+    max_strips: int = typer.Option(
+        24, "--max-strips", min=0, help="Episodes that get a frame strip (the first N)."
+    ),
+) -> None:
+    """A static HTML report: episode table with filters, frame strips, length histogram (open index.html)."""
+    from padhoi.dataset.report import write_report
+
+    index = write_report(_open(store).path, out, max_strips)
+    console.print(f"report: {index}")
+
+
+@app.command()
 def verify(
     store: Path = StoreOpt,
     checksums: bool = typer.Option(True, help="Recompute per-shard sha256 (slower, reads everything)."),
