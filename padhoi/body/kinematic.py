@@ -61,6 +61,34 @@ def forward_kinematics(
     return joints, global_rot
 
 
+def bone_offsets(
+    joints: torch.Tensor, global_rot: torch.Tensor, valid: torch.Tensor | None = None
+) -> torch.Tensor:
+    """Rest T-pose joints ``(..., 24, 3)`` (pelvis at 0, canonical frame) read off a motion: each bone
+    ``R_parentᵀ (p_j − p_parent)`` averaged over the valid frames (a rigid skeleton has one), chained down the tree.
+    ``joints (..., T, 24, 3)``, ``global_rot (..., T, 22, 3, 3)``, ``valid (..., T)`` (None = all); the result feeds
+    :func:`forward_kinematics` as ``rest_joints``."""
+    parents = list(SMPL_PARENTS[1:])
+    bone = joints[..., 1:, :] - joints[..., parents, :]
+    local = torch.einsum("...jki,...jk->...ji", global_rot[..., parents, :, :], bone)  # (..., T, 23, 3)
+    v = (
+        torch.ones(local.shape[:-2], dtype=local.dtype, device=local.device)
+        if valid is None
+        else valid.to(local.dtype)
+    )
+    mean = (local * v[..., None, None]).sum(-3) / v.sum(-1)[..., None, None].clamp_min(1.0)  # (..., 23, 3)
+    rest = [torch.zeros_like(mean[..., 0, :])]
+    for j in range(1, NUM_SMPL_JOINTS):
+        rest.append(rest[SMPL_PARENTS[j]] + mean[..., j - 1, :])
+    return torch.stack(rest, -2)
+
+
+def local_from_global(global_rot: torch.Tensor) -> torch.Tensor:
+    """``(..., 21, 3, 3)`` joints 1..21 relative to their parent from ``global_rot (..., 22, 3, 3)``."""
+    parents = list(SMPL_PARENTS[1:NUM_SMPL_BODY_JOINTS])
+    return global_rot[..., parents, :, :].transpose(-1, -2) @ global_rot[..., 1:NUM_SMPL_BODY_JOINTS, :, :]
+
+
 def linear_blend_skinning(
     rest_verts: torch.Tensor,
     rest_joints: torch.Tensor,

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import html
 import json
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -112,7 +113,10 @@ def write_report(store: str | Path, out: str | Path, max_strips: int = 24) -> Pa
     counts = {
         "episodes": len(rows),
         "frames": int(sum(r["length"] for r in rows)),
-        **{f"{k}s": dict(sorted(_count(rows, k).items())) for k in ("source", "task", "split")},
+        **{
+            f"{k}s": dict(sorted(Counter(str(r.get(k)) for r in rows).items()))
+            for k in ("source", "task", "split")
+        },
     }
     selects = "".join(
         f'<label>{c} <select data-col="{c}" onchange="applyFilters()"><option value="">all</option>'
@@ -143,10 +147,3 @@ padding:2px 6px;font-size:13px}} th{{background:#eee}}</style><script>{_SCRIPT}<
     index = out / "index.html"
     index.write_text(page)
     return index
-
-
-def _count(rows: list[dict[str, Any]], key: str) -> dict[str, int]:
-    out: dict[str, int] = {}
-    for r in rows:
-        out[str(r.get(key))] = out.get(str(r.get(key)), 0) + 1
-    return out

@@ -6,8 +6,8 @@ windows (``lengths``), on the model's x0 prediction:
 - ``L_diff``: L1 between predicted and true *normalised* x0, every channel.
 - ``L_contact``: L1 between the predicted contact channels (raw units, labels in {0, 1}) and the labels; only
   when the model has contact channels (``D = 220``).
-- ``L_fk``: forward kinematics of the prediction (its 22 global joint rotations, its pelvis joint 0 as root) through
-  the window's own bone offsets vs the true joints, L1 in metres on the hands (joints 20–23) and feet (7, 8, 10, 11),
+- ``L_fk``: forward kinematics of the prediction (``padhoi.body.kinematic``: its global rotations made local, its
+  pelvis joint 0 as root) through the window's own bone offsets vs the true joints, L1 in metres on the hands (joints 20–23) and feet (7, 8, 10, 11),
   window (canonical) frame. The offsets are read off the true window: ``R_parent(t)ᵀ (p_j(t) − p_parent(t))``,
   averaged over its valid frames (a rigid skeleton has one), so no body model is needed.
 - ``L_obj``: L1 in metres between ``obj_points`` object surface points (BPS basis + BPS delta, object frame; one
@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from padhoi.body.constants import SMPL_PARENTS
+from padhoi.body.kinematic import bone_offsets, forward_kinematics, local_from_global
 from padhoi.dataset.features import (
     CONTACTS,
     FEATURE_DIM_WITH_CONTACTS,
@@ -114,33 +114,12 @@ def _joints_and_rotations(raw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor
     return joints, rots
 
 
-def bone_offsets(joints: torch.Tensor, rots: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
-    """``(B, 24, 3)`` each joint's offset from its parent in the parent's frame, averaged over valid frames
-    (joint 0: zeros). ``joints (B, W, 24, 3)``, ``rots (B, W, 22, 3, 3)`` global, ``valid (B, W)``."""
-    parents = torch.as_tensor(SMPL_PARENTS[1:], device=joints.device)
-    bone = joints[:, :, 1:] - joints[:, :, parents]  # (B, W, 23, 3) world-frame bones
-    local = torch.einsum("bwjki,bwjk->bwji", rots[:, :, parents], bone)  # R_parentᵀ bone
-    v = valid[:, :, None, None]
-    mean = (local * v).sum(1) / v.sum(1).clamp_min(1.0)
-    return torch.cat([torch.zeros_like(mean[:, :1]), mean], 1)
-
-
-def forward_kinematics(root: torch.Tensor, rots: torch.Tensor, offsets: torch.Tensor) -> torch.Tensor:
-    """``(B, W, 24, 3)`` joint positions from the root joint ``(B, W, 3)``, global rotations ``(B, W, 22, 3, 3)`` and
-    bone offsets ``(B, 24, 3)`` (parent frame): ``p_j = p_parent + R_parent · offset_j`` in SMPL order."""
-    out = [root]
-    for j in range(1, NUM_JOINTS):
-        parent = SMPL_PARENTS[j]
-        out.append(out[parent] + torch.einsum("bwik,bk->bwi", rots[:, :, parent], offsets[:, j]))
-    return torch.stack(out, 2)
-
-
 def fk_loss(raw_pred: torch.Tensor, raw_true: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
     """L_fk (m): FK of the predicted rotations and root through the true window's bone offsets vs true joints."""
     true_joints, true_rots = _joints_and_rotations(raw_true)
     pred_joints, pred_rots = _joints_and_rotations(raw_pred)
-    offsets = bone_offsets(true_joints, true_rots, valid).detach()
-    fk = forward_kinematics(pred_joints[:, :, 0], pred_rots, offsets)
+    rest = bone_offsets(true_joints, true_rots, valid).detach()[:, None]  # (B, 1, 24, 3)
+    fk, _ = forward_kinematics(rest, pred_joints[:, :, 0], pred_rots[:, :, 0], local_from_global(pred_rots))
     err = (fk[:, :, FK_JOINTS] - true_joints[:, :, FK_JOINTS]).abs().mean((-1, -2))
     return _masked_mean(err, valid)
 

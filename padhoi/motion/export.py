@@ -81,13 +81,17 @@ def _global_rotations(rec: MotionRecord) -> np.ndarray:
 
 
 def rest_offsets(rec: MotionRecord) -> np.ndarray:
-    """``(24, 3)`` each joint's offset from its parent (m, canonical rest frame), averaged over the frames."""
-    parents = np.asarray(SMPL_PARENTS)
-    joints = rec.joints.astype(np.float64)
-    glob = _global_rotations(rec)
-    bone = joints[:, 1:] - joints[:, parents[1:]]
-    local = np.einsum("tjki,tjk->tji", glob[:, parents[1:]], bone)
-    return np.concatenate([np.zeros((1, 3)), local.mean(0)], 0)
+    """``(24, 3)`` each joint's offset from its parent (m, canonical rest frame), averaged over the frames
+    (``padhoi.body.kinematic.bone_offsets``)."""
+    import torch
+
+    from padhoi.body.kinematic import bone_offsets
+
+    rest = bone_offsets(
+        torch.from_numpy(rec.joints.astype(np.float64)), torch.from_numpy(_global_rotations(rec))
+    )
+    rest = rest.numpy()  # (24, 3) rest joints; a joint's offset = its rest position minus its parent's
+    return np.concatenate([np.zeros((1, 3)), rest[1:] - rest[list(SMPL_PARENTS[1:])]], 0)
 
 
 def bvh_text(rec: MotionRecord) -> str:

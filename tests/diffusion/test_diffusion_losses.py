@@ -7,14 +7,13 @@ import pytest
 import torch
 
 from padhoi.body.constants import SMPL_PARENTS
+from padhoi.body.kinematic import bone_offsets, forward_kinematics, local_from_global
 from padhoi.dataset.features import sequence_to_features
 from padhoi.diffusion.losses import (
     FK_JOINTS,
     DenoiserLoss,
     LossWeights,
-    bone_offsets,
     fk_loss,
-    forward_kinematics,
     object_points_loss,
 )
 from padhoi.geometry.rotations import matrix_to_rot6d, quat_to_matrix
@@ -48,7 +47,8 @@ def test_fk_reproduces_a_rigid_skeleton_and_sees_a_wrong_wrist():
     from padhoi.diffusion.losses import _joints_and_rotations
 
     _, rots = _joints_and_rotations(raw)
-    fk = forward_kinematics(joints[:, :, 0], rots, bone_offsets(joints, rots, valid))
+    rest = bone_offsets(joints, rots, valid)[:, None]
+    fk, _ = forward_kinematics(rest, joints[:, :, 0], rots[:, :, 0], local_from_global(rots))
     assert torch.allclose(fk, joints, atol=1e-5)  # offsets read off the window reproduce it
     assert float(fk_loss(raw, raw, valid)) < 1e-5
     bent = raw.clone()  # the left wrist (joint 20) rotated by 90° about z: its hand joint 22 moves
