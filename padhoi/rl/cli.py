@@ -51,9 +51,19 @@ def train(
         help="fresh runs only: start from this checkpoint folder of another task "
         "with the same observation layout (e.g. .padhoi/training/sit/latest for climb)",
     ),
+    backend: str = typer.Option(
+        "threads",
+        help="physics: threads | serial | warp (MuJoCo Warp, all scenes at once on the GPU; needs the warp extra)",
+    ),
+    minutes: float = typer.Option(
+        0.0, min=0.0, help="stop after this many minutes (finish the rollout, save latest); 0 = no limit"
+    ),
 ) -> None:
-    """Train (resuming) each task's expert; GPU: ``--device cuda --n-envs 512``."""
+    """Train (resuming) each task's expert; GPU: ``--device cuda --backend warp --n-envs 4096``."""
     from padhoi.rl.train import main
+
+    if backend not in ("threads", "serial", "warp"):
+        raise typer.BadParameter(f"--backend {backend!r}: use threads, serial or warp")
 
     main(
         task,
@@ -67,6 +77,8 @@ def train(
         _train_config_json(recipe, config_json),
         objects,
         init_from,
+        backend,
+        minutes,
     )
 
 

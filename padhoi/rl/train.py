@@ -393,6 +393,7 @@ class ExpertTrainer:
             "reference": self.reference.source,
             "disc_updates": self.amp.updates,
             "device": self.device,
+            "physics_backend": self.sim.physics_backend,
             "n_envs": self.n_envs,
             "wall_s": self.wall_s,
             "saved_at": datetime.now(UTC).isoformat(timespec="seconds"),
@@ -559,10 +560,27 @@ def main(
     config_json: str = "",
     objects: str = "",
     init_from: str = "",
+    backend: str = "threads",
+    minutes: float = 0.0,
 ) -> None:
-    """Train each ``--task`` to ``--samples`` total samples; with ``--chunk-samples`` rotate tasks in chunks."""
+    """Train each ``--task`` to ``--samples`` total samples; with ``--chunk-samples`` rotate tasks in chunks.
+
+    ``backend``: the env's physics (``SimConfig.physics_backend``; ``warp`` runs MuJoCo Warp on the torch device's
+    GPU, or on Warp's CPU device with ``device="cpu"``). ``minutes`` > 0: stop after that wall time as SIGTERM does
+    (finish the rollout, save ``latest``)."""
     torch.set_num_threads(threads)
     cfg = TaskTrainConfig.model_validate_json(config_json) if config_json else TaskTrainConfig()
+    on_gpu = device == "cuda" or (device == "auto" and torch.cuda.is_available())
+    sim = SimConfig.model_validate(
+        {
+            "physics_backend": backend,
+            "warp_device": ("cuda" if on_gpu else "cpu") if backend == "warp" else None,
+        }
+    )
+    if minutes > 0:
+        timer = threading.Timer(minutes * 60.0, _request_stop, (0, None))
+        timer.daemon = True
+        timer.start()
     goal = {t: 0 for t in task}
     step = chunk_samples or samples
     while not _STOP["flag"]:
@@ -575,6 +593,7 @@ def main(
                 t,
                 cfg,
                 checkpoint_dir,
+                sim=sim,
                 device=device,
                 seed=seed,
                 n_envs=n_envs or None,

@@ -64,9 +64,15 @@ class SimConfig(StrictConfig):
     self_collision: bool = Field(True, description="collide non-adjacent humanoid bodies with each other")
     solver_iterations: int = Field(20, ge=1, le=200, description="Newton solver iterations per physics step")
     num_threads: int = Field(0, ge=0, description="physics threads for the batched env; 0 = all CPU cores")
-    physics_backend: Literal["threads", "serial"] = Field(
+    physics_backend: Literal["threads", "serial", "warp"] = Field(
         "threads",
-        description="how the VecEnv steps N scenes: a thread pool over mj_step (GIL released) or serial",
+        description="how the VecEnv steps N scenes: a thread pool over mj_step (GIL released), serial, or all "
+        "worlds at once on a MuJoCo Warp device (padhoi.sim.warp_physics; needs the 'warp' extra)",
+    )
+    warp_device: str | None = Field(
+        None,
+        description="Warp device for physics_backend='warp': 'cpu', 'cuda', 'cuda:1'; None = Warp's default "
+        "(the first GPU when there is one)",
     )
 
     @property

@@ -169,7 +169,14 @@ class BatchedHOISim:
         self._views: list[tuple[Any, ...]] = [()] * n_envs
         self._frames: list[list[dict[str, np.ndarray]]] = [[] for _ in range(n_envs)]
         threads = self.sim.num_threads or (os.cpu_count() or 1)
-        self.num_threads = 1 if self.sim.physics_backend == "serial" else max(1, min(threads, n_envs))
+        self.num_threads = 1 if self.sim.physics_backend != "threads" else max(1, min(threads, n_envs))
+        self._warp = None  # WarpPhysics: every world stepped at once on a Warp device (sim.physics_backend)
+        if self.sim.physics_backend == "warp":
+            from padhoi.sim.warp_physics import WarpPhysics
+
+            self._warp = WarpPhysics(
+                self.sim, self.objects, self.task.fixed_object, n_envs, device=self.sim.warp_device
+            )
         self._chunks = [c for c in np.array_split(np.arange(n_envs), self.num_threads) if len(c)]
         # the main thread steps _chunks[0] itself: num_threads - 1 pool threads for the rest
         self._pool = ThreadPoolExecutor(len(self._chunks) - 1) if len(self._chunks) > 1 else None
@@ -268,6 +275,8 @@ class BatchedHOISim:
             on,
             on | _DSBL_SENSOR,
         )
+        if self._warp is not None:
+            self._warp.load(i, scene)
         self.obj_index[i] = k
         self.goal[i] = layout.goal
         self.extents[i] = obj.extents
@@ -345,6 +354,9 @@ class BatchedHOISim:
 
     def physics(self, ctrl: np.ndarray) -> None:
         """Write (N, A) PD targets and advance every scene one control step (fills a fresh sensordata buffer)."""
+        if self._warp is not None:
+            self._sens, self._unstable = self._warp.step(ctrl)
+            return
         sens = np.empty_like(self._sens)
         if self._pool is None:
             self._physics_chunk(np.arange(self.n), ctrl, sens)
