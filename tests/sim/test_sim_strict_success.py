@@ -189,3 +189,39 @@ def test_sit_facing_term_pays_turning_the_back_to_the_chair_near_it():
     )  # in front of the seat, back to the chair (looking along the chair's +X)
     assert facing([0.4, 0, 0.89], turn) == 0.0  # facing the chair
     assert facing([2.0, 0, 0.89]) == 0.0  # too far away to count
+
+
+def test_sit_front_term_leads_around_the_chair_to_its_front():
+    chair = fallback_objects("sit")[0]
+    centre = np.array([0.0, 0.0, chair.extents[2] / 2])
+    ctx = TaskContext(
+        np.array([centre + chair.seat_point() + [0, 0, 0.08]]),
+        chair.extents[None],
+        chair.corners()[None],
+        np.array([chair.top_height()]),
+        seat_box=chair.seat_aabb()[None],
+    )
+    task = get_task("sit")
+    front_x = chair.seat_aabb()[1, 0] + 0.35  # the approach point (object frame; the chair sits at yaw 0)
+    feet = [[0.0, -0.08, HUMANOID_ANKLE_HEIGHT], [0.0, 0.08, HUMANOID_ANKLE_HEIGHT]]
+
+    def front(pelvis, vel_xy):
+        st = _state(pelvis, feet, centre)
+        st.body_linvel[0, 0, :2] = vel_xy
+        return float(task.reward_terms(st, ctx)["front"][0])
+
+    behind = [-1.5, 0.05, 0.89]  # right behind the backrest
+    half_w = (chair.seat_aabb()[1, 1] - chair.seat_aabb()[0, 1]) / 2
+    around = np.array([front_x, half_w + 0.5]) - np.array(behind[:2])  # to the front corner on its own side
+    around = 1.5 * around / np.linalg.norm(around)
+    assert front(behind, around) > 0.99  # 1.5 m/s along the route around the chair
+    assert front(behind, [1.5, 0.0]) < 0.7  # straight at the seat, through the backrest: much less
+    assert front(behind, -around) == 0.0  # walking away
+    beside = [0.8, 1.2, 0.89]  # past the seat's front edge, off to the side: straight for the front point
+    to_front = np.array([front_x, 0.0]) - np.array(beside[:2])
+    assert front(beside, 1.5 * to_front / np.linalg.norm(to_front)) > 0.99
+    assert (
+        front([front_x + 0.5, 0.0, 0.89], [0.0, 0.0]) == 1.0
+    )  # already in front of the seat, standing still
+    assert front([0.0, 2.0, 0.89], [0.0, 0.0]) == 0.0  # beside the chair, not moving
+    assert task.reward_weights["front"] == 0.0  # the paper's reward is unchanged unless a recipe turns it on

@@ -51,14 +51,22 @@ class TaskContext:
 
 
 def approach_speed_reward(
-    pos_xy: np.ndarray, vel_xy: np.ndarray, target_xy: np.ndarray, near_radius: float = NEAR_RADIUS
+    pos_xy: np.ndarray,
+    vel_xy: np.ndarray,
+    target_xy: np.ndarray,
+    near_radius: float = NEAR_RADIUS,
+    lateral: bool = False,
 ) -> np.ndarray:
-    """exp(-2 (1.5 - v·dir)²), 0 when moving away, 1 within ``near_radius`` m (TokenHSI: 0.5)."""
+    """exp(-2 (1.5 - v·dir)²), 0 when moving away, 1 within ``near_radius`` m (TokenHSI: 0.5). ``lateral``: the
+    error is the whole velocity's, exp(-2 ‖1.5 dir − v‖²), so a heading off the direction costs too."""
     delta = target_xy - pos_xy
     dist = np.linalg.norm(delta, axis=-1)
     direction = delta / np.maximum(dist, 1e-6)[:, None]
     speed = (direction * vel_xy).sum(-1)
-    r = np.exp(-2.0 * (TARGET_SPEED - speed) ** 2)
+    if lateral:
+        r = np.exp(-2.0 * ((TARGET_SPEED * direction - vel_xy) ** 2).sum(-1))
+    else:
+        r = np.exp(-2.0 * (TARGET_SPEED - speed) ** 2)
     r = np.where(speed <= 0.0, 0.0, r)
     return np.where(dist < near_radius, 1.0, r)
 

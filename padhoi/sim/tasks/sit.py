@@ -7,6 +7,9 @@ two feet of ``1 − (foot height − ankle height) / 0.1 m`` (clipped to [0, 1])
 paper's terms alone were maximised by falling backwards onto the seat, pelvis on its front edge, legs straight and
 the torso lying on the backrest.
 
+A fifth, ``front`` (default weight 0), pays walking a route around the chair to its front (:meth:`SitTask.front_approach`):
+measured, the experts reached the seat from behind-the-chair starts but rarely from the paper's any-direction starts.
+
 Strict success (the headline figure, :meth:`SitTask.strict_condition`): the pelvis over the seat surface (inside
 the seat's footprint grown by ``SEAT_MARGIN_M``, at most ``SEAT_PELVIS_MAX_M`` above it), the torso tilted < 30°,
 both feet on the floor (foot origin within ``FOOT_DOWN_TOLERANCE`` of its standing height), held ≥ 1 s, no fall.
@@ -45,12 +48,13 @@ SEAT_MARGIN_M = (
 SEAT_PELVIS_MAX_M = 0.25  # m: pelvis origin at most this far above the seat surface (and not below it)
 UPRIGHT_ZERO_COS = float(np.cos(np.deg2rad(60.0)))  # the seated term's upright factor is 0 from 60° of tilt
 FACING_RADIUS_M = 0.8  # m (xy, pelvis to seat target): the facing term is active this close
+FRONT_STANDOFF_M = 0.35  # m: the front term's approach point lies this far in front of the seat's front edge
 
 
 class SitTask(StaticObjectTask):
     name = "sit"
     text = "A person approaches and sits on a chair."
-    reward_weights = {"pos": 0.7, "vel": 0.3, "seated": 0.0, "facing": 0.0, "strict": 0.0}
+    reward_weights = {"pos": 0.7, "vel": 0.3, "seated": 0.0, "facing": 0.0, "strict": 0.0, "front": 0.0}
     object_families = ("chair",)
     scene_defaults = {"episode_frames": 200, "start_distance": (1.0, 3.0)}
     default_curriculum = approach_curriculum("approach_sit", near=(0.6, 1.2), mid=(1.0, 2.0))
@@ -139,7 +143,42 @@ class SitTask(StaticObjectTask):
         strict = self.strict_condition(state, ctx).astype(
             np.float64
         )  # this frame counts toward strict success
-        return {"pos": pos, "vel": vel, "seated": pos * upright * feet, "facing": facing, "strict": strict}
+        front = self.front_approach(state, ctx)
+        return {
+            "pos": pos,
+            "vel": vel,
+            "seated": pos * upright * feet,
+            "facing": facing,
+            "strict": strict,
+            "front": front,
+        }
+
+    def front_approach(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
+        """(N,) the ``front`` term: approach speed along a route around the chair to its front, 1 once the pelvis is
+        in front of the seat (object-frame x past the seat's front edge, y within the seat's half width + 0.3 m).
+
+        Route (object frame, +X = where the seat faces): level with or behind the seat's front edge, head for the
+        point ``FRONT_STANDOFF_M`` in front of it and ``half width + 0.5 m`` out to the side the pelvis is on
+        (clear of the chair's footprint); past the front edge, for the point ``FRONT_STANDOFF_M`` in front of the
+        seat's centre line. The ``vel`` term heads straight for the seat target, which from behind or beside a chair
+        runs into its backrest; this one leads to the side a person sits down from. 0 without ``ctx.seat_box``."""
+        if ctx.seat_box is None:
+            return np.zeros(state.n)
+        lo, hi = ctx.seat_box[:, 0], ctx.seat_box[:, 1]
+        cy, half_w = (lo[:, 1] + hi[:, 1]) / 2, (hi[:, 1] - lo[:, 1]) / 2
+        root = state.body_pos[:, 0]
+        p = in_object_frame(state, root)
+        dy = p[:, 1] - cy
+        in_front = (p[:, 0] > hi[:, 0]) & (np.abs(dy) < half_w + 0.3)
+        side = np.where(dy >= 0.0, 1.0, -1.0)
+        lateral = np.where(p[:, 0] <= hi[:, 0], side * (half_w + 0.5), 0.0)
+        local = np.stack([hi[:, 0] + FRONT_STANDOFF_M, cy + lateral, np.zeros(state.n)], -1)
+        point = np.einsum("nij,nj->ni", state.obj_rotmat, local) + state.obj_pos
+        # the whole velocity counts (lateral=True): the route differs from the straight line by a few tens of degrees
+        speed = approach_speed_reward(
+            root[:, :2], state.body_linvel[:, 0, :2], point[:, :2], near_radius=0.2, lateral=True
+        )
+        return np.where(in_front, 1.0, speed)
 
     def success(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
         return ((ctx.goal - state.body_pos[:, 0]) ** 2).sum(-1) < SIT_SUCCESS_RADIUS**2
