@@ -63,7 +63,7 @@ def run_diffusion(ctx: StageContext) -> dict[str, Any]:
 
 def object_sdf_from_artifact(objects_dir: Path):
     """``(object_id, object-frame points (..., 3)) -> φ (...)`` [m] of the objects library (``padhoi.objects``)."""
-    from padhoi.dataset.build import library_sdf
+    from padhoi.dataset.episodes import library_sdf
 
     sdf = library_sdf(objects_dir)
     if sdf is None:

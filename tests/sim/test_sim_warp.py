@@ -139,4 +139,6 @@ def test_training_on_warp_resumes_on_the_cpu_backend(tmp_path):
     assert on_cpu.resumed and on_cpu.samples == 64
     assert on_cpu.train(128)["samples"] == 128
     on_cpu.close()
-    assert json.loads((tmp_path / "sit" / "latest" / "state.json").read_text())["physics_backend"] == "threads"
+    assert (
+        json.loads((tmp_path / "sit" / "latest" / "state.json").read_text())["physics_backend"] == "threads"
+    )
