@@ -1,4 +1,5 @@
-"""``padhoi viz ...`` commands (typer). ``motion`` renders a motion clip as a stick-figure video."""
+"""``padhoi viz ...`` commands (typer). ``motion`` renders a motion clip as a stick-figure video; ``dataset`` logs a
+built dataset's episodes to Rerun (``padhoi.viz.rerun_browser``)."""
 
 from __future__ import annotations
 
@@ -6,6 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import typer
+
+from padhoi.artifacts import artifact_parser
+from padhoi.viz.rerun_browser import DEFAULT_MAX_EPISODES
 
 app = typer.Typer(help="Visual checks (videos/stills of motions).", no_args_is_help=True)
 
@@ -194,6 +198,67 @@ def episode(
     typer.echo(
         f"wrote {out} ({len(frames)} frames, task={ep.task}, object={ep.object_id}, success={ep.success}, "
         f"renderer={backend})"
+    )
+
+
+@app.command("dataset")
+def dataset(
+    shards: Path = typer.Argument(
+        ...,
+        help="Dataset: the shards artifact's folder, shards:latest or a key prefix (padhoi artifacts ls).",
+        parser=artifact_parser("shards", as_path=True),
+    ),
+    episodes: str = typer.Option(
+        "",
+        "--episodes",
+        help="Comma-separated store indices, e.g. 0,3,5 (default: the first --max-episodes).",
+    ),
+    max_episodes: int = typer.Option(
+        DEFAULT_MAX_EPISODES, "--max-episodes", min=1, help="Without --episodes: log the first N episodes."
+    ),
+    objects: str = typer.Option(
+        "",
+        "--objects",
+        help="Objects artifact with the meshes: folder, objects:latest or key prefix (default: the dataset's "
+        "upstream objects artifact when beside it in the store, else the dataset's BPS surface points).",
+        parser=artifact_parser("objects"),
+    ),
+    out: Path = typer.Option(
+        None, "--out", help="Write the recording to this .rrd file (open: rerun <file>)."
+    ),
+    spawn: bool = typer.Option(False, "--spawn", help="Open the live Rerun viewer and stream to it."),
+) -> None:
+    """Browse a built dataset in Rerun: skeleton, object, hand contacts, text and signals per episode."""
+    import time
+
+    from padhoi.dataset.store import DatasetError
+    from padhoi.viz.rerun_browser import log_dataset
+    from storage.episodic import EpisodeStoreError
+
+    if out is None and not spawn:
+        raise typer.BadParameter("give --out browse.rrd to write a file, or --spawn for the live viewer")
+    try:
+        picked = [int(s) for s in episodes.split(",") if s.strip()] if episodes.strip() else None
+    except ValueError:
+        typer.echo(f"error: episodes: {episodes!r} is not a list of indices; give e.g. 0,3,5", err=True)
+        raise typer.Exit(2) from None
+    t0 = time.perf_counter()
+    try:
+        res = log_dataset(
+            shards, out, picked, max_episodes=max_episodes, objects=objects or None, spawn=spawn
+        )
+    except ValueError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(2) from None
+    except (DatasetError, EpisodeStoreError, ImportError, OSError) as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(1) from None
+    where = (
+        f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB)" if out is not None else "streamed to the viewer"
+    )
+    typer.echo(
+        f"{where}: {len(res['episodes'])} episodes, {res['frames']} frames, objects from "
+        f"{res['object_geometry']}, {time.perf_counter() - t0:.1f} s"
     )
 
 
