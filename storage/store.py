@@ -253,7 +253,12 @@ class ArtifactStore:
                 "store root is empty; set store.root to a folder of its own "
                 "(e.g. --set store.root=.padhoi/artifacts)"
             )
-        self.fs, path = fsspec.core.url_to_fs(root)
+        # no listings cache: other processes and machines write the same root, and a cached listing would hide
+        # their manifests, leases and marker (s3fs answers exists/info from it too)
+        try:
+            self.fs, path = fsspec.core.url_to_fs(root, use_listings_cache=False)
+        except TypeError:  # a filesystem that takes no such option (sftp passes its options on to ssh)
+            self.fs, path = fsspec.core.url_to_fs(root)
         self.is_local = "file" in (
             self.fs.protocol if isinstance(self.fs.protocol, tuple) else (self.fs.protocol,)
         )
@@ -354,8 +359,7 @@ class ArtifactStore:
                     break
         if self.fs.exists(marker):
             try:
-                with self.fs.open(marker, "r") as f:
-                    info = json.load(f)
+                info = self._read_marker(marker)
                 fmt, version = info.get("format"), int(info.get("version", 0))
             except (OSError, ValueError, TypeError, AttributeError) as exc:
                 raise NotAStoreError(
@@ -390,6 +394,20 @@ class ArtifactStore:
                 "set store.root to a folder of its own (e.g. --set store.root=.padhoi/artifacts)"
             )
         self._write_marker(adopted=True)  # a store from before the marker: adopt it
+
+    def _read_marker(self, marker: str, tries: int = 5) -> Any:
+        """The marker's JSON. On a remote root, runs creating a fresh store at once each upload the marker;
+        a read that overlaps a rewrite fails (s3fs: the object changed under it) and is retried."""
+        for attempt in range(tries - 1):
+            try:
+                with self.fs.open(marker, "r") as f:
+                    return json.load(f)
+            except FileNotFoundError:
+                raise
+            except OSError:
+                time.sleep(0.1 * (attempt + 1))
+        with self.fs.open(marker, "r") as f:
+            return json.load(f)
 
     def _marker_in_flight(self) -> bool:
         """A marker being written by another run (its temporary file next to where the marker goes)."""
@@ -677,7 +695,12 @@ class ArtifactStore:
         if not (local / MANIFEST).exists():
             tmp = local.with_name(local.name + f".part-{uuid.uuid4().hex[:8]}")
             self.fs.get(self.artifact_path(ref.stage, ref.key), str(tmp), recursive=True)
-            tmp.rename(local)
+            try:
+                tmp.rename(local)
+            except OSError:  # another reader (thread, process) cached it first: same key, same files
+                shutil.rmtree(tmp, ignore_errors=True)
+                if not (local / MANIFEST).exists():
+                    raise
         return local
 
     # ------------------------------------------------------------------ runs and leases

@@ -4,16 +4,15 @@ from __future__ import annotations
 
 import json
 import multiprocessing as mp
-import threading
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
 import pytest
+from episodic_fixtures import LENGTHS, SPECS, build, episodes, write_shards_in_threads
 
 from storage.episodic import (
-    ArraySpec,
     ChecksumMismatchError,
     EpisodeStoreReader,
     EpisodeStoreWriter,
@@ -24,40 +23,10 @@ from storage.episodic import (
 )
 from storage.tables import parquet_metadata, read_parquet, write_parquet
 
-SPECS = {"pos": ArraySpec((3,)), "flag": ArraySpec((2,), "uint8")}
-LENGTHS = [100, 37, 250, 5, 300, 1]
-
-
-def _episodes(seed: int = 0) -> list[dict[str, np.ndarray]]:
-    rng = np.random.default_rng(seed)
-    return [
-        {
-            "pos": rng.normal(size=(n, 3)).astype(np.float32),
-            "flag": (rng.random((n, 2)) > 0.5).astype(np.uint8),
-        }
-        for n in LENGTHS
-    ]
-
-
-def _build(url, eps=None, **kw) -> str:
-    eps = eps or _episodes()
-    w = EpisodeStoreWriter.create(
-        url,
-        SPECS,
-        [len(e["pos"]) for e in eps],
-        schema="test",
-        schema_version=2,
-        chunk_frames=32,
-        shard_frames=128,
-        **kw,
-    )
-    w.write_episodes(eps)
-    return w.commit()
-
 
 def test_round_trip_ragged_episodes(tmp_path: Path) -> None:
-    eps = _episodes()
-    url = _build(tmp_path / "s.zarr", eps, attrs={"fps": 30})
+    eps = episodes()
+    url = build(tmp_path / "s.zarr", eps, attrs={"fps": 30})
     r = EpisodeStoreReader(url, schema="test", schema_version=2, cache_bytes=2000)
     assert r.n_episodes == len(LENGTHS) and r.n_frames == sum(LENGTHS)
     assert r.episode_ends.tolist() == np.cumsum(LENGTHS).tolist()
@@ -91,23 +60,12 @@ def test_shard_pieces_cover_frames_exactly(tmp_path: Path) -> None:
 
 
 def test_parallel_writers_own_distinct_shards(tmp_path: Path) -> None:
-    eps = _episodes(3)
+    eps = episodes(3)
     w = EpisodeStoreWriter.create(
         tmp_path / "p.zarr", SPECS, LENGTHS, schema="t", schema_version=1, chunk_frames=32, shard_frames=64
     )
     cat = {n: np.concatenate([e[n] for e in eps]) for n in SPECS}
-
-    def worker(shards: list[int]) -> None:
-        mine = EpisodeStoreWriter.attach(w.staging_url)  # an independent writer per worker
-        for k in shards:
-            s, e = mine.shard_range(k)
-            mine.write_shard(k, {n: v[s:e] for n, v in cat.items()})
-
-    threads = [threading.Thread(target=worker, args=(list(range(i, w.n_shards, 3)),)) for i in range(3)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
+    write_shards_in_threads(w, cat)
     r = EpisodeStoreReader(w.commit())
     r.verify()
     np.testing.assert_array_equal(r.read_array("pos"), cat["pos"])
@@ -120,7 +78,7 @@ def _spawn_write(staging: str, k: int, blocks: dict) -> int:
 
 @pytest.mark.slow
 def test_parallel_writers_spawn_processes(tmp_path: Path) -> None:
-    eps = _episodes(4)
+    eps = episodes(4)
     w = EpisodeStoreWriter.create(
         tmp_path / "p.zarr", SPECS, LENGTHS, schema="t", schema_version=1, chunk_frames=32, shard_frames=128
     )
@@ -140,7 +98,7 @@ def test_parallel_writers_spawn_processes(tmp_path: Path) -> None:
 
 def test_interrupted_write_leaves_nothing_visible(tmp_path: Path) -> None:
     url = tmp_path / "s.zarr"
-    eps = _episodes()
+    eps = episodes()
     w = EpisodeStoreWriter.create(
         url, SPECS, LENGTHS, schema="t", schema_version=1, chunk_frames=32, shard_frames=128
     )
@@ -160,23 +118,23 @@ def test_interrupted_write_leaves_nothing_visible(tmp_path: Path) -> None:
 
 def test_overwrite_replaces_atomically(tmp_path: Path) -> None:
     url = tmp_path / "s.zarr"
-    _build(url, _episodes(0))
+    build(url, episodes(0))
     with pytest.raises(FileExistsError, match="overwrite=True"):
-        _build(url, _episodes(1))
-    _build(url, _episodes(1), overwrite=True)
-    np.testing.assert_array_equal(EpisodeStoreReader(url).read_episode(0)["pos"], _episodes(1)[0]["pos"])
+        build(url, episodes(1))
+    build(url, episodes(1), overwrite=True)
+    np.testing.assert_array_equal(EpisodeStoreReader(url).read_episode(0)["pos"], episodes(1)[0]["pos"])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.zarr"]
 
 
 def test_detects_missing_shard(tmp_path: Path) -> None:
-    url = Path(_build(tmp_path / "s.zarr"))
+    url = Path(build(tmp_path / "s.zarr"))
     (url / "data" / "pos" / "c" / "2" / "0").unlink()
     with pytest.raises(MissingShardError, match="'pos' shard 2"):
         EpisodeStoreReader(url).verify(checksums=False)
 
 
 def test_detects_truncated_shard_file(tmp_path: Path) -> None:
-    url = Path(_build(tmp_path / "s.zarr"))
+    url = Path(build(tmp_path / "s.zarr"))
     f = url / "data" / "flag" / "c" / "1" / "0"
     f.write_bytes(f.read_bytes()[:-20])
     with pytest.raises(TruncatedArrayError, match="'flag' shard 1"):
@@ -184,7 +142,7 @@ def test_detects_truncated_shard_file(tmp_path: Path) -> None:
 
 
 def test_detects_truncated_array(tmp_path: Path) -> None:
-    url = Path(_build(tmp_path / "s.zarr"))
+    url = Path(build(tmp_path / "s.zarr"))
     meta = url / "data" / "pos" / "zarr.json"
     m = json.loads(meta.read_text())
     m["shape"][0] -= 10
@@ -194,8 +152,8 @@ def test_detects_truncated_array(tmp_path: Path) -> None:
 
 
 def test_detects_changed_content(tmp_path: Path) -> None:
-    eps = _episodes()
-    url = Path(_build(tmp_path / "s.zarr", eps))
+    eps = episodes()
+    url = Path(build(tmp_path / "s.zarr", eps))
     # rewrite one shard with different data through zarr (same size class, valid encoding)
     import zarr
 
@@ -212,7 +170,7 @@ def test_detects_changed_content(tmp_path: Path) -> None:
 
 
 def test_detects_schema_mismatch(tmp_path: Path) -> None:
-    url = Path(_build(tmp_path / "s.zarr"))
+    url = Path(build(tmp_path / "s.zarr"))
     with pytest.raises(SchemaMismatchError, match="version 2"):
         EpisodeStoreReader(url, schema="test", schema_version=3)
     with pytest.raises(SchemaMismatchError, match="expected 'other'"):
@@ -242,8 +200,8 @@ def test_bad_writes_are_rejected(tmp_path: Path) -> None:
 
 
 def test_fsspec_url_round_trip() -> None:
-    eps = _episodes(5)
-    url = _build("memory://episodic-test/s.zarr", eps)
+    eps = episodes(5)
+    url = build("memory://episodic-test/s.zarr", eps)
     r = EpisodeStoreReader(url)
     r.verify()
     np.testing.assert_array_equal(r.read_episode(2)["pos"], eps[2]["pos"])
@@ -272,6 +230,6 @@ def test_parquet_helpers(tmp_path: Path) -> None:
 
 def test_all_zero_shards_are_written(tmp_path: Path) -> None:
     eps = [{"pos": np.zeros((n, 3), np.float32), "flag": np.zeros((n, 2), np.uint8)} for n in LENGTHS]
-    r = EpisodeStoreReader(_build(tmp_path / "z.zarr", eps))
+    r = EpisodeStoreReader(build(tmp_path / "z.zarr", eps))
     r.verify()  # every shard file exists although its content equals the fill value
     assert r.read_array("pos").shape == (sum(LENGTHS), 3)
