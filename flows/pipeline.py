@@ -19,7 +19,7 @@ from prefect.artifacts import create_markdown_artifact, create_table_artifact
 from prefect.futures import wait
 
 from flows.reports import publish_stage_reports
-from flows.runners import make_task_runner
+from flows.runners import make_task_runner, worker_api
 from flows.shutdown import guard_ephemeral_server
 from flows.tasks import stage_finalize_task, stage_part_task, stage_task
 from padhoi.pipeline import PadhoiConfig, Pipeline, load_config, stage_order
@@ -219,6 +219,7 @@ def run_flow(flow_name: str, profile: str, overrides: list[str]) -> list[dict[st
     """Validate the config (before any work), then run the flow on the task runner it names."""
     config = load_config(profile, overrides)
     runner = make_task_runner(config.runner)
-    return padhoi_flow.with_options(task_runner=runner)(
-        flow_name=flow_name, profile=profile, overrides=overrides
-    )
+    with worker_api(config.runner):  # local worker processes share this process's Prefect API
+        return padhoi_flow.with_options(task_runner=runner)(
+            flow_name=flow_name, profile=profile, overrides=overrides
+        )

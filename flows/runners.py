@@ -14,10 +14,18 @@ run by Ray worker *processes*. With an address (``"<head>:6379"``, ``"ray://<hea
 that cluster; its workers need padhoi installed and the same local store paths, as with Dask.
 Workers inherit the environment the driver had when Ray started; the Prefect API URL and settings
 travel with each task (Prefect's serialized context).
+
+Prefect API: a process that finds no ``PREFECT_API_URL`` starts its own temporary Prefect server
+(``prefect.client.orchestration.get_client``), so with no API configured every local worker process
+(processes, or Dask/Ray without an address) would start one. ``worker_api`` starts the flow's
+temporary server first and puts its URL into the settings the tasks carry. Workers on other machines
+(``runner.address``) cannot reach that 127.0.0.1 server: set ``PREFECT_API_URL`` to a server they can.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 from prefect.task_runners import ProcessPoolTaskRunner, ThreadPoolTaskRunner
@@ -45,6 +53,31 @@ def ray_local_init_kwargs(num_cpus: int) -> dict[str, Any]:
     return {"address": "local", "num_cpus": num_cpus, "include_dashboard": False}
 
 
+def local_workers(cfg: RunnerConfig) -> bool:
+    """Whether the runner runs its tasks in worker processes it starts on this machine."""
+    return cfg.kind == "processes" or (cfg.kind in ("dask", "ray") and not cfg.address)
+
+
+@contextmanager
+def worker_api(cfg: RunnerConfig) -> Iterator[str | None]:
+    """Run the flow with a Prefect API URL its local workers share; yields the URL it set (None: left unchanged).
+
+    Only when the runner starts local workers, no ``PREFECT_API_URL`` is set and Prefect may start a temporary
+    server: this process starts it (``flows.shutdown`` guards it as any other) instead of one per worker.
+    """
+    from prefect.settings import PREFECT_API_URL, PREFECT_SERVER_EPHEMERAL_ENABLED, temporary_settings
+
+    if not local_workers(cfg) or PREFECT_API_URL.value() or not PREFECT_SERVER_EPHEMERAL_ENABLED.value():
+        yield None
+        return
+    from prefect.server.api.server import SubprocessASGIServer
+
+    server = SubprocessASGIServer()  # Prefect's own temporary server, as get_client would start it
+    server.start()
+    with temporary_settings(updates={PREFECT_API_URL: server.api_url}):
+        yield server.api_url
+
+
 def make_task_runner(cfg: RunnerConfig) -> Any:
     """Build the Prefect task runner named by ``runner.kind`` (raises ``MissingExtraError`` when its extra is missing)."""
     if cfg.kind == "threads":
@@ -59,7 +92,16 @@ def make_task_runner(cfg: RunnerConfig) -> Any:
         if cfg.address:
             return DaskTaskRunner(address=cfg.address)
         return DaskTaskRunner(
-            cluster_kwargs={"n_workers": cfg.max_workers, "threads_per_worker": 1, "processes": True}
+            cluster_kwargs={
+                "n_workers": cfg.max_workers,
+                "threads_per_worker": 1,
+                "processes": True,
+                # worker memory: a plain dict, no spill-to-disk folder. Dask names that folder "storage" inside the
+                # worker's scratch folder, which it puts on sys.path: with an editable install (an import hook, not
+                # a path entry) `import storage` in a worker then found the empty folder, tasks failed to unpickle
+                # and the flow waited forever. Stage results are artifact references: nothing here needs spilling.
+                "data": dict,
+            }
         )
     if cfg.kind == "ray":
         try:

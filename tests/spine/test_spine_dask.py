@@ -36,7 +36,12 @@ def dask_submits(monkeypatch):
 
 def test_dask_local_cluster_matches_threads_and_caches(prefect_harness, dask_submits, tmp_path):
     runner = make_task_runner(load_config("smoke", overrides(tmp_path / "dask", "dask")).runner)
-    assert runner.cluster_kwargs == {"n_workers": 2, "threads_per_worker": 1, "processes": True}
+    assert runner.cluster_kwargs == {
+        "n_workers": 2,
+        "threads_per_worker": 1,
+        "processes": True,
+        "data": dict,  # no spill folder named "storage" on the workers' sys.path (flows.runners)
+    }
     t = check_partitioned_stage("dask", dask_submits, tmp_path)
     print(
         f"threads {t['threads']:.1f} s | dask (2 processes) {t['first']:.1f} s | dask cached {t['cached']:.1f} s"
