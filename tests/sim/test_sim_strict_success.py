@@ -165,7 +165,8 @@ def test_env_strict_carry_must_hold_to_the_end(monkeypatch):
     ]  # picked up again
 
 
-def test_sit_facing_term_pays_turning_the_back_to_the_chair_near_it():
+def _chair_at_origin():
+    """A fallback chair resting at the origin (yaw 0), its centre (3,) and a one-env sit context with its seat."""
     chair = fallback_objects("sit")[0]
     centre = np.array([0.0, 0.0, chair.extents[2] / 2])
     ctx = TaskContext(
@@ -175,6 +176,11 @@ def test_sit_facing_term_pays_turning_the_back_to_the_chair_near_it():
         np.array([chair.top_height()]),
         seat_box=chair.seat_aabb()[None],
     )
+    return chair, centre, ctx
+
+
+def test_sit_facing_term_pays_turning_the_back_to_the_chair_near_it():
+    chair, centre, ctx = _chair_at_origin()
     task = get_task("sit")
     feet = [[0.4, -0.08, HUMANOID_ANKLE_HEIGHT], [0.4, 0.08, HUMANOID_ANKLE_HEIGHT]]
     turn = np.array([0.0, 0.0, 0.0, 1.0])  # 180° about z: the pelvis faces -X (towards the chair)
@@ -192,15 +198,7 @@ def test_sit_facing_term_pays_turning_the_back_to_the_chair_near_it():
 
 
 def test_sit_front_term_leads_around_the_chair_to_its_front():
-    chair = fallback_objects("sit")[0]
-    centre = np.array([0.0, 0.0, chair.extents[2] / 2])
-    ctx = TaskContext(
-        np.array([centre + chair.seat_point() + [0, 0, 0.08]]),
-        chair.extents[None],
-        chair.corners()[None],
-        np.array([chair.top_height()]),
-        seat_box=chair.seat_aabb()[None],
-    )
+    chair, centre, ctx = _chair_at_origin()
     task = get_task("sit")
     front_x = chair.seat_aabb()[1, 0] + 0.35  # the approach point (object frame; the chair sits at yaw 0)
     feet = [[0.0, -0.08, HUMANOID_ANKLE_HEIGHT], [0.0, 0.08, HUMANOID_ANKLE_HEIGHT]]
