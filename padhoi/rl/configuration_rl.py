@@ -371,7 +371,10 @@ class RolloutsConfig(StrictConfig):
     video: bool = Field(
         True, description="render videos/<task>_success.mp4 (or <task>_best_no_success.mp4 if none succeeded)"
     )
-    video_size: tuple[int, int] = Field((240, 320), description="video height, width in pixels")
+    video_size: tuple[int, int] = Field(
+        (480, 640),
+        description="video height, width in pixels (480 x 640: the humanoid is ~220 px tall at the 4.5 m camera)",
+    )
     scenes: dict[Task, SceneOverrides] = Field(
         default_factory=dict,
         description="per task, scene overrides (SceneOverrides: TaskConfig fields) of the paper's scene randomisation "
