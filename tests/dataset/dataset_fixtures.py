@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Any
+
 import numpy as np
 
 from padhoi.geometry.rotations import axis_angle_to_quat, yaw_quat
@@ -53,3 +56,22 @@ def make_record(
         source=source,
         meta={"success": True} if source == "sim" else {},
     )
+
+
+def run_shards_stage(
+    out_dir: Path, inputs: dict[str, Path], upstream_keys: dict[str, str], **config: Any
+) -> dict[str, Any]:
+    """Run the shards stage into ``out_dir`` (created) on the given upstream folders; ``config`` overrides the small
+    ``ShardsConfig(chunk_frames=64, shard_frames=128)``. Returns the stage's figures."""
+    from padhoi.dataset.configuration_dataset import ShardsConfig
+    from padhoi.dataset.stage import SHARDS_STAGE
+    from padhoi.stage import StageContext
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    ctx = StageContext(
+        config=ShardsConfig(chunk_frames=64, shard_frames=128, **config),
+        out_dir=out_dir,
+        inputs=inputs,
+        upstream_keys=upstream_keys,
+    )
+    return SHARDS_STAGE.run(ctx)

@@ -11,13 +11,11 @@ import torch
 from typer.testing import CliRunner
 
 from padhoi.dataset import features as F
-from padhoi.dataset import stage as stage_mod
 from padhoi.dataset.build import EPISODE_COLUMNS, build_dataset
 from padhoi.dataset.cli import app
 from padhoi.dataset.configuration_dataset import MixConfig, ShardsConfig, SplitConfig
 from padhoi.dataset.loader import HOIWindowDataset, make_loader
 from padhoi.dataset.store import HOIDataStore
-from padhoi.stage import StageContext
 from storage.episodic import MissingShardError
 
 CFG = ShardsConfig(chunk_frames=64, shard_frames=256, split=SplitConfig(seed=1, val_fraction=0.15))
@@ -138,27 +136,23 @@ def test_substitute_mix_in_build(tmp_path, records, objects_dir) -> None:
 
 def test_stage_with_zero_sim_episodes(tmp_path, library_dir, monkeypatch) -> None:
     """Real objects library (SDF → penetration), real MotionRecords, an empty refine artifact."""
-    from dataset_fixtures import make_record
+    from dataset_fixtures import make_record, run_shards_stage
 
-    from padhoi.motion.record import MotionRecord, write_records
+    from padhoi.motion.record import write_records
 
     rng = np.random.default_rng(7)
     fakes = [
         make_record(rng, f"clip{i}", 80 + 30 * i, o)
         for i, o in enumerate(["box_000", "box_001", "chair_000", "table_000"])
     ]
-    recs = [MotionRecord(**{k: getattr(f, k) for k in f.__dataclass_fields__}) for f in fakes]
-    write_records(tmp_path / "motions" / "records", recs)  # the motions artifact layout
+    write_records(tmp_path / "motions" / "records", fakes)  # the motions artifact layout
     (tmp_path / "refine").mkdir()
     out = tmp_path / "out"
-    out.mkdir()
-    ctx = StageContext(
-        config=ShardsConfig(chunk_frames=64, shard_frames=128),
-        out_dir=out,
-        inputs={"motions": tmp_path / "motions", "refine": tmp_path / "refine", "objects": library_dir},
-        upstream_keys={"motions": "a", "refine": "b", "objects": "c"},
+    fig = run_shards_stage(
+        out,
+        {"motions": tmp_path / "motions", "refine": tmp_path / "refine", "objects": library_dir},
+        {"motions": "a", "refine": "b", "objects": "c"},
     )
-    fig = stage_mod.SHARDS_STAGE.run(ctx)
     json.dumps(fig)  # manifest-ready
     assert fig["episodes_sim"] == 0 and fig["episodes_real"] == 4 and fig["records_refine"] == 0
     assert fig["test_unseen_episodes"] == 1 and fig["mean_penetration_m"] is not None
@@ -246,15 +240,14 @@ def test_parallel_shard_writers_in_build(tmp_path, records, objects_dir) -> None
 
 def test_coarse_only_shards_take_the_sim_episodes_from_retarget(tmp_path, library_dir) -> None:
     """``shards.sim_stage = "retarget"`` (Table 3's Coarse-only row) reads the retarget artifact, not refine."""
-    from dataset_fixtures import make_record
+    from dataset_fixtures import make_record, run_shards_stage
 
-    from padhoi.motion.record import MotionRecord, write_records
+    from padhoi.motion.record import write_records
 
     rng = np.random.default_rng(3)
 
     def records(prefix: str, n: int, source: str) -> list:
-        fakes = [make_record(rng, f"{prefix}{i}", 90, "box_000", source=source) for i in range(n)]
-        return [MotionRecord(**{k: getattr(f, k) for k in f.__dataclass_fields__}) for f in fakes]
+        return [make_record(rng, f"{prefix}{i}", 90, "box_000", source=source) for i in range(n)]
 
     write_records(tmp_path / "motions" / "records", records("clip", 2, "real"))
     write_records(tmp_path / "retarget" / "records", records("coarse", 3, "sim"))
@@ -263,14 +256,8 @@ def test_coarse_only_shards_take_the_sim_episodes_from_retarget(tmp_path, librar
     figures = {}
     for stage in ("refine", "retarget"):
         out = tmp_path / f"out_{stage}"
-        out.mkdir()
-        ctx = StageContext(
-            config=ShardsConfig(chunk_frames=64, shard_frames=128, sim_stage=stage),
-            out_dir=out,
-            inputs=inputs,
-            upstream_keys={"motions": "a", "retarget": "b", "refine": "c", "objects": "d"},
-        )
-        figures[stage] = stage_mod.SHARDS_STAGE.run(ctx)
+        keys = {"motions": "a", "retarget": "b", "refine": "c", "objects": "d"}
+        figures[stage] = run_shards_stage(out, inputs, keys, sim_stage=stage)
         assert set(HOIDataStore(out).episodes_frame().upstream_stage) == {"motions", stage}
     assert figures["refine"]["episodes_sim"] == 1 and figures["retarget"]["episodes_sim"] == 3
     assert figures["retarget"]["episodes_real"] == figures["refine"]["episodes_real"] == 2

@@ -8,10 +8,6 @@ from html.parser import HTMLParser
 import numpy as np
 from typer.testing import CliRunner
 
-from padhoi.dataset import stage as stage_mod
-from padhoi.dataset.configuration_dataset import ShardsConfig
-from padhoi.stage import StageContext
-
 
 class _Rows(HTMLParser):
     def __init__(self) -> None:
@@ -30,27 +26,23 @@ class _Rows(HTMLParser):
 
 def test_report_has_a_row_per_episode_and_strips(tmp_path, library_dir):
     import imageio.v2 as imageio
-    from dataset_fixtures import make_record
+    from dataset_fixtures import make_record, run_shards_stage
 
-    from padhoi.motion.record import MotionRecord, write_records
+    from padhoi.motion.record import write_records
 
     rng = np.random.default_rng(11)
     fakes = [
         make_record(rng, f"clip{i}", 60 + 10 * i, "box_000", source=s)
         for i, s in enumerate(["real", "sim", "sim"])
     ]
-    recs = [MotionRecord(**{k: getattr(f, k) for k in f.__dataclass_fields__}) for f in fakes]
-    write_records(tmp_path / "motions" / "records", recs[:1])
-    write_records(tmp_path / "refine" / "records", recs[1:])
+    write_records(tmp_path / "motions" / "records", fakes[:1])
+    write_records(tmp_path / "refine" / "records", fakes[1:])
     store = tmp_path / "shards"
-    store.mkdir()
-    ctx = StageContext(
-        config=ShardsConfig(chunk_frames=64, shard_frames=128),
-        out_dir=store,
-        inputs={"motions": tmp_path / "motions", "refine": tmp_path / "refine", "objects": library_dir},
-        upstream_keys={"motions": "a", "refine": "b", "objects": "c"},
+    run_shards_stage(
+        store,
+        {"motions": tmp_path / "motions", "refine": tmp_path / "refine", "objects": library_dir},
+        {"motions": "a", "refine": "b", "objects": "c"},
     )
-    stage_mod.SHARDS_STAGE.run(ctx)
     from flows.cli import app
 
     res = CliRunner().invoke(
