@@ -82,16 +82,15 @@ class WarpPhysics:
         constraints_per_world: int = 256,
     ) -> None:
         wp, mjw = _import_warp()
-        self._wp, self._mjw = wp, mjw
+        self._mjw = mjw
         self.device = wp.get_device(device)
-        self.sim, self.n, self.substeps = sim, int(n_worlds), sim.substeps
+        self.n, self.substeps = int(n_worlds), sim.substeps
         self.slots = max(len(o.primitives) for o in objects)
         widest = max(objects, key=lambda o: len(o.primitives))
         template = compile_scene_model(sim, widest, fixed)
         # box-box (feet, hands, the object's boxes) through MuJoCo Warp's port of MuJoCo's primitive box-box collider,
         # as the CPU path does: Warp's default (convex CCD) finds 1-2 of the 4+ contacts of a foot on a box
         template.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_NATIVECCD)
-        self.template = template
         self.object_geom0 = int(np.flatnonzero(template.geom_bodyid == template.nbody - 1)[0])
         if self.object_geom0 + self.slots != template.ngeom:
             raise RuntimeError("the object's geoms must come last in the scene model (scene.scene_mjcf)")
@@ -130,22 +129,19 @@ class WarpPhysics:
         self._model_host = {f: getattr(self.model, f).numpy() for f in self.fields}
         self._state_host: dict[str, np.ndarray] = {}
         self._dirty = np.zeros(self.n, bool)
-        self.nsensordata = template.nsensordata
 
     # ------------------------------------------------------------------ model rows
     def _rows(self, m: mujoco.MjModel, field: str) -> np.ndarray:
         """``m.<field>`` laid out as one world's rows of the template (object geoms padded to ``slots``)."""
         a = np.asarray(getattr(m, field))
-        if field.startswith("geom_") and a.shape[:1] == (m.ngeom,):
-            k = m.ngeom - self.object_geom0
-            pad = self._pad_rows(m, field, a, k)
-            a = np.concatenate([a, pad]) if len(pad) else a
+        n_pad = self.slots - (m.ngeom - self.object_geom0)
+        if field.startswith("geom_") and a.shape[:1] == (m.ngeom,) and n_pad:
+            a = np.concatenate([a, self._pad_rows(field, a, n_pad)])
         return a
 
-    def _pad_rows(self, m: mujoco.MjModel, field: str, a: np.ndarray, k: int) -> np.ndarray:
-        """Rows of the ``slots − k`` unused object slots: the first object geom's, shrunk to a 1e-4 m box at its
+    def _pad_rows(self, field: str, a: np.ndarray, n_pad: int) -> np.ndarray:
+        """Rows of the ``n_pad`` unused object slots: the first object geom's, shrunk to a 1e-4 m box at its
         centre (size, local AABB, bounding radius)."""
-        n_pad = self.slots - k
         row = a[self.object_geom0 : self.object_geom0 + 1].copy()
         if field == "geom_size":
             row[:] = PAD_HALF_EXTENT_M
