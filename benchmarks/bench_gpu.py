@@ -26,6 +26,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -64,18 +65,18 @@ def train_samples_per_s(task: str, device: str, n: int, seconds: float) -> tuple
     import json
 
     root = tempfile.mkdtemp(prefix="bench_gpu_train_")
-    state = os.path.join(root, task, "latest", "state.json")
+    state = Path(root) / task / "latest" / "state.json"
     base = [sys.executable, "-m", "flows.cli", "experts", "train", "--task", task, "--backend", "warp"]
     base += ["--device", device, "--n-envs", str(n), "--checkpoint-dir", root]
     try:
         subprocess.run(
             [*base, "--samples", str(n * 64)], check=True, capture_output=True
         )  # compile + 2 rollouts
-        s0 = json.load(open(state))
+        s0 = json.loads(state.read_text())
         subprocess.run(
             [*base, "--samples", str(10**12), "--minutes", str(seconds / 60)], check=True, capture_output=True
         )
-        s1 = json.load(open(state))
+        s1 = json.loads(state.read_text())
         rate = (s1["samples"] - s0["samples"]) / max(s1["wall_s"] - s0["wall_s"], 1e-9)
         return rate, f"{s1['samples'] - s0['samples']} samples in {s1['wall_s'] - s0['wall_s']:.0f} s"
     finally:
