@@ -27,6 +27,7 @@ import numpy as np
 from padhoi.dataset.configuration_dataset import ShardsConfig
 from padhoi.dataset.features import global_rotations
 from padhoi.geometry.rotations import matrix_to_rot6d, quat_to_matrix
+from padhoi.metrics.frames import world_to_object
 
 SdfFn = Callable[
     [str, np.ndarray], np.ndarray
@@ -262,7 +263,7 @@ def _hand_contacts(
     phi = None
     if sdf is not None:
         hands = joints[:, 22:24]  # (T, 2, 3) [left, right]
-        local = np.einsum("tji,tkj->tki", obj_rot, hands - obj_trans[:, None])  # R^T (p - t)
+        local = world_to_object(hands, obj_trans, obj_rot)  # (T, 2, 3) object frame
         phi = sdf(obj_id, local)  # (T, 2)
     if contacts is None:
         if phi is None:

@@ -71,7 +71,7 @@ def _strip(ds: HOIDataStore, episode: int, row: dict[str, Any], path: Path) -> P
     quat = matrix_to_quat(np.asarray(arrays["obj_rot"], np.float64)[pick])  # stored (T, 3, 3)
     half = None  # the object's box: the extent of its BPS surface points (basis + deltas, object frame)
     if ds.bps_basis is not None and row["object_id"] in ds.object_index:
-        pts = ds.bps_basis + ds.bps(row["object_id"])
+        pts = ds.surface_points(row["object_id"])
         half = (pts.max(0) - pts.min(0)) / 2
     frames = render_skeleton_frames(
         np.asarray(arrays["joints"])[pick],

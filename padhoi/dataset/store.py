@@ -114,6 +114,15 @@ class HOIDataStore:
             raise KeyError(f"object {object_id!r} is not in {self.path / OBJECTS_FILE}")
         return self.objects["bps"][self.object_index[object_id]]
 
+    def surface_points(self, object_id: str) -> np.ndarray:
+        """``(1024, 3)`` float32 surface points of an object (BPS basis + its deltas, object frame, m); needs
+        ``bps_basis``."""
+        if self.bps_basis is None:
+            raise KeyError(
+                f"{self.path / OBJECTS_FILE} holds no bps_basis: the dataset has no surface points"
+            )
+        return self.bps_basis + self.bps(object_id)
+
     @cached_property
     def texts(self) -> list[str]:
         return list(json.loads((self.path / TEXTS_FILE).read_text()))

@@ -109,9 +109,9 @@ def _bone_colors() -> np.ndarray:
     """``(23, 4)`` uint8 colour of the bone ending at joint 1..23 (left blue, right red, middle grey)."""
     from matplotlib.colors import to_rgba_array
 
-    from padhoi.viz.skeleton import _side_colors
+    from padhoi.viz.skeleton import side_colors
 
-    return (to_rgba_array(_side_colors("smpl22"))[1:] * 255).round().astype(np.uint8)
+    return (to_rgba_array(side_colors("smpl22"))[1:] * 255).round().astype(np.uint8)
 
 
 def _markdown(row: dict[str, Any], index: int, geometry: str, distance: str) -> str:
@@ -162,7 +162,7 @@ class _ObjectGeometry:
 
     def surface_points(self, object_id: str) -> np.ndarray:
         """``(1024, 3)`` float32 BPS surface points of the object (object frame)."""
-        return self.ds.bps_basis + self.ds.bps(object_id)
+        return self.ds.surface_points(object_id)
 
     def hand_distance(self, object_id: str, local: np.ndarray) -> tuple[np.ndarray | None, str]:
         """Distance ``(T, 2)`` m of object-frame hand points ``local (T, 2, 3)`` to the object, and what it is."""
@@ -185,6 +185,7 @@ def _log_episode(
 ) -> dict[str, Any]:
     """Log store episode ``index`` under its entity root; returns what was logged."""
     from padhoi.geometry.rotations import matrix_to_quat
+    from padhoi.metrics.frames import world_to_object
 
     row = ds.episodes.slice(index, 1).to_pylist()[0]
     a = ds.reader.read_episode(index)
@@ -258,7 +259,7 @@ def _log_episode(
         "object_height_m": obj_trans[:, 2],
         **{f"contact/{c}": contacts[:, k].astype(np.float64) for k, c in enumerate(CONTACT_CHANNELS)},
     }
-    local = np.einsum("tji,tkj->tki", obj_rot, hands.astype(np.float64) - obj_trans[:, None])  # R^T (p - t)
+    local = world_to_object(hands.astype(np.float64), obj_trans, obj_rot)  # (T, 2, 3) object frame
     dist, dist_kind = geometry.hand_distance(oid, local)
     if dist is not None:
         signals["hand_object_distance_m/left"] = dist[:, 0]

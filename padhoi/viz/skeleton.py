@@ -11,7 +11,8 @@ _LEFT_COLOR, _RIGHT_COLOR, _MID_COLOR = "tab:blue", "tab:red", "0.2"
 _BOX_EDGES = [(0, 1), (1, 3), (3, 2), (2, 0), (4, 5), (5, 7), (7, 6), (6, 4), (0, 4), (1, 5), (2, 6), (3, 7)]
 
 
-def _side_colors(skeleton: str) -> list[str]:
+def side_colors(skeleton: str) -> list[str]:
+    """One matplotlib colour per joint of ``skeleton`` (``humanoid15`` | ``smpl22``): left, right or middle."""
     if skeleton == "humanoid15":
         from padhoi.body.constants import HUMANOID_BODY_NAMES as names
     else:
@@ -60,7 +61,7 @@ def render_skeleton_frames(
     joints = np.asarray(joints, dtype=np.float64)
     t, j = joints.shape[:2]
     parents = SMPL_PARENTS[:j] if skeleton == "smpl22" else HUMANOID_PARENTS
-    colors = _side_colors(skeleton)
+    colors = side_colors(skeleton)
     dpi = 100
     fig = plt.figure(figsize=(size_px / dpi, size_px / dpi), dpi=dpi)
     ax = fig.add_subplot(111, projection="3d")
