@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from tiny_configs import tiny_train_config
+from tiny_configs import synthetic_reference, tiny_train_config
 
 import padhoi.sim.vec_env as vec_env
 from padhoi.rl.evaluate import HANDS_ON_FRAMES, LIFT_RATE_RISE, EpisodeStats, EvalResult, run_expert
@@ -98,7 +98,6 @@ def test_training_evaluation_adds_stage_scene_figures(tmp_path):
     """While a curriculum stage moves the scene, the train log also holds the figures on that stage's scenes."""
     from padhoi.rl.configuration_rl import CurriculumStage
     from padhoi.rl.train import ExpertTrainer
-    from padhoi.rl.training_reference import Reference
 
     cfg = tiny_train_config(
         eval_every_samples=32,
@@ -107,9 +106,7 @@ def test_training_evaluation_adds_stage_scene_figures(tmp_path):
             CurriculumStage(name="full", until_samples=10**9),
         ),
     )
-    ref = Reference(
-        np.random.default_rng(0).standard_normal((200, 184)).astype(np.float32), None, "synthetic"
-    )
+    ref = synthetic_reference()
     tr = ExpertTrainer("carry", cfg, tmp_path, reference=ref)
     tr.train(96)
     tr.close()

@@ -7,19 +7,17 @@ import shlex
 
 import numpy as np
 import pytest
-from tiny_configs import tiny_train_config
+from tiny_configs import synthetic_reference, tiny_train_config
 
 from padhoi.rl.configuration_rl import CurriculumStage, ExpertsConfig, TaskTrainConfig
 from padhoi.rl.curriculum import stage_at, stage_task_config
 from padhoi.rl.policy import ExpertPolicy
 from padhoi.rl.train import ExpertTrainer
-from padhoi.rl.training_reference import Reference
 
 
 @pytest.fixture
 def reference():
-    rng = np.random.default_rng(0)
-    return Reference(rng.standard_normal((200, 184)).astype(np.float32), None, "synthetic test reference")
+    return synthetic_reference()
 
 
 def test_training_resumes_from_checkpoint(tmp_path, reference):

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from tiny_configs import tiny_train_config
+from tiny_configs import synthetic_reference, tiny_train_config
 
 from padhoi.rl.configuration_rl import ExpertsConfig, RolloutsConfig, TaskTrainConfig
 from padhoi.rl.train import ExpertTrainer
-from padhoi.rl.training_reference import Reference
 from padhoi.sim.configuration_sim import default_task_config
 from padhoi.sim.observations import BatchState
 from padhoi.sim.scene import SceneObject, box_object
@@ -60,9 +59,7 @@ def test_a_task_in_one_file_registers_configures_and_trains(tmp_path, reach_task
     assert RolloutsConfig(episodes={"reach": 3}).episodes_for("reach") == 3
     tiny = tiny_train_config(eval_every_samples=10**9, checkpoint_every_samples=64, curriculum=())
     assert [s.name for s in tiny.stages("reach")] == ["full"]  # the base Task's default curriculum
-    ref = Reference(
-        np.random.default_rng(0).standard_normal((200, 184)).astype(np.float32), None, "synthetic"
-    )
+    ref = synthetic_reference()
     tr = ExpertTrainer("reach", tiny, tmp_path, reference=ref)
     out = tr.train(256)
     tr.close()

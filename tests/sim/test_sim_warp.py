@@ -120,13 +120,11 @@ def test_training_on_warp_resumes_on_the_cpu_backend(tmp_path):
     """``ExpertTrainer`` with the Warp backend writes the checkpoint format the CPU trainer resumes from."""
     import json
 
-    from tiny_configs import tiny_train_config
+    from tiny_configs import synthetic_reference, tiny_train_config
 
     from padhoi.rl.train import ExpertTrainer
-    from padhoi.rl.training_reference import Reference
 
-    rng = np.random.default_rng(0)
-    ref = Reference(rng.standard_normal((200, 184)).astype(np.float32), None, "synthetic test reference")
+    ref = synthetic_reference()
     cfg = tiny_train_config()
     on_warp = ExpertTrainer(
         "sit", cfg, tmp_path, sim=SimConfig(physics_backend="warp", warp_device="cpu"), reference=ref
