@@ -11,6 +11,7 @@ import math
 import os
 import re
 import sys
+import threading
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -167,15 +168,20 @@ def _import_candidates(
 
 # (module, is_package, source digest, tops) -> candidates: a process parses each source version once
 _CANDIDATES: dict[tuple[str, bool, str, frozenset[str]], tuple[str, ...]] = {}
+# One parse at a time: CPython 3.11's AST constructor keeps its recursion depth in interpreter-wide state,
+# so two threads parsing at once (two pipeline runs in one process) can fail with "SystemError: AST
+# constructor recursion depth mismatch" (python/cpython gh-106905). Parsing is cached, so the lock is cheap.
+_PARSE_LOCK = threading.Lock()
 
 
 def _cached_candidates(
     source: bytes, digest: str, module: str, is_package: bool, filename: str, tops: frozenset[str]
 ) -> tuple[str, ...]:
     key = (module, is_package, digest, tops)
-    if key not in _CANDIDATES:
-        _CANDIDATES[key] = _import_candidates(source, module, is_package, filename, tops)
-    return _CANDIDATES[key]
+    with _PARSE_LOCK:
+        if key not in _CANDIDATES:
+            _CANDIDATES[key] = _import_candidates(source, module, is_package, filename, tops)
+        return _CANDIDATES[key]
 
 
 class _Resolver:
