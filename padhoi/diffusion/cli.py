@@ -25,6 +25,7 @@ import typer
 from padhoi.artifacts import artifact_parser
 
 if TYPE_CHECKING:
+    from padhoi.diffusion.plan import PlacedObject, PlanResult, PlanSpec
     from padhoi.objects import ObjectAsset
 
 app = typer.Typer(help="HOI diffusion: generation.", no_args_is_help=True)
@@ -88,15 +89,17 @@ def resolve_object(obj: str, objects_dir: Path | None) -> ObjectAsset:
 
 def render_generation_video(
     params: dict[str, np.ndarray],
-    asset: ObjectAsset,
+    result: PlanResult,
+    objects: list[PlacedObject],
     path: Path,
     title: str = "",
     stride: int = 1,
     size_px: int = 400,
 ) -> Path:
     """Stick-figure video (``padhoi.viz``, a fixed camera framing the whole sequence) of generated SMPL params with
-    the object as its oriented box (object-frame AABB = ``asset.extents``); every ``stride``-th frame at
-    ``fps / stride``, and always the last frame (the sequence's end is never skipped)."""
+    every plan object as its oriented box (object-frame AABB = its extents; each where the plan has it at that
+    frame); every ``stride``-th frame at ``fps / stride``, and always the last frame (the end is never skipped)."""
+    from padhoi.geometry.rotations import matrix_to_quat
     from padhoi.viz.skeleton import render_skeleton_frames
     from padhoi.viz.video import write_video
 
@@ -106,9 +109,9 @@ def render_generation_video(
     frames = render_skeleton_frames(
         params["joints"][sl],
         "smpl22",
-        obj_trans=params["obj_trans"][sl],
-        obj_rot=params["obj_rot"][sl],
-        obj_half_extents=np.asarray(asset.extents) / 2,
+        obj_trans=result.objects_trans[:, sl],
+        obj_rot=matrix_to_quat(result.objects_rot[:, sl].astype(np.float64)),
+        obj_half_extents=np.stack([np.asarray(o.extents) / 2 for o in objects]),
         contacts=contacts,
         title=title,
         size_px=size_px,
@@ -137,18 +140,57 @@ def start_state(
     return world.astype(np.float32)
 
 
+def _plan_spec(
+    plan: Path | None, object: str | None, text: str | None, waypoints: str | None, frames: int
+) -> PlanSpec:
+    """The plan file, or the one-segment plan of ``--object/--text/--waypoints/--frames``."""
+    from padhoi.diffusion.plan import PlanSpec, SegmentSpec, load_plan
+
+    flags = {"--object": object, "--text": text, "--waypoints": waypoints}
+    if plan is not None:
+        given = [k for k, v in flags.items() if v is not None]
+        if given:
+            raise typer.BadParameter(
+                f"--plan {plan}: the plan file sets the segments; drop {', '.join(given)}"
+            )
+        try:
+            return load_plan(plan)
+        except ValueError as exc:
+            raise typer.BadParameter(str(exc)) from None
+    missing = [k for k, v in flags.items() if v is None]
+    if missing:
+        raise typer.BadParameter(f"pass {', '.join(missing)} (or --plan <plan.toml> for a multi-object plan)")
+    wps = parse_waypoints(waypoints)
+    seg = SegmentSpec(object=object, text=text, frames=frames, waypoints=[tuple(map(float, p)) for p in wps])
+    if not seg.prompts():
+        raise typer.BadParameter(f"--text {text!r}: give at least one prompt")
+    return PlanSpec(segments=[seg])
+
+
+def _summary_conditions(figures: list[dict]) -> dict[str, float]:
+    """The worst condition error of any segment (one segment: its own)."""
+    keys = ("start_error_m", "waypoint_error_max_m", "end_error_m")
+    return {k: max(float(f[k]) for f in figures) for k in keys}
+
+
 @app.command()
 def generate(
-    object: str = typer.Option(
-        ..., "--object", help="Object id (from --objects) or a mesh path (.obj/.ply/.stl/.glb/.off)."
+    object: str | None = typer.Option(
+        None, "--object", help="Object id (from --objects) or a mesh path (.obj/.ply/.stl/.glb/.off)."
     ),
-    text: str = typer.Option(
-        ..., "--text", help="Prompt; several segments separated by '|' are spread over the frames."
+    text: str | None = typer.Option(
+        None, "--text", help="Prompt; several segments separated by '|' are spread over the frames."
     ),
-    waypoints: str = typer.Option(
-        ..., "--waypoints", help="Object xy waypoints 'x,y;x,y;...' (m, world); first = start."
+    waypoints: str | None = typer.Option(
+        None, "--waypoints", help="Object xy waypoints 'x,y;x,y;...' (m, world); first = start."
     ),
     frames: int = typer.Option(300, "--frames", min=2, help="Total frames (30 fps)."),
+    plan: Path | None = typer.Option(
+        None,
+        "--plan",
+        help="A multi-object plan (TOML, [[segments]] with object, text, frames, waypoints; see "
+        "docs/generation.md) instead of --object/--text/--waypoints/--frames.",
+    ),
     out: Path = typer.Option(..., "--out", help="Output folder."),
     model: Path = typer.Option(
         ...,
@@ -187,99 +229,120 @@ def generate(
         2, "--video-stride", min=1, help="Render every n-th frame (video at 30/n fps)."
     ),
 ) -> None:
-    """Generate a long-horizon interaction window by window and stitch it in the world frame."""
+    """Generate a long-horizon interaction window by window (segment by segment for a multi-object plan) and stitch
+    it in the world frame."""
     import torch
 
-    from padhoi.diffusion.long_horizon import (
-        LongHorizonPlan,
-        condition_errors,
-        features_to_smpl_params,
-        generate_long_horizon_batch,
-    )
+    from padhoi.dataset.features import OBJ_ROT
+    from padhoi.diffusion.long_horizon import features_to_smpl_params
+    from padhoi.diffusion.plan import PlacedObject, generate_plan
     from padhoi.diffusion.train import load_trained
+    from padhoi.geometry.rotations import matrix_to_quat
 
     torch.set_num_threads(max(1, min(torch.get_num_threads(), 4)))
     if method not in ("ddim", "ddpm"):
         raise typer.BadParameter(f"--method {method!r}: use 'ddim' or 'ddpm'")
+    spec = _plan_spec(plan, object, text, waypoints, frames)
     trained = load_trained(model, device)
-    asset = resolve_object(object, objects)
     want = trained.config.model.bps_points
-    if asset.bps.shape != (want, 3):
-        raise typer.BadParameter(
-            f"--object {object}: BPS has shape {asset.bps.shape} but the model expects ({want}, 3); "
-            "pass --objects with the objects artifact the model's dataset was built from"
-        )
-    wps = parse_waypoints(waypoints)
-    same_object = bool(trained.start_object_id) and trained.start_object_id == asset.object_id
-    start = start_state(trained.start_frame, wps[0], asset.resting_height, keep_object_pose=same_object)
-    rest_z = float(start[2])  # the object ends resting as it started
-    k = len(wps)
-    wp_frames = np.round(np.linspace(0, frames - 1, k)).astype(int)[1:-1] if k > 2 else np.zeros(0, int)
-    plan = LongHorizonPlan(
-        frames=frames,
-        start_frame=start,
-        waypoint_frames=wp_frames,
-        waypoint_xy=wps[1:-1] if k > 2 else np.zeros((0, 2)),
-        final_object_xyz=np.array([wps[-1, 0], wps[-1, 1], rest_z], np.float32),
-        texts=[t.strip() for t in text.split("|") if t.strip()],
-        bps=asset.bps,
+    assets = []
+    for seg in spec.segments:
+        asset = resolve_object(seg.object, objects)
+        if asset.bps.shape != (want, 3):
+            raise typer.BadParameter(
+                f"--object {seg.object}: BPS has shape {asset.bps.shape} but the model expects ({want}, 3); "
+                "pass --objects with the objects artifact the model's dataset was built from"
+            )
+        assets.append(asset)
+    first, asset0 = spec.segments[0], assets[0]
+    same_object = bool(trained.start_object_id) and trained.start_object_id == asset0.object_id
+    start = start_state(
+        trained.start_frame,
+        np.asarray(first.waypoints[0]),
+        asset0.resting_height,
+        keep_object_pose=same_object,
     )
+    if not same_object and first.yaw_deg:
+        from padhoi.diffusion.plan import object_rest_state
+
+        start[OBJ_ROT] = object_rest_state(first, PlacedObject("", asset0.bps, asset0.extents, 0.0))[
+            1
+        ].reshape(-1)
+    placed = [PlacedObject(a.object_id, a.bps, np.asarray(a.extents), a.resting_height) for a in assets]
     blend = trained.config.sampling.seam_blend if blend_frames is None else blend_frames
     inpaint = trained.config.sampling.inpaint if inpaint is None else inpaint
-    results = generate_long_horizon_batch(
+    results = generate_plan(
         trained.sampler,
         trained.text.encode,
-        plan,
+        spec,
+        placed,
+        start,
         samples,
         overlap=trained.config.sampling.overlap,
+        seed=seed,
         method=method,
         steps=steps,
-        seed=seed,
         progress=True,
         blend_frames=blend,
         condition_window_end=trained.config.sampling.condition_window_end,
         boundaries=trained.config.sampling.window_boundaries,
         inpaint=inpaint,
     )
+    ids = [a.object_id for a in assets]
     for i, res in enumerate(results):  # one sample: into --out; several: --out/sample_<i>/
         folder = out if samples == 1 else out / f"sample_{i:02d}"
         folder.mkdir(parents=True, exist_ok=True)
         params = features_to_smpl_params(res.features)
+        st = res.seams
         np.savez(
             folder / "sequence.npz",
             **params,
             features=res.features,
-            window_starts=np.array(res.starts),
-            boundary_jump=res.boundary_jump,
-            within_max=res.within_max,
-            within_median=res.within_median,
-            raw_boundary_jump=res.raw_boundary_jump,
-            per_frame_jump=res.per_frame_jump,
-            object=np.array(asset.object_id),
+            window_starts=np.array(res.window_starts),
+            boundary_jump=st["seam_max"],
+            within_max=st["within_max"],
+            within_median=st["within_median"],
+            raw_boundary_jump=res.raw_seam_max,
+            per_frame_jump=st["jumps"],
+            object=np.array(ids[0]),
+            object_ids=np.array(ids),
+            objects_trans=res.objects_trans,
+            objects_rot=matrix_to_quat(res.objects_rot.astype(np.float64)).astype(np.float32),
+            segment_index=res.segment_index,
+            segment_offsets=np.array(res.segment_offsets),
             texts=np.array(res.texts),
         )
         summary = {
-            "frames": frames,
-            "windows": len(res.starts),
-            "window_starts": res.starts,
+            "frames": spec.frames,
+            "windows": len(res.window_starts),
+            "window_starts": res.window_starts,
             "overlap": res.overlap,
-            "object": asset.object_id,
-            "object_source": asset.source,
+            **({"object": ids[0]} if len(ids) == 1 else {}),
+            "objects": ids,
+            "object_source": [a.source for a in assets] if len(ids) > 1 else asset0.source,
             "start_object_pose": "training template" if same_object else "upright",
-            "object_extents_m": [float(v) for v in asset.extents],
-            **res.seam_figures(),
+            "object_extents_m": [float(v) for v in asset0.extents],
+            "max_joint_jump_at_seams_m": st["seam_max"],
+            "max_joint_jump_within_windows_m": st["within_max"],
+            "median_joint_jump_within_windows_m": st["within_median"],
+            "max_joint_jump_at_seams_before_blend_m": res.raw_seam_max,
+            "seam_blend_frames": int(blend),
+            "max_joint_jump_in_seam_blend_zones_m": st["zone_max"],
+            "max_joint_jump_at_segment_seams_m": max(res.segment_seam_jumps, default=0.0),
+            "segment_seam_jumps_m": res.segment_seam_jumps,
+            "segments": res.segment_figures,
             "method": method,
             "steps": steps,
             "seed": seed,
             "sample": i,
             "samples": samples,
             "conditions": "inpainted" if inpaint else "model inputs (not inpainted)",
-            **condition_errors(params["obj_trans"], plan),
+            **_summary_conditions(res.segment_figures),
         }
         if video:
-            title = f"{asset.object_id}, every {video_stride} frames"
+            title = f"{' → '.join(ids)}, every {video_stride} frames"
             summary["video"] = str(
-                render_generation_video(params, asset, folder / "video.mp4", title, video_stride)
+                render_generation_video(params, res, placed, folder / "video.mp4", title, video_stride)
             )
         (folder / "summary.json").write_text(json.dumps(summary, indent=2))
         typer.echo(json.dumps(summary, indent=2))

@@ -29,6 +29,7 @@ from padhoi.dataset.features import (
     JOINTS,
     OBJ_XY,
     OBJ_XYZ,
+    OBJECT,
     WAYPOINT_FRAMES,
     canonical_transform,
     decanonicalize,
@@ -52,6 +53,9 @@ class LongHorizonPlan:
     final_object_xyz: np.ndarray  # (3,) metres, object position at frame N-1
     texts: list[str]  # one prompt per segment; segments split the frames evenly
     bps: np.ndarray  # (N_bps, 3) object BPS deltas [m]
+    # the object does not move (a chair to sit on, a platform to climb): its start pose is a hard condition of
+    # every frame, whatever ``inpaint`` says (it is known, not a target the model may miss)
+    static_object: bool = False
 
     def validate(self, window: int) -> None:
         if self.frames < 2:
@@ -121,6 +125,7 @@ def window_conditions(
     window frames 29/59/89 (not the last frame), the user's waypoints at their exact frames, and the window's last
     frame — object xyz when it is the sequence's last frame; otherwise the path's xy when ``condition_window_end =
     "all"`` (CHOIS) and nothing when ``"final_only"`` (the next window carries the path on from its overlap).
+    ``plan.static_object``: the start object pose (translation + rotation) at every frame after ``given``.
     """
     if condition_window_end not in ("all", "final_only"):
         raise ValueError(f"condition_window_end must be 'all' or 'final_only'; got {condition_window_end!r}")
@@ -140,6 +145,9 @@ def window_conditions(
         if g <= f - start < length:
             known[f - start, OBJ_XY] = xy
             mask[f - start, OBJ_XY] = True
+    if plan.static_object:
+        known[g:length, OBJECT] = plan.start_frame[OBJECT]
+        mask[g:length, OBJECT] = True
     last = length - 1
     if start + last == plan.frames - 1:
         known[last, OBJ_XYZ] = plan.final_object_xyz
@@ -246,13 +254,14 @@ def seam_transitions(starts: list[int], overlap: int, frames: int) -> list[int]:
 
 
 def seam_statistics(
-    features: np.ndarray, starts: list[int], overlap: int, zone: int = 0
+    features: np.ndarray, starts: list[int], overlap: int, zone: int = 0, lead: int = 0
 ) -> dict[str, object]:
-    """Joint-jump figures [m per frame] of stitched ``features (N, D)``: ``seam_max`` (the seam transitions),
-    ``within_max`` / ``within_median`` (every other transition), ``zone_max`` (the seam transition and the
-    ``zone − 1`` after it, where a seam blend spreads the jump), ``jumps (N−1,)``."""
+    """Joint-jump figures [m per frame] of stitched ``features (N, D)``: ``seam_max`` (the seam transitions —
+    with a ``lead``-frame lead-in, also its last frame → the first generated one), ``within_max`` /
+    ``within_median`` (every other transition), ``zone_max`` (the seam transition and the ``zone − 1`` after it,
+    where a seam blend spreads the jump), ``jumps (N−1,)``."""
     jumps = joint_jumps(features)
-    seams = seam_transitions(starts, overlap, len(features))
+    seams = seam_transitions(starts, overlap, len(features)) + ([lead - 1] if lead else [])
     seam = np.zeros(len(jumps), bool)
     seam[seams] = True
     in_zone = np.zeros(len(jumps), bool)
@@ -358,6 +367,7 @@ def generate_long_horizon_batch(
     condition_window_end: str = "final_only",
     boundaries: str = "fixed",
     inpaint: bool = False,
+    lead_in: np.ndarray | None = None,
 ) -> list[LongHorizonResult]:
     """``samples`` sequences of one plan, each window of all of them denoised in one batch (different noise; the
     first sample is the one ``samples = 1`` gives, up to batch round-off).
@@ -370,6 +380,11 @@ def generate_long_horizon_batch(
     after each seam over which the model's jump is faded out (``blend_seam``; 0 = off); the window's hard
     constraints after the overlap (object waypoints) are re-imposed after blending. ``condition_window_end``
     (``window_conditions``) and ``boundaries`` (``plan_window_starts``) place the conditions and the seams.
+
+    ``lead_in (samples, g, D)`` (1 ≤ g < window; world features, ``g`` is normally the overlap): the sequence's
+    first ``g`` frames are given — e.g. the end of a previous segment with the next object in place
+    (``padhoi.diffusion.plan``) — and the first window continues them exactly as a later window continues its
+    overlap (inpainted, kept bit-exact, seam-blended); ``plan.start_frame`` should be ``lead_in[0, 0]``.
     """
     if blend_frames < 0:
         raise ValueError(f"blend_frames must be >= 0; got {blend_frames}")
@@ -385,16 +400,31 @@ def generate_long_horizon_batch(
     raw_out = out.copy() if blend_frames else None
     start = np.zeros(d, np.float32)
     start[:FEATURE_DIM] = plan.start_frame[:FEATURE_DIM]
+    lead = 0
+    if lead_in is not None:
+        lead_in = np.asarray(lead_in, np.float32)
+        if lead_in.ndim != 3 or lead_in.shape[0] != samples or not 1 <= lead_in.shape[1] < min(w, n):
+            raise ValueError(
+                f"lead_in must be (samples={samples}, g, D) with 1 <= g < min(window={w}, frames={n}); "
+                f"got {lead_in.shape}"
+            )
+        lead = lead_in.shape[1]
+        out[:, :lead, : min(d, lead_in.shape[2])] = lead_in[..., :d]
+        if raw_out is not None:
+            raw_out[:, :lead] = out[:, :lead]
     used_texts = []
     for k, s in enumerate(starts):
         length = min(w, n - s)
+        given = (
+            overlap if k > 0 else lead
+        )  # frames continued exactly (0: the first window from a start state)
         windows = [
             window_conditions(
                 plan,
                 path,
                 s,
                 length,
-                out[i, s : s + overlap] if k > 0 else start[None],
+                out[i, s : s + given] if given else start[None],
                 w,
                 d,
                 condition_window_end,
@@ -408,8 +438,10 @@ def generate_long_horizon_batch(
         text = plan.text_at(s + length // 2)
         used_texts.append(text)
         hard = mask.copy() if inpaint else np.zeros_like(mask)
-        if k > 0:
-            hard[:overlap] = mask[:overlap]
+        if given:
+            hard[:given] = mask[:given]
+        if plan.static_object:
+            hard[:, OBJECT] = mask[:, OBJECT]
         batch = sampler.sample(
             known_c,
             np.repeat(mask[None], samples, 0),
@@ -425,11 +457,11 @@ def generate_long_horizon_batch(
         )
         for i in range(samples):
             world = decanonicalize(batch[i], canon[i]).astype(np.float32)
-            if k > 0:  # the injected overlap frames are the previous window's frames: keep them bit-exact
-                world[:overlap] = out[i, s : s + overlap]
-            if raw_out is not None and k > 0:
-                raw_out[i, s + overlap : s + length] = world[overlap:length]
-                blended = blend_seam(world[:length], overlap, blend_frames)
+            if given:  # the injected frames are the previous window's (or the lead-in): keep them bit-exact
+                world[:given] = out[i, s : s + given]
+            if raw_out is not None and given:
+                raw_out[i, s + given : s + length] = world[given:length]
+                blended = blend_seam(world[:length], given, blend_frames)
                 world[:length] = np.where(
                     hard[:length], known[i, :length], blended
                 )  # inpainted entries stay exact
@@ -438,9 +470,9 @@ def generate_long_horizon_batch(
             out[i, s : s + length] = world[:length]
     results = []
     for i in range(samples):
-        st = seam_statistics(out[i], starts, overlap, blend_frames)
+        st = seam_statistics(out[i], starts, overlap, blend_frames, lead)
         raw_boundary = (
-            seam_statistics(raw_out[i], starts, overlap)["seam_max"]
+            seam_statistics(raw_out[i], starts, overlap, lead=lead)["seam_max"]
             if raw_out is not None
             else st["seam_max"]
         )

@@ -51,7 +51,8 @@ def render_skeleton_frames(
     """Render ``joints (T, J, 3)`` (Z-up world, m) as stick figures -> list of ``(H, W, 3)`` uint8 frames.
 
     Left side blue, right red; optional object box (``obj_trans (T,3)``, ``obj_rot (T,4)`` wxyz,
-    ``obj_half_extents (3,)``); hand joints turn green when ``contacts (T, 2)`` is set.
+    ``obj_half_extents (3,)``), or several (``(M,T,3)``, ``(M,T,4)``, ``(M,3)``); hand joints turn green when
+    ``contacts (T, 2)`` is set.
     ``follow`` keeps a 2.4 m cube centred on the pelvis; otherwise the whole clip is framed."""
     import matplotlib
 
@@ -68,14 +69,22 @@ def render_skeleton_frames(
     ax.view_init(elev=view[0], azim=view[1])
     lines = [ax.plot([], [], [], color=colors[c], lw=2.5)[0] for c in range(1, j)]
     pts = ax.scatter([], [], [], s=8, c="k")
-    box_lines = (
-        [ax.plot([], [], [], color="tab:orange", lw=1.5)[0] for _ in _BOX_EDGES]
-        if obj_trans is not None
-        else []
-    )
+    boxes = []  # (trans (T,3), rot (T,4), half extents (3,), edge lines) per object
+    if obj_trans is not None:
+        many = np.ndim(obj_trans) == 3
+        for tr, quat, half in zip(
+            *(
+                (a if many else [a])
+                for a in (np.asarray(obj_trans), np.asarray(obj_rot), np.asarray(obj_half_extents))
+            ),
+            strict=True,
+        ):
+            lines_o = [ax.plot([], [], [], color="tab:orange", lw=1.5)[0] for _ in _BOX_EDGES]
+            boxes.append((tr, quat, half, lines_o))
     hands = (22, 23) if skeleton == "smpl22" and j == 24 else (8, 5) if skeleton == "humanoid15" else None
     hand_pts = ax.scatter([], [], [], s=40, c="tab:green") if contacts is not None and hands else None
-    lo_all, hi_all = joints.reshape(-1, 3).min(0), joints.reshape(-1, 3).max(0)
+    framed = np.concatenate([joints.reshape(-1, 3), *(np.asarray(b[0]).reshape(-1, 3) for b in boxes)])
+    lo_all, hi_all = framed.min(0), framed.max(0)  # the fixed camera frames the person and every object
     ax.set_xlabel("x")
     ax.set_ylabel("y")
     ax.set_zlabel("z")
@@ -86,8 +95,8 @@ def render_skeleton_frames(
             p = parents[c]
             lines[c - 1].set_data_3d([jk[p, 0], jk[c, 0]], [jk[p, 1], jk[c, 1]], [jk[p, 2], jk[c, 2]])
         pts._offsets3d = (jk[:, 0], jk[:, 1], jk[:, 2])
-        if box_lines:
-            corners = box_corners(obj_trans[k], obj_rot[k], obj_half_extents)
+        for tr, quat, half, box_lines in boxes:
+            corners = box_corners(tr[k], quat[k], half)
             for line, (a, b) in zip(box_lines, _BOX_EDGES, strict=False):
                 line.set_data_3d(
                     [corners[a, 0], corners[b, 0]],
@@ -103,11 +112,13 @@ def render_skeleton_frames(
             ax.set_ylim(c0[1] - 1.2, c0[1] + 1.2)
             ax.set_zlim(0.0, 2.4)
         else:
-            span = float((hi_all - lo_all).max()) / 2 + 0.2
+            span = float((hi_all - lo_all)[:2].max()) / 2 + 0.2  # one xy scale; z only as tall as needed
             mid = (hi_all + lo_all) / 2
+            top = max(2.0, float(hi_all[2]) + 0.2)
             ax.set_xlim(mid[0] - span, mid[0] + span)
             ax.set_ylim(mid[1] - span, mid[1] + span)
-            ax.set_zlim(0.0, 2 * span)
+            ax.set_zlim(0.0, top)
+            ax.set_box_aspect((2 * span, 2 * span, top))
         ax.set_title(f"{title}  frame {k}/{t}", fontsize=8)
         fig.canvas.draw()
         buf = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
