@@ -1,5 +1,7 @@
-"""``padhoi viz ...`` commands (typer). ``motion`` renders a motion clip as a stick-figure video; ``dataset`` logs a
-built dataset's episodes to Rerun (``padhoi.viz.rerun_browser``)."""
+"""``padhoi viz ...`` commands (typer). ``record`` renders any record (motions/retarget/refine artifact, shards episode,
+``padhoi generate`` output) as a skinned body mesh with its object (``padhoi.viz.mesh_render``); ``motion`` renders a
+demo clip as a stick-figure video; ``episode`` a simulator rollout; ``dataset`` logs a built dataset's episodes to
+Rerun (``padhoi.viz.rerun_browser``). Every video gets an 8-frame strip ``<out stem>_strip.png`` beside it."""
 
 from __future__ import annotations
 
@@ -49,9 +51,8 @@ def motion(
     ),
     object_id: str = typer.Option("", help="authored clips: which chair (default: the first)"),
 ) -> None:
-    """Render one clip as a matplotlib 3D stick figure (+ object box) into an MP4/GIF; authored clips
-    (``authored:sit_down`` / ``authored:stand_up``) are played back in MuJoCo with their chair, plus an 8-frame strip."""
-    import imageio.v2 as imageio
+    """Render one clip as a matplotlib 3D stick figure (+ object box) into an MP4/GIF plus an 8-frame strip; authored
+    clips (``authored:sit_down`` / ``authored:stand_up``) are played back in MuJoCo with their chair."""
 
     if spec.startswith("authored:"):
         _authored_motion(spec.split(":", 1)[1], out, objects, object_id, size, still)
@@ -63,7 +64,6 @@ def motion(
     from padhoi.motion.configuration_motion import MotionSourceConfig
     from padhoi.motion.loaders import load_source
     from padhoi.viz.skeleton import record_frames
-    from padhoi.viz.video import write_video
 
     if ":" not in spec:
         raise typer.BadParameter(
@@ -78,11 +78,8 @@ def motion(
     frames = record_frames(
         rec, _object_half_extents(rec.obj_id), stride=stride, max_frames=max_frames * stride, size_px=size
     )
-    write_video(frames, out, fps=rec.fps / stride)
-    for k in still:
-        if 0 <= k < len(frames):
-            imageio.imwrite(out.with_name(f"{out.stem}_f{k:04d}.png"), frames[k])
-    typer.echo(f"wrote {out} ({len(frames)} frames, {rec.name}, {rec.skeleton})")
+    strip = _write_clip(frames, out, rec.fps / stride, still)
+    typer.echo(f"wrote {out} and {strip} ({len(frames)} frames, {rec.name}, {rec.skeleton})")
 
 
 def _authored_motion(clip: str, out: Path, objects: str, object_id: str, size: int, still: list[int]) -> None:
@@ -181,23 +178,108 @@ def episode(
     out: Path = typer.Option(Path("episode.mp4"), help="Output .mp4 or .gif"),
     stride: int = typer.Option(1, help="Render every n-th frame"),
     max_frames: int = typer.Option(300, help="Render at most this many frames (after stride)"),
-    width: int = typer.Option(480, help="Frame width, px"),
-    height: int = typer.Option(360, help="Frame height, px"),
+    width: int = typer.Option(640, help="Frame width, px"),
+    height: int = typer.Option(480, help="Frame height, px (at 480 the 1.7 m humanoid is ~220 px tall)"),
 ) -> None:
-    """Render one simulator episode headless (MuJoCo EGL/OSMesa; matplotlib stick figure if no GL)."""
+    """Render one simulator episode headless (MuJoCo EGL/OSMesa; matplotlib stick figure if no GL), plus an
+    8-frame strip beside the video."""
     from padhoi.sim.episode import read_episode
     from padhoi.viz.mujoco_render import render_episode
-    from padhoi.viz.video import write_video
 
     try:
         ep = read_episode(path, index)
     except (FileNotFoundError, IndexError, ValueError) as exc:
         raise typer.BadParameter(str(exc)) from exc
     frames, backend = render_episode(ep, width=width, height=height, stride=stride, max_frames=max_frames)
-    write_video(frames, out, fps=ep.fps / max(1, stride))
+    strip = _write_clip(frames, out, ep.fps / max(1, stride), [])
     typer.echo(
-        f"wrote {out} ({len(frames)} frames, task={ep.task}, object={ep.object_id}, success={ep.success}, "
+        f"wrote {out} and {strip} ({len(frames)} frames, task={ep.task}, object={ep.object_id}, success={ep.success}, "
         f"renderer={backend})"
+    )
+
+
+@app.command("record")
+def record(
+    source: str = typer.Argument(
+        ...,
+        help="What to render: a motions/retarget/refine record artifact, a shards dataset, a `padhoi generate` "
+        "output folder (sequence.npz) or one record .npz; a folder or a store reference (refine:latest, a key "
+        "prefix: padhoi artifacts ls).",
+    ),
+    index: int = typer.Option(
+        0, "--index", "-i", help="Record (file order), shards episode (store order) or generate sample index."
+    ),
+    out: Path = typer.Option(
+        Path("record.mp4"), "--out", help="Output .mp4 or .gif; the strip goes to <stem>_strip.png"
+    ),
+    objects: str = typer.Option(
+        "",
+        "--objects",
+        help="Objects artifact with the object meshes: folder, objects:latest or key prefix (default: the "
+        "source's upstream objects artifact, else objects:latest of the store).",
+        parser=artifact_parser("objects"),
+    ),
+    width: int = typer.Option(640, min=16, help="Frame width, px"),
+    height: int = typer.Option(480, min=16, help="Frame height, px"),
+    stride: int = typer.Option(1, min=1, help="Render every n-th frame (video at fps / n)"),
+    max_frames: int = typer.Option(900, min=1, help="Render at most this many frames (after stride)"),
+    azimuth: float = typer.Option(
+        None, help="Camera azimuth, degrees (MuJoCo convention; default: front-side of the body)"
+    ),
+    elevation: float = typer.Option(-15.0, help="Camera elevation, degrees (negative looks down)"),
+    shadows: bool = typer.Option(True, "--shadows/--no-shadows", help="Shadows (about 2x the frame time)"),
+    skeleton: bool = typer.Option(
+        False, "--skeleton", help="Draw the joints as a capsule skeleton instead of the skinned body mesh"
+    ),
+) -> None:
+    """Render a record as the skinned body mesh (anny, or the configured body) with its object's mesh, from a
+    fixed camera framing the whole motion, hand-contact markers and a frame counter; plus an 8-frame strip."""
+    import time
+
+    from padhoi.motion.record import MotionRecordError
+    from padhoi.viz import mesh_render
+
+    t0 = time.perf_counter()
+    try:
+        src = mesh_render.load_render_source(source, index)
+        mesh_render.attach_object_meshes(src, objects or None)
+    except (FileNotFoundError, IndexError, ValueError, MotionRecordError) as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(2) from None
+    body = None if skeleton else mesh_render.default_body_model()
+    try:
+        info = mesh_render.render_record_video(
+            src,
+            out,
+            body,
+            width,
+            height,
+            stride=stride,
+            max_frames=max_frames,
+            azimuth=azimuth,
+            elevation=elevation,
+            shadows=shadows,
+        )
+    except (RuntimeError, ValueError) as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(1) from None
+    rec = src.record
+    err = info["fk_joint_error_m"]
+    objs = ", ".join(f"{k} ({v})" for k, v in info["objects"].items()) or "none"
+    typer.echo(f"wrote {info['video']} and {info['strip']}")
+    typer.echo(
+        f"  {src.kind}: {src.where}; {rec.name}, {rec.num_frames} frames at {rec.fps:g} fps"
+        + (f", text {rec.text!r}" if rec.text else "")
+    )
+    typer.echo(
+        f"  body: {info['body']} ({info['betas']})"
+        + ("" if err is None else f", max joint offset from the record's joints {err * 100:.1f} cm")
+    )
+    typer.echo(f"  objects: {objs}")
+    typer.echo(
+        f"  {info['frames']} frames {width}x{height}, hand contact on "
+        f"{'n/a' if info['contact_frames'] is None else info['contact_frames']} of them, renderer "
+        f"{info['renderer']}, {info['render_fps']:.1f} frames/s, {time.perf_counter() - t0:.1f} s in all"
     )
 
 
