@@ -1,6 +1,7 @@
 """Strict success (the headline figure): each task's posture condition, and the env's hold-for-1-s counting."""
 
 import numpy as np
+import pytest
 
 from padhoi.body.constants import HUMANOID_ANKLE_HEIGHT, HUMANOID_FOOT_BODIES, HUMANOID_STANDING_PELVIS_HEIGHT
 from padhoi.sim.configuration_sim import SimConfig, default_task_config
@@ -223,3 +224,25 @@ def test_sit_front_term_leads_around_the_chair_to_its_front():
     )  # already in front of the seat, standing still
     assert front([0.0, 2.0, 0.89], [0.0, 0.0]) == 0.0  # beside the chair, not moving
     assert task.reward_weights["front"] == 0.0  # the paper's reward is unchanged unless a recipe turns it on
+
+
+def test_sit_near_term_pulls_from_afar_along_the_route():
+    chair, centre, ctx = _chair_at_origin()
+    task = get_task("sit")
+    front_x = chair.seat_aabb()[1, 0] + 0.35  # the route's point in front of the seat (object frame, yaw 0)
+    (_, lo_y, _), (_, hi_y, _) = chair.seat_aabb()
+    cy, half_w = (lo_y + hi_y) / 2, (hi_y - lo_y) / 2
+    feet = [[0.0, -0.08, HUMANOID_ANKLE_HEIGHT], [0.0, 0.08, HUMANOID_ANKLE_HEIGHT]]
+
+    def near(pelvis):
+        return float(task.reward_terms(_state(pelvis, feet, centre), ctx)["near"][0])
+
+    far, mid = near([front_x + 3.0, cy, 0.89]), near([front_x + 1.0, cy, 0.89])
+    assert far == pytest.approx(np.exp(-0.5 * 9.0), rel=1e-6) and mid == pytest.approx(np.exp(-0.5), rel=1e-6)
+    assert near([front_x - 0.2, cy, 0.89]) == 1.0  # in front of the seat, close: the posture terms take over
+    behind = near(
+        [-1.5, cy + 0.05, 0.89]
+    )  # behind the backrest the pull is to the front corner on its own side
+    corner = np.array([front_x, cy + half_w + 0.5])
+    assert behind == pytest.approx(np.exp(-0.5 * float(((corner - [-1.5, cy + 0.05]) ** 2).sum())), rel=1e-6)
+    assert task.reward_weights["near"] == 0.0  # the paper's reward is unchanged unless a recipe turns it on

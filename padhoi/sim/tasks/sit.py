@@ -9,6 +9,9 @@ the torso lying on the backrest.
 
 A fifth, ``front`` (default weight 0), pays walking a route around the chair to its front (:meth:`SitTask.front_approach`):
 measured, the experts reached the seat from behind-the-chair starts but rarely from the paper's any-direction starts.
+A sixth, ``near`` (default weight 0), is a far-field pull to the same route (:meth:`SitTask.route_proximity`):
+measured at 68.7M samples, from the paper's 1–3 m starts the expert mostly stood still (mean pelvis speed
+0.1 m/s), where ``pos`` is flat zero and the approach-speed terms are nearly flat at zero speed.
 
 Strict success (the headline figure, :meth:`SitTask.strict_condition`): the pelvis over the seat surface (inside
 the seat's footprint grown by ``SEAT_MARGIN_M``, at most ``SEAT_PELVIS_MAX_M`` above it), the torso tilted < 30°,
@@ -54,7 +57,15 @@ FRONT_STANDOFF_M = 0.35  # m: the front term's approach point lies this far in f
 class SitTask(StaticObjectTask):
     name = "sit"
     text = "A person approaches and sits on a chair."
-    reward_weights = {"pos": 0.7, "vel": 0.3, "seated": 0.0, "facing": 0.0, "strict": 0.0, "front": 0.0}
+    reward_weights = {
+        "pos": 0.7,
+        "vel": 0.3,
+        "seated": 0.0,
+        "facing": 0.0,
+        "strict": 0.0,
+        "front": 0.0,
+        "near": 0.0,
+    }
     object_families = ("chair",)
     scene_defaults = {"episode_frames": 200, "start_distance": (1.0, 3.0)}
     default_curriculum = approach_curriculum("approach_sit", near=(0.6, 1.2), mid=(1.0, 2.0))
@@ -151,7 +162,36 @@ class SitTask(StaticObjectTask):
             "facing": facing,
             "strict": strict,
             "front": front,
+            "near": self.route_proximity(state, ctx),
         }
+
+    def route_point(self, state: BatchState, ctx: TaskContext) -> tuple[np.ndarray, np.ndarray]:
+        """``(point (N, 3) world, in_front (N,) bool)``: where the route around the chair to its front leads next
+        (:meth:`front_approach`) and whether the pelvis is already in front of the seat (object-frame x past the
+        seat's front edge, y within the seat's half width + 0.3 m). Needs ``ctx.seat_box``."""
+        lo, hi = ctx.seat_box[:, 0], ctx.seat_box[:, 1]
+        cy, half_w = (lo[:, 1] + hi[:, 1]) / 2, (hi[:, 1] - lo[:, 1]) / 2
+        p = in_object_frame(state, state.body_pos[:, 0])
+        dy = p[:, 1] - cy
+        in_front = (p[:, 0] > hi[:, 0]) & (np.abs(dy) < half_w + 0.3)
+        side = np.where(dy >= 0.0, 1.0, -1.0)
+        lateral = np.where(p[:, 0] <= hi[:, 0], side * (half_w + 0.5), 0.0)
+        local = np.stack([hi[:, 0] + FRONT_STANDOFF_M, cy + lateral, np.zeros(state.n)], -1)
+        return np.einsum("nij,nj->ni", state.obj_rotmat, local) + state.obj_pos, in_front
+
+    def route_proximity(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
+        """(N,) the ``near`` term: ``exp(−0.5 d²)`` of the pelvis's xy distance ``d`` (m) to the route point
+        (:meth:`route_point`) — a far-field pull (0.14 at 2 m, 0.61 at 1 m) where ``pos`` (``exp(−10 d²)``) is
+        flat zero; 1 once the pelvis is in front of the seat within ``FRONT_STANDOFF_M`` of its front edge
+        (where ``pos`` and ``seated`` take over). 0 without ``ctx.seat_box``."""
+        if ctx.seat_box is None:
+            return np.zeros(state.n)
+        point, in_front = self.route_point(state, ctx)
+        d2 = ((point[:, :2] - state.body_pos[:, 0, :2]) ** 2).sum(-1)
+        close = in_front & (
+            in_object_frame(state, state.body_pos[:, 0])[:, 0] < ctx.seat_box[:, 1, 0] + FRONT_STANDOFF_M
+        )
+        return np.where(close, 1.0, np.exp(-0.5 * d2))
 
     def front_approach(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
         """(N,) the ``front`` term: approach speed along a route around the chair to its front, 1 once the pelvis is
@@ -164,16 +204,8 @@ class SitTask(StaticObjectTask):
         runs into its backrest; this one leads to the side a person sits down from. 0 without ``ctx.seat_box``."""
         if ctx.seat_box is None:
             return np.zeros(state.n)
-        lo, hi = ctx.seat_box[:, 0], ctx.seat_box[:, 1]
-        cy, half_w = (lo[:, 1] + hi[:, 1]) / 2, (hi[:, 1] - lo[:, 1]) / 2
         root = state.body_pos[:, 0]
-        p = in_object_frame(state, root)
-        dy = p[:, 1] - cy
-        in_front = (p[:, 0] > hi[:, 0]) & (np.abs(dy) < half_w + 0.3)
-        side = np.where(dy >= 0.0, 1.0, -1.0)
-        lateral = np.where(p[:, 0] <= hi[:, 0], side * (half_w + 0.5), 0.0)
-        local = np.stack([hi[:, 0] + FRONT_STANDOFF_M, cy + lateral, np.zeros(state.n)], -1)
-        point = np.einsum("nij,nj->ni", state.obj_rotmat, local) + state.obj_pos
+        point, in_front = self.route_point(state, ctx)
         # the whole velocity counts (lateral=True): the route differs from the straight line by a few tens of degrees
         speed = approach_speed_reward(
             root[:, :2], state.body_linvel[:, 0, :2], point[:, :2], near_radius=0.2, lateral=True
