@@ -5,6 +5,10 @@ DDPM-1000 vs DDIM-50 (same run, smoke and paper model sizes), and metric evaluat
 Usage: python benchmarks/bench_diffusion.py [--sizes smoke,paper] [--threads 2] [--device cpu]
            [--paper-samples 1] [--hand-vertices]
 
+Batched sampling only (issue 21): DDIM-``--steps`` s per window at each batch, fp32 and bf16 autocast, side by side,
+with the overhead over steps × one forward and the bf16 sample's deviation from fp32:
+       python benchmarks/bench_diffusion.py --sampling-only [--sizes paper] [--sample-batches 1,16] [--steps 50]
+
 Long-horizon seams (issue 8) of a trained model instead:
        python benchmarks/bench_diffusion.py --long-horizon MODEL_DIR --objects OBJECTS_DIR [--object omomo_largebox]
            [--frames 330] [--waypoints "0.5,0;1.5,0;2.5,0.5;3.5,0.5"] [--blend 0,10] [--steps 50] [--seed 0]
@@ -106,6 +110,56 @@ def bench_sampling(
         _sync(device)
         out[label] = (time.perf_counter() - t0) / batch
     return out
+
+
+def bench_batched_sampling(
+    cfg: DenoiserConfig, device: torch.device, batches: list[int], steps: int = 50
+) -> list[dict[str, float | int | str]]:
+    """DDIM-``steps`` seconds per 120-frame window at each batch size, float32 and bf16 autocast, side by side
+    (one sampler, one run): wall and process-CPU seconds per window, the overhead of sampling over ``steps`` ×
+    one denoiser forward at that batch (CPU seconds of both; 1.0 = nothing but the forwards), and the bf16 sample's largest
+    deviation from the float32 one (normalised feature units; an untrained model, so an upper-bound-ish figure)."""
+    sampler = HOISampler(
+        HOIDenoiser(cfg), Normalizer(np.zeros(216), np.ones(216)), ScheduleConfig(num_steps=1000), device
+    )
+    rows = []
+    for batch in batches:
+        known = np.zeros((batch, 120, 216), np.float32)
+        mask = np.zeros_like(known, bool)
+        mask[:, 0] = True
+        args = (known, mask, np.zeros((batch, 1024, 3)), np.zeros((batch, 384)))
+        x = torch.randn(batch, 120, 216, device=device)
+        t = torch.full((batch,), 500, device=device)
+        cond = torch.zeros_like(x)
+        mask_t = torch.as_tensor(mask, device=device)
+        bps, text = torch.zeros(batch, 1024, 3, device=device), torch.zeros(batch, 384, device=device)
+        out = {}
+        for label, bf16 in (("fp32", False), ("bf16 autocast", True)):
+            sampler.sample(*args, method="ddim", steps=2, bf16=bf16)  # warm-up at this batch size
+            with torch.no_grad(), torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
+                sampler.model(x, t, cond, mask_t, bps, text)
+                _sync(device)
+                c0 = time.process_time()
+                for _ in range(3):
+                    sampler.model(x, t, cond, mask_t, bps, text)
+                _sync(device)
+                forward = (time.process_time() - c0) / 3  # CPU seconds: robust to other load on the core
+            _sync(device)
+            t0, c0 = time.perf_counter(), time.process_time()
+            out[label] = sampler.sample(*args, method="ddim", steps=steps, seed=0, bf16=bf16)
+            _sync(device)
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+            rows.append(
+                {
+                    "batch": batch,
+                    "precision": label,
+                    "s_per_window": wall / batch,
+                    "cpu_s_per_window": cpu / batch,
+                    "overhead_vs_forwards": cpu / (steps * forward),
+                    "max_dev_vs_fp32": float(np.abs(out[label] - out["fp32"]).max()),
+                }
+            )
+    return rows
 
 
 def bench_metrics(windows: int = 32, hand_vertices: bool = False) -> dict[str, float]:
@@ -279,6 +333,12 @@ def main() -> None:
         help="DDPM-1000 samples at the paper size (each ~minutes on CPU)",
     )
     ap.add_argument("--hand-vertices", action="store_true", help="also time P_hand on anny hand vertices")
+    ap.add_argument(
+        "--sampling-only",
+        action="store_true",
+        help="only batched DDIM sampling (fp32 and bf16 at --sample-batches, side by side) at --sizes",
+    )
+    ap.add_argument("--sample-batches", default="1,16", help="comma list of batch sizes of --sampling-only")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     if args.long_horizon:
@@ -306,6 +366,24 @@ def main() -> None:
     print(
         f"device={device} threads={args.threads} torch={torch.__version__} cpu_capability={torch.backends.cpu.get_cpu_capability()}"
     )
+    if args.sampling_only:
+        import os
+
+        print(f"loadavg={os.getloadavg()[0]:.2f}")
+        print(
+            "| size | DDIM steps | batch | precision | s/window (wall) | CPU-s/window | CPU / (steps × forward) "
+            "| max dev. vs fp32 |\n|---|---:|---:|---|---:|---:|---:|---:|"
+        )
+        for size in args.sizes.split(","):
+            cfg = DenoiserConfig(**SIZES[size][0])
+            batches = [int(b) for b in args.sample_batches.split(",")]
+            for r in bench_batched_sampling(cfg, device, batches, args.steps):
+                print(
+                    f"| {size} | {args.steps} | {r['batch']} | {r['precision']} | {r['s_per_window']:.3f} "
+                    f"| {r['cpu_s_per_window']:.3f} | {r['overhead_vs_forwards']:.2f} | {r['max_dev_vs_fp32']:.2e} |",
+                    flush=True,
+                )
+        return
     print("| size | measurement | value |\n|---|---|---:|")
     for size in args.sizes.split(","):
         kw, batch = SIZES[size]

@@ -3,13 +3,19 @@ per 300-frame episode. Body: the synthetic SMPL-H-format test body (tests/retarg
 ~400 vertices) unless --anny is given (13,718 vertices; needs the anny build cache).
 
 Side by side in the same run:
+* coarse inference (features + network + FK, frames/s): the former per-window loop (``model.forward`` on a
+  contiguous copy of every window; :func:`reference_coarse_retarget`) vs ``coarse_retarget`` (shared per-frame
+  work, last layer on the decoded tokens only, oneDNN GEMMs, inference mode) in float32 and opt-in bf16, and
+  ``coarse_retarget_many`` over 8 episodes; interleaved, best of ``--reps``; plus the largest rotation change of
+  the fast paths vs the former loop (degrees; bf16 also on the shipped trained model);
 * one refinement iteration (energy + backward) the fast way (arm-chain FK, subset skinning, SDF culling;
   what ``refine_motion`` runs) vs straight from the definitions (full FK and skinning of every vertex,
   φ of every point; :func:`reference_terms` below, the same definition the tests check against);
 * the mapping+IK baseline (``mapping_ik``, rest joints computed once per call) vs the former loop that
   re-derived the shape's rest joints inside ``BodyModel.forward`` every iteration (:func:`reference_mapping_ik`).
 
-    python benchmarks/bench_retarget.py [--threads 2] [--iters 600] [--ik-iters 200] [--anny]
+    python benchmarks/bench_retarget.py [--threads 2] [--iters 600] [--ik-iters 200] [--anny] [--coarse-only]
+        [--reps 5] [--decode-frames 1]
 """
 
 from __future__ import annotations
@@ -27,11 +33,136 @@ from padhoi.geometry.rotations import axis_angle_to_matrix, matrix_to_rot6d, qua
 from padhoi.retarget import refine as R
 from padhoi.retarget.arm_pose import REFINED_JOINTS
 from padhoi.retarget.body_utils import forward_at_pelvis, hand_vertex_ids, pelvis_rest_offset
-from padhoi.retarget.ik import sim_pelvis_position
+from padhoi.retarget.ik import PoseSolution, sim_pelvis_position
 
 # the synthetic SMPL-H-format test body and motion (tests/retarget/retarget_fixtures.py, a plain module
 # shared with the retargeting tests' conftest; no test code is imported)
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "retarget"))
+
+
+def reference_coarse_retarget(
+    model, body, betas, pelvis_offset, body_pos, body_quat, fps, batch_size=256, decode_frames=1
+) -> PoseSolution:
+    """The former ``coarse_retarget``: features, then ``model.forward`` on a contiguous copy of every
+    ``decode_frames``-th window (batched, no_grad), then FK. Returns the ``PoseSolution`` (T frames)."""
+    from padhoi.body.humanoid import humanoid_features
+    from padhoi.geometry.rotations import heading_angle, yaw_matrix
+    from padhoi.retarget.modeling_retarget import sliding_windows
+
+    feats = torch.as_tensor(
+        humanoid_features(np.asarray(body_pos, np.float64), np.asarray(body_quat, np.float64), fps),
+        dtype=torch.float32,
+    )
+    f = torch.float32
+    with torch.no_grad():
+        t, k = feats.shape[0], decode_frames
+        ends = torch.arange(t - 1, -1, -k).flip(0)
+        wins = sliding_windows(feats, model.config.window)[ends]
+        roots, locs = [], []
+        for s in range(0, wins.shape[0], batch_size):
+            r6, p6 = model(wins[s : s + batch_size].contiguous())
+            roots.append(r6[:, -k:])
+            locs.append(p6[:, -k:])
+        frames = ends[:, None] - torch.arange(k - 1, -1, -1)[None, :]
+        keep = frames >= 0
+        order = torch.argsort(frames[keep])
+        root_h = rot6d_to_matrix(torch.cat(roots)[keep][order])
+        local = rot6d_to_matrix(torch.cat(locs)[keep][order])
+        pelvis_rot = quat_to_matrix(torch.as_tensor(np.asarray(body_quat)[:, 0], dtype=f))
+        root = yaw_matrix(heading_angle(pelvis_rot)) @ root_h
+        pelvis = sim_pelvis_position(
+            torch.as_tensor(np.asarray(body_pos), dtype=f),
+            torch.as_tensor(np.asarray(body_quat), dtype=f),
+            torch.as_tensor(np.asarray(pelvis_offset), dtype=f),
+        )
+        joints, _, _ = forward_at_pelvis(body, pelvis, root, local, torch.as_tensor(betas, dtype=f))
+    return PoseSolution(pelvis, root, local, joints)
+
+
+def rotation_change_deg(a: torch.Tensor, b: torch.Tensor) -> float:
+    """Largest angle [deg] between rotation matrices ``a``, ``b`` ``(..., 3, 3)``: 2·asin(‖a − b‖_F / 2√2),
+    in float64 (the arccos-of-trace form has a ~0.03° floor in float32)."""
+    fro = (a.double() - b.double()).flatten(-2).norm(dim=-1)
+    return float(torch.rad2deg(2 * torch.asin((fro / (2 * 2**0.5)).clamp(max=1))).max())
+
+
+def bench_coarse(model, body, betas, pos, quat, frames, reps, decode_frames, rows) -> PoseSolution:
+    """Coarse inference rows (frames/s incl. features + FK, best of ``reps``, variants interleaved) and the
+    rotation change of each fast variant vs the former loop. Returns the float32 fast path's pose."""
+    from padhoi.retarget.apply import coarse_retarget, coarse_retarget_many
+
+    z = np.zeros(3)
+    many = [(pos, quat, 30.0)] * 8
+    variants = {
+        "former per-window loop (batch 256)": (
+            lambda: reference_coarse_retarget(model, body, betas, z, pos, quat, 30.0, 256, decode_frames),
+            frames,
+        ),
+    }
+    for batch in (64, 256, 1024):
+        variants[f"coarse_retarget fp32 (batch {batch})"] = (
+            lambda b=batch: coarse_retarget(model, body, betas, z, pos, quat, 30.0, b, decode_frames),
+            frames,
+        )
+    variants["coarse_retarget bf16 (batch 256, opt-in)"] = (
+        lambda: coarse_retarget(model, body, betas, z, pos, quat, 30.0, 256, decode_frames, bf16=True),
+        frames,
+    )
+    variants["coarse_retarget_many fp32, 8 episodes (batch 256)"] = (
+        lambda: coarse_retarget_many(model, body, betas, z, many, 256, decode_frames)[0],
+        8 * frames,
+    )
+    variants["coarse_retarget_many bf16, 8 episodes (batch 256)"] = (
+        lambda: coarse_retarget_many(model, body, betas, z, many, 256, decode_frames, bf16=True)[0],
+        8 * frames,
+    )
+    best = dict.fromkeys(variants, float("inf"))
+    cpu = dict.fromkeys(
+        variants, float("inf")
+    )  # process CPU seconds of the best run (the other load excluded)
+    poses = {}
+    for name, (fn, _) in variants.items():
+        poses[name] = fn()  # warm-up (and the pose compared below)
+    for _ in range(reps):
+        for name, (fn, _) in variants.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            fn()
+            dt, dc = time.perf_counter() - t0, time.process_time() - c0
+            if dt < best[name]:
+                best[name], cpu[name] = dt, dc
+    ref_name = next(iter(variants))
+    ref = poses[ref_name]
+    for name, (_, n_frames) in variants.items():
+        fps = n_frames / best[name]
+        extra = ""
+        if name != ref_name:
+            d = max(
+                rotation_change_deg(poses[name].local_rot, ref.local_rot),
+                rotation_change_deg(poses[name].root_rot, ref.root_rot),
+            )
+            extra = f"  ({fps * best[ref_name] / frames:.2f}x former; max rotation change {d:.1e} deg)"
+        rows.append(
+            (
+                f"coarse {name}, incl. features+FK",
+                f"{fps:,.0f} frames/s ({n_frames / cpu[name]:,.0f} per CPU-s){extra}",
+            )
+        )
+    try:  # bf16 on a trained model (the shipped 64-d retargeter): the error a user sees
+        from padhoi.retarget.modeling_retarget import load_model
+
+        trained, _, _ = load_model(Path(__file__).resolve().parents[1] / "padhoi" / "assets" / "retargeter")
+        a = coarse_retarget(trained, body, betas, z, pos, quat, 30.0, 256, decode_frames)
+        b = coarse_retarget(trained, body, betas, z, pos, quat, 30.0, 256, decode_frames, bf16=True)
+        rows.append(
+            (
+                "bf16 vs fp32 on the shipped trained retargeter (64-d): max rotation change",
+                f"{max(rotation_change_deg(a.local_rot, b.local_rot), rotation_change_deg(a.root_rot, b.root_rot)):.2f} deg, "
+                f"max joint change {float((a.joints - b.joints).abs().max()) * 100:.2f} cm",
+            )
+        )
+    except FileNotFoundError as e:
+        rows.append(("bf16 on the shipped trained retargeter", f"skipped ({e})"))
+    return poses["coarse_retarget fp32 (batch 256)"]
 
 
 def reference_terms(body, pelvis, root, local, betas, delta, obj_t, obj_r, sdf, masks, cfg, body_ids):
@@ -95,6 +226,17 @@ def reference_mapping_ik(body, betas, pelvis_offset, body_pos, body_quat, config
         return forward_at_pelvis(body, pelvis, rot6d_to_matrix(root6), rot6d_to_matrix(local6), b, offset)[0]
 
 
+def _print_rows(args: argparse.Namespace, rows: list[tuple[str, str]]) -> None:
+    import os
+
+    print(
+        f"threads={args.threads} frames={args.frames} decode_frames={args.decode_frames} loadavg={os.getloadavg()[0]:.2f}"
+    )
+    w = max(len(r[0]) for r in rows)
+    for name, val in rows:
+        print(f"{name:<{w}}  {val}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--threads", type=int, default=2)
@@ -102,13 +244,15 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--ik-iters", type=int, default=200, help="mapping+IK baseline iterations")
     ap.add_argument("--anny", action="store_true")
+    ap.add_argument("--coarse-only", action="store_true", help="only the coarse inference rows")
+    ap.add_argument("--reps", type=int, default=5, help="timed repetitions of each coarse variant (best of)")
+    ap.add_argument("--decode-frames", type=int, default=1, help="retarget.decode_frames of the coarse rows")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
     from retarget_fixtures import build_synthetic_smplh, synthetic_motion
 
     from padhoi.objects.sdf import BoxUnionSDF
-    from padhoi.retarget.apply import coarse_retarget
     from padhoi.retarget.configuration_retarget import CoarseModelConfig, IKConfig, RefineConfig
     from padhoi.retarget.ik import mapping_ik
     from padhoi.retarget.modeling_retarget import CoarseRetargeter
@@ -129,16 +273,10 @@ def main() -> None:
     joints, _, pos, quat = humanoid_playback(clip, body, betas)
     model = CoarseRetargeter(CoarseModelConfig()).eval()  # paper size: 256-d, 3 layers, 8 heads, window 40
     rows = []
-    for batch in (256, 1024):
-        coarse_retarget(model, body, betas, np.zeros(3), pos, quat, 30.0, batch)  # warm-up
-        t0 = time.perf_counter()
-        reps = 3
-        for _ in range(reps):
-            pose = coarse_retarget(model, body, betas, np.zeros(3), pos, quat, 30.0, batch)
-        dt = (time.perf_counter() - t0) / reps
-        rows.append(
-            (f"coarse inference (batch {batch}, incl. features+FK)", f"{args.frames / dt:,.0f} frames/s")
-        )
+    pose = bench_coarse(model, body, betas, pos, quat, args.frames, args.reps, args.decode_frames, rows)
+    if args.coarse_only:
+        _print_rows(args, rows)
+        return
     ik_cfg = IKConfig(iterations=args.ik_iters)
     ik_times, ik_joints = {"former": float("inf"), "new": float("inf")}, {}
     for _ in range(2):  # alternating, best of 2 each
@@ -238,10 +376,7 @@ def main() -> None:
         )
     )
     rows.append(("refinement per iteration", f"{1000 * dt / args.iters:.1f} ms"))
-    print(f"threads={args.threads}")
-    w = max(len(r[0]) for r in rows)
-    for name, val in rows:
-        print(f"{name:<{w}}  {val}")
+    _print_rows(args, rows)
     print("refine figures:", {k: round(v, 4) if isinstance(v, float) else v for k, v in res.figures.items()})
 
 

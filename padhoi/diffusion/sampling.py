@@ -107,6 +107,7 @@ class HOISampler:
         progress: bool = False,
         inpaint: bool | np.ndarray = False,
         guidance: Guidance | None = None,
+        bf16: bool = False,
     ) -> np.ndarray:
         """Generate raw windows ``(B, W, D)``.
 
@@ -115,7 +116,9 @@ class HOISampler:
         ``(B, text_dim)``; ``lengths`` ``(B,)`` valid frames (default W). ``inpaint``: False = the model's sample
         as is; True = every known entry inpainted at each step and returned exactly; a ``(B, W, D)`` bool array =
         those entries only (a subset of ``mask``). ``guidance``: guide the last steps
-        (``padhoi.diffusion.guidance``; None = unguided).
+        (``padhoi.diffusion.guidance``; None = unguided). ``bf16``: the denoiser's forwards under bfloat16 autocast
+        (opt-in; CPU AVX-512-BF16 / GPU; the sampler's state and update stay in the model's dtype, the x0 estimate is
+        cast back to it), see benchmarks/bench_diffusion.py for its speed and deviation from float32.
         """
         known = np.asarray(known, np.float32)
         mask = np.asarray(mask, bool)
@@ -142,7 +145,9 @@ class HOISampler:
         )
 
         def x0_model(x_t: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-            return self.model(x_t, t, known_n, mask_t, bps_t, text_t, len_t)
+            with torch.autocast(dev.type, dtype=torch.bfloat16, enabled=bf16):
+                x0 = self.model(x_t, t, known_n, mask_t, bps_t, text_t, len_t)
+            return x0.to(x_t.dtype)
 
         gen = torch.Generator(device="cpu").manual_seed(int(seed))
         hard_t = None if hard is None else torch.as_tensor(hard, device=dev)

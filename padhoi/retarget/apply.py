@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -10,7 +11,7 @@ import torch
 from padhoi.geometry.rotations import heading_angle, matrix_to_quat, quat_to_matrix, yaw_matrix
 from padhoi.retarget.body_utils import BodyModelLike, forward_at_pelvis
 from padhoi.retarget.ik import PoseSolution, sim_pelvis_position
-from padhoi.retarget.modeling_retarget import CoarseRetargeter, predict_rotations
+from padhoi.retarget.modeling_retarget import CoarseRetargeter, predict_rotations_many
 
 
 def coarse_retarget(
@@ -23,28 +24,60 @@ def coarse_retarget(
     fps: float,
     batch_size: int = 1024,
     decode_frames: int = 1,
+    bf16: bool = False,
 ) -> PoseSolution:
-    """Humanoid ``body_pos (T,15,3)`` / ``body_quat (T,15,4)`` (world) → SMPL-22 pose (sliding windows, batched).
+    """Humanoid ``body_pos (T,15,3)`` [m] / ``body_quat (T,15,4)`` (world, wxyz) at ``fps`` [Hz] → SMPL-22 pose
+    (sliding windows, batched; :func:`coarse_retarget_many` of one episode).
 
     Rotations come from the network (``predict_rotations``; ``decode_frames`` windows' last frames each); the pelvis
-    from the simulator pelvis + fitted offset.
+    from the simulator pelvis + fitted offset. ``bf16``: bfloat16 network (opt-in, ~0.5° max rotation change).
     """
+    return coarse_retarget_many(
+        model, body, betas, pelvis_offset, [(body_pos, body_quat, fps)], batch_size, decode_frames, bf16
+    )[0]
+
+
+def coarse_retarget_many(
+    model: CoarseRetargeter,
+    body: BodyModelLike,
+    betas: np.ndarray,
+    pelvis_offset: np.ndarray,
+    episodes: Sequence[tuple[np.ndarray, np.ndarray, float]],
+    batch_size: int = 1024,
+    decode_frames: int = 1,
+    bf16: bool = False,
+) -> list[PoseSolution]:
+    """:func:`coarse_retarget` of several episodes ``(body_pos (T_i,15,3), body_quat (T_i,15,4), fps)`` at once:
+    the windows of all episodes share the network's batches (``predict_rotations_many``) and one FK call covers
+    all frames. Returns one ``PoseSolution`` per episode (``pelvis (T_i,3)``, ``root_rot (T_i,3,3)``,
+    ``local_rot (T_i,21,3,3)``, ``joints (T_i,24,3)``), equal to one-by-one calls to float rounding."""
     from padhoi.body.humanoid import humanoid_features
 
-    feats = humanoid_features(np.asarray(body_pos, np.float64), np.asarray(body_quat, np.float64), fps)
-    feats = feats.detach().numpy() if isinstance(feats, torch.Tensor) else np.asarray(feats)
-    root_h, local = predict_rotations(model, feats.astype(np.float32), batch_size, decode_frames)
-    f = torch.float32
-    pelvis_rot = quat_to_matrix(torch.as_tensor(np.asarray(body_quat)[:, 0], dtype=f))
+    if not episodes:
+        return []
+    feats = []
+    for body_pos, body_quat, fps in episodes:
+        f = humanoid_features(np.asarray(body_pos, np.float64), np.asarray(body_quat, np.float64), fps)
+        f = f.detach().numpy() if isinstance(f, torch.Tensor) else np.asarray(f)
+        feats.append(f.astype(np.float32))
+    rots = predict_rotations_many(model, feats, batch_size, decode_frames, bf16)
+    f32 = torch.float32
+    pos = torch.cat([torch.as_tensor(np.asarray(p), dtype=f32) for p, _, _ in episodes])  # (ΣT, 15, 3)
+    quat = torch.cat([torch.as_tensor(np.asarray(q), dtype=f32) for _, q, _ in episodes])  # (ΣT, 15, 4)
+    root_h = torch.cat([r for r, _ in rots])
+    local = torch.cat([lr for _, lr in rots])
+    pelvis_rot = quat_to_matrix(quat[:, 0])
     root = yaw_matrix(heading_angle(pelvis_rot)) @ root_h  # network root is in the sim pelvis heading frame
-    pelvis = sim_pelvis_position(
-        torch.as_tensor(np.asarray(body_pos), dtype=f),
-        torch.as_tensor(np.asarray(body_quat), dtype=f),
-        torch.as_tensor(np.asarray(pelvis_offset), dtype=f),
-    )
+    pelvis = sim_pelvis_position(pos, quat, torch.as_tensor(np.asarray(pelvis_offset), dtype=f32))
     with torch.no_grad():
-        joints, _, _ = forward_at_pelvis(body, pelvis, root, local, torch.as_tensor(betas, dtype=f))
-    return PoseSolution(pelvis, root, local, joints)
+        joints, _, _ = forward_at_pelvis(body, pelvis, root, local, torch.as_tensor(betas, dtype=f32))
+    counts = [r.shape[0] for r, _ in rots]
+    return [
+        PoseSolution(*(x.clone() for x in parts))  # own storage per episode, not views of the batch
+        for parts in zip(
+            pelvis.split(counts), root.split(counts), local.split(counts), joints.split(counts), strict=True
+        )
+    ]
 
 
 def pose_to_record(
