@@ -45,14 +45,30 @@ def _episodes_dir(folder: Path) -> Path:
     return folder / "episodes" if (folder / "episodes").is_dir() else folder
 
 
-def balanced_cap(items: list[T], task_of: Callable[[T], str], cap: int | None) -> list[T]:
+def balanced_cap(
+    items: list[T],
+    task_of: Callable[[T], str],
+    cap: int | None,
+    group_of: Callable[[T], str] | None = None,
+) -> list[T]:
     """At most ``cap`` of ``items`` (all if None), taken round-robin over their tasks in order of first appearance,
-    each task's items in their order: a cap thins every task, never silently drops one."""
+    each task's items in their order: a cap thins every task, never silently drops one. ``group_of`` (e.g. the
+    object's library split): within a task the items alternate over its groups (in order of first appearance), so
+    a cap keeps a task's unseen-object episodes too."""
     if cap is None or cap >= len(items):
         return list(items)
     queues: dict[str, list[T]] = {}
     for item in items:
         queues.setdefault(task_of(item), []).append(item)
+    if group_of is not None:
+        for task, queue in queues.items():
+            groups: dict[str, list[T]] = {}
+            for item in queue:
+                groups.setdefault(group_of(item), []).append(item)
+            mixed: list[T] = []
+            while any(groups.values()):
+                mixed += [g.pop(0) for g in groups.values() if g]
+            queues[task] = mixed
     chosen: list[T] = []
     while len(chosen) < cap:
         for queue in queues.values():
@@ -234,7 +250,7 @@ def run_retarget(ctx: StageContext) -> dict[str, Any]:
     import time
 
     from padhoi.motion.record import write_records
-    from padhoi.retarget.apply import coarse_retarget, pose_to_record
+    from padhoi.retarget.apply import coarse_retarget_many, pose_to_record
     from padhoi.retarget.modeling_retarget import load_model
 
     cfg = ctx.config
@@ -245,10 +261,19 @@ def run_retarget(ctx: StageContext) -> dict[str, Any]:
     episodes = [ep for _, ep in chosen]
     library = _library(ctx.inputs["objects"])
     records, t0, frames = [], time.perf_counter(), 0
+    chunk = 16  # episodes per coarse_retarget_many call: their windows share the network's batches
     for n, (i, ep) in enumerate(chosen):
-        pose = coarse_retarget(
-            model, body, betas, offset, ep.body_pos, ep.body_quat, ep.fps, cfg.batch_size, cfg.decode_frames
-        )
+        if n % chunk == 0:
+            poses = coarse_retarget_many(
+                model,
+                body,
+                betas,
+                offset,
+                [(e.body_pos, e.body_quat, e.fps) for _, e in chosen[n : n + chunk]],
+                cfg.batch_size,
+                cfg.decode_frames,
+            )
+        pose = poses[n % chunk]
         records.append(
             pose_to_record(
                 pose,
@@ -291,11 +316,15 @@ def run_refine(ctx: StageContext) -> dict[str, Any]:
     cfg = ctx.config
     torch.set_num_threads(cfg.num_threads)
     body, _ = _body(ctx)
+    library = _library(ctx.inputs["objects"])
+    # a cap thins every task and keeps its unseen-object episodes (the evaluation's unseen_sim row)
     records = balanced_cap(
-        read_records(_records_dir(ctx.inputs["retarget"])), lambda r: r.task, cfg.max_episodes
+        read_records(_records_dir(ctx.inputs["retarget"])),
+        lambda r: r.task,
+        cfg.max_episodes,
+        lambda r: library[r.obj_id].split if r.obj_id in library else "seen",
     )
     episodes = read_episodes(_episodes_dir(ctx.inputs["rollouts"]))
-    library = _library(ctx.inputs["objects"])
     out, per_episode = [], []
     for i, rec in enumerate(records):
         ep = episodes[int(rec.meta.get("episode_index", i))]

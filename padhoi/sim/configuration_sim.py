@@ -129,6 +129,14 @@ class TaskConfig(StrictConfig):
         gt=0,
         description="curriculum: draw only objects whose top surface is at most this high, metres (None = all)",
     )
+    unseen_object_prob: float | None = Field(
+        None,
+        ge=0,
+        le=1,
+        description="data generation: each episode draws from the library's unseen objects with this probability, "
+        "else from its seen ones (None = uniform over all, the split ignored); unseen-object episodes go to "
+        "the test_unseen split (evaluation's unseen_sim row)",
+    )
     face_object_prob: float = Field(
         0.0,
         ge=0,

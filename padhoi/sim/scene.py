@@ -100,6 +100,7 @@ class SceneObject:
     extents: np.ndarray
     mass_kg: float = 3.0
     friction: float = 0.8
+    split: str = "seen"  # the object library's split: "seen" | "unseen" (held out from training data)
 
     def __post_init__(self) -> None:
         self.extents = np.asarray(self.extents, float).reshape(3)
@@ -135,6 +136,7 @@ class SceneObject:
             extents=np.asarray(_get(asset, "extents"), float),
             mass_kg=float(_get(asset, "mass_kg", 3.0) or 3.0),
             friction=float(_get(asset, "friction", 0.8) or 0.8),
+            split=str(_get(asset, "split", "seen") or "seen"),
         )
 
     def primitive_corners(self) -> np.ndarray:

@@ -304,16 +304,29 @@ class BatchedHOISim:
 
     def _draw_object(self, rng: np.random.Generator) -> int:
         """Index of this episode's object: uniform over the set, or over those at most
-        ``task_cfg.max_top_height`` high (curriculum)."""
+        ``task_cfg.max_top_height`` high (curriculum); with ``task_cfg.unseen_object_prob`` = p, over the
+        unseen ones with probability p, else over the seen ones."""
         limit = self.task_cfg.max_top_height
-        if limit is None:
+        p_unseen = self.task_cfg.unseen_object_prob
+        if limit is None and p_unseen is None:
             return int(rng.integers(len(self.objects)))
-        allowed = np.flatnonzero(self._top_heights <= limit + 1e-9)
-        if allowed.size == 0:
-            raise ValueError(
-                f"{self.task.name}.max_top_height={limit} m is below every object's top "
-                f"(lowest {self._top_heights.min():.3f} m): raise it or add lower objects"
-            )
+        allowed = np.arange(len(self.objects))
+        if limit is not None:
+            allowed = np.flatnonzero(self._top_heights <= limit + 1e-9)
+            if allowed.size == 0:
+                raise ValueError(
+                    f"{self.task.name}.max_top_height={limit} m is below every object's top "
+                    f"(lowest {self._top_heights.min():.3f} m): raise it or add lower objects"
+                )
+        if p_unseen is not None:
+            want = "unseen" if rng.random() < p_unseen else "seen"
+            pool = np.array([j for j in allowed if self.objects[j].split == want], int)
+            if pool.size == 0:
+                raise ValueError(
+                    f"{self.task.name}.unseen_object_prob={p_unseen} draws {want} objects but none of this "
+                    f"env's {len(allowed)} objects is {want} (library split): set it to None or add {want} objects"
+                )
+            allowed = pool
         return int(allowed[rng.integers(allowed.size)])
 
     def _object_index(self, object_id: str) -> int:

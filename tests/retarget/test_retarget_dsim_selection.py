@@ -87,3 +87,21 @@ def test_a_cap_samples_across_tasks(tmp_path):
     assert balanced_cap(items, lambda x: x[0], 5) == ["a1", "a2", "b1", "c1", "c2"]  # in the original order
     assert balanced_cap(items, lambda x: x[0], None) == items
     assert balanced_cap(items, lambda x: x[0], 99) == items
+
+
+def test_a_cap_keeps_a_tasks_unseen_object_episodes():
+    items = ["a1s", "a2s", "a3u", "b1s", "c1s", "c2u"]  # task letter, index, object split (s)een / (u)nseen
+    split = lambda x: x[-1]  # noqa: E731
+    assert balanced_cap(items, lambda x: x[0], 4) == [
+        "a1s",
+        "a2s",
+        "b1s",
+        "c1s",
+    ]  # without groups: the first ones
+    assert balanced_cap(items, lambda x: x[0], 4, split) == [
+        "a1s",
+        "a3u",
+        "b1s",
+        "c1s",
+    ]  # a's unseen one kept
+    assert balanced_cap(items, lambda x: x[0], 5, split) == ["a1s", "a3u", "b1s", "c1s", "c2u"]

@@ -79,6 +79,25 @@ def test_max_top_height_restricts_the_drawn_objects(sim_cfg):
         sim.reset_env(0)
 
 
+def test_unseen_object_prob_draws_from_the_library_split(sim_cfg):
+    objects = fallback_objects("sit", 6, seed=0)
+    for o in objects[4:]:
+        o.split = "unseen"
+    for p, expect in ((0.0, {"seen"}), (1.0, {"unseen"}), (0.5, {"seen", "unseen"})):
+        cfg = default_task_config("sit", unseen_object_prob=p)
+        sim = BatchedHOISim("sit", 1, objects=objects, sim=sim_cfg, task_config=cfg, seed=0)
+        drawn = set()
+        for _ in range(30):
+            sim.reset_env(0)
+            drawn.add(objects[int(sim.obj_index[0])].split)
+        assert drawn == expect, p
+    for o in objects:
+        o.split = "seen"
+    sim.task_cfg = default_task_config("sit", unseen_object_prob=1.0)
+    with pytest.raises(ValueError, match="unseen_object_prob=1.0 draws unseen objects but none"):
+        sim.reset_env(0)
+
+
 def test_front_arc_back_to_object_starts_stand_ready_to_sit():
     """A sit curriculum's first stage: in front of the chair (its +X), turned away from it, ± the jitter."""
     chair = fallback_objects("sit", 1)[0]
