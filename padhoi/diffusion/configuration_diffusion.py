@@ -6,7 +6,7 @@ step counts. Recommended overrides are listed in ``PROFILE_RECOMMENDATIONS``.
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import Field, model_validator
 
@@ -202,13 +202,28 @@ class DiffusionConfig(StrictConfig):
     text: TextEncoderConfig = Field(default_factory=TextEncoderConfig)
     train_split: str = Field("train", description="Dataset split the model trains on.")
 
+    @model_validator(mode="before")
+    @classmethod
+    def _text_dim_from_encoder(cls, data: Any) -> Any:
+        """``model.text_dim`` left unset follows the text encoder (``text.kind = "auto"`` may resolve to either)."""
+        if not isinstance(data, dict):
+            return data
+        model = data.get("model", {})
+        if isinstance(model, dict) and "text_dim" not in model:
+            text = data.get("text", {})
+            text = (
+                text if isinstance(text, TextEncoderConfig) else TextEncoderConfig.model_validate(text or {})
+            )
+            data = {**data, "model": {**model, "text_dim": text.embedding_dim}}
+        return data
+
     @model_validator(mode="after")
     def _consistent(self) -> DiffusionConfig:
         if self.sampling.ddim_steps > self.schedule.num_steps:
             raise ValueError(
                 f"sampling.ddim_steps ({self.sampling.ddim_steps}) must be <= schedule.num_steps ({self.schedule.num_steps})"
             )
-        want = 384 if self.text.kind == "minilm" else 512
+        want = self.text.embedding_dim
         if self.model.text_dim != want:
             raise ValueError(
                 f"model.text_dim={self.model.text_dim} but text.kind={self.text.kind!r} gives {want}-d embeddings; "
