@@ -101,7 +101,7 @@ def render_generation_video(
     frame); every ``stride``-th frame at ``fps / stride``, and always the last frame (the end is never skipped)."""
     from padhoi.geometry.rotations import matrix_to_quat
     from padhoi.viz.skeleton import render_skeleton_frames
-    from padhoi.viz.video import write_video
+    from padhoi.viz.video import write_video_and_strip
 
     n = len(params["joints"])
     sl = np.unique(np.append(np.arange(0, n, max(1, stride)), n - 1))
@@ -117,7 +117,7 @@ def render_generation_video(
         size_px=size_px,
         follow=False,
     )
-    return write_video(frames, path, fps=float(params["fps"]) / max(1, stride))
+    return write_video_and_strip(frames, path, fps=float(params["fps"]) / max(1, stride))[0]
 
 
 def start_state(

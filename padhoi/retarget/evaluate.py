@@ -190,7 +190,7 @@ def write_side_by_side_video(
     """Side-by-side stick-figure video (``padhoi.viz``) of the three variants, frames concatenated horizontally."""
     from padhoi.geometry.rotations import matrix_to_quat
     from padhoi.viz.skeleton import render_skeleton_frames
-    from padhoi.viz.video import write_video
+    from padhoi.viz.video import write_video_and_strip
 
     n = min(frames, episode.body_pos.shape[0])
     obj_q = matrix_to_quat(np.asarray(episode.obj_rot[:n], np.float64))
@@ -206,4 +206,5 @@ def write_side_by_side_video(
         )
         for v in VARIANTS
     ]
-    return write_video([np.concatenate(f, axis=1) for f in zip(*panels, strict=False)], path, fps=episode.fps)
+    side_by_side = [np.concatenate(f, axis=1) for f in zip(*panels, strict=False)]
+    return write_video_and_strip(side_by_side, path, fps=episode.fps)[0]  # + variants_strip.png beside it

@@ -126,16 +126,13 @@ def _write_clip(frames: list, out: Path, fps: float, still: list[int]) -> Path:
     """The clip's video at ``out``, an 8-frame strip ``<out>_strip.png`` beside it and the requested stills."""
     import imageio.v2 as imageio
 
-    from padhoi.viz.video import write_strip, write_video
+    from padhoi.viz.video import write_video_and_strip
 
-    write_video(frames, out, fps=fps)
+    _, strip = write_video_and_strip(frames, out, fps=fps)
     for k in still:
         if 0 <= k < len(frames):
             imageio.imwrite(out.with_name(f"{out.stem}_f{k:04d}.png"), frames[k])
-    return write_strip(
-        [frames[i] for i in np.linspace(0, len(frames) - 1, 8).round().astype(int)],
-        out.with_name(f"{out.stem}_strip.png"),
-    )
+    return strip
 
 
 def _climb_ik_motion(segment: str, out: Path, objects: str, size: int, still: list[int]) -> None:

@@ -40,8 +40,6 @@ from padhoi.geometry import rotations as rot
 from padhoi.motion.record import MotionRecord
 
 DEFAULT_WIDTH, DEFAULT_HEIGHT = 640, 480  # px, the CLI default (the issue asks for >= 640x480)
-STRIP_FRAMES = 8  # frames in the strip PNG beside every video
-STRIP_HEIGHT = 360  # px: strip frames are scaled to this height (the video keeps its size)
 POSE_CHUNK = 32  # frames skinned per batch
 BODY_RGBA = (0.62, 0.70, 0.86, 1.0)
 OBJECT_RGBA = (0.93, 0.60, 0.26, 1.0)
@@ -920,23 +918,6 @@ class RecordRenderer:
         }
 
 
-def strip_frames(
-    frames: list[np.ndarray], n: int = STRIP_FRAMES, height: int = STRIP_HEIGHT
-) -> list[np.ndarray]:
-    """``n`` evenly spaced frames of ``frames`` (first and last included), scaled to ``height`` px when taller."""
-    from PIL import Image
-
-    idx = np.linspace(0, len(frames) - 1, min(n, len(frames))).round().astype(int)
-    out = []
-    for i in idx:
-        f = frames[i]
-        if f.shape[0] > height:
-            w = round(f.shape[1] * height / f.shape[0])
-            f = np.asarray(Image.fromarray(f).resize((w, height), Image.Resampling.LANCZOS))
-        out.append(f)
-    return out
-
-
 def render_record_video(
     src: RenderSource,
     out: str | Path,
@@ -954,7 +935,7 @@ def render_record_video(
     :meth:`RecordRenderer.describe` plus ``video``, ``strip``, ``frames``, ``size``, ``render_fps`` (frames/s)."""
     import time
 
-    from padhoi.viz.video import write_strip, write_video
+    from padhoi.viz.video import write_video_and_strip
 
     out = Path(out)
     n = src.record.num_frames
@@ -970,8 +951,7 @@ def render_record_video(
         frames = [r.render(t) for t in idx]
         secs = time.perf_counter() - t0
         info = r.describe()
-    write_video(frames, out, fps=src.record.fps / max(1, stride))
-    strip = write_strip(strip_frames(frames), out.with_name(f"{out.stem}_strip.png"))
+    _, strip = write_video_and_strip(frames, out, fps=src.record.fps / max(1, stride))
     return {
         **info,
         "video": str(out),
@@ -1002,5 +982,4 @@ __all__ = [
     "load_render_source",
     "render_record_video",
     "resolve_source_path",
-    "strip_frames",
 ]

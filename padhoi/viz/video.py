@@ -76,4 +76,45 @@ def write_strip(frames, path: str | os.PathLike) -> Path:
     return _publish(p, lambda tmp: imageio.imwrite(tmp, np.concatenate(list(arr), axis=1)))
 
 
-__all__ = ["write_strip", "write_video"]
+STRIP_FRAMES = 8  # frames in the strip PNG beside every video
+STRIP_HEIGHT = 360  # px: strip frames are scaled to this height when taller (the video keeps its size)
+
+
+def strip_frames(
+    frames: list[np.ndarray], n: int = STRIP_FRAMES, height: int = STRIP_HEIGHT
+) -> list[np.ndarray]:
+    """``n`` evenly spaced frames of ``frames`` (first and last included), scaled to ``height`` px when taller."""
+    from PIL import Image
+
+    idx = np.linspace(0, len(frames) - 1, min(n, len(frames))).round().astype(int)
+    out = []
+    for i in idx:
+        f = np.asarray(frames[i])
+        if f.shape[0] > height:
+            w = round(f.shape[1] * height / f.shape[0])
+            f = np.asarray(Image.fromarray(f).resize((w, height), Image.Resampling.LANCZOS))
+        out.append(f)
+    return out
+
+
+def strip_path(video: str | os.PathLike) -> Path:
+    """Where a video's frame strip goes: ``<video stem>_strip.png`` beside it."""
+    v = Path(video)
+    return v.with_name(f"{v.stem}_strip.png")
+
+
+def write_video_and_strip(frames, path: str | os.PathLike, fps: float = 30.0) -> tuple[Path, Path]:
+    """``write_video`` plus an 8-frame strip (``strip_frames``) at ``strip_path(path)``: every video the project
+    writes for people to look at has one, so a reader can look without a player. Returns (video, strip)."""
+    video = write_video(frames, path, fps=fps)
+    return video, write_strip(strip_frames(list(frames)), strip_path(video))
+
+
+__all__ = [
+    "STRIP_FRAMES",
+    "strip_frames",
+    "strip_path",
+    "write_strip",
+    "write_video",
+    "write_video_and_strip",
+]

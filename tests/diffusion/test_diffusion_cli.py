@@ -134,6 +134,8 @@ def test_generate_cli_library_object_with_video(tmp_path, hash_text, tiny_librar
     import imageio.v2 as imageio
 
     assert imageio.get_reader(video).count_frames() == 11  # frames 0, 7, ..., 63 and the last one, 69
+    strip = imageio.imread(tmp_path / "run" / "video_strip.png")  # 8 of them side by side beside the video
+    assert strip.shape[:2] == (360, 8 * 360)  # the 400 px square frames scaled to the strip's 360 px height
 
 
 def test_generate_cli_unseen_mesh_uses_the_library_basis(tmp_path, hash_text, tiny_library):

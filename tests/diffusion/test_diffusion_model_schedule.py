@@ -169,5 +169,8 @@ def test_sampler_known_entries_exact_in_raw_units():
 def test_config_validation_messages():
     with pytest.raises(ValueError, match="ddim_steps"):
         DiffusionConfig.model_validate({"schedule": {"num_steps": 10}, "sampling": {"ddim_steps": 50}})
-    with pytest.raises(ValueError, match="text_dim"):
-        DiffusionConfig.model_validate({"text": {"kind": "clip"}})
+    with pytest.raises(ValueError, match="text_dim"):  # an explicit size that does not fit the encoder
+        DiffusionConfig.model_validate({"text": {"kind": "clip"}, "model": {"text_dim": 384}})
+    assert (
+        DiffusionConfig.model_validate({"text": {"kind": "clip"}}).model.text_dim == 512
+    )  # unset: follows it
