@@ -196,6 +196,12 @@ class TaskTrainConfig(StrictConfig):
         "frames within 1 s of the clip's put-down: a reverse curriculum for putting down); "
         "disjoint from rsi_held_frac",
     )
+    fixed_log_std: float | None = Field(
+        None,
+        description="hold the policy's action log std at this value, not learned (AMP holds it fixed, at -2.9); "
+        "applied on every start and resume; None = learned from log_std_init. A learned std can collapse: the sit "
+        "run's fell to -3.7 (std 0.027) by 74M samples, and from the paper's starts it stood still",
+    )
     warm_start_log_std: float | None = Field(
         None,
         description="after a warm start (init_from), set the policy's action log std to this (e.g. -2.0 for more "

@@ -244,6 +244,10 @@ class ExpertTrainer:
                 with torch.no_grad():
                     self.model.policy.log_std.fill_(cfg.warm_start_log_std)
                 self.warm_start["log_std"] = cfg.warm_start_log_std
+        if cfg.fixed_log_std is not None:  # held, not learned (resumed runs too)
+            with torch.no_grad():
+                self.model.policy.log_std.fill_(cfg.fixed_log_std)
+            self.model.policy.log_std.requires_grad_(False)
         st = self.stages[self.stage_index]
         self.weights = RewardWeights(st.w_goal, st.w_style, stage_task_config(task, st).power_coef)
         self.amp_callback = AMPRewardCallback(self.amp, self.weights, cfg.disc_updates)
@@ -265,7 +269,7 @@ class ExpertTrainer:
         for mod in (pol.mlp_extractor.policy_net, pol.action_net):
             for prm in mod.parameters():
                 prm.requires_grad_(not frozen)
-        pol.log_std.requires_grad_(not frozen)
+        pol.log_std.requires_grad_(not frozen and self.cfg.fixed_log_std is None)
 
     def _warm_start(self, src: Path) -> None:
         """Start a fresh run from another checkpoint folder (e.g. the sit expert's ``latest`` for climb: same

@@ -212,6 +212,12 @@ def test_warm_start_from_a_shipped_expert_folder_then_critic_warmup(tmp_path, re
         noisy.expert().act(obs), want, atol=1e-6
     )  # same mean actions, wider exploration
     noisy.close()
+    held = ExpertTrainer(
+        "sit", cfg.model_copy(update={"fixed_log_std": -2.0}), tmp_path / "f", reference=reference
+    )
+    held.train(128)  # past the warm-up: PPO updates the actor, never the held log std
+    assert torch.all(held.model.policy.log_std == -2.0) and not held.model.policy.log_std.requires_grad
+    held.close()
     wide = cfg.model_copy(update={"policy_hidden": (8,)})
     with pytest.raises(ValueError, match="policy_hidden"):
         ExpertTrainer("sit", wide, tmp_path / "c", reference=reference, init_from=shipped)
