@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import resource
 import shlex
 import subprocess
@@ -35,6 +34,8 @@ import tempfile
 import time
 from pathlib import Path
 from typing import Any
+
+from bench_machine import machine
 
 STAGES = ("rollouts", "retarget", "refine", "shards", "diffusion")
 UPSTREAM = ("objects", "motions", "body_shape", "experts", "retargeter")
@@ -101,20 +102,6 @@ def child(stage: str, profile: str, sets: list[str]) -> dict[str, Any]:
         "peak_added_mb": max(0.0, peak - before),
         **figures,
     }
-
-
-def machine() -> str:
-    """CPU model, the cores this process may run on and the 1-minute load average."""
-    model = next(
-        (
-            ln.split(":", 1)[1].strip()
-            for ln in Path("/proc/cpuinfo").read_text().splitlines()
-            if "model name" in ln
-        ),
-        "unknown CPU",
-    )
-    cores = ",".join(map(str, sorted(os.sched_getaffinity(0))))
-    return f"{model}, {os.cpu_count()} cores, pinned to core(s) {cores}, load avg (1 min) {os.getloadavg()[0]:.2f}"
 
 
 def run_child(stage: str, profile: str, sets: list[str]) -> dict[str, Any]:

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import shlex
 import statistics
 import sys
@@ -30,25 +29,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+from bench_machine import machine
+
 from flows.pipeline import run_flow
 from padhoi.pipeline import Pipeline, load_config
-
-
-def machine() -> str:
-    """CPU model, cores, the cores this process may run on, and the 1-minute load average."""
-    model = next(
-        (
-            ln.split(":", 1)[1].strip()
-            for ln in Path("/proc/cpuinfo").read_text().splitlines()
-            if "model name" in ln
-        ),
-        "unknown CPU",
-    )
-    allowed = sorted(os.sched_getaffinity(0))
-    return (
-        f"{model}, {os.cpu_count()} cores, this run pinned to core(s) {','.join(map(str, allowed))}, "
-        f"load avg (1 min) {os.getloadavg()[0]:.2f}"
-    )
 
 
 def rollouts_row(profile: str, overrides: list[str], kind: str, workers: int) -> dict[str, Any]:

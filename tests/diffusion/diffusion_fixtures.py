@@ -4,7 +4,7 @@ import numpy as np
 import torch
 
 from padhoi.dataset.features import canonicalize_window, condition_mask, sequence_to_features
-from padhoi.diffusion.configuration_diffusion import DiffusionConfig
+from padhoi.diffusion.configuration_diffusion import DenoiserConfig, DiffusionConfig
 from padhoi.geometry.rotations import matrix_to_rot6d, yaw_matrix
 
 PROMPTS = [
@@ -112,4 +112,20 @@ def tiny_config(bps_points=16, **train):
             "train": t,
             "sampling": {"ddim_steps": 5, "overlap": 4},
         }
+    )
+
+
+def stand_in_denoiser_config(window: int) -> DenoiserConfig:
+    """The smallest valid ``DenoiserConfig`` of a ``window``-frame model, for the samplers tests stand in with
+    (they read only its window and feature sizes)."""
+    return DenoiserConfig(
+        window=window,
+        d_model=8,
+        num_layers=1,
+        num_heads=1,
+        head_dim=4,
+        ff_dim=8,
+        bps_points=4,
+        bps_hidden=4,
+        bps_dim=4,
     )

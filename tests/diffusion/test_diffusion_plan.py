@@ -4,13 +4,13 @@ import json
 
 import numpy as np
 import pytest
+from diffusion_fixtures import stand_in_denoiser_config
 from test_diffusion_cli import PROMPT, _box_obj, _model, tiny_library  # noqa: F401 -- the module fixture
 from typer.testing import CliRunner
 
 import padhoi.diffusion.plan as P
 from padhoi.dataset.features import FEATURE_DIM, HUMAN, OBJ_ROT, OBJ_TRANS
 from padhoi.diffusion.cli import app
-from padhoi.diffusion.configuration_diffusion import DenoiserConfig
 from padhoi.diffusion.long_horizon import generate_long_horizon_batch
 
 W, O = 32, 10  # noqa: E741 -- window, overlap
@@ -20,17 +20,7 @@ class NoiseSampler:
     """Stands in for HOISampler: known entries where inpainted, seeded noise elsewhere (a moving, jumpy person)."""
 
     def __init__(self) -> None:
-        self.cfg = DenoiserConfig(
-            window=W,
-            d_model=8,
-            num_layers=1,
-            num_heads=1,
-            head_dim=4,
-            ff_dim=8,
-            bps_points=4,
-            bps_hidden=4,
-            bps_dim=4,
-        )
+        self.cfg = stand_in_denoiser_config(W)
         self.bps_seen: list[np.ndarray] = []
 
     def sample(self, known, mask, bps, text, lengths, seed=0, inpaint=None, **kw):

@@ -4,12 +4,11 @@
 import numpy as np
 import pytest
 import torch
-from diffusion_fixtures import tiny_config
+from diffusion_fixtures import stand_in_denoiser_config, tiny_config
 
 from padhoi.dataset.features import FEATURE_DIM, OBJ_XY, condition_mask
 from padhoi.diffusion import train as train_mod
 from padhoi.diffusion.configuration_diffusion import (
-    DenoiserConfig,
     DiffusionConfig,
     TrainConfig,
 )
@@ -23,17 +22,7 @@ class RecordingSampler:
     """Stands in for HOISampler: records each window's (mask, length) and returns the known entries."""
 
     def __init__(self) -> None:
-        self.cfg = DenoiserConfig(
-            window=W,
-            d_model=8,
-            num_layers=1,
-            num_heads=1,
-            head_dim=4,
-            ff_dim=8,
-            bps_points=4,
-            bps_hidden=4,
-            bps_dim=4,
-        )
+        self.cfg = stand_in_denoiser_config(W)
         self.seen: list[tuple[np.ndarray, int]] = []
 
     def sample(self, known, mask, bps, text, lengths, **kw):

@@ -3,9 +3,10 @@ start (``boundaries``) — the mask layout handed to the sampler, checked frame 
 
 import numpy as np
 import pytest
+from diffusion_fixtures import stand_in_denoiser_config
 
 from padhoi.dataset.features import FEATURE_DIM, OBJ_XY, OBJ_XYZ
-from padhoi.diffusion.configuration_diffusion import DenoiserConfig, SamplingConfig
+from padhoi.diffusion.configuration_diffusion import SamplingConfig
 from padhoi.diffusion.long_horizon import (
     LongHorizonPlan,
     conditioned_frames,
@@ -21,17 +22,7 @@ class RecordingSampler:
     """Stands in for HOISampler: records each window's mask and returns the known entries."""
 
     def __init__(self) -> None:
-        self.cfg = DenoiserConfig(
-            window=W,
-            d_model=8,
-            num_layers=1,
-            num_heads=1,
-            head_dim=4,
-            ff_dim=8,
-            bps_points=4,
-            bps_hidden=4,
-            bps_dim=4,
-        )
+        self.cfg = stand_in_denoiser_config(W)
         self.masks: list[np.ndarray] = []
 
     def sample(self, known, mask, bps, text, lengths, **kw):

@@ -5,6 +5,7 @@ known smooth world trajectory exactly, and the seam blend must remove a model-si
 import numpy as np
 import pytest
 import torch
+from diffusion_fixtures import stand_in_denoiser_config
 
 from padhoi.dataset.features import (
     FEATURE_DIM,
@@ -14,7 +15,7 @@ from padhoi.dataset.features import (
     sequence_to_features,
     to_canonical,
 )
-from padhoi.diffusion.configuration_diffusion import DenoiserConfig, ScheduleConfig
+from padhoi.diffusion.configuration_diffusion import ScheduleConfig
 from padhoi.diffusion.long_horizon import (
     LongHorizonPlan,
     blend_seam,
@@ -68,17 +69,7 @@ class OracleDenoiser(torch.nn.Module):
         starts: list[int] | None = None,
     ) -> None:
         super().__init__()
-        self.cfg = DenoiserConfig(
-            window=window,
-            d_model=8,
-            num_layers=1,
-            num_heads=1,
-            head_dim=4,
-            ff_dim=8,
-            bps_points=4,
-            bps_hidden=4,
-            bps_dim=4,
-        )
+        self.cfg = stand_in_denoiser_config(window)
         self.dummy = torch.nn.Parameter(torch.zeros(1))
         self.normalizer = normalizer
         n, w = len(world), window
