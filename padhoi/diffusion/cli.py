@@ -223,6 +223,11 @@ def generate(
         help="Hard-inpaint the start, waypoints and end into every step (default: the model's sampling.inpaint; "
         "without it they are model inputs, met as well as the model meets them).",
     ),
+    precision: str | None = typer.Option(
+        None,
+        "--precision",
+        help="'fp32' or 'bf16' (autocast; faster on AVX-512 BF16 CPUs and GPUs); default: the model's sampling.precision.",
+    ),
     device: str = typer.Option("auto", "--device"),
     video: bool = typer.Option(True, "--video/--no-video"),
     video_stride: int = typer.Option(
@@ -242,6 +247,8 @@ def generate(
     torch.set_num_threads(max(1, min(torch.get_num_threads(), 4)))
     if method not in ("ddim", "ddpm"):
         raise typer.BadParameter(f"--method {method!r}: use 'ddim' or 'ddpm'")
+    if precision not in (None, "fp32", "bf16"):
+        raise typer.BadParameter(f"--precision {precision!r}: use 'fp32' or 'bf16'")
     spec = _plan_spec(plan, object, text, waypoints, frames)
     trained = load_trained(model, device)
     want = trained.config.model.bps_points
@@ -271,6 +278,7 @@ def generate(
     placed = [PlacedObject(a.object_id, a.bps, np.asarray(a.extents), a.resting_height) for a in assets]
     blend = trained.config.sampling.seam_blend if blend_frames is None else blend_frames
     inpaint = trained.config.sampling.inpaint if inpaint is None else inpaint
+    precision = precision or trained.config.sampling.precision
     results = generate_plan(
         trained.sampler,
         trained.text.encode,
@@ -287,6 +295,7 @@ def generate(
         condition_window_end=trained.config.sampling.condition_window_end,
         boundaries=trained.config.sampling.window_boundaries,
         inpaint=inpaint,
+        bf16=precision == "bf16",
     )
     ids = [a.object_id for a in assets]
     for i, res in enumerate(results):  # one sample: into --out; several: --out/sample_<i>/
@@ -337,6 +346,7 @@ def generate(
             "sample": i,
             "samples": samples,
             "conditions": "inpainted" if inpaint else "model inputs (not inpainted)",
+            "precision": precision,
             **_summary_conditions(res.segment_figures),
         }
         if video:

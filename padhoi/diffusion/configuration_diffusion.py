@@ -169,6 +169,12 @@ class SamplingConfig(StrictConfig):
         "denoising step (they are model inputs either way; the overlap frames are always inpainted, as CHOIS).",
     )
     batch_size: int = Field(32, ge=1, description="Windows sampled together.")
+    precision: Literal["fp32", "bf16"] = Field(
+        "fp32",
+        description="Generation: the denoiser's forwards in fp32 or under bfloat16 autocast (CPU with AVX-512 BF16 or "
+        "a GPU: ~2.8x faster per window at batch 16, max deviation ~1e-2 in normalised units; BENCHMARKS.md). "
+        "Evaluation always samples in fp32.",
+    )
     overlap: int = Field(10, ge=1, description="Long horizon: overlap frames between windows (CHOIS 10).")
     seam_blend: int = Field(
         10,

@@ -368,6 +368,7 @@ def generate_long_horizon_batch(
     boundaries: str = "fixed",
     inpaint: bool = False,
     lead_in: np.ndarray | None = None,
+    bf16: bool = False,
 ) -> list[LongHorizonResult]:
     """``samples`` sequences of one plan, each window of all of them denoised in one batch (different noise; the
     first sample is the one ``samples = 1`` gives, up to batch round-off).
@@ -385,6 +386,7 @@ def generate_long_horizon_batch(
     first ``g`` frames are given — e.g. the end of a previous segment with the next object in place
     (``padhoi.diffusion.plan``) — and the first window continues them exactly as a later window continues its
     overlap (inpainted, kept bit-exact, seam-blended); ``plan.start_frame`` should be ``lead_in[0, 0]``.
+    ``bf16``: the denoiser's forwards under bfloat16 autocast (``HOISampler.sample``).
     """
     if blend_frames < 0:
         raise ValueError(f"blend_frames must be >= 0; got {blend_frames}")
@@ -454,6 +456,7 @@ def generate_long_horizon_batch(
             seed=seed + k,
             progress=progress,
             inpaint=np.repeat(hard[None], samples, 0),
+            bf16=bf16,
         )
         for i in range(samples):
             world = decanonicalize(batch[i], canon[i]).astype(np.float32)

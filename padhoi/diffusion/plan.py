@@ -200,7 +200,7 @@ def generate_plan(
 
     ``objects[k]``: segment k's object; ``first_start (D,)``: world features of frame 0 (segment 0's start state,
     its object at its first waypoint). ``sampling``: ``generate_long_horizon_batch`` keywords (method, steps, eta,
-    progress, blend_frames, condition_window_end, boundaries, inpaint). One segment gives exactly what
+    progress, blend_frames, condition_window_end, boundaries, inpaint, bf16). One segment gives exactly what
     ``generate_long_horizon_batch`` gives for its plan.
     """
     if len(objects) != len(spec.segments):

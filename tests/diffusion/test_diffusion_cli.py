@@ -228,3 +228,18 @@ def test_generate_samples_are_denoised_together_and_the_first_is_the_single_one(
     assert not np.allclose(feats[1], feats[0])  # different noise, different sequence
     summary = json.loads((tmp_path / "three" / "sample_02" / "summary.json").read_text())
     assert summary["sample"] == 2 and summary["samples"] == 3
+
+
+def test_generate_in_bf16_is_recorded_and_stays_close(tmp_path, hash_text, tiny_library):
+    lib, objects = tiny_library
+    model = _model(tmp_path, hash_text, 1024)
+    fp32 = _generate(model, tmp_path / "a", lib.ids[0], "--objects", str(objects), "--no-video")
+    bf16 = _generate(
+        model, tmp_path / "b", lib.ids[0], "--objects", str(objects), "--no-video", "--precision", "bf16"
+    )
+    assert fp32.exit_code == 0 and bf16.exit_code == 0, bf16.output
+    assert json.loads((tmp_path / "b" / "summary.json").read_text())["precision"] == "bf16"
+    a, b = (np.load(tmp_path / d / "sequence.npz")["joints"] for d in ("a", "b"))
+    assert 0 < np.abs(a - b).max() < 0.2  # autocast rounds the forwards: not identical, metres-close
+    bad = _generate(model, tmp_path / "c", lib.ids[0], "--objects", str(objects), "--precision", "fp16")
+    assert bad.exit_code != 0 and "--precision" in bad.output
