@@ -83,10 +83,11 @@ def bone_offsets(
     return torch.stack(rest, -2)
 
 
-def local_from_global(global_rot: torch.Tensor) -> torch.Tensor:
-    """``(..., 21, 3, 3)`` joints 1..21 relative to their parent from ``global_rot (..., 22, 3, 3)``."""
+def local_from_global(global_rot: torch.Tensor | np.ndarray) -> torch.Tensor | np.ndarray:
+    """``(..., 21, 3, 3)`` joints 1..21 relative to their parent (``R_parentᵀ R_j``) from ``global_rot (..., 22, 3, 3)``;
+    a torch tensor or a numpy array in, the same out."""
     parents = list(SMPL_PARENTS[1:NUM_SMPL_BODY_JOINTS])
-    return global_rot[..., parents, :, :].transpose(-1, -2) @ global_rot[..., 1:NUM_SMPL_BODY_JOINTS, :, :]
+    return global_rot[..., parents, :, :].swapaxes(-1, -2) @ global_rot[..., 1:NUM_SMPL_BODY_JOINTS, :, :]
 
 
 def linear_blend_skinning(

@@ -143,15 +143,9 @@ def _records_source(folder: Path, index: int) -> RenderSource:
     return RenderSource(rec, _track_from_record(rec), "records", f"{d} record {i} of {len(files)}", artifact)
 
 
-def local_from_global_np(global_rot: np.ndarray) -> np.ndarray:
-    """``(..., 21, 3, 3)`` SMPL joints 1..21 relative to their parent from global rotations ``(..., 22, 3, 3)``
-    (numpy twin of ``padhoi.body.kinematic.local_from_global``)."""
-    parents = list(SMPL_PARENTS[1:22])
-    return np.swapaxes(global_rot[..., parents, :, :], -1, -2) @ global_rot[..., 1:22, :, :]
-
-
 def _shards_source(folder: Path, index: int) -> RenderSource:
     """Episode ``index`` (store order) of a shards dataset: global 6D rotations -> local rotations."""
+    from padhoi.body.kinematic import local_from_global
     from padhoi.dataset.store import HOIDataStore
 
     ds = HOIDataStore(folder)
@@ -166,7 +160,7 @@ def _shards_source(folder: Path, index: int) -> RenderSource:
         skeleton="smpl22",
         root_trans=np.asarray(a["root_trans"], np.float64),
         root_rot=rot.matrix_to_quat(glob[:, 0]),
-        local_rot=rot.matrix_to_quat(local_from_global_np(glob)),
+        local_rot=rot.matrix_to_quat(local_from_global(glob)),
         joints=np.asarray(a["joints"], np.float64),
         obj_id=oid,
         obj_trans=np.asarray(a["obj_trans"], np.float64),

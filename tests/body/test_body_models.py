@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 
@@ -223,3 +224,19 @@ def test_skin_vertex_subset_equals_full_skin(backend, anny_body, smplx_body):
         body.skin(trans, root, local, betas, vertex_ids=torch.tensor([body.num_vertices]))
     with pytest.raises(ValueError, match="leading dims"):
         body.skin(trans, root, local, betas, vertex_ids=per_frame[:2])
+
+
+def test_local_from_global_inverts_the_chain_for_torch_and_numpy():
+    from padhoi.body.constants import SMPL_PARENTS
+    from padhoi.body.kinematic import local_from_global
+    from padhoi.geometry.rotations import axis_angle_to_matrix
+
+    local = axis_angle_to_matrix(torch.randn(5, 21, 3, generator=torch.Generator().manual_seed(0)))
+    glob = [axis_angle_to_matrix(torch.randn(5, 3, generator=torch.Generator().manual_seed(1)))]
+    for j in range(1, 22):  # global = parent's global @ local
+        glob.append(glob[SMPL_PARENTS[j]] @ local[:, j - 1])
+    glob = torch.stack(glob, 1)
+    torch.testing.assert_close(local_from_global(glob), local, atol=1e-5, rtol=0)
+    out = local_from_global(glob.numpy().astype(np.float64))
+    assert isinstance(out, np.ndarray)
+    np.testing.assert_allclose(out, local.numpy(), atol=1e-5)
