@@ -234,12 +234,12 @@ def record(
     import time
 
     from padhoi.motion.record import MotionRecordError
-    from padhoi.viz import mesh_render
+    from padhoi.viz import mesh_render, render_sources
 
     t0 = time.perf_counter()
     try:
-        src = mesh_render.load_render_source(source, index)
-        mesh_render.attach_object_meshes(src, objects or None)
+        src = render_sources.load_render_source(source, index)
+        render_sources.attach_object_meshes(src, objects or None)
     except (FileNotFoundError, IndexError, ValueError, MotionRecordError) as exc:
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2) from None

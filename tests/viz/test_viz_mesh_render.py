@@ -13,7 +13,7 @@ W, H = 160, 120  # px: small frames keep the tests fast (the CLI default is 640x
 
 
 def _source(rec):
-    from padhoi.viz.mesh_render import ObjectTrack, RenderSource, attach_object_meshes
+    from padhoi.viz.render_sources import ObjectTrack, RenderSource, attach_object_meshes
 
     src = RenderSource(rec, [ObjectTrack(rec.obj_id, rec.obj_trans, rec.obj_rot)], "test", "memory")
     return attach_object_meshes(src)
@@ -118,7 +118,7 @@ def test_camera_framing_keeps_every_point_inside_the_image():
 
 
 def test_generate_output_and_multi_object_tracks_load(tmp_path):
-    from padhoi.viz.mesh_render import load_render_source
+    from padhoi.viz.render_sources import load_render_source
 
     rec = tpose_record(6)
     n = rec.num_frames
