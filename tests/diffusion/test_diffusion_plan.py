@@ -174,3 +174,15 @@ def test_generate_cli_runs_a_two_object_plan_with_one_video(tmp_path, hash_text,
     assert imageio.get_reader(tmp_path / "run" / "video.mp4").count_frames() == 11  # 0, 9, ..., 81 and 89
     bad = CliRunner().invoke(app, [*args, "--object", lib.ids[0]])
     assert bad.exit_code != 0 and "drop --object" in bad.output
+
+
+def test_generate_cli_names_the_bad_field_of_a_plan_file(tmp_path, hash_text):
+    plan = tmp_path / "plan.toml"
+    plan.write_text('[[segments]]\nobject = "box_000"\ntext = "carry"\nframes = 0\nwaypoints = [[1, 0]]\n')
+    model = _model(tmp_path, hash_text, 16)
+    res = CliRunner().invoke(
+        app, ["generate", "--plan", str(plan), "--out", str(tmp_path / "o"), "--model", str(model)]
+    )
+    assert res.exit_code != 0 and "segments.0.frames" in res.output and not (tmp_path / "o").exists()
+    missing = CliRunner().invoke(app, ["generate", "--out", str(tmp_path / "o"), "--model", str(model)])
+    assert missing.exit_code != 0 and "--plan" in missing.output and "--object" in missing.output
