@@ -25,7 +25,7 @@ import typer
 from padhoi.artifacts import artifact_parser
 
 if TYPE_CHECKING:
-    from padhoi.diffusion.plan import PlacedObject, PlanResult, PlanSpec
+    from padhoi.diffusion.plan import PlacedObject, PlanSpec
     from padhoi.objects import ObjectAsset
 
 app = typer.Typer(help="HOI diffusion: generation.", no_args_is_help=True)
@@ -89,7 +89,8 @@ def resolve_object(obj: str, objects_dir: Path | None) -> ObjectAsset:
 
 def render_generation_video(
     params: dict[str, np.ndarray],
-    result: PlanResult,
+    objects_trans: np.ndarray,
+    objects_quat: np.ndarray,
     objects: list[PlacedObject],
     path: Path,
     title: str = "",
@@ -97,9 +98,8 @@ def render_generation_video(
     size_px: int = 400,
 ) -> Path:
     """Stick-figure video (``padhoi.viz``, a fixed camera framing the whole sequence) of generated SMPL params with
-    every plan object as its oriented box (object-frame AABB = its extents; each where the plan has it at that
-    frame); every ``stride``-th frame at ``fps / stride``, and always the last frame (the end is never skipped)."""
-    from padhoi.geometry.rotations import matrix_to_quat
+    every plan object as its oriented box (object-frame AABB = its extents; ``objects_trans (M, N, 3)`` /
+    ``objects_quat (M, N, 4)`` wxyz: each where the plan has it at that frame); every ``stride``-th frame at ``fps / stride``, and always the last frame (the end is never skipped)."""
     from padhoi.viz.skeleton import render_skeleton_frames
     from padhoi.viz.video import write_video_and_strip
 
@@ -109,8 +109,8 @@ def render_generation_video(
     frames = render_skeleton_frames(
         params["joints"][sl],
         "smpl22",
-        obj_trans=result.objects_trans[:, sl],
-        obj_rot=matrix_to_quat(result.objects_rot[:, sl].astype(np.float64)),
+        obj_trans=objects_trans[:, sl],
+        obj_rot=objects_quat[:, sl],
         obj_half_extents=np.stack([np.asarray(o.extents) / 2 for o in objects]),
         contacts=contacts,
         title=title,
@@ -240,7 +240,7 @@ def generate(
 
     from padhoi.dataset.features import OBJ_ROT
     from padhoi.diffusion.long_horizon import features_to_smpl_params
-    from padhoi.diffusion.plan import PlacedObject, generate_plan
+    from padhoi.diffusion.plan import PlacedObject, generate_plan, object_rest_state
     from padhoi.diffusion.train import load_trained
     from padhoi.geometry.rotations import matrix_to_quat
 
@@ -262,6 +262,7 @@ def generate(
             )
         assets.append(asset)
     first, asset0 = spec.segments[0], assets[0]
+    placed = [PlacedObject(a.object_id, a.bps, np.asarray(a.extents), a.resting_height) for a in assets]
     same_object = bool(trained.start_object_id) and trained.start_object_id == asset0.object_id
     start = start_state(
         trained.start_frame,
@@ -270,12 +271,7 @@ def generate(
         keep_object_pose=same_object,
     )
     if not same_object and first.yaw_deg:
-        from padhoi.diffusion.plan import object_rest_state
-
-        start[OBJ_ROT] = object_rest_state(first, PlacedObject("", asset0.bps, asset0.extents, 0.0))[
-            1
-        ].reshape(-1)
-    placed = [PlacedObject(a.object_id, a.bps, np.asarray(a.extents), a.resting_height) for a in assets]
+        start[OBJ_ROT] = object_rest_state(first, placed[0])[1].reshape(-1)
     blend = trained.config.sampling.seam_blend if blend_frames is None else blend_frames
     inpaint = trained.config.sampling.inpaint if inpaint is None else inpaint
     precision = precision or trained.config.sampling.precision
@@ -302,6 +298,7 @@ def generate(
         folder = out if samples == 1 else out / f"sample_{i:02d}"
         folder.mkdir(parents=True, exist_ok=True)
         params = features_to_smpl_params(res.features)
+        objects_quat = matrix_to_quat(res.objects_rot.astype(np.float64)).astype(np.float32)  # (M, N, 4) wxyz
         st = res.seams
         np.savez(
             folder / "sequence.npz",
@@ -316,7 +313,7 @@ def generate(
             object=np.array(ids[0]),
             object_ids=np.array(ids),
             objects_trans=res.objects_trans,
-            objects_rot=matrix_to_quat(res.objects_rot.astype(np.float64)).astype(np.float32),
+            objects_rot=objects_quat,
             segment_index=res.segment_index,
             segment_offsets=np.array(res.segment_offsets),
             texts=np.array(res.texts),
@@ -352,7 +349,9 @@ def generate(
         if video:
             title = f"{' → '.join(ids)}, every {video_stride} frames"
             summary["video"] = str(
-                render_generation_video(params, res, placed, folder / "video.mp4", title, video_stride)
+                render_generation_video(
+                    params, res.objects_trans, objects_quat, placed, folder / "video.mp4", title, video_stride
+                )
             )
         (folder / "summary.json").write_text(json.dumps(summary, indent=2))
         typer.echo(json.dumps(summary, indent=2))

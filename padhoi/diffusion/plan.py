@@ -49,6 +49,7 @@ from padhoi.diffusion.long_horizon import (
     seam_statistics,
 )
 from padhoi.diffusion.sampling import HOISampler
+from padhoi.geometry.rotations import yaw_matrix
 
 MAX_COORD_M = 1000.0  # metres: an object placement beyond this is a typo, not a room
 
@@ -137,16 +138,10 @@ class PlanResult:
     segment_figures: list[dict[str, Any]]  # per segment: frames, object, windows, condition errors
 
 
-def _yaw(deg: float) -> np.ndarray:
-    a = np.deg2rad(deg)
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def object_rest_state(seg: SegmentSpec, obj: PlacedObject) -> tuple[np.ndarray, np.ndarray]:
-    """``(xyz (3,), rotation (3, 3))`` of a segment's object resting at its first waypoint."""
+    """``(xyz (3,), rotation (3, 3))`` of a segment's object resting at its first waypoint, turned ``yaw_deg``."""
     x, y = seg.waypoints[0]
-    return np.array([x, y, obj.resting_height]), _yaw(seg.yaw_deg)
+    return np.array([x, y, obj.resting_height]), yaw_matrix(np.asarray(np.deg2rad(seg.yaw_deg)))
 
 
 def segment_lead_in(previous: np.ndarray, overlap: int, seg: SegmentSpec, obj: PlacedObject) -> np.ndarray:
