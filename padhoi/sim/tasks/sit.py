@@ -20,6 +20,7 @@ both feet on the floor (foot origin within ``FOOT_DOWN_TOLERANCE`` of its standi
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -52,6 +53,15 @@ SEAT_PELVIS_MAX_M = 0.25  # m: pelvis origin at most this far above the seat sur
 UPRIGHT_ZERO_COS = float(np.cos(np.deg2rad(60.0)))  # the seated term's upright factor is 0 from 60° of tilt
 FACING_RADIUS_M = 0.8  # m (xy, pelvis to seat target): the facing term is active this close
 FRONT_STANDOFF_M = 0.35  # m: the front term's approach point lies this far in front of the seat's front edge
+
+
+@dataclass
+class SeatRoute:
+    """The route to a chair's front (:meth:`SitTask.route_point`), per env."""
+
+    point: np.ndarray  # (N, 3) world: where the route leads next
+    in_front: np.ndarray  # (N,) bool: the pelvis is in front of the seat
+    pelvis_local: np.ndarray  # (N, 3) the pelvis in the object frame
 
 
 class SitTask(StaticObjectTask):
@@ -154,7 +164,8 @@ class SitTask(StaticObjectTask):
         strict = self.strict_condition(state, ctx).astype(
             np.float64
         )  # this frame counts toward strict success
-        front = self.front_approach(state, ctx)
+        route = self.route_point(state, ctx)  # shared by the two route terms (computed once per step)
+        front = self.front_approach(state, ctx, route)
         return {
             "pos": pos,
             "vel": vel,
@@ -162,13 +173,15 @@ class SitTask(StaticObjectTask):
             "facing": facing,
             "strict": strict,
             "front": front,
-            "near": self.route_proximity(state, ctx),
+            "near": self.route_proximity(state, ctx, route),
         }
 
-    def route_point(self, state: BatchState, ctx: TaskContext) -> tuple[np.ndarray, np.ndarray]:
-        """``(point (N, 3) world, in_front (N,) bool)``: where the route around the chair to its front leads next
-        (:meth:`front_approach`) and whether the pelvis is already in front of the seat (object-frame x past the
-        seat's front edge, y within the seat's half width + 0.3 m). Needs ``ctx.seat_box``."""
+    def route_point(self, state: BatchState, ctx: TaskContext) -> SeatRoute | None:
+        """Where the route around the chair to its front leads next (:meth:`front_approach`), whether the pelvis is
+        already in front of the seat (object-frame x past the seat's front edge, y within the seat's half width +
+        0.3 m) and the pelvis in the object frame; None without ``ctx.seat_box``."""
+        if ctx.seat_box is None:
+            return None
         lo, hi = ctx.seat_box[:, 0], ctx.seat_box[:, 1]
         cy, half_w = (lo[:, 1] + hi[:, 1]) / 2, (hi[:, 1] - lo[:, 1]) / 2
         p = in_object_frame(state, state.body_pos[:, 0])
@@ -177,23 +190,26 @@ class SitTask(StaticObjectTask):
         side = np.where(dy >= 0.0, 1.0, -1.0)
         lateral = np.where(p[:, 0] <= hi[:, 0], side * (half_w + 0.5), 0.0)
         local = np.stack([hi[:, 0] + FRONT_STANDOFF_M, cy + lateral, np.zeros(state.n)], -1)
-        return np.einsum("nij,nj->ni", state.obj_rotmat, local) + state.obj_pos, in_front
+        return SeatRoute(np.einsum("nij,nj->ni", state.obj_rotmat, local) + state.obj_pos, in_front, p)
 
-    def route_proximity(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
+    def route_proximity(
+        self, state: BatchState, ctx: TaskContext, route: SeatRoute | None = None
+    ) -> np.ndarray:
         """(N,) the ``near`` term: ``exp(−0.5 d²)`` of the pelvis's xy distance ``d`` (m) to the route point
         (:meth:`route_point`) — a far-field pull (0.14 at 2 m, 0.61 at 1 m) where ``pos`` (``exp(−10 d²)``) is
         flat zero; 1 once the pelvis is in front of the seat within ``FRONT_STANDOFF_M`` of its front edge
-        (where ``pos`` and ``seated`` take over). 0 without ``ctx.seat_box``."""
-        if ctx.seat_box is None:
+        (where ``pos`` and ``seated`` take over). 0 without ``ctx.seat_box``. ``route``: :meth:`route_point`'s, when
+        already computed."""
+        route = route or self.route_point(state, ctx)
+        if route is None:
             return np.zeros(state.n)
-        point, in_front = self.route_point(state, ctx)
-        d2 = ((point[:, :2] - state.body_pos[:, 0, :2]) ** 2).sum(-1)
-        close = in_front & (
-            in_object_frame(state, state.body_pos[:, 0])[:, 0] < ctx.seat_box[:, 1, 0] + FRONT_STANDOFF_M
-        )
+        d2 = ((route.point[:, :2] - state.body_pos[:, 0, :2]) ** 2).sum(-1)
+        close = route.in_front & (route.pelvis_local[:, 0] < ctx.seat_box[:, 1, 0] + FRONT_STANDOFF_M)
         return np.where(close, 1.0, np.exp(-0.5 * d2))
 
-    def front_approach(self, state: BatchState, ctx: TaskContext) -> np.ndarray:
+    def front_approach(
+        self, state: BatchState, ctx: TaskContext, route: SeatRoute | None = None
+    ) -> np.ndarray:
         """(N,) the ``front`` term: approach speed along a route around the chair to its front, 1 once the pelvis is
         in front of the seat (object-frame x past the seat's front edge, y within the seat's half width + 0.3 m).
 
@@ -202,10 +218,11 @@ class SitTask(StaticObjectTask):
         (clear of the chair's footprint); past the front edge, for the point ``FRONT_STANDOFF_M`` in front of the
         seat's centre line. The ``vel`` term heads straight for the seat target, which from behind or beside a chair
         runs into its backrest; this one leads to the side a person sits down from. 0 without ``ctx.seat_box``."""
-        if ctx.seat_box is None:
+        route = route or self.route_point(state, ctx)
+        if route is None:
             return np.zeros(state.n)
         root = state.body_pos[:, 0]
-        point, in_front = self.route_point(state, ctx)
+        point, in_front = route.point, route.in_front
         # the whole velocity counts (lateral=True): the route differs from the straight line by a few tens of degrees
         speed = approach_speed_reward(
             root[:, :2], state.body_linvel[:, 0, :2], point[:, :2], near_radius=0.2, lateral=True
