@@ -35,8 +35,8 @@ from padhoi.retarget.arm_pose import REFINED_JOINTS
 from padhoi.retarget.body_utils import forward_at_pelvis, hand_vertex_ids, pelvis_rest_offset
 from padhoi.retarget.ik import PoseSolution, sim_pelvis_position
 
-# the synthetic SMPL-H-format test body and motion (tests/retarget/retarget_fixtures.py, a plain module
-# shared with the retargeting tests' conftest; no test code is imported)
+# the synthetic SMPL-H-format test body and motion, and the former coarse inference loop
+# (tests/retarget/retarget_fixtures.py, a plain module shared with the retargeting tests; no test code is imported)
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "retarget"))
 
 
@@ -47,27 +47,16 @@ def reference_coarse_retarget(
     ``decode_frames``-th window (batched, no_grad), then FK. Returns the ``PoseSolution`` (T frames)."""
     from padhoi.body.humanoid import humanoid_features
     from padhoi.geometry.rotations import heading_angle, yaw_matrix
-    from padhoi.retarget.modeling_retarget import sliding_windows
 
     feats = torch.as_tensor(
         humanoid_features(np.asarray(body_pos, np.float64), np.asarray(body_quat, np.float64), fps),
         dtype=torch.float32,
     )
+    from retarget_fixtures import reference_predict_rotations
+
     f = torch.float32
+    root_h, local = reference_predict_rotations(model, feats, batch_size, decode_frames)
     with torch.no_grad():
-        t, k = feats.shape[0], decode_frames
-        ends = torch.arange(t - 1, -1, -k).flip(0)
-        wins = sliding_windows(feats, model.config.window)[ends]
-        roots, locs = [], []
-        for s in range(0, wins.shape[0], batch_size):
-            r6, p6 = model(wins[s : s + batch_size].contiguous())
-            roots.append(r6[:, -k:])
-            locs.append(p6[:, -k:])
-        frames = ends[:, None] - torch.arange(k - 1, -1, -1)[None, :]
-        keep = frames >= 0
-        order = torch.argsort(frames[keep])
-        root_h = rot6d_to_matrix(torch.cat(roots)[keep][order])
-        local = rot6d_to_matrix(torch.cat(locs)[keep][order])
         pelvis_rot = quat_to_matrix(torch.as_tensor(np.asarray(body_quat)[:, 0], dtype=f))
         root = yaw_matrix(heading_angle(pelvis_rot)) @ root_h
         pelvis = sim_pelvis_position(

@@ -27,7 +27,6 @@ from typing import Any
 import numpy as np
 import torch
 from torch import nn
-from torch.nn import functional as F
 
 from padhoi.geometry.rotations import matrix_to_rot6d, rot6d_to_matrix
 from padhoi.paths import cache_root
@@ -176,181 +175,23 @@ class WindowSampler:
         return self.features[idx], self.root[tgt], self.local[tgt]
 
 
+def pad_start(features: torch.Tensor, window: int) -> torch.Tensor:
+    """``(T, D)`` → ``(T + W − 1, D)``: frame 0 repeated ``W − 1`` times before the episode, so that the window ending
+    at frame t starts at padded frame t."""
+    return torch.cat([features[:1].expand(window - 1, -1), features], 0)
+
+
 def sliding_windows(features: torch.Tensor, window: int) -> torch.Tensor:
-    """``(T, D)`` → ``(T, W, D)``: window t ends at frame t; the start is padded with frame 0.
+    """``(T, D)`` → ``(T, W, D)``: window t ends at frame t; the start is padded with frame 0 (:func:`pad_start`).
 
     A strided view of the padded features (no copy of the ``T·W·D`` windows)."""
-    pad = features[:1].expand(window - 1, -1)
-    padded = torch.cat([pad, features], 0)
-    return padded.unfold(0, window, 1).permute(0, 2, 1)
+    return pad_start(features, window).unfold(0, window, 1).permute(0, 2, 1)
 
 
 def _window_ends(num_frames: int, decode_frames: int) -> torch.Tensor:
     """Last frames ``(n,)`` of the windows that decode an episode of ``num_frames`` frames, ``decode_frames`` apart
     and ending at the episode's last frame (every frame is one of the last ``decode_frames`` of some window)."""
     return torch.arange(num_frames - 1, -1, -decode_frames).flip(0)
-
-
-def _shared_path_supported(model: CoarseRetargeter) -> bool:
-    """The shared-window path implements post-norm ReLU layers with packed q/k/v and no final encoder norm."""
-    return model.encoder.norm is None and all(
-        not layer.norm_first
-        and getattr(layer, "activation_relu_or_gelu", 0) == 1
-        and layer.self_attn._qkv_same_embed_dim
-        and layer.self_attn.in_proj_bias is not None
-        and layer.self_attn.batch_first
-        for layer in model.encoder.layers
-    )
-
-
-class _InferenceWeights:
-    """The model's parameters as plain tensors in one dtype (cast once per call, not per forward)."""
-
-    def __init__(self, model: CoarseRetargeter, dtype: torch.dtype) -> None:
-        self.dtype = dtype
-        cast = lambda p: p.detach().to(dtype)  # noqa: E731
-        self.embed_w, self.embed_b = cast(model.embed.weight), cast(model.embed.bias)
-        self.pos = None if model.pos_embed is None else cast(model.pos_embed[0])  # (W, d)
-        self.layers = [
-            {
-                "in_w": cast(layer.self_attn.in_proj_weight),
-                "in_b": cast(layer.self_attn.in_proj_bias),
-                "out_w": cast(layer.self_attn.out_proj.weight),
-                "out_b": cast(layer.self_attn.out_proj.bias),
-                "n1": (cast(layer.norm1.weight), cast(layer.norm1.bias), layer.norm1.eps),
-                "n2": (cast(layer.norm2.weight), cast(layer.norm2.bias), layer.norm2.eps),
-                "l1_w": cast(layer.linear1.weight),
-                "l1_b": cast(layer.linear1.bias),
-                "l2_w": cast(layer.linear2.weight),
-                "l2_b": cast(layer.linear2.bias),
-                "heads": layer.self_attn.num_heads,
-            }
-            for layer in model.encoder.layers
-        ]
-        self.root = [cast(p) for p in model.root_head.parameters()]  # w0, b0, w2, b2
-        self.pose = [cast(p) for p in model.pose_head.parameters()]
-
-
-def _linear(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor | None, relu: bool = False) -> torch.Tensor:
-    """``x (..., in) @ w (out, in)ᵀ + b`` (then ReLU when ``relu``), on CPU through oneDNN when it is there.
-
-    oneDNN's fp32 GEMM is ~2× MKL's ``sgemm`` (what ``F.linear`` calls) on this AMD EPYC and fuses the ReLU;
-    both are exact GEMMs (they differ by float summation order only)."""
-    if _ONEDNN[0] and x.device.type == "cpu":
-        try:
-            return torch.ops.mkldnn._linear_pointwise(x, w, b, "relu" if relu else "none", [], "")
-        except (RuntimeError, AttributeError):  # op missing / unsupported here: plain path from now on
-            _ONEDNN[0] = False
-    y = F.linear(x, w, b)
-    return F.relu(y) if relu else y
-
-
-_ONEDNN = [torch.backends.mkldnn.is_available()]
-
-
-def _attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, heads: int) -> torch.Tensor:
-    """Multi-head softmax attention: ``q (n, Lq, d)``, ``k``/``v (n, L, d)`` (heads side by side) → ``(n, Lq, d)``."""
-    n, lq, d = q.shape
-    split = lambda x: x.unflatten(-1, (heads, d // heads)).transpose(1, 2)  # noqa: E731  (n, heads, L, d/heads)
-    # two batched matmuls + softmax: as fast as F.scaled_dot_product_attention in fp32 here, ~1.15x in bf16
-    a = torch.softmax((split(q) * (d // heads) ** -0.5) @ split(k).transpose(-1, -2), -1)
-    return (a @ split(v)).transpose(1, 2).reshape(n, lq, d)
-
-
-def _encoder_layer(
-    p: dict[str, Any], h: torch.Tensor, last: int | None, qkv: torch.Tensor | None = None
-) -> torch.Tensor:
-    """One post-norm ReLU ``TransformerEncoderLayer`` (eval: no dropout) on ``h (n, W, d)``.
-
-    ``last``: only the last ``last`` tokens' outputs are computed (their queries attend to all W keys) →
-    ``(n, last, d)``; None → all tokens ``(n, W, d)``. ``qkv (n, W, 3d)``: the packed in-projection of ``h``
-    when already known (the first layer's, shared across windows)."""
-    d = h.shape[-1]
-    if qkv is None and last is None:
-        qkv = _linear(h, p["in_w"], p["in_b"])
-    if qkv is not None:
-        q, k, v = qkv.split(d, -1)
-        if last is not None:
-            q = q[:, -last:]
-    else:
-        k, v = _linear(h, p["in_w"][d:], p["in_b"][d:]).split(d, -1)
-        q = _linear(h[:, -last:], p["in_w"][:d], p["in_b"][:d])
-    o = _linear(_attention(q, k, v, p["heads"]), p["out_w"], p["out_b"])
-    res = h if last is None else h[:, -last:]
-    x = F.layer_norm(res + o, (d,), *p["n1"])
-    ff = _linear(_linear(x, p["l1_w"], p["l1_b"], relu=True), p["l2_w"], p["l2_b"])
-    return F.layer_norm(x + ff, (d,), *p["n2"])
-
-
-def _head(params: list[torch.Tensor], h: torch.Tensor) -> torch.Tensor:
-    """``Linear → ReLU → Linear`` on ``h (..., d)``."""
-    w0, b0, w2, b2 = params
-    return _linear(_linear(h, w0, b0, relu=True), w2, b2)
-
-
-CPU_WINDOW_CHUNK = 64  # windows per forward of the shared path on CPU (L2-sized working set; 1.15x vs 1024)
-
-
-def _shared_window_forward(
-    model: CoarseRetargeter,
-    weights: _InferenceWeights,
-    frames: torch.Tensor,
-    starts: torch.Tensor,
-    last: int,
-    batch_size: int,
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """``CoarseRetargeter.forward`` on the windows ``frames[s : s + W]`` for ``s`` in ``starts (n,)`` of the (padded)
-    raw features ``frames (P, 270)``, keeping the last ``last`` decoded frames → root 6D ``(n, last, 6)`` and local 6D
-    ``(n, last, 21, 6)`` (float32).
-
-    Equal to the per-window forward up to float rounding; what is per frame is computed once per frame: the
-    normalisation and input ``Linear`` (the positional embedding is added after it), and the first layer's
-    q/k/v projection of ``embed + pos`` split as ``W·embed + (W·pos + b)``. The last layer computes queries,
-    attention output, feed-forward and norms of the last ``last`` tokens only (the only ones decoded).
-    ``batch_size`` windows per forward, at most :data:`CPU_WINDOW_CHUNK` on CPU (results do not depend on it)."""
-    dt, w = weights.dtype, model.config.window
-    x = _linear(
-        ((frames - model.feat_mean) / model.feat_std).to(dt), weights.embed_w, weights.embed_b
-    )  # (P, d)
-    first = weights.layers[0]
-    qkv_frames = _linear(x, first["in_w"], None)  # (P, 3d), no bias
-    pos = weights.pos if weights.pos is not None else x.new_zeros(w, x.shape[1])
-    qkv_pos = _linear(pos, first["in_w"], first["in_b"])  # (W, 3d)
-    offsets = torch.arange(w, device=frames.device)
-    n_layers = len(weights.layers)
-    roots, poses = [], []
-    step = min(batch_size, CPU_WINDOW_CHUNK) if frames.device.type == "cpu" else batch_size
-    for s in range(0, starts.shape[0], step):
-        idx = starts[s : s + step, None] + offsets  # (b, W) frame index of every token
-        h = x[idx]  # (b, W, d) gathered copies, the adds in place
-        h += pos
-        qkv = qkv_frames[idx]
-        qkv += qkv_pos
-        for i, p in enumerate(weights.layers):
-            h = _encoder_layer(p, h, last if i == n_layers - 1 else None, qkv if i == 0 else None)
-        roots.append(_head(weights.root, h).float())
-        poses.append(_head(weights.pose, h).float().reshape(*h.shape[:2], NUM_LOCAL, 6))
-    return torch.cat(roots), torch.cat(poses)
-
-
-def _per_window_forward(
-    model: CoarseRetargeter,
-    frames: torch.Tensor,
-    starts: torch.Tensor,
-    last: int,
-    batch_size: int,
-    dt: torch.dtype,
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """The plain path (any encoder layer kind): ``model.forward`` on gathered windows, batched; as
-    :func:`_shared_window_forward`."""
-    offsets = torch.arange(model.config.window, device=frames.device)
-    roots, poses = [], []
-    with torch.autocast(frames.device.type, dtype=dt, enabled=dt != torch.float32):
-        for s in range(0, starts.shape[0], batch_size):
-            r6, p6 = model(frames[starts[s : s + batch_size, None] + offsets])
-            roots.append(r6[:, -last:].float())
-            poses.append(p6[:, -last:].float())
-    return torch.cat(roots), torch.cat(poses)
 
 
 def predict_rotations_many(
@@ -368,43 +209,47 @@ def predict_rotations_many(
     ``bf16``: bfloat16 weights and activations (CPU AVX-512-BF16 / GPU tensor cores; opt-in: outputs differ from
     float32 by bf16 rounding, ≈0.5° largest rotation change on the shipped trained retargeter, see
     benchmarks/bench_retarget.py). ``shared``: compute per-frame work once per frame
-    (:func:`_shared_window_forward`; False = the plain per-window ``model.forward``)."""
+    (:func:`padhoi.retarget.window_inference.shared_window_forward`; False = the plain per-window ``model.forward``)."""
     s_frames = model.config.supervised_frames
     if not 1 <= decode_frames <= s_frames:
         raise ValueError(f"decode_frames={decode_frames} must lie in [1, supervised_frames={s_frames}]")
     model.eval()
     w = model.config.window
     dt = torch.bfloat16 if bf16 else torch.float32
-    padded, starts, counts, offset = [], [], [], 0
+    padded, starts, window_ends, offset = [], [], [], 0
     for feats in features:
         f = torch.as_tensor(np.asarray(feats), dtype=torch.float32)
-        t = f.shape[0]
-        # the start padded with frame 0: the window ending at frame e starts at padded frame e
-        padded.append(torch.cat([f[:1].expand(w - 1, -1), f], 0))
-        ends = _window_ends(t, decode_frames)
+        padded.append(pad_start(f, w))  # the window ending at frame e starts at padded frame e
+        ends = _window_ends(f.shape[0], decode_frames)
+        window_ends.append(ends)
         starts.append(ends + offset)
-        counts.append(ends.shape[0])
-        offset += t + w - 1
+        offset += f.shape[0] + w - 1
     if not padded:
         return []
+    from padhoi.retarget.window_inference import (
+        InferenceWeights,
+        per_window_forward,
+        shared_path_supported,
+        shared_window_forward,
+    )
+
     dev = model.feat_mean.device
     frames, all_starts = torch.cat(padded).to(dev), torch.cat(starts).to(dev)
     with torch.inference_mode():
-        if shared and _shared_path_supported(model):
-            root6, local6 = _shared_window_forward(
-                model, _InferenceWeights(model, dt), frames, all_starts, decode_frames, batch_size
+        if shared and shared_path_supported(model):
+            root6, local6 = shared_window_forward(
+                model, InferenceWeights(model, dt), frames, all_starts, decode_frames, batch_size
             )
         else:
-            root6, local6 = _per_window_forward(model, frames, all_starts, decode_frames, batch_size, dt)
+            root6, local6 = per_window_forward(model, frames, all_starts, decode_frames, batch_size, dt)
     # ordinary tensors again (inference tensors cannot be saved for backward, e.g. by the refinement's energies)
     root6, local6 = root6.clone(), local6.clone()
     with torch.no_grad():
         out = []
         k_back = torch.arange(decode_frames - 1, -1, -1)
-        for feats, r6, l6 in zip(features, root6.split(counts), local6.split(counts), strict=True):
-            t = np.asarray(feats).shape[0] if not isinstance(feats, torch.Tensor) else feats.shape[0]
-            # window i covers frames ends[i]-k+1 .. ends[i]
-            frame = _window_ends(t, decode_frames)[:, None] - k_back[None, :]
+        counts = [e.shape[0] for e in window_ends]
+        for ends, r6, l6 in zip(window_ends, root6.split(counts), local6.split(counts), strict=True):
+            frame = ends[:, None] - k_back[None, :]  # window i covers frames ends[i]-k+1 .. ends[i]
             keep = frame >= 0  # the first window reaches before frame 0 (padding): dropped
             order = torch.argsort(frame[keep])
             keep, order = keep.to(dev), order.to(dev)
@@ -600,6 +445,7 @@ __all__ = [
     "load_model",
     "lr_at",
     "predict_rotations",
+    "pad_start",
     "predict_rotations_many",
     "retarget_loss",
     "save_model",

@@ -178,3 +178,28 @@ def palm_box_scene(body, frames: int, gap: float, half_extents: tuple[float, flo
     contacts = np.zeros((frames, 2), bool)
     contacts[:, 0] = True
     return pelvis, root, local, b, sdf, contacts
+
+
+def reference_predict_rotations(
+    model, features: torch.Tensor, batch_size: int = 7, decode_frames: int = 1
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The former ``predict_rotations``: ``model.forward`` on contiguous copies of the windows, batched, each
+    window's last ``decode_frames`` frames kept → root ``(T, 3, 3)``, local ``(T, 21, 3, 3)``: the reference the fast
+    inference is tested and benchmarked against (tests/retarget/test_retarget_inference.py, benchmarks/bench_retarget.py)."""
+    from padhoi.geometry.rotations import rot6d_to_matrix
+    from padhoi.retarget.modeling_retarget import sliding_windows
+
+    with torch.no_grad():
+        t = features.shape[0]
+        ends = torch.arange(t - 1, -1, -decode_frames).flip(0)
+        wins = sliding_windows(features, model.config.window)[ends]
+        roots, locs = [], []
+        for s in range(0, wins.shape[0], batch_size):
+            r6, p6 = model(wins[s : s + batch_size].contiguous())
+            roots.append(r6[:, -decode_frames:])
+            locs.append(p6[:, -decode_frames:])
+        root6, local6 = torch.cat(roots), torch.cat(locs)
+        frames = ends[:, None] - torch.arange(decode_frames - 1, -1, -1)[None, :]
+        keep = frames >= 0
+        order = torch.argsort(frames[keep])
+        return rot6d_to_matrix(root6[keep][order]), rot6d_to_matrix(local6[keep][order])

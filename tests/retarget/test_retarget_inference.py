@@ -6,37 +6,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from retarget_fixtures import synthetic_motion
+from retarget_fixtures import reference_predict_rotations, synthetic_motion
 
-from padhoi.geometry.rotations import rot6d_to_matrix
 from padhoi.retarget.configuration_retarget import CoarseModelConfig
 from padhoi.retarget.modeling_retarget import (
     CoarseRetargeter,
     predict_rotations,
     predict_rotations_many,
-    sliding_windows,
 )
-
-
-def reference_predict_rotations(
-    model: CoarseRetargeter, features: torch.Tensor, batch_size: int = 7, decode_frames: int = 1
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """The former ``predict_rotations``: ``model.forward`` on contiguous copies of the windows, batched, each
-    window's last ``decode_frames`` frames kept → root ``(T, 3, 3)``, local ``(T, 21, 3, 3)``."""
-    with torch.no_grad():
-        t = features.shape[0]
-        ends = torch.arange(t - 1, -1, -decode_frames).flip(0)
-        wins = sliding_windows(features, model.config.window)[ends]
-        roots, locs = [], []
-        for s in range(0, wins.shape[0], batch_size):
-            r6, p6 = model(wins[s : s + batch_size].contiguous())
-            roots.append(r6[:, -decode_frames:])
-            locs.append(p6[:, -decode_frames:])
-        root6, local6 = torch.cat(roots), torch.cat(locs)
-        frames = ends[:, None] - torch.arange(decode_frames - 1, -1, -1)[None, :]
-        keep = frames >= 0
-        order = torch.argsort(frames[keep])
-        return rot6d_to_matrix(root6[keep][order]), rot6d_to_matrix(local6[keep][order])
 
 
 def _model(num_layers: int, positional: bool, seed: int = 0) -> CoarseRetargeter:
